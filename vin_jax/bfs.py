@@ -1,0 +1,206 @@
+"""The BFS shortest-path expert: distance maps, optimal actions, labels and paths (all jittable).
+
+Distances count primitive moves (unit cost, 8 moves, see :mod:`vin_jax.moves`). Moves are symmetric
+(a move is legal iff its opposite is legal from the cell it reaches), so the distance *from* a cell to
+the goal equals the distance from the goal to it, and one BFS from the goal labels every cell.
+
+Unreachable cells and obstacles get ``UNREACHABLE`` (2**30: large enough that ``d + 1`` cannot
+overflow int32 and every real distance is smaller).
+
+Label tie-break: where several moves are optimal, :func:`expert_labels` takes the one with the
+lowest index in the move order N, S, E, W, NE, NW, SE, SW (cardinal moves before diagonals).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.moves import MOVES, NUM_MOVES, _shift, check_obstacles, legal_moves
+
+UNREACHABLE: int = 2**30
+
+
+def _is_concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _check_cell(obstacles: jax.Array, cell, name: str) -> jax.Array:
+    cell = jnp.asarray(cell)
+    if cell.shape[-1:] != (2,):
+        raise ValueError(f"{name}: expected (row, col) with shape [..., 2], got {cell.shape}")
+    if not jnp.issubdtype(cell.dtype, jnp.integer):
+        raise ValueError(f"{name}: expected an integer dtype, got {cell.dtype}")
+    if _is_concrete(cell) and _is_concrete(obstacles) and cell.ndim == 1:
+        h, w = obstacles.shape[-2:]
+        r, c = int(cell[0]), int(cell[1])
+        if not (0 <= r < h and 0 <= c < w):
+            raise ValueError(f"{name}: {(r, c)} is off the {h}x{w} grid")
+        if obstacles.ndim == 2 and bool(obstacles[r, c]):
+            raise ValueError(f"{name}: {(r, c)} is on an obstacle")
+    return cell.astype(jnp.int32)
+
+
+def _relax(dist: jax.Array, legal: jax.Array) -> jax.Array:
+    """One Bellman-Ford sweep: d(p) <- min(d(p), min over legal moves of d(p + move) + 1)."""
+    best = dist
+    for a, (dr, dc) in enumerate(MOVES.tolist()):
+        nxt = _shift(dist, dr, dc, UNREACHABLE)
+        best = jnp.minimum(best, jnp.where(legal[..., a], nxt + 1, UNREACHABLE))
+    return best
+
+
+def _init(obstacles: jax.Array, targets: jax.Array) -> jax.Array:
+    return jnp.where(targets & ~obstacles, 0, UNREACHABLE).astype(jnp.int32)
+
+
+def multi_source_distance(
+    obstacles: jax.Array,
+    targets: jax.Array,
+    corner_cutting: bool = True,
+    num_iters: int | None = None,
+) -> jax.Array:
+    """Distance from every cell to the nearest target cell: int32[H, W].
+
+    Args:
+      obstacles: bool[H, W].
+      targets: bool[H, W]; target cells on obstacles are ignored.
+      corner_cutting: static; see :mod:`vin_jax.moves`.
+      num_iters: static. ``None``: a ``lax.while_loop`` that stops when nothing changes (exact).
+        An int: exactly that many sweeps (exact for distances <= num_iters; larger ones stay
+        ``UNREACHABLE``). Cheap under ``vmap``, where a while loop runs until its slowest element.
+    """
+    check_obstacles(obstacles, min_size=1)
+    targets = jnp.asarray(targets)
+    if targets.shape != obstacles.shape or targets.dtype != jnp.bool_:
+        raise ValueError(
+            f"targets: expected bool{tuple(obstacles.shape)}, got {targets.dtype}{targets.shape}"
+        )
+    if num_iters is not None and (not isinstance(num_iters, int) or num_iters < 0):
+        raise ValueError(f"num_iters: expected None or an int >= 0, got {num_iters!r}")
+    legal = legal_moves(obstacles, corner_cutting)
+    dist = _init(obstacles, targets)
+    if num_iters is not None:
+        return jax.lax.fori_loop(0, num_iters, lambda _, d: _relax(d, legal), dist)
+
+    def cond(carry):
+        return carry[1]
+
+    def body(carry):
+        d, _ = carry
+        new = _relax(d, legal)
+        return new, jnp.any(new != d)
+
+    return jax.lax.while_loop(cond, body, (dist, jnp.array(True)))[0]
+
+
+def distance_map(
+    obstacles: jax.Array,
+    goal: jax.Array,
+    corner_cutting: bool = True,
+    num_iters: int | None = None,
+) -> jax.Array:
+    """BFS distance from every cell to ``goal`` (int32[2] (row, col)): int32[H, W].
+
+    ``UNREACHABLE`` on obstacles and cells cut off from the goal. See
+    :func:`multi_source_distance` for ``num_iters``.
+    """
+    check_obstacles(obstacles, min_size=1)
+    goal = _check_cell(obstacles, goal, "goal")
+    h, w = obstacles.shape[-2:]
+    targets = (jnp.arange(h)[:, None] == goal[0]) & (jnp.arange(w)[None, :] == goal[1])
+    return multi_source_distance(obstacles, targets, corner_cutting, num_iters)
+
+
+def optimal_actions(
+    obstacles: jax.Array, dist: jax.Array, corner_cutting: bool = True
+) -> jax.Array:
+    """bool[H, W, 8]: move a is optimal at p iff it is legal and ends one step closer.
+
+    All False at targets, obstacles and unreachable cells."""
+    check_obstacles(obstacles, min_size=1)
+    if dist.shape != obstacles.shape:
+        raise ValueError(f"dist: expected shape {obstacles.shape}, got {dist.shape}")
+    legal = legal_moves(obstacles, corner_cutting)
+    out = []
+    for a, (dr, dc) in enumerate(MOVES.tolist()):
+        nxt = _shift(dist, dr, dc, UNREACHABLE)
+        out.append(legal[..., a] & (dist < UNREACHABLE) & (dist > 0) & (nxt == dist - 1))
+    return jnp.stack(out, axis=-1)
+
+
+def expert_labels(optimal: jax.Array) -> jax.Array:
+    """int32[H, W]: the lowest-index optimal move, or -1 where no move is optimal."""
+    if optimal.shape[-1:] != (NUM_MOVES,) or optimal.dtype != jnp.bool_:
+        raise ValueError(f"optimal: expected bool[..., 8], got {optimal.dtype}{optimal.shape}")
+    return jnp.where(optimal.any(-1), jnp.argmax(optimal, axis=-1), -1).astype(jnp.int32)
+
+
+class Path(NamedTuple):
+    """A padded shortest path.
+
+    Attributes:
+      positions: int32[max_len + 1, 2], the cells visited; after the goal, the goal repeated.
+      actions: int32[max_len], the move taken from ``positions[t]``; -1 after the goal.
+      length: int32[], the number of moves (the BFS distance), or -1 if the start is unreachable
+        or the path is longer than ``max_len``.
+    """
+
+    positions: jax.Array
+    actions: jax.Array
+    length: jax.Array
+
+
+def shortest_path(labels: jax.Array, dist: jax.Array, start: jax.Array, max_len: int) -> Path:
+    """Follow the expert's labels (int32[H, W]) from ``start`` for at most ``max_len`` moves."""
+    if labels.shape != dist.shape or labels.ndim != 2:
+        raise ValueError(f"labels, dist: expected equal [H, W] shapes, got {labels.shape}, {dist.shape}")
+    if not isinstance(max_len, int) or max_len < 1:
+        raise ValueError(f"max_len: expected an int >= 1, got {max_len!r}")
+    start = jnp.asarray(start).astype(jnp.int32)
+    if start.shape != (2,):
+        raise ValueError(f"start: expected shape (2,), got {start.shape}")
+    moves = jnp.asarray(MOVES)
+
+    def body(pos, _):
+        a = labels[pos[0], pos[1]]
+        nxt = jnp.where(a >= 0, pos + moves[jnp.maximum(a, 0)], pos)
+        return nxt, (pos, a)
+
+    last, (positions, actions) = jax.lax.scan(body, start, None, length=max_len)
+    positions = jnp.concatenate([positions, last[None]], axis=0)
+    d = dist[start[0], start[1]]
+    length = jnp.where((d < UNREACHABLE) & (d <= max_len), d, -1).astype(jnp.int32)
+    return Path(positions, actions, length)
+
+
+def numpy_bfs(obstacles: np.ndarray, goal, corner_cutting: bool = True) -> np.ndarray:
+    """A plain-Python deque BFS from ``goal``: the reference the jitted BFS is tested against."""
+    from collections import deque
+
+    obstacles = np.asarray(obstacles, bool)
+    h, w = obstacles.shape
+    dist = np.full((h, w), UNREACHABLE, np.int64)
+    g = (int(goal[0]), int(goal[1]))
+    if obstacles[g]:
+        return dist.astype(np.int32)
+    dist[g] = 0
+    queue = deque([g])
+
+    def free(r, c):
+        return 0 <= r < h and 0 <= c < w and not obstacles[r, c]
+
+    while queue:
+        r, c = queue.popleft()
+        for dr, dc in MOVES.tolist():
+            nr, nc = r + dr, c + dc
+            if not free(nr, nc) or dist[nr, nc] != UNREACHABLE:
+                continue
+            if not corner_cutting and dr and dc and not (free(r + dr, c) and free(r, c + dc)):
+                continue
+            dist[nr, nc] = dist[r, c] + 1
+            queue.append((nr, nc))
+    return dist.astype(np.int32)

@@ -1,0 +1,138 @@
+"""Matplotlib pictures of maps, learned reward and value images, plans, kernels and learning curves.
+
+Every function draws on an ``ax`` (a new figure if None) and returns the figure; ``save`` writes PNG.
+Images show real values with a colour bar (not only rescaled grey), obstacles hatched in black.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from vin_jax.moves import MOVE_NAMES  # noqa: E402
+
+
+def _ax(ax, size=(4.5, 4)):
+    if ax is None:
+        fig, ax = plt.subplots(figsize=size)
+    return ax.figure, ax
+
+
+def observation_rgb(obstacles, start, goal) -> np.ndarray:
+    """The paper's colouring (Figure 3): agent red, goal blue, obstacles green, free cells white."""
+    obstacles = np.asarray(obstacles, bool)
+    img = np.ones(obstacles.shape + (3,))
+    img[obstacles] = (0.1, 0.6, 0.2)
+    img[tuple(np.asarray(goal))] = (0.1, 0.2, 0.9)
+    img[tuple(np.asarray(start))] = (0.9, 0.1, 0.1)
+    return img
+
+
+def plot_observation(obstacles, start, goal, ax=None, title: str = "observation"):
+    """The state observation: agent (red), goal (blue), obstacles (green)."""
+    fig, ax = _ax(ax)
+    ax.imshow(observation_rgb(obstacles, start, goal), interpolation="nearest")
+    ax.set_title(title)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return fig
+
+
+def plot_image(image, obstacles=None, ax=None, title: str = "", cmap: str = "viridis", marks=None):
+    """A real-valued image (reward, value) with a colour bar; obstacles drawn black on top.
+
+    ``marks``: optional {label: (row, col)} cells to mark (e.g. agent, goal)."""
+    fig, ax = _ax(ax)
+    im = ax.imshow(np.asarray(image, float), cmap=cmap, interpolation="nearest")
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    if obstacles is not None:
+        over = np.zeros(np.asarray(obstacles).shape + (4,))
+        over[np.asarray(obstacles, bool)] = (0, 0, 0, 1)
+        ax.imshow(over, interpolation="nearest")
+    for (label, cell), colour in zip((marks or {}).items(), ("red", "blue", "orange"), strict=False):
+        ax.scatter([cell[1]], [cell[0]], c=colour, s=40, marker="o", label=label, edgecolors="w")
+    if marks:
+        ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(title)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return fig
+
+
+def plot_plan(obstacles, positions, start, goal, ax=None, title: str = "plan", boundaries=None):
+    """A rolled-out plan over the map (Figure 8); ``boundaries``: indices into ``positions`` where a
+    new option starts (Figure 1), marked with squares."""
+    fig, ax = _ax(ax)
+    ax.imshow(observation_rgb(obstacles, start, goal), interpolation="nearest")
+    p = np.asarray(positions)
+    ax.plot(p[:, 1], p[:, 0], "-o", color="orange", markersize=3, linewidth=1.5)
+    if boundaries is not None:
+        b = p[np.asarray(boundaries)]
+        ax.scatter(b[:, 1], b[:, 0], marker="s", s=60, facecolors="none", edgecolors="purple")
+    ax.set_title(title)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return fig
+
+
+def plot_kernels(kernel_r, kernel_v, names: Sequence[str] | None = None):
+    """The learned transition kernels: one column per Q channel, rows W_r (on R) and W_v (on V).
+
+    The sign of W_r tells whether the planner uses the reward or its negative (paper, section 3)."""
+    kr = np.asarray(kernel_r)[:, :, 0, :]
+    kv = np.asarray(kernel_v)[:, :, 0, :]
+    n = kr.shape[-1]
+    names = list(names or (MOVE_NAMES if n == 8 else [f"q{i}" for i in range(n)]))
+    fig, axes = plt.subplots(2, n, figsize=(1.3 * n + 1, 3), squeeze=False)
+    lim = max(np.abs(kr).max(), np.abs(kv).max(), 1e-9)
+    for i in range(n):
+        for row, (k, lab) in enumerate(((kr, "W_r"), (kv, "W_v"))):
+            ax = axes[row, i]
+            im = ax.imshow(k[:, :, i], cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if row == 0:
+                ax.set_title(names[i] if i < len(names) else f"q{i}", fontsize=8)
+            if i == 0:
+                ax.set_ylabel(lab)
+    fig.colorbar(im, ax=axes, fraction=0.02)
+    return fig
+
+
+def plot_curves(
+    curves: Mapping[str, Sequence[float]],
+    ylabel: str,
+    title: str = "",
+    xlabel: str = "epoch",
+    ax=None,
+    expanding_mean: bool = True,
+):
+    """One line per run (e.g. test success per epoch), as the paper's expanding mean by default."""
+    fig, ax = _ax(ax, size=(6, 4))
+    for name, values in curves.items():
+        v = np.asarray(values, float)
+        if expanding_mean and len(v):
+            v = np.cumsum(v) / np.arange(1, len(v) + 1)
+        ax.plot(np.arange(1, len(v) + 1), v, marker=".", label=name)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(("expanding mean " if expanding_mean else "") + ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def save(fig, path: str | Path) -> Path:
+    """Write ``fig`` as PNG (creating folders) and close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -46,6 +46,8 @@ class GridWorldConfig:
                 f"{self.height}x{self.width} grid (start and goal need two free cells), "
                 f"got {self.max_obstacles!r}"
             )
+        if not isinstance(self.corner_cutting, bool):
+            raise ValueError(f"corner_cutting: expected a bool, got {self.corner_cutting!r}")
 
 
 @struct.dataclass
@@ -65,7 +67,8 @@ class GridMap:
 
 def _check_key(key) -> None:
     if not isinstance(key, jax.Array) or not (
-        jnp.issubdtype(key.dtype, jax.dtypes.prng_key) or (key.dtype == jnp.uint32 and key.shape[-1:] == (2,))
+        jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
+        or (key.dtype == jnp.uint32 and key.shape[-1:] == (2,))
     ):
         raise ValueError(f"key: expected a jax PRNG key, got {type(key).__name__}")
 
@@ -108,6 +111,19 @@ def sample_pair(
     check_obstacles(obstacles)
     if obstacles.ndim != 2:
         raise ValueError(f"obstacles: expected shape [H, W], got {obstacles.shape} (vmap to batch)")
+    obstacles, start, goal, _ = sample_pair_with_distance(key, obstacles, corner_cutting)
+    return obstacles, start, goal
+
+
+def sample_pair_with_distance(
+    key: jax.Array, obstacles: jax.Array, corner_cutting: bool = True
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """:func:`sample_pair` that also returns the BFS distance map to the goal (int32[H, W]),
+    which it computes anyway (the dataset builder reuses it instead of a second BFS)."""
+    _check_key(key)
+    check_obstacles(obstacles)
+    if obstacles.ndim != 2:
+        raise ValueError(f"obstacles: expected shape [H, W], got {obstacles.shape} (vmap to batch)")
     h, w = obstacles.shape
     k_goal, k_start = jax.random.split(key)
     movable = legal_moves(obstacles, corner_cutting).any(-1)
@@ -125,7 +141,7 @@ def sample_pair(
     dist = bfs.distance_map(obstacles, goal, corner_cutting)
     reachable = (dist < bfs.UNREACHABLE) & (dist > 0)
     start = _uniform_cell(k_start, reachable)
-    return obstacles, start, goal
+    return obstacles, start, goal, dist
 
 
 def generate(key: jax.Array, config: GridWorldConfig = GridWorldConfig()) -> GridMap:

@@ -1,0 +1,305 @@
+"""Dataset building, the train/test split, views, and the .npz format (vin_jax.datasets)."""
+
+import dataclasses
+import os
+import zipfile
+
+import jax
+import numpy as np
+import pytest
+
+from vin_jax import dataset_io, datasets
+from vin_jax.bfs import UNREACHABLE, numpy_bfs
+from vin_jax.datasets import DatasetConfig
+from vin_jax.gridworld import GridWorldConfig
+from vin_jax.moves import MOVES
+
+GRID = GridWorldConfig(height=7, width=9, max_obstacles=20, corner_cutting=False)
+CONFIG = DatasetConfig(grid=GRID, num_maps=30, pairs_per_map=4, seed=3)
+
+
+@pytest.fixture(scope="module")
+def splits():
+    return datasets.build_train_test(CONFIG, num_test_maps=20, chunk_maps=16)
+
+
+def _free(obstacles, r, c):
+    h, w = obstacles.shape
+    return 0 <= r < h and 0 <= c < w and not obstacles[r, c]
+
+
+def _brute_optimal(obstacles, dist, r, c, corner_cutting):
+    """The optimal move set at (r, c) from first principles (independent of vin_jax.moves)."""
+    out = np.zeros(8, bool)
+    for a, (dr, dc) in enumerate(MOVES.tolist()):
+        nr, nc = r + dr, c + dc
+        if not (_free(obstacles, r, c) and _free(obstacles, nr, nc)):
+            continue
+        if not corner_cutting and dr and dc:
+            if not (_free(obstacles, r + dr, c) and _free(obstacles, r, c + dc)):
+                continue
+        out[a] = dist[nr, nc] == dist[r, c] - 1
+    return out
+
+
+def _check_dataset(ds, config):
+    n, m = config.num_maps, config.pairs_per_map
+    assert ds.obstacles.shape == (n, config.grid.height, config.grid.width)
+    assert ds.num_pairs == n * m
+    np.testing.assert_array_equal(ds.pair_map, np.repeat(np.arange(n), m))
+    assert ds.num_samples == int(ds.length.sum())
+    offsets = np.concatenate([[0], np.cumsum(ds.length)])
+    for p in range(ds.num_pairs):
+        obstacles = ds.obstacles[ds.pair_map[p]]
+        start, goal = tuple(ds.start[p]), tuple(ds.goal[p])
+        assert start != goal and not obstacles[start] and not obstacles[goal]
+        dist = numpy_bfs(obstacles, goal, config.grid.corner_cutting)
+        assert ds.length[p] == dist[start] < UNREACHABLE
+        rows = slice(offsets[p], offsets[p + 1])
+        assert np.all(ds.sample_pair[rows] == p)
+        pos = ds.position[rows]
+        assert tuple(pos[0]) == start
+        np.testing.assert_array_equal(ds.distance[rows], dist[pos[:, 0], pos[:, 1]])
+        np.testing.assert_array_equal(ds.distance[rows], ds.length[p] - np.arange(len(pos)))
+        for t, (r, c) in enumerate(pos.tolist()):
+            opt = _brute_optimal(obstacles, dist, r, c, config.grid.corner_cutting)
+            np.testing.assert_array_equal(ds.optimal[offsets[p] + t], opt)
+            label = ds.label[offsets[p] + t]
+            assert label == np.flatnonzero(opt)[0]
+            nxt = (r + MOVES[label][0], c + MOVES[label][1])
+            expect = goal if t == len(pos) - 1 else tuple(pos[t + 1])
+            assert nxt == expect
+
+
+def test_every_sample_is_on_an_optimal_path(splits):
+    _check_dataset(splits.train, CONFIG)
+    _check_dataset(splits.test, datasets.held_out_config(CONFIG, 20))
+
+
+def test_dtypes_match_the_layout(splits):
+    for f, (dtype, shape) in dataset_io._SPEC.items():
+        a = getattr(splits.train, f)
+        assert a.dtype == dtype and a.ndim == len(shape), f
+
+
+def test_layouts_unique_and_test_disjoint_from_train(splits):
+    train = {datasets.layout_key(o) for o in splits.train.obstacles}
+    test = {datasets.layout_key(o) for o in splits.test.obstacles}
+    assert len(train) == splits.train.num_maps and len(test) == splits.test.num_maps
+    assert not train & test
+
+
+def test_duplicates_are_dropped_and_counted():
+    # 3x3 with <= 2 obstacles: 46 layouts, a third of the candidates empty.
+    grid = GridWorldConfig(height=3, width=3, max_obstacles=2)
+    cfg = DatasetConfig(grid=grid, num_maps=12, pairs_per_map=1, seed=0)
+    s = datasets.build_train_test(cfg, num_test_maps=12, chunk_maps=16)
+    train = [datasets.layout_key(o) for o in s.train.obstacles]
+    test = [datasets.layout_key(o) for o in s.test.obstacles]
+    assert len(set(train)) == 12 and len(set(test)) == 12 and not set(train) & set(test)
+    assert s.dropped_train > 0 and s.dropped_test > 0
+    # The kept maps are the first distinct candidates: regenerate the candidates independently.
+    key = jax.random.fold_in(jax.random.key(0), 0)
+    loose = datasets.build_dataset(
+        key, dataclasses.replace(cfg, num_maps=12 + s.dropped_train), unique=False, chunk_maps=16
+    )
+    firsts = list(dict.fromkeys(datasets.layout_key(o) for o in loose.obstacles))
+    assert firsts[:12] == train
+
+
+def test_too_few_layouts_raises():
+    grid = GridWorldConfig(height=3, width=3, max_obstacles=2)  # 46 layouts
+    cfg = DatasetConfig(grid=grid, num_maps=47, pairs_per_map=1)
+    with pytest.raises(ValueError, match="distinct layouts"):
+        datasets.build_dataset(jax.random.key(0), cfg, chunk_maps=16)
+
+
+def test_deterministic_and_independent_of_chunk_size(splits):
+    # Map i comes from fold_in(key, i): a shorter build is a prefix, whatever the chunking.
+    key = jax.random.fold_in(jax.random.key(CONFIG.seed), 0)
+    short = datasets.build_dataset(
+        key, dataclasses.replace(CONFIG, num_maps=9), unique=False, chunk_maps=16
+    )
+    firsts = list(dict.fromkeys(datasets.layout_key(o) for o in short.obstacles))
+    train = [datasets.layout_key(o) for o in splits.train.obstacles]
+    assert train[: len(firsts)] == firsts
+    first_map = splits.train.pair_map < 1
+    np.testing.assert_array_equal(short.start[:4], splits.train.start[first_map])
+    again = datasets.build_train_test(CONFIG, num_test_maps=20, chunk_maps=16)
+    for f in datasets.FIELDS:
+        np.testing.assert_array_equal(getattr(again.train, f), getattr(splits.train, f))
+        np.testing.assert_array_equal(getattr(again.test, f), getattr(splits.test, f))
+    other = datasets.build_train_test(dataclasses.replace(CONFIG, seed=4), 20, chunk_maps=16)
+    assert not np.array_equal(other.train.obstacles, splits.train.obstacles)
+
+
+def test_pair_paths(splits):
+    ds = splits.train
+    positions, labels, optimal, mask = datasets.pair_paths(ds)
+    p, L = mask.shape
+    assert p == ds.num_pairs and L == ds.length.max()
+    assert positions.dtype == np.int32 and labels.dtype == np.int32
+    assert optimal.dtype == np.bool_ and mask.dtype == np.bool_
+    for i in range(p):
+        rows = np.flatnonzero(ds.sample_pair == i)
+        n = len(rows)
+        assert mask[i].sum() == n and mask[i, :n].all()
+        np.testing.assert_array_equal(positions[i, :n], ds.position[rows])
+        np.testing.assert_array_equal(labels[i, :n], ds.label[rows])
+        np.testing.assert_array_equal(optimal[i, :n], ds.optimal[rows])
+        assert (labels[i, n:] == -1).all() and not optimal[i, n:].any()
+        assert (positions[i, n:] == ds.goal[i]).all()
+
+
+def test_summary(splits):
+    ds = splits.train
+    s = datasets.summary(ds)
+    counts = ds.obstacles.sum((1, 2))
+    assert (s["maps"], s["pairs"], s["samples"]) == (30, 120, ds.length.sum())
+    assert s["max_length"] == ds.length.max()
+    assert s["mean_length"] == pytest.approx(ds.length.mean())
+    assert s["obstacles"] == {"min": counts.min(), "mean": counts.mean(), "max": counts.max()}
+    hist = s["length_histogram"]
+    assert sum(hist) == 120 and all(hist[k] == (ds.length == k).sum() for k in range(len(hist)))
+
+
+def test_to_jax(splits):
+    ds = datasets.to_jax(splits.train)
+    assert isinstance(ds.label, jax.Array)
+    np.testing.assert_array_equal(np.asarray(ds.position), splits.train.position)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="num_maps"):
+        DatasetConfig(num_maps=0)
+    with pytest.raises(ValueError, match="pairs_per_map"):
+        DatasetConfig(pairs_per_map=2.0)
+    with pytest.raises(ValueError, match="seed"):
+        DatasetConfig(seed=-1)
+    with pytest.raises(ValueError, match="grid"):
+        DatasetConfig(grid={"height": 20})
+    with pytest.raises(ValueError, match="num_test_maps"):
+        datasets.held_out_config(CONFIG, 0)
+    with pytest.raises(ValueError, match="key"):
+        datasets.build_dataset(0, CONFIG)
+    assert DatasetConfig.from_dict(CONFIG.to_dict()) == CONFIG
+    with pytest.raises(ValueError, match="config"):
+        DatasetConfig.from_dict({"num_maps": 3})
+
+
+# --- save / load -----------------------------------------------------------------------------
+
+
+def test_save_load_round_trip(splits, tmp_path):
+    path = tmp_path / "train.npz"
+    dataset_io.save_dataset(path, splits.train, CONFIG, "train", splits.dropped_train)
+    ds = dataset_io.load_dataset(path, expected_config=CONFIG)
+    for f in datasets.FIELDS:
+        a, b = getattr(ds, f), getattr(splits.train, f)
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    meta = dataset_io.read_meta(path)
+    assert meta["split"] == "train" and meta["dropped"] == splits.dropped_train
+    assert datasets.load_dataset is dataset_io.load_dataset  # the lazy re-export
+
+
+def _rewrite(path, **changes):
+    with np.load(path) as z:
+        data = {k: z[k] for k in z.files}
+    for k, v in changes.items():
+        if v is None:
+            del data[k]
+        else:
+            data[k] = v
+    np.savez(path, **data)
+
+
+@pytest.fixture
+def saved(splits, tmp_path):
+    path = str(tmp_path / "ds.npz")
+    dataset_io.save_dataset(path, splits.train, CONFIG, "train")
+    return path
+
+
+def test_load_rejects_stale_config(saved):
+    with pytest.raises(ValueError, match="stale"):
+        dataset_io.load_dataset(saved, dataclasses.replace(CONFIG, seed=9))
+
+
+def test_load_rejects_truncated_file(saved):
+    with open(saved, "rb") as f:
+        data = f.read()
+    with open(saved, "wb") as f:
+        f.write(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="truncated"):
+        dataset_io.load_dataset(saved)
+
+
+def test_load_rejects_missing_file(tmp_path):
+    with pytest.raises(ValueError, match="no such"):
+        dataset_io.load_dataset(tmp_path / "nope.npz")
+
+
+def test_load_rejects_missing_key(saved):
+    _rewrite(saved, label=None)
+    with pytest.raises(ValueError, match=r"missing \['label'\]"):
+        dataset_io.load_dataset(saved)
+
+
+def test_load_rejects_wrong_dtype(saved, splits):
+    _rewrite(saved, distance=splits.train.distance.astype(np.int64))
+    with pytest.raises(ValueError, match="distance: expected dtype int32"):
+        dataset_io.load_dataset(saved)
+
+
+def test_load_rejects_wrong_shape(saved, splits):
+    _rewrite(saved, optimal=splits.train.optimal[:-1])
+    with pytest.raises(ValueError, match="optimal: dimension S"):
+        dataset_io.load_dataset(saved)
+
+
+def test_load_rejects_inconsistent_index(saved, splits):
+    _rewrite(saved, sample_pair=np.sort(splits.train.sample_pair[::-1] * 0))
+    with pytest.raises(ValueError, match="sample_pair"):
+        dataset_io.load_dataset(saved)
+
+
+def test_load_rejects_other_format_version(saved):
+    _rewrite(saved, format_version=np.int64(dataset_io.FORMAT_VERSION + 1))
+    with pytest.raises(ValueError, match="format_version"):
+        dataset_io.load_dataset(saved)
+
+
+def test_load_rejects_not_a_zip(tmp_path):
+    path = tmp_path / "junk.npz"
+    path.write_bytes(b"not a zip at all")
+    with pytest.raises(ValueError, match="not a readable"):
+        dataset_io.load_dataset(path)
+    assert not zipfile.is_zipfile(path)
+
+
+def test_load_or_build_caches(tmp_path, monkeypatch, splits):
+    cfg = dataclasses.replace(CONFIG, num_maps=6)
+    kw = dict(num_test_maps=5, progress=False, chunk_maps=16)
+    train, test = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    assert (train.num_maps, test.num_maps) == (6, 5)
+    train_path, test_path = dataset_io.cache_paths(cfg, 5, str(tmp_path))
+    assert os.path.isfile(train_path) and os.path.isfile(test_path)
+
+    def fail(*a, **k):
+        raise AssertionError("rebuilt although cached")
+
+    monkeypatch.setattr(dataset_io, "build_train_test", fail)
+    train2, test2 = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    np.testing.assert_array_equal(train2.label, train.label)
+    np.testing.assert_array_equal(test2.obstacles, test.obstacles)
+    # Another config (or test size) is another cache entry.
+    assert dataset_io.cache_key(cfg, 5) != dataset_io.cache_key(cfg, 6)
+    assert dataset_io.cache_key(cfg) != dataset_io.cache_key(dataclasses.replace(cfg, seed=0))
+    # A corrupt entry is rebuilt.
+    monkeypatch.undo()
+    with open(test_path, "wb") as f:
+        f.write(b"garbage")
+    _, test3 = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    np.testing.assert_array_equal(test3.obstacles, test.obstacles)
+    assert dataset_io.load_dataset(test_path).num_maps == 5

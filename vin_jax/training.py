@@ -381,8 +381,9 @@ def train(
             row.update(evaluate(state.params, model_config, test_ds, corner_cutting, eval_idx))
         metrics.append(row)
         if manager is not None:
-            manager.save(epoch + 1, state)
+            # Metrics first: a kill between the two leaves a metrics row that resume drops.
             _write_metrics(run_dir / "metrics.jsonl", metrics)
+            manager.save(epoch + 1, state)
         if progress:
             extra = f" test strict {row['strict_success']:.3f}" if "strict_success" in row else ""
             print(

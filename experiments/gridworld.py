@@ -1,0 +1,385 @@
+"""The VIN replication on random grid worlds (paper sections 2.7-2.8 and 3, Figures 5-8).
+
+    python -m experiments.gridworld                      # quick preset (minutes on a laptop CPU)
+    python -m experiments.gridworld --preset paper       # 20x20, 5000 x 10 pairs per split
+    python -m experiments.gridworld --variants vin8 --k 30 --epochs 20 --resume
+
+Trains the paper's comparison (CNN baseline; VIN with A_bar = 8; VIN with a larger A_bar; each with and
+without the curriculum), evaluates full plan rollouts on the held-out test set, evaluates VIN on larger
+generated maps, and writes under ``runs/gridworld/<preset>/``: one folder per variant (config, metrics,
+checkpoints), ``results.json``, ``summary.md``, and the pictures (curves, observation, reward, value,
+plan, kernels).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from vin_jax import cnn, datasets, gridworld, plotting, training, vin
+
+VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curriculum", "cnn_curriculum")
+
+
+@dataclasses.dataclass(frozen=True)
+class GridworldExperiment:
+    """One run of the comparison. Every field is a flag (``--field-name``)."""
+
+    size: int = 20  # grid height = width
+    max_obstacles: int = 50  # obstacles per map uniform in [0, max]
+    maps: int = 5000  # training obstacle layouts
+    test_maps: int = 5000  # held-out layouts (never equal to a training layout)
+    pairs: int = 10  # (start, goal) pairs per layout
+    k: int | None = None  # VI iterations (None: the paper's rule, floor(diagonal) + 1)
+    l_h: int = 150  # VIN hidden channels
+    l_q_large: int = 10  # the 'larger A_bar' VIN variant
+    vin_input: str = "no_agent"  # "no_agent" (2 channels, one pass per path) or "agent"
+    head_large: str = "linear"  # head of the larger-A_bar VIN
+    cnn_channels: int = 250  # CNN baseline width (paper: 250)
+    cnn_k: int | None = None  # CNN recurrence (None: same as the VIN)
+    epochs: int = 30  # VIN epochs
+    cnn_epochs: int = 10  # CNN epochs (it costs ~100x a VIN per state)
+    cnn_max_samples: int | None = None  # cap on CNN training samples per epoch (None: all)
+    batch_size: int = 128  # samples (VIN no_agent: pairs) per step
+    cnn_batch_size: int = 128
+    learning_rate: float = 3e-3
+    optimizer: str = "adam"
+    loss: str = "label"  # "label" or "optimal_set"
+    seed: int = 0
+    eval_pairs: int = 1000  # test pairs rolled out after each epoch (the learning curve)
+    variants: tuple[str, ...] = (
+        "cnn",
+        "vin8",
+        "vin8_curriculum",
+        "vin_large",
+        "vin_large_curriculum",
+    )
+    generalise: tuple[int, ...] = (28, 40, 64)  # larger generated test maps for the trained vin8
+    generalise_maps: int = 500
+    pictures: bool = True
+    impl: str = "auto"  # VIN/CNN implementation ("reference", "fast", "auto")
+
+
+PRESETS = {
+    "quick": GridworldExperiment(
+        size=12,
+        max_obstacles=20,
+        maps=1000,
+        test_maps=300,
+        pairs=5,
+        l_h=64,
+        epochs=12,
+        cnn_channels=64,
+        cnn_epochs=3,
+        cnn_max_samples=6000,
+        batch_size=64,
+        cnn_batch_size=64,
+        eval_pairs=300,
+        variants=("cnn", "vin8"),
+        generalise=(16, 20),
+        generalise_maps=200,
+    ),
+    "paper": GridworldExperiment(),
+}
+
+
+def model_configs(exp: GridworldExperiment, variant: str):
+    """The model and training configs of one variant."""
+    if variant not in VARIANTS:
+        raise ValueError(f"variants: unknown variant {variant!r}; expected one of {VARIANTS}")
+    curriculum = variant.endswith("_curriculum")
+    base = variant.removesuffix("_curriculum")
+    include_agent = exp.vin_input == "agent"
+    if base == "cnn":
+        model = cnn.CNNConfig(k=exp.cnn_k or exp.k, channels=exp.cnn_channels, impl=exp.impl)
+        batch, epochs = exp.cnn_batch_size, exp.cnn_epochs
+    else:
+        l_q = 8 if base == "vin8" else exp.l_q_large
+        head = "direct" if base == "vin8" else exp.head_large
+        model = vin.VINConfig(
+            k=exp.k, l_h=exp.l_h, l_q=l_q, head=head, include_agent=include_agent, impl=exp.impl
+        )
+        batch, epochs = exp.batch_size, exp.epochs
+    train = training.TrainConfig(
+        optimizer=exp.optimizer,
+        learning_rate=exp.learning_rate,
+        batch_size=batch,
+        epochs=epochs,
+        loss=exp.loss,
+        curriculum=curriculum,
+        seed=exp.seed,
+        eval_pairs=exp.eval_pairs,
+    )
+    return model, train
+
+
+def select_pairs(ds: datasets.Dataset, pairs: np.ndarray) -> datasets.Dataset:
+    """The sub-dataset of the given pair indices (sorted), with all their samples."""
+    pairs = np.sort(np.asarray(pairs))
+    sel = np.flatnonzero(np.isin(np.asarray(ds.sample_pair), pairs))
+    remap = np.full(ds.num_pairs, -1, np.int32)
+    remap[pairs] = np.arange(len(pairs), dtype=np.int32)
+    take = lambda x, i: np.asarray(x)[i]  # noqa: E731
+    return datasets.Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=take(ds.pair_map, pairs),
+        start=take(ds.start, pairs),
+        goal=take(ds.goal, pairs),
+        length=take(ds.length, pairs),
+        sample_pair=remap[take(ds.sample_pair, sel)],
+        position=take(ds.position, sel),
+        label=take(ds.label, sel),
+        optimal=take(ds.optimal, sel),
+        distance=take(ds.distance, sel),
+    )
+
+
+def _subsample_samples(ds: datasets.Dataset, n: int | None, seed: int) -> datasets.Dataset:
+    """At most n samples (whole pairs kept together), for the expensive CNN."""
+    if n is None or ds.num_samples <= n:
+        return ds
+    rng = np.random.default_rng([seed, 3])
+    order = rng.permutation(ds.num_pairs)
+    lengths = np.bincount(np.asarray(ds.sample_pair), minlength=ds.num_pairs)[order]
+    keep = np.sort(order[: max(int(np.searchsorted(np.cumsum(lengths), n)), 1)])
+    return select_pairs(ds, keep)
+
+
+def generalisation(params, model_cfg, exp: GridworldExperiment, size: int) -> dict:
+    """Strict success of a trained VIN on freshly generated ``size`` x ``size`` maps (K scaled)."""
+    scale = size * size / (exp.size * exp.size)
+    grid = gridworld.GridWorldConfig(size, size, int(round(exp.max_obstacles * scale)))
+    cfg = datasets.DatasetConfig(
+        grid=grid,
+        num_maps=exp.generalise_maps,
+        pairs_per_map=exp.pairs,
+        seed=exp.seed + 1000 + size,
+    )
+    ds = datasets.build_dataset(jax.random.key(cfg.seed), cfg)
+    scaled = dataclasses.replace(model_cfg, k=vin.default_k(size, size))
+    out = training.evaluate(params, scaled, ds)
+    return {"size": size, "k": scaled.k, "obstacles_max": grid.max_obstacles, **out}
+
+
+def pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str) -> list[Path]:
+    """Figures 3, 6, 7, 8 and the kernels, for the longest test pair."""
+    from vin_jax import evaluation, models
+
+    i = int(np.argmax(np.asarray(test.length)))
+    obstacles = np.asarray(test.obstacles)[int(test.pair_map[i])]
+    start, goal = np.asarray(test.start[i]), np.asarray(test.goal[i])
+    obs = gridworld.observation(obstacles, start, goal, model_cfg.include_agent)[None]
+    out = vin.apply(params, obs, np.asarray(start)[None].astype(np.int32), model_cfg)
+    apply = models.apply_fn(model_cfg)
+    policy = evaluation.model_policy(apply, params, model_cfg.include_agent)
+    ro = jax.jit(lambda o, s, g: evaluation.rollout(policy, o, s, g, 2 * int(test.length[i])))(
+        obstacles, start.astype(np.int32), goal.astype(np.int32)
+    )
+    steps = int(ro.steps)
+    marks = {"agent": start, "goal": goal}
+    paths = [
+        plotting.save(
+            plotting.plot_observation(obstacles, start, goal), out_dir / "observation.png"
+        ),
+        plotting.save(
+            plotting.plot_image(
+                out.reward[0], obstacles, title=f"{name}: reward image R", marks=marks
+            ),
+            out_dir / "reward.png",
+        ),
+        plotting.save(
+            plotting.plot_image(
+                out.value[0], obstacles, title=f"{name}: value image V", marks=marks
+            ),
+            out_dir / "value.png",
+        ),
+        plotting.save(
+            plotting.plot_plan(
+                obstacles,
+                np.asarray(ro.positions)[: steps + 1],
+                start,
+                goal,
+                title=f"{name}: plan ({steps} moves, shortest {int(test.length[i])})",
+            ),
+            out_dir / "plan.png",
+        ),
+        plotting.save(plotting.plot_kernels(params["q_r"], params["q_v"]), out_dir / "kernels.png"),
+    ]
+    return paths
+
+
+def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
+    """Build the data, train and evaluate every variant, write results and pictures."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    grid = gridworld.GridWorldConfig(exp.size, exp.size, exp.max_obstacles)
+    data_cfg = datasets.DatasetConfig(
+        grid=grid, num_maps=exp.maps, pairs_per_map=exp.pairs, seed=exp.seed
+    )
+    t0 = time.perf_counter()
+    train_ds, test_ds = datasets.load_or_build(data_cfg, num_test_maps=exp.test_maps, progress=True)
+    data_s = time.perf_counter() - t0
+    print(
+        f"data: {train_ds.num_samples} train samples, {test_ds.num_pairs} test pairs ({data_s:.1f}s)"
+    )
+
+    results = {
+        "experiment": dataclasses.asdict(exp),
+        "machine": f"{platform.machine()} {platform.processor() or ''} {jax.devices()[0].device_kind}".strip(),
+        "devices": jax.device_count(),
+        "date": time.strftime("%Y-%m-%d"),
+        "jax": jax.__version__,
+        "data": {"train": datasets.summary(train_ds), "test": datasets.summary(test_ds)},
+        "variants": {},
+    }
+    curves, trained = {}, {}
+    for variant in exp.variants:
+        model_cfg, train_cfg = model_configs(exp, variant)
+        ds = train_ds
+        if variant.startswith("cnn"):
+            ds = _subsample_samples(train_ds, exp.cnn_max_samples, exp.seed)
+        print(f"== {variant}: {type(model_cfg).__name__} {ds.num_samples} samples")
+        t = time.perf_counter()
+        res = training.train(
+            model_cfg,
+            train_cfg,
+            ds,
+            test_ds,
+            run_dir=out_dir / variant,
+            resume=resume,
+            corner_cutting=grid.corner_cutting,
+            extra_config={"data": data_cfg.to_dict(), "train_samples": ds.num_samples},
+        )
+        train_s = time.perf_counter() - t
+        final = training.evaluate(res.params, model_cfg, test_ds, grid.corner_cutting)
+        total_states = sum(m["samples_per_second"] * m["epoch_seconds"] for m in res.metrics)
+        results["variants"][variant] = {
+            "final": final,
+            "train_seconds": train_s,
+            "epochs": train_cfg.epochs,
+            "train_samples": ds.num_samples,
+            "steps_per_second_last_epoch": res.metrics[-1]["samples_per_second"]
+            / train_cfg.batch_size
+            if res.metrics
+            else None,
+            "samples_per_second_mean": total_states
+            / max(sum(m["epoch_seconds"] for m in res.metrics), 1e-9),
+            "curve_strict": [m.get("strict_success") for m in res.metrics],
+        }
+        curves[variant] = [m.get("strict_success", np.nan) for m in res.metrics]
+        trained[variant] = (res.params, model_cfg)
+        print(
+            f"   {variant}: strict {final['strict_success']:.4f} loose {final['loose_success']:.4f} "
+            f"({train_s:.0f}s)"
+        )
+
+    if "vin8" in trained and exp.generalise:
+        params, cfg = trained["vin8"]
+        results["generalisation"] = [generalisation(params, cfg, exp, s) for s in exp.generalise]
+
+    if exp.pictures and curves:
+        plotting.save(
+            plotting.plot_curves(
+                curves, "test strict success", title=f"{exp.size}x{exp.size} test set"
+            ),
+            out_dir / "curves.png",
+        )
+        vins = [v for v in trained if not v.startswith("cnn")]
+        if vins:
+            params, cfg = trained[vins[0]]
+            pictures(params, cfg, test_ds, out_dir, vins[0])
+
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
+    (out_dir / "summary.md").write_text(summary_markdown(results))
+    print(summary_markdown(results))
+    return results
+
+
+def summary_markdown(results: dict) -> str:
+    exp = results["experiment"]
+    lines = [
+        f"# Grid world {exp['size']}x{exp['size']}: {exp['maps']}x{exp['pairs']} train pairs, "
+        f"{results['data']['test']['pairs']} test pairs ({results['date']}, {results['machine']})",
+        "",
+        "| variant | strict success | loose success | strict, paths 16+ | length ratio | "
+        "optimal-action acc. | epochs | train time | states/s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, v in results["variants"].items():
+        f = v["final"]
+        long = f["strict_by_length"].get("16+", {})
+        long_s = f"{long['strict_success']:.2%} ({long['pairs']})" if long.get("pairs") else "-"
+        lines.append(
+            f"| {name} | {f['strict_success']:.2%} | {f['loose_success']:.2%} | {long_s} | "
+            f"{f['length_ratio']:.3f} | {f['optimal_accuracy']:.2%} | {v['epochs']} | "
+            f"{v['train_seconds'] / 60:.1f} min | {v['samples_per_second_mean']:,.0f} |"
+        )
+    if results.get("generalisation"):
+        lines += ["", "| generalisation (vin8) | K | strict | loose |", "|---|---|---|---|"]
+        for g in results["generalisation"]:
+            lines.append(
+                f"| {g['size']}x{g['size']} | {g['k']} | {g['strict_success']:.2%} | "
+                f"{g['loose_success']:.2%} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def parse_args(argv=None) -> tuple[GridworldExperiment, Path, bool]:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (runs/gridworld/<preset>)"
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue killed runs from checkpoints"
+    )
+    for f in dataclasses.fields(GridworldExperiment):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool",):
+            parser.add_argument(
+                flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=None
+            )
+        elif f.name in ("variants",):
+            parser.add_argument(flag, nargs="+", default=None, choices=VARIANTS)
+        elif f.name in ("generalise",):
+            parser.add_argument(flag, nargs="*", type=int, default=None)
+        else:
+            typ = {"int": int, "float": float, "str": str}.get(str(f.type).split(" ")[0], None)
+            conv = (
+                (lambda s: None if s.lower() == "none" else int(s))
+                if "None" in str(f.type)
+                else typ
+            )
+            parser.add_argument(flag, type=conv or str, default=None)
+    args = parser.parse_args(argv)
+    exp = PRESETS[args.preset]
+    overrides = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(GridworldExperiment)
+        if getattr(args, f.name) is not None
+    }
+    for key in ("variants", "generalise"):
+        if key in overrides:
+            overrides[key] = tuple(overrides[key])
+    exp = dataclasses.replace(exp, **overrides)
+    out = args.out or Path("runs/gridworld") / args.preset
+    return exp, out, args.resume
+
+
+def main(argv=None) -> int:
+    exp, out, resume = parse_args(argv)
+    run(exp, out, resume)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

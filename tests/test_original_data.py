@@ -1,0 +1,456 @@
+"""Tests of the readers for the original VIN data: hand-built files, the shipped files, bad files."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.io
+import scipy.sparse
+import scipy.sparse.csgraph
+
+from vin_jax import bfs
+from vin_jax import original_data as od
+from vin_jax.datasets import Dataset
+from vin_jax.moves import MOVES, step
+
+DATA = od.resolve_data_dir()
+SQRT2_COST = np.where(np.abs(MOVES).sum(1) == 2, np.sqrt(2), 1.0)
+
+
+@functools.cache
+def _train(n: int) -> Dataset:
+    _need_data(f"gridworld_{n}.mat")
+    return od.load_train(n)
+
+
+@functools.cache
+def _test(n: int) -> od.TestSet:
+    _need_data(f"gridworld_{n}_test.mat")
+    return od.load_test(n)
+
+
+_step = jax.jit(jax.vmap(step))
+
+
+def _need_data(name: str) -> Path:
+    path = DATA / name
+    if not path.is_file():
+        pytest.skip(f"{path} absent: set {od.ENV_VAR} to the folder of the original VIN .mat files")
+    return path
+
+
+@pytest.fixture(scope="module", params=[8, 16])
+def train(request):
+    return request.param, _train(request.param)
+
+
+@pytest.fixture(scope="module", params=[8, 16, 28])
+def test_set(request):
+    return request.param, _test(request.param)
+
+
+def _rows(num: int, k: int, seed: int = 0) -> np.ndarray:
+    return np.sort(np.random.default_rng(seed).choice(num, size=min(k, num), replace=False))
+
+
+def _sqrt2_dijkstra(obstacles: np.ndarray, goal) -> np.ndarray:
+    """Distances to ``goal`` with diagonals costing sqrt(2), corners cut: the original expert."""
+    h, w = obstacles.shape
+    idx = np.arange(h * w).reshape(h, w)
+    src, dst, cost = [], [], []
+    for (dr, dc), c in zip(MOVES.tolist(), SQRT2_COST, strict=True):
+        r0, r1, c0, c1 = max(0, -dr), min(h, h - dr), max(0, -dc), min(w, w - dc)
+        ok = ~obstacles[r0:r1, c0:c1] & ~obstacles[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
+        src.append(idx[r0:r1, c0:c1][ok])
+        dst.append(idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok])
+        cost.append(np.full(ok.sum(), c))
+    graph = scipy.sparse.csr_matrix(
+        (np.concatenate(cost), (np.concatenate(src), np.concatenate(dst))), shape=(h * w, h * w)
+    )
+    return scipy.sparse.csgraph.dijkstra(graph, indices=goal[0] * w + goal[1]).reshape(h, w)
+
+
+# ---------------------------------------------------------------- hand-built files: the conventions
+
+# A 5x5 map (0-based (row, col)): wall ring, one inner obstacle at (1, 3).
+FREE = np.ones((5, 5), np.uint8)
+FREE[[0, -1], :] = FREE[:, [0, -1]] = 0
+FREE[1, 3] = 0
+
+
+def _write_train(path: Path, rows: list[tuple[tuple[int, int], int]], goal=(3, 3), free=FREE):
+    n = free.shape[0]
+    value = np.zeros((n, n), np.uint8)
+    value[goal] = od.GOAL_VALUE
+    scipy.io.savemat(
+        path,
+        {
+            "im_data": np.repeat(free.reshape(1, -1), len(rows), 0),
+            "value_data": np.repeat(value.reshape(1, -1), len(rows), 0),
+            "state_xy_data": np.array([p for p, _ in rows], np.uint8),
+            "label_data": np.array([[a] for _, a in rows], np.uint8),
+        },
+    )
+
+
+def _write_test(path: Path, paths_1based: list[list[tuple[int, int]]], free=FREE):
+    n, num = free.shape[0], len(paths_1based)
+    value = np.full((num, n, n), -1, np.int16)
+    cells = np.empty((num, 1), object)
+    for i, p in enumerate(paths_1based):
+        value[i, p[-1][0] - 1, p[-1][1] - 1] = od.GOAL_VALUE
+        cells[i, 0] = np.array(p, np.uint8)
+    scipy.io.savemat(
+        path,
+        {
+            "all_im_data": np.repeat(free.reshape(1, -1, order="F"), num, 0),
+            "all_value_data": value.reshape(num, -1, order="F"),
+            "all_states_xy": cells,
+        },
+    )
+
+
+def test_hand_built_train_file(tmp_path):
+    # Two paths to (3, 3): (1, 1) -SE-> (2, 2) -SE-> goal; (3, 1) -E-> (3, 2) -E-> goal.
+    _write_train(tmp_path / "t.mat", [((1, 1), 6), ((2, 2), 6), ((3, 1), 2), ((3, 2), 2)])
+    ds = od.load_train(tmp_path / "t.mat")
+    assert isinstance(ds, Dataset) and (ds.num_maps, ds.num_pairs, ds.num_samples) == (1, 2, 4)
+    np.testing.assert_array_equal(ds.obstacles[0], FREE == 0)
+    assert bool(ds.obstacles[0, 1, 3])
+    np.testing.assert_array_equal(ds.start, [[1, 1], [3, 1]])
+    np.testing.assert_array_equal(ds.goal, [[3, 3], [3, 3]])
+    np.testing.assert_array_equal(ds.sample_pair, [0, 0, 1, 1])
+    np.testing.assert_array_equal(ds.length, [2, 2])
+    np.testing.assert_array_equal(ds.distance, [2, 1, 2, 1])
+    np.testing.assert_array_equal(ds.label, [6, 6, 2, 2])
+    # From (3, 2) only E reaches the goal in one move.
+    np.testing.assert_array_equal(ds.optimal[3], np.eye(8, dtype=bool)[2])
+    assert od.non_optimal_labels(ds) == 0
+
+
+def test_hand_built_test_file_is_fortran_order_and_one_based(tmp_path):
+    # 1-based (2, 2) -> (2, 3) -> (3, 4) -> (4, 4): 0-based (1, 1) E, SE (past the blocked (1, 3)),
+    # S to the goal (3, 3); 3 moves where BFS needs 2 (SE, SE).
+    _write_test(tmp_path / "t_test.mat", [[(2, 2), (2, 3), (3, 4), (4, 4)], [(4, 2), (4, 4 - 1)]])
+    ts = od.load_test(tmp_path / "t_test.mat")
+    assert ts.num_instances == 2
+    np.testing.assert_array_equal(ts.obstacles[1], FREE == 0)  # not transposed: (1, 3) blocked
+    assert bool(ts.obstacles[0, 1, 3]) and not bool(ts.obstacles[0, 3, 1])
+    np.testing.assert_array_equal(ts.start, [[1, 1], [3, 1]])
+    np.testing.assert_array_equal(ts.goal, [[3, 3], [3, 2]])
+    np.testing.assert_array_equal(ts.demo_length, [3, 1])
+    np.testing.assert_array_equal(ts.demo_path[1], [[3, 1], [3, 2], [3, 2], [3, 2]])
+    np.testing.assert_array_equal(ts.bfs_length, [2, 1])
+
+
+def test_bfs_compiles_once_per_grid_size(tmp_path):
+    _write_test(tmp_path / "a.mat", [[(2, 2), (3, 3)]])
+    _write_test(tmp_path / "b.mat", [[(2, 2), (3, 3)], [(4, 4), (3, 3)], [(2, 4), (3, 3)]])
+    od.load_test(tmp_path / "a.mat")
+    before = od._bfs_chunk._cache_size()
+    od.load_test(tmp_path / "b.mat")
+    _write_train(tmp_path / "c.mat", [((1, 1), 6), ((2, 2), 6)])
+    od.load_train(tmp_path / "c.mat")
+    assert od._bfs_chunk._cache_size() == before  # fixed chunk shape: no retrace
+
+
+def test_non_optimal_labels_counts_labels_outside_optimal():
+    optimal = jnp.array([[True] + [False] * 7, [False, True] + [False] * 6, [True] * 8])
+    ds = Dataset(*(jnp.zeros(1) for _ in range(7)), jnp.array([0, 0, 5]), optimal, jnp.ones(3))
+    assert od.non_optimal_labels(ds) == 1
+
+
+# ---------------------------------------------------------------- the shipped training files
+
+
+def test_train_shapes_and_dtypes(train):
+    n, ds = train
+    assert ds.obstacles.dtype == jnp.bool_ and ds.obstacles.shape[1:] == (n, n)
+    for name in ("pair_map", "length", "sample_pair", "label", "distance"):
+        assert getattr(ds, name).dtype == jnp.int32, name
+    assert ds.start.shape == ds.goal.shape == (ds.num_pairs, 2)
+    assert ds.position.shape == (ds.num_samples, 2) and ds.optimal.shape == (ds.num_samples, 8)
+    assert ds.optimal.dtype == jnp.bool_
+    # Every map has a wall ring; the samples (one per state) are many more than the pairs.
+    obs = np.asarray(ds.obstacles)
+    assert obs[:, [0, -1], :].all() and obs[:, :, [0, -1]].all()
+    assert ds.num_maps <= ds.num_pairs < ds.num_samples
+    assert np.all(np.diff(np.asarray(ds.sample_pair)) >= 0)
+    assert int(ds.distance.min()) >= 1 and int(ds.length.min()) >= 1
+
+
+def test_train_matches_the_raw_file(train):
+    """The loader against a direct read: C order, 0-based, 1 = free, goal = the 10 in value_data."""
+    n, ds = train
+    raw = scipy.io.loadmat(DATA / f"gridworld_{n}.mat")
+    rows = _rows(ds.num_samples, 500)
+    pair = np.asarray(ds.sample_pair)[rows]
+    maps = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[pair]]
+    np.testing.assert_array_equal(maps, raw["im_data"][rows].reshape(-1, n, n) == 0)
+    goal = np.asarray(ds.goal)[pair]
+    value = raw["value_data"][rows].reshape(-1, n, n)
+    assert (value[np.arange(len(rows)), goal[:, 0], goal[:, 1]] == 10).all()
+    np.testing.assert_array_equal(ds.position[rows], raw["state_xy_data"][rows])
+    np.testing.assert_array_equal(ds.label[rows], raw["label_data"][rows, 0])
+
+
+def test_train_paths_chain_to_the_goal(train):
+    """Each pair's rows are one path: each labelled move (our step()) reaches the next row, the last
+    reaches the goal, and no move is blocked."""
+    _, ds = train
+    pairs = _rows(ds.num_pairs, 300)
+    sp = np.asarray(ds.sample_pair)
+    rows = np.nonzero(np.isin(sp, pairs))[0]
+    obs = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[sp[rows]]]
+    new, blocked = _step(obs, np.asarray(ds.position)[rows], np.asarray(ds.label)[rows])
+    assert not bool(blocked.any())
+    pair = sp[rows]
+    last = np.r_[pair[1:] != pair[:-1], True]
+    following = np.r_[np.asarray(ds.position)[rows[1:]], [[0, 0]]]
+    target = np.where(last[:, None], np.asarray(ds.goal)[pair], following)
+    np.testing.assert_array_equal(new, target)
+    np.testing.assert_array_equal(ds.start[pairs], ds.position[rows[np.r_[True, last[:-1]]]])
+
+
+def test_train_labels_move_closer_under_our_bfs(train):
+    """On a subsample, against the deque BFS: ``distance``/``optimal``/``length`` are right, and the
+    labelled move lowers the BFS distance, except for the few labels the sqrt(2) expert chose
+    that are not unit-cost optimal (README: about 0.1-0.2%)."""
+    _, ds = train
+    rows = _rows(ds.num_samples, 400, seed=1)
+    sp, pm = np.asarray(ds.sample_pair), np.asarray(ds.pair_map)
+    closer, non_optimal = [], []
+    for i in rows:
+        p = sp[i]
+        obs, pos, lab = (
+            np.asarray(ds.obstacles[pm[p]]),
+            np.asarray(ds.position[i]),
+            int(ds.label[i]),
+        )
+        dist = bfs.numpy_bfs(obs, np.asarray(ds.goal[p]))
+        assert int(ds.distance[i]) == dist[pos[0], pos[1]]
+        start = np.asarray(ds.start[p])
+        assert int(ds.length[p]) == dist[start[0], start[1]]
+        nxt = np.clip(pos + MOVES, 0, obs.shape[0] - 1)
+        legal = ((pos + MOVES >= 0) & (pos + MOVES < obs.shape[0])).all(1) & ~obs[
+            nxt[:, 0], nxt[:, 1]
+        ]
+        expect = legal & (dist[nxt[:, 0], nxt[:, 1]] == dist[pos[0], pos[1]] - 1)
+        np.testing.assert_array_equal(ds.optimal[i], expect)
+        assert legal[lab], "the labelled move enters an obstacle"
+        closer.append(dist[nxt[lab, 0], nxt[lab, 1]] < dist[pos[0], pos[1]])
+        non_optimal.append(not expect[lab])
+    closer, non_optimal = np.array(closer), np.array(non_optimal)
+    np.testing.assert_array_equal(closer, ~non_optimal)
+    assert non_optimal.mean() < 0.01
+    frac = od.non_optimal_labels(ds) / ds.num_samples
+    assert 0 < frac < 0.005
+
+
+def test_train_labels_are_optimal_for_the_sqrt2_expert(train):
+    """Every label (on a subsample of paths) is optimal under diagonal cost sqrt(2) with corners
+    cut: the original expert, so the move order and coordinates are read right."""
+    _, ds = train
+    pairs = _rows(ds.num_pairs, 60, seed=2)
+    sp, pm = np.asarray(ds.sample_pair), np.asarray(ds.pair_map)
+    for p in pairs:
+        obs, goal = np.asarray(ds.obstacles[pm[p]]), np.asarray(ds.goal[p])
+        d = _sqrt2_dijkstra(obs, goal)
+        rows = np.nonzero(sp == p)[0]
+        pos, lab = np.asarray(ds.position)[rows], np.asarray(ds.label)[rows]
+        nxt = pos + MOVES[lab]
+        gap = d[pos[:, 0], pos[:, 1]] - SQRT2_COST[lab] - d[nxt[:, 0], nxt[:, 1]]
+        np.testing.assert_allclose(gap, 0, atol=1e-9)
+
+
+# ---------------------------------------------------------------- the shipped test files
+
+
+def test_test_set_shapes_and_dtypes(test_set):
+    n, ts = test_set
+    assert ts.num_instances == 1000 and ts.obstacles.shape == (1000, n, n)
+    assert ts.obstacles.dtype == jnp.bool_
+    for name in ("start", "goal", "demo_length", "demo_path", "bfs_length"):
+        assert getattr(ts, name).dtype == jnp.int32, name
+    assert ts.demo_path.shape == (1000, int(ts.demo_length.max()) + 1, 2)
+
+
+def test_demonstrations_are_legal_paths_to_the_goal(test_set):
+    """Every demo starts and ends on free cells, ends at the goal, and each step is one of our 8
+    moves, legal under our step()."""
+    n, ts = test_set
+    obs, path, length, goal = (
+        np.asarray(x) for x in (ts.obstacles, ts.demo_path, ts.demo_length, ts.goal)
+    )
+    rows = np.arange(len(obs))
+    np.testing.assert_array_equal(path[:, 0], ts.start)
+    np.testing.assert_array_equal(path[rows, length], goal)
+    assert not obs[rows, path[:, 0, 0], path[:, 0, 1]].any()
+    assert not obs[rows, goal[:, 0], goal[:, 1]].any()
+    i, t = np.nonzero(np.arange(path.shape[1] - 1)[None] < length[:, None])
+    delta = path[i, t + 1] - path[i, t]
+    match = (delta[:, None, :] == MOVES[None]).all(-1)
+    assert (match.sum(1) == 1).all(), "a step that is not one of the 8 moves"
+    new, blocked = _step(obs[i], path[i, t], match.argmax(1))
+    assert not bool(blocked.any())
+    np.testing.assert_array_equal(new, path[i, t + 1])
+    # Padding repeats the goal.
+    pad = np.arange(path.shape[1])[None] > length[:, None]
+    assert np.where(pad[..., None], path == goal[:, None], True).all()
+
+
+def test_test_set_matches_the_raw_file_and_bfs(test_set):
+    """Against a direct read (Fortran order, 1-based) and the deque BFS on a subsample."""
+    n, ts = test_set
+    raw = scipy.io.loadmat(DATA / f"gridworld_{n}_test.mat")
+    for i in _rows(1000, 20, seed=3):
+        im = raw["all_im_data"][i].reshape(n, n, order="F")
+        np.testing.assert_array_equal(ts.obstacles[i], im == 0)
+        p = raw["all_states_xy"][i, 0].astype(int) - 1
+        np.testing.assert_array_equal(ts.demo_path[i, : len(p)], p)
+        goal = np.unravel_index(np.argmax(raw["all_value_data"][i]), (n, n), order="F")
+        np.testing.assert_array_equal(ts.goal[i], goal)
+        d = bfs.numpy_bfs(im == 0, goal)
+        assert int(ts.bfs_length[i]) == d[p[0, 0], p[0, 1]] <= int(ts.demo_length[i])
+    assert (ts.bfs_length <= ts.demo_length).all() and (ts.bfs_length >= 1).all()
+
+
+def test_first_8x8_instance_regression():
+    ts = _test(8)
+    np.testing.assert_array_equal(ts.start[0], [2, 5])
+    np.testing.assert_array_equal(ts.goal[0], [6, 1])
+    assert int(ts.demo_length[0]) == 5
+
+
+def test_overlap_8x8_against_raw_files():
+    ds, ts = _train(8), _test(8)
+    got = od.overlap(ds, ts)
+    tr = scipy.io.loadmat(DATA / "gridworld_8.mat")
+    te = scipy.io.loadmat(DATA / "gridworld_8_test.mat")
+    test_maps = [m.reshape(8, 8, order="F").reshape(-1) for m in te["all_im_data"]]
+    train_maps = {m.tobytes() for m in tr["im_data"]}
+    train_map_goal = {
+        m.tobytes() + v.tobytes() for m, v in zip(tr["im_data"], tr["value_data"], strict=True)
+    }
+    test_goal = [
+        np.clip(v.reshape(8, 8, order="F").reshape(-1), 0, None).astype(np.uint8)
+        for v in te["all_value_data"]
+    ]
+    assert got.maps == sum(m.tobytes() in train_maps for m in test_maps)
+    assert got.map_goal == sum(
+        m.tobytes() + g.tobytes() in train_map_goal
+        for m, g in zip(test_maps, test_goal, strict=True)
+    )
+    assert 250 <= got.maps <= 310  # README: about 28%
+    # The same problem: some training pair has this map, start and goal.
+    starts, goals, pmaps = (np.asarray(x) for x in (ds.start, ds.goal, ds.pair_map))
+    map_index = {m.tobytes(): k for k, m in enumerate(np.asarray(ds.obstacles))}
+    same = 0
+    for i, m in enumerate(np.asarray(ts.obstacles)):
+        if m.tobytes() not in map_index:
+            continue
+        hit = pmaps == map_index[m.tobytes()]
+        hit &= (starts == np.asarray(ts.start[i])).all(1) & (goals == np.asarray(ts.goal[i])).all(1)
+        same += bool(hit.any())
+    assert got.map_start_goal == same
+    assert 0 < got.map_start_goal <= got.map_goal <= got.maps
+
+
+# ---------------------------------------------------------------- bad input
+
+
+def test_data_dir_resolution(monkeypatch, tmp_path):
+    repo = Path(od.__file__).resolve().parents[1]
+    assert od.DEFAULT_DATA_DIR == repo.parent / "shared" / "data" / "vin_tamar"
+    monkeypatch.delenv(od.ENV_VAR, raising=False)
+    assert od.resolve_data_dir() == od.DEFAULT_DATA_DIR
+    monkeypatch.setenv(od.ENV_VAR, str(tmp_path))
+    assert od.resolve_data_dir() == tmp_path
+    assert od.file_path(8, "test") == tmp_path / "gridworld_8_test.mat"
+    assert od.resolve_data_dir("/x") == Path("/x")
+    with pytest.raises(FileNotFoundError, match=rf"gridworld_8\.mat.*{od.ENV_VAR}"):
+        od.load_train(8)
+    with pytest.raises(FileNotFoundError, match="looked there"):
+        od.load_test(tmp_path / "nope.mat")
+
+
+@pytest.mark.parametrize("arg", [8.0, True, None, [8]])
+def test_bad_path_or_size(arg):
+    with pytest.raises(ValueError, match="path_or_size|size"):
+        od.load_train(arg)
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.05, 0.5, 0.99])
+def test_truncated_file(tmp_path, fraction):
+    src = _need_data("gridworld_8_test.mat").read_bytes()
+    bad = tmp_path / "cut.mat"
+    bad.write_bytes(src[: int(len(src) * fraction)])
+    with pytest.raises(ValueError, match="truncated"):
+        od.load_test(bad)
+
+
+def test_header_only_file_names_the_missing_keys(tmp_path):
+    _write_test(tmp_path / "t.mat", [[(2, 2), (3, 3)]])
+    bad = tmp_path / "head.mat"
+    bad.write_bytes((tmp_path / "t.mat").read_bytes()[:128])
+    with pytest.raises(ValueError, match="missing key.*all_im_data"):
+        od.load_test(bad)
+
+
+def test_wrong_kind_of_file(tmp_path):
+    _write_test(tmp_path / "t.mat", [[(2, 2), (3, 3)]])
+    _write_train(tmp_path / "r.mat", [((2, 2), 6)])
+    with pytest.raises(ValueError, match="use load_test"):
+        od.load_train(tmp_path / "t.mat")
+    with pytest.raises(ValueError, match="use load_train"):
+        od.load_test(tmp_path / "r.mat")
+    (tmp_path / "text.mat").write_text("not a mat file" * 20)
+    with pytest.raises(ValueError, match="cannot be read"):
+        od.load_train(tmp_path / "text.mat")
+
+
+def test_wrong_shapes_and_values(tmp_path):
+    good = {
+        "im_data": np.repeat(FREE.reshape(1, -1), 2, 0),
+        "value_data": np.zeros((2, 25), np.uint8),
+        "state_xy_data": np.array([[1, 1], [2, 2]], np.uint8),
+        "label_data": np.array([[6], [6]], np.uint8),
+    }
+    good["value_data"][:, 3 * 5 + 3] = 10
+
+    def check(match, **changes):
+        scipy.io.savemat(tmp_path / "x.mat", {**good, **changes})
+        with pytest.raises(ValueError, match=match):
+            od.load_train(tmp_path / "x.mat")
+
+    scipy.io.savemat(tmp_path / "x.mat", good)
+    assert od.load_train(tmp_path / "x.mat").num_pairs == 1
+    check(r"n\*n grid", im_data=good["im_data"][:, :24], value_data=good["value_data"][:, :24])
+    check("label_data: expected shape", label_data=np.array([[6, 6], [6, 6]], np.uint8))
+    check("value_data: expected shape", value_data=good["value_data"][:1])
+    check("label_data: expected moves", label_data=np.array([[6], [8]], np.uint8))
+    check("value channel", value_data=np.zeros((2, 25), np.uint8))
+    check("integer array", im_data=good["im_data"].astype(float))
+    check("on an obstacle", state_xy_data=np.array([[1, 3], [2, 2]], np.uint8))
+    # A label leading neither to the next row nor to the goal (as a wrong move order would).
+    check("cannot be recovered", label_data=np.array([[6], [1]], np.uint8))
+
+
+def test_size_mismatch(tmp_path):
+    _write_test(tmp_path / "gridworld_16_test.mat", [[(2, 2), (3, 3)]])
+    with pytest.raises(ValueError, match="expected 16x16"):
+        od.load_test(16, data_dir=tmp_path)
+
+
+def test_test_file_path_not_ending_at_goal(tmp_path):
+    _write_test(tmp_path / "t.mat", [[(2, 2), (3, 3)]])
+    raw = scipy.io.loadmat(tmp_path / "t.mat")
+    raw["all_states_xy"][0, 0] = np.array([[3, 3], [2, 2]], np.uint8)
+    scipy.io.savemat(tmp_path / "t.mat", {k: v for k, v in raw.items() if not k.startswith("_")})
+    with pytest.raises(ValueError, match="not the goal"):
+        od.load_test(tmp_path / "t.mat")

@@ -417,7 +417,8 @@ def evaluate(params, model_config, ds: Dataset, corner_cutting: bool = True, pai
 
 
 def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4096) -> dict:
-    """Per-state accuracy on the samples of ``pairs``: greedy action == label, and in the optimal set."""
+    """Per-state accuracy on the samples of ``pairs`` (greedy action == label; greedy action in the
+    optimal set) and the mean cross-entropy to the label (``test_loss``), over all the model's actions."""
     apply = models.apply_fn(model_config)
     include_agent = model_config.include_agent
     sel = np.arange(ds.num_samples)
@@ -429,27 +430,35 @@ def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4
     pos = np.asarray(ds.position)[sel]
 
     greedy = _greedy_fn(apply, include_agent)
-    acts = []
+    label = np.asarray(ds.label)[sel].astype(np.int32)
+    acts, nll = [], []
     for i in range(0, len(sel), chunk):
         idx = np.minimum(np.arange(i, i + chunk), len(sel) - 1)  # pad the last chunk
         n = min(chunk, len(sel) - i)
-        a = greedy(params, maps[idx], pos[idx].astype(np.int32), goal[idx].astype(np.int32))
+        a, lp = greedy(
+            params, maps[idx], pos[idx].astype(np.int32), goal[idx].astype(np.int32), label[idx]
+        )
         acts.append(np.asarray(a)[:n])
+        nll.append(-np.asarray(lp)[:n])
     a = np.concatenate(acts) if acts else np.zeros(0, int)
-    label = np.asarray(ds.label)[sel]
     optimal = np.asarray(ds.optimal)[sel]
     return {
         "label_accuracy": float((a == label).mean()),
         "optimal_accuracy": float(optimal[np.arange(len(a)), a].mean()),
+        "test_loss": float(np.concatenate(nll).mean()) if nll else float("nan"),
     }
 
 
 @functools.lru_cache(maxsize=32)
 def _greedy_fn(apply: Callable, include_agent: bool) -> Callable:
+    """Greedy action over all of the model's actions, and the log-probability of the label."""
+
     @jax.jit
-    def greedy(params, o, p, g):
+    def greedy(params, o, p, g, label):
         obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(o, p, g)
-        return jnp.argmax(apply(params, obs, p).logits[..., :8], axis=-1)
+        logits = apply(params, obs, p).logits
+        logp = jax.nn.log_softmax(logits, axis=-1)
+        return jnp.argmax(logits, axis=-1), jnp.take_along_axis(logp, label[:, None], 1)[:, 0]
 
     return greedy
 

@@ -18,6 +18,7 @@ is pure and can be jitted, vmapped and differentiated from other JAX code.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -261,6 +262,14 @@ def init(key: jax.Array, config: VINConfig, obs_shape: tuple[int, int, int]) -> 
     obs = jnp.zeros((1, h, w, c), jnp.float32)
     pos = jnp.zeros((1, 2), jnp.int32)
     check_inputs(config, obs, pos)
+    return _init(key, config, tuple(obs_shape))
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _init(key: jax.Array, config: VINConfig, obs_shape: tuple[int, int, int]) -> dict:
+    # Jitted: flax's init run op by op costs seconds of dispatch and tiny compiles.
+    obs = jnp.zeros((1, *obs_shape), jnp.float32)
+    pos = jnp.zeros((1, 2), jnp.int32)
     return VINModule(config).init(key, obs, pos)["params"]
 
 

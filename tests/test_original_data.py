@@ -13,9 +13,9 @@ import scipy.io
 import scipy.sparse
 import scipy.sparse.csgraph
 
-from vin_jax import bfs
+from vin_jax import bfs, dataset_io
 from vin_jax import original_data as od
-from vin_jax.datasets import Dataset
+from vin_jax.datasets import FIELDS, Dataset
 from vin_jax.moves import MOVES, step
 
 DATA = od.resolve_data_dir()
@@ -83,17 +83,28 @@ FREE[[0, -1], :] = FREE[:, [0, -1]] = 0
 FREE[1, 3] = 0
 
 
-def _write_train(path: Path, rows: list[tuple[tuple[int, int], int]], goal=(3, 3), free=FREE):
-    n = free.shape[0]
-    value = np.zeros((n, n), np.uint8)
-    value[goal] = od.GOAL_VALUE
+FREE_B = FREE.copy()
+FREE_B[2, 1] = 0  # a second map
+
+
+def _write_train(path: Path, paths, n: int = 5):
+    """``paths``: a list of (free map, goal, [((row, col), label), ...]), one row per state."""
+    im, value, xy, label = [], [], [], []
+    for free, goal, rows in paths:
+        v = np.zeros((n, n), np.uint8)
+        v[goal] = od.GOAL_VALUE
+        for pos, a in rows:
+            im.append(free.reshape(-1))
+            value.append(v.reshape(-1))
+            xy.append(pos)
+            label.append([a])
     scipy.io.savemat(
         path,
         {
-            "im_data": np.repeat(free.reshape(1, -1), len(rows), 0),
-            "value_data": np.repeat(value.reshape(1, -1), len(rows), 0),
-            "state_xy_data": np.array([p for p, _ in rows], np.uint8),
-            "label_data": np.array([[a] for _, a in rows], np.uint8),
+            "im_data": np.array(im, np.uint8),
+            "value_data": np.array(value, np.uint8),
+            "state_xy_data": np.array(xy, np.uint8),
+            "label_data": np.array(label, np.uint8),
         },
     )
 
@@ -116,21 +127,37 @@ def _write_test(path: Path, paths_1based: list[list[tuple[int, int]]], free=FREE
 
 
 def test_hand_built_train_file(tmp_path):
-    # Two paths to (3, 3): (1, 1) -SE-> (2, 2) -SE-> goal; (3, 1) -E-> (3, 2) -E-> goal.
-    _write_train(tmp_path / "t.mat", [((1, 1), 6), ((2, 2), 6), ((3, 1), 2), ((3, 2), 2)])
+    # Paths to (3, 3), in file order: on map A (1, 1) -SE-> (2, 2) -SE-> goal; on map B
+    # (3, 1) -E-> (3, 2) -E-> goal; on map A again (1, 1) -E-> (1, 2) -SE-> (2, 3) -S-> goal (3
+    # moves; BFS needs 2, and E is not unit-cost optimal at (1, 1)).
+    _write_train(
+        tmp_path / "t.mat",
+        [
+            (FREE, (3, 3), [((1, 1), 6), ((2, 2), 6)]),
+            (FREE_B, (3, 3), [((3, 1), 2), ((3, 2), 2)]),
+            (FREE, (3, 3), [((1, 1), 2), ((1, 2), 6), ((2, 3), 1)]),
+        ],
+    )
     ds = od.load_train(tmp_path / "t.mat")
-    assert isinstance(ds, Dataset) and (ds.num_maps, ds.num_pairs, ds.num_samples) == (1, 2, 4)
+    assert isinstance(ds, Dataset) and (ds.num_maps, ds.num_pairs, ds.num_samples) == (2, 3, 7)
     np.testing.assert_array_equal(ds.obstacles[0], FREE == 0)
-    assert bool(ds.obstacles[0, 1, 3])
-    np.testing.assert_array_equal(ds.start, [[1, 1], [3, 1]])
-    np.testing.assert_array_equal(ds.goal, [[3, 3], [3, 3]])
-    np.testing.assert_array_equal(ds.sample_pair, [0, 0, 1, 1])
-    np.testing.assert_array_equal(ds.length, [2, 2])
-    np.testing.assert_array_equal(ds.distance, [2, 1, 2, 1])
-    np.testing.assert_array_equal(ds.label, [6, 6, 2, 2])
+    np.testing.assert_array_equal(ds.obstacles[1], FREE_B == 0)
+    assert bool(ds.obstacles[0, 1, 3]) and not bool(ds.obstacles[0, 3, 1])
+    # Pairs sorted by map, stably: A's two paths, then B's.
+    np.testing.assert_array_equal(ds.pair_map, [0, 0, 1])
+    np.testing.assert_array_equal(ds.start, [[1, 1], [1, 1], [3, 1]])
+    np.testing.assert_array_equal(ds.goal, [[3, 3]] * 3)
+    np.testing.assert_array_equal(ds.sample_pair, [0, 0, 1, 1, 1, 2, 2])
+    np.testing.assert_array_equal(
+        ds.position, [[1, 1], [2, 2], [1, 1], [1, 2], [2, 3], [3, 1], [3, 2]]
+    )
+    np.testing.assert_array_equal(ds.label, [6, 6, 2, 6, 1, 2, 2])
+    np.testing.assert_array_equal(ds.length, [2, 3, 2])  # the demonstrations' moves
+    np.testing.assert_array_equal(od.bfs_length(ds), [2, 2, 2])
+    np.testing.assert_array_equal(ds.distance, [2, 1, 2, 2, 1, 2, 1])
     # From (3, 2) only E reaches the goal in one move.
-    np.testing.assert_array_equal(ds.optimal[3], np.eye(8, dtype=bool)[2])
-    assert od.non_optimal_labels(ds) == 0
+    np.testing.assert_array_equal(ds.optimal[6], np.eye(8, dtype=bool)[2])
+    assert od.non_optimal_labels(ds) == 1 and not bool(ds.optimal[2, 2])
 
 
 def test_hand_built_test_file_is_fortran_order_and_one_based(tmp_path):
@@ -154,7 +181,7 @@ def test_bfs_compiles_once_per_grid_size(tmp_path):
     od.load_test(tmp_path / "a.mat")
     before = od._bfs_chunk._cache_size()
     od.load_test(tmp_path / "b.mat")
-    _write_train(tmp_path / "c.mat", [((1, 1), 6), ((2, 2), 6)])
+    _write_train(tmp_path / "c.mat", [(FREE, (3, 3), [((1, 1), 6), ((2, 2), 6)])])
     od.load_train(tmp_path / "c.mat")
     assert od._bfs_chunk._cache_size() == before  # fixed chunk shape: no retrace
 
@@ -182,21 +209,49 @@ def test_train_shapes_and_dtypes(train):
     assert ds.num_maps <= ds.num_pairs < ds.num_samples
     assert np.all(np.diff(np.asarray(ds.sample_pair)) >= 0)
     assert int(ds.distance.min()) >= 1 and int(ds.length.min()) >= 1
+    np.testing.assert_array_equal(ds.length, np.bincount(np.asarray(ds.sample_pair)))
+    assert np.all(np.diff(np.asarray(ds.pair_map)) >= 0)
+    assert (od.bfs_length(ds) <= np.asarray(ds.length)).all()
+
+
+def test_train_passes_the_dataset_io_checks(tmp_path):
+    ds = _train(8)
+    dataset_io.save_dataset(tmp_path / "d.npz", ds)
+    back = dataset_io.load_dataset(tmp_path / "d.npz")
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(ds, name), err_msg=name)
+
+
+def _pack(rows01: np.ndarray) -> np.ndarray:
+    """[N, cells] of 0/1 -> uint64[ceil(cells / 64), N]: exact keys for np.lexsort."""
+    bits = np.packbits(rows01.astype(np.uint8), axis=1)
+    bits = np.pad(bits, ((0, 0), (0, -bits.shape[1] % 8)))
+    return np.ascontiguousarray(bits).view(np.uint64).T
 
 
 def test_train_matches_the_raw_file(train):
-    """The loader against a direct read: C order, 0-based, 1 = free, goal = the 10 in value_data."""
+    """The loader against a direct read (C order, 0-based, 1 = free, goal = the 10 in value_data):
+    the same multiset of (map, goal, state, label) rows (the loader sorts pairs by map)."""
     n, ds = train
     raw = scipy.io.loadmat(DATA / f"gridworld_{n}.mat")
-    rows = _rows(ds.num_samples, 500)
-    pair = np.asarray(ds.sample_pair)[rows]
-    maps = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[pair]]
-    np.testing.assert_array_equal(maps, raw["im_data"][rows].reshape(-1, n, n) == 0)
-    goal = np.asarray(ds.goal)[pair]
-    value = raw["value_data"][rows].reshape(-1, n, n)
-    assert (value[np.arange(len(rows)), goal[:, 0], goal[:, 1]] == 10).all()
-    np.testing.assert_array_equal(ds.position[rows], raw["state_xy_data"][rows])
-    np.testing.assert_array_equal(ds.label[rows], raw["label_data"][rows, 0])
+    raw_rows = np.stack(
+        [
+            *_pack(raw["im_data"]),
+            raw["value_data"].argmax(1),
+            *raw["state_xy_data"].T.astype(np.int64),
+            raw["label_data"][:, 0],
+        ]
+    )
+    sp, pm = np.asarray(ds.sample_pair), np.asarray(ds.pair_map)
+    maps = _pack((~np.asarray(ds.obstacles)).reshape(ds.num_maps, -1))
+    goal = np.asarray(ds.goal)[sp]
+    ds_rows = np.stack(
+        [*maps[:, pm[sp]], goal[:, 0] * n + goal[:, 1], *np.asarray(ds.position).T, ds.label]
+    )
+    assert ds_rows.shape == raw_rows.shape
+    np.testing.assert_array_equal(
+        raw_rows[:, np.lexsort(raw_rows)], ds_rows[:, np.lexsort(ds_rows)]
+    )
 
 
 def test_train_paths_chain_to_the_goal(train):
@@ -218,13 +273,14 @@ def test_train_paths_chain_to_the_goal(train):
 
 
 def test_train_labels_move_closer_under_our_bfs(train):
-    """On a subsample, against the deque BFS: ``distance``/``optimal``/``length`` are right, and the
+    """On a subsample, against the deque BFS: ``distance``/``optimal``/bfs_length are right, and the
     labelled move lowers the BFS distance, except for the few labels the sqrt(2) expert chose
     that are not unit-cost optimal (README: about 0.1-0.2%)."""
     _, ds = train
     rows = _rows(ds.num_samples, 400, seed=1)
     sp, pm = np.asarray(ds.sample_pair), np.asarray(ds.pair_map)
     closer, non_optimal = [], []
+    bfs_len = od.bfs_length(ds)
     for i in rows:
         p = sp[i]
         obs, pos, lab = (
@@ -235,7 +291,7 @@ def test_train_labels_move_closer_under_our_bfs(train):
         dist = bfs.numpy_bfs(obs, np.asarray(ds.goal[p]))
         assert int(ds.distance[i]) == dist[pos[0], pos[1]]
         start = np.asarray(ds.start[p])
-        assert int(ds.length[p]) == dist[start[0], start[1]]
+        assert bfs_len[p] == dist[start[0], start[1]]
         nxt = np.clip(pos + MOVES, 0, obs.shape[0] - 1)
         legal = ((pos + MOVES >= 0) & (pos + MOVES < obs.shape[0])).all(1) & ~obs[
             nxt[:, 0], nxt[:, 1]
@@ -404,7 +460,7 @@ def test_header_only_file_names_the_missing_keys(tmp_path):
 
 def test_wrong_kind_of_file(tmp_path):
     _write_test(tmp_path / "t.mat", [[(2, 2), (3, 3)]])
-    _write_train(tmp_path / "r.mat", [((2, 2), 6)])
+    _write_train(tmp_path / "r.mat", [(FREE, (3, 3), [((2, 2), 6)])])
     with pytest.raises(ValueError, match="use load_test"):
         od.load_train(tmp_path / "t.mat")
     with pytest.raises(ValueError, match="use load_train"):
@@ -430,7 +486,7 @@ def test_wrong_shapes_and_values(tmp_path):
 
     scipy.io.savemat(tmp_path / "x.mat", good)
     assert od.load_train(tmp_path / "x.mat").num_pairs == 1
-    check(r"n\*n grid", im_data=good["im_data"][:, :24], value_data=good["value_data"][:, :24])
+    check(r"n\*n\), n >= 3", im_data=good["im_data"][:, :24], value_data=good["value_data"][:, :24])
     check("label_data: expected shape", label_data=np.array([[6, 6], [6, 6]], np.uint8))
     check("value_data: expected shape", value_data=good["value_data"][:1])
     check("label_data: expected moves", label_data=np.array([[6], [8]], np.uint8))
@@ -453,4 +509,8 @@ def test_test_file_path_not_ending_at_goal(tmp_path):
     raw["all_states_xy"][0, 0] = np.array([[3, 3], [2, 2]], np.uint8)
     scipy.io.savemat(tmp_path / "t.mat", {k: v for k, v in raw.items() if not k.startswith("_")})
     with pytest.raises(ValueError, match="not the goal"):
+        od.load_test(tmp_path / "t.mat")
+    raw["all_states_xy"][0, 0] = np.array([[3, 3]], np.uint8)
+    scipy.io.savemat(tmp_path / "t.mat", {k: v for k, v in raw.items() if not k.startswith("_")})
+    with pytest.raises(ValueError, match=">= 2 cells"):
         od.load_test(tmp_path / "t.mat")

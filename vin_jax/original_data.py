@@ -154,13 +154,15 @@ def _int_array(path: Path, name: str, x, shape: tuple) -> np.ndarray:
     return x
 
 
-def _grid_size(path: Path, name: str, cells: int, size: int | None) -> int:
-    n = math.isqrt(cells)
-    if n * n != cells or n < 3:
-        raise ValueError(f"{path}: {name}: {cells} cells per row is not an n*n grid (n >= 3)")
+def _image(path: Path, name: str, im, size: int | None) -> tuple[np.ndarray, int]:
+    """The [N, n*n] map image and its grid size n (checked against ``size`` if given)."""
+    im = _int_array(path, name, im, (None, None))
+    n = math.isqrt(im.shape[1])
+    if n * n != im.shape[1] or n < 3 or im.shape[0] < 1:
+        raise ValueError(f"{path}: {name}: expected shape (N >= 1, n*n), n >= 3, got {im.shape}")
     if size is not None and n != size:
         raise ValueError(f"{path}: {name}: expected {size}x{size} maps, got {n}x{n}")
-    return n
+    return im, n
 
 
 def _goals(path: Path, im, value, n: int, order: str, background: tuple[int, ...]) -> np.ndarray:
@@ -227,19 +229,22 @@ def load_train(
 ) -> Dataset:
     """Read a training file as a :class:`vin_jax.datasets.Dataset`.
 
-    The rows are states, grouped by map and goal, each demonstrated path's states in order (the
-    goal itself is never a row). A path ends where the labelled move reaches the goal; every other
-    labelled move leads to the next row, so the paths are recovered exactly (a file where this fails
-    raises ValueError). The fields, for this data:
+    The file's rows are states, grouped by map and goal, each demonstrated path's states in order
+    (the goal itself is never a row). A path ends where the labelled move reaches the goal; every
+    other labelled move leads to the next row, so the paths are recovered exactly (a file where
+    this fails raises ValueError). A pair is one demonstrated path. The fields, for this data:
 
       obstacles  bool[M, n, n]  the distinct maps, in order of first appearance (maps recur)
-      pair_map   int32[P]       the map of each demonstrated path
-      start, goal int32[P, 2]   its first state and its goal
-      length     int32[P]       our unit-cost BFS distance start -> goal (the demonstration,
-                                ``bincount(sample_pair)`` moves, can be longer)
-      sample_pair int32[S]      the path of each row (contiguous, in path order)
-      position   int32[S, 2]    the row's state
-      label      int32[S]       the ORIGINAL expert's move (Dijkstra, diagonals cost sqrt(2))
+      pair_map   int32[P]       the map of each path; pairs are sorted by map (stably, so file
+                                order within a map), as vin_jax.dataset_io expects
+      start, goal int32[P, 2]   the path's first state and its goal
+      length     int32[P]       the DEMONSTRATION's number of moves (= its number of samples, as
+                                the layout requires); a few are longer than our BFS distance,
+                                which is :func:`bfs_length`
+      sample_pair int32[S]      the path of each sample (contiguous, in path order)
+      position   int32[S, 2]    the sample's state
+      label      int32[S]       the ORIGINAL expert's move (Dijkstra, diagonals cost sqrt(2)), not
+                                the lowest-index unit-cost optimal move; see non_optimal_labels
       optimal    bool[S, 8]     the moves optimal under our unit-cost BFS
       distance   int32[S]       our BFS distance from the state to the goal (>= 1)
 
@@ -249,12 +254,8 @@ def load_train(
     """
     path, size = _resolve(path_or_size, data_dir, "train")
     raw = _read_mat(path, TRAIN_KEYS, TEST_KEYS, "test")
-    im = raw["im_data"]
-    if not isinstance(im, np.ndarray) or im.ndim != 2 or im.shape[0] < 1:
-        raise ValueError(f"{path}: im_data: expected shape (N >= 1, n*n), got {np.shape(im)}")
+    im, n = _image(path, "im_data", raw["im_data"], size)
     num, cells = im.shape
-    n = _grid_size(path, "im_data", cells, size)
-    im = _int_array(path, "im_data", im, (num, cells))
     value = _int_array(path, "value_data", raw["value_data"], (num, cells))
     xy = _int_array(path, "state_xy_data", raw["state_xy_data"], (num, 2)).astype(np.int64)
     label = _int_array(path, "label_data", raw["label_data"], (num, 1))[:, 0].astype(np.int64)
@@ -282,8 +283,14 @@ def load_train(
             f"{path}: row {i}: the labelled move neither reaches the goal nor leads to the next "
             "row, so the paths cannot be recovered (wrong move order or coordinates?)"
         )
-    sample_pair = np.r_[0, np.cumsum(at_goal[:-1])]
-    starts = np.r_[0, np.nonzero(at_goal[:-1])[0] + 1]
+    pair_of_row = np.r_[0, np.cumsum(at_goal[:-1])]
+    first = np.r_[0, np.nonzero(at_goal[:-1])[0] + 1]
+    new_rank = np.empty(len(first), np.int64)  # pairs sorted by map, stably
+    new_rank[np.argsort(map_id[first], kind="stable")] = np.arange(len(first))
+    order = np.argsort(new_rank[pair_of_row], kind="stable")  # keeps each path's row order
+    xy, label, goal, map_id = xy[order], label[order], goal[order], map_id[order]
+    sample_pair = new_rank[pair_of_row][order]
+    starts = np.r_[0, np.nonzero(np.diff(sample_pair))[0] + 1]
 
     combos, combo_of_row = np.unique(
         np.stack([map_id, goal[:, 0], goal[:, 1]], 1), axis=0, return_inverse=True
@@ -291,13 +298,12 @@ def load_train(
     combo_of_row = combo_of_row.reshape(-1)
     dist, opt = _bfs_all(maps[combos[:, 0]], combos[:, 1:])
     distance = dist[combo_of_row, xy[:, 0], xy[:, 1]]
-    length = distance[starts]
     return Dataset(
         obstacles=jnp.asarray(maps),
         pair_map=jnp.asarray(map_id[starts], jnp.int32),
         start=jnp.asarray(xy[starts], jnp.int32),
         goal=jnp.asarray(goal[starts], jnp.int32),
-        length=jnp.asarray(np.where(length < bfs.UNREACHABLE, length, -1), jnp.int32),
+        length=jnp.asarray(np.bincount(sample_pair), jnp.int32),
         sample_pair=jnp.asarray(sample_pair, jnp.int32),
         position=jnp.asarray(xy, jnp.int32),
         label=jnp.asarray(label, jnp.int32),
@@ -317,12 +323,8 @@ def load_test(
     """
     path, size = _resolve(path_or_size, data_dir, "test")
     raw = _read_mat(path, TEST_KEYS, TRAIN_KEYS, "train")
-    im = raw["all_im_data"]
-    if not isinstance(im, np.ndarray) or im.ndim != 2 or im.shape[0] < 1:
-        raise ValueError(f"{path}: all_im_data: expected shape (N >= 1, n*n), got {np.shape(im)}")
+    im, n = _image(path, "all_im_data", raw["all_im_data"], size)
     num, cells = im.shape
-    n = _grid_size(path, "all_im_data", cells, size)
-    im = _int_array(path, "all_im_data", im, (num, cells))
     value = _int_array(path, "all_value_data", raw["all_value_data"], (num, cells))
     goal = _goals(path, im, value, n, "F", (-1, 0))
     obstacles = im.reshape(num, n, n, order="F") == 0
@@ -337,8 +339,7 @@ def load_test(
         p = _int_array(path, f"all_states_xy[{i}]", s, (None, 2)).astype(np.int64) - 1
         if len(p) < 2 or not ((p >= 0) & (p < n)).all():
             raise ValueError(
-                f"{path}: all_states_xy[{i}]: expected >= 2 cells, 1-based in [1, {n}], got "
-                f"{len(p)} cells in [{p.min() + 1}, {p.max() + 1}]"
+                f"{path}: all_states_xy[{i}]: expected >= 2 cells in [1, {n}], 1-based"
             )
         if (p[-1] != goal[i]).any():
             raise ValueError(f"{path}: all_states_xy[{i}]: ends at {p[-1]}, not the goal {goal[i]}")
@@ -358,6 +359,12 @@ def load_test(
         demo_path=jnp.asarray(demo_path, jnp.int32),
         bfs_length=jnp.asarray(np.where(d < bfs.UNREACHABLE, d, -1), jnp.int32),
     )
+
+
+def bfs_length(dataset: Dataset) -> np.ndarray:
+    """int32[P]: our unit-cost BFS distance from each pair's start (its first sample's distance)."""
+    sp = np.asarray(dataset.sample_pair)
+    return np.asarray(dataset.distance)[np.searchsorted(sp, np.arange(dataset.num_pairs))]
 
 
 def non_optimal_labels(dataset: Dataset) -> int:

@@ -24,7 +24,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from vin_jax import cnn, datasets, gridworld, plotting, training, vin
+from vin_jax import cnn, datasets, distributed, gridworld, plotting, training, vin
 
 VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curriculum", "cnn_curriculum")
 
@@ -361,6 +361,7 @@ def parse_args(argv=None) -> tuple[GridworldExperiment, Path, bool]:
             )
             parser.add_argument(flag, type=conv or str, default=None)
     args = parser.parse_args(argv)
+    distributed.initialize_from_args(args)
     exp = PRESETS[args.preset]
     overrides = {
         f.name: getattr(args, f.name)

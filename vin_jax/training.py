@@ -269,6 +269,27 @@ class TrainResult:
     run_dir: Path | None
 
 
+def _put_batch(batch: dict, sharding) -> dict:
+    """Place a host batch on the devices, split along the batch axis.
+
+    Every process computes the same global batch (batching is deterministic), and contributes the
+    block of rows that belongs to its own devices, so the code is the same on 1 device, on many,
+    and on many hosts."""
+    n_proc = jax.process_count()
+    if n_proc == 1:
+        return jax.device_put(batch, sharding)
+    i = jax.process_index()
+
+    def local(x):
+        rows = x.shape[0] // n_proc
+        return x[i * rows : (i + 1) * rows]
+
+    return {
+        k: jax.make_array_from_process_local_data(sharding, local(v), v.shape)
+        for k, v in batch.items()
+    }
+
+
 def _data_sharding():
     """Batch-sharded and replicated shardings over all devices (a 1-D 'data' mesh)."""
     mesh = jax.sharding.Mesh(np.array(jax.devices()), ("data",))
@@ -347,7 +368,7 @@ def train(
         for i in range(steps_per_epoch):
             step = epoch * steps_per_epoch + i
             batch, stage = batcher.batch(epoch, i, step, total_steps)
-            batch = jax.device_put({k: jnp.asarray(v) for k, v in batch.items()}, shard_batch)
+            batch = _put_batch(batch, shard_batch)
             state, loss, acc = train_step(state, obstacles, batch, jnp.int32(stage))
             losses.append(loss)
             accs.append(acc)

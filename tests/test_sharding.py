@@ -1,0 +1,58 @@
+"""Data parallelism: 4 (forced host) devices train to the same parameters as 1 device."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    import jax, numpy as np
+    from vin_jax import datasets, gridworld, training, vin
+    cfg = datasets.DatasetConfig(grid=gridworld.GridWorldConfig(6, 6, 6), num_maps=20,
+                                 pairs_per_map=4, seed=0)
+    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    mc = vin.VINConfig(k=6, l_h=8, impl="reference")
+    bs = int(sys.argv[1])
+    tc = training.TrainConfig(batch_size=bs, epochs=2, eval_pairs=0)
+    try:
+        res = training.train(mc, tc, ds, progress=False)
+    except ValueError as e:
+        print(json.dumps({"error": str(e)}))
+        raise SystemExit(0)
+    leaves = [np.asarray(x).ravel().tolist() for x in jax.tree.leaves(res.params)]
+    print(json.dumps({"devices": jax.device_count(), "leaves": leaves}))
+    """
+)
+
+
+def _run(devices: int, batch: int) -> dict:
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    env["JAX_PLATFORMS"] = "cpu"
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT, str(batch)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_four_devices_match_one_device():
+    one = _run(1, 16)
+    four = _run(4, 16)
+    assert one["devices"] == 1 and four["devices"] == 4
+    for a, b in zip(one["leaves"], four["leaves"], strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-4, atol=2e-6)
+
+
+def test_batch_not_divisible_by_devices_is_a_clear_error():
+    out = _run(4, 18)
+    assert "batch_size" in out["error"] and "4 devices" in out["error"]

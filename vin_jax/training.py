@@ -192,7 +192,9 @@ class Batcher:
         self.path_mode = path_mode
         self.config = config
         if path_mode:
-            pos, lab, opt, mask = pair_paths(ds)
+            # A pair's sample count, not its length: option data has one sample per decision.
+            counts = np.bincount(np.asarray(ds.sample_pair), minlength=ds.num_pairs)
+            pos, lab, opt, mask = pair_paths(ds.replace(length=counts.astype(np.int32)))
             dist = np.where(mask, _path_distances(ds, mask.shape[1]), np.iinfo(np.int32).max)
             self.arrays = {
                 "map": np.asarray(ds.pair_map),
@@ -310,9 +312,12 @@ def train(
     corner_cutting: bool = True,
     progress: bool = True,
     extra_config: dict | None = None,
+    evaluate_fn: Callable | None = None,
 ) -> TrainResult:
     """Train ``model_config``'s model on ``train_ds``; evaluate on ``test_ds`` after each epoch.
 
+    ``evaluate_fn``: the per-epoch evaluation, with the signature of :func:`evaluate` (the
+    default), e.g. ``vin_jax.option_rollout.evaluate`` for option-aware rollouts.
     Returns the final parameters and the per-epoch metrics (also written under ``run_dir``)."""
     n_dev = jax.device_count()
     if train_config.batch_size % n_dev:
@@ -399,7 +404,11 @@ def train(
             "samples_per_second": steps_per_epoch * train_config.batch_size / elapsed,
         }
         if eval_idx is not None:
-            row.update(evaluate(state.params, model_config, test_ds, corner_cutting, eval_idx))
+            row.update(
+                (evaluate_fn or evaluate)(
+                    state.params, model_config, test_ds, corner_cutting, eval_idx
+                )
+            )
         metrics.append(row)
         if manager is not None:
             # Metrics first: a kill between the two leaves a metrics row that resume drops.

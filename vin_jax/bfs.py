@@ -44,17 +44,129 @@ def _check_cell(obstacles: jax.Array, cell, name: str) -> jax.Array:
     return cell.astype(jnp.int32)
 
 
-def _relax(dist: jax.Array, legal: jax.Array) -> jax.Array:
-    """One Bellman-Ford sweep: d(p) <- min(d(p), min over legal moves of d(p + move) + 1)."""
-    best = dist
-    for a, (dr, dc) in enumerate(MOVES.tolist()):
-        nxt = _shift(dist, dr, dc, UNREACHABLE)
-        best = jnp.minimum(best, jnp.where(legal[..., a], nxt + 1, UNREACHABLE))
-    return best
+# Bit-parallel BFS. A set of cells is packed as uint32[..., H, K], bit j of word k of row r being
+# column 32 k + j (K = ceil(W / 32)); padding bits are 0. One sweep grows the reached set by one
+# move with ~20 word operations per row instead of ~30 int32 operations per cell, and distances
+# are kept bit-sliced (plane i holds bit i of every reached cell's distance), unpacked once.
+_BITS = 32
 
 
-def _init(obstacles: jax.Array, targets: jax.Array) -> jax.Array:
-    return jnp.where(targets & ~obstacles, 0, UNREACHABLE).astype(jnp.int32)
+def _pack(mask: jax.Array) -> jax.Array:
+    """bool[..., H, W] -> uint32[..., H, K]."""
+    w = mask.shape[-1]
+    k = -(-w // _BITS)
+    m = jnp.pad(mask, [(0, 0)] * (mask.ndim - 1) + [(0, k * _BITS - w)])
+    m = m.reshape(*mask.shape[:-1], k, _BITS).astype(jnp.uint32)
+    return (m << jnp.arange(_BITS, dtype=jnp.uint32)).sum(-1, dtype=jnp.uint32)
+
+
+def _unpack_bits(x: jax.Array, w: int) -> jax.Array:
+    """uint32[..., H, K] -> uint32[..., H, W] of 0/1."""
+    b = (x[..., None] >> jnp.arange(_BITS, dtype=jnp.uint32)) & jnp.uint32(1)
+    return b.reshape(*x.shape[:-1], -1)[..., :w]
+
+
+def _zeros_like_slice(x: jax.Array, axis: int) -> jax.Array:
+    shape = list(x.shape)
+    shape[axis] = 1
+    return jnp.zeros(shape, x.dtype)
+
+
+def _east(x: jax.Array) -> jax.Array:
+    """out(r, c) = x(r, c - 1)."""
+    carry = jnp.concatenate([_zeros_like_slice(x, -1), x[..., :-1] >> 31], axis=-1)
+    return (x << 1) | carry
+
+
+def _west(x: jax.Array) -> jax.Array:
+    """out(r, c) = x(r, c + 1)."""
+    carry = jnp.concatenate([x[..., 1:] << 31, _zeros_like_slice(x, -1)], axis=-1)
+    return (x >> 1) | carry
+
+
+def _south(x: jax.Array) -> jax.Array:
+    """out(r, c) = x(r - 1, c)."""
+    return jnp.concatenate([_zeros_like_slice(x, -2), x[..., :-1, :]], axis=-2)
+
+
+def _north(x: jax.Array) -> jax.Array:
+    """out(r, c) = x(r + 1, c)."""
+    return jnp.concatenate([x[..., 1:, :], _zeros_like_slice(x, -2)], axis=-2)
+
+
+def _neighbours(cells: jax.Array, free: jax.Array, corner_cutting: bool) -> jax.Array:
+    """Packed: the free cells one legal move away from some cell of ``cells`` (a subset of
+    ``free``)."""
+    if corner_cutting:
+        # Every move between free cells is legal.
+        vertical = _south(cells) | _north(cells)
+        return (vertical | _east(cells | vertical) | _west(cells | vertical)) & free
+    down, up = _south(cells) & free, _north(cells) & free
+    right, left = _east(cells) & free, _west(cells) & free
+    # A diagonal move to q = p + (dr, dc) also needs p + (dr, 0) and p + (0, dc) free: q must be
+    # reachable both through its vertical and through its horizontal neighbour of p.
+    out = down | up | right | left
+    out |= _east(down) & _south(right)  # SE
+    out |= _west(down) & _south(left)  # SW
+    out |= _east(up) & _north(right)  # NE
+    out |= _west(up) & _north(left)  # NW
+    return out & free
+
+
+def _expand(reached: jax.Array, free: jax.Array, corner_cutting: bool) -> jax.Array:
+    """The packed set ``reached`` (a subset of ``free``) plus every cell one legal move away."""
+    if corner_cutting:
+        # A 3 x 3 dilation, done separably (fewer operations than _neighbours).
+        row = reached | _east(reached) | _west(reached)
+        return (row | _north(row) | _south(row)) & free
+    return reached | _neighbours(reached, free, corner_cutting)
+
+
+def movable(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Array:
+    """bool[..., H, W]: the free cells with at least one legal move (``legal_moves(...).any(-1)``,
+    cheaper)."""
+    check_obstacles(obstacles, min_size=1)
+    free = _pack(~obstacles)
+    bits = _unpack_bits(_neighbours(free, free, corner_cutting), obstacles.shape[-1])
+    return bits > 0
+
+
+def _bfs_packed(
+    free: jax.Array, targets: jax.Array, w: int, corner_cutting: bool, num_iters: int | None
+) -> jax.Array:
+    """Distances (int32[..., H, W]) from packed free cells and packed targets (a subset)."""
+    h = free.shape[-2]
+    num_planes = max(1, (h * w).bit_length())  # distances are < H * W
+    plane_bit = jnp.arange(num_planes, dtype=jnp.uint32).reshape(-1, *([1] * free.ndim))
+
+    def sweep(t, reached, planes):
+        new = _expand(reached, free, corner_cutting)
+        frontier = new & ~reached
+        # Plane i gets the frontier where bit i of t is set.
+        on = jnp.uint32(0) - ((t.astype(jnp.uint32) >> plane_bit) & jnp.uint32(1))
+        return new, planes | (frontier[None] & on), jnp.any(frontier)
+
+    planes = jnp.zeros((num_planes, *free.shape), jnp.uint32)
+    if num_iters is not None:
+
+        def body(i, carry):
+            reached, planes = carry
+            return sweep(i + 1, reached, planes)[:2]
+
+        reached, planes = jax.lax.fori_loop(0, num_iters, body, (targets, planes))
+    else:
+
+        def cond(carry):
+            return carry[3]
+
+        def body(carry):
+            t, reached, planes, _ = carry
+            return (t + 1, *sweep(t + 1, reached, planes))
+
+        init = (jnp.int32(0), targets, planes, jnp.array(True))
+        _, reached, planes, _ = jax.lax.while_loop(cond, body, init)
+    dist = (_unpack_bits(planes, w) << plane_bit).sum(0, dtype=jnp.uint32).astype(jnp.int32)
+    return jnp.where(_unpack_bits(reached, w) > 0, dist, UNREACHABLE)
 
 
 def multi_source_distance(
@@ -81,20 +193,8 @@ def multi_source_distance(
         )
     if num_iters is not None and (not isinstance(num_iters, int) or num_iters < 0):
         raise ValueError(f"num_iters: expected None or an int >= 0, got {num_iters!r}")
-    legal = legal_moves(obstacles, corner_cutting)
-    dist = _init(obstacles, targets)
-    if num_iters is not None:
-        return jax.lax.fori_loop(0, num_iters, lambda _, d: _relax(d, legal), dist)
-
-    def cond(carry):
-        return carry[1]
-
-    def body(carry):
-        d, _ = carry
-        new = _relax(d, legal)
-        return new, jnp.any(new != d)
-
-    return jax.lax.while_loop(cond, body, (dist, jnp.array(True)))[0]
+    free = _pack(~obstacles)
+    return _bfs_packed(free, _pack(targets) & free, obstacles.shape[-1], corner_cutting, num_iters)
 
 
 def distance_map(
@@ -157,7 +257,9 @@ class Path(NamedTuple):
 def shortest_path(labels: jax.Array, dist: jax.Array, start: jax.Array, max_len: int) -> Path:
     """Follow the expert's labels (int32[H, W]) from ``start`` for at most ``max_len`` moves."""
     if labels.shape != dist.shape or labels.ndim != 2:
-        raise ValueError(f"labels, dist: expected equal [H, W] shapes, got {labels.shape}, {dist.shape}")
+        raise ValueError(
+            f"labels, dist: expected equal [H, W] shapes, got {labels.shape}, {dist.shape}"
+        )
     if not isinstance(max_len, int) or max_len < 1:
         raise ValueError(f"max_len: expected an int >= 1, got {max_len!r}")
     start = jnp.asarray(start).astype(jnp.int32)

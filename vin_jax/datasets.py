@@ -138,9 +138,9 @@ def layout_key(obstacles: np.ndarray) -> bytes:
 @functools.partial(jax.jit, static_argnames=("grid", "pairs_per_map"))
 def _phase1(key, indices, grid: GridWorldConfig, pairs_per_map: int):
     def one_map(i):
-        k_obs, k_pairs = jax.random.split(jax.random.fold_in(key, i))
-        obstacles = gridworld.generate_obstacles(k_obs, grid)
-        pair_keys = jax.random.split(k_pairs, pairs_per_map)
+        keys = jax.random.split(jax.random.fold_in(key, i), pairs_per_map + 1)
+        obstacles = gridworld.generate_obstacles(keys[0], grid)
+        pair_keys = keys[1:]
         # The fallback in sample_pair depends on the layout only, so every pair of a map returns
         # the same obstacles; the first is the map's layout.
         obs, start, goal, dist = jax.vmap(
@@ -156,12 +156,15 @@ def _phase1(key, indices, grid: GridWorldConfig, pairs_per_map: int):
 
 @functools.partial(jax.jit, static_argnames=("max_len",))
 def _phase2(start, dist, labels, optimal, max_len: int):
+    """The paths of every pair of a chunk (arrays [C, M, ...]): positions, labels, optimal
+    moves and distances along each path, [C, M, max_len, ...]."""
+
     def one_pair(s, d, lab, opt):
         path = bfs.shortest_path(lab, d, s, max_len)
         pos = path.positions[:-1]
         return pos, path.actions, opt[pos[:, 0], pos[:, 1]], d[pos[:, 0], pos[:, 1]]
 
-    return jax.vmap(one_pair)(start, dist, labels, optimal)
+    return jax.vmap(jax.vmap(one_pair))(start, dist, labels, optimal)
 
 
 def _progress(enabled: bool, text: str, done: bool = False) -> None:
@@ -173,21 +176,19 @@ def _progress(enabled: bool, text: str, done: bool = False) -> None:
 def _extract(sel: np.ndarray, phase1_out) -> dict[str, np.ndarray]:
     """Flat NumPy rows of the selected maps of one chunk (see the module docstring)."""
     obs, start, goal, length, dist, labels, optimal = phase1_out
-    n_pairs = len(sel) * start.shape[1]
-
-    def flat(x):
-        return jnp.asarray(x)[sel].reshape((n_pairs, *x.shape[2:]))
-
-    start, goal, dist, labels, optimal = (flat(x) for x in (start, goal, dist, labels, optimal))
-    length = np.asarray(flat(length))
-    max_len = max(16, -(-int(length.max()) // 16) * 16)
-    pos, act, opt, dst = (np.asarray(x) for x in _phase2(start, dist, labels, optimal, max_len))
-    mask = np.arange(max_len)[None, :] < length[:, None]
+    length_np = np.asarray(length)
+    # One static bound per chunk (rounded up: few distinct shapes compile); every pair of the
+    # chunk is traced, so the shapes do not depend on how many maps were kept.
+    max_len = max(16, -(-int(length_np.max()) // 16) * 16)
+    paths = _phase2(start, dist, labels, optimal, max_len)
+    pos, act, opt, dst = (np.asarray(x)[sel].reshape(-1, *x.shape[2:]) for x in paths)
+    length_np = length_np[sel].reshape(-1)
+    mask = np.arange(max_len)[None, :] < length_np[:, None]
     return dict(
         obstacles=np.asarray(obs)[sel],
-        start=np.asarray(start),
-        goal=np.asarray(goal),
-        length=length,
+        start=np.asarray(start)[sel].reshape(-1, 2),
+        goal=np.asarray(goal)[sel].reshape(-1, 2),
+        length=length_np,
         position=pos[mask],
         label=act[mask],
         optimal=opt[mask],

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from vin_jax import bfs
-from vin_jax.moves import check_obstacles, legal_moves
+from vin_jax.moves import check_obstacles
 
 # Channel order of the observation image (channels last).
 CHANNELS: tuple[str, ...] = ("agent", "goal", "obstacles")
@@ -27,19 +27,31 @@ class GridWorldConfig:
       max_obstacles: the number of single-cell obstacles is uniform in [0, max_obstacles]
         (paper: 50); at most height * width - 2.
       corner_cutting: allow diagonal moves past a blocked corner (see :mod:`vin_jax.moves`).
+      wall_ring: the border cells are obstacles (as in the original VIN data); the random
+        obstacles, and ``max_obstacles``, then count only the (height - 2) x (width - 2) inner
+        cells.
     """
 
     height: int = 20
     width: int = 20
     max_obstacles: int = 50
     corner_cutting: bool = True
+    wall_ring: bool = False
 
     def __post_init__(self):
         for name in ("height", "width"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 2:
                 raise ValueError(f"{name}: expected an int >= 2, got {v!r}")
+        if not isinstance(self.wall_ring, bool):
+            raise ValueError(f"wall_ring: expected a bool, got {self.wall_ring!r}")
         cells = self.height * self.width
+        if self.wall_ring:
+            cells = (self.height - 2) * (self.width - 2)
+            if cells < 2:
+                raise ValueError(
+                    f"wall_ring: needs >= 2 inner cells, got a {self.height}x{self.width} grid"
+                )
         if not isinstance(self.max_obstacles, int) or not 0 <= self.max_obstacles <= cells - 2:
             raise ValueError(
                 f"max_obstacles: expected an int in [0, {cells - 2}] for a "
@@ -73,25 +85,43 @@ def _check_key(key) -> None:
         raise ValueError(f"key: expected a jax PRNG key, got {type(key).__name__}")
 
 
+def _random_words(key: jax.Array, n: int) -> jax.Array:
+    """uint32[n] pseudo-random words from ``key``: the data of ``split(key, ceil(n / 2))``.
+
+    The same counter-mode threefry as ``jax.random.bits``, but ``split`` compiles several times
+    faster than ``bits`` on CPU (with partitionable threefry), and compile time dominates here."""
+    words = jax.random.key_data(jax.random.split(key, -(-n // 2)))
+    return words.reshape(-1)[:n].astype(jnp.uint32)
+
+
 def generate_obstacles(key: jax.Array, config: GridWorldConfig) -> jax.Array:
     """Sample an obstacle layout: bool[H, W] with a uniform count in [0, max_obstacles].
 
-    The obstacle cells are the first ``n`` cells of a random permutation (no replacement)."""
+    The obstacle cells are the ``n`` cells of lowest random priority (a random permutation, no
+    replacement). One draw of random words serves count and priorities: a single threefry call
+    compiles much faster than randint + permutation."""
     _check_key(key)
-    h, w = config.height, config.width
-    k_count, k_perm = jax.random.split(key)
-    n = jax.random.randint(k_count, (), 0, config.max_obstacles + 1)
-    perm = jax.random.permutation(k_perm, h * w)
-    rank = jnp.zeros(h * w, jnp.int32).at[perm].set(jnp.arange(h * w, dtype=jnp.int32))
-    return (rank < n).reshape(h, w)
+    ring = config.wall_ring  # then the random cells are the inner ones, the border is padded on
+    h, w = config.height - 2 * ring, config.width - 2 * ring
+    bits = _random_words(key, h * w + 1)
+    # Modulo bias below (max_obstacles + 1) / 2**32: negligible.
+    n = (bits[0] % jnp.uint32(config.max_obstacles + 1)).astype(jnp.int32)
+    order = jnp.argsort(bits[1:], stable=True)
+    rank = jnp.zeros(h * w, jnp.int32).at[order].set(jnp.arange(h * w, dtype=jnp.int32))
+    inner = (rank < n).reshape(h, w)
+    return jnp.pad(inner, 1, constant_values=True) if ring else inner
 
 
-def _uniform_cell(key: jax.Array, mask: jax.Array) -> jax.Array:
-    """A uniformly random True cell of ``mask`` (bool[H, W]) as int32[2]; cell 0 if none."""
+def _uniform_cell(bits: jax.Array, mask: jax.Array) -> jax.Array:
+    """A uniformly random True cell of ``mask`` (bool[H, W]) as int32[2], from one uniform
+    random uint32 ``bits`` (the k-th True cell, k = bits mod count; the modulo bias is below
+    H * W / 2**32); cell 0 if none."""
     w = mask.shape[1]
-    noise = jax.random.uniform(key, mask.shape)
-    flat = jnp.argmax(jnp.where(mask, noise, -1.0).reshape(-1))
-    return jnp.stack([flat // w, flat % w]).astype(jnp.int32)
+    flat = mask.reshape(-1)
+    count = flat.sum(dtype=jnp.uint32)
+    k = bits % jnp.maximum(count, jnp.uint32(1))
+    cell = jnp.argmax(jnp.cumsum(flat, dtype=jnp.uint32) > k)
+    return jnp.stack([cell // w, cell % w]).astype(jnp.int32)
 
 
 def sample_pair(
@@ -125,8 +155,8 @@ def sample_pair_with_distance(
     if obstacles.ndim != 2:
         raise ValueError(f"obstacles: expected shape [H, W], got {obstacles.shape} (vmap to batch)")
     h, w = obstacles.shape
-    k_goal, k_start = jax.random.split(key)
-    movable = legal_moves(obstacles, corner_cutting).any(-1)
+    bits = _random_words(key, 2)  # goal, start
+    movable = bfs.movable(obstacles, corner_cutting)
     has_pair = movable.any()
 
     # Fallback layout: clear a cardinal neighbour of the first free cell.
@@ -135,12 +165,12 @@ def sample_pair_with_distance(
     nr = jnp.where(fr + 1 < h, fr + 1, fr - 1)
     fixed = obstacles.at[nr, fc].set(False)
     obstacles = jnp.where(has_pair, obstacles, fixed)
-    movable = jnp.where(has_pair, movable, legal_moves(obstacles, corner_cutting).any(-1))
+    movable = jnp.where(has_pair, movable, bfs.movable(obstacles, corner_cutting))
 
-    goal = _uniform_cell(k_goal, movable)
+    goal = _uniform_cell(bits[0], movable)
     dist = bfs.distance_map(obstacles, goal, corner_cutting)
     reachable = (dist < bfs.UNREACHABLE) & (dist > 0)
-    start = _uniform_cell(k_start, reachable)
+    start = _uniform_cell(bits[1], reachable)
     return obstacles, start, goal, dist
 
 

@@ -30,7 +30,7 @@ OPPOSITE: np.ndarray = np.array([1, 0, 3, 2, 7, 6, 5, 4], dtype=np.int32)
 
 
 def check_obstacles(obstacles: jax.Array, name: str = "obstacles", min_size: int = 2) -> None:
-    """Raise ValueError unless ``obstacles`` is a bool array of shape [..., H, W], H, W >= min_size."""
+    """Raise ValueError unless ``obstacles`` is bool[..., H, W] with H, W >= min_size."""
     if not hasattr(obstacles, "shape") or not hasattr(obstacles, "dtype"):
         raise ValueError(f"{name}: expected a bool array of shape [H, W], got {type(obstacles)}")
     if obstacles.ndim < 2:

@@ -1,27 +1,80 @@
-"""vin_jax: Value Iteration Networks and differentiable planners with options, in JAX."""
+"""vin_jax: Value Iteration Networks and differentiable planners with options, in JAX.
 
-from vin_jax import bfs, gridworld, moves
-from vin_jax.bfs import UNREACHABLE, distance_map, expert_labels, optimal_actions, shortest_path
+The curated public API. Submodules hold the rest: ``vin_jax.gridworld``, ``four_rooms``, ``bfs``,
+``datasets``, ``vin``, ``cnn``, ``training``, ``evaluation``, ``options``, ``four_rooms_options``,
+``hierarchy``, ``original_data``, ``plotting`` (imported on first use).
+"""
+
+import importlib
+
+from vin_jax.bfs import (
+    UNREACHABLE,
+    distance_map,
+    expert_labels,
+    multi_source_distance,
+    optimal_actions,
+    shortest_path,
+)
+from vin_jax.datasets import Dataset, DatasetConfig
+from vin_jax.evaluation import Rollout, rollout
+from vin_jax.four_rooms import FourRoomsConfig, FourRoomsMap
 from vin_jax.gridworld import GridMap, GridWorldConfig, observation
 from vin_jax.moves import MOVE_NAMES, MOVES, NUM_MOVES, legal_moves, step
+from vin_jax.training import TrainConfig
+from vin_jax.vin import VINConfig, VINOutput
 
 __version__ = "0.1.0"
+
+_SUBMODULES = (
+    "bfs",
+    "checkpoints",
+    "cnn",
+    "datasets",
+    "distributed",
+    "evaluation",
+    "four_rooms",
+    "four_rooms_options",
+    "gridworld",
+    "hierarchy",
+    "models",
+    "moves",
+    "options",
+    "original_data",
+    "plotting",
+    "training",
+    "vin",
+)
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        return importlib.import_module(f"vin_jax.{name}")
+    raise AttributeError(f"module 'vin_jax' has no attribute {name!r}")
+
 
 __all__ = [
     "MOVES",
     "MOVE_NAMES",
     "NUM_MOVES",
     "UNREACHABLE",
+    "Dataset",
+    "DatasetConfig",
+    "FourRoomsConfig",
+    "FourRoomsMap",
     "GridMap",
     "GridWorldConfig",
-    "bfs",
+    "Rollout",
+    "TrainConfig",
+    "VINConfig",
+    "VINOutput",
     "distance_map",
     "expert_labels",
-    "gridworld",
     "legal_moves",
-    "moves",
+    "multi_source_distance",
     "observation",
     "optimal_actions",
+    "rollout",
     "shortest_path",
     "step",
+    *_SUBMODULES,
 ]

@@ -9,6 +9,10 @@ overflow int32 and every real distance is smaller).
 
 Label tie-break: where several moves are optimal, :func:`expert_labels` takes the one with the
 lowest index in the move order N, S, E, W, NE, NW, SE, SW (cardinal moves before diagonals).
+
+The distance maps are computed by a bit-parallel BFS (rows packed into uint32 words, one sweep per
+BFS level, distances kept bit-sliced): exact, and tested equal to the plain-Python
+:func:`numpy_bfs` on random maps.
 """
 
 from __future__ import annotations

@@ -1,0 +1,319 @@
+"""The VIN paper's Table 1 (Tamar et al. 2016) on its original grid-world data.
+
+    python -m experiments.vin_table1                       # quick preset (a few minutes on a CPU)
+    python -m experiments.vin_table1 --preset paper        # 8/16/28, VIN and CNN
+    python -m experiments.vin_table1 --preset paper --sizes 28 --models vin --resume
+
+Training data: the original ``gridworld_{8,16}.mat``; the 28x28 training file is not available, so
+28x28 trains on maps of our generator made to match the test maps (wall ring, the same mean
+obstacle density; our obstacles are single cells where the original's are blobs, see
+:func:`generated_28`). Test data: the three original test files, one demonstrated path each.
+
+Metrics (as the original ``test_network.m`` computes them): a greedy rollout from the path's first
+cell; success = reaching the goal within ``2 * (demo_length + 1) - 1`` moves (a move into an
+obstacle left the agent in place there, so a deterministic policy that hits one never arrives: we
+stop it and count a failure); trajectory difference = moves taken - demonstrated moves, over the
+successes. Ours besides: ``strict`` = reaching the goal in exactly the unit-cost BFS distance.
+
+Writes ``runs/vin_table1/<preset>/``: one folder per model and size (config, metrics, checkpoints),
+``results.json`` (merged across invocations) and ``summary.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from experiments.vin_table1_data import densify, evaluate, group_by_goal, subsample, test_dataset
+from vin_jax import cnn, datasets, training, vin
+from vin_jax import original_data as od
+from vin_jax.datasets import Dataset
+from vin_jax.gridworld import GridWorldConfig
+
+SIZES = (8, 16, 28)  # per-size fields below are tuples in this order
+MODELS = ("vin", "cnn")
+PAPER_SUCCESS = {"vin": (99.6, 99.3, 97.0), "cnn": (97.9, 87.6, 74.2)}  # Table 1, % (8, 16, 28)
+
+
+@dataclasses.dataclass(frozen=True)
+class Table1Experiment:
+    """One run of the table. Every field is a flag (``--field-name``); tuples are per size."""
+
+    sizes: tuple[int, ...] = SIZES
+    models: tuple[str, ...] = MODELS
+    k: tuple[int, ...] = (10, 20, 36)  # VI / recurrence steps for 8, 16, 28 (the paper's)
+    l_h: int = 150  # VIN hidden channels (original: 150)
+    l_q: int = 10  # VIN Q channels (original: 10, linear head)
+    head: str = "linear"  # "linear" (original) or "direct" (needs l_q = 8)
+    r_kernel: int = 1  # reward layer kernel (original: 1x1)
+    loss: str = "optimal_set"  # "label" (the original expert's move) or "optimal_set" (our BFS)
+    optimizer: str = "adam"
+    learning_rate: float = 3e-3
+    batch_size: int = 32  # VIN: (map, goal) groups per step
+    vin_epochs: tuple[int, ...] = (30, 30, 12)
+    group_by_goal: bool = True  # one forward pass per (map, goal): the same samples, ~7x less work
+    cnn_channels: int = 250
+    cnn_learning_rate: float = 1e-3
+    cnn_batch_size: int = 64
+    cnn_epochs: tuple[int, ...] = (3, 2, 2)
+    cnn_max_samples: tuple[int, ...] = (0, 30000, 8000)  # training states kept (0: all)
+    cnn_state_instances: int = 300  # test instances for the CNN's per-state metrics (costly)
+    gen_maps: int = 5000  # 28x28 generated training maps (one goal each)
+    gen_max_obstacles: int = 280  # inner obstacles uniform in [0, 280]: mean 20.7% as the test
+    gen_test_maps: int = 200  # generated held-out maps, an in-distribution check
+    dense_28: bool = True  # VIN on 28x28: supervise every reachable cell (our BFS), not a path
+    seed: int = 0
+    eval_pairs: int = 300  # test instances rolled out after each epoch (the curve)
+
+    def __post_init__(self):
+        for name in ("k", "vin_epochs", "cnn_epochs", "cnn_max_samples"):
+            if len(getattr(self, name)) != len(SIZES):
+                raise ValueError(
+                    f"{name}: expected one value per size {SIZES}, got {getattr(self, name)}"
+                )
+        if not set(self.sizes) <= set(SIZES) or not self.sizes:
+            raise ValueError(f"sizes: expected a non-empty subset of {SIZES}, got {self.sizes}")
+        if not set(self.models) <= set(MODELS) or not self.models:
+            raise ValueError(f"models: expected a non-empty subset of {MODELS}, got {self.models}")
+
+    def per_size(self, name: str, size: int):
+        return getattr(self, name)[SIZES.index(size)]
+
+
+PRESETS = {
+    "quick": Table1Experiment(
+        sizes=(8, 16, 28),
+        l_h=32,
+        vin_epochs=(3, 2, 2),
+        batch_size=32,
+        cnn_channels=16,
+        cnn_epochs=(1, 1, 1),
+        cnn_max_samples=(1500, 600, 200),
+        gen_maps=200,
+        gen_test_maps=50,
+        eval_pairs=100,
+    ),
+    "paper": Table1Experiment(),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# The runs.
+
+
+def generated_config(exp: Table1Experiment) -> datasets.DatasetConfig:
+    """28x28 maps with a wall ring and 0..gen_max_obstacles single-cell inner obstacles.
+
+    The original 28x28 maps hold up to 10 random rectangles and discs (avivt/VIN
+    ``obstacle_gen``): blobs, not cells. We match the inner density (test maps: mean 140 of 676
+    inner cells, 20.7%, spread roughly uniformly over 0..~300) with a uniform count, not the shapes.
+    """
+    grid = GridWorldConfig(28, 28, exp.gen_max_obstacles, corner_cutting=True, wall_ring=True)
+    return datasets.DatasetConfig(grid=grid, num_maps=exp.gen_maps, pairs_per_map=1, seed=exp.seed)
+
+
+def model_configs(exp: Table1Experiment, model: str, size: int):
+    k = exp.per_size("k", size)
+    if model == "vin":
+        cfg = vin.VINConfig(
+            k=k, l_h=exp.l_h, l_q=exp.l_q, head=exp.head, r_kernel=exp.r_kernel,
+            include_agent=False, impl="auto",
+        )  # fmt: skip
+        epochs, batch, lr = exp.per_size("vin_epochs", size), exp.batch_size, exp.learning_rate
+    elif model == "cnn":
+        cfg = cnn.CNNConfig(k=k, channels=exp.cnn_channels, impl="auto")
+        epochs, batch, lr = (
+            exp.per_size("cnn_epochs", size),
+            exp.cnn_batch_size,
+            exp.cnn_learning_rate,
+        )
+    else:
+        raise ValueError(f"models: unknown model {model!r}; expected one of {MODELS}")
+    train = training.TrainConfig(
+        optimizer=exp.optimizer, learning_rate=lr, batch_size=batch, epochs=epochs, loss=exp.loss,
+        seed=exp.seed, eval_pairs=exp.eval_pairs,
+    )  # fmt: skip
+    return cfg, train
+
+
+def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[Dataset, dict]:
+    """The training set of one run and a description of it."""
+    if size in (8, 16):
+        ds = od.load_train(size)
+        info = {"source": str(od.file_path(size)), "pairs": ds.num_pairs}
+        if model == "vin" and exp.group_by_goal:
+            ds = group_by_goal(ds)
+            info["grouped_by_goal"] = ds.num_pairs
+    else:
+        cfg = generated_config(exp)
+        ds, held = datasets.load_or_build(cfg, num_test_maps=exp.gen_test_maps, progress=True)
+        info = {"source": "generated", "config": cfg.to_dict(), "data": datasets.summary(ds)}
+        info["data"].pop("length_histogram")
+        if model == "vin" and exp.dense_28:
+            ds = densify(ds)
+            info["dense"] = True
+    if model == "cnn":
+        ds = subsample(ds, exp.per_size("cnn_max_samples", size), exp.seed)
+    info["samples"] = ds.num_samples
+    return ds, info
+
+
+def run_one(exp: Table1Experiment, model: str, size: int, out_dir: Path, resume: bool) -> dict:
+    model_cfg, train_cfg = model_configs(exp, model, size)
+    test = od.load_test(size)
+    test_ds = test_dataset(test)
+    train_ds, info = training_data(exp, model, size)
+    print(
+        f"== {model} {size}x{size}: {info['samples']} training states, K={model_cfg.k}", flush=True
+    )
+
+    def per_epoch(params, cfg, _ds, _cc, idx):  # the curve: Table 1's metrics on a test subset
+        return evaluate(params, cfg, test, test_ds if model == "vin" else None, idx)
+
+    t0 = time.perf_counter()
+    res = training.train(
+        model_cfg, train_cfg, train_ds, test_ds, run_dir=out_dir / f"{model}{size}", resume=resume,
+        corner_cutting=True, extra_config={"data": info}, evaluate_fn=per_epoch,
+    )  # fmt: skip
+    train_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    state_idx = None  # the CNN's per-state pass is costly: its state metrics use a subset
+    if model == "cnn" and exp.cnn_state_instances < test.num_instances:
+        rng = np.random.default_rng([exp.seed, 4])
+        state_idx = np.sort(rng.permutation(test.num_instances)[: exp.cnn_state_instances])
+    final = evaluate(res.params, model_cfg, test, test_ds, state_idx=state_idx)
+    row = {
+        "model": model,
+        "size": size,
+        "k": model_cfg.k,
+        "final": final,
+        "paper_success": PAPER_SUCCESS[model][SIZES.index(size)] / 100,
+        "train_data": info,
+        "epochs": train_cfg.epochs,
+        "train_seconds": train_s,
+        "eval_seconds": time.perf_counter() - t1,
+        "curve": [
+            {k: m.get(k) for k in ("epoch", "loss", "success", "strict_success", "test_loss")}
+            for m in res.metrics
+        ],
+        "command": shlex.join(
+            [sys.executable.split("/")[-1], "-m", "experiments.vin_table1", *sys.argv[1:]]
+        ),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "machine": machine(),
+    }
+    print(
+        f"   {model} {size}: success {final['success']:.2%} (paper {row['paper_success']:.1%}), "
+        f"traj diff {final['traj_diff']:.3f}, strict {final['strict_success']:.2%} ({train_s:.0f}s)",
+        flush=True,
+    )
+    return row
+
+
+def machine() -> str:
+    cores = os.cpu_count()
+    return f"{platform.machine()} {jax.devices()[0].device_kind}, {cores} cores (shared)"
+
+
+def run(exp: Table1Experiment, out_dir: Path, resume: bool = False) -> dict:
+    """Train and evaluate every (model, size); results merge into ``out_dir/results.json``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for size in exp.sizes:
+        for model in exp.models:
+            row = run_one(exp, model, size, out_dir, resume)
+            results = _merge(out_dir / "results.json", f"{model}{size}", row, exp)
+            (out_dir / "summary.md").write_text(summary_markdown(results))
+    print(summary_markdown(results))
+    return results
+
+
+def _merge(path: Path, name: str, row: dict, exp: Table1Experiment) -> dict:
+    results = json.loads(path.read_text()) if path.exists() else {"runs": {}}
+    results["runs"][name] = {**row, "experiment": dataclasses.asdict(exp)}
+    results["jax"] = jax.__version__
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(results, indent=2, default=float))
+    tmp.replace(path)
+    return results
+
+
+def summary_markdown(results: dict) -> str:
+    lines = [
+        "# VIN Table 1 on the original grid-world test data (1000 instances per size)",
+        "",
+        "Success: reaches the goal within 2 x (demo + 1) - 1 moves without hitting an obstacle "
+        "(the original test_network.m). Traj. diff: moves - demonstrated moves, over successes. "
+        "Strict: exactly the unit-cost BFS distance (ours).",
+        "",
+        "| size | model | success (ours) | success (paper) | traj. diff | strict (BFS) | "
+        "optimal-action acc. | test loss | train states | epochs | train time |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    order = {f"{m}{s}": (s, MODELS.index(m)) for m in MODELS for s in SIZES}
+    runs = sorted(results["runs"].items(), key=lambda kv: order.get(kv[0], (0, 0)))
+    for _, r in runs:
+        f = r["final"]
+        src = "gen." if r["train_data"]["source"] == "generated" else "orig."
+        lines.append(
+            f"| {r['size']}x{r['size']} (K={r['k']}) | {r['model'].upper()} | {f['success']:.1%} | "
+            f"{r['paper_success']:.1%} | {f['traj_diff']:.3f} | {f['strict_success']:.1%} | "
+            f"{f['optimal_accuracy']:.1%} | {f['test_loss']:.3f} | {r['train_data']['samples']:,} "
+            f"({src}) | {r['epochs']} | {r['train_seconds'] / 60:.1f} min |"
+        )
+    lines += ["", "| run | date | machine | command |", "|---|---|---|---|"]
+    for name, r in runs:
+        lines.append(f"| {name} | {r['date']} | {r['machine']} | `{r['command']}` |")
+    return "\n".join(lines) + "\n"
+
+
+def parse_args(argv=None) -> tuple[Table1Experiment, Path, bool]:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (runs/vin_table1/<preset>)"
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue killed runs from checkpoints"
+    )
+    bools = lambda s: s.lower() in ("1", "true", "yes")  # noqa: E731
+    for f in dataclasses.fields(Table1Experiment):
+        flag = "--" + f.name.replace("_", "-")
+        t = str(f.type)
+        if t.startswith("tuple"):
+            item = str if "str" in t else int
+            kw = {"choices": MODELS} if f.name == "models" else {}
+            parser.add_argument(flag, nargs="+", type=item, default=None, **kw)
+        else:
+            conv = {"int": int, "float": float, "str": str, "bool": bools}[t]
+            parser.add_argument(flag, type=conv, default=None)
+    args = parser.parse_args(argv)
+    overrides = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(Table1Experiment)
+        if getattr(args, f.name) is not None
+    }
+    overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    exp = dataclasses.replace(PRESETS[args.preset], **overrides)
+    return exp, args.out or Path("runs/vin_table1") / args.preset, args.resume
+
+
+def main(argv=None) -> int:
+    exp, out, resume = parse_args(argv)
+    run(exp, out, resume)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,266 @@
+"""Data and metrics of the Table 1 experiment (:mod:`experiments.vin_table1`).
+
+Data: the original training files regrouped so that one VIN pass serves every path to the same
+goal (:func:`group_by_goal`), a uniform subsample for the costly CNN (:func:`subsample`), dense
+BFS supervision for generated maps (:func:`densify`), and the test files as Datasets
+(:func:`test_dataset`). Metrics: :func:`score` (the original test_network.m's success and
+trajectory difference, and our strict BFS success) and the rollouts behind it.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax import bfs, evaluation, models, training
+from vin_jax import original_data as od
+from vin_jax.datasets import Dataset
+from vin_jax.gridworld import observation
+from vin_jax.moves import MOVES, step
+
+# ---------------------------------------------------------------------------------------------
+# Data.
+
+
+def select_samples(ds: Dataset, sel: np.ndarray, pair_of: np.ndarray | None = None) -> Dataset:
+    """The samples ``sel`` (in order) of ``ds``, regrouped into pairs by ``pair_of`` (one id per
+    selected sample, non-decreasing; default: their own pairs). Pairs keep their map, goal and
+    first selected sample's start; ``length`` is each pair's sample count."""
+    sel = np.asarray(sel)
+    old = np.asarray(ds.sample_pair)[sel]
+    pair_of = old if pair_of is None else np.asarray(pair_of)
+    uniq, first, new = np.unique(pair_of, return_index=True, return_inverse=True)
+    rep = old[first]  # a representative old pair of each new pair
+    take = lambda x, i: np.asarray(x)[i]  # noqa: E731
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=take(ds.pair_map, rep),
+        start=take(ds.position, sel[first]),
+        goal=take(ds.goal, rep),
+        length=np.bincount(new.reshape(-1), minlength=len(uniq)).astype(np.int32),
+        sample_pair=new.reshape(-1).astype(np.int32),
+        position=take(ds.position, sel),
+        label=take(ds.label, sel),
+        optimal=take(ds.optimal, sel),
+        distance=take(ds.distance, sel),
+    )
+
+
+def group_by_goal(ds: Dataset) -> Dataset:
+    """Merge the pairs that share (map, goal) into one: the same samples, one VIN pass for all.
+
+    (The original files hold ~7 paths to one goal per map; a VIN without the agent channel sees
+    the same input for each.)"""
+    key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
+    _, group = np.unique(key, axis=0, return_inverse=True)
+    group = group.reshape(-1)[np.asarray(ds.sample_pair)]
+    order = np.argsort(group, kind="stable")
+    return select_samples(ds, order, group[order])
+
+
+def subsample(ds: Dataset, n: int, seed: int) -> Dataset:
+    """At most ``n`` samples drawn uniformly (0: all), for the expensive CNN (sample mode)."""
+    if not n or ds.num_samples <= n:
+        return ds
+    sel = np.sort(np.random.default_rng([seed, 3]).choice(ds.num_samples, n, replace=False))
+    return select_samples(ds, sel)
+
+
+@functools.partial(jax.jit, static_argnames=("corner_cutting",))
+def _bfs_batch(obstacles, goal, corner_cutting: bool = True):
+    def one(o, g):
+        h, w = o.shape
+        targets = (jnp.arange(h)[:, None] == g[0]) & (jnp.arange(w)[None, :] == g[1])
+        dist = bfs.multi_source_distance(o, targets, corner_cutting)
+        return dist, bfs.optimal_actions(o, dist, corner_cutting)
+
+    return jax.vmap(one)(obstacles, goal)
+
+
+def bfs_maps(obstacles: np.ndarray, goal: np.ndarray, chunk: int = 256):
+    """Unit-cost BFS (corner cutting) from each goal: int32[N, H, W] distances, bool[N, H, W, 8]."""
+    out = []
+    for i in range(0, len(goal), chunk):
+        o, g = obstacles[i : i + chunk], goal[i : i + chunk]
+        pad = chunk - len(g)
+        o = np.concatenate([o, np.repeat(o[:1], pad, 0)])
+        g = np.concatenate([g, np.repeat(g[:1], pad, 0)]).astype(np.int32)
+        d, a = jax.device_get(_bfs_batch(o, g))
+        out.append((d[: chunk - pad], a[: chunk - pad]))
+    return np.concatenate([d for d, _ in out]), np.concatenate([a for _, a in out])
+
+
+def densify(ds: Dataset) -> Dataset:
+    """One pair per (map, goal) of ``ds`` whose samples are every cell that can reach the goal,
+    labelled by our BFS expert (lowest-index optimal move) with the full optimal set."""
+    key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
+    uniq, first = np.unique(key, axis=0, return_index=True)
+    dist, opt = bfs_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
+    g, r, c = np.nonzero((dist > 0) & (dist < bfs.UNREACHABLE))
+    optimal = opt[g, r, c]
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=uniq[:, 0].astype(np.int32),
+        start=np.asarray(ds.start)[first].astype(np.int32),
+        goal=uniq[:, 1:].astype(np.int32),
+        length=np.bincount(g, minlength=len(uniq)).astype(np.int32),
+        sample_pair=g.astype(np.int32),
+        position=np.stack([r, c], 1).astype(np.int32),
+        label=np.argmax(optimal, -1).astype(np.int32),
+        optimal=optimal,
+        distance=dist[g, r, c].astype(np.int32),
+    )
+
+
+def test_dataset(test: od.TestSet) -> Dataset:
+    """The test instances as a Dataset: each demonstration's states, its moves as labels, our
+    BFS optimal sets and distances (for the per-state accuracy and prediction loss)."""
+    path, n = np.asarray(test.demo_path), np.asarray(test.demo_length)
+    mask = np.arange(path.shape[1] - 1)[None] < n[:, None]
+    pair, t = np.nonzero(mask)
+    pos, delta = path[pair, t], path[pair, t + 1] - path[pair, t]
+    label = np.argmax((MOVES[None] == delta[:, None]).all(-1), -1)
+    dist, opt = bfs_maps(np.asarray(test.obstacles), np.asarray(test.goal))
+    return Dataset(
+        obstacles=np.asarray(test.obstacles),
+        pair_map=np.arange(len(n), dtype=np.int32),
+        start=np.asarray(test.start),
+        goal=np.asarray(test.goal),
+        length=n.astype(np.int32),
+        sample_pair=pair.astype(np.int32),
+        position=pos.astype(np.int32),
+        label=label.astype(np.int32),
+        optimal=opt[pair, pos[:, 0], pos[:, 1]],
+        distance=dist[pair, pos[:, 0], pos[:, 1]].astype(np.int32),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation.
+
+
+def score(steps, reached, demo_length, bfs_length) -> dict:
+    """Table 1's metrics from rollout outcomes (arrays [N]); see the module docstring."""
+    steps, reached = np.asarray(steps), np.asarray(reached, bool)
+    demo, short = np.asarray(demo_length), np.asarray(bfs_length)
+    success = reached & (steps <= 2 * demo + 1)
+    strict = reached & (steps <= short)
+
+    def mean(x):
+        return float(x.mean()) if x.size else float("nan")
+
+    return {
+        "instances": int(steps.size),
+        "success": mean(success),
+        "traj_diff": mean((steps - demo)[success]),
+        "traj_diff_bfs": mean((steps - short)[success]),
+        "strict_success": mean(strict),
+        "budget": "2 * (demo_length + 1) - 1 moves",
+    }
+
+
+def rollouts_early_exit(
+    apply_fn, params, obstacles, start, goal, budget, chunk: int = 64
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Greedy rollouts of a model with the agent channel, stopped as soon as every rollout of a
+    chunk is over: ``(steps, reached, hit)``, arrays [N].
+
+    A rollout ends at the goal, at a blocked move, after ``budget[i]`` moves, or when it revisits
+    a cell: the policy is a deterministic function of (map, cell, goal), so a revisit is a cycle
+    that never reaches the goal (the same outcome as running out the budget, much sooner). This
+    is what makes the per-step CNN affordable; the VIN uses one plan per instance instead."""
+    n = len(start)
+    order = np.argsort(budget, kind="stable")  # similar lengths share a chunk
+    steps, reached, hit = np.zeros(n, np.int32), np.zeros(n, bool), np.zeros(n, bool)
+    run = _early_exit_fn(apply_fn)
+    for i in range(0, n, chunk):
+        idx = order[i : i + chunk]
+        pad = np.concatenate([idx, np.repeat(idx[-1:], chunk - len(idx))])
+        out = run(
+            params, jnp.asarray(obstacles[pad]), jnp.asarray(start[pad], jnp.int32),
+            jnp.asarray(goal[pad], jnp.int32), jnp.asarray(budget[pad], jnp.int32),
+        )  # fmt: skip
+        for arr, o in zip((steps, reached, hit), out, strict=True):
+            arr[idx] = np.asarray(o)[: len(idx)]
+    return steps, reached, hit
+
+
+@functools.lru_cache(maxsize=16)
+def _early_exit_fn(apply_fn):
+    @jax.jit
+    def run(params, obstacles, start, goal, budget):
+        b = jnp.arange(start.shape[0])
+        visited = jnp.zeros(obstacles.shape, bool).at[b, start[:, 0], start[:, 1]].set(True)
+        zeros = jnp.zeros(start.shape[0], jnp.int32)
+        at_goal = jnp.all(start == goal, -1)
+        carry = (start, at_goal, zeros, at_goal, at_goal & False, visited)
+
+        def body(c):
+            pos, done, steps, reached, hit, visited = c
+            obs = jax.vmap(lambda o, p, g: observation(o, p, g, True))(obstacles, pos, goal)
+            action = jnp.argmax(apply_fn(params, obs, pos).logits[:, :8], -1)
+            new, blocked = jax.vmap(lambda o, p, a: step(o, p, a, True))(obstacles, pos, action)
+            active = ~done
+            moved = active & ~blocked
+            pos = jnp.where(moved[:, None], new, pos)
+            steps = steps + active
+            hit = hit | (active & blocked)
+            reached = reached | (moved & jnp.all(pos == goal, -1))
+            cycle = moved & visited[b, pos[:, 0], pos[:, 1]]
+            visited = visited.at[b, pos[:, 0], pos[:, 1]].set(True)
+            done = done | hit | reached | cycle | (steps >= budget)
+            return pos, done, steps, reached, hit, visited
+
+        _, _, steps, reached, hit, _ = jax.lax.while_loop(lambda c: ~c[1].all(), body, carry)
+        return steps, reached, hit
+
+    return run
+
+
+def evaluate_test(apply_fn, params, include_agent: bool, test: od.TestSet, idx=None) -> dict:
+    """Greedy rollouts of a model on the test instances ``idx`` (default all), scored by
+    :func:`score`: one plan per instance without the agent channel (vin_jax.evaluation), else
+    per-step rollouts with early exit (:func:`rollouts_early_exit`)."""
+    idx = np.arange(test.num_instances) if idx is None else np.asarray(idx)
+    get = lambda x: np.asarray(x)[idx]  # noqa: E731
+    demo, obstacles, start, goal = (
+        get(x) for x in (test.demo_length, test.obstacles, test.start, test.goal)
+    )
+    if include_agent:
+        steps, reached, hit = rollouts_early_exit(
+            apply_fn, params, obstacles, start, goal, 2 * demo + 1
+        )
+    else:
+        # Budget >= 2 * (demo + 1) (evaluate_rollouts gives 2 x length): room for 2 * demo + 1 moves.
+        m = evaluation.evaluate_rollouts(
+            apply_fn,
+            params,
+            False,
+            obstacles,
+            start,
+            goal,
+            demo + 1,
+            corner_cutting=True,
+            chunk=256,
+        )
+        steps, reached, hit = m.steps, m.reached, m.hit
+    out = score(steps, reached, demo, get(test.bfs_length))
+    out["hit_rate"] = float(np.mean(hit))
+    return out
+
+
+def evaluate(
+    params, model_config, test: od.TestSet, test_ds: Dataset | None, idx=None, state_idx=None
+) -> dict:
+    """Rollout metrics on ``idx`` and, with ``test_ds``, per-state accuracy and prediction loss
+    (the paper's "prediction loss": cross-entropy to the demonstrated move) on ``state_idx``."""
+    apply = models.apply_fn(model_config)
+    out = evaluate_test(apply, params, model_config.include_agent, test, idx)
+    if test_ds is not None:
+        sel = idx if state_idx is None else state_idx
+        out.update(training.state_accuracy(params, model_config, test_ds, sel, chunk=512))
+        out["state_instances"] = test.num_instances if sel is None else len(sel)
+    return out

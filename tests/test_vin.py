@@ -13,7 +13,7 @@ import pytest
 from vin_jax import bfs, gridworld, vin
 from vin_jax.moves import MOVES
 
-IMPLS = ("reference",)
+IMPLS = ("reference", "fast")
 
 
 # --- an independent NumPy value iteration -------------------------------------------------------

@@ -191,6 +191,29 @@ def _value_iteration(config: VINConfig, reward, kernel_r, kernel_v, k):
     return value_iteration_reference(reward, kernel_r, kernel_v, k, config.dilation, config.remat)
 
 
+class _ConvParams(nn.Module):
+    """The parameters of an ``nn.Conv`` (same names, shapes, initialisers), without applying it."""
+
+    features: int
+    kernel_size: int
+    use_bias: bool = True
+
+    @nn.compact
+    def __call__(self, in_features: int):
+        shape = (self.kernel_size, self.kernel_size, in_features, self.features)
+        kernel = self.param("kernel", nn.initializers.lecun_normal(), shape, jnp.float32)
+        if not self.use_bias:
+            return kernel, None
+        return kernel, self.param(
+            "bias", nn.initializers.zeros_init(), (self.features,), jnp.float32
+        )
+
+
+def _fold_reward(config: VINConfig) -> bool:
+    # h and r are both linear (no nonlinearity between them): fold them (see fast_vi.reward_image).
+    return config.impl != "reference"
+
+
 class VINModule(nn.Module):
     """The Flax module behind :func:`init` and :func:`apply`."""
 
@@ -199,27 +222,46 @@ class VINModule(nn.Module):
     @nn.compact
     def __call__(self, obs: jax.Array, position: jax.Array) -> VINOutput:
         cfg = self.config
-        _, h, w, _ = obs.shape
+        _, h, w, c = obs.shape
         k = cfg.resolved_k(h, w)
-        hidden = nn.Conv(cfg.l_h, (3, 3), padding="SAME", name="h")(obs)
-        reward = nn.Conv(1, (cfg.r_kernel, cfg.r_kernel), padding="SAME", use_bias=False, name="r")(
-            hidden
-        )[..., 0]
+        if _fold_reward(cfg):
+            from vin_jax import fast_vi
+
+            h_kernel, h_bias = _ConvParams(cfg.l_h, 3, name="h")(c)
+            r_kernel, _ = _ConvParams(1, cfg.r_kernel, use_bias=False, name="r")(cfg.l_h)
+            reward = fast_vi.reward_image(obs, h_kernel, h_bias, r_kernel)
+        else:
+            hidden = nn.Conv(cfg.l_h, (3, 3), padding="SAME", name="h")(obs)
+            reward = nn.Conv(
+                1, (cfg.r_kernel, cfg.r_kernel), padding="SAME", use_bias=False, name="r"
+            )(hidden)[..., 0]
         shape = (cfg.kernel_size, cfg.kernel_size, 1, cfg.l_q)
         init = nn.initializers.normal(0.01)
-        kernel_r = self.param("q_r", init, shape)
-        kernel_v = self.param("q_v", init, shape)
+        kernel_r = self.param("q_r", init, shape, jnp.float32)
+        kernel_v = self.param("q_v", init, shape, jnp.float32)
         q, value = _value_iteration(cfg, reward, kernel_r, kernel_v, k)
 
         head = cfg.resolved_head
         if head == "direct":
             policy_logits = q
-        elif head == "linear":
-            policy_logits = nn.Dense(cfg.num_actions, use_bias=False, name="head")(q)
+            logits = read_at(q, position)
         else:
-            x = nn.relu(nn.Dense(cfg.mlp_hidden, name="head_hidden")(q))
-            policy_logits = nn.Dense(cfg.num_actions, name="head")(x)
-        logits = read_at(policy_logits, position)
+            if head == "linear":
+                dense = nn.Dense(cfg.num_actions, use_bias=False, name="head")
+
+                def apply_head(x):
+                    return dense(x)
+            else:
+                hidden_layer = nn.Dense(cfg.mlp_hidden, name="head_hidden")
+                dense = nn.Dense(cfg.num_actions, name="head")
+
+                def apply_head(x):
+                    return dense(nn.relu(hidden_layer(x)))
+
+            # The head acts cell by cell: at the agent's cell it needs only Q there (and the
+            # all-cells policy_logits is dead code under jit when only logits are used).
+            logits = apply_head(read_at(q, position))
+            policy_logits = apply_head(q)
         return VINOutput(logits, policy_logits, q, value, reward)
 
 

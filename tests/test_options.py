@@ -1,67 +1,16 @@
-"""Grid options: the 16 two-move options against brute force, the option-aware expert, its dataset,
-the option-aware rollout on hand-made maps, a hand-set 5x5 metacontroller that plans exactly over
-the 24-action model, and training through ``training.train`` with the option evaluation."""
+"""Grid options: the 16 two-move options against brute force, the option-aware expert, its
+dataset, and the option-aware rollout on hand-made maps (also with table-based options)."""
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from option_helpers import flat_dataset, py_move, py_option, random_maps
 
-from vin_jax import (
-    bfs,
-    datasets,
-    evaluation,
-    gridworld,
-    option_data,
-    option_rollout,
-    options,
-    training,
-    vin,
-)
+from vin_jax import bfs, evaluation, option_data, option_rollout, options
 from vin_jax.moves import MOVES
-
-# --- independent references (plain Python) --------------------------------------------------
-
-
-def py_move(obstacles, cell, move, corner_cutting):
-    """(new cell, allowed) of one primitive move, written out from the rules."""
-    h, w = obstacles.shape
-    r, c = cell
-    dr, dc = MOVES[move].tolist()
-
-    def free(a, b):
-        return 0 <= a < h and 0 <= b < w and not obstacles[a, b]
-
-    ok = free(r, c) and free(r + dr, c + dc)
-    if ok and dr and dc and not corner_cutting:
-        ok = free(r + dr, c) and free(r, c + dc)
-    return ((r + dr, c + dc) if ok else (r, c)), ok
-
-
-def py_option(obstacles, cell, option, corner_cutting):
-    """(end cell, feasible) of a grid option: its two moves, one after the other."""
-    first, second = options.OPTION_MOVES[option].tolist()
-    mid, ok1 = py_move(obstacles, cell, first, corner_cutting)
-    end, ok2 = py_move(obstacles, mid, second, corner_cutting)
-    return end, ok1 and ok2
-
-
-def random_maps(seed, n, size, max_obstacles, corner_cutting=True):
-    """Random layouts with a goal and a reachable start (NumPy, nothing to compile)."""
-    rng = np.random.default_rng(seed)
-    out = []
-    while len(out) < n:
-        obs = np.zeros(size * size, bool)
-        obs[rng.permutation(size * size)[: rng.integers(0, max_obstacles + 1)]] = True
-        obs = obs.reshape(size, size)
-        goal = tuple(rng.choice(np.argwhere(~obs)))
-        dist = bfs.numpy_bfs(obs, goal, corner_cutting)
-        cells = [tuple(c) for c in np.argwhere((dist < bfs.UNREACHABLE) & (dist > 0))]
-        if cells:
-            out.append((obs, cells[rng.integers(len(cells))], goal))
-    obstacles, start, goal = zip(*out, strict=True)
-    return np.stack(obstacles), np.array(start, np.int32), np.array(goal, np.int32)
-
 
 # --- the options ---------------------------------------------------------------------------
 
@@ -178,12 +127,13 @@ def test_expert_validates_inputs():
 
 @pytest.fixture(scope="module")
 def flat():
-    cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(7, 7, 10), num_maps=12, pairs_per_map=4)
-    return datasets.build_dataset(jax.random.key(3), cfg)
+    return flat_dataset()
 
 
 def test_option_dataset_holds_the_expert_decision_states(flat):
+    compiled = option_data._decisions._cache_size()
     ds = option_data.option_dataset(flat, chunk=20)  # chunks of 20 pairs, the last one padded
+    assert option_data._decisions._cache_size() <= compiled + 1  # one shape for every chunk
     assert ds.optimal.shape == (ds.num_samples, 24) and ds.optimal.dtype == np.bool_
     assert ds.label.dtype == np.int32 and 0 <= ds.label.min() and ds.label.max() < 24
     np.testing.assert_array_equal(ds.length, flat.length)
@@ -317,16 +267,24 @@ def test_tabular_options_follow_their_tables_and_respect_initiation():
         # At (4, 0) the option (action 8) to (0, 4); everywhere else the primitive S.
         return jnp.where(jnp.all(p == jnp.array([4, 0])), 8, 1)
 
-    run = jax.jit(
-        lambda s: option_rollout.rollout(
-            policy, jnp.asarray(obs), s, jnp.array(goal), 12, option_set=opts, ctx=ctx
-        )
-    )
-    ro = run(jnp.array([4, 0]))
+    def run(option_set):
+        return jax.jit(
+            lambda s: option_rollout.rollout(
+                policy, jnp.asarray(obs), s, jnp.array(goal), 12, option_set=option_set, ctx=ctx
+            )
+        )(jnp.array([4, 0]))
+
+    ro = run(opts)
     pos = np.asarray(ro.positions)
     n = int(dist[4, 0])
     assert tuple(pos[n]) == (0, 4) and bool(ro.reached) and int(ro.steps) == n + 4
     assert int(ro.decisions) == 1 + 4 and int(ro.option_choices) == 1
+    # max_steps caps an option: after 2 steps the metacontroller decides again (S).
+    capped = run(dataclasses.replace(opts, max_steps=2))
+    np.testing.assert_array_equal(np.asarray(capped.positions)[:3], pos[:3])
+    choices = np.asarray(capped.choices)
+    assert choices[0] == 8 and choices[1] == -1 and choices[2] == 1
+    assert tuple(np.asarray(capped.positions)[3]) == tuple(pos[2] + MOVES[1])
     # Outside its initiation set the option is refused: a hit, no move.
     ro = jax.jit(
         lambda s: option_rollout.rollout(
@@ -338,142 +296,3 @@ def test_tabular_options_follow_their_tables_and_respect_initiation():
         option_rollout.rollout(const_policy(0), obs, (0, 0), goal, 3, num_primitives=4)
     with pytest.raises(ValueError, match="max_steps"):
         option_rollout.rollout(const_policy(0), obs, (0, 0), goal, 0)
-
-
-# --- a hand-set metacontroller plans exactly over the 24-action model -----------------------
-
-PENALTY = 1000.0
-STAY = options.NUM_ACTIONS  # the extra Q channel: stay in place
-
-
-def metacontroller_planner(config: vin.VINConfig, obs_shape, prefer_options=False) -> dict:
-    """5x5 weights for which V_K(s) = K - 2 d(s) wherever d(s) <= K / 2 (d: BFS distance).
-
-    R = 1/2 at the goal, -1 on free cells, -1 - PENALTY on obstacles (centre taps, and a constant
-    hidden channel from a bias). Q channel a reads R(s) + V(s + end_a); an option also pays
-    2 R(middle cell): -2 on a free cell, a penalty on an obstacle. Channel 24 stays,
-    2 R(s) + V(s): the goal gains 1 per iteration, so a move (-1) falls 2 behind staying at the
-    goal and an option (-3) 4: an option is worth exactly its two primitive steps. (An option
-    through the goal gains 0 per iteration, less than the goal: no free ride. Off-grid cells
-    read R = V = 0, worse than a real path there.) The linear head returns channels 0..23;
-    ``prefer_options`` scales the options' by 1.001, so that among tied (positive) maxima the
-    greedy action is an option, the lowest-index one: the expert's label."""
-    assert config.l_q == 25 and config.num_actions == 24 and config.kernel_size == 5
-    params = jax.tree.map(np.zeros_like, vin.init(jax.random.key(0), config, obs_shape))
-    params = jax.tree.map(np.array, params)
-    goal_ch, obstacle_ch = (1, 2) if config.include_agent else (0, 1)
-    params["h"]["kernel"][1, 1, goal_ch, 0] = 1.0
-    params["h"]["kernel"][1, 1, obstacle_ch, 1] = 1.0
-    params["h"]["bias"][2] = 1.0
-    c = config.r_kernel // 2
-    params["r"]["kernel"][c, c, :3, 0] = [1.5, -PENALTY, -1.0]
-    params["q_r"][2, 2, 0, :] = 1.0
-    params["q_r"][2, 2, 0, STAY] = 2.0
-    for a, (dr, dc) in enumerate(options.ACTION_OFFSETS.tolist()):
-        params["q_v"][2 + dr, 2 + dc, 0, a] = 1.0
-    for o, first in enumerate(options.OPTION_MOVES[:, 0].tolist()):
-        dr, dc = MOVES[first].tolist()
-        params["q_r"][2 + dr, 2 + dc, 0, 8 + o] = 2.0
-    params["q_v"][2, 2, 0, STAY] = 1.0
-    params["head"]["kernel"][:] = np.eye(25, 24)
-    if prefer_options:
-        params["head"]["kernel"][8:24, 8:] *= 1.001
-    return jax.tree.map(jnp.asarray, params)
-
-
-def _observations(obstacles, start, goal, include_agent):
-    return np.stack(
-        [
-            np.asarray(gridworld.observation(jnp.asarray(o), s, g, include_agent))
-            for o, s, g in zip(obstacles, start, goal, strict=True)
-        ]
-    )
-
-
-@pytest.mark.parametrize("include_agent", [False, True])
-def test_hand_set_5x5_metacontroller_is_exact_value_iteration(include_agent):
-    size, k = 8, 20
-    obstacles, start, goal = random_maps(4, 6, size, 18)
-    obs = _observations(obstacles, start, goal, include_agent)
-    config = vin.VINConfig(
-        k=k,
-        l_h=4,
-        l_q=25,
-        num_actions=24,
-        kernel_size=5,
-        head="linear",
-        include_agent=include_agent,
-    )
-    params = metacontroller_planner(config, obs.shape[1:])
-    out = jax.jit(vin.apply, static_argnums=3)(params, obs, start, config)
-
-    is_goal = obs[..., -2] > 0
-    reward = np.where(is_goal, 0.5, -1.0) - PENALTY * obstacles
-    np.testing.assert_array_equal(out.reward, reward)
-    q_ref, v_ref = vin.value_iteration_reference(
-        jnp.asarray(reward, jnp.float32), params["q_r"], params["q_v"], k
-    )
-    np.testing.assert_allclose(out.q, q_ref, atol=1e-3)
-    np.testing.assert_allclose(out.policy_logits, np.asarray(q_ref)[..., :24], atol=1e-3)
-
-    checked = 0
-    for i in range(len(obstacles)):
-        dist = bfs.numpy_bfs(obstacles[i], goal[i])
-        optimal = np.asarray(options.optimal_actions(jnp.asarray(obstacles[i]), jnp.asarray(dist)))
-        near = ~obstacles[i] & (dist <= k // 2)
-        # Exact value iteration over 8 moves + 16 options, each costing its primitive steps.
-        np.testing.assert_array_equal(np.asarray(out.value[i])[near], (k - 2 * dist)[near])
-        q = np.asarray(out.policy_logits[i])
-        for r, c in np.argwhere(~obstacles[i] & (dist >= 1) & (dist <= (k - 2) // 2)):
-            # The maximal actions are exactly the optimal ones.
-            best = np.isclose(q[r, c], q[r, c].max(), atol=1e-3)
-            np.testing.assert_array_equal(best, optimal[r, c], err_msg=str((i, r, c)))
-            checked += 1
-        # The logits read at the agent's cell.
-        np.testing.assert_allclose(out.logits[i], q[start[i][0], start[i][1]], atol=1e-3)
-    assert checked > 100
-
-
-def test_hand_set_metacontroller_through_option_evaluation_scores_100_percent(flat):
-    ds = option_data.option_dataset(flat)
-    config = vin.VINConfig(
-        k=2 * int(ds.length.max()) + 2,
-        l_h=4,
-        l_q=25,
-        num_actions=24,
-        kernel_size=5,
-        head="linear",
-        include_agent=False,
-    )
-    for prefer_options in (False, True):
-        params = metacontroller_planner(config, (7, 7, 2), prefer_options)
-        m = option_rollout.evaluate(params, config, ds)
-        assert m["strict_success"] == 1.0 and m["loose_success"] == 1.0
-        assert m["hit_rate"] == 0.0 and m["optimal_accuracy"] == 1.0
-        if prefer_options:  # greedy == the expert: the same decisions, the same option mix
-            assert m["label_accuracy"] == 1.0
-            frac = option_data.option_summary(ds)["option_label_fraction"]
-            assert m["option_fraction"] == pytest.approx(frac) and frac > 0.5
-            assert m["decisions_mean"] == pytest.approx(ds.num_samples / ds.num_pairs)
-        else:  # ties go to the lowest index: moves only
-            assert m["option_fraction"] == 0.0
-            assert m["decisions_mean"] == pytest.approx(ds.length.mean())
-
-
-# --- training -----------------------------------------------------------------------------
-
-
-def test_training_a_metacontroller_with_the_option_evaluation(flat, tmp_path):
-    ds = option_data.option_dataset(flat)
-    mc = options.metacontroller_config("5x5", k=8, l_h=16, include_agent=False)
-    batcher = training.Batcher(ds, True, training.TrainConfig(batch_size=8))
-    counts = np.bincount(ds.sample_pair, minlength=ds.num_pairs)
-    np.testing.assert_array_equal(batcher.arrays["mask"].sum(1), counts)
-    tc = training.TrainConfig(batch_size=16, epochs=12, learning_rate=1e-2, eval_pairs=16)
-    res = training.train(
-        mc, tc, ds, ds, run_dir=tmp_path / "r", progress=False, evaluate_fn=option_rollout.evaluate
-    )
-    first, last = res.metrics[0], res.metrics[-1]
-    assert {"option_fraction", "strict_success", "test_loss", "optimal_accuracy"} <= last.keys()
-    assert last["loss"] < 0.5 * first["loss"] and last["test_loss"] < first["test_loss"]
-    assert last["optimal_accuracy"] > 0.8

@@ -114,6 +114,8 @@ def rollout(
         pos = jnp.where(active & ~blocked, new, pos)
         steps = steps + active.astype(jnp.int32)
         ends = option_set.termination(ctx, o_safe, pos, t + 1)
+        if option_set.max_steps is not None:
+            ends = ends | (t + 1 >= option_set.max_steps)
         option = jnp.where((o >= 0) & ~ends, o, -1)
         decisions = decisions + (active & deciding).astype(jnp.int32)
         n_options = n_options + (active & starts & valid).astype(jnp.int32)

@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import bfs
+from vin_jax import bfs, vin
 from vin_jax.moves import MOVE_NAMES, MOVES, NUM_MOVES, check_obstacles, legal_moves, shift
 
 NUM_PRIMITIVES: int = NUM_MOVES
@@ -87,8 +87,8 @@ class OptionSet:
 
     Attributes:
       num_options: O.
-      max_steps: the longest an option runs, in primitive steps (None: unbounded; the rollout's
-        step budget still applies).
+      max_steps: the rollout ends an option after this many primitive steps whatever its
+        termination says (a cap for learned sub-controllers that may loop); None: no cap.
       initiation: ``(ctx, position int32[2]) -> bool[O]``: which options may be started there.
         Choosing an option outside its initiation set is a hit (the agent does not move).
       policy: ``(ctx, option int32[], position int32[2], t int32[]) -> move int32[]``: the
@@ -291,13 +291,13 @@ KERNEL_VARIANTS: dict[str, tuple[int, int]] = {
 }
 
 
-def metacontroller_config(kernel: str = "5x5", l_q: int = NUM_ACTIONS, **vin_kwargs):
+def metacontroller_config(
+    kernel: str = "5x5", l_q: int = NUM_ACTIONS, **vin_kwargs
+) -> vin.VINConfig:
     """A :class:`vin_jax.vin.VINConfig` reading 24 logits (8 moves, 16 options) from its Q image.
 
     ``kernel``: a key of :data:`KERNEL_VARIANTS`; ``l_q >= 24`` (head "direct" when 24, else
     "linear" unless ``head`` is given); other keyword arguments go to ``VINConfig``."""
-    from vin_jax import vin
-
     if kernel not in KERNEL_VARIANTS:
         raise ValueError(f"kernel: expected one of {tuple(KERNEL_VARIANTS)}, got {kernel!r}")
     if not isinstance(l_q, int) or l_q < NUM_ACTIONS:

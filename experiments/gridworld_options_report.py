@@ -1,0 +1,151 @@
+"""Figures, plan pictures and the summary table of :mod:`experiments.gridworld_options`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax import datasets, gridworld, models, option_rollout, options, plotting, vin
+
+
+def figures(results: dict, out_dir: Path) -> None:
+    """Figures 9 and 10 (expanding means, as the paper), raw test curves, and the K sweep."""
+    v = results["variants"]
+    size = results["experiment"]["size"]
+    curves = lambda key: {n.removeprefix("options_"): r["curves"][key] for n, r in v.items()}  # noqa: E731
+    title = f"{size}x{size}, 8 moves + 16 options"
+    plotting.save(
+        plotting.plot_curves(
+            curves("train_accuracy"), "training accuracy", title=f"Fig. 9: {title}"
+        ),
+        out_dir / "fig9_train_accuracy.png",
+    )
+    plotting.save(
+        plotting.plot_curves(curves("test_loss"), "test loss", title=f"Fig. 10: {title}"),
+        out_dir / "fig10_test_loss.png",
+    )
+    plotting.save(
+        plotting.plot_curves(curves("test_loss"), "test loss", title=title, expanding_mean=False),
+        out_dir / "test_loss_raw.png",
+    )
+    plotting.save(
+        plotting.plot_curves(
+            curves("strict_success"), "test strict success", title=title, expanding_mean=False
+        ),
+        out_dir / "test_success.png",
+    )
+    sweep = results["sweep"]
+    if sweep["flat"] or sweep["options"]:
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for label, runs, marker in (
+            ("flat VIN (8 moves, 3x3)", sweep["flat"], "o"),
+            (f"metacontroller ({results['experiment']['sweep_kernel']})", sweep["options"], "s"),
+        ):
+            ks = sorted(runs)
+            strict = [runs[k]["final"]["strict_success"] for k in ks]
+            (line,) = ax.plot(ks, strict, f"-{marker}", label=label)
+            loose = [runs[k]["final"]["loose_success"] for k in ks]
+            ax.plot(ks, loose, f":{marker}", color=line.get_color(), alpha=0.5, label="_loose")
+        ax.set_xlabel("K (value-iteration steps)")
+        ax.set_ylabel("test success (solid: strict, dotted: loose)")
+        ax.set_title(f"{size}x{size}: success against K")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        plotting.save(fig, out_dir / "sweep_k.png")
+
+
+def plan_pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str) -> None:
+    """The longest test pair: the metacontroller's plan with its option boundaries, R, V, kernels."""
+    i = int(np.argmax(np.asarray(test.length)))
+    obstacles = np.asarray(test.obstacles)[int(test.pair_map[i])]
+    start, goal = np.asarray(test.start[i], np.int32), np.asarray(test.goal[i], np.int32)
+    obs = gridworld.observation(obstacles, start, goal, model_cfg.include_agent)[None]
+    out = vin.apply(params, obs, start[None], model_cfg)
+    policy = option_rollout.model_meta_policy(
+        models.apply_fn(model_cfg), params, model_cfg.include_agent
+    )
+    budget = 2 * int(test.length[i])
+    ro = jax.jit(lambda o, s, g: option_rollout.rollout(policy, o, s, g, budget))(
+        jnp.asarray(obstacles), start, goal
+    )
+    steps = int(ro.steps)
+    boundaries = np.flatnonzero(np.asarray(ro.choices)[:steps] >= 0)
+    n_opt = int(ro.option_choices)
+    marks = {"agent": start, "goal": goal}
+    title = f"{name}: {steps} steps ({int(test.length[i])} shortest), {n_opt} options"
+    plotting.save(
+        plotting.plot_plan(
+            obstacles,
+            np.asarray(ro.positions)[: steps + 1],
+            start,
+            goal,
+            title=title,
+            boundaries=boundaries,
+        ),
+        out_dir / "plan.png",
+    )
+    plotting.save(
+        plotting.plot_image(out.reward[0], obstacles, title=f"{name}: reward R", marks=marks),
+        out_dir / "reward.png",
+    )
+    plotting.save(
+        plotting.plot_image(out.value[0], obstacles, title=f"{name}: value V", marks=marks),
+        out_dir / "value.png",
+    )
+    names = list(options.ACTION_NAMES) + [f"q{j}" for j in range(24, model_cfg.l_q)]
+    plotting.save(
+        plotting.plot_kernels(params["q_r"], params["q_v"], names), out_dir / "kernels.png"
+    )
+
+
+def summary_markdown(results: dict) -> str:
+    exp = results["experiment"]
+    d = results["data"]
+    lines = [
+        f"# Grid world {exp['size']}x{exp['size']} with 16 length-2 options: "
+        f"{exp['maps']}x{exp['pairs']} train pairs, {d['test']['pairs']} test pairs",
+        "",
+        f"{results['date']}, {results['machine']}, jax {results['jax']}. Command: "
+        f"`{results['command']}`",
+        "",
+        f"Expert: {d['train_options']['decisions_per_step']:.2f} decisions per primitive step, "
+        f"{d['train_options']['option_label_fraction']:.1%} of the labels are options.",
+        "",
+        "| variant | K | strict success | loose success | strict, paths 16+ | options chosen | "
+        "optimal-action acc. | test loss | final train acc. | epochs | train time |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, v in results["variants"].items():
+        lines.append(_row(name, v))
+    sweep = results["sweep"]
+    if sweep["flat"] or sweep["options"]:
+        lines += [
+            "",
+            f"K sweep (flat VIN: 8 moves, 3x3; metacontroller: {exp['sweep_kernel']}), same test set:",
+            "",
+            "| model | K | strict success | loose success | strict, paths 16+ | options chosen | "
+            "optimal-action acc. | test loss | final train acc. | epochs | train time |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for kind in ("flat", "options"):
+            for k in sorted(sweep[kind]):
+                lines.append(_row(kind, sweep[kind][k]))
+    return "\n".join(lines) + "\n"
+
+
+def _row(name: str, v: dict) -> str:
+    f = v["final"]
+    long = f["strict_by_length"].get("16+", {})
+    long_s = f"{long['strict_success']:.2%} ({long['pairs']})" if long.get("pairs") else "-"
+    opt = f"{f['option_fraction']:.1%}" if "option_fraction" in f else "-"
+    acc = v["curves"]["train_accuracy"][-1] if v["curves"]["train_accuracy"] else float("nan")
+    return (
+        f"| {name} | {v['k']} | {f['strict_success']:.2%} | {f['loose_success']:.2%} | {long_s} | "
+        f"{opt} | {f['optimal_accuracy']:.2%} | {f['test_loss']:.3f} | {acc:.2%} | {v['epochs']} | "
+        f"{v['train_seconds'] / 60:.1f} min |"
+    )

@@ -50,6 +50,8 @@ class GridworldExperiment:
     cnn_max_samples: int | None = None  # cap on CNN training samples per epoch (None: all)
     batch_size: int = 128  # samples (VIN no_agent: pairs) per step
     cnn_batch_size: int = 128
+    cnn_eval_pairs: int = 200  # test pairs rolled out per CNN epoch (one forward per step: costly)
+    cnn_final_eval_pairs: int | None = 1000  # test pairs of the CNN's final rollouts (None: all)
     learning_rate: float = 3e-3
     optimizer: str = "adam"
     loss: str = "label"  # "label" or "optimal_set"
@@ -82,6 +84,8 @@ PRESETS = {
         cnn_max_samples=6000,
         batch_size=64,
         cnn_batch_size=64,
+        cnn_eval_pairs=150,
+        cnn_final_eval_pairs=500,
         eval_pairs=300,
         variants=("cnn", "vin8"),
         generalise=(16, 20),
@@ -101,6 +105,7 @@ def model_configs(exp: GridworldExperiment, variant: str):
     if base == "cnn":
         model = cnn.CNNConfig(k=exp.cnn_k or exp.k, channels=exp.cnn_channels, impl=exp.impl)
         batch, epochs = exp.cnn_batch_size, exp.cnn_epochs
+        eval_pairs = exp.cnn_eval_pairs
     else:
         l_q = 8 if base == "vin8" else exp.l_q_large
         head = "direct" if base == "vin8" else exp.head_large
@@ -108,6 +113,7 @@ def model_configs(exp: GridworldExperiment, variant: str):
             k=exp.k, l_h=exp.l_h, l_q=l_q, head=head, include_agent=include_agent, impl=exp.impl
         )
         batch, epochs = exp.batch_size, exp.epochs
+        eval_pairs = exp.eval_pairs
     train = training.TrainConfig(
         optimizer=exp.optimizer,
         learning_rate=exp.learning_rate,
@@ -116,7 +122,7 @@ def model_configs(exp: GridworldExperiment, variant: str):
         loss=exp.loss,
         curriculum=curriculum,
         seed=exp.seed,
-        eval_pairs=exp.eval_pairs,
+        eval_pairs=eval_pairs,
     )
     return model, train
 
@@ -258,7 +264,11 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
             extra_config={"data": data_cfg.to_dict(), "train_samples": ds.num_samples},
         )
         train_s = time.perf_counter() - t
-        final = training.evaluate(res.params, model_cfg, test_ds, grid.corner_cutting)
+        final_pairs = None
+        if variant.startswith("cnn") and exp.cnn_final_eval_pairs is not None:
+            rng = np.random.default_rng([exp.seed, 4])
+            final_pairs = np.sort(rng.permutation(test_ds.num_pairs)[: exp.cnn_final_eval_pairs])
+        final = training.evaluate(res.params, model_cfg, test_ds, grid.corner_cutting, final_pairs)
         total_states = sum(m["samples_per_second"] * m["epoch_seconds"] for m in res.metrics)
         results["variants"][variant] = {
             "final": final,

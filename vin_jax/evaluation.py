@@ -156,7 +156,7 @@ def evaluate_rollouts(
     goal: np.ndarray,
     length: np.ndarray,
     corner_cutting: bool = True,
-    chunk: int = 2048,
+    chunk: int | None = None,
     plan_once: bool | None = None,
 ) -> RolloutMetrics:
     """Full plan rollouts of a model's greedy policy on P pairs, budget 2 x BFS length.
@@ -166,6 +166,8 @@ def evaluate_rollouts(
     forward pass per pair and follows the resulting action map, instead of one pass per step.
     """
     plan_once = (not include_agent) if plan_once is None else plan_once
+    # Per-step models pay budget x chunk forwards per chunk: small chunks keep budgets tight.
+    chunk = chunk or (2048 if plan_once else 256)
     if plan_once and include_agent:
         raise ValueError("plan_once: needs a model without the agent channel (include_agent=False)")
     order = np.argsort(length, kind="stable")

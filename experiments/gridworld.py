@@ -50,6 +50,7 @@ class GridworldExperiment:
     cnn_max_samples: int | None = None  # cap on CNN training samples per epoch (None: all)
     batch_size: int = 128  # samples (VIN no_agent: pairs) per step
     cnn_batch_size: int = 128
+    cnn_learning_rate: float = 1e-3  # the CNN's own learning rate (3e-3 made its loss spike)
     cnn_eval_pairs: int = 200  # test pairs rolled out per CNN epoch (one forward per step: costly)
     cnn_final_eval_pairs: int | None = 1000  # test pairs of the CNN's final rollouts (None: all)
     learning_rate: float = 3e-3
@@ -106,6 +107,7 @@ def model_configs(exp: GridworldExperiment, variant: str):
         model = cnn.CNNConfig(k=exp.cnn_k or exp.k, channels=exp.cnn_channels, impl=exp.impl)
         batch, epochs = exp.cnn_batch_size, exp.cnn_epochs
         eval_pairs = exp.cnn_eval_pairs
+        lr = exp.cnn_learning_rate
     else:
         l_q = 8 if base == "vin8" else exp.l_q_large
         head = "direct" if base == "vin8" else exp.head_large
@@ -114,9 +116,10 @@ def model_configs(exp: GridworldExperiment, variant: str):
         )
         batch, epochs = exp.batch_size, exp.epochs
         eval_pairs = exp.eval_pairs
+        lr = exp.learning_rate
     train = training.TrainConfig(
         optimizer=exp.optimizer,
-        learning_rate=exp.learning_rate,
+        learning_rate=lr,
         batch_size=batch,
         epochs=epochs,
         loss=exp.loss,

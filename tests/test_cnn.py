@@ -1,3 +1,10 @@
+"""Tests of the tied-weight recurrent CNN (vin_jax.cnn) and its fast path (vin_jax.cnn_fast).
+
+Data and random parameters come from numpy (XLA:CPU compiles rank-4 jax.random draws slowly).
+"""
+
+import dataclasses
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -5,20 +12,42 @@ import numpy as np
 import optax
 import pytest
 
-from vin_jax import cnn, vin
+from vin_jax import cnn, cnn_fast, vin
 from vin_jax.cnn import CNNConfig
 
 H, W, C = 5, 6, 3
-IMPLS = ["reference"]  # the fast path joins once it lands
+IMPLS = ["reference", "fast"]
+SMALL = CNNConfig(k=3, channels=6, mlp_hidden=9)
+PAPER = CNNConfig(k=4, mlp_hidden=16)
 
 
-def _obs(key, b=2, h=H, w=W):
-    """Random one-hot-ish observations: float32[b, h, w, 3] in {0, 1}."""
-    return jax.random.bernoulli(key, 0.3, (b, h, w, C)).astype(jnp.float32)
+def _obs(seed, b=2, h=H, w=W):
+    """Random 0/1 observations float32[b, h, w, 3]."""
+    return jnp.asarray(np.random.default_rng(seed).random((b, h, w, C)) < 0.3, jnp.float32)
 
 
 def _pos(b=2):
     return jnp.zeros((b, 2), jnp.int32)
+
+
+def _randomise(seed, params, scale=0.3):
+    """Non-zero biases and O(1) activations, so that every term of the model is exercised."""
+    rng = np.random.default_rng(seed)
+    return jax.tree.map(
+        lambda x: jnp.asarray(scale * rng.standard_normal(x.shape), x.dtype), params
+    )
+
+
+@pytest.fixture(scope="module")
+def small_params():
+    """Random parameters in init's tree (init itself is tested on paper_params)."""
+    return _randomise(2, jax.eval_shape(lambda: cnn.init(jax.random.key(0), SMALL, (H, W, C))))
+
+
+@pytest.fixture(scope="module")
+def paper_params():
+    """Initialised (not randomised) parameters with the paper's 250 channels."""
+    return cnn.init(jax.random.key(3), PAPER, (H, W, C))
 
 
 def _np_conv3x3(x, kernel):
@@ -33,69 +62,86 @@ def _np_conv3x3(x, kernel):
 
 
 def _np_forward(params, obs, k):
+    """The model as the module docstring writes it, in float64 numpy."""
     p = jax.tree.map(lambda a: np.asarray(a, np.float64), params)
     obs = np.asarray(obs, np.float64)
     s = np.zeros(obs.shape[:3] + (1,))
     for _ in range(k):
-        hid = np.maximum(
-            _np_conv3x3(np.concatenate([obs, s], -1), p["conv1_kernel"]) + p["conv1_bias"], 0
-        )
+        x = np.concatenate([obs, s], -1)
+        hid = np.maximum(_np_conv3x3(x, p["conv1_kernel"]) + p["conv1_bias"], 0)
         s = _np_conv3x3(hid, p["conv2_kernel"]) + p["conv2_bias"]
     x = s.reshape(s.shape[0], -1)
     x = np.maximum(x @ p["head_hidden"]["kernel"] + p["head_hidden"]["bias"], 0)
     return x @ p["head"]["kernel"] + p["head"]["bias"], s[..., 0]
 
 
-def _randomise(key, params, scale=0.3):
-    """Non-zero biases and O(1) activations so that every term of the model is exercised."""
-    leaves, tree = jax.tree.flatten(params)
-    keys = jax.random.split(key, len(leaves))
-    return jax.tree.unflatten(
-        tree,
-        [scale * jax.random.normal(k, x.shape, x.dtype) for k, x in zip(keys, leaves, strict=True)],
-    )
+def _ce_loss(params, obs, labels, cfg):
+    logits = cnn.apply(params, obs, _pos(obs.shape[0]), cfg).logits
+    return optax.softmax_cross_entropy_with_integer_labels(logits, labels).mean()
 
 
-def test_shapes_and_params():
-    cfg = CNNConfig(k=3, channels=7, mlp_hidden=5)
-    params = cnn.init(jax.random.key(0), cfg, (H, W, C))
-    assert params["conv1_kernel"].shape == (3, 3, C + 1, 7)
-    assert params["conv2_kernel"].shape == (3, 3, 7, 1)
-    assert params["head_hidden"]["kernel"].shape == (H * W, 5)
-    out = cnn.apply(params, _obs(jax.random.key(1), b=4), _pos(4), cfg)
+# Shared by several tests, so that each (config, shape) compiles once per session.
+_loss_and_grad = jax.jit(jax.value_and_grad(_ce_loss), static_argnames="cfg")
+
+
+def _rel_err(a, b):
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-30))
+
+
+def test_shapes_and_params(small_params):
+    p = small_params
+    assert p["conv1_kernel"].shape == (3, 3, C + 1, 6)
+    assert p["conv1_bias"].shape == (6,)
+    assert p["conv2_kernel"].shape == (3, 3, 6, 1)
+    assert p["conv2_bias"].shape == (1,)
+    assert p["head_hidden"]["kernel"].shape == (H * W, 9)
+    assert p["head"]["kernel"].shape == (9, 8)
+    out = cnn.apply(p, _obs(1, b=4), _pos(4), SMALL)
     assert out.logits.shape == (4, 8) and out.logits.dtype == jnp.float32
     assert out.state.shape == (4, H, W) and out.state.dtype == jnp.float32
 
 
-def test_concat_obs_widens_mlp_input():
-    cfg = CNNConfig(k=2, channels=4, concat_obs=True)
-    params = cnn.init(jax.random.key(0), cfg, (H, W, C))
-    assert params["head_hidden"]["kernel"].shape == (H * W * (1 + C), cfg.mlp_hidden)
-    assert cnn.apply(params, _obs(jax.random.key(1)), _pos(), cfg).logits.shape == (2, 8)
+def test_init_matches_nn_conv_scale(paper_params):
+    """Kernels are lecun normal with fan in 3 * 3 * in_channels (as nn.Conv); biases zero."""
+    p = paper_params
+    np.testing.assert_allclose(np.std(p["conv1_kernel"]), np.sqrt(1 / 36), rtol=0.1)
+    np.testing.assert_allclose(np.std(p["conv2_kernel"]), np.sqrt(1 / 2250), rtol=0.1)
+    assert not np.any(p["conv1_bias"]) and not np.any(p["conv2_bias"])
 
 
-@pytest.mark.parametrize("k", [1, 4])
-def test_reference_matches_numpy(k):
-    cfg = CNNConfig(k=k, channels=6, mlp_hidden=9)
-    params = _randomise(jax.random.key(2), cnn.init(jax.random.key(0), cfg, (H, W, C)))
-    obs = _obs(jax.random.key(1), b=3)
-    out = cnn.apply(params, obs, _pos(3), cfg)
-    logits, state = _np_forward(params, obs, k)
+def test_concat_obs_widens_mlp_input(small_params):
+    cfg = CNNConfig(k=3, channels=6, mlp_hidden=9, concat_obs=True)
+    shapes = jax.eval_shape(lambda: cnn.init(jax.random.key(0), cfg, (H, W, C)))
+    assert shapes["head_hidden"]["kernel"].shape == (H * W * (1 + C), 9)
+    params = dict(small_params, head_hidden=_randomise(4, shapes["head_hidden"]))
+    obs = _obs(1)
+    out = cnn.apply(params, obs, _pos(), cfg)
+    p = jax.tree.map(lambda a: np.asarray(a, np.float64), params)
+    _, s = _np_forward(small_params, obs, 3)
+    x = np.concatenate([s.reshape(2, -1), np.asarray(obs).reshape(2, -1)], -1)
+    x = np.maximum(x @ p["head_hidden"]["kernel"] + p["head_hidden"]["bias"], 0)
+    np.testing.assert_allclose(out.logits, x @ p["head"]["kernel"] + p["head"]["bias"], rtol=1e-5)
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_matches_numpy(small_params, impl):
+    cfg = CNNConfig(k=3, channels=6, mlp_hidden=9, impl=impl)
+    obs = _obs(1, b=3)
+    out = cnn.apply(small_params, obs, _pos(3), cfg)
+    logits, state = _np_forward(small_params, obs, 3)
+    assert np.abs(state).max() > 0.1  # a non-trivial comparison
     np.testing.assert_allclose(out.state, state, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(out.logits, logits, rtol=1e-5, atol=1e-5)
 
 
-def test_default_k_is_the_vins():
-    cfg = CNNConfig()
-    assert cfg.resolved_k(20, 20) == vin.default_k(20, 20) == 29
+def test_default_k_is_the_vins(small_params):
+    assert CNNConfig().resolved_k(20, 20) == vin.default_k(20, 20) == 29
     assert CNNConfig(k=7).resolved_k(20, 20) == 7
-    # s_K depends on K: one more step changes the state image.
-    small = CNNConfig(channels=4, mlp_hidden=3)
-    params = _randomise(jax.random.key(2), cnn.init(jax.random.key(0), small, (H, W, C)))
-    obs = _obs(jax.random.key(1))
-    s_default = cnn.apply(params, obs, _pos(), small).state
-    _, s_np = _np_forward(params, obs, vin.default_k(H, W))
-    np.testing.assert_allclose(s_default, s_np, rtol=1e-4, atol=1e-5)
+    cfg = CNNConfig(channels=6, mlp_hidden=9, impl="fast")  # k=None: default_k(5, 6) = 8
+    obs = _obs(1)
+    _, s_np = _np_forward(small_params, obs, vin.default_k(H, W))
+    np.testing.assert_allclose(cnn.apply(small_params, obs, _pos(), cfg).state, s_np, rtol=1e-4)
 
 
 @pytest.mark.parametrize(
@@ -117,80 +163,114 @@ def test_config_validation_names_the_field(kwargs, field):
         CNNConfig(**kwargs)
 
 
-def test_apply_validation_names_the_argument():
-    cfg = CNNConfig(k=1, channels=3)
-    params = cnn.init(jax.random.key(0), cfg, (H, W, C))
-    obs = _obs(jax.random.key(1))
+def test_apply_validation_names_the_argument(small_params):
+    p, cfg = small_params, SMALL
+    obs = _obs(1)
     with pytest.raises(ValueError, match="^obs:"):
-        cnn.apply(params, obs[0], _pos(), cfg)
+        cnn.apply(p, obs[0], _pos(), cfg)
     with pytest.raises(ValueError, match="^obs:"):
-        cnn.apply(params, obs[..., :2], _pos(), cfg)
+        cnn.apply(p, obs[..., :2], _pos(), cfg)
     with pytest.raises(ValueError, match="^obs:"):
-        cnn.apply(params, obs.astype(jnp.int32), _pos(), cfg)
+        cnn.apply(p, obs.astype(jnp.int32), _pos(), cfg)
     with pytest.raises(ValueError, match="^obs:.*grid"):
-        cnn.apply(params, _obs(jax.random.key(1), h=H + 1), _pos(), cfg)
+        cnn.apply(p, _obs(1, h=H + 1), _pos(), cfg)
     with pytest.raises(ValueError, match="^position:"):
-        cnn.apply(params, obs, _pos(3), cfg)
+        cnn.apply(p, obs, _pos(3), cfg)
     with pytest.raises(ValueError, match="^position:"):
-        cnn.apply(params, obs, _pos().astype(jnp.float32), cfg)
+        cnn.apply(p, obs, _pos().astype(jnp.float32), cfg)
     with pytest.raises(ValueError, match="^obs:"):
         cnn.init(jax.random.key(0), cfg, (H, W, 2))
 
 
-def test_remat_same_values_and_grads():
-    obs = _obs(jax.random.key(1))
-    cfgs = [CNNConfig(k=3, channels=5, remat=r) for r in (False, True)]
-    params = _randomise(jax.random.key(2), cnn.init(jax.random.key(0), cfgs[0], (H, W, C)))
-
-    def loss(p, cfg):
-        return jnp.sum(cnn.apply(p, obs, _pos(), cfg).logits ** 2)
-
-    (l0, g0), (l1, g1) = (jax.value_and_grad(loss)(params, c) for c in cfgs)
+def test_remat_same_values_and_grads(small_params):
+    obs, labels = _obs(1), jnp.array([1, 6])
+    cfgs = [dataclasses.replace(SMALL, remat=r) for r in (False, True)]
+    (l0, g0), (l1, g1) = (_loss_and_grad(small_params, obs, labels, cfg=c) for c in cfgs)
     np.testing.assert_allclose(l0, l1, rtol=1e-6)
     chex.assert_trees_all_close(g0, g1, rtol=1e-5, atol=1e-7)
 
 
 @pytest.mark.parametrize("impl", IMPLS)
-def test_jit_compiles_once_and_vmap_matches(impl):
-    cfg = CNNConfig(k=2, channels=4, impl=impl)
-    params = cnn.init(jax.random.key(0), cfg, (H, W, C))
+def test_jit_compiles_once_and_batches(small_params, impl):
+    # (chex refuses to wrap a function whose qualified name contains "vmap.")
+    cfg = dataclasses.replace(SMALL, impl=impl)
+    chex.clear_trace_counter()
 
     @jax.jit
     @chex.assert_max_traces(n=1)
     def f(p, obs, pos):
         return cnn.apply(p, obs, pos, cfg).logits
 
-    obs = _obs(jax.random.key(1), b=6)
-    out = f(params, obs, _pos(6))
-    f(params, _obs(jax.random.key(2), b=6), _pos(6))  # new values, no retrace
-    g = jax.vmap(lambda o, q: cnn.apply(params, o, q, cfg).logits)
+    obs = _obs(1, b=6)
+    out = f(small_params, obs, _pos(6))
+    f(small_params, _obs(2, b=6), _pos(6))  # new values, no retrace
+    g = jax.jit(jax.vmap(lambda o, q: cnn.apply(small_params, o, q, cfg).logits))
     batched = g(obs.reshape(3, 2, H, W, C), _pos(6).reshape(3, 2, 2))
     np.testing.assert_allclose(batched.reshape(6, 8), out, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("impl", IMPLS)
-def test_one_adam_step_lowers_the_loss(impl):
-    cfg = CNNConfig(k=3, channels=8, mlp_hidden=16, impl=impl)
-    params = cnn.init(jax.random.key(0), cfg, (H, W, C))
-    obs = _obs(jax.random.key(1), b=8)
-    labels = jnp.arange(8) % 8
+def test_one_adam_step_lowers_the_loss(paper_params, impl):
+    cfg = dataclasses.replace(PAPER, impl=impl)
+    obs, labels = _obs(1, b=8), jnp.arange(8) % 8
     opt = optax.adam(1e-2)
-
-    def loss(p):
-        logits = cnn.apply(p, obs, _pos(8), cfg).logits
-        return optax.softmax_cross_entropy_with_integer_labels(logits, labels).mean()
-
-    @jax.jit
-    def step(p, s):
-        value, grads = jax.value_and_grad(loss)(p)
-        updates, s = opt.update(grads, s, p)
-        return optax.apply_updates(p, updates), s, value
-
-    state = opt.init(params)
-    params1, state, l0 = step(params, state)
+    l0, grads = _loss_and_grad(paper_params, obs, labels, cfg=cfg)
     assert jnp.isfinite(l0)
-    grads = jax.grad(loss)(params)
     # The gradient reaches the tied conv weights through the recurrence.
     assert float(jnp.abs(grads["conv1_kernel"]).max()) > 0
     assert float(jnp.abs(grads["conv2_kernel"]).max()) > 0
-    assert float(loss(params1)) < float(l0)
+
+    @jax.jit
+    def update(p, g):
+        updates, _ = opt.update(g, opt.init(p), p)
+        return optax.apply_updates(p, updates)
+
+    l1, _ = _loss_and_grad(update(paper_params, grads), obs, labels, cfg=cfg)
+    assert float(l1) < float(l0)
+
+
+@pytest.mark.parametrize("k, b, chunk", [(1, 1, 2), (5, 5, 2)])
+def test_fast_recurrence_matches_reference(k, b, chunk):
+    """Values and every gradient (obs included); K = 1 and K >= 3 (the backward's software
+    pipeline reads padding entries for its last two steps); chunk > b, and batch padding."""
+    rng = np.random.default_rng(k)
+    ch = 6
+    obs = _obs(k, b=b)
+    args = (obs,) + tuple(
+        jnp.asarray(sc * rng.standard_normal(shape), jnp.float32)
+        for sc, shape in [(0.4, (3, 3, C + 1, ch)), (0.3, (ch,)), (0.4, (3, 3, ch, 1)), (0.3, (1,))]
+    )
+    cot = jnp.asarray(rng.standard_normal((b, H, W)), jnp.float32)
+
+    @jax.jit
+    def value_and_vjp(args):
+        ref, ref_vjp = jax.vjp(lambda *a: cnn.recurrence_reference(*a, k), *args)
+        fast, fast_vjp = jax.vjp(lambda *a: cnn_fast.recurrence(*a, k, chunk=chunk), *args)
+        return ref, fast, ref_vjp(cot), fast_vjp(cot)
+
+    ref, fast, g_ref, g_fast = value_and_vjp(args)
+    assert float(jnp.abs(ref).max()) > 0.1  # a non-trivial comparison
+    assert _rel_err(fast, ref) < 1e-5
+    names = ("obs", "kernel1", "bias1", "kernel2", "bias2")
+    for name, gr, gf in zip(names, g_ref, g_fast, strict=True):
+        assert gf.shape == gr.shape, name
+        assert _rel_err(gf, gr) < 1e-5, name
+
+
+def test_fast_apply_matches_reference_with_paper_channels(paper_params):
+    """The full model at 250 channels: loss and every parameter gradient."""
+    cfgs = [dataclasses.replace(PAPER, impl=impl) for impl in ("reference", "fast")]
+    obs, labels = _obs(1, b=8), jnp.arange(8) % 8  # as in test_one_adam_step_lowers_the_loss
+    (l_ref, g_ref), (l_fast, g_fast) = (
+        _loss_and_grad(paper_params, obs, labels, cfg=c) for c in cfgs
+    )
+    assert abs(float(l_ref) - float(l_fast)) < 1e-5 * abs(float(l_ref))
+    fast = dict(jax.tree_util.tree_leaves_with_path(g_fast))
+    for path, gr in jax.tree_util.tree_leaves_with_path(g_ref):
+        assert _rel_err(fast[path], gr) < 1e-5, path
+
+
+def test_auto_impl_is_fast_on_cpu():
+    expected = "fast" if jax.default_backend() == "cpu" else "reference"
+    assert CNNConfig(impl="auto").resolved_impl == expected
+    assert CNNConfig(impl="reference").resolved_impl == "reference"

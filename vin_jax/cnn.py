@@ -29,6 +29,7 @@ XLA:CPU; "auto" picks it on the CPU backend and the lax.conv reference elsewhere
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import flax.linen as nn
@@ -172,6 +173,14 @@ def _recurrence(config: CNNConfig, obs, kernel1, bias1, kernel2, bias2, k):
     return recurrence_reference(obs, kernel1, bias1, kernel2, bias2, k, config.remat)
 
 
+def _conv_init(key: jax.Array, shape: tuple[int, ...], dtype=jnp.float32) -> jax.Array:
+    """Lecun normal for an HWIO kernel (fan in = H * W * I), as nn.Conv draws it, but drawn as a
+    [H * W * I, O] matrix (same distribution): XLA:CPU compiles rank-4 random draws very slowly
+    (about 10 s for a 3x3x4x7 one on this machine, against 1-2 s for rank 2)."""
+    fan_in = math.prod(shape[:-1])
+    return nn.initializers.lecun_normal()(key, (fan_in, shape[-1]), dtype).reshape(shape)
+
+
 class CNNModule(nn.Module):
     """The Flax module behind :func:`init` and :func:`apply`."""
 
@@ -181,8 +190,8 @@ class CNNModule(nn.Module):
     def __call__(self, obs: jax.Array) -> CNNOutput:
         cfg = self.config
         b, h, w, c = obs.shape
-        # The initialisers nn.Conv would use (lecun normal kernels, zero biases).
-        kinit, binit = nn.initializers.lecun_normal(), nn.initializers.zeros_init()
+        # nn.Conv's initialisers (lecun normal kernels, zero biases), see _conv_init.
+        kinit, binit = _conv_init, nn.initializers.zeros_init()
         kernel1 = self.param("conv1_kernel", kinit, (3, 3, c + 1, cfg.channels))
         bias1 = self.param("conv1_bias", binit, (cfg.channels,))
         kernel2 = self.param("conv2_kernel", kinit, (3, 3, cfg.channels, 1))

@@ -34,7 +34,15 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from experiments.vin_table1_data import densify, evaluate, group_by_goal, subsample, test_dataset
+from experiments.vin_table1_data import (
+    densify,
+    evaluate,
+    goal_paths,
+    group_by_goal,
+    subsample,
+    test_dataset,
+    tiled_maps,
+)
 from vin_jax import cnn, datasets, training, vin
 from vin_jax import original_data as od
 from vin_jax.datasets import Dataset
@@ -58,20 +66,22 @@ class Table1Experiment:
     r_kernel: int = 1  # reward layer kernel (original: 1x1)
     loss: str = "optimal_set"  # "label" (the original expert's move) or "optimal_set" (our BFS)
     optimizer: str = "adam"
-    learning_rate: float = 3e-3
+    learning_rate: float = 1e-2  # 3e-3 reached 95.6% on 16x16 in 60 epochs, 1e-2 99.4%
     batch_size: int = 32  # VIN: (map, goal) groups per step
-    vin_epochs: tuple[int, ...] = (30, 30, 12)
+    vin_epochs: tuple[int, ...] = (100, 80, 30)
     group_by_goal: bool = True  # one forward pass per (map, goal): the same samples, ~7x less work
     cnn_channels: int = 250
     cnn_learning_rate: float = 1e-3
     cnn_batch_size: int = 64
-    cnn_epochs: tuple[int, ...] = (3, 2, 2)
-    cnn_max_samples: tuple[int, ...] = (0, 30000, 8000)  # training states kept (0: all)
+    cnn_epochs: tuple[int, ...] = (2, 2, 2)
+    cnn_max_samples: tuple[int, ...] = (40000, 20000, 4000)  # training states kept (0: all)
+    cnn_eval_pairs: int = 100  # test instances rolled out after each CNN epoch (per-step: costly)
     cnn_state_instances: int = 300  # test instances for the CNN's per-state metrics (costly)
-    gen_maps: int = 5000  # 28x28 generated training maps (one goal each)
+    gen_maps: int = 5000  # 28x28 training maps (tiles or generated), one goal each
     gen_max_obstacles: int = 280  # inner obstacles uniform in [0, 280]: mean 20.7% as the test
-    gen_test_maps: int = 200  # generated held-out maps, an in-distribution check
-    dense_28: bool = True  # VIN on 28x28: supervise every reachable cell (our BFS), not a path
+    source_28: str = "tiles"  # 28x28 maps: "tiles" (of the 16x16 training maps) or "generator"
+    supervision_28: str = "paths"  # VIN, 28x28: "paths" (gen_starts paths per goal) or "dense"
+    gen_starts: int = 7  # paths to each goal, as the original files (~7)
     seed: int = 0
     eval_pairs: int = 300  # test instances rolled out after each epoch (the curve)
 
@@ -83,6 +93,12 @@ class Table1Experiment:
                 )
         if not set(self.sizes) <= set(SIZES) or not self.sizes:
             raise ValueError(f"sizes: expected a non-empty subset of {SIZES}, got {self.sizes}")
+        if self.source_28 not in ("tiles", "generator"):
+            raise ValueError(f"source_28: expected 'tiles' or 'generator', got {self.source_28!r}")
+        if self.supervision_28 not in ("paths", "dense"):
+            raise ValueError(
+                f"supervision_28: expected 'paths' or 'dense', got {self.supervision_28!r}"
+            )
         if not set(self.models) <= set(MODELS) or not self.models:
             raise ValueError(f"models: expected a non-empty subset of {MODELS}, got {self.models}")
 
@@ -99,8 +115,8 @@ PRESETS = {
         cnn_channels=16,
         cnn_epochs=(1, 1, 1),
         cnn_max_samples=(1500, 600, 200),
+        cnn_eval_pairs=50,
         gen_maps=200,
-        gen_test_maps=50,
         eval_pairs=100,
     ),
     "paper": Table1Experiment(),
@@ -141,7 +157,7 @@ def model_configs(exp: Table1Experiment, model: str, size: int):
         raise ValueError(f"models: unknown model {model!r}; expected one of {MODELS}")
     train = training.TrainConfig(
         optimizer=exp.optimizer, learning_rate=lr, batch_size=batch, epochs=epochs, loss=exp.loss,
-        seed=exp.seed, eval_pairs=exp.eval_pairs,
+        seed=exp.seed, eval_pairs=exp.eval_pairs if model == "vin" else exp.cnn_eval_pairs,
     )  # fmt: skip
     return cfg, train
 
@@ -154,14 +170,21 @@ def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[Dataset
         if model == "vin" and exp.group_by_goal:
             ds = group_by_goal(ds)
             info["grouped_by_goal"] = ds.num_pairs
-    else:
-        cfg = generated_config(exp)
-        ds, held = datasets.load_or_build(cfg, num_test_maps=exp.gen_test_maps, progress=True)
-        info = {"source": "generated", "config": cfg.to_dict(), "data": datasets.summary(ds)}
-        info["data"].pop("length_histogram")
-        if model == "vin" and exp.dense_28:
-            ds = densify(ds)
-            info["dense"] = True
+    else:  # no 28x28 training file: tiles of the original 16x16 maps, or our generator
+        if exp.source_28 == "tiles":
+            sources = np.asarray(od.load_train(16).obstacles)
+            maps = tiled_maps(sources, exp.gen_maps, size, exp.seed)
+            info = {"source": "tiles", "of": str(od.file_path(16)), "maps": exp.gen_maps}
+        else:
+            cfg = generated_config(exp)
+            maps, _ = datasets.load_or_build(cfg, num_test_maps=100, progress=True)  # test unused
+            info = {"source": "generated", "config": cfg.to_dict(), "maps": maps.num_maps}
+        inner = np.asarray(maps.obstacles)[:, 1:-1, 1:-1]
+        info["inner_density"] = float(inner.mean())
+        dense = model == "vin" and exp.supervision_28 == "dense"
+        # dense: every reachable cell (learns far slower, see the report); else paths per goal
+        ds = densify(maps) if dense else goal_paths(maps, exp.gen_starts, exp.seed)
+        info["supervision"] = "dense" if dense else f"{exp.gen_starts} paths per goal"
     if model == "cnn":
         ds = subsample(ds, exp.per_size("cnn_max_samples", size), exp.seed)
     info["samples"] = ds.num_samples
@@ -263,7 +286,7 @@ def summary_markdown(results: dict) -> str:
     runs = sorted(results["runs"].items(), key=lambda kv: order.get(kv[0], (0, 0)))
     for _, r in runs:
         f = r["final"]
-        src = "gen." if r["train_data"]["source"] == "generated" else "orig."
+        src = {"generated": "gen.", "tiles": "tiles"}.get(r["train_data"]["source"], "orig.")
         lines.append(
             f"| {r['size']}x{r['size']} (K={r['k']}) | {r['model'].upper()} | {f['success']:.1%} | "
             f"{r['paper_success']:.1%} | {f['traj_diff']:.3f} | {f['strict_success']:.1%} | "

@@ -115,6 +115,90 @@ def densify(ds: Dataset) -> Dataset:
     )
 
 
+def goal_paths(ds: Dataset, starts: int, seed: int) -> Dataset:
+    """One pair per (map, goal) of ``ds`` holding our BFS expert's paths from ``starts`` uniformly
+    random cells (with replacement, among those that reach the goal) to it, as the original files
+    hold ~7 paths per goal: one VIN pass scores them all. Paths in order, states in path order.
+    Only ``ds``'s maps and goals are read; a goal that no cell reaches is dropped."""
+    key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
+    uniq = np.unique(key, axis=0)
+    dist, opt = bfs_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
+    reach = ((dist > 0) & (dist < bfs.UNREACHABLE)).reshape(len(uniq), -1)
+    keep = reach.any(1)
+    uniq, dist, opt, reach = uniq[keep], dist[keep], opt[keep], reach[keep]
+    labels = np.argmax(opt, -1)
+    n, h, w = dist.shape
+    pick = (np.random.default_rng([seed, 5]).random((n, starts)) * reach.sum(1)[:, None]).astype(
+        int
+    )
+    cum = np.cumsum(reach, 1)
+    flat = np.array([np.searchsorted(cum[i], pick[i] + 1) for i in range(n)])  # k-th reachable cell
+    group = np.repeat(np.arange(n), starts)
+    r, c = (x.reshape(-1) for x in np.unravel_index(flat, (h, w)))
+    rows = []  # (group, path, t, row, col)
+    for t in range(int(dist[group, r, c].max())):
+        d = dist[group, r, c]
+        on = np.flatnonzero(d > 0)
+        rows.append(np.stack([group[on], on, np.full(len(on), t), r[on], c[on]], 1))
+        a = labels[group, r, c]
+        r, c = np.where(d > 0, r + MOVES[a, 0], r), np.where(d > 0, c + MOVES[a, 1], c)
+    rows = np.concatenate(rows)
+    rows = rows[np.lexsort((rows[:, 2], rows[:, 1]))]  # path by path (paths are in group order)
+    g, pr, pc = rows[:, 0], rows[:, 3], rows[:, 4]
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=uniq[:, 0].astype(np.int32),
+        start=np.stack(np.unravel_index(flat[:, 0], (h, w)), 1).astype(np.int32),
+        goal=uniq[:, 1:].astype(np.int32),
+        length=np.bincount(g, minlength=n).astype(np.int32),
+        sample_pair=g.astype(np.int32),
+        position=np.stack([pr, pc], 1).astype(np.int32),
+        label=labels[g, pr, pc].astype(np.int32),
+        optimal=opt[g, pr, pc],
+        distance=dist[g, pr, pc].astype(np.int32),
+    )
+
+
+def tiled_maps(sources: np.ndarray, num_maps: int, size: int, seed: int) -> Dataset:
+    """``num_maps`` size x size maps with a wall ring whose inside is a 2 x 2 tiling of random
+    crops of ``sources`` (bool[M, n, n] maps with a ring, e.g. the original 16x16 training maps),
+    each crop randomly rotated and flipped, and one random free goal per map: maps with the
+    original's blob obstacles at sizes it has no training file for. Only maps, ``pair_map`` and
+    ``goal`` are set (no samples): feed it to :func:`goal_paths`."""
+    inner = size - 2
+    tile = (inner + 1) // 2
+    src = sources[:, 1:-1, 1:-1]
+    if tile > src.shape[1]:
+        raise ValueError(
+            f"size: a {size}x{size} map needs {tile}x{tile} crops of {src.shape[1:]} insides"
+        )
+    rng = np.random.default_rng([seed, 6])
+    maps = np.ones((num_maps, size, size), bool)
+    for i in range(num_maps):
+        quad = []
+        for m, (r0, c0), k, flip in zip(
+            rng.integers(0, len(src), 4),
+            rng.integers(0, src.shape[1] - tile + 1, (4, 2)),
+            rng.integers(0, 4, 4),
+            rng.integers(0, 2, 4),
+            strict=True,
+        ):
+            t = np.rot90(src[m, r0 : r0 + tile, c0 : c0 + tile], k)
+            quad.append(t[:, ::-1] if flip else t)
+        full = np.block([[quad[0], quad[1]], [quad[2], quad[3]]])
+        maps[i, 1:-1, 1:-1] = full[:inner, :inner]
+    free = ~maps.reshape(num_maps, -1)
+    pick = (rng.random(num_maps) * free.sum(1)).astype(int)
+    flat = np.array([np.searchsorted(np.cumsum(f), p + 1) for f, p in zip(free, pick, strict=True)])
+    goal = np.stack(np.unravel_index(flat, (size, size)), 1).astype(np.int32)
+    none = np.zeros(0, np.int32)
+    return Dataset(
+        obstacles=maps, pair_map=np.arange(num_maps, dtype=np.int32), start=goal, goal=goal,
+        length=np.zeros(num_maps, np.int32), sample_pair=none, position=np.zeros((0, 2), np.int32),
+        label=none, optimal=np.zeros((0, 8), bool), distance=none,
+    )  # fmt: skip
+
+
 def test_dataset(test: od.TestSet) -> Dataset:
     """The test instances as a Dataset: each demonstration's states, its moves as labels, our
     BFS optimal sets and distances (for the per-state accuracy and prediction loss)."""

@@ -208,6 +208,59 @@ def test_generated_dataset_has_ring_and_dense_labels():
         np.testing.assert_array_equal(ref[nxt[:, 0], nxt[:, 1]], ref[want[:, 0], want[:, 1]] - 1)
 
 
+def test_goal_paths_follow_the_expert_to_the_goal():
+    cfg = dataclasses.replace(
+        t1.generated_config(t1.PRESETS["quick"]),
+        grid=GridWorldConfig(10, 10, 40, wall_ring=True),
+        num_maps=12,
+    )
+    ds = datasets.build_dataset(jax.random.key(2), cfg)
+    gp = lib.goal_paths(ds, starts=3, seed=0)
+    assert gp.num_pairs == 12 and (np.bincount(gp.sample_pair) == gp.length).all()
+    pos, sp = np.asarray(gp.position), np.asarray(gp.sample_pair)
+    goal = np.asarray(gp.goal)[sp]
+    nxt = pos + MOVES[np.asarray(gp.label)]
+    ends = (nxt == goal).all(1)
+    for i in np.flatnonzero(~ends):  # a path goes on with its next state
+        assert sp[i + 1] == sp[i] and (nxt[i] == pos[i + 1]).all()
+    np.testing.assert_array_equal(ends, np.asarray(gp.distance) == 1)
+    assert ends.sum() == 12 * 3  # three paths to each goal
+    for i in range(len(pos)):
+        o = np.asarray(ds.obstacles)[gp.pair_map[sp[i]]]
+        ref = bfs.numpy_bfs(o, tuple(goal[i]), corner_cutting=True)
+        assert ref[tuple(pos[i])] == gp.distance[i] and gp.optimal[i, gp.label[i]]
+
+
+def _symmetries(x):
+    for k in range(4):
+        r = np.rot90(x, k)
+        yield r
+        yield r[:, ::-1]
+
+
+def test_tiled_maps_are_crops_of_the_sources():
+    rng = np.random.default_rng(0)
+    sources = rng.random((3, 16, 16)) < 0.3
+    sources[:, [0, -1]] = sources[:, :, [0, -1]] = True
+    tiled = lib.tiled_maps(sources, 6, 28, seed=1)
+    o = np.asarray(tiled.obstacles)
+    assert o.shape == (6, 28, 28) and o[:, [0, -1]].all() and o[:, :, [0, -1]].all()
+    crops = [
+        sym
+        for src in sources
+        for r0 in range(2)
+        for c0 in range(2)
+        for sym in _symmetries(src[1 + r0 : 14 + r0, 1 + c0 : 14 + c0])
+    ]
+    for m in o:
+        for r, c in ((1, 1), (1, 14), (14, 1), (14, 14)):
+            assert any((m[r : r + 13, c : c + 13] == x).all() for x in crops)
+    g = np.asarray(tiled.goal)
+    assert not o[np.arange(6), g[:, 0], g[:, 1]].any()  # goals are free
+    with pytest.raises(ValueError, match="size"):
+        lib.tiled_maps(sources, 2, 40, seed=0)
+
+
 def test_group_by_goal_keeps_the_samples():
     _need("gridworld_8.mat")
     ds = od.load_train(8)
@@ -232,11 +285,16 @@ def test_presets_and_flags_parse():
     assert exp == t1.PRESETS["paper"] and str(out) == "runs/vin_table1/paper" and not resume
     assert exp.k == (10, 20, 36) and exp.sizes == (8, 16, 28) and exp.models == ("vin", "cnn")
     exp, _, resume = t1.parse_args(
-        ["--sizes", "28", "--models", "vin", "--k", "10", "20", "40", "--dense-28", "false",
+        ["--sizes", "28", "--models", "vin", "--k", "10", "20", "40", "--supervision-28", "dense",
          "--learning-rate", "0.01", "--resume"]
     )  # fmt: skip
     assert exp.sizes == (28,) and exp.models == ("vin",) and exp.per_size("k", 28) == 40
-    assert exp.dense_28 is False and exp.learning_rate == 0.01 and resume
+    assert (
+        exp.source_28 == "tiles"
+        and exp.supervision_28 == "dense"
+        and exp.learning_rate == 0.01
+        and resume
+    )
     vin_cfg, train_cfg = t1.model_configs(exp, "vin", 28)
     assert vin_cfg.k == 40 and not vin_cfg.include_agent and vin_cfg.r_kernel == 1
     assert train_cfg.learning_rate == 0.01

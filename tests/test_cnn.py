@@ -156,6 +156,7 @@ def test_default_k_is_the_vins(small_params):
         ({"concat_obs": 1}, "concat_obs"),
         ({"remat": None}, "remat"),
         ({"impl": "cudnn"}, "impl"),
+        ({"chunk": 0}, "chunk"),
     ],
 )
 def test_config_validation_names_the_field(kwargs, field):

@@ -57,6 +57,7 @@ class CNNConfig:
         (fast on the CPU backend, reference elsewhere).
       remat: rematerialise the scan body in the reference (the fast path always recomputes the
         hidden layer in its backward and stores only the state images).
+      chunk: maps per chunk in the fast path (cache blocking; see :mod:`vin_jax.cnn_fast`).
     """
 
     k: int | None = None
@@ -67,11 +68,12 @@ class CNNConfig:
     concat_obs: bool = False
     impl: str = "reference"
     remat: bool = False
+    chunk: int = 2
 
     def __post_init__(self):
         if self.k is not None and (not _is_int(self.k) or self.k < 1):
             raise ValueError(f"k: expected an int >= 1 or None, got {self.k!r}")
-        for name in ("channels", "num_actions", "mlp_hidden"):
+        for name in ("channels", "num_actions", "mlp_hidden", "chunk"):
             v = getattr(self, name)
             if not _is_int(v) or v < 1:
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
@@ -169,7 +171,7 @@ def _recurrence(config: CNNConfig, obs, kernel1, bias1, kernel2, bias2, k):
     if config.resolved_impl == "fast":
         from vin_jax import cnn_fast
 
-        return cnn_fast.recurrence(obs, kernel1, bias1, kernel2, bias2, k)
+        return cnn_fast.recurrence(obs, kernel1, bias1, kernel2, bias2, k, config.chunk)
     return recurrence_reference(obs, kernel1, bias1, kernel2, bias2, k, config.remat)
 
 

@@ -282,8 +282,10 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
             / train_cfg.batch_size
             if res.metrics
             else None,
+            # In path mode a "sample" is a pair whose whole path is scored: count states.
             "samples_per_second_mean": total_states
-            / max(sum(m["epoch_seconds"] for m in res.metrics), 1e-9),
+            / max(sum(m["epoch_seconds"] for m in res.metrics), 1e-9)
+            * (ds.num_samples / ds.num_pairs if training.uses_path_mode(model_cfg) else 1.0),
             "curve_strict": [m.get("strict_success") for m in res.metrics],
         }
         curves[variant] = [m.get("strict_success", np.nan) for m in res.metrics]

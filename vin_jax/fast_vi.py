@@ -87,6 +87,16 @@ def _stencil(planes, weights: jax.Array, base=None) -> list[jax.Array]:
     return out
 
 
+def _stencil_planes(planes, weights: jax.Array, base=None) -> jax.Array:
+    """``_stencil`` as one [L, H, W, B] array: a smaller program (compiles faster), a little slower
+    to run; for the one-off stencils outside the iteration loop."""
+    out = base
+    for t, p in enumerate(planes):
+        term = weights[t].reshape((-1,) + (1,) * p.ndim) * p[None]
+        out = term if out is None else out + term
+    return out
+
+
 def _max_argmax(q) -> tuple[jax.Array, jax.Array]:
     """Elementwise max over a list of planes and the first channel that reaches it (int8)."""
     best, idx = q[0], jnp.zeros(q[0].shape, jnp.int8)
@@ -149,7 +159,7 @@ def _backward(carry, q_r, w_v, vs, offs):
     is materialised once and not recomputed inside each consumer.
     """
     num_q = w_v.shape[1]
-    idx_last = _step(q_r, w_v, vs[-1], offs)[1]
+    idx_last = _max_argmax(_stencil_planes(_shifted(vs[-1], offs), w_v, base=q_r))[1]
     earlier = jnp.concatenate([jnp.zeros_like(vs[:1]), vs[:-1]])
 
     def body(carry, x):
@@ -158,7 +168,7 @@ def _backward(carry, q_r, w_v, vs, offs):
         g_q = _one_hot_times(idx, g_v, num_q)
         g_wv = g_wv + _weight_grad(jnp.stack(_shifted(v_prev, offs)), g_q)
         g_v = _stencil_transpose(g_q, w_v, offs)
-        idx = _step(q_r, w_v, v_prev2, offs)[1]
+        idx = _max_argmax(_stencil_planes(_shifted(v_prev2, offs), w_v, base=q_r))[1]
         return (g_v, g_qr + g_q, g_wv, idx), None
 
     out = jax.lax.scan(body, (*carry, idx_last), (vs, earlier), reverse=True)[0]
@@ -168,14 +178,14 @@ def _backward(carry, q_r, w_v, vs, offs):
 @functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5))
 def _vi_planes(r, w_r, w_v, k, offs, remat):
     """K steps of VI on planes: r [H, W, B], w_r, w_v [T, L] -> (q [L, H, W, B], v [H, W, B])."""
-    q_r = jnp.stack(_stencil(_shifted(r, offs), w_r))
+    q_r = _stencil_planes(_shifted(r, offs), w_r)
     v = _run(q_r, w_v, jnp.zeros_like(r), k - 1, offs, keep=False)[0]
-    q = _stencil(_shifted(v, offs), w_v, base=q_r)
-    return jnp.stack(q), _max_argmax(q)[0]
+    q = _stencil_planes(_shifted(v, offs), w_v, base=q_r)
+    return q, _max_argmax(q)[0]
 
 
 def _vi_fwd(r, w_r, w_v, k, offs, remat):
-    q_r = jnp.stack(_stencil(_shifted(r, offs), w_r))
+    q_r = _stencil_planes(_shifted(r, offs), w_r)
     v0 = jnp.zeros_like(r)
     n = k - 1
     if not remat:
@@ -188,9 +198,9 @@ def _vi_fwd(r, w_r, w_v, k, offs, remat):
             return _run(q_r, w_v, v, length, offs, keep=False)[0], v
 
         v, saved = jax.lax.scan(segment, v, None, length=count)
-    q = _stencil(_shifted(v, offs), w_v, base=q_r)
+    q = _stencil_planes(_shifted(v, offs), w_v, base=q_r)
     v_out, idx = _max_argmax(q)
-    return (jnp.stack(q), v_out), (r, w_r, w_v, q_r, v, idx, saved)
+    return (q, v_out), (r, w_r, w_v, q_r, v, idx, saved)
 
 
 def _vi_bwd(k, offs, remat, res, cotangents):
@@ -260,6 +270,12 @@ def value_iteration(
     return jnp.transpose(q, (3, 1, 2, 0)), jnp.transpose(v, (2, 0, 1))
 
 
+def _inside(n: int, deltas, dtype) -> jax.Array:
+    """[len(deltas), n]: 1 where 0 <= i + delta < n."""
+    i = jnp.arange(n)[None] + jnp.asarray(deltas)[:, None]
+    return ((i >= 0) & (i < n)).astype(dtype)
+
+
 def reward_image(
     obs: jax.Array, h_kernel: jax.Array, h_bias: jax.Array, r_kernel: jax.Array
 ) -> jax.Array:
@@ -285,7 +301,11 @@ def reward_image(
     taps = jnp.moveaxis(taps, 3, 1).reshape(kh * kw * c, -1)  # [(U, C), H * W * B]
     y = jnp.dot(fold.reshape(rh * rw, kh * kw * c), taps, precision=_HI)
     y = y.reshape(rh * rw, h, w, -1)
-    inside = jnp.stack(_shifted(jnp.ones((h, w), x.dtype), r_offs))  # [P, H, W]
-    bias = jnp.tensordot(w_r @ h_bias.astype(x.dtype), inside, axes=1, precision=_HI)
+    # Tap (dr, dc) of the reward kernel sees the hidden bias only where (i + dr, j + dc) is on the
+    # grid; that indicator is separable: rows[dr, i] * cols[dc, j].
+    beta = jnp.dot(w_r, h_bias.astype(x.dtype), precision=_HI).reshape(rh, rw)
+    rows = _inside(h, [dr for dr, _ in r_offs[::rw]], x.dtype)
+    cols = _inside(w, [dc for _, dc in r_offs[:rw]], x.dtype)
+    bias = jnp.dot(jnp.dot(rows.T, beta, precision=_HI), cols, precision=_HI)
     reward = _shift_sum(list(y), r_offs) + bias[..., None]
     return jnp.transpose(reward, (2, 0, 1))

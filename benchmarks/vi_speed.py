@@ -1,0 +1,393 @@
+"""Planning and training throughput of the VIN, reference formulation against the fast one.
+
+    python -m benchmarks.vi_speed              # the full sweep (tens of minutes on 2 shared cores)
+    python -m benchmarks.vi_speed --quick      # 1-2 minutes: 8x8 and 20x20, 3x3 kernels
+    python -m benchmarks.vi_speed --sizes 20 --ks 10,30,60 --batches 128 --kernels 3
+
+The model is the paper's VIN (l_h = 150, l_q = 10, 2 input channels: goal and obstacles, a linear
+head, attention at the agent's cell) on random maps, for each case (grid size S, iterations K,
+batch B, transition kernel k x k) and each impl ("reference": lax.conv and autodiff; "fast":
+vin_jax.fast_vi):
+  * plan: ``argmax(vin.apply(...).logits)``, jitted.
+  * train: forward, cross-entropy, backward and an optax Adam update, jitted.
+  * numpy: K steps of a vectorised NumPy value iteration (shifted multiply-adds over the whole
+    batch, float32) on the same reward images: the VI module alone, a floor to compare against.
+Timing: ``jit(f).lower(...)`` and ``.compile()`` timed apart; one warm-up call; then repeats of
+``f(...)`` with ``block_until_ready`` until ``--min-time`` seconds and ``--repeats`` calls have
+passed (at most ``--max-repeats``): median, min and max seconds per call; samples/s = B / median.
+Memory: the compiled executable's ``memory_analysis()`` (temporaries, arguments, outputs) and the
+process's peak RSS (``resource.getrusage``) after each case.
+
+Writes one JSON line per measurement (with jax/flax versions, device, date, load average) to
+benchmarks/results/vi_speed.jsonl, a table of this run to benchmarks/results/vi_speed.md and a
+plot of cost against grid size and K to benchmarks/results/vi_speed.png. The machine is shared:
+the fast/reference ratios, measured minutes apart in the same run, are the numbers to compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import platform
+import resource
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from vin_jax import vin
+
+RESULTS = os.path.join(os.path.dirname(__file__), "results")
+IMPLS = ("reference", "fast")
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One benchmark point. ``k=None``: the paper's rule, ``vin.default_k(size, size)``."""
+
+    size: int
+    k: int | None
+    batch: int
+    kernel: int = 3
+    remat: bool = False
+
+    @property
+    def resolved_k(self) -> int:
+        return self.k if self.k is not None else vin.default_k(self.size, self.size)
+
+    def config(self, impl: str) -> vin.VINConfig:
+        return vin.VINConfig(
+            k=self.resolved_k, l_h=150, l_q=10, num_actions=8, kernel_size=self.kernel,
+            include_agent=False, impl=impl, remat=self.remat,
+        )  # fmt: skip
+
+
+def random_batch(case: Case, seed: int = 0):
+    """Observations float32[B, S, S, 2] (goal, obstacles), agent cells, expert-like labels."""
+    rng = np.random.default_rng(seed)
+    b, s = case.batch, case.size
+    obstacles = rng.random((b, s, s)) < 0.15
+    goal = np.zeros((b, s, s), np.float32)
+    goal[np.arange(b), rng.integers(0, s, b), rng.integers(0, s, b)] = 1.0
+    obs = np.stack([goal, obstacles.astype(np.float32)], axis=-1)
+    pos = rng.integers(0, s, (b, 2)).astype(np.int32)
+    labels = rng.integers(0, 8, b).astype(np.int32)
+    return jnp.asarray(obs), jnp.asarray(pos), jnp.asarray(labels)
+
+
+def make_fns(cfg: vin.VINConfig):
+    opt = optax.adam(1e-3)
+
+    def plan(params, obs, pos):
+        return jnp.argmax(vin.apply(params, obs, pos, cfg).logits, axis=-1)
+
+    def train(params, opt_state, obs, pos, labels):
+        def loss(p):
+            logits = vin.apply(p, obs, pos, cfg).logits
+            return optax.softmax_cross_entropy_with_integer_labels(logits, labels).mean()
+
+        value, grads = jax.value_and_grad(loss)(params)
+        updates, opt_state = opt.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, value
+
+    return opt, plan, train
+
+
+def time_calls(fn, args, min_time: float, repeats: int, max_repeats: int) -> list[float]:
+    jax.block_until_ready(fn(*args))  # warm-up
+    times, start = [], time.perf_counter()
+    while len(times) < max_repeats and (
+        len(times) < repeats or time.perf_counter() - start < min_time
+    ):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t)
+    return times
+
+
+def memory(compiled) -> dict:
+    try:
+        m = compiled.memory_analysis()
+    except Exception:  # not every backend reports it
+        return {}
+    fields = ("temp_size_in_bytes", "argument_size_in_bytes", "output_size_in_bytes")
+    return {f.replace("_size_in_bytes", "_bytes"): int(getattr(m, f, 0) or 0) for f in fields}
+
+
+def measure_jax(case: Case, impl: str, mode: str, opts) -> dict:
+    cfg = case.config(impl)
+    obs, pos, labels = random_batch(case)
+    params = vin.init(jax.random.key(0), cfg, obs.shape[1:])
+    opt, plan, train = make_fns(cfg)
+    if mode == "plan":
+        fn, args = plan, (params, obs, pos)
+    else:
+        fn, args = train, (params, opt.init(params), obs, pos, labels)
+    t0 = time.perf_counter()
+    lowered = jax.jit(fn).lower(*args)
+    t1 = time.perf_counter()
+    compiled = lowered.compile()
+    t2 = time.perf_counter()
+    times = time_calls(compiled, args, opts.min_time, opts.repeats, opts.max_repeats)
+    return {
+        "lower_s": t1 - t0, "compile_s": t2 - t1, "times_s": times, **memory(compiled),
+    }  # fmt: skip
+
+
+def numpy_value_iteration(reward: np.ndarray, kernel_r, kernel_v, k: int) -> np.ndarray:
+    """V_K of the VI module in vectorised NumPy (float32): reward [B, H, W] -> [B, H, W]."""
+    kh, kw, _, num_q = kernel_v.shape
+    ph, pw = (kh - 1) // 2, (kw - 1) // 2
+    b, h, w = reward.shape
+
+    def taps(x):
+        xp = np.zeros((b, h + kh - 1, w + kw - 1), np.float32)
+        xp[:, ph : ph + h, pw : pw + w] = x
+        return [xp[:, u : u + h, v : v + w] for u in range(kh) for v in range(kw)]
+
+    def stencil(x, kernel, base):
+        q = base.copy()
+        for t, plane in enumerate(taps(x)):
+            q += kernel.reshape(kh * kw, num_q)[t][:, None, None, None] * plane[None]
+        return q
+
+    q_r = stencil(reward, kernel_r, np.zeros((num_q, b, h, w), np.float32))
+    v = np.zeros_like(reward)
+    for _ in range(k):
+        v = stencil(v, kernel_v, q_r).max(axis=0)
+    return v
+
+
+def measure_numpy(case: Case, opts) -> dict:
+    rng = np.random.default_rng(0)
+    reward = rng.standard_normal((case.batch, case.size, case.size)).astype(np.float32)
+    shape = (case.kernel, case.kernel, 1, 10)
+    kr, kv = (0.1 * rng.standard_normal(shape)).astype(np.float32), None
+    kv = (0.1 * rng.standard_normal(shape)).astype(np.float32)
+    k = case.resolved_k
+    times, start = [], time.perf_counter()
+    while len(times) < opts.max_repeats and (
+        len(times) < max(1, opts.repeats // 2) or time.perf_counter() - start < opts.min_time / 2
+    ):
+        t = time.perf_counter()
+        numpy_value_iteration(reward, kr, kv, k)
+        times.append(time.perf_counter() - t)
+    return {"times_s": times}
+
+
+def machine() -> dict:
+    import flax
+
+    return {
+        "jax": jax.__version__, "flax": flax.__version__, "device": str(jax.devices()[0]),
+        "device_kind": jax.devices()[0].device_kind, "platform": platform.platform(),
+        "cpu_count": os.cpu_count(), "python": platform.python_version(),
+    }  # fmt: skip
+
+
+def record(case: Case, impl: str, mode: str, result: dict, run_id: str, meta: dict) -> dict:
+    times = result.pop("times_s")
+    median = statistics.median(times)
+    return {
+        "run": run_id, "date": datetime.datetime.now(datetime.UTC).isoformat(), **meta,
+        "loadavg": list(os.getloadavg()), "case": dataclasses.asdict(case),
+        "k": case.resolved_k, "impl": impl, "mode": mode, "n": len(times),
+        "median_s": median, "min_s": min(times), "max_s": max(times),
+        "samples_per_s": case.batch / median, "maxrss_mb": peak_rss_mb(), **result,
+    }  # fmt: skip
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def cases(opts) -> list[Case]:
+    """The sweep: sizes at the default K; K and batch sweeps at 20x20; kernels; remat at 64x64."""
+    if opts.quick:
+        return [Case(8, None, 32), Case(20, None, 128), Case(20, 10, 32)]
+    out = [Case(s, None, b) for s in opts.sizes for b in opts.batches]
+    out += [Case(20, k, 128) for k in opts.ks]
+    out += [Case(s, None, 32, kernel) for kernel in opts.kernels if kernel != 3 for s in (20, 28)]
+    out += [Case(64, 100, 64, 3, remat=True)]
+    seen, unique = set(), []
+    for c in out:
+        if c not in seen and c.kernel <= c.size:
+            seen.add(c)
+            unique.append(c)
+    return unique
+
+
+def run(opts) -> list[dict]:
+    meta, run_id = machine(), datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S")
+    rows = []
+    for case in cases(opts):
+        modes = ["plan", "train"] if case.size < 64 or case.remat else ["plan"]
+        for mode in modes:
+            for impl in opts.impls:
+                if case.remat and impl == "reference" and mode == "train" and opts.skip_slow:
+                    continue
+                res = measure_jax(case, impl, mode, opts)
+                rows.append(record(case, impl, mode, res, run_id, meta))
+                print(line(rows[-1]), flush=True)
+        if not case.remat:
+            rows.append(record(case, "numpy", "plan", measure_numpy(case, opts), run_id, meta))
+            print(line(rows[-1]), flush=True)
+    return rows
+
+
+def line(r: dict) -> str:
+    c = r["case"]
+    mem = r.get("temp_bytes")
+    return (
+        f"{c['size']:3d}x{c['size']:<3d} K={r['k']:<3d} B={c['batch']:<4d} k={c['kernel']:<2d}"
+        f"{' remat' if c['remat'] else ''} {r['mode']:5s} {r['impl']:9s} "
+        f"{r['samples_per_s']:10.0f}/s  median {r['median_s'] * 1e3:8.2f} ms "
+        f"[{r['min_s'] * 1e3:.2f}, {r['max_s'] * 1e3:.2f}] n={r['n']}"
+        + (f"  compile {r['compile_s']:.2f} s" if "compile_s" in r else "")
+        + (f"  temp {mem / 2**20:.0f} MiB" if mem is not None else "")
+    )
+
+
+def _rate(r) -> str:
+    return f"{r['samples_per_s']:.0f}" if r else "-"
+
+
+def _pair(ref, fast, field, scale=1.0, fmt="{:.2f}") -> str:
+    vals = [fmt.format(r[field] * scale) if r and field in r else "-" for r in (ref, fast)]
+    return " / ".join(vals)
+
+
+def table(rows: list[dict]) -> str:
+    """Markdown: one line per (case, mode), reference and fast side by side, their ratio."""
+    by_key = {}
+    for r in rows:
+        key = (tuple(sorted(r["case"].items())), r["mode"])
+        by_key.setdefault(key, {})[r["impl"]] = r
+    head = (
+        "| map | K | B | kernel | mode | reference /s | fast /s | fast / ref | numpy VI /s | "
+        "compile ref / fast (s) | temp MiB ref / fast | median fast ms [min, max] |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    out = []
+    for (case_items, mode), impls in by_key.items():
+        if mode == "plan" and set(impls) == {"numpy"}:
+            continue
+        case = dict(case_items)
+        ref, fast = impls.get("reference"), impls.get("fast")
+        numpy_row = by_key.get((case_items, "plan"), {}).get("numpy") if mode == "plan" else None
+
+        ratio = f"{fast['samples_per_s'] / ref['samples_per_s']:.1f}x" if ref and fast else "-"
+        spread = (
+            f"{fast['median_s'] * 1e3:.1f} [{fast['min_s'] * 1e3:.1f}, {fast['max_s'] * 1e3:.1f}]"
+            if fast
+            else "-"
+        )
+        k = next(iter(impls.values()))["k"]
+        out.append(
+            f"| {case['size']}x{case['size']} | {k} | {case['batch']} | {case['kernel']}x"
+            f"{case['kernel']}{' remat' if case['remat'] else ''} | {mode} | {_rate(ref)} | "
+            f"{_rate(fast)} | {ratio} | {_rate(numpy_row)} | {_pair(ref, fast, 'compile_s')} | "
+            f"{_pair(ref, fast, 'temp_bytes', 2**-20, '{:.0f}')} | {spread} |"
+        )
+    return head + "\n".join(out) + "\n"
+
+
+def plot(rows: list[dict], path: str) -> None:
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    sweeps = [
+        (axes[0], "size", lambda c: c["k"] is None and c["kernel"] == 3 and not c["remat"]),
+        (axes[1], "k", lambda c: c["size"] == 20 and c["batch"] == 128 and c["kernel"] == 3),
+    ]
+    for ax, xname, keep in sweeps:
+        for impl, mode, style in (
+            ("reference", "train", "r-o"), ("fast", "train", "b-o"),
+            ("reference", "plan", "r--s"), ("fast", "plan", "b--s"), ("numpy", "plan", "k:^"),
+        ):  # fmt: skip
+            pts = sorted(
+                (r["case"]["size"] if xname == "size" else r["k"], 1e3 * r["median_s"] / r["case"]["batch"])
+                for r in rows
+                if r["impl"] == impl and r["mode"] == mode and keep(r["case"])
+                and (xname == "k" or r["case"]["batch"] == max_batch(rows, r["case"]["size"]))
+            )  # fmt: skip
+            if pts:
+                ax.plot(*zip(*pts, strict=True), style, label=f"{impl} {mode}")
+        ax.set_xlabel("grid size S (K = default)" if xname == "size" else "K (20x20, B = 128)")
+        ax.set_ylabel("ms per sample")
+        ax.set_yscale("log")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_xscale("log", base=2)
+    axes[1].legend(fontsize=8)
+    fig.suptitle("VIN cost per sample (median; lower is better)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def max_batch(rows, size) -> int:
+    return max(
+        r["case"]["batch"]
+        for r in rows
+        if r["case"]["size"] == size and r["case"]["k"] is None and r["case"]["kernel"] == 3
+    )
+
+
+def parse(argv=None):
+    def ints(s):
+        return [int(x) for x in s.split(",") if x]
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="a 1-2 minute run")
+    p.add_argument("--sizes", type=ints, default=[8, 16, 20, 28, 64])
+    p.add_argument("--ks", type=ints, default=[10, 20, 30, 40, 60], help="K sweep at 20x20")
+    p.add_argument("--batches", type=ints, default=[32, 128])
+    p.add_argument("--kernels", type=ints, default=[3, 5, 20])
+    p.add_argument("--impls", type=lambda s: s.split(","), default=list(IMPLS))
+    p.add_argument("--repeats", type=int, default=5, help="at least this many timed calls")
+    p.add_argument("--max-repeats", type=int, default=30)
+    p.add_argument("--min-time", type=float, default=1.0, help="keep timing for this long (s)")
+    p.add_argument("--skip-slow", action="store_true", help="no reference train with remat")
+    p.add_argument("--out", default=RESULTS)
+    p.add_argument("--no-plot", action="store_true")
+    opts = p.parse_args(argv)
+    if opts.quick:
+        opts.repeats, opts.max_repeats, opts.min_time = 3, 10, 0.3
+    return opts
+
+
+def main(argv=None) -> None:
+    opts = parse(argv)
+    os.makedirs(opts.out, exist_ok=True)
+    load = os.getloadavg()
+    rows = run(opts)
+    with open(os.path.join(opts.out, "vi_speed.jsonl"), "a") as f:
+        for r in rows:
+            f.write(json.dumps(r) + "\n")
+    m = rows[0]
+    header = (
+        f"# VI speed ({'quick' if opts.quick else 'full'} run {m['run']})\n\n"
+        f"jax {m['jax']}, flax {m['flax']}, {m['device_kind']} ({m['cpu_count']} cores), "
+        f"{m['date'][:19]} UTC. Load average at start {load[0]:.1f}, at end "
+        f"{os.getloadavg()[0]:.1f} (a shared machine: compare ratios). Samples/s = B / median "
+        "time per call; plan = forward + argmax; train = forward, backward, Adam; numpy VI = the "
+        "value iteration alone in vectorised NumPy. Peak RSS "
+        f"{peak_rss_mb():.0f} MiB. Command: `python -m benchmarks.vi_speed"
+        f"{' --quick' if opts.quick else ''}`.\n\n"
+    )
+    with open(os.path.join(opts.out, "vi_speed.md"), "w") as f:
+        f.write(header + table(rows))
+    if not opts.no_plot:
+        plot(rows, os.path.join(opts.out, "vi_speed.png"))
+    print(table(rows))
+
+
+if __name__ == "__main__":
+    main()

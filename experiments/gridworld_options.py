@@ -71,7 +71,7 @@ class OptionsExperiment:
     sweep_kernel: str = "5x5"  # the metacontroller's kernel in the sweep
     sweep_epochs: int | None = None  # epochs of each sweep run (None: epochs)
     pictures: bool = True
-    impl: str = "reference"  # VIN implementation ("reference", "fast", "auto")
+    impl: str = "auto"  # VIN implementation ("reference", "fast", "auto": fast where supported)
 
     def __post_init__(self):
         known = tuple(options.KERNEL_VARIANTS)

@@ -67,8 +67,10 @@ def _observations(obstacles, start, goal, include_agent):
     )
 
 
-@pytest.mark.parametrize("include_agent", [False, True])
-def test_hand_set_5x5_metacontroller_is_exact_value_iteration(include_agent):
+@pytest.mark.parametrize(
+    ("impl", "include_agent"), [("reference", False), ("reference", True), ("fast", False)]
+)
+def test_hand_set_5x5_metacontroller_is_exact_value_iteration(impl, include_agent):
     size, k = 8, 20
     obstacles, start, goal = random_maps(4, 6, size, 18)
     obs = _observations(obstacles, start, goal, include_agent)
@@ -80,6 +82,7 @@ def test_hand_set_5x5_metacontroller_is_exact_value_iteration(include_agent):
         kernel_size=5,
         head="linear",
         include_agent=include_agent,
+        impl=impl,
     )
     params = metacontroller_planner(config, obs.shape[1:])
     out = jax.jit(vin.apply, static_argnums=3)(params, obs, start, config)

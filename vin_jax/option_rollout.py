@@ -258,7 +258,8 @@ def evaluate(params, model_config, ds, corner_cutting: bool = True, pairs=None) 
         corner_cutting,
     )
     out = summarize(m)
-    out.update(training.state_accuracy(params, model_config, ds, pairs))
+    # Chunks of 1024 states: a learning curve's few hundred pairs need one, not 4096.
+    out.update(training.state_accuracy(params, model_config, ds, pairs, chunk=1024))
     return out
 
 

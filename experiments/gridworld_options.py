@@ -87,8 +87,8 @@ class OptionsExperiment:
 
 
 PRESETS = {
-    # ~5 minutes on 2 busy shared CPU cores (the VI with 24 channels and a 5x5 kernel costs ~3x
-    # the flat VIN's). The sweep reuses the 5x5 run at the default K (17).
+    # 7 trainings of 6 epochs; 11.5 min on 2 CPU cores shared at load 15-17, mostly compiling
+    # (an epoch takes 1-2 s once compiled). The sweep reuses the 5x5 run at the default K (17).
     "quick": OptionsExperiment(
         size=12,
         max_obstacles=20,

@@ -2,6 +2,8 @@
 score 100% through the option evaluation; training through ``training.train``; the experiment's
 flags."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -138,6 +140,13 @@ def test_hand_set_metacontroller_through_option_evaluation_scores_100_percent(fl
         else:  # ties go to the lowest index: moves only
             assert m["option_fraction"] == 0.0
             assert m["decisions_mean"] == pytest.approx(ds.length.mean())
+    # With the agent channel the rollout runs the VIN at every step (not one plan per pair).
+    agent = dataclasses.replace(config, include_agent=True)
+    params = metacontroller_planner(agent, (7, 7, 3), prefer_options=True)
+    pairs = np.arange(0, ds.num_pairs, 4)
+    m = option_rollout.evaluate(params, agent, ds, pairs=pairs)
+    assert m["pairs"] == len(pairs) and m["strict_success"] == 1.0
+    assert m["label_accuracy"] == 1.0 and m["option_fraction"] > 0.5
 
 
 # --- training -----------------------------------------------------------------------------

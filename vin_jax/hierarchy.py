@@ -2,7 +2,7 @@
 
 - Sub-controllers: one VIN per option (3x3 kernels, 8 primitive moves, no agent channel), each
   with its own parameters; the 9 parameter sets are stacked on a leading axis and vmapped. Each
-  plans on its option's window (:mod:`vin_jax.hierarchy_data`: the goal channel marks the option's
+  plans on its option's window (:mod:`vin_jax.hierarchy_windows`: the goal channel marks the option's
   targets, the obstacle channel everything outside its region); one forward pass gives its move
   at every cell of the room.
 - Metacontroller: a VIN over options only: 9 Q channels read directly as 9 logits, large
@@ -35,7 +35,7 @@ import jax.numpy as jnp
 
 from vin_jax import four_rooms as fr
 from vin_jax import four_rooms_options as fo
-from vin_jax import hierarchy_data as hd
+from vin_jax import hierarchy_windows as hw
 from vin_jax import vin
 from vin_jax.gridworld import observation
 from vin_jax.moves import step
@@ -155,7 +155,7 @@ def meta_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOu
 
 def init_subcontrollers(key: jax.Array, config: vin.VINConfig, size: int) -> dict:
     """Nine stacked parameter sets (leading axis: the option) for ``size x size`` maps."""
-    w = hd.window_size(size)
+    w = hw.window_size(size)
     keys = jax.random.split(key, NUM_OPTIONS)
     return jax.tree.map(lambda *x: jnp.stack(x), *[vin.init(k, config, (w, w, 2)) for k in keys])
 
@@ -190,10 +190,10 @@ class Plan(NamedTuple):
 
 def sub_action_maps(params: dict, config: vin.VINConfig, fmap: fr.FourRoomsMap) -> jax.Array:
     """int32[9, H, W]: each learned sub-controller's greedy move, -1 outside its region."""
-    win = hd.option_windows(fmap)
-    out = sub_apply(params, hd.sub_observation(win.obstacles, win.targets)[:, None], config)
+    win = hw.option_windows(fmap)
+    out = sub_apply(params, hw.sub_observation(win.obstacles, win.targets)[:, None], config)
     act = jnp.where(win.obstacles, -1, jnp.argmax(out.policy_logits[:, 0], axis=-1))
-    return jax.vmap(lambda a, o: hd.paste(a, o, fmap.size, -1))(act.astype(jnp.int32), win.origin)
+    return jax.vmap(lambda a, o: hw.paste(a, o, fmap.size, -1))(act.astype(jnp.int32), win.origin)
 
 
 def meta_logits_image(params: dict, config: vin.VINConfig, fmap: fr.FourRoomsMap) -> jax.Array:

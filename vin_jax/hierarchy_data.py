@@ -1,34 +1,23 @@
-"""Data for the four-rooms hierarchy (paper sections 2.5.2, 2.7-2.8): windows and three datasets.
+"""Data for the four-rooms hierarchy (paper sections 2.5.2, 2.7-2.8), built from the same maps.
 
-Sub-controller windows. Option o plans inside its room (``four_rooms_options``: its region is the
-room's cells plus the gaps of the room's two segments). Its VIN sees a ``w x w`` window, ``w = m + 3``
-(``m = size // 2``; 19 for size 33): the room's bounding box with its walls and one more ring. Input
-channels (goal first, as in ``gridworld.observation`` without the agent):
+Sub-controllers (window coordinates, see :mod:`vin_jax.hierarchy_windows`), one Dataset per
+option: ``obstacles`` bool[N, w, w] is the obstacle channel of map n; a pair is a start drawn
+uniformly from the option's available cells (``sub_starts`` per map) and the target its path ends
+on (``goal``); its samples are the states along the option's multi-source BFS path (the
+``option_model`` labels, optimal moves and distances). :class:`SubData` also holds the goal
+channels and, per (option, map), the expert's move at every cell of the window, so that one
+forward pass per window can score all of its paths (or all of its cells).
 
-    goal channel      the option's target cells (its segment's gaps; goal option: the goal)
-    obstacle channel  every window cell outside the option's region (walls, the other rooms, the
-                      grid's outside): the sub-controller can only plan inside its room
+Metacontroller: full-grid (start, goal) pairs (``pairs_per_map`` per map). ``path``: the samples
+are the decision states of the SMDP expert's option path, ``label`` its option, ``optimal``
+bool[S, 9] every option whose Q equals the option-level optimum there, ``distance`` the
+option-level cost-to-go. ``states``: the same for every decision state of the pair (the start and
+every open gap), not only those on the path.
 
-A translation-equivariant conv cannot tell one wall segment from another from the obstacles
-alone, so the targets are marked; the sub-controller still has to find the nearest one. The window
-of room r has the same origin for every map (``window_origins``); the goal option's window is the
-goal's room. Cropping makes the sub-controllers ~3x cheaper than full-grid inputs and changes
-nothing they can see: every other cell would be marked an obstacle anyway.
+Flat: the same pairs with the primitive BFS expert, for a flat 8-move VIN.
 
-Three datasets (each a :class:`vin_jax.datasets.Dataset`), built from the same maps:
-
-- sub-controllers, one Dataset per option, in window coordinates: ``obstacles`` bool[N, w, w] is
-  the obstacle channel of map n; a pair is a start drawn uniformly from the option's available
-  cells (``sub_starts`` per map) and the target its BFS path ends on (``goal``); samples are the
-  states along the option's multi-source BFS path (``option_model`` labels / optimal / distance).
-  The goal channels are :attr:`SubData.targets`.
-- metacontroller: full-grid pairs (``pairs_per_map`` per map); samples are the decision states of
-  the SMDP expert's option path, ``label`` its option, ``optimal`` bool[S, 9] every option whose Q
-  equals the option-level optimum there, ``distance`` the option-level cost-to-go.
-- flat: the same pairs with the primitive BFS expert (``length`` = BFS length), for a flat VIN.
-
-Map ``i`` of a split uses ``fold_in(key, i)``; the test split skips layouts that are in the
-training split (paper: "without overlap").
+Map ``i`` of a split uses ``fold_in(key, i)``; the test split skips layouts of the training split
+(paper: "without overlap").
 """
 
 from __future__ import annotations
@@ -36,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import sys
+import time
 from typing import NamedTuple
 
 import jax
@@ -45,6 +35,7 @@ import numpy as np
 from vin_jax import bfs, datasets
 from vin_jax import four_rooms as fr
 from vin_jax import four_rooms_options as fo
+from vin_jax import hierarchy_windows as hw
 from vin_jax.datasets import Dataset
 
 NUM_OPTIONS = fo.NUM_OPTIONS
@@ -82,80 +73,6 @@ class DataConfig:
 
 
 # ---------------------------------------------------------------------------------------------
-# Windows.
-
-
-def window_size(size: int) -> int:
-    """w = size // 2 + 3: a room's bounding box (walls included) plus one ring."""
-    return size // 2 + 3
-
-
-def window_origins(size: int) -> np.ndarray:
-    """int32[5, 2]: full-grid (row, col) of window cell (0, 0) for room r at row r (row 0 unused)."""
-    m = size // 2
-    return np.array([[-1, -1], [-1, -1], [-1, m - 1], [m - 1, m - 1], [m - 1, -1]], np.int32)
-
-
-def option_rooms(fmap: fr.FourRoomsMap) -> jax.Array:
-    """int32[9]: the room each option plans in (the goal option: the goal's room)."""
-    goal_room = jnp.maximum(fmap.room[fmap.goal[0], fmap.goal[1]], 1)
-    return jnp.append(jnp.asarray(fo.OPTION_ROOM[:-1]), goal_room).astype(jnp.int32)
-
-
-def crop(image: jax.Array, origin: jax.Array, w: int, fill) -> jax.Array:
-    """``image[origin + (i, j)]`` for i, j < w (image [H, W, ...]); ``fill`` one cell off the grid."""
-    pad = [(1, 1), (1, 1)] + [(0, 0)] * (image.ndim - 2)
-    padded = jnp.pad(image, pad, constant_values=fill)
-    start = (origin[0] + 1, origin[1] + 1) + (0,) * (image.ndim - 2)
-    return jax.lax.dynamic_slice(padded, start, (w, w) + image.shape[2:])
-
-
-def paste(window: jax.Array, origin: jax.Array, size: int, fill) -> jax.Array:
-    """The inverse of :func:`crop`: a [size, size, ...] image holding ``window`` at ``origin``."""
-    canvas = jnp.full((size + 2, size + 2) + window.shape[2:], fill, window.dtype)
-    start = (origin[0] + 1, origin[1] + 1) + (0,) * (window.ndim - 2)
-    return jax.lax.dynamic_update_slice(canvas, window, start)[1:-1, 1:-1]
-
-
-class OptionWindows(NamedTuple):
-    """The 9 sub-controllers' inputs on one map (w = window size).
-
-    Attributes:
-      obstacles: bool[9, w, w], True outside the option's region.
-      targets: bool[9, w, w], the option's target cells.
-      origin: int32[9, 2], full-grid (row, col) of each window's cell (0, 0).
-    """
-
-    obstacles: jax.Array
-    targets: jax.Array
-    origin: jax.Array
-
-
-def option_windows(fmap: fr.FourRoomsMap, model: fo.OptionModel | None = None) -> OptionWindows:
-    """The sub-controllers' windows on ``fmap`` (``model``: a precomputed ``option_model``)."""
-    fr.check_map(fmap)
-    size = fmap.size
-    regions = fo.option_regions(fmap) if model is None else model.regions
-    targets = fo.option_targets(fmap) if model is None else model.targets
-    origin = jnp.asarray(window_origins(size))[option_rooms(fmap)]
-    w = window_size(size)
-    win = jax.vmap(lambda img, o, f: crop(img, o, w, f), in_axes=(0, 0, None))
-    return OptionWindows(win(~regions, origin, True), win(targets, origin, False), origin)
-
-
-def sub_observation(obstacles: jax.Array, targets: jax.Array) -> jax.Array:
-    """float32[..., w, w, 2]: (goal channel = targets, obstacle channel) from bool[..., w, w]."""
-    return jnp.stack([targets, obstacles], axis=-1).astype(jnp.float32)
-
-
-def maps_from_obstacles(obstacles: jax.Array, start: jax.Array, goal: jax.Array) -> fr.FourRoomsMap:
-    """The FourRoomsMap of a four-rooms obstacle image (bool[H, W]; gaps are its free wall cells)."""
-    cells = fr.segment_cells(obstacles.shape[-1])
-    gaps = ~obstacles[cells[..., 0], cells[..., 1]]
-    return fr.make_map(gaps, start, goal)
-
-
-# ---------------------------------------------------------------------------------------------
 # Generation (jitted, vmapped over a chunk of maps).
 
 
@@ -185,12 +102,28 @@ def _along(path_pos: jax.Array, *images: jax.Array) -> list[jax.Array]:
     return [img[path_pos[:, 0], path_pos[:, 1]] for img in images]
 
 
+def _meta_rows(values: fo.SMDPValues, model: fo.OptionModel, cells: jax.Array) -> dict:
+    """The metacontroller's samples at ``cells`` (int32[D, 2])."""
+    r, c = cells[:, 0], cells[:, 1]
+    q, v = values.q[:, r, c].T, values.value[r, c]
+    available = model.available[:, r, c].T
+    return dict(
+        position=cells,
+        label=values.label[r, c],
+        optimal=(q == v[:, None]) & (q < fo.UNREACHABLE) & available,
+        available=available,
+        distance=v,
+    )
+
+
 @functools.partial(jax.jit, static_argnames=("config", "pairs", "sub_starts"))
 def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_starts: int):
     cc = config.corner_cutting
     size = config.size
     max_flat = 4 * size  # longer than any four-rooms BFS path (checked on the host)
     max_sub = size  # longer than any in-room path (checked on the host)
+    gap_cells = jnp.asarray(fr.segment_cells(size).reshape(-1, 2))
+    w = hw.window_size(size)
 
     def one_map(i):
         k_gaps, k_pairs, k_sub = jax.random.split(jax.random.fold_in(key, i), 3)
@@ -202,30 +135,27 @@ def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_start
             model = fo.option_model(fmap, cc)
             values = fo.smdp_values(fmap, cc, model)
             path = _expert_path(values, model, start, 4 * config.segment_length + 1)
-            cells = path.cells[:-1]
-            r, c = cells[:, 0], cells[:, 1]
-            q, v = values.q[:, r, c].T, values.value[r, c]
-            available = model.available[:, r, c].T
             meta = dict(
-                position=cells,
-                label=path.options,
-                optimal=(q == v[:, None]) & (q < fo.UNREACHABLE) & available,
-                available=available,
-                distance=v,
+                _meta_rows(values, model, path.cells[:-1]),
                 smdp_cost=path.cost,
                 decisions=path.length,
             )
+            cells = jnp.concatenate([start[None], gap_cells])
+            states = _meta_rows(values, model, cells)
+            is_gap = gap_segment[cells[:, 0], cells[:, 1]] > 0
+            states["valid"] = (is_gap.at[0].set(True)) & (states["label"] >= 0)
             dist = bfs.distance_map(obstacles, goal, cc)
             optimal = bfs.optimal_actions(obstacles, dist, cc)
             fpath = bfs.shortest_path(bfs.expert_labels(optimal), dist, start, max_flat)
             fpos = fpath.positions[:-1]
             flat = dict(position=fpos, label=fpath.actions, length=dist[start[0], start[1]])
             flat["optimal"], flat["distance"] = _along(fpos, optimal, dist)
-            return dict(start=start, goal=goal, meta=meta, flat=flat), (fmap, model)
+            out = dict(start=start, goal=goal, meta=meta, states=states, flat=flat)
+            return out, (fmap, model)
 
         out, (fmaps, models) = jax.vmap(one_pair)(jax.random.split(k_pairs, pairs))
         fmap0, model0 = jax.tree.map(lambda x: x[0], (fmaps, models))
-        windows = option_windows(fmap0, model0)
+        win = hw.option_windows(fmap0, model0)
 
         def one_option(k, o):
             def one_start(ks):
@@ -244,10 +174,17 @@ def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_start
                     distance=dst,
                 )
 
-            return jax.vmap(one_start)(jax.random.split(k, sub_starts))
+            paths = jax.vmap(one_start)(jax.random.split(k, sub_starts))
+            origin = win.origin[o]
+            cells = dict(
+                cell_labels=hw.crop(model0.labels[o], origin, w, -1),
+                cell_optimal=hw.crop(model0.optimal[o], origin, w, False),
+                cell_available=hw.crop(model0.available[o], origin, w, False),
+            )
+            return dict(paths, **cells)
 
         sub = jax.vmap(one_option)(jax.random.split(k_sub, NUM_OPTIONS), jnp.arange(NUM_OPTIONS))
-        sub = dict(sub, windows=windows.obstacles, targets=windows.targets, origin=windows.origin)
+        sub = dict(sub, windows=win.obstacles, targets=win.targets, origin=win.origin)
         return dict(obstacles=obstacles, sub=sub, **out)
 
     return jax.vmap(one_map)(indices)
@@ -257,11 +194,13 @@ def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_start
 # Host-side assembly.
 
 
-def _flat_rows(lengths: np.ndarray, rows: dict[str, np.ndarray], max_len: int) -> dict:
-    """Keep the first ``lengths[p]`` entries of each pair's padded [P, max_len, ...] rows."""
-    if len(lengths) and int(lengths.max()) > max_len:
-        raise AssertionError(f"a path of {int(lengths.max())} steps exceeds the bound {max_len}")
-    mask = np.arange(max_len)[None, :] < lengths[:, None]
+def _flat_rows(counts: np.ndarray, rows: dict[str, np.ndarray], mask=None) -> dict:
+    """Keep the first ``counts[p]`` entries (or those of ``mask``) of each pair's [P, D, ...] rows."""
+    d = next(iter(rows.values())).shape[1]
+    if mask is None:
+        if len(counts) and int(counts.max()) > d:
+            raise AssertionError(f"a path of {int(counts.max())} steps exceeds the bound {d}")
+        mask = np.arange(d)[None, :] < counts[:, None]
     return {k: v[mask] for k, v in rows.items()}
 
 
@@ -288,6 +227,9 @@ class SubData(NamedTuple):
       obstacles: bool[9, N, w, w], the obstacle channel of each (option, map).
       targets: bool[9, N, w, w], the goal channel (the option's target cells).
       origin: int32[9, N, 2], the window's full-grid origin.
+      labels: int32[9, N, w, w], the expert's move at every cell (-1 off the region, on targets).
+      optimal: bool[9, N, w, w, 8], every optimal move at every cell.
+      initiation: bool[9, N, w, w], the cells where the option can be started.
       datasets: 9 Datasets (``obstacles`` = ``obstacles[o]``; ``goal`` = the target the path
         reaches; ``length`` = its BFS distance; no pair where the option is unavailable).
     """
@@ -295,16 +237,29 @@ class SubData(NamedTuple):
     obstacles: np.ndarray
     targets: np.ndarray
     origin: np.ndarray
+    labels: np.ndarray
+    optimal: np.ndarray
+    initiation: np.ndarray
     datasets: tuple[Dataset, ...]
 
 
 class MetaData(NamedTuple):
-    """The metacontroller's data: ``dataset`` (optimal bool[S, 9]; ``length``: the BFS length),
-    ``available`` bool[S, 9] (options available at each sample), ``smdp_cost`` int32[P] (the
-    option-level optimal cost of each pair) and ``maps`` (a batched FourRoomsMap, one per pair)."""
+    """The metacontroller's data.
 
-    dataset: Dataset
-    available: np.ndarray
+    Attributes:
+      path: Dataset of the SMDP expert's decision states (optimal bool[S, 9]; ``length`` the BFS
+        length; ``distance`` the option-level cost-to-go).
+      path_available: bool[S, 9], the options available at each of its samples.
+      states: Dataset of every decision state of each pair (the start and every open gap).
+      states_available: bool[S', 9].
+      smdp_cost: int32[P], the option-level optimal cost of each pair.
+      maps: a batched FourRoomsMap, one per pair.
+    """
+
+    path: Dataset
+    path_available: np.ndarray
+    states: Dataset
+    states_available: np.ndarray
     smdp_cost: np.ndarray
     maps: fr.FourRoomsMap
 
@@ -315,36 +270,40 @@ class Split(NamedTuple):
     flat: Dataset
 
 
-def _assemble(parts: list[dict], size: int) -> Split:
-    cat = {}
-    for key in ("obstacles", "start", "goal"):
-        cat[key] = np.concatenate([p[key] for p in parts])
-    meta = {k: np.concatenate([p["meta"][k] for p in parts]) for k in parts[0]["meta"]}
-    flat = {k: np.concatenate([p["flat"][k] for p in parts]) for k in parts[0]["flat"]}
-    sub = {k: np.concatenate([p["sub"][k] for p in parts]) for k in parts[0]["sub"]}
-    n, pairs = cat["start"].shape[:2]
-    pair_map = np.repeat(np.arange(n), pairs)
-    start, goal = cat["start"].reshape(-1, 2), cat["goal"].reshape(-1, 2)
-    flat = {k: v.reshape(n * pairs, *v.shape[2:]) for k, v in flat.items()}
-    meta = {k: v.reshape(n * pairs, *v.shape[2:]) for k, v in meta.items()}
+def _assemble(parts: list[dict]) -> Split:
+    def cat(key):
+        return jax.tree.map(lambda *x: np.concatenate(x), *[p[key] for p in parts])
 
-    f_len = flat.pop("length")
-    flat_ds = _dataset(
-        cat["obstacles"], pair_map, start, goal, f_len, f_len,
-        _flat_rows(f_len, flat, flat["position"].shape[1]),
-    )  # fmt: skip
+    obstacles, start, goal = cat("obstacles"), cat("start"), cat("goal")
+    n, pairs = start.shape[:2]
+
+    def per_pair(tree):
+        return jax.tree.map(lambda v: v.reshape(n * pairs, *v.shape[2:]), tree)
+
+    meta, states, flat = per_pair(cat("meta")), per_pair(cat("states")), per_pair(cat("flat"))
+    pair_map = np.repeat(np.arange(n), pairs)
+    start, goal = start.reshape(-1, 2), goal.reshape(-1, 2)
+
+    length = flat.pop("length")
+    flat_ds = _dataset(obstacles, pair_map, start, goal, length, length, _flat_rows(length, flat))
     decisions = meta.pop("decisions")
     if (decisions < 1).any():
         raise AssertionError("a pair without an option path (start and goal are connected)")
     smdp_cost = meta.pop("smdp_cost")
-    rows = _flat_rows(decisions, meta, meta["position"].shape[1])
-    available = rows.pop("available")
-    meta_ds = _dataset(cat["obstacles"], pair_map, start, goal, f_len, decisions, rows)
-    maps = jax.vmap(maps_from_obstacles)(
-        jnp.asarray(cat["obstacles"][pair_map]), jnp.asarray(start), jnp.asarray(goal)
+    rows = _flat_rows(decisions, meta)
+    path_avail = rows.pop("available")
+    path_ds = _dataset(obstacles, pair_map, start, goal, length, decisions, rows)
+    valid = states.pop("valid")
+    rows = _flat_rows(None, states, valid)
+    states_avail = rows.pop("available")
+    states_ds = _dataset(obstacles, pair_map, start, goal, length, valid.sum(1), rows)
+    maps = jax.vmap(hw.maps_from_obstacles)(
+        jnp.asarray(obstacles[pair_map]), jnp.asarray(start), jnp.asarray(goal)
     )
-    meta_data = MetaData(meta_ds, available, smdp_cost, jax.tree.map(np.asarray, maps))
+    maps = jax.tree.map(np.asarray, maps)
+    meta_data = MetaData(path_ds, path_avail, states_ds, states_avail, smdp_cost, maps)
 
+    sub = cat("sub")
     per_option = []
     for o in range(NUM_OPTIONS):
         s = {k: v[:, o] for k, v in sub.items()}  # [N, starts, ...]
@@ -355,16 +314,22 @@ def _assemble(parts: list[dict], size: int) -> Split:
             k: s[k].reshape(-1, *s[k].shape[2:])[keep]
             for k in ("position", "label", "optimal", "distance")
         }
-        length = s["length"].reshape(-1)[keep]
-        rows = _flat_rows(length, rows, rows["position"].shape[1])
+        length_o = s["length"].reshape(-1)[keep]
+        rows = _flat_rows(length_o, rows)
         pair_map_o = np.repeat(np.arange(n), s["valid"].shape[1])[keep]
         start_o = (s["start"] - origin).reshape(-1, 2)[keep]
         end_o = (s["end"] - origin).reshape(-1, 2)[keep]
-        per_option.append(_dataset(s["windows"], pair_map_o, start_o, end_o, length, length, rows))
+        per_option.append(
+            _dataset(s["windows"], pair_map_o, start_o, end_o, length_o, length_o, rows)
+        )
+    move = lambda k: np.moveaxis(sub[k], 1, 0)  # noqa: E731 ([N, 9, ...] -> [9, N, ...])
     sub_data = SubData(
-        np.moveaxis(sub["windows"], 1, 0),
-        np.moveaxis(sub["targets"], 1, 0),
-        np.moveaxis(sub["origin"], 1, 0),
+        move("windows"),
+        move("targets"),
+        move("origin"),
+        move("cell_labels"),
+        move("cell_optimal"),
+        move("cell_available"),
         tuple(per_option),
     )
     return Split(sub_data, meta_data, flat_ds)
@@ -372,6 +337,7 @@ def _assemble(parts: list[dict], size: int) -> Split:
 
 def _generate(key, config: DataConfig, num_maps: int, exclude: set | None, chunk: int, name: str):
     parts, seen, kept, candidates = [], set(), 0, 0
+    t0 = time.perf_counter()
     while kept < num_maps:
         if candidates > 100 * num_maps + 1000:
             raise ValueError(f"config: too few distinct layouts for {num_maps} {name} maps")
@@ -393,9 +359,9 @@ def _generate(key, config: DataConfig, num_maps: int, exclude: set | None, chunk
         keep = np.asarray(sel, int)
         parts.append(jax.tree.map(lambda x: x[keep], out))  # noqa: B023 (used at once)
         kept += len(sel)
-        sys.stderr.write(f"\r{name}: {kept}/{num_maps} maps")
+        sys.stderr.write(f"\r{name}: {kept}/{num_maps} maps ({time.perf_counter() - t0:.0f}s)")
     sys.stderr.write("\n")
-    return _assemble(parts, config.rooms.size), seen
+    return _assemble(parts), seen
 
 
 class HierarchyData(NamedTuple):

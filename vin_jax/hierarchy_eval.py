@@ -23,11 +23,15 @@ import numpy as np
 from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy as hier
 from vin_jax import hierarchy_data as hd
+from vin_jax import hierarchy_windows as hw
 from vin_jax import vin
 from vin_jax.gridworld import observation
 from vin_jax.moves import step
 
-FAILURES = ("hit", "strayed", "stuck", "step_cap", "wrong_option", "budget")
+# Failure causes, in the order a failed rollout is attributed to the first that applies: a blocked
+# move; leaving the option's region; no available option; an option stopped by the cap; a
+# sub-controller taking more moves than its BFS distance (a detour or a loop); a non-optimal option.
+FAILURES = ("hit", "strayed", "stuck", "step_cap", "sub_detour", "wrong_option", "budget")
 PLANS = ("learned", "expert_meta", "expert_sub", "expert")
 
 
@@ -59,7 +63,13 @@ def _eval_fn(
             q = values.q[oc, pos[:, 0], pos[:, 1]]
             optimal = q == values.value[pos[:, 0], pos[:, 1]]
             choices = model.available[:, pos[:, 0], pos[:, 1]].sum(0) > 1
-            return ro, ro.decisions & optimal, ro.decisions & choices
+            # Moves of the running option so far against its BFS distance from where it started.
+            t = jnp.arange(max_steps)
+            began = jax.lax.cummax(jnp.where(ro.decisions, t, 0))
+            from_cell = pos[began]
+            cost = model.cost[oc, from_cell[:, 0], from_cell[:, 1]]
+            detour = jnp.any((ro.options >= 0) & (t - began + 1 > cost))
+            return ro, ro.decisions & optimal, ro.decisions & choices, detour
 
         return jax.vmap(one)(maps, budget)
 
@@ -84,7 +94,7 @@ def evaluate_hierarchy(
     for p in plans:
         if p not in PLANS:
             raise ValueError(f"plans: unknown plan {p!r}; expected some of {PLANS}")
-    length = np.asarray(data.dataset.length)
+    length = np.asarray(data.path.length)
     cost = np.asarray(data.smdp_cost)
     maps = data.maps
     n = len(length)
@@ -92,7 +102,7 @@ def evaluate_hierarchy(
     for plan in plans:
         kind_meta = plan in ("learned", "expert_sub")
         kind_sub = plan in ("learned", "expert_meta")
-        out = {k: [] for k in ("steps", "reached", "hit", "strayed", "stuck", "capped")}
+        out = {k: [] for k in ("steps", "reached", "hit", "strayed", "stuck", "capped", "detour")}
         out.update(decisions=[], optimal=[], choices=[], optimal_choices=[], options=[])
         rollouts = []
         order = np.argsort(length, kind="stable")
@@ -104,10 +114,13 @@ def evaluate_hierarchy(
             run = _eval_fn(sub_cfg, meta_cfg, max_steps, option_cap, corner_cutting, kind_meta,
                            kind_sub)  # fmt: skip
             m = jax.tree.map(lambda x, j=idx_p: jnp.asarray(x[j]), maps)
-            ro, opt, cho = jax.device_get(run(sub_params, meta_params, m, jnp.asarray(budget)))
+            ro, opt, cho, detour = jax.device_get(
+                run(sub_params, meta_params, m, jnp.asarray(budget))
+            )
             k = len(idx)
             for name in ("steps", "reached", "hit", "strayed", "stuck", "capped"):
                 out[name].append(np.asarray(getattr(ro, name))[:k])
+            out["detour"].append(detour[:k])
             out["decisions"].append(ro.decisions[:k].sum(1))
             out["optimal"].append(opt[:k].sum(1))
             out["choices"].append(cho[:k].sum(1))
@@ -132,6 +145,7 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
         "strayed": r["strayed"] & ~r["hit"],
         "stuck": r["stuck"],
         "step_cap": r["capped"] > 0,
+        "sub_detour": r["detour"],
         "wrong_option": wrong,
     }
     seen = np.zeros_like(ok)
@@ -160,6 +174,7 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
         ),
         "decisions_per_pair": mean(r["decisions"]),
         "capped_options": int(r["capped"].sum()),
+        "pairs_with_sub_detour": int(r["detour"].sum()),
         "mean_steps": mean(steps[ok]),
         "mean_bfs_length": mean(length[ok]),
     }
@@ -170,8 +185,8 @@ def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, ch
     same over decision states with more than one available option."""
     from vin_jax.hierarchy_train import padded_paths
 
-    arrays, (avail,) = padded_paths(data.dataset, data.available)
-    obstacles = np.asarray(data.dataset.obstacles)
+    arrays, (avail,) = padded_paths(data.path, data.path_available)
+    obstacles = np.asarray(data.path.obstacles)
 
     @jax.jit
     def greedy(o, g, pos, av):
@@ -224,7 +239,7 @@ def subcontroller_success(params, config: vin.VINConfig, data: hd.SubData, optio
 
     @functools.partial(jax.jit, static_argnums=(5,))
     def run(p, obst, targ, start, maps, cap):
-        obs = hd.sub_observation(obst, targ)
+        obs = hw.sub_observation(obst, targ)
         out = vin.apply(p, obs, jnp.zeros((obs.shape[0], 2), jnp.int32), config)
         act = jnp.argmax(out.policy_logits, -1)
         return jax.vmap(lambda a, o, t, s: _sub_rollout(a, o, t, s, cap))(

@@ -2,16 +2,19 @@
 
 - :func:`train_subcontrollers`: the 9 sub-controllers at once, each on its own option's data and
   with its own optimiser state: one jitted step vmapped over the stacked parameter sets (one
-  compile for all nine). Path mode: one forward pass per (map, option) window scores every state
-  of a start's BFS path to the option's nearest target.
+  compile for all nine). A batch is a set of windows per option; one forward pass per window
+  scores every state of the BFS paths of all its starts (or every cell of the room).
 - :func:`train_metacontroller`: path mode over (map, goal) pairs: one forward pass scores every
-  decision state of the SMDP expert's option path; unavailable options are masked out of the
-  softmax (``mask_unavailable``), so the loss only asks for a choice among startable options.
+  decision state of the SMDP expert's option path (or every decision state of the pair);
+  unavailable options are masked out of the softmax (``mask_unavailable``), so the loss asks for a
+  choice among the options that can be started.
 
-Both reuse :mod:`vin_jax.training`'s optimiser, losses and ``TrainConfig`` (``epochs`` counts passes
-over the largest option's pairs; ``curriculum`` and ``eval_pairs`` are not used), write
-``metrics.jsonl`` and one orbax checkpoint per epoch under ``run_dir``, and resume from it.
-(``training.train`` trains one parameter set on one-goal observations; these inputs are not.)
+Both reuse :mod:`vin_jax.training`'s optimiser, losses, ``TrainConfig`` and ``TrainResult``
+(``epochs`` counts passes over the largest option's windows, or over the pairs; ``curriculum``
+and ``eval_pairs`` are not used), write ``metrics.jsonl`` and one orbax checkpoint per epoch under
+``run_dir``, and resume from it. ``training.train`` itself fits one parameter set on one-goal
+observations; these inputs (9 stacked models, multi-target goal channels, masked options) are not
+that.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import optax
 from vin_jax import checkpoints, models, training, vin
 from vin_jax import hierarchy as hier
 from vin_jax import hierarchy_data as hd
+from vin_jax import hierarchy_windows as hw
 from vin_jax.datasets import Dataset
 from vin_jax.gridworld import observation
 from vin_jax.training import TrainConfig, TrainResult, TrainState
@@ -61,17 +65,6 @@ def _expand(mask: np.ndarray, e: np.ndarray) -> np.ndarray:
     return mask.reshape(mask.shape + (1,) * (np.ndim(e) - 1))
 
 
-def _pad_len(arrays: dict, max_len: int) -> dict:
-    """Pad the path axis (axis 1) of the per-pair arrays to ``max_len``."""
-    out = {}
-    for k, v in arrays.items():
-        if v.ndim >= 2 and k not in ("goal",):
-            pad = [(0, 0), (0, max_len - v.shape[1])] + [(0, 0)] * (v.ndim - 2)
-            v = np.pad(v, pad, constant_values=-1 if k == "label" else 0)
-        out[k] = v
-    return out
-
-
 def _masked_loss(logits, batch, kind: str):
     per = training.action_loss(logits, batch["label"], batch["optimal"], kind)
     mask = batch["mask"]
@@ -82,18 +75,27 @@ def _masked_loss(logits, batch, kind: str):
 
 
 def sub_loss_fn(config: vin.VINConfig, kind: str = "label") -> Callable:
-    """``loss(params, obstacles [N, w, w], targets [N, w, w], batch) -> (loss, accuracy)`` of
-    one sub-controller (vmap over the option axis for all nine)."""
+    """``loss(params, cells, maps) -> (loss, accuracy)`` of one sub-controller on the windows
+    ``maps`` (int32[B]) of ``cells`` (a dict of per-map arrays [N, w, w, ...]: obstacles, targets,
+    label, optimal, mask); every masked cell of a window is scored (vmap over the options)."""
 
-    def loss(params, obstacles, targets, batch):
-        m = batch["map"]
-        obs = hd.sub_observation(obstacles[m], targets[m])
+    def loss(params, cells, maps):
+        obs = hw.sub_observation(cells["obstacles"][maps], cells["targets"][maps])
         out = vin.apply(params, obs, jnp.zeros((obs.shape[0], 2), jnp.int32), config)
-        b = jnp.arange(obs.shape[0])[:, None]
-        pos = batch["position"]
-        return _masked_loss(out.policy_logits[b, pos[..., 0], pos[..., 1]], batch, kind)
+        batch = {k: cells[k][maps] for k in ("label", "optimal", "mask")}
+        return _masked_loss(out.policy_logits, batch, kind)
 
     return loss
+
+
+def path_cells(data: hd.SubData) -> np.ndarray:
+    """bool[9, N, w, w]: the cells on the BFS paths of each (option, map)'s starts."""
+    mask = np.zeros(data.obstacles.shape, bool)
+    for o, ds in enumerate(data.datasets):
+        pos = np.asarray(ds.position)
+        m = np.asarray(ds.pair_map)[np.asarray(ds.sample_pair)]
+        mask[o, m, pos[:, 0], pos[:, 1]] = True
+    return mask
 
 
 def meta_loss_fn(config: vin.VINConfig, kind: str = "label", mask_unavailable: bool = True):
@@ -199,52 +201,68 @@ def _run_config(model_config, train_config: TrainConfig, extra: dict | None) -> 
     }
 
 
+SUPERVISION = ("paths", "cells")
+
+
 def train_subcontrollers(
     config: vin.VINConfig,
     train_config: TrainConfig,
     data: hd.SubData,
+    supervision: str = "paths",
     run_dir: str | Path | None = None,
     resume: bool = False,
     progress: bool = True,
     extra_config: dict | None = None,
 ) -> TrainResult:
-    """Train the 9 sub-controllers on ``data`` (stacked params in the result, leading axis 9)."""
+    """Train the 9 sub-controllers on ``data`` (stacked params in the result, leading axis 9).
+
+    A batch is ``batch_size`` windows per option, one forward pass each; ``supervision``:
+    "paths" scores the states of the window's BFS paths (the paper's samples), "cells" every
+    cell where the option can start."""
     if not isinstance(data, hd.SubData):
         raise ValueError(f"data: expected a hierarchy_data.SubData, got {type(data).__name__}")
+    if supervision not in SUPERVISION:
+        raise ValueError(f"supervision: expected one of {SUPERVISION}, got {supervision!r}")
     if config.include_agent:
         raise ValueError("config: sub-controllers take no agent channel (include_agent=False)")
     bs = train_config.batch_size
-    per_option = [padded_paths(ds)[0] for ds in data.datasets]
-    if min(len(p["map"]) for p in per_option) == 0:
-        raise ValueError("data: an option has no training pair")
-    max_len = max(p["position"].shape[1] for p in per_option)
-    per_option = [_pad_len(p, max_len) for p in per_option]
-    steps_per_epoch = max(max(len(p["map"]) for p in per_option) // bs, 1)
-    total = steps_per_epoch * train_config.epochs
-    optimizer = training.make_optimizer(train_config, total)
+    mask = path_cells(data) if supervision == "paths" else data.initiation
+    eligible = [np.flatnonzero(mask[o].any((1, 2))) for o in range(hier.NUM_OPTIONS)]
+    if min(len(e) for e in eligible) == 0:
+        raise ValueError("data: an option has no training window")
+    steps_per_epoch = max(max(len(e) for e in eligible) // bs, 1)
+    optimizer = training.make_optimizer(train_config, steps_per_epoch * train_config.epochs)
     size = 2 * data.obstacles.shape[-1] - 5  # the window is size // 2 + 3 wide
     params = hier.init_subcontrollers(jax.random.key(train_config.seed), config, size)
-    state = TrainState(
-        params, jax.vmap(optimizer.init)(params), jnp.zeros(hier.NUM_OPTIONS, jnp.int32)
-    )
+    steps0 = jnp.zeros(hier.NUM_OPTIONS, jnp.int32)
+    state = TrainState(params, jax.vmap(optimizer.init)(params), steps0)
     update = jax.jit(jax.vmap(_update_fn(sub_loss_fn(config, train_config.loss), optimizer)))
-    obstacles, targets = jnp.asarray(data.obstacles), jnp.asarray(data.targets)
+    cells = jax.device_put(
+        {
+            "obstacles": data.obstacles,
+            "targets": data.targets,
+            "label": data.labels,
+            "optimal": data.optimal,
+            "mask": mask,
+        }
+    )
 
     def batch_fn(epoch, i):
         rows = []
-        for o, p in enumerate(per_option):
-            rng = np.random.default_rng([train_config.seed, o, epoch])
-            perm = np.resize(rng.permutation(len(p["map"])), steps_per_epoch * bs)
-            idx = perm[i * bs : (i + 1) * bs]
-            rows.append({k: v[idx] for k, v in p.items()})
-        return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+        for o, e in enumerate(eligible):
+            perm = np.random.default_rng([train_config.seed, o, epoch]).permutation(e)
+            rows.append(np.resize(perm, steps_per_epoch * bs)[i * bs : (i + 1) * bs])
+        return np.stack(rows).astype(np.int32)
 
-    def step_fn(state, batch):
-        return update(state, obstacles, targets, batch)
+    def step_fn(state, maps):
+        return update(state, cells, maps)
 
-    cfg = _run_config(config, train_config, extra_config)
+    cfg = _run_config(config, train_config, {"supervision": supervision, **(extra_config or {})})
     return _fit(state, step_fn, batch_fn, steps_per_epoch, train_config, run_dir, cfg, resume,
                 progress, "sub-controllers")  # fmt: skip
+
+
+META_STATES = ("path", "all")
 
 
 def train_metacontroller(
@@ -252,27 +270,36 @@ def train_metacontroller(
     train_config: TrainConfig,
     data: hd.MetaData,
     mask_unavailable: bool = True,
+    states: str = "path",
     run_dir: str | Path | None = None,
     resume: bool = False,
     progress: bool = True,
     extra_config: dict | None = None,
 ) -> TrainResult:
-    """Train the metacontroller on the SMDP expert's decision states."""
+    """Train the metacontroller on the SMDP expert's decision states: ``states`` "path" (those on
+    the expert's option path, the paper's samples) or "all" (every decision state of each pair)."""
     if not isinstance(data, hd.MetaData):
         raise ValueError(f"data: expected a hierarchy_data.MetaData, got {type(data).__name__}")
+    if states not in META_STATES:
+        raise ValueError(f"states: expected one of {META_STATES}, got {states!r}")
     hier._check_meta(config)
     bs = train_config.batch_size
-    arrays, (avail,) = padded_paths(data.dataset, data.available)
+    ds, avail = (
+        (data.path, data.path_available)
+        if states == "path"
+        else (data.states, data.states_available)
+    )
+    arrays, (avail,) = padded_paths(ds, avail)
     arrays["available"] = avail
     n = len(arrays["map"])
     steps_per_epoch = max(n // bs, 1)
     optimizer = training.make_optimizer(train_config, steps_per_epoch * train_config.epochs)
-    h, w = data.dataset.obstacles.shape[1:]
+    h, w = ds.obstacles.shape[1:]
     params = vin.init(jax.random.key(train_config.seed), config, (h, w, 2))
     state = TrainState(params, optimizer.init(params), jnp.int32(0))
     loss = meta_loss_fn(config, train_config.loss, mask_unavailable)
     update = jax.jit(_update_fn(loss, optimizer))
-    obstacles = jnp.asarray(data.dataset.obstacles)
+    obstacles = jnp.asarray(ds.obstacles)
 
     def batch_fn(epoch, i):
         perm = np.resize(np.random.default_rng([train_config.seed, epoch]).permutation(n), n + bs)
@@ -283,7 +310,9 @@ def train_metacontroller(
         return update(state, obstacles, batch)
 
     cfg = _run_config(
-        config, train_config, {"mask_unavailable": mask_unavailable, **(extra_config or {})}
+        config,
+        train_config,
+        {"mask_unavailable": mask_unavailable, "states": states, **(extra_config or {})},
     )
     return _fit(state, step_fn, batch_fn, steps_per_epoch, train_config, run_dir, cfg, resume,
                 progress, "metacontroller")  # fmt: skip

@@ -1,0 +1,361 @@
+"""The four-rooms hierarchy (paper sections 2.5.2, 2.6-2.8, Figures 1, 11-13) against a flat VIN.
+
+    python -m experiments.four_rooms                     # quick preset (minutes on a laptop CPU)
+    python -m experiments.four_rooms --preset paper      # 33x33, 5000 x 10 pairs, 20x20 kernels
+    python -m experiments.four_rooms --meta-kernel 31 --meta-epochs 20 --resume
+
+Builds the data (:mod:`vin_jax.hierarchy_data`), trains the 9 sub-controllers (stacked, vmapped),
+then the metacontroller (large kernels, options only), then a flat 8-move VIN on the same pairs
+(``training.train``), and evaluates hierarchical rollouts on the held-out pairs: with both levels
+learned, and with one or both levels replaced by the exact experts (to see where failures come
+from). Writes under ``runs/four_rooms/<preset>/``: one folder per model (config, metrics,
+checkpoints), ``results.json``, ``summary.md`` and the pictures (observation, the
+metacontroller's reward and value images, a plan with its option boundaries, a sub-controller's
+value image).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax import four_rooms as fr
+from vin_jax import four_rooms_options as fo
+from vin_jax import hierarchy as hier
+from vin_jax import hierarchy_data as hd
+from vin_jax import hierarchy_eval as he
+from vin_jax import hierarchy_train as ht
+from vin_jax import hierarchy_windows as hw
+from vin_jax import plotting, training, vin
+from vin_jax.gridworld import observation
+
+
+@dataclasses.dataclass(frozen=True)
+class FourRoomsExperiment:
+    """One run. Every field is a flag (``--field-name``)."""
+
+    size: int = 33  # grid side (odd); the paper: 33
+    max_gaps: int = 5  # gaps per wall segment uniform in [0, max]
+    maps: int = 5000  # training wall layouts
+    test_maps: int = 1000  # held-out layouts (never equal to a training layout)
+    pairs: int = 10  # (start, goal) pairs per layout (metacontroller, flat VIN, evaluation)
+    sub_starts: int = 10  # starts per (layout, option) for the sub-controllers
+    sub_k: int | None = None  # sub-controller VI iterations (None: room side + 4)
+    sub_l_h: int = 150
+    sub_epochs: int = 30
+    sub_batch_size: int = 16  # windows per option per step
+    sub_lr: float = 1e-2
+    sub_supervision: str = "cells"  # "cells" (the whole room) or "paths" (the BFS paths' states)
+    meta_kernel: int = 20  # the metacontroller's transition kernel (paper: 20 on 33x33)
+    meta_k: int = 10  # metacontroller VI iterations
+    meta_l_h: int = 150
+    meta_epochs: int = 10
+    meta_batch_size: int = 16  # pairs per step
+    meta_lr: float = 1e-2
+    meta_mask_loss: bool = True  # mask unavailable options out of the loss (always in rollouts)
+    meta_states: str = "path"  # "path" (the expert's decision states) or "all" (every one)
+    loss: str = "optimal_set"  # "optimal_set" or "label" (see training.TrainConfig)
+    option_cap: int | None = None  # moves before an option is stopped (None: the room side x 2)
+    flat: bool = True  # train the flat VIN baseline
+    flat_k: int | None = None  # None: the paper's rule, floor(diagonal) + 1
+    flat_l_h: int = 150
+    flat_epochs: int = 30
+    flat_batch_size: int = 32
+    flat_lr: float = 3e-3
+    seed: int = 0
+    pictures: bool = True
+    impl: str = "auto"  # sub-controller / flat VIN implementation
+
+
+PRESETS = {
+    "quick": FourRoomsExperiment(
+        maps=300,
+        test_maps=100,
+        sub_l_h=32,
+        sub_epochs=20,
+        meta_l_h=32,
+        meta_epochs=4,
+        flat_l_h=32,
+        flat_epochs=4,
+    ),
+    "paper": FourRoomsExperiment(test_maps=5000),
+}
+
+
+def configs(exp: FourRoomsExperiment):
+    """(sub-controller, metacontroller, flat) model configs and their TrainConfigs."""
+    sub = hier.sub_config(exp.size, exp.sub_k, exp.sub_l_h, exp.impl)
+    meta = hier.meta_config(exp.meta_kernel, exp.meta_k, exp.meta_l_h)
+    flat = vin.VINConfig(k=exp.flat_k, l_h=exp.flat_l_h, include_agent=False, impl=exp.impl)
+
+    def tc(batch, epochs, lr, eval_pairs=0):
+        return training.TrainConfig(
+            learning_rate=lr,
+            batch_size=batch,
+            epochs=epochs,
+            loss=exp.loss,
+            seed=exp.seed,
+            eval_pairs=eval_pairs,
+        )
+
+    return (
+        (sub, tc(exp.sub_batch_size, exp.sub_epochs, exp.sub_lr)),
+        (meta, tc(exp.meta_batch_size, exp.meta_epochs, exp.meta_lr)),
+        (flat, tc(exp.flat_batch_size, exp.flat_epochs, exp.flat_lr, eval_pairs=300)),
+    )
+
+
+def option_cap(exp: FourRoomsExperiment) -> int:
+    return exp.option_cap or 2 * (exp.size // 2)
+
+
+def pictures(sub_params, sub_cfg, meta_params, meta_cfg, test: hd.MetaData, cap, out_dir, res):
+    """Figures 11-13 and 1 and a sub-controller's value image, for a test pair with >= 3 options."""
+    decisions = np.bincount(np.asarray(test.path.sample_pair), minlength=test.path.num_pairs)
+    i = int(np.argmax(decisions * 1000 + np.asarray(test.path.length)))
+    fmap = jax.tree.map(lambda x: jnp.asarray(x[i]), test.maps)
+    obstacles, start, goal = (np.asarray(x) for x in (fmap.obstacles, fmap.start, fmap.goal))
+    plan = hier.learned_plan(sub_params, sub_cfg, meta_params, meta_cfg, fmap)
+    length = int(test.path.length[i])
+    ro = jax.jit(
+        lambda p, m: hier.hierarchical_rollout(p, m.obstacles, m.start, m.goal, 4 * length, cap)
+    )(plan, fmap)
+    steps = int(ro.steps)
+    pos = np.asarray(ro.positions)[: steps + 1]
+    bounds = np.flatnonzero(np.asarray(ro.decisions)[:steps])
+    chosen = [fo.OPTION_NAMES[int(o)] for o in np.asarray(ro.options)[bounds]]
+    obs = observation(fmap.obstacles, fmap.goal, fmap.goal, False)[None]
+    out = hier.meta_apply(meta_params, obs, meta_cfg)
+    marks = {"agent": start, "goal": goal}
+    first = int(np.asarray(ro.options)[0]) if steps else fo.GOAL_OPTION
+    win = hw.option_windows(fmap)
+    sub_out = hier.sub_apply(
+        sub_params, hw.sub_observation(win.obstacles, win.targets)[:, None], sub_cfg
+    )
+    origin = np.asarray(win.origin[first])
+    title = (
+        f"hierarchical plan: {steps} moves (BFS {length}, option-level "
+        f"{int(test.smdp_cost[i])})\n" + " > ".join(chosen)
+    )
+    return [
+        plotting.save(
+            plotting.plot_observation(obstacles, start, goal, title="observation (Figure 11)"),
+            out_dir / "observation.png",
+        ),
+        plotting.save(
+            plotting.plot_image(
+                out.reward[0], obstacles, title="metacontroller reward R (Figure 12)", marks=marks
+            ),
+            out_dir / "meta_reward.png",
+        ),
+        plotting.save(
+            plotting.plot_image(
+                out.value[0], obstacles, title="metacontroller value V (Figure 13)", marks=marks
+            ),
+            out_dir / "meta_value.png",
+        ),
+        plotting.save(
+            plotting.plot_plan(obstacles, pos, start, goal, title=title, boundaries=bounds),
+            out_dir / "plan.png",
+        ),
+        plotting.save(
+            plotting.plot_image(
+                sub_out.value[first, 0],
+                np.asarray(win.obstacles[first]),
+                title=f"sub-controller {fo.OPTION_NAMES[first]}: value V (window)",
+                marks={"agent": start - origin},
+            ),
+            out_dir / "sub_value.png",
+        ),
+    ]
+
+
+def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
+    """Build the data, train both levels and the flat VIN, evaluate, write results and pictures."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rooms = fr.FourRoomsConfig(size=exp.size, max_gaps=exp.max_gaps)
+    data_cfg = hd.DataConfig(rooms, exp.maps, exp.test_maps, exp.pairs, exp.sub_starts, exp.seed)
+    t0 = time.perf_counter()
+    data = hd.build(data_cfg)
+    data_s = time.perf_counter() - t0
+    train, test = data.train, data.test
+    print(
+        f"data: {train.meta.path.num_pairs} train pairs, {test.meta.path.num_pairs} test "
+        f"pairs, sub-controller pairs per option {[d.num_pairs for d in train.sub.datasets]} "
+        f"({data_s:.0f}s)"
+    )
+    (sub_cfg, sub_tc), (meta_cfg, meta_tc), (flat_cfg, flat_tc) = configs(exp)
+    cap = option_cap(exp)
+    extra = {"data": dataclasses.asdict(data_cfg)}
+    results = {
+        "experiment": dataclasses.asdict(exp),
+        "machine": f"{platform.machine()} {platform.processor() or ''} "
+        f"{jax.devices()[0].device_kind}, shared with other jobs".strip(),
+        "date": time.strftime("%Y-%m-%d"),
+        "jax": jax.__version__,
+        "data_seconds": data_s,
+        "option_cap": cap,
+    }
+
+    t = time.perf_counter()
+    sub = ht.train_subcontrollers(
+        sub_cfg, sub_tc, train.sub, exp.sub_supervision, out_dir / "sub", resume, extra_config=extra
+    )
+    sub_s = time.perf_counter() - t
+    t = time.perf_counter()
+    meta = ht.train_metacontroller(
+        meta_cfg, meta_tc, train.meta, exp.meta_mask_loss, exp.meta_states, out_dir / "meta",
+        resume, extra_config=extra,
+    )  # fmt: skip
+    meta_s = time.perf_counter() - t
+    results["train_seconds"] = {"sub": sub_s, "meta": meta_s}
+    results["subcontrollers"] = he.subcontroller_success(sub.params, sub_cfg, test.sub, cap)
+    results["metacontroller"] = he.metacontroller_accuracy(meta.params, meta_cfg, test.meta)
+    t = time.perf_counter()
+    results["hierarchy"] = he.evaluate_hierarchy(
+        sub.params, sub_cfg, meta.params, meta_cfg, test.meta, cap
+    )
+    results["eval_seconds"] = time.perf_counter() - t
+    results["curves"] = {"sub_loss": [m["loss"] for m in sub.metrics],
+                         "meta_loss": [m["loss"] for m in meta.metrics]}  # fmt: skip
+
+    if exp.flat:
+        t = time.perf_counter()
+        flat = training.train(flat_cfg, flat_tc, train.flat, test.flat, out_dir / "flat", resume,
+                              extra_config=extra)  # fmt: skip
+        results["train_seconds"]["flat"] = time.perf_counter() - t
+        results["flat"] = training.evaluate(flat.params, flat_cfg, test.flat)
+        results["flat"]["k"] = flat_cfg.resolved_k(exp.size, exp.size)
+        results["curves"]["flat_loss"] = [m["loss"] for m in flat.metrics]
+
+    if exp.pictures:
+        pictures(sub.params, sub_cfg, meta.params, meta_cfg, test.meta, cap, out_dir, results)
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
+    (out_dir / "summary.md").write_text(summary_markdown(results))
+    print(summary_markdown(results))
+    return results
+
+
+def _pct(x) -> str:
+    return f"{100 * x:.2f}%"
+
+
+def summary_markdown(r: dict) -> str:
+    exp = r["experiment"]
+    h = r["hierarchy"]
+    learned = h["learned"]
+    lines = [
+        f"# Four rooms {exp['size']}x{exp['size']}: {exp['maps']}x{exp['pairs']} train pairs, "
+        f"{learned['pairs']} held-out pairs ({r['date']}, {r['machine']})",
+        "",
+        f"Metacontroller: {exp['meta_kernel']}x{exp['meta_kernel']} kernels, K={exp['meta_k']}, "
+        f"l_h={exp['meta_l_h']}; sub-controllers: 3x3, K={exp['sub_k'] or exp['size'] // 2 + 4}, "
+        f"l_h={exp['sub_l_h']}; option cap {r['option_cap']} moves; budget 2 x BFS length.",
+        "",
+        "## Targets",
+        "",
+        f"- success >= 99% on held-out pairs: **{_pct(learned['success'])}** "
+        f"({'met' if learned['success'] >= 0.99 else 'not met'})",
+        f"- mean primitive length <= 1.05 x BFS: **{learned['length_ratio_bfs']:.4f}** "
+        f"({'met' if learned['length_ratio_bfs'] <= 1.05 else 'not met'}); the option-level "
+        f"optimum's own ratio: {h['expert']['length_ratio_bfs']:.4f} (all pairs), "
+        f"{learned['smdp_ratio_bfs_on_successes']:.4f} (on the pairs the hierarchy solved)",
+        "",
+        "## Hierarchical rollouts",
+        "",
+        "| plan | success | length / BFS | length / option-level | = BFS length | option acc. "
+        "| option acc. (>1 choice) | decisions | failures: hit / strayed / stuck / cap / sub "
+        "detour / wrong option / budget |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    names = {
+        "learned": "learned meta + learned subs",
+        "expert_meta": "expert meta + learned subs",
+        "expert_sub": "learned meta + BFS subs",
+        "expert": "expert meta + BFS subs",
+    }
+    for key, v in h.items():
+        f = v["failure_breakdown"]
+        lines.append(
+            f"| {names[key]} | {_pct(v['success'])} | {v['length_ratio_bfs']:.4f} | "
+            f"{v['length_ratio_smdp']:.4f} | {_pct(v['bfs_length_fraction'])} | "
+            f"{_pct(v['option_accuracy'])} | {_pct(v['option_accuracy_with_choice'])} | "
+            f"{v['decisions_per_pair']:.2f} | " + " / ".join(str(f[k]) for k in he.FAILURES) + " |"
+        )
+    m = r["metacontroller"]
+    lines += [
+        "",
+        f"Metacontroller at the expert's decision states ({m['decision_states']}): label "
+        f"{_pct(m['label_accuracy'])}, optimal option {_pct(m['optimal_accuracy'])}; with more "
+        f"than one available option ({m['states_with_choice']}): "
+        f"{_pct(m['optimal_accuracy_with_choice'])}.",
+        "",
+        "| sub-controller | held-out starts | reaches a target | in BFS distance | state acc. |",
+        "|---|---|---|---|---|",
+    ]
+    for s in r["subcontrollers"]:
+        lines.append(
+            f"| {s['option']} | {s['pairs']} | {_pct(s['success'])} | "
+            f"{_pct(s['strict_success'])} | {_pct(s['state_accuracy'])} |"
+        )
+    ts = r["train_seconds"]
+    lines += ["", "## Flat VIN on the same pairs", ""]
+    if "flat" in r:
+        f = r["flat"]
+        lines += [
+            f"Flat VIN (3x3, 8 moves, K={f['k']}, l_h={exp['flat_l_h']}): loose success (goal "
+            f"within 2 x BFS) {_pct(f['loose_success'])}, strict (exactly BFS) "
+            f"{_pct(f['strict_success'])}, length / BFS {f['length_ratio']:.4f}; hierarchy: "
+            f"{_pct(learned['success'])} and {_pct(learned['bfs_length_fraction'] * learned['success'])}.",
+            "",
+            f"Training time (wall clock, shared CPU): sub-controllers {ts['sub'] / 60:.1f} min + "
+            f"metacontroller {ts['meta'] / 60:.1f} min vs flat VIN {ts['flat'] / 60:.1f} min.",
+        ]
+    else:
+        lines.append("(not trained: --flat false)")
+    return "\n".join(lines) + "\n"
+
+
+def parse_args(argv=None) -> tuple[FourRoomsExperiment, Path, bool]:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick")
+    parser.add_argument("--out", type=Path, default=None, help="output (runs/four_rooms/<preset>)")
+    parser.add_argument("--resume", action="store_true", help="continue from checkpoints")
+    for f in dataclasses.fields(FourRoomsExperiment):
+        flag = "--" + f.name.replace("_", "-")
+        typ = str(f.type)
+        if typ == "bool":
+            parser.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"))
+        elif "None" in typ:
+            parser.add_argument(flag, type=lambda s: None if s.lower() == "none" else int(s))
+        else:
+            parser.add_argument(flag, type={"int": int, "float": float, "str": str}[typ])
+    args = parser.parse_args(argv)
+    overrides = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(FourRoomsExperiment)
+        if getattr(args, f.name) is not None
+    }
+    exp = dataclasses.replace(PRESETS[args.preset], **overrides)
+    return exp, args.out or Path("runs/four_rooms") / args.preset, args.resume
+
+
+def main(argv=None) -> int:
+    exp, out, resume = parse_args(argv)
+    run(exp, out, resume)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

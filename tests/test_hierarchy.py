@@ -1,0 +1,302 @@
+"""The four-rooms hierarchy: exact experts score 100% at the option-level cost, masking, termination,
+the sub-controller data is BFS-optimal, FFT value iteration equals the reference, tiny training."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vin_jax import bfs, training, vin
+from vin_jax import four_rooms as fr
+from vin_jax import four_rooms_options as fo
+from vin_jax import hierarchy as hier
+from vin_jax import hierarchy_data as hd
+from vin_jax import hierarchy_eval as he
+from vin_jax import hierarchy_train as ht
+from vin_jax import hierarchy_windows as hw
+from vin_jax.moves import MOVES
+
+SIZE = 11  # m = 5: rooms of 4 x 4 cells, segments of 4 cells, windows of 8 x 8
+
+
+N = 32  # maps per generated batch (one shape: one compile of each jitted helper)
+
+
+@jax.jit
+def _generate(keys):
+    return jax.vmap(lambda k: fr.generate(k, fr.FourRoomsConfig(size=SIZE, max_gaps=3)))(keys)
+
+
+def _maps(seed=0):
+    return _generate(jax.random.split(jax.random.key(seed), N))
+
+
+_plans = jax.jit(jax.vmap(hier.expert_plan))
+_plan = jax.jit(hier.expert_plan)
+_rollout = jax.jit(hier.hierarchical_rollout, static_argnums=(4, 5))
+
+
+def _take(tree, i):
+    return jax.tree.map(lambda x: x[i], tree)
+
+
+@pytest.fixture(scope="module")
+def data():
+    rooms = fr.FourRoomsConfig(size=9, max_gaps=2)
+    cfg = hd.DataConfig(rooms, num_maps=12, test_maps=4, pairs_per_map=3, sub_starts=3, seed=3)
+    return hd.build(cfg, chunk=8)
+
+
+# --- models ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("ks, size", [(5, 9), (8, 11)])
+def test_fft_value_iteration_matches_reference_values_and_gradients(ks, size):
+    keys = jax.random.split(jax.random.key(ks), 3)
+    r = jax.random.normal(keys[0], (2, size, size))
+    kr, kv = (0.1 * jax.random.normal(k, (ks, ks, 1, 9)) for k in keys[1:])
+
+    def f(impl):
+        def loss(r, kr, kv):
+            q, v = impl(r, kr, kv, 4)
+            return jnp.sum(q * jnp.cos(q)) + jnp.sum(v**2)
+
+        return loss
+
+    for a, b in zip(
+        jax.jit(jax.value_and_grad(f(vin.value_iteration_reference), (0, 1, 2)))(r, kr, kv),
+        jax.jit(jax.value_and_grad(f(hier.fft_value_iteration), (0, 1, 2)))(r, kr, kv),
+        strict=True,
+    ):
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+            np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-4 * float(jnp.abs(x).max()))
+
+
+def test_meta_apply_equals_vin_apply():
+    cfg = hier.meta_config(kernel_size=8, k=3, l_h=4)
+    params = vin.init(jax.random.key(0), cfg, (SIZE, SIZE, 2))
+    params = jax.tree.map(lambda x: x * 30.0, params)  # large enough for the values to matter
+    obs = jax.random.uniform(jax.random.key(1), (2, SIZE, SIZE, 2))
+    ref = jax.jit(lambda p, o: vin.apply(p, o, jnp.zeros((2, 2), jnp.int32), cfg))(params, obs)
+    out = jax.jit(lambda p, o: hier.meta_apply(p, o, cfg))(params, obs)
+    for name in ("policy_logits", "value", "reward"):
+        a, b = getattr(ref, name), getattr(out, name)
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4 * float(jnp.abs(a).max()))
+
+
+def test_configs_are_validated():
+    with pytest.raises(ValueError, match="9 Q channels"):
+        hier.meta_apply({}, jnp.zeros((1, 9, 9, 2)), vin.VINConfig(l_q=8, include_agent=False))
+    fmap = _take(_maps(), 0)
+    plan = _take(_plans(_maps()), 0)
+    with pytest.raises(ValueError, match="option_cap"):
+        hier.hierarchical_rollout(plan, fmap.obstacles, fmap.start, fmap.goal, 10, 0)
+    with pytest.raises(ValueError, match="rooms"):
+        hd.DataConfig(rooms=None)
+
+
+# --- the rollout ----------------------------------------------------------------------------------
+
+
+@jax.jit
+@chex.assert_max_traces(n=1)
+def _expert_rollouts(maps):
+    def one(m):
+        model = fo.option_model(m)
+        ro = hier.hierarchical_rollout(
+            hier.expert_plan(m), m.obstacles, m.start, m.goal, 60, 2 * (SIZE // 2)
+        )
+        return ro, fo.smdp_expert(m, True, model)
+
+    return jax.vmap(one)(maps)
+
+
+def test_expert_hierarchy_scores_100_percent_at_the_option_level_cost_and_compiles_once():
+    for seed in (0, 1):  # two batches of maps, one trace
+        ro, path = jax.device_get(_expert_rollouts(_maps(seed)))
+        assert ro.reached.all() and not ro.hit.any() and not ro.strayed.any()
+        assert (ro.capped == 0).all() and not ro.stuck.any()
+        np.testing.assert_array_equal(ro.steps, path.cost)
+        np.testing.assert_array_equal(ro.num_decisions, path.length)
+        for i in range(N):
+            t = np.flatnonzero(ro.decisions[i])
+            # options start where the expert's options start: each ended on its target
+            np.testing.assert_array_equal(ro.options[i][t], path.options[i][: path.length[i]])
+            np.testing.assert_array_equal(ro.positions[i][t], path.cells[i][: path.length[i]])
+
+
+def test_rollout_masks_unavailable_options():
+    maps = _maps(seed=2)
+    plans = _plans(maps)
+    # The metacontroller prefers option 0 (room 1 -> room 2) everywhere, then random ones.
+    noise = jax.random.normal(jax.random.key(0), plans.meta_logits.shape)
+    plans = plans._replace(meta_logits=noise.at[..., 0].set(100.0))
+    ro = hier.batched_rollout(plans, maps, jnp.full(N, 40), 40, 10)
+    ro, avail = jax.device_get((ro, plans.available))
+    chosen = 0
+    for i in range(N):
+        for t in np.flatnonzero(ro.decisions[i]):
+            r, c = ro.positions[i, t]
+            assert avail[i, ro.options[i, t], r, c]
+            chosen += 1
+            if avail[i, 0, r, c]:
+                assert ro.options[i, t] == 0
+    assert chosen >= N
+
+
+def _hand_map(gaps, start, goal):
+    return fr.make_map(jnp.array(gaps, bool), jnp.array(start), jnp.array(goal))
+
+
+def test_option_stops_at_the_goal_on_its_way_to_a_gap():
+    # 9 x 9: segment 1 (col 4, rows 1-3) has a gap at row 2; the goal lies between start and gap.
+    fmap = _hand_map([[0, 1, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]], (2, 1), (2, 2))
+    plan = _plan(fmap)
+    plan = plan._replace(meta_logits=jnp.zeros_like(plan.meta_logits).at[..., 0].set(1.0))
+    ro = _rollout(plan, fmap.obstacles, fmap.start, fmap.goal, 10, 8)
+    assert bool(ro.reached) and int(ro.steps) == 1 and int(ro.num_decisions) == 1
+    assert int(ro.options[0]) == 0 and int(ro.options[1]) == -1
+
+
+def test_step_cap_stops_an_option_and_is_counted():
+    fmap = _hand_map([[0, 1, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]], (2, 1), (3, 3))
+    plan = _plan(fmap)
+    cols = jnp.arange(9)[None, None, :]
+    loop = jnp.where(cols % 2 == 1, 2, 3) * jnp.ones(
+        (9, 9, 9), jnp.int32
+    )  # E on odd cols, W on even
+    plan = plan._replace(
+        sub_actions=loop, meta_logits=jnp.zeros_like(plan.meta_logits).at[..., 0].set(1.0)
+    )
+    ro = _rollout(plan, fmap.obstacles, fmap.start, fmap.goal, 10, 3)
+    assert int(ro.steps) == 10 and not bool(ro.reached) and not bool(ro.hit)
+    assert int(ro.capped) == 3  # stopped after moves 3, 6 and 9
+    np.testing.assert_array_equal(np.flatnonzero(np.asarray(ro.decisions)), [0, 3, 6, 9])
+    assert (np.asarray(ro.options) == 0).all()
+
+
+def test_leaving_the_region_ends_the_rollout():
+    fmap = _hand_map([[0, 1, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]], (2, 3), (3, 3))
+    plan = _plan(fmap)
+    # Option 1 (room 1 -> room 4) cannot start: segment 4 is closed. Option 0 walks E through its
+    # gap (2, 4) ... but stops there; make it walk on: its target is moved to room 2's far wall.
+    targets = plan.targets.at[0].set(False).at[0, 2, 7].set(True)
+    east = jnp.full((9, 9, 9), 2, jnp.int32)
+    plan = plan._replace(targets=targets, sub_actions=east)
+    plan = plan._replace(meta_logits=jnp.zeros_like(plan.meta_logits).at[..., 0].set(1.0))
+    ro = _rollout(plan, fmap.obstacles, fmap.start, fmap.goal, 10, 8)
+    assert bool(ro.strayed) and not bool(ro.reached) and int(ro.steps) == 2
+    summary = he.summarize(
+        {
+            **{k: np.asarray(getattr(ro, k))[None] for k in ("steps", "reached", "hit", "strayed")},
+            "stuck": np.asarray(ro.stuck)[None],
+            "capped": np.asarray(ro.capped)[None],
+            "detour": np.array([False]),
+            "decisions": np.array([1]),
+            "optimal": np.array([1]),
+            "choices": np.array([0]),
+            "optimal_choices": np.array([0]),
+        },
+        np.array([4]),
+        np.array([4]),
+    )
+    assert summary["failure_breakdown"]["strayed"] == 1 and summary["success"] == 0.0
+
+
+# --- windows and data -----------------------------------------------------------------------------
+
+
+def test_windows_show_the_region_and_targets_and_paste_inverts_crop():
+    fmap = _take(_maps(seed=5), 1)
+    model, win = jax.jit(lambda m: (fo.option_model(m), hw.option_windows(m)))(fmap)
+    for o in range(fo.NUM_OPTIONS):
+        back = hw.paste(~win.obstacles[o], win.origin[o], SIZE, False)
+        np.testing.assert_array_equal(back, model.regions[o])
+        np.testing.assert_array_equal(
+            hw.paste(win.targets[o], win.origin[o], SIZE, False), model.targets[o]
+        )
+    rebuilt = hw.maps_from_obstacles(fmap.obstacles, fmap.start, fmap.goal)
+    for name in ("room", "gap_segment", "num_gaps"):
+        np.testing.assert_array_equal(getattr(rebuilt, name), getattr(fmap, name))
+
+
+def _multi_source_reference(obstacles, targets):
+    """min over targets of a plain deque BFS from each (independent of the jitted BFS)."""
+    dists = [bfs.numpy_bfs(obstacles, t) for t in np.argwhere(targets)]
+    return np.min(dists, axis=0) if dists else np.full(obstacles.shape, bfs.UNREACHABLE)
+
+
+def test_subcontroller_data_follows_optimal_paths_to_the_nearest_target(data):
+    sub = data.train.sub
+    checked = 0
+    for o, ds in enumerate(sub.datasets):
+        assert ds.num_pairs > 0
+        pair = np.asarray(ds.sample_pair)
+        for p in range(ds.num_pairs):
+            n = int(ds.pair_map[p])
+            obst, targ = sub.obstacles[o, n], sub.targets[o, n]
+            ref = _multi_source_reference(obst, targ)
+            pos = np.asarray(ds.position)[pair == p]
+            lab = np.asarray(ds.label)[pair == p]
+            assert int(ds.length[p]) == ref[tuple(ds.start[p])] == len(pos) >= 1
+            np.testing.assert_array_equal(pos[0], ds.start[p])
+            nxt = pos + MOVES[lab]
+            np.testing.assert_array_equal(ref[nxt[:, 0], nxt[:, 1]], ref[pos[:, 0], pos[:, 1]] - 1)
+            np.testing.assert_array_equal(nxt[-1], ds.goal[p])
+            assert targ[tuple(ds.goal[p])]
+            checked += 1
+    assert checked > 50
+
+
+def test_metacontroller_data_is_the_smdp_experts(data):
+    meta = data.train.meta
+    for ds, avail in ((meta.path, meta.path_available), (meta.states, meta.states_available)):
+        lab = np.asarray(ds.label)
+        idx = np.arange(len(lab))
+        assert avail[idx, lab].all() and np.asarray(ds.optimal)[idx, lab].all()
+        assert (np.asarray(ds.optimal) <= avail).all()
+        first = np.searchsorted(np.asarray(ds.sample_pair), np.arange(ds.num_pairs))
+        np.testing.assert_array_equal(np.asarray(ds.position)[first], ds.start)
+        # The option-level cost-to-go at the start is the pair's SMDP cost, never below BFS.
+        np.testing.assert_array_equal(np.asarray(ds.distance)[first], meta.smdp_cost)
+    assert (meta.smdp_cost >= np.asarray(meta.path.length)).all()
+    # "all": the start and every open gap from which the goal can be reached, once each.
+    pair = np.asarray(meta.states.sample_pair)
+    for p in range(meta.states.num_pairs):
+        obst = np.asarray(meta.states.obstacles[int(meta.states.pair_map[p])])
+        gaps = {tuple(c) for c in fr.segment_cells(9).reshape(-1, 2) if not obst[tuple(c)]}
+        cells = [tuple(c) for c in np.asarray(meta.states.position)[pair == p]]
+        assert cells[0] == tuple(meta.states.start[p]) and len(set(cells)) == len(cells)
+        assert set(cells[1:]) <= gaps
+        path = {
+            tuple(c) for c in np.asarray(meta.path.position)[np.asarray(meta.path.sample_pair) == p]
+        }
+        assert path <= set(cells)
+
+
+def test_tiny_training_lowers_the_losses(data):
+    tc = training.TrainConfig(batch_size=8, epochs=4, learning_rate=1e-2, schedule="constant")
+    sub_cfg = hier.sub_config(9, l_h=4)
+    sub = ht.train_subcontrollers(sub_cfg, tc, data.train.sub, progress=False)
+    assert sub.metrics[-1]["train_accuracy"] > sub.metrics[0]["train_accuracy"]
+    first, last = np.asarray(sub.metrics[0]["loss_per_model"]), sub.metrics[-1]["loss_per_model"]
+    assert (np.asarray(last) < first).all()
+    meta_cfg = hier.meta_config(kernel_size=8, k=4, l_h=4)
+    meta = ht.train_metacontroller(meta_cfg, tc, data.train.meta, states="all", progress=False)
+    assert meta.metrics[-1]["loss"] < meta.metrics[0]["loss"]
+    res = he.evaluate_hierarchy(
+        sub.params,
+        sub_cfg,
+        meta.params,
+        meta_cfg,
+        data.test.meta,
+        8,
+        ("learned", "expert"),
+        chunk=16,
+    )
+    assert res["expert"]["success"] == 1.0
+    assert res["expert"]["length_ratio_smdp"] == 1.0
+    assert res["expert"]["pairs_with_sub_detour"] == 0 and res["expert"]["option_accuracy"] == 1.0
+    for v in res.values():
+        assert sum(v["failure_breakdown"].values()) == v["failures"]

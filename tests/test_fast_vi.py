@@ -43,6 +43,8 @@ CASES = [
     (2, 9, 9, 4, 3, 2, 11, True),
     (1, 6, 6, 8, 3, 1, 1, False),
     (2, 6, 5, 8, 3, 1, 2, True),
+    (2, 21, 20, 9, 20, 1, 4, True),  # FFT convolutions (kernels over 7x7)
+    (2, 13, 12, 4, 8, 2, 5, False),  # an even, dilated large kernel
 ]
 
 
@@ -92,10 +94,10 @@ def test_gradient_routes_to_the_first_of_tied_channels():
     def loss(fn):
         return lambda kr, kv: fn(reward, kr, kv, 4)[1].sum()
 
-    assert rel_err(fast_vi.value_iteration(reward, kr, kv, 4)[1],
-                   vin.value_iteration_reference(reward, kr, kv, 4)[1]) < 1e-6  # fmt: skip
-    g_kr, g_kv = jax.grad(loss(fast_vi.value_iteration), argnums=(0, 1))(kr, kv)
-    r_kr, r_kv = jax.grad(loss(vin.value_iteration_reference), argnums=(0, 1))(kr, kv)
+    assert rel_err(jax.jit(loss(fast_vi.value_iteration))(kr, kv),
+                   jax.jit(loss(vin.value_iteration_reference))(kr, kv)) < 1e-6  # fmt: skip
+    g_kr, g_kv = jax.jit(jax.grad(loss(fast_vi.value_iteration), argnums=(0, 1)))(kr, kv)
+    r_kr, r_kv = jax.jit(jax.grad(loss(vin.value_iteration_reference), argnums=(0, 1)))(kr, kv)
     assert float(jnp.abs(g_kr[..., 1]).max()) == 0.0 and float(jnp.abs(g_kv[..., 1]).max()) == 0.0
     assert float(jnp.abs(r_kr[..., 1]).max()) > 0.0
     for g, r in ((g_kr, r_kr), (g_kv, r_kv)):
@@ -117,27 +119,25 @@ def test_reward_fold_equals_two_convolutions(r_kernel):
     def folded(hk, hb, rk):
         return fast_vi.reward_image(obs, hk, hb, rk)
 
-    expected = two_convs(h_kernel, h_bias, r_k)
-    assert rel_err(folded(h_kernel, h_bias, r_k), expected) < 1e-5
+    expected = jax.jit(two_convs)(h_kernel, h_bias, r_k)
+    assert rel_err(jax.jit(folded)(h_kernel, h_bias, r_k), expected) < 1e-5
     # The bias term is an image: the border cells see fewer hidden cells than the interior.
     if r_kernel > 1:
-        zero_obs_reward = vin._conv(vin._conv(0 * obs, h_kernel) + h_bias, r_k)[0, ..., 0]
-        assert float(jnp.ptp(zero_obs_reward)) > 0.1
+        bias_image = jax.jit(folded)(h_kernel * 0, h_bias, r_k)[0]
+        assert float(jnp.ptp(bias_image)) > 0.1
 
     def loss(fn):
         return lambda *p: jnp.sum(jnp.sin(fn(*p)))
 
-    grads = jax.grad(loss(folded), argnums=(0, 1, 2))(h_kernel, h_bias, r_k)
-    grads_ref = jax.grad(loss(two_convs), argnums=(0, 1, 2))(h_kernel, h_bias, r_k)
+    grads = jax.jit(jax.grad(loss(folded), argnums=(0, 1, 2)))(h_kernel, h_bias, r_k)
+    grads_ref = jax.jit(jax.grad(loss(two_convs), argnums=(0, 1, 2)))(h_kernel, h_bias, r_k)
     for g, g_ref in zip(grads, grads_ref, strict=True):
         assert rel_err(g, g_ref) < 1e-4
 
 
 def test_supports():
-    assert fast_vi.supports(vin.VINConfig(kernel_size=3))
-    assert fast_vi.supports(vin.VINConfig(kernel_size=5))
-    assert fast_vi.supports(vin.VINConfig(kernel_size=3, dilation=2))
-    assert not fast_vi.supports(vin.VINConfig(kernel_size=20))
+    for kernel_size, dilation in ((3, 1), (5, 1), (3, 2), (20, 1)):
+        assert fast_vi.supports(vin.VINConfig(kernel_size=kernel_size, dilation=dilation))
 
 
 def test_offsets_match_the_reference_padding():
@@ -198,7 +198,7 @@ def outputs_and_grads(params, obs, pos, labels, cfg):
         ("linear", 10, 3, 3, ("fast", "auto")),
         ("mlp", 12, 1, 3, ("fast",)),
         ("direct", 8, 3, 5, ("fast",)),
-        ("linear", 9, 3, 20, ("auto",)),  # auto: folded reward, reference VI for 20x20
+        ("linear", 9, 3, 20, ("auto",)),  # FFT value iteration
     ],
 )
 def test_model_fast_and_auto_equal_reference(head, l_q, r_kernel, kernel_size, impls):
@@ -243,3 +243,23 @@ def test_fast_model_jit_once_vmap_and_grad():
     )(obs, pos, labels)
     for a, b in zip(jax.tree.leaves(g1), jax.tree.leaves(per_example), strict=True):
         np.testing.assert_allclose(a, b.mean(0), rtol=1e-4, atol=1e-6)
+
+
+def test_vmap_over_parameter_sets_equals_reference():
+    # Several VINs with stacked parameters (as the four-rooms sub-controllers), vmapped.
+    ref_cfg = vin.VINConfig(k=5, l_h=6, l_q=8, include_agent=False)
+    fast_cfg = dataclasses.replace(ref_cfg, impl="fast")
+    obs, pos, labels = model_inputs(9, b=3, channels=2)
+    stacked = jax.tree.map(
+        lambda *x: jnp.stack(x), *[random_params(ref_cfg, obs.shape[1:], s) for s in (1, 2)]
+    )
+
+    def loss(params, cfg):
+        logits = jax.vmap(lambda p: vin.apply(p, obs, pos, cfg).policy_logits)(params)
+        return jnp.sum(jnp.tanh(logits))
+
+    value, grads = jax.jit(jax.value_and_grad(loss), static_argnums=1)(stacked, fast_cfg)
+    value_ref, grads_ref = jax.jit(jax.value_and_grad(loss), static_argnums=1)(stacked, ref_cfg)
+    assert rel_err(value, value_ref) < 1e-5
+    errs = jax.tree.map(rel_err, grads, grads_ref)
+    assert max(jax.tree.leaves(errs)) < 1e-4, errs

@@ -237,8 +237,10 @@ def loss_fn(params, obs, pos, labels, config):
     return -jnp.mean(jnp.take_along_axis(logp, labels[:, None], axis=1))
 
 
-@pytest.mark.parametrize("impl", IMPLS)
-@pytest.mark.parametrize("head", ["linear", "mlp", "direct"])
+@pytest.mark.parametrize(
+    "impl,head",
+    [("reference", "linear"), ("reference", "mlp"), ("reference", "direct"), ("fast", "linear")],
+)  # the other heads on the fast path: tests/test_fast_vi.py
 def test_gradients_finite_and_match_python_loop(impl, head):
     l_q = 8 if head == "direct" else 10
     config = vin.VINConfig(k=6, l_h=8, l_q=l_q, head=head, impl=impl)

@@ -17,7 +17,8 @@ gradients. What makes it fast:
   l_h-channel hidden image never exists.
 
 Kernels with more than ``MAX_STENCIL_TAPS`` taps (20x20 options kernels) are not stencils worth
-unrolling: :func:`value_iteration` hands them to the reference formulation and ``supports`` is False.
+unrolling: :func:`value_iteration` runs the reference recurrence with FFT convolutions for them
+(differentiated by autodiff; 15-30x faster than ``lax.conv`` on CPU for 20x20 on 33x33).
 """
 
 from __future__ import annotations
@@ -34,8 +35,10 @@ _HI = jax.lax.Precision.HIGHEST
 
 
 def supports(config) -> bool:
-    """Whether ``impl="auto"`` uses this formulation for the config's transition kernel."""
-    return config.kernel_size**2 <= MAX_STENCIL_TAPS
+    """Whether ``impl="auto"`` uses this module for the config: every kernel (stencils up to
+    ``MAX_STENCIL_TAPS`` taps, FFT convolutions above), faster than the reference in each case
+    measured by benchmarks/vi_speed.py."""
+    return config.kernel_size >= 1
 
 
 # --- planes, shifts, stencils --------------------------------------------------------------------
@@ -234,6 +237,58 @@ def _vi_bwd(k, offs, remat, res, cotangents):
 _vi_planes.defvjp(_vi_fwd, _vi_bwd)
 
 
+# --- large kernels: FFT convolutions --------------------------------------------------------------
+
+
+def _fft_length(n: int) -> int:
+    """The smallest 2^a 3^b 5^c >= n (a fast FFT length)."""
+    while True:
+        m = n
+        for p in (2, 3, 5):
+            while m % p == 0:
+                m //= p
+        if m == 1:
+            return n
+        n += 1
+
+
+def _fft_value_iteration(reward, kernel_r, kernel_v, k, dilation, remat):
+    """The reference recurrence with each convolution done by FFTs (for kernels over 7x7).
+
+    Zero padding stays exact: transforms of length >= H + (effective kernel) - 1 never wrap.
+    Differentiated by autodiff (the FFT's transpose is an FFT)."""
+    b, h, w = reward.shape
+    kh, kw, _, num_q = kernel_v.shape
+    offs = offsets(kh, kw, dilation)
+    n_h = _fft_length(h + dilation * (kh - 1))
+    n_w = _fft_length(w + dilation * (kw - 1))
+    rows = [(-dr) % n_h for dr, _ in offs]
+    cols = [(-dc) % n_w for _, dc in offs]
+
+    def spectrum(kernel):
+        # out[p] = sum_t k[t] x[p + o_t] is a circular convolution with k[t] placed at -o_t.
+        taps = kernel.reshape(kh * kw, num_q).T.astype(reward.dtype)
+        image = jnp.zeros((num_q, n_h, n_w), reward.dtype).at[:, rows, cols].add(taps)
+        return jnp.fft.rfft2(image)
+
+    spec_r, spec_v = spectrum(kernel_r), spectrum(kernel_v)
+
+    def conv(x, spec):  # [B, H, W] -> [B, L, H, W]
+        y = jnp.fft.irfft2(jnp.fft.rfft2(x, s=(n_h, n_w))[:, None] * spec, s=(n_h, n_w))
+        return y[:, :, :h, :w]
+
+    q_r = conv(reward, spec_r)
+
+    def body(v, _):
+        return jnp.max(q_r + conv(v, spec_v), axis=1), None
+
+    if remat:
+        body = jax.checkpoint(body)
+    v = jax.lax.scan(body, jnp.zeros_like(reward), None, length=k - 1)[0]
+    q = jnp.moveaxis(q_r + conv(v, spec_v), 1, -1)
+    return q, jnp.max(q, axis=-1)
+
+
 # --- public entry points -------------------------------------------------------------------------
 
 
@@ -259,9 +314,7 @@ def value_iteration(
     """
     kh, kw, _, num_q = kernel_v.shape
     if kh * kw > MAX_STENCIL_TAPS:
-        from vin_jax import vin
-
-        return vin.value_iteration_reference(reward, kernel_r, kernel_v, k, dilation, remat)
+        return _fft_value_iteration(reward, kernel_r, kernel_v, k, dilation, remat)
     offs = offsets(kh, kw, dilation)
     r = jnp.transpose(reward, (1, 2, 0))
     w_r = kernel_r.reshape(kh * kw, num_q).astype(r.dtype)

@@ -51,8 +51,15 @@ class VINConfig:
         obstacles), where one forward pass gives the policy at every cell.
       head: "direct" | "linear" | "mlp"; None -> "direct" if l_q == num_actions else "linear".
       mlp_hidden: hidden width of the "mlp" head.
-      impl: "reference" (lax.conv), "fast" (vin_jax.fast_vi), "auto" (fast where supported).
-      remat: rematerialise the scan body (saves memory on large maps and K).
+      impl: "auto" (default): vin_jax.fast_vi where ``fast_vi.supports`` the config (folded
+        reward layers; stencil value iteration with a hand-written VJP up to 7x7 kernels, FFT
+        convolutions above), else the reference value iteration; "fast": always fast_vi;
+        "reference": lax.conv and autodiff, as written.
+        All three give the same values and gradients (up to float rounding; at exact ties of
+        the max over Q channels the fast VJP gives the cotangent to the lowest channel,
+        ``jnp.max`` splits it) and the same parameters from ``init``.
+      remat: keep fewer iterations' values for the backward pass and recompute the rest (less
+        memory on large maps and K, a little more time).
     """
 
     k: int | None = None
@@ -65,7 +72,7 @@ class VINConfig:
     include_agent: bool = True
     head: str | None = None
     mlp_hidden: int = 64
-    impl: str = "reference"
+    impl: str = "auto"
     remat: bool = False
 
     def __post_init__(self):

@@ -68,7 +68,7 @@ class Table1Experiment:
     optimizer: str = "adam"
     learning_rate: float = 1e-2  # 3e-3 reached 95.6% on 16x16 in 60 epochs, 1e-2 99.4%
     batch_size: int = 32  # VIN: (map, goal) groups per step
-    vin_epochs: tuple[int, ...] = (100, 80, 30)
+    vin_epochs: tuple[int, ...] = (100, 60, 60)
     group_by_goal: bool = True  # one forward pass per (map, goal): the same samples, ~7x less work
     cnn_channels: int = 250
     cnn_learning_rate: float = 1e-3
@@ -180,7 +180,7 @@ def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[Dataset
             maps, _ = datasets.load_or_build(cfg, num_test_maps=100, progress=True)  # test unused
             info = {"source": "generated", "config": cfg.to_dict(), "maps": maps.num_maps}
         inner = np.asarray(maps.obstacles)[:, 1:-1, 1:-1]
-        info["inner_density"] = float(inner.mean())
+        info["inner_density"] = round(float(inner.mean()), 4)
         dense = model == "vin" and exp.supervision_28 == "dense"
         # dense: every reachable cell (learns far slower, see the report); else paths per goal
         ds = densify(maps) if dense else goal_paths(maps, exp.gen_starts, exp.seed)
@@ -276,23 +276,44 @@ def summary_markdown(results: dict) -> str:
         "",
         "Success: reaches the goal within 2 x (demo + 1) - 1 moves without hitting an obstacle "
         "(the original test_network.m). Traj. diff: moves - demonstrated moves, over successes. "
-        "Strict: exactly the unit-cost BFS distance (ours).",
+        "Strict: exactly the unit-cost BFS distance (ours). Optimal-action accuracy and test loss "
+        "are per demonstrated state: the greedy move among our BFS-optimal moves, and the "
+        "cross-entropy to the demonstrated (Dijkstra) move, high for models trained with the "
+        "optimal_set loss, which spreads mass over tied optimal moves.",
         "",
-        "| size | model | success (ours) | success (paper) | traj. diff | strict (BFS) | "
+        "| run | size | model | success (ours) | success (paper) | traj. diff | strict (BFS) | "
         "optimal-action acc. | test loss | train states | epochs | train time |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    order = {f"{m}{s}": (s, MODELS.index(m)) for m in MODELS for s in SIZES}
-    runs = sorted(results["runs"].items(), key=lambda kv: order.get(kv[0], (0, 0)))
-    for _, r in runs:
+
+    def order(kv):
+        name, r = kv
+        return r["size"], MODELS.index(r["model"]), name != f"{r['model']}{r['size']}", name
+
+    runs = sorted(results["runs"].items(), key=order)
+    for name, r in runs:
         f = r["final"]
         src = {"generated": "gen.", "tiles": "tiles"}.get(r["train_data"]["source"], "orig.")
         lines.append(
-            f"| {r['size']}x{r['size']} (K={r['k']}) | {r['model'].upper()} | {f['success']:.1%} | "
+            f"| {name} | {r['size']}x{r['size']} (K={r['k']}) | {r['model'].upper()} | {f['success']:.1%} | "
             f"{r['paper_success']:.1%} | {f['traj_diff']:.3f} | {f['strict_success']:.1%} | "
             f"{f['optimal_accuracy']:.1%} | {f['test_loss']:.3f} | {r['train_data']['samples']:,} "
             f"({src}) | {r['epochs']} | {r['train_seconds'] / 60:.1f} min |"
         )
+    lines += [
+        "",
+        "Learning curves (success on the per-epoch test subset; at most 10 epochs shown):",
+        "",
+    ]
+    for name, r in runs:
+        curve = [c for c in r["curve"] if c.get("success") is not None]
+        step = max(1, -(-len(curve) // 10))
+        pts = ", ".join(f"{c['epoch']}: {c['success']:.3f}" for c in curve[step - 1 :: step])
+        lines.append(f"- {name}: {pts}")
+    lines += ["", "Training data:", ""]
+    for name, r in runs:
+        info = {k: v for k, v in r["train_data"].items() if k != "config"}
+        lines.append(f"- {name}: " + ", ".join(f"{k} {v}" for k, v in info.items()))
     lines += ["", "| run | date | machine | command |", "|---|---|---|---|"]
     for name, r in runs:
         lines.append(f"| {name} | {r['date']} | {r['machine']} | `{r['command']}` |")

@@ -171,7 +171,7 @@ def _backward(carry, q_r, w_v, vs, offs):
         g_q = _one_hot_times(idx, g_v, num_q)
         g_wv = g_wv + _weight_grad(jnp.stack(_shifted(v_prev, offs)), g_q)
         g_v = _stencil_transpose(g_q, w_v, offs)
-        idx = _max_argmax(_stencil_planes(_shifted(v_prev2, offs), w_v, base=q_r))[1]
+        idx = _step(q_r, w_v, v_prev2, offs)[1]
         return (g_v, g_qr + g_q, g_wv, idx), None
 
     out = jax.lax.scan(body, (*carry, idx_last), (vs, earlier), reverse=True)[0]
@@ -316,10 +316,9 @@ def value_iteration(
     if kh * kw > MAX_STENCIL_TAPS:
         return _fft_value_iteration(reward, kernel_r, kernel_v, k, dilation, remat)
     offs = offsets(kh, kw, dilation)
-    r = jnp.transpose(reward, (1, 2, 0))
-    w_r = kernel_r.reshape(kh * kw, num_q).astype(r.dtype)
-    w_v = kernel_v.reshape(kh * kw, num_q).astype(r.dtype)
-    q, v = _vi_planes(r, w_r, w_v, k, offs, remat)
+    w_r = kernel_r.reshape(kh * kw, num_q).astype(reward.dtype)
+    w_v = kernel_v.reshape(kh * kw, num_q).astype(reward.dtype)
+    q, v = _vi_planes(jnp.transpose(reward, (1, 2, 0)), w_r, w_v, k, offs, remat)
     return jnp.transpose(q, (3, 1, 2, 0)), jnp.transpose(v, (2, 0, 1))
 
 

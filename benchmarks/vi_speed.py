@@ -1,7 +1,7 @@
 """Planning and training throughput of the VIN, reference formulation against the fast one.
 
     python -m benchmarks.vi_speed              # the full sweep (tens of minutes on 2 shared cores)
-    python -m benchmarks.vi_speed --quick      # 1-2 minutes: 8x8 and 20x20, 3x3 kernels
+    python -m benchmarks.vi_speed --quick      # 1-2 minutes: 8x8 and 20x20, 3x3 kernels, K <= 30
     python -m benchmarks.vi_speed --sizes 20 --ks 10,30,60 --batches 128 --kernels 3
 
 The model is the paper's VIN (l_h = 150, l_q = 10, 2 input channels: goal and obstacles, a linear
@@ -210,10 +210,12 @@ def peak_rss_mb() -> float:
 def cases(opts) -> list[Case]:
     """The sweep: sizes at the default K; K and batch sweeps at 20x20; kernels; remat at 64x64."""
     if opts.quick:
-        return [Case(8, None, 32), Case(20, None, 128), Case(20, 10, 32)]
+        return [Case(8, None, 32), Case(20, 30, 128), Case(20, 10, 32)]
     out = [Case(s, None, b) for s in opts.sizes for b in opts.batches]
-    out += [Case(20, k, 128) for k in opts.ks]
-    out += [Case(s, None, 32, kernel) for kernel in opts.kernels if kernel != 3 for s in (20, 28)]
+    out += [Case(20, k, 128) for k in opts.ks] + [Case(28, 36, 128)]
+    for kernel in opts.kernels:
+        if kernel != 3:
+            out += [Case(s, None, 32, kernel) for s in ((20, 28) if kernel < 20 else (28,))]
     out += [Case(64, 100, 64, 3, remat=True)]
     seen, unique = set(), []
     for c in out:

@@ -13,6 +13,11 @@ original VIN's bias-free linear layer, "mlp" a one-hidden-layer MLP.
 
 Functional API: ``params = init(key, config, obs_shape)``; ``out = apply(params, obs, position, config)``
 is pure and can be jitted, vmapped and differentiated from other JAX code.
+
+``VINConfig.impl``: "reference" computes the equations above literally (lax.conv, autodiff);
+"auto" (the default) and "fast" compute the same function with :mod:`vin_jax.fast_vi` (h and r
+folded, value iteration as stencils with a hand-written VJP, FFTs for large kernels), same
+parameters, many times faster on CPU (benchmarks/vi_speed.py).
 """
 
 from __future__ import annotations

@@ -11,6 +11,9 @@ What is timed (wall clock, ``block_until_ready``, after one warm-up call; median
     come from the same minutes of this shared machine.
   * step: one training step on random observations: forward, cross-entropy, backward and an
     optax Adam update, jitted, parameters and optimiser state donated.
+  The CPU time of this process (all threads) is recorded too: "cpu" fractions compare FLOPs per
+  CPU-second with the matmul's, which holds up when other processes take turns on the cores
+  (wall-clock rates then fall, the matmul's most, as its threads wait for each other).
 
 FLOPs are counted analytically (multiply-add = 2), per state (one map) and step:
   * model: the recurrence as written, ``conv3x3([obs, s])`` with C + 1 input channels, then the
@@ -66,23 +69,22 @@ def executed_flops(h: int, w: int, c: int, k: int, cfg: cnn.CNNConfig) -> float:
     return h * w * (k * per_step + obs_term) + 3.0 * head
 
 
-def _stats(times: list[float]) -> dict:
+def _timeit(fn, repeats: int) -> dict:
+    """Wall-clock median/min/max of ``fn()`` after a warm-up call, and the median CPU time."""
+    fn()
+    times, cpu = [], []
+    for _ in range(repeats):
+        t, c = time.perf_counter(), time.process_time()
+        fn()
+        times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     return {
         "median_s": statistics.median(times),
         "min_s": min(times),
         "max_s": max(times),
+        "cpu_s": statistics.median(cpu),
         "n": len(times),
     }
-
-
-def _timeit(fn, repeats: int) -> dict:
-    fn()  # warm-up
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return _stats(times)
 
 
 def bench_matmul(n: int, repeats: int) -> dict:
@@ -90,6 +92,7 @@ def bench_matmul(n: int, repeats: int) -> dict:
     f = jax.jit(jnp.dot)
     st = _timeit(lambda: f(a, a).block_until_ready(), repeats)
     st["gflops"] = 2.0 * n**3 / st["median_s"] / 1e9
+    st["cpu_gflops"] = 2.0 * n**3 / st["cpu_s"] / 1e9
     return st
 
 
@@ -137,14 +140,16 @@ def bench_step(cfg: cnn.CNNConfig, b: int, h: int, w: int, repeats: int) -> dict
 
 
 def _row_md(r: dict) -> str:
-    ex = r.get("executed_gflops")
+    def opt(key, fmt):
+        return format(r[key], fmt) if key in r else ""
+
     return (
         f"| {r['date'][:16]} | {r['impl']} | {r.get('chunk', '')} | {r['batch']} | {r['k']} | "
         f"{r['median_s']:.3f} ({r['min_s']:.3f}-{r['max_s']:.3f}) | {r['states_per_s']:.1f} | "
-        f"{r['model_gflops']:.1f} | {r['model_fraction']:.2f} | "
-        f"{'' if ex is None else f'{ex:.1f}'} | "
-        f"{'' if ex is None else format(r['executed_fraction'], '.2f')} | "
-        f"{r['matmul_gflops']:.0f} | {r['compile_s']:.1f} | {r.get('speedup', '')} | "
+        f"{r['model_gflops']:.1f} | {r['model_fraction']:.2f} | {opt('executed_gflops', '.1f')} | "
+        f"{opt('executed_fraction', '.2f')} | {opt('model_cpu_fraction', '.2f')} | "
+        f"{opt('executed_cpu_fraction', '.2f')} | {r['matmul_gflops']:.0f} | "
+        f"{r['compile_s']:.1f} | {r.get('speedup', '')} | "
         f"{r['load_start']:.1f}/{r['load_end']:.1f} |"
     )
 
@@ -157,13 +162,15 @@ def write_markdown(path_jsonl: str, path_md: str) -> None:
         "maps. Step time in seconds: median (min-max). GFLOP/s and fraction use the model FLOP "
         "count (the literal formulation, 0.81 GFLOP per state at K = 30) for both impls; "
         "'exec' uses the FLOPs the fast path actually executes (0.38 GFLOP per state at K = 30). "
-        "Fractions are of the float32 matmul rate measured around each row in the same run. "
+        "Fractions are of the float32 matmul rate measured around each row in the same run; "
+        "the 'cpu' fractions compare FLOPs per CPU-second of this process instead (robust to "
+        "other processes taking turns on the cores, not to their use of the caches). "
         "Speedup: fast states/s over reference states/s in the same run and K. Load: the "
         "1-minute load average at the start and end of the run (2 cores; above 2 means other "
         "processes shared them, so absolute numbers are noisy, ratios less so).\n\n"
         "| date | impl | chunk | batch | K | step s | states/s | GFLOP/s | frac | exec GFLOP/s | "
-        "exec frac | matmul GFLOP/s | compile s | speedup | load |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "exec frac | cpu frac | exec cpu frac | matmul GFLOP/s | compile s | speedup | load |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     with open(path_md, "w") as f:
         f.write(head + "\n".join(_row_md(r) for r in rows) + "\n")
@@ -212,13 +219,20 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 st = bench_step(cfg, args.batch, h, w, reps)
                 mm1 = bench_matmul(args.matmul_n, 3)
                 mm = (mm0["gflops"] + mm1["gflops"]) / 2
-                mflops = model_flops(h, w, 3, k, cfg) * st["states_per_s"] / 1e9
-                row = dict(base, impl=impl, k=k, **st, matmul_gflops=mm)
+                mm_cpu = (mm0["cpu_gflops"] + mm1["cpu_gflops"]) / 2
+                row = dict(base, impl=impl, k=k, **st, matmul_gflops=mm, matmul_cpu_gflops=mm_cpu)
                 row.update(matmul_before=mm0["gflops"], matmul_after=mm1["gflops"])
-                row.update(model_gflops=mflops, model_fraction=mflops / mm)
+                flops = {"model": model_flops(h, w, 3, k, cfg) * args.batch}
                 if impl == "fast":
-                    eflops = executed_flops(h, w, 3, k, cfg) * st["states_per_s"] / 1e9
-                    row.update(chunk=chunk, executed_gflops=eflops, executed_fraction=eflops / mm)
+                    row["chunk"] = chunk
+                    flops["executed"] = executed_flops(h, w, 3, k, cfg) * args.batch
+                for name, f in flops.items():
+                    row[f"{name}_gflops"] = f / st["median_s"] / 1e9
+                    row[f"{name}_fraction"] = row[f"{name}_gflops"] / mm
+                    # Per CPU-second of this process against the matmul's: robust to other
+                    # processes taking turns on the cores (not to their use of the caches).
+                    row[f"{name}_cpu_fraction"] = f / st["cpu_s"] / 1e9 / mm_cpu
+                if impl == "fast":
                     if ref_rate:
                         row["speedup"] = round(st["states_per_s"] / ref_rate, 1)
                 else:

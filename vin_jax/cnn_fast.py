@@ -13,18 +13,18 @@ so that XLA:CPU runs it well:
        s' = col2im(g) + b2                 s'[p] = sum_d g[d, p + offset_d]
    Activations are channels-first ([L, N], cells minor), which XLA vectorises best.
 2. The backward (``jax.custom_vjp``) stores only the K state images (K * B * H * W floats) and
-   recomputes z one step at a time while walking back. Per step: two [L, N] loops (relu(z) and
-   da = [z > 0] * (V dg)), the running sum of da, and four skinny GEMMs (dV += relu(z) dg^T,
-   dU += da T^T, dT = U da, and the forward's g). The obs kernel's gradient comes once per chunk
-   from the sum of da over the steps. The loops are software-pipelined so that every input of an
+   recomputes z one step at a time while walking back. Per step: two [L, N] loops (relu(z), and
+   da = [z > 0] * (V dg) with 9 broadcast multiply-adds), the running sum of da, and three skinny
+   GEMMs (dV += relu(z) dg^T, dU += da T^T, dT = U da). The obs kernel's gradient comes once per
+   chunk from the sum of da over the steps. The loops are software-pipelined so that every input of an
    [L, N] loop is read from memory (a loop carry): XLA otherwise fuses cheap producers into the
    [L, N] loops, recomputing them per element.
 3. The batch is processed in chunks of ``chunk`` maps (a ``lax.scan`` over chunks, forward and
    backward), so that a step's [L, N] arrays stay in cache instead of streaming from memory.
 
 FLOPs executed per cell and step (L = 250): forward 2 * 9 * L * 2 = 9000; backward 22500
-(recompute of z 4500, and four products of 4500); 31500 in all, 2.5 times fewer than the
-``(C + 1) * 9 * L * 2 + 9 * L * 2 = 22500`` forward / 67500 train of the literal formulation.
+(the recompute of z and four products of 2 * 9 * L each); 31500 in all, against 67500 for
+training the literal formulation (forward ``2 * 9 * (C + 1) * L + 2 * 9 * L = 22500``, times 3).
 """
 
 from __future__ import annotations
@@ -144,8 +144,8 @@ def _recurrence_bwd(k, chunk, res, ds_final):
         obs_taps = _obs_taps(obs_c)
         a = jnp.dot(w_obs.T, obs_taps) + bias1[:, None]
 
-        def hidden(taps):
-            return jax.nn.relu(a + _rows_dot(u, taps))
+        def hidden(taps, after=0.0):
+            return jax.nn.relu((a + after) + _rows_dot(u, taps))
 
         def step(carry, taps_prev3):
             # Iteration k (K..1) needs hid_k = relu(z_k), taps_{k-1} = im2col(s_{k-1}) and
@@ -158,8 +158,8 @@ def _recurrence_bwd(k, chunk, res, ds_final):
             dv = dv + jnp.dot(hid, dg.T)
             db2 = db2 + jnp.sum(dg[4])  # the centre tap is ds itself
             # The zero term orders the next hidden after the last reads of this one, so that XLA
-            # reuses its buffer instead of copying both into the carry.
-            hid = hidden(taps_prev2 + 0.0 * (dv[0, 0] + ds_prev[0, 0, 0]))
+            # reuses its buffer instead of copying both into the carry (one add per element).
+            hid = hidden(taps_prev2, after=0.0 * (dv[0, 0] + ds_prev[0, 0, 0]))
             dg = _taps(ds_prev)[::-1]
             return (dg, taps_prev2, taps_prev3, hid, da_sum + da, dut, dv, db2), None
 

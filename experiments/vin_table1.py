@@ -4,10 +4,12 @@
     python -m experiments.vin_table1 --preset paper        # 8/16/28, VIN and CNN
     python -m experiments.vin_table1 --preset paper --sizes 28 --models vin --resume
 
-Training data: the original ``gridworld_{8,16}.mat``; the 28x28 training file is not available, so
-28x28 trains on maps of our generator made to match the test maps (wall ring, the same mean
-obstacle density; our obstacles are single cells where the original's are blobs, see
-:func:`generated_28`). Test data: the three original test files, one demonstrated path each.
+Training data: the original ``gridworld_{8,16}.mat``. The 28x28 training file is not available:
+28x28 trains on 28x28 maps with a wall ring and the test maps' obstacle density, 7 BFS paths per
+goal, either (``--source-28 generator``) from our generator (single-cell obstacles, where the
+original's are blobs, see :func:`generated_config`; the VIN then walks into the test maps' blobs)
+or (``tiles``, the default) tiled from crops of the original 16x16 training maps
+(:func:`experiments.vin_table1_data.tiled_maps`). Test data: the three original test files.
 
 Metrics (as the original ``test_network.m`` computes them): a greedy rollout from the path's first
 cell; success = reaching the goal within ``2 * (demo_length + 1) - 1`` moves (a move into an

@@ -51,18 +51,19 @@ class FourRoomsExperiment:
     sub_starts: int = 10  # starts per (layout, option) for the sub-controllers
     sub_k: int | None = None  # sub-controller VI iterations (None: room side + 4)
     sub_l_h: int = 150
-    sub_epochs: int = 30
+    sub_epochs: int = 10
     sub_batch_size: int = 16  # windows per option per step
     sub_lr: float = 1e-2
     sub_supervision: str = "cells"  # "cells" (the whole room) or "paths" (the BFS paths' states)
+    sub_init: str = "moves"  # "moves" (value kernels start as the true moves) or "random"
     meta_kernel: int = 20  # the metacontroller's transition kernel (paper: 20 on 33x33)
     meta_k: int = 10  # metacontroller VI iterations
     meta_l_h: int = 150
     meta_epochs: int = 10
     meta_batch_size: int = 16  # pairs per step
-    meta_lr: float = 1e-2
+    meta_lr: float = 3e-3  # 1e-2 spikes: 20x20 kernels make the VI operator blow up
     meta_mask_loss: bool = True  # mask unavailable options out of the loss (always in rollouts)
-    meta_states: str = "path"  # "path" (the expert's decision states) or "all" (every one)
+    meta_states: str = "all"  # "all" (every decision state of a pair) or "path" (the expert's)
     loss: str = "optimal_set"  # "optimal_set" or "label" (see training.TrainConfig)
     option_cap: int | None = None  # moves before an option is stopped (None: the room side x 2)
     flat: bool = True  # train the flat VIN baseline
@@ -78,16 +79,16 @@ class FourRoomsExperiment:
 
 PRESETS = {
     "quick": FourRoomsExperiment(
-        maps=300,
-        test_maps=100,
+        maps=200,
+        test_maps=50,
         sub_l_h=32,
-        sub_epochs=20,
+        sub_epochs=8,
         meta_l_h=32,
-        meta_epochs=4,
+        meta_epochs=5,
         flat_l_h=32,
-        flat_epochs=4,
+        flat_epochs=8,
     ),
-    "paper": FourRoomsExperiment(test_maps=5000),
+    "paper": FourRoomsExperiment(test_maps=5000, flat_epochs=30),
 }
 
 
@@ -124,7 +125,9 @@ def pictures(sub_params, sub_cfg, meta_params, meta_cfg, test: hd.MetaData, cap,
     i = int(np.argmax(decisions * 1000 + np.asarray(test.path.length)))
     fmap = jax.tree.map(lambda x: jnp.asarray(x[i]), test.maps)
     obstacles, start, goal = (np.asarray(x) for x in (fmap.obstacles, fmap.start, fmap.goal))
-    plan = hier.learned_plan(sub_params, sub_cfg, meta_params, meta_cfg, fmap)
+    plan = jax.jit(hier.learned_plan, static_argnums=(1, 3))(
+        sub_params, sub_cfg, meta_params, meta_cfg, fmap
+    )
     length = int(test.path.length[i])
     ro = jax.jit(
         lambda p, m: hier.hierarchical_rollout(p, m.obstacles, m.start, m.goal, 4 * length, cap)
@@ -208,7 +211,14 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
 
     t = time.perf_counter()
     sub = ht.train_subcontrollers(
-        sub_cfg, sub_tc, train.sub, exp.sub_supervision, out_dir / "sub", resume, extra_config=extra
+        sub_cfg,
+        sub_tc,
+        train.sub,
+        exp.sub_supervision,
+        exp.sub_init,
+        out_dir / "sub",
+        resume,
+        extra_config=extra,
     )
     sub_s = time.perf_counter() - t
     t = time.perf_counter()
@@ -259,16 +269,19 @@ def summary_markdown(r: dict) -> str:
         "",
         f"Metacontroller: {exp['meta_kernel']}x{exp['meta_kernel']} kernels, K={exp['meta_k']}, "
         f"l_h={exp['meta_l_h']}; sub-controllers: 3x3, K={exp['sub_k'] or exp['size'] // 2 + 4}, "
-        f"l_h={exp['sub_l_h']}; option cap {r['option_cap']} moves; budget 2 x BFS length.",
+        f"l_h={exp['sub_l_h']}; option cap {r['option_cap']} moves; budget 2 x the option-level optimum.",
         "",
         "## Targets",
         "",
         f"- success >= 99% on held-out pairs: **{_pct(learned['success'])}** "
         f"({'met' if learned['success'] >= 0.99 else 'not met'})",
-        f"- mean primitive length <= 1.05 x BFS: **{learned['length_ratio_bfs']:.4f}** "
+        f"- mean primitive length <= 1.05 x BFS (mean over solved pairs of length / BFS "
+        f"length): **{learned['length_ratio_bfs']:.4f}** "
         f"({'met' if learned['length_ratio_bfs'] <= 1.05 else 'not met'}); the option-level "
         f"optimum's own ratio: {h['expert']['length_ratio_bfs']:.4f} (all pairs), "
-        f"{learned['smdp_ratio_bfs_on_successes']:.4f} (on the pairs the hierarchy solved)",
+        f"{learned['smdp_ratio_bfs_on_successes']:.4f} (on the pairs the hierarchy solved). "
+        f"Total moves / total BFS moves: {learned['length_ratio_bfs_of_means']:.4f} (option-level "
+        f"optimum: {h['expert']['length_ratio_bfs_of_means']:.4f}).",
         "",
         "## Hierarchical rollouts",
         "",

@@ -85,6 +85,24 @@ def test_meta_apply_equals_vin_apply():
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4 * float(jnp.abs(a).max()))
 
 
+def test_move_kernels_plan_shortest_paths():
+    # With Q_a(s) = R(s) + 0.9 V(s + move_a) and a reward at the goal only, VI is the BFS expert.
+    cfg = hier.sub_config(9)
+    goal = (2, 6)
+    reward = jnp.zeros((1, 9, 9)).at[0, goal[0], goal[1]].set(1.0)
+    kernel_r = jnp.zeros((3, 3, 1, 8)).at[1, 1].set(1.0)
+    q, _ = vin.value_iteration_reference(reward, kernel_r, hier.move_kernels(cfg), 12)
+    free = np.zeros((9, 9), bool)
+    dist = bfs.numpy_bfs(free, goal)
+    optimal = np.asarray(bfs.optimal_actions(jnp.asarray(free), jnp.asarray(dist)))
+    a = np.asarray(jnp.argmax(q[0], -1))
+    ok = np.take_along_axis(optimal, a[..., None], -1)[..., 0]
+    assert ok[dist > 0].all()
+    params = hier.init_subcontrollers(jax.random.key(0), cfg, 9)
+    np.testing.assert_array_equal(params["q_v"][3], hier.move_kernels(cfg))
+    assert params["h"]["kernel"].shape[0] == fo.NUM_OPTIONS
+
+
 def test_configs_are_validated():
     with pytest.raises(ValueError, match="9 Q channels"):
         hier.meta_apply({}, jnp.zeros((1, 9, 9, 2)), vin.VINConfig(l_q=8, include_agent=False))

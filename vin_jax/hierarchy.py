@@ -4,7 +4,9 @@
   with its own parameters; the 9 parameter sets are stacked on a leading axis and vmapped. Each
   plans on its option's window (:mod:`vin_jax.hierarchy_windows`: the goal channel marks the option's
   targets, the obstacle channel everything outside its region); one forward pass gives its move
-  at every cell of the room.
+  at every cell of the room. Their value kernels start as the true moves
+  (:func:`init_subcontrollers`), which makes them learn in a few epochs what a random start
+  needs dozens for (the goal option, with its point target, the most).
 - Metacontroller: a VIN over options only: 9 Q channels read directly as 9 logits, large
   transition kernels (paper: 20 x 20 on 33 x 33) so that from any cell the kernel reaches the gaps
   of its room, attention at the agent's cell, unavailable options masked. Its input is the 2-channel
@@ -32,13 +34,14 @@ from typing import NamedTuple
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vin_jax import four_rooms as fr
 from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy_windows as hw
 from vin_jax import vin
 from vin_jax.gridworld import observation
-from vin_jax.moves import step
+from vin_jax.moves import MOVES, step
 
 NUM_OPTIONS = fo.NUM_OPTIONS
 NEG = -1e9  # the logit of a masked option (finite: no NaN when everything is masked)
@@ -153,11 +156,35 @@ def meta_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOu
     return vin.VINOutput(q[:, 0, 0], q, q, value, reward)
 
 
-def init_subcontrollers(key: jax.Array, config: vin.VINConfig, size: int) -> dict:
-    """Nine stacked parameter sets (leading axis: the option) for ``size x size`` maps."""
+SUB_INITS = ("moves", "random")
+
+
+def move_kernels(config: vin.VINConfig, discount: float = 0.9) -> jax.Array:
+    """float32[3, 3, 1, 8]: Q channel a reads ``discount x V`` at the cell that move a reaches."""
+    kernel = np.zeros((3, 3, 1, 8), np.float32)
+    for a, (dr, dc) in enumerate(MOVES.tolist()):
+        kernel[dr + 1, dc + 1, 0, a] = discount
+    return jnp.asarray(kernel)
+
+
+def init_subcontrollers(
+    key: jax.Array, config: vin.VINConfig, size: int, init: str = "moves"
+) -> dict:
+    """Nine stacked parameter sets (leading axis: the option) for ``size x size`` maps.
+
+    ``init``: "random" (``vin.init``), or "moves": the value kernels start as the true
+    deterministic moves, ``Q_a(s) = 0.9 V(s + move_a)`` (the paper's f_P "can simply encode the
+    deterministic movements"); the reward layers start random and everything is trained."""
+    if init not in SUB_INITS:
+        raise ValueError(f"init: expected one of {SUB_INITS}, got {init!r}")
+    if init == "moves" and (config.kernel_size != 3 or config.l_q != 8 or config.dilation != 1):
+        raise ValueError("init: 'moves' needs 3x3 undilated kernels with l_q = 8 (one per move)")
     w = hw.window_size(size)
     keys = jax.random.split(key, NUM_OPTIONS)
-    return jax.tree.map(lambda *x: jnp.stack(x), *[vin.init(k, config, (w, w, 2)) for k in keys])
+    params = [vin.init(k, config, (w, w, 2)) for k in keys]
+    if init == "moves":
+        params = [dict(p, q_v=move_kernels(config)) for p in params]
+    return jax.tree.map(lambda *x: jnp.stack(x), *params)
 
 
 def sub_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOutput:

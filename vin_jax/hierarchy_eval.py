@@ -2,8 +2,9 @@
 
 - :func:`evaluate_hierarchy`: hierarchical rollouts (:func:`vin_jax.hierarchy.hierarchical_rollout`)
   of a plan (learned, exact, or one level of each) on every pair, with a primitive budget of twice
-  the BFS length (as the flat VIN's loose success, :mod:`vin_jax.evaluation`). Success = the goal is
-  reached within it. Lengths are reported against the BFS optimum and against the option-level
+  the option-level optimum (>= twice the BFS length, the flat VIN's loose budget in
+  :mod:`vin_jax.evaluation`: the option-level optimum itself can exceed twice the BFS length).
+  Success = the goal is reached within it. Lengths are reported against the BFS optimum and against the option-level
   optimum (the SMDP expert's cost); failures are split by their first cause.
 - :func:`metacontroller_accuracy`: the metacontroller's masked choice at the SMDP expert's
   decision states, against its label and its set of optimal options.
@@ -26,6 +27,7 @@ from vin_jax import hierarchy_data as hd
 from vin_jax import hierarchy_windows as hw
 from vin_jax import vin
 from vin_jax.gridworld import observation
+from vin_jax.hierarchy_train import padded_paths
 from vin_jax.moves import step
 
 # Failure causes, in the order a failed rollout is attributed to the first that applies: a blocked
@@ -86,7 +88,6 @@ def evaluate_hierarchy(
     plans: tuple[str, ...] = PLANS,
     corner_cutting: bool = True,
     chunk: int = 256,
-    keep_rollouts: bool = False,
 ) -> dict:
     """Hierarchical rollouts on every pair of ``data`` for each kind of plan in ``plans``:
     "learned" (both levels learned), "expert_meta" (SMDP expert choices, learned sub-controllers),
@@ -104,12 +105,11 @@ def evaluate_hierarchy(
         kind_sub = plan in ("learned", "expert_meta")
         out = {k: [] for k in ("steps", "reached", "hit", "strayed", "stuck", "capped", "detour")}
         out.update(decisions=[], optimal=[], choices=[], optimal_choices=[], options=[])
-        rollouts = []
         order = np.argsort(length, kind="stable")
         for i in range(0, n, chunk):
             idx = order[i : i + chunk]
             idx_p = np.concatenate([idx, np.repeat(idx[-1:], chunk - len(idx))])
-            budget = 2 * length[idx_p]
+            budget = 2 * cost[idx_p]
             max_steps = _bucket(int(budget.max()))
             run = _eval_fn(sub_cfg, meta_cfg, max_steps, option_cap, corner_cutting, kind_meta,
                            kind_sub)  # fmt: skip
@@ -125,13 +125,9 @@ def evaluate_hierarchy(
             out["optimal"].append(opt[:k].sum(1))
             out["choices"].append(cho[:k].sum(1))
             out["optimal_choices"].append((opt & cho)[:k].sum(1))
-            if keep_rollouts:
-                rollouts.append((idx, jax.tree.map(lambda x, kk=k: x[:kk], ro)))
         inv = np.argsort(order)
         res = {k: np.concatenate(v)[inv] for k, v in out.items() if v}
         results[plan] = summarize(res, length, cost)
-        if keep_rollouts:
-            results[plan]["_rollouts"] = rollouts
     return results
 
 
@@ -164,6 +160,7 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
         "failure_breakdown": breakdown,
         "length_ratio_bfs": mean(steps[ok] / length[ok]),
         "length_ratio_smdp": mean(steps[ok] / cost[ok]),
+        "length_ratio_bfs_of_means": float(steps[ok].sum() / max(length[ok].sum(), 1)),
         "smdp_ratio_bfs": mean(cost / length),
         "smdp_ratio_bfs_on_successes": mean(cost[ok] / length[ok]),
         "bfs_length_fraction": mean(r["steps"][ok] == length[ok]),
@@ -183,8 +180,6 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
 def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, chunk=512) -> dict:
     """Masked greedy option at the expert's decision states: == label, in the optimal set; and the
     same over decision states with more than one available option."""
-    from vin_jax.hierarchy_train import padded_paths
-
     arrays, (avail,) = padded_paths(data.path, data.path_available)
     obstacles = np.asarray(data.path.obstacles)
 

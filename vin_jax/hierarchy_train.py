@@ -209,6 +209,7 @@ def train_subcontrollers(
     train_config: TrainConfig,
     data: hd.SubData,
     supervision: str = "paths",
+    init: str = "moves",
     run_dir: str | Path | None = None,
     resume: bool = False,
     progress: bool = True,
@@ -218,7 +219,7 @@ def train_subcontrollers(
 
     A batch is ``batch_size`` windows per option, one forward pass each; ``supervision``:
     "paths" scores the states of the window's BFS paths (the paper's samples), "cells" every
-    cell where the option can start."""
+    cell where the option can start. ``init``: see :func:`vin_jax.hierarchy.init_subcontrollers`."""
     if not isinstance(data, hd.SubData):
         raise ValueError(f"data: expected a hierarchy_data.SubData, got {type(data).__name__}")
     if supervision not in SUPERVISION:
@@ -233,7 +234,7 @@ def train_subcontrollers(
     steps_per_epoch = max(max(len(e) for e in eligible) // bs, 1)
     optimizer = training.make_optimizer(train_config, steps_per_epoch * train_config.epochs)
     size = 2 * data.obstacles.shape[-1] - 5  # the window is size // 2 + 3 wide
-    params = hier.init_subcontrollers(jax.random.key(train_config.seed), config, size)
+    params = hier.init_subcontrollers(jax.random.key(train_config.seed), config, size, init)
     steps0 = jnp.zeros(hier.NUM_OPTIONS, jnp.int32)
     state = TrainState(params, jax.vmap(optimizer.init)(params), steps0)
     update = jax.jit(jax.vmap(_update_fn(sub_loss_fn(config, train_config.loss), optimizer)))
@@ -257,7 +258,8 @@ def train_subcontrollers(
     def step_fn(state, maps):
         return update(state, cells, maps)
 
-    cfg = _run_config(config, train_config, {"supervision": supervision, **(extra_config or {})})
+    extra = {"supervision": supervision, "init": init, **(extra_config or {})}
+    cfg = _run_config(config, train_config, extra)
     return _fit(state, step_fn, batch_fn, steps_per_epoch, train_config, run_dir, cfg, resume,
                 progress, "sub-controllers")  # fmt: skip
 

@@ -58,15 +58,21 @@ def _negate(offs):
     return tuple((-dr, -dc) for dr, dc in offs)
 
 
-def _shifted(x: jax.Array, offs) -> list[jax.Array]:
-    """``x[i + dr, j + dc]`` for each offset, zero off the grid. x: [H, W, ...]."""
-    h, w = x.shape[:2]
+def _shifted(x: jax.Array, offs, first: int = 0) -> list[jax.Array]:
+    """``x[i + dr, j + dc]`` for each offset, zero off the grid; (i, j) are axes first, first+1."""
+    h, w = x.shape[first : first + 2]
     top = max(0, -min(o[0] for o in offs))
     bottom = max(0, max(o[0] for o in offs))
     left = max(0, -min(o[1] for o in offs))
     right = max(0, max(o[1] for o in offs))
-    xp = jnp.pad(x, [(top, bottom), (left, right)] + [(0, 0)] * (x.ndim - 2))
-    return [xp[top + dr : top + dr + h, left + dc : left + dc + w] for dr, dc in offs]
+    pad = [(0, 0)] * x.ndim
+    pad[first : first + 2] = [(top, bottom), (left, right)]
+    xp = jnp.pad(x, pad)
+    lead = (slice(None),) * first
+    return [
+        xp[(*lead, slice(top + dr, top + dr + h), slice(left + dc, left + dc + w))]
+        for dr, dc in offs
+    ]
 
 
 def _shift_sum(planes, offs) -> jax.Array:
@@ -182,7 +188,9 @@ def _backward(carry, q_r, w_v, vs, offs):
 def _vi_planes(r, w_r, w_v, k, offs, remat):
     """K steps of VI on planes: r [H, W, B], w_r, w_v [T, L] -> (q [L, H, W, B], v [H, W, B])."""
     q_r = _stencil_planes(_shifted(r, offs), w_r)
-    v = _run(q_r, w_v, jnp.zeros_like(r), k - 1, offs, keep=False)[0]
+    v = jnp.zeros_like(r)
+    if k > 1:  # v_1 = max_a q_r: the first step's stencil of v_0 = 0 is skipped
+        v = _run(q_r, w_v, _max_argmax(list(q_r))[0], k - 2, offs, keep=False)[0]
     q = _stencil_planes(_shifted(v, offs), w_v, base=q_r)
     return q, _max_argmax(q)[0]
 
@@ -345,19 +353,19 @@ def reward_image(
     kh, kw, c, l_h = h_kernel.shape
     rh, rw = r_kernel.shape[:2]
     h_offs, r_offs = offsets(kh, kw), offsets(rh, rw)
-    x = jnp.transpose(obs, (1, 2, 3, 0))  # [H, W, C, B]
-    h, w = x.shape[:2]
-    w_r = r_kernel.reshape(rh * rw, l_h).astype(x.dtype)
+    b, h, w, _ = obs.shape
+    dtype = obs.dtype
+    w_r = r_kernel.reshape(rh * rw, l_h).astype(dtype)
     fold = jnp.einsum("pj,ucj->puc", w_r, h_kernel.reshape(kh * kw, c, l_h), precision=_HI)
-    taps = jnp.stack(_shifted(x, h_offs))  # [U, H, W, C, B]
-    taps = jnp.moveaxis(taps, 3, 1).reshape(kh * kw * c, -1)  # [(U, C), H * W * B]
-    y = jnp.dot(fold.reshape(rh * rw, kh * kw * c), taps, precision=_HI)
-    y = y.reshape(rh * rw, h, w, -1)
+    # The shifted observations, sliced in obs's own layout, then one transpose to planes.
+    taps = jnp.stack(_shifted(obs, h_offs, first=1))  # [U, B, H, W, C]
+    taps = jnp.transpose(taps, (0, 4, 2, 3, 1)).reshape(kh * kw * c, -1)  # [(U, C), H W B]
+    y = jnp.dot(fold.reshape(rh * rw, kh * kw * c), taps, precision=_HI).reshape(-1, h, w, b)
     # Tap (dr, dc) of the reward kernel sees the hidden bias only where (i + dr, j + dc) is on the
     # grid; that indicator is separable: rows[dr, i] * cols[dc, j].
-    beta = jnp.dot(w_r, h_bias.astype(x.dtype), precision=_HI).reshape(rh, rw)
-    rows = _inside(h, [dr for dr, _ in r_offs[::rw]], x.dtype)
-    cols = _inside(w, [dc for _, dc in r_offs[:rw]], x.dtype)
+    beta = jnp.dot(w_r, h_bias.astype(dtype), precision=_HI).reshape(rh, rw)
+    rows = _inside(h, [dr for dr, _ in r_offs[::rw]], dtype)
+    cols = _inside(w, [dc for _, dc in r_offs[:rw]], dtype)
     bias = jnp.dot(jnp.dot(rows.T, beta, precision=_HI), cols, precision=_HI)
     reward = _shift_sum(list(y), r_offs) + bias[..., None]
     return jnp.transpose(reward, (2, 0, 1))

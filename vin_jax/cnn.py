@@ -23,8 +23,8 @@ channel, so ``include_agent=False`` is refused. ``position`` is accepted for API
 Functional API: ``params = init(key, config, obs_shape)``; ``out = apply(params, obs, position,
 config)`` is pure and can be jitted, vmapped and differentiated. ``impl="fast"`` computes the same
 function with im2col matmuls and a hand-written backward (:mod:`vin_jax.cnn_fast`): on the 2-core
-CPU here its train step at 20x20, batch 128, K = 30 and 10 ran 70-125 times the reference's throughput
-(``python -m benchmarks.cnn_speed``; the reference's lax.conv gradients are slow on XLA:CPU).
+CPU here its train step at 20x20, batch 128, K = 30 and 10 ran 70-125 times the reference's
+throughput (``python -m benchmarks.cnn_speed``; XLA:CPU's lax.conv gradients are slow).
 "auto" picks it on the CPU backend and the lax.conv reference elsewhere (not measured on GPUs).
 """
 

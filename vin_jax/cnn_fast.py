@@ -16,9 +16,9 @@ so that XLA:CPU runs it well:
    recomputes z one step at a time while walking back. Per step: two [L, N] loops (relu(z), and
    da = [z > 0] * (V dg) with 9 broadcast multiply-adds), the running sum of da, and three skinny
    GEMMs (dV += relu(z) dg^T, dU += da T^T, dT = U da). The obs kernel's gradient comes once per
-   chunk from the sum of da over the steps. The loops are software-pipelined so that every input of an
-   [L, N] loop is read from memory (a loop carry): XLA otherwise fuses cheap producers into the
-   [L, N] loops, recomputing them per element.
+   chunk from the sum of da over the steps. The loops are software-pipelined so that every input
+   of an [L, N] loop is read from memory (a loop carry): XLA otherwise fuses cheap producers into
+   the [L, N] loops, recomputing them per element.
 3. The batch is processed in chunks of ``chunk`` maps (a ``lax.scan`` over chunks, forward and
    backward), so that a step's [L, N] arrays stay in cache instead of streaming from memory.
 

@@ -8,15 +8,18 @@
   (:func:`init_subcontrollers`), which makes them learn in a few epochs what a random start
   needs dozens for (the goal option, with its point target, the most).
 - Metacontroller: a VIN over options only: 9 Q channels read directly as 9 logits, large
-  transition kernels (paper: 20 x 20 on 33 x 33) so that from any cell the kernel reaches the gaps
-  of its room, attention at the agent's cell, unavailable options masked. Its input is the 2-channel
+  transition kernels (paper: 20 x 20 on 33 x 33, meant to reach a room's gaps from its cells; a
+  room is 15 cells wide, so 31 x 31 reaches all of them), attention at the agent's cell,
+  unavailable options masked. Its input is the 2-channel
   observation (goal, obstacles): the SMDP expert's choice depends only on the cell, the walls and
   the goal, so one pass gives the choice at every decision state. Its parameters are
   ``vin.init``'s; :func:`meta_apply` equals ``vin.apply`` but runs large kernels' value iteration
   with FFTs (:func:`fft_value_iteration`), ~20x faster than ``lax.conv`` on CPU.
 - :func:`hierarchical_rollout`: the metacontroller picks an available option, its sub-controller
-  moves until it terminates, repeat. An option terminates on one of its targets (the cells of
-  maximal value of its VIN, as in the paper), at the goal, or after ``option_cap`` moves (counted).
+  moves until it terminates, repeat. An option terminates on one of its target cells (the paper:
+  "a state with maximal value", which for a trained sub-controller are its targets; here they are
+  read from the map, so a bad value image cannot end an option early), at the goal, or after
+  ``option_cap`` moves (counted).
   The rollout ends at the goal, on a hit (a blocked move), when the agent leaves the running
   option's region (``strayed``), when no option is available (``stuck``), or when the budget runs
   out. A fixed-length ``lax.scan`` over primitive steps with done masks, vmappable.

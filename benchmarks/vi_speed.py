@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vin_jax import vin
+from vin_jax import fast_vi, vin
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 IMPLS = ("reference", "fast")
@@ -130,7 +130,10 @@ def measure_jax(case: Case, impl: str, mode: str, opts) -> dict:
     else:
         fn, args = train, (params, opt.init(params), obs, pos, labels)
     t0 = time.perf_counter()
-    lowered = jax.jit(fn).lower(*args)
+    # Planning is jitted as the library's own planning code is (vin_jax.fast_vi.plan_jit), for
+    # both impls; training steps with plain jax.jit, as vin_jax.training does.
+    jit = fast_vi.plan_jit if mode == "plan" else jax.jit
+    lowered = jit(fn).lower(*args)
     t1 = time.perf_counter()
     compiled = lowered.compile()
     t2 = time.perf_counter()

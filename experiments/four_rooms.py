@@ -16,7 +16,6 @@ value image).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import platform
@@ -28,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from experiments import cli
 from vin_jax import four_rooms as fr
 from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy as hier
@@ -339,29 +339,9 @@ def summary_markdown(r: dict) -> str:
 
 
 def parse_args(argv=None) -> tuple[FourRoomsExperiment, Path, bool]:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    return cli.parse_experiment(
+        FourRoomsExperiment, PRESETS, argv, name="four_rooms", description=__doc__
     )
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick")
-    parser.add_argument("--out", type=Path, default=None, help="output (runs/four_rooms/<preset>)")
-    parser.add_argument("--resume", action="store_true", help="continue from checkpoints")
-    for f in dataclasses.fields(FourRoomsExperiment):
-        flag = "--" + f.name.replace("_", "-")
-        typ = str(f.type)
-        if typ == "bool":
-            parser.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"))
-        elif "None" in typ:
-            parser.add_argument(flag, type=lambda s: None if s.lower() == "none" else int(s))
-        else:
-            parser.add_argument(flag, type={"int": int, "float": float, "str": str}[typ])
-    args = parser.parse_args(argv)
-    overrides = {
-        f.name: getattr(args, f.name)
-        for f in dataclasses.fields(FourRoomsExperiment)
-        if getattr(args, f.name) is not None
-    }
-    exp = dataclasses.replace(PRESETS[args.preset], **overrides)
-    return exp, args.out or Path("runs/four_rooms") / args.preset, args.resume
 
 
 def main(argv=None) -> int:

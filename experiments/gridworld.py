@@ -13,7 +13,6 @@ plan, kernels).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import platform
@@ -24,7 +23,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from vin_jax import cnn, datasets, distributed, gridworld, plotting, training, vin
+from experiments import cli
+from vin_jax import cnn, datasets, gridworld, plotting, training, vin
 
 VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curriculum", "cnn_curriculum")
 
@@ -347,48 +347,14 @@ def summary_markdown(results: dict) -> str:
 
 
 def parse_args(argv=None) -> tuple[GridworldExperiment, Path, bool]:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    return cli.parse_experiment(
+        GridworldExperiment,
+        PRESETS,
+        argv,
+        name="gridworld",
+        description=__doc__,
+        choices={"variants": VARIANTS},
     )
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick")
-    parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (runs/gridworld/<preset>)"
-    )
-    parser.add_argument(
-        "--resume", action="store_true", help="continue killed runs from checkpoints"
-    )
-    for f in dataclasses.fields(GridworldExperiment):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type in ("bool",):
-            parser.add_argument(
-                flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=None
-            )
-        elif f.name in ("variants",):
-            parser.add_argument(flag, nargs="+", default=None, choices=VARIANTS)
-        elif f.name in ("generalise",):
-            parser.add_argument(flag, nargs="*", type=int, default=None)
-        else:
-            typ = {"int": int, "float": float, "str": str}.get(str(f.type).split(" ")[0], None)
-            conv = (
-                (lambda s: None if s.lower() == "none" else int(s))
-                if "None" in str(f.type)
-                else typ
-            )
-            parser.add_argument(flag, type=conv or str, default=None)
-    args = parser.parse_args(argv)
-    distributed.initialize_from_args(args)
-    exp = PRESETS[args.preset]
-    overrides = {
-        f.name: getattr(args, f.name)
-        for f in dataclasses.fields(GridworldExperiment)
-        if getattr(args, f.name) is not None
-    }
-    for key in ("variants", "generalise"):
-        if key in overrides:
-            overrides[key] = tuple(overrides[key])
-    exp = dataclasses.replace(exp, **overrides)
-    out = args.out or Path("runs/gridworld") / args.preset
-    return exp, out, args.resume
 
 
 def main(argv=None) -> int:

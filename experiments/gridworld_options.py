@@ -19,7 +19,6 @@ with its option boundaries; reward, value and kernels).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -32,6 +31,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from experiments import cli
 from experiments import gridworld_options_report as report
 from vin_jax import (
     datasets,
@@ -265,52 +265,15 @@ def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: st
     return results
 
 
-def _converter(field: dataclasses.Field):
-    typ = str(field.type)
-    if typ == "bool":
-        return lambda s: s.lower() in ("1", "true", "yes")
-    base = {"int": int, "float": float, "str": str}[typ.split(" ")[0].split("[")[0]]
-    if "None" in typ:
-        return lambda s: None if s.lower() == "none" else base(s)
-    return base
-
-
 def parse_args(argv=None) -> tuple[OptionsExperiment, Path, bool]:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    return cli.parse_experiment(
+        OptionsExperiment,
+        PRESETS,
+        argv,
+        name="gridworld_options",
+        description=__doc__,
+        choices={"kernels": options.KERNEL_VARIANTS},
     )
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick")
-    parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (runs/gridworld_options/<preset>)"
-    )
-    parser.add_argument(
-        "--resume", action="store_true", help="continue killed runs from checkpoints"
-    )
-    for f in dataclasses.fields(OptionsExperiment):
-        flag = "--" + f.name.replace("_", "-")
-        if f.name == "kernels":
-            parser.add_argument(
-                flag, nargs="+", default=None, choices=list(options.KERNEL_VARIANTS)
-            )
-        elif f.name == "sweep_k":
-            parser.add_argument(flag, nargs="*", type=int, default=None)
-        else:
-            parser.add_argument(flag, type=_converter(f), default=None)
-    args = parser.parse_args(argv)
-    overrides = {
-        f.name: getattr(args, f.name)
-        for f in dataclasses.fields(OptionsExperiment)
-        if getattr(args, f.name) is not None
-    }
-    for key in ("kernels", "sweep_k"):
-        if key in overrides:
-            overrides[key] = tuple(overrides[key])
-    try:
-        exp = dataclasses.replace(PRESETS[args.preset], **overrides)
-    except ValueError as e:
-        parser.error(str(e))
-    out = args.out or Path("runs/gridworld_options") / args.preset
-    return exp, out, args.resume
 
 
 def main(argv=None) -> int:

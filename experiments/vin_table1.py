@@ -23,7 +23,6 @@ Writes ``runs/vin_table1/<preset>/``: one folder per model and size (config, met
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -36,6 +35,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from experiments import cli
 from experiments.vin_table1_data import (
     densify,
     evaluate,
@@ -323,36 +323,14 @@ def summary_markdown(results: dict) -> str:
 
 
 def parse_args(argv=None) -> tuple[Table1Experiment, Path, bool]:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    return cli.parse_experiment(
+        Table1Experiment,
+        PRESETS,
+        argv,
+        name="vin_table1",
+        description=__doc__,
+        choices={"models": MODELS},
     )
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick")
-    parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (runs/vin_table1/<preset>)"
-    )
-    parser.add_argument(
-        "--resume", action="store_true", help="continue killed runs from checkpoints"
-    )
-    bools = lambda s: s.lower() in ("1", "true", "yes")  # noqa: E731
-    for f in dataclasses.fields(Table1Experiment):
-        flag = "--" + f.name.replace("_", "-")
-        t = str(f.type)
-        if t.startswith("tuple"):
-            item = str if "str" in t else int
-            kw = {"choices": MODELS} if f.name == "models" else {}
-            parser.add_argument(flag, nargs="+", type=item, default=None, **kw)
-        else:
-            conv = {"int": int, "float": float, "str": str, "bool": bools}[t]
-            parser.add_argument(flag, type=conv, default=None)
-    args = parser.parse_args(argv)
-    overrides = {
-        f.name: getattr(args, f.name)
-        for f in dataclasses.fields(Table1Experiment)
-        if getattr(args, f.name) is not None
-    }
-    overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
-    exp = dataclasses.replace(PRESETS[args.preset], **overrides)
-    return exp, args.out or Path("runs/vin_table1") / args.preset, args.resume
 
 
 def main(argv=None) -> int:

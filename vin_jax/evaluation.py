@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax import fast_vi
 from vin_jax.moves import step
 
 # policy(obstacles bool[H, W], position int32[2], goal int32[2]) -> action int32[]
@@ -200,7 +201,7 @@ def _rollout_fn(apply_fn: Callable, include_agent: bool, corner_cutting: bool, p
     """The jitted batched rollout (cached: one compile per model, budget and chunk shape)."""
     from vin_jax.gridworld import observation
 
-    @jax.jit
+    @fast_vi.plan_jit
     def run_agent(params, obs_b, start_b, goal_b, budget_arr):
         budget = budget_arr.shape[0]
         pol = model_policy(apply_fn, params, include_agent)
@@ -208,7 +209,7 @@ def _rollout_fn(apply_fn: Callable, include_agent: bool, corner_cutting: bool, p
             obs_b, start_b, goal_b
         )
 
-    @jax.jit
+    @fast_vi.plan_jit
     def run_planned(params, obs_b, start_b, goal_b, budget_arr):
         budget = budget_arr.shape[0]
         x = jax.vmap(lambda o, g: observation(o, g, g, False))(obs_b, goal_b)

@@ -41,6 +41,22 @@ def supports(config) -> bool:
     return config.kernel_size >= 1
 
 
+def compiler_options() -> dict | None:
+    """XLA options for jitting planning (forward-only) code on the CPU backend, None elsewhere.
+
+    LLVM's default 256-bit vectors leave half of an AVX-512 core idle in the batch-innermost
+    stencil loops; asking for 512 bits made planning 1.2-1.5x faster on the 2-core AVX-512 CPU here
+    (``python -m benchmarks.vi_speed``) and did not change training steps, so only the library's
+    planning and evaluation jits use it. Where 512-bit vectors do not exist LLVM splits them.
+    """
+    return {"xla_cpu_prefer_vector_width": 512} if jax.default_backend() == "cpu" else None
+
+
+def plan_jit(fn, **kwargs):
+    """``jax.jit(fn, **kwargs)`` with :func:`compiler_options` (for forward-only functions)."""
+    return jax.jit(fn, compiler_options=compiler_options(), **kwargs)
+
+
 # --- planes, shifts, stencils --------------------------------------------------------------------
 
 

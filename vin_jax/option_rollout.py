@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import evaluation, models, options
+from vin_jax import evaluation, fast_vi, models, options
 from vin_jax.moves import step
 from vin_jax.options import GRID_OPTIONS, NUM_PRIMITIVES, OptionSet
 
@@ -201,14 +201,14 @@ def _rollout_fn(apply_fn: Callable, include_agent: bool, corner_cutting: bool, p
     """The jitted batched rollout (cached: one compile per model, budget and chunk shape)."""
     from vin_jax.gridworld import observation
 
-    @jax.jit
+    @fast_vi.plan_jit
     def run_agent(params, obs_b, start_b, goal_b, budget_arr):
         pol = model_meta_policy(apply_fn, params, include_agent)
         return jax.vmap(lambda o, s, g: rollout(pol, o, s, g, budget_arr.shape[0], corner_cutting))(
             obs_b, start_b, goal_b
         )
 
-    @jax.jit
+    @fast_vi.plan_jit
     def run_planned(params, obs_b, start_b, goal_b, budget_arr):
         x = jax.vmap(lambda o, g: observation(o, g, g, False))(obs_b, goal_b)
         maps = jnp.argmax(apply_fn(params, x, goal_b).policy_logits, axis=-1)

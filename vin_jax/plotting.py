@@ -55,7 +55,9 @@ def plot_image(image, obstacles=None, ax=None, title: str = "", cmap: str = "vir
         over = np.zeros(np.asarray(obstacles).shape + (4,))
         over[np.asarray(obstacles, bool)] = (0, 0, 0, 1)
         ax.imshow(over, interpolation="nearest")
-    for (label, cell), colour in zip((marks or {}).items(), ("red", "blue", "orange"), strict=False):
+    for (label, cell), colour in zip(
+        (marks or {}).items(), ("red", "blue", "orange"), strict=False
+    ):
         ax.scatter([cell[1]], [cell[0]], c=colour, s=40, marker="o", label=label, edgecolors="w")
     if marks:
         ax.legend(loc="upper right", fontsize=7)

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vin_jax import checkpoints, evaluation, models
+from vin_jax import checkpoints, evaluation, fast_vi, models
 from vin_jax.datasets import Dataset, pair_paths
 from vin_jax.gridworld import observation
 
@@ -483,7 +483,7 @@ def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4
 def _greedy_fn(apply: Callable, include_agent: bool) -> Callable:
     """Greedy action over all of the model's actions, and the log-probability of the label."""
 
-    @jax.jit
+    @fast_vi.plan_jit
     def greedy(params, o, p, g, label):
         obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(o, p, g)
         logits = apply(params, obs, p).logits

@@ -1,0 +1,91 @@
+"""The experiments' shared command line: flags from config dataclasses."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from experiments import cli
+
+
+@dataclasses.dataclass(frozen=True)
+class Toy:
+    size: int = 8
+    rate: float = 0.5
+    name: str = "a"
+    flag: bool = True
+    cap: int | None = None
+    ks: tuple[int, ...] = (1, 2)
+    kinds: tuple[str, ...] = ("x",)
+
+    def __post_init__(self):
+        if self.size < 1:
+            raise ValueError(f"size: expected >= 1, got {self.size}")
+
+
+PRESETS = {"quick": Toy(), "paper": Toy(size=20, cap=5)}
+
+
+def parse(argv):
+    return cli.parse_experiment(
+        Toy, PRESETS, argv, name="toy", description=None, choices={"kinds": ("x", "y")}
+    )
+
+
+def test_defaults_come_from_the_preset():
+    exp, out, resume = parse(["--preset", "paper"])
+    assert exp == PRESETS["paper"]
+    assert out == Path("runs/toy/paper") and resume is False
+
+
+def test_each_annotation_is_parsed():
+    argv = ["--size", "12", "--rate", "0.25", "--name", "b", "--flag", "false", "--ks", "3", "4"]
+    argv += ["--kinds", "y", "x", "--out", "here", "--resume"]
+    exp, out, resume = parse(argv)
+    assert exp == Toy(12, 0.25, "b", False, None, (3, 4), ("y", "x"))
+    assert out == Path("here") and resume is True
+
+
+def test_optional_fields_take_none_and_values():
+    assert parse(["--preset", "paper", "--cap", "none"])[0].cap is None
+    assert parse(["--cap", "7"])[0].cap == 7
+    assert parse(["--ks"])[0].ks == ()
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--flag", "maybe"], "--flag: expected true or false"),
+        (["--size", "x"], "--size: invalid int value"),
+        (["--kinds", "z"], "--kinds: invalid choice"),
+        (["--size", "0"], "size: expected >= 1"),
+        (["--coordinator-address", "h:1"], "needs --num-processes and --process-id"),
+        (["--process-id", "0"], "need --coordinator-address"),
+    ],
+)
+def test_bad_flags_are_usage_errors(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        parse(argv)
+    assert message in capsys.readouterr().err
+
+
+def test_unsupported_annotation_is_refused():
+    @dataclasses.dataclass(frozen=True)
+    class Bad:
+        table: dict = dataclasses.field(default_factory=dict)
+
+    with pytest.raises(TypeError, match="no flag parser"):
+        cli.add_config_flags(cli.argparse.ArgumentParser(), Bad)
+
+
+@pytest.mark.parametrize("module", ["gridworld", "gridworld_options", "vin_table1", "four_rooms"])
+def test_every_entry_point_parses_its_presets(module):
+    import importlib
+
+    mod = importlib.import_module(f"experiments.{module}")
+    for preset in mod.PRESETS:
+        exp, out, _ = mod.parse_args(["--preset", preset, "--seed", "4"])
+        assert exp == dataclasses.replace(mod.PRESETS[preset], seed=4)
+        assert out == Path("runs") / module / preset

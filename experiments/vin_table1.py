@@ -9,7 +9,10 @@ Training data: the original ``gridworld_{8,16}.mat``. The 28x28 training file is
 goal, either (``--source-28 generator``) from our generator (single-cell obstacles, where the
 original's are blobs, see :func:`generated_config`; the VIN then walks into the test maps' blobs)
 or (``tiles``, the default) tiled from crops of the original 16x16 training maps
-(:func:`experiments.vin_table1_data.tiled_maps`). Test data: the three original test files.
+(:func:`experiments.vin_table1_data.tiled_maps`), or (``blocks``) from
+:mod:`vin_jax.block_maps`, which draws rectangles and discs as the original generator did (the
+test maps' density and component sizes, see :func:`blocks_config`). Test data: the three original
+test files.
 
 Metrics (as the original ``test_network.m`` computes them): a greedy rollout from the path's first
 cell; success = reaching the goal within ``2 * (demo_length + 1) - 1`` moves (a move into an
@@ -37,6 +40,7 @@ import numpy as np
 
 from experiments import cli
 from experiments.vin_table1_data import (
+    block_map_set,
     densify,
     evaluate,
     goal_paths,
@@ -45,13 +49,14 @@ from experiments.vin_table1_data import (
     test_dataset,
     tiled_maps,
 )
-from vin_jax import cnn, datasets, training, vin
+from vin_jax import block_maps, cnn, datasets, training, vin
 from vin_jax import original_data as od
 from vin_jax.datasets import Dataset
 from vin_jax.gridworld import GridWorldConfig
 
 SIZES = (8, 16, 28)  # per-size fields below are tuples in this order
 MODELS = ("vin", "cnn")
+SOURCES_28 = ("tiles", "generator", "blocks")  # where the 28x28 training maps come from
 PAPER_SUCCESS = {"vin": (99.6, 99.3, 97.0), "cnn": (97.9, 87.6, 74.2)}  # Table 1, % (8, 16, 28)
 
 
@@ -81,7 +86,7 @@ class Table1Experiment:
     cnn_state_instances: int = 300  # test instances for the CNN's per-state metrics (costly)
     gen_maps: int = 5000  # 28x28 training maps (tiles or generated), one goal each
     gen_max_obstacles: int = 280  # inner obstacles uniform in [0, 280]: mean 20.7% as the test
-    source_28: str = "tiles"  # 28x28 maps: "tiles" (of the 16x16 training maps) or "generator"
+    source_28: str = "tiles"  # 28x28 maps: "tiles" (of the 16x16 maps), "generator" or "blocks"
     supervision_28: str = "paths"  # VIN, 28x28: "paths" (gen_starts paths per goal) or "dense"
     gen_starts: int = 7  # paths to each goal, as the original files (~7)
     seed: int = 0
@@ -95,8 +100,8 @@ class Table1Experiment:
                 )
         if not set(self.sizes) <= set(SIZES) or not self.sizes:
             raise ValueError(f"sizes: expected a non-empty subset of {SIZES}, got {self.sizes}")
-        if self.source_28 not in ("tiles", "generator"):
-            raise ValueError(f"source_28: expected 'tiles' or 'generator', got {self.source_28!r}")
+        if self.source_28 not in SOURCES_28:
+            raise ValueError(f"source_28: expected one of {SOURCES_28}, got {self.source_28!r}")
         if self.supervision_28 not in ("paths", "dense"):
             raise ValueError(
                 f"supervision_28: expected 'paths' or 'dense', got {self.supervision_28!r}"
@@ -140,6 +145,14 @@ def generated_config(exp: Table1Experiment) -> datasets.DatasetConfig:
     return datasets.DatasetConfig(grid=grid, num_maps=exp.gen_maps, pairs_per_map=1, seed=exp.seed)
 
 
+def blocks_config(size: int = 28) -> block_maps.BlockMapConfig:
+    """size x size maps of 1..50 rectangles (1..2 cells a side) and discs (radius 1..2) in a
+    wall ring, the original 28x28 generator's settings: on 1000 maps, inner density 20.9% (sd
+    11.7%) and 12.7 components of mean size 11.1 cells a map, vs the 28x28 test maps' 20.7%
+    (11.3%), 13.1 and 10.7 (``runs/scratch/block_stats.py``)."""
+    return block_maps.BlockMapConfig(height=size, width=size, corner_cutting=True)
+
+
 def model_configs(exp: Table1Experiment, model: str, size: int):
     k = exp.per_size("k", size)
     if model == "vin":
@@ -172,11 +185,15 @@ def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[Dataset
         if model == "vin" and exp.group_by_goal:
             ds = group_by_goal(ds)
             info["grouped_by_goal"] = ds.num_pairs
-    else:  # no 28x28 training file: tiles of the original 16x16 maps, or our generator
+    else:  # no 28x28 training file: tiles of the original 16x16 maps, or our generators
         if exp.source_28 == "tiles":
             sources = np.asarray(od.load_train(16).obstacles)
             maps = tiled_maps(sources, exp.gen_maps, size, exp.seed)
             info = {"source": "tiles", "of": str(od.file_path(16)), "maps": exp.gen_maps}
+        elif exp.source_28 == "blocks":
+            cfg = blocks_config(size)
+            maps = block_map_set(cfg, exp.gen_maps, exp.seed)
+            info = {"source": "blocks", "config": cfg.to_dict(), "maps": exp.gen_maps}
         else:
             cfg = generated_config(exp)
             maps, _ = datasets.load_or_build(cfg, num_test_maps=100, progress=True)  # test unused
@@ -272,6 +289,9 @@ def _merge(path: Path, name: str, row: dict, exp: Table1Experiment) -> dict:
     return results
 
 
+_SOURCE_LABELS = {"generated": "gen.", "tiles": "tiles", "blocks": "blocks"}  # 28x28 data
+
+
 def summary_markdown(results: dict) -> str:
     lines = [
         "# VIN Table 1 on the original grid-world test data (1000 instances per size)",
@@ -295,7 +315,7 @@ def summary_markdown(results: dict) -> str:
     runs = sorted(results["runs"].items(), key=order)
     for name, r in runs:
         f = r["final"]
-        src = {"generated": "gen.", "tiles": "tiles"}.get(r["train_data"]["source"], "orig.")
+        src = _SOURCE_LABELS.get(r["train_data"]["source"], "orig.")
         lines.append(
             f"| {name} | {r['size']}x{r['size']} (K={r['k']}) | {r['model'].upper()} | {f['success']:.1%} | "
             f"{r['paper_success']:.1%} | {f['traj_diff']:.3f} | {f['strict_success']:.1%} | "
@@ -329,7 +349,7 @@ def parse_args(argv=None) -> tuple[Table1Experiment, Path, bool]:
         argv,
         name="vin_table1",
         description=__doc__,
-        choices={"models": MODELS},
+        choices={"models": MODELS, "source_28": SOURCES_28},
     )
 
 

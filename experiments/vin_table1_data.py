@@ -2,7 +2,8 @@
 
 Data: the original training files regrouped so that one VIN pass serves every path to the same
 goal (:func:`group_by_goal`), a uniform subsample for the costly CNN (:func:`subsample`), dense
-BFS supervision for generated maps (:func:`densify`), and the test files as Datasets
+BFS supervision for generated maps (:func:`densify`), 28x28 maps tiled from the 16x16 ones
+(:func:`tiled_maps`) or made of blocks (:func:`block_map_set`), and the test files as Datasets
 (:func:`test_dataset`). Metrics: :func:`score` (the original test_network.m's success and
 trajectory difference, and our strict BFS success) and the rollouts behind it.
 """
@@ -15,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import bfs, evaluation, models, training
+from vin_jax import bfs, block_maps, evaluation, models, training
 from vin_jax import original_data as od
 from vin_jax.datasets import Dataset
 from vin_jax.gridworld import observation
@@ -194,6 +195,22 @@ def tiled_maps(sources: np.ndarray, num_maps: int, size: int, seed: int) -> Data
     none = np.zeros(0, np.int32)
     return Dataset(
         obstacles=maps, pair_map=np.arange(num_maps, dtype=np.int32), start=goal, goal=goal,
+        length=np.zeros(num_maps, np.int32), sample_pair=none, position=np.zeros((0, 2), np.int32),
+        label=none, optimal=np.zeros((0, 8), bool), distance=none,
+    )  # fmt: skip
+
+
+def block_map_set(config: block_maps.BlockMapConfig, num_maps: int, seed: int) -> Dataset:
+    """``num_maps`` maps of rectangle and disc obstacles in a wall ring
+    (:func:`vin_jax.block_maps.generate_block_maps`, map ``i`` from ``fold_in(key(seed), i)``),
+    each with the goal and start of :func:`vin_jax.gridworld.sample_pair` (the goal has a legal
+    move, so some cell reaches it). Only maps, ``pair_map``, ``start`` and ``goal`` are set (no
+    samples): feed it to :func:`goal_paths` or :func:`densify`, as :func:`tiled_maps`."""
+    maps = block_maps.generate_block_maps(jax.random.key(seed), config, num_maps)
+    none = np.zeros(0, np.int32)
+    return Dataset(
+        obstacles=np.asarray(maps.obstacles), pair_map=np.arange(num_maps, dtype=np.int32),
+        start=np.asarray(maps.start, np.int32), goal=np.asarray(maps.goal, np.int32),
         length=np.zeros(num_maps, np.int32), sample_pair=none, position=np.zeros((0, 2), np.int32),
         label=none, optimal=np.zeros((0, 8), bool), distance=none,
     )  # fmt: skip

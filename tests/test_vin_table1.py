@@ -298,7 +298,13 @@ def test_presets_and_flags_parse():
     vin_cfg, train_cfg = t1.model_configs(exp, "vin", 28)
     assert vin_cfg.k == 40 and not vin_cfg.include_agent and vin_cfg.r_kernel == 1
     assert train_cfg.learning_rate == 0.01
-    with pytest.raises(ValueError, match="k: expected one value per size"):
-        t1.parse_args(["--k", "10", "20"])
-    with pytest.raises(ValueError, match="sizes"):
-        t1.parse_args(["--sizes", "12"])
+
+
+def test_bad_flags_are_usage_errors(capsys):
+    for argv, message in (
+        (["--k", "10", "20"], "k: expected one value per size"),
+        (["--sizes", "12"], "sizes"),
+    ):
+        with pytest.raises(SystemExit):
+            t1.parse_args(argv)
+        assert message in capsys.readouterr().err

@@ -276,8 +276,16 @@ def _fft_length(n: int) -> int:
         n += 1
 
 
-def _fft_value_iteration(reward, kernel_r, kernel_v, k, dilation, remat):
-    """The reference recurrence with each convolution done by FFTs (for kernels over 7x7).
+def fft_value_iteration(
+    reward: jax.Array,
+    kernel_r: jax.Array,
+    kernel_v: jax.Array,
+    k: int,
+    dilation: int = 1,
+    remat: bool = False,
+) -> tuple[jax.Array, jax.Array]:
+    """The reference recurrence with each convolution done by FFTs (for kernels over 7x7); the
+    contract of :func:`value_iteration`.
 
     Zero padding stays exact: transforms of length >= H + (effective kernel) - 1 never wrap.
     Differentiated by autodiff (the FFT's transpose is an FFT)."""
@@ -338,7 +346,7 @@ def value_iteration(
     """
     kh, kw, _, num_q = kernel_v.shape
     if kh * kw > MAX_STENCIL_TAPS:
-        return _fft_value_iteration(reward, kernel_r, kernel_v, k, dilation, remat)
+        return fft_value_iteration(reward, kernel_r, kernel_v, k, dilation, remat)
     offs = offsets(kh, kw, dilation)
     w_r = kernel_r.reshape(kh * kw, num_q).astype(reward.dtype)
     w_v = kernel_v.reshape(kh * kw, num_q).astype(reward.dtype)

@@ -14,7 +14,7 @@
   observation (goal, obstacles): the SMDP expert's choice depends only on the cell, the walls and
   the goal, so one pass gives the choice at every decision state. Its parameters are
   ``vin.init``'s; :func:`meta_apply` equals ``vin.apply`` but runs large kernels' value iteration
-  with FFTs (:func:`fft_value_iteration`), ~20x faster than ``lax.conv`` on CPU.
+  with FFTs (:func:`vin_jax.fast_vi.fft_value_iteration`), ~20x faster than ``lax.conv`` on CPU.
 - :func:`hierarchical_rollout`: the metacontroller picks an available option, its sub-controller
   moves until it terminates, repeat. An option terminates on one of its target cells (the paper:
   "a state with maximal value", which for a trained sub-controller are its targets; here they are
@@ -31,10 +31,10 @@ their fields can be mixed to test one learned level with the other exact.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -43,6 +43,7 @@ from vin_jax import four_rooms as fr
 from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy_windows as hw
 from vin_jax import vin
+from vin_jax.fast_vi import fft_value_iteration  # noqa: F401  (part of this module's API)
 from vin_jax.gridworld import observation
 from vin_jax.moves import MOVES, step
 
@@ -95,68 +96,13 @@ def _check_meta(config: vin.VINConfig) -> None:
 # Models.
 
 
-def _fft_size(n: int) -> int:
-    """The smallest 2^a 3^b 5^c >= n (fast FFT lengths)."""
-    while True:
-        m = n
-        for p in (2, 3, 5):
-            while m % p == 0:
-                m //= p
-        if m == 1:
-            return n
-        n += 1
-
-
-def fft_value_iteration(
-    reward: jax.Array, kernel_r: jax.Array, kernel_v: jax.Array, k: int
-) -> tuple[jax.Array, jax.Array]:
-    """:func:`vin_jax.vin.value_iteration_reference` (dilation 1) with FFT convolutions.
-
-    Args: reward float32[B, H, W]; kernel_r, kernel_v float32[kh, kw, 1, A]; k static (>= 1).
-    Returns ``(q float32[B, H, W, A], v float32[B, H, W])``. Zero padding is kept exact by FFTs of
-    length >= H + kh - 1, so nothing wraps around."""
-    _, h, w = reward.shape
-    kh, kw = kernel_r.shape[:2]
-    n_h, n_w = _fft_size(h + kh - 1), _fft_size(w + kw - 1)
-
-    def spectrum(kernel):
-        # Cross-correlation as a circular convolution: tap (u, v) goes to ((kh-1)//2 - u) mod n.
-        flipped = jnp.moveaxis(kernel[::-1, ::-1, 0, :], -1, 0)  # [A, kh, kw]
-        emb = jnp.zeros((flipped.shape[0], n_h, n_w), kernel.dtype).at[:, :kh, :kw].set(flipped)
-        emb = jnp.roll(emb, (-(kh - 1 - (kh - 1) // 2), -(kw - 1 - (kw - 1) // 2)), axis=(1, 2))
-        return jnp.fft.rfft2(emb)
-
-    spec_r, spec_v = spectrum(kernel_r), spectrum(kernel_v)
-
-    def conv(x, spec):
-        y = jnp.fft.irfft2(jnp.fft.rfft2(x, s=(n_h, n_w))[:, None] * spec, s=(n_h, n_w))
-        return jnp.moveaxis(y[:, :, :h, :w], 1, -1)
-
-    q_r = conv(reward, spec_r)
-
-    def body(v, _):
-        return jnp.max(q_r + conv(v, spec_v), axis=-1), None
-
-    v, _ = jax.lax.scan(body, jnp.zeros_like(reward), None, length=k - 1)
-    q = q_r + conv(v, spec_v)
-    return q, jnp.max(q, axis=-1)
-
-
 def meta_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOutput:
     """The metacontroller on float32[B, H, W, 2] observations: ``vin.apply`` with FFT value
     iteration for kernels over 7x7 (``logits`` are read at cell (0, 0): use ``policy_logits``)."""
     _check_meta(config)
-    b, h, w, _ = obs.shape
-    vin.check_inputs(config, obs, jnp.zeros((b, 2), jnp.int32))
-    if config.kernel_size <= 7:
-        return vin.apply(params, obs, jnp.zeros((b, 2), jnp.int32), config)
-    hidden = nn.Conv(config.l_h, (3, 3), padding="SAME").apply({"params": params["h"]}, obs)
-    r_kernel = (config.r_kernel, config.r_kernel)
-    reward = nn.Conv(1, r_kernel, padding="SAME", use_bias=False).apply(
-        {"params": params["r"]}, hidden
-    )[..., 0]
-    q, value = fft_value_iteration(reward, params["q_r"], params["q_v"], config.resolved_k(h, w))
-    return vin.VINOutput(q[:, 0, 0], q, q, value, reward)
+    # impl "fast": fast_vi's stencils up to 7x7, its FFT value iteration for larger kernels.
+    fast = dataclasses.replace(config, impl="fast")
+    return vin.apply(params, obs, jnp.zeros((obs.shape[0], 2), jnp.int32), fast)
 
 
 SUB_INITS = ("moves", "random")

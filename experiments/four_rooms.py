@@ -63,7 +63,9 @@ class FourRoomsExperiment:
     meta_batch_size: int = 16  # pairs per step
     meta_lr: float = 3e-3  # 1e-2 spikes: 20x20 kernels make the VI operator blow up
     meta_mask_loss: bool = True  # mask unavailable options out of the loss (always in rollouts)
-    meta_states: str = "all"  # "all" (every decision state of a pair) or "path" (the expert's)
+    # "all" (every decision state of a pair), "path" (the expert's: the paper's samples) or
+    # "cells" (every cell that has an option path to the goal, labels computed in the step)
+    meta_states: str = "all"
     loss: str = "optimal_set"  # "optimal_set" or "label" (see training.TrainConfig)
     option_cap: int | None = None  # moves before an option is stopped (None: the room side x 2)
     flat: bool = True  # train the flat VIN baseline
@@ -224,7 +226,7 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
     t = time.perf_counter()
     meta = ht.train_metacontroller(
         meta_cfg, meta_tc, train.meta, exp.meta_mask_loss, exp.meta_states, out_dir / "meta",
-        resume, extra_config=extra,
+        resume, extra_config=extra, corner_cutting=rooms.corner_cutting,
     )  # fmt: skip
     meta_s = time.perf_counter() - t
     results["train_seconds"] = {"sub": sub_s, "meta": meta_s}

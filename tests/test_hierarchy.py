@@ -293,6 +293,31 @@ def test_metacontroller_data_is_the_smdp_experts(data):
         assert path <= set(cells)
 
 
+def test_cell_targets_agree_with_the_decision_state_data(data):
+    meta = data.train.meta
+    label, optimal, available = jax.jit(jax.vmap(ht.meta_cell_targets))(meta.maps)
+    ds, pair = meta.states, np.asarray(meta.states.sample_pair)
+    pos = np.asarray(ds.position)
+    r, c = pos[:, 0], pos[:, 1]
+    np.testing.assert_array_equal(np.asarray(label)[pair, r, c], ds.label)
+    np.testing.assert_array_equal(np.asarray(optimal)[pair, r, c], ds.optimal)
+    np.testing.assert_array_equal(np.asarray(available)[pair, r, c], meta.states_available)
+    # Every cell with an option path is labelled, never the goal or a wall.
+    goal = np.asarray(meta.maps.goal)
+    assert (np.asarray(label)[np.arange(len(goal)), goal[:, 0], goal[:, 1]] == -1).all()
+    assert (np.asarray(label)[np.asarray(meta.maps.obstacles)] == -1).all()
+    assert (np.asarray(label) >= 0).sum() > 10 * len(goal)
+
+
+def test_cells_mode_training_lowers_the_loss(data):
+    tc = training.TrainConfig(batch_size=8, epochs=3, learning_rate=1e-2, schedule="constant")
+    meta_cfg = hier.meta_config(kernel_size=8, k=4, l_h=4)
+    meta = ht.train_metacontroller(meta_cfg, tc, data.train.meta, states="cells", progress=False)
+    assert meta.metrics[-1]["loss"] < meta.metrics[0]["loss"]
+    with pytest.raises(ValueError, match="states"):
+        ht.train_metacontroller(meta_cfg, tc, data.train.meta, states="every", progress=False)
+
+
 def test_tiny_training_lowers_the_losses(data):
     tc = training.TrainConfig(batch_size=8, epochs=4, learning_rate=1e-2, schedule="constant")
     sub_cfg = hier.sub_config(9, l_h=4)

@@ -32,6 +32,7 @@ import numpy as np
 import optax
 
 from vin_jax import checkpoints, models, training, vin
+from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy as hier
 from vin_jax import hierarchy_data as hd
 from vin_jax import hierarchy_windows as hw
@@ -112,6 +113,45 @@ def meta_loss_fn(config: vin.VINConfig, kind: str = "label", mask_unavailable: b
         if mask_unavailable:
             logits = jnp.where(batch["available"], logits, hier.NEG)
         return _masked_loss(logits, batch, kind)
+
+    return loss
+
+
+def meta_cell_targets(fmap, corner_cutting: bool = True):
+    """The SMDP expert at every cell of one four-rooms map: ``label`` int32[H, W] (-1 at the goal,
+    on walls and where no option path exists), ``optimal`` bool[H, W, 9] (the options that start
+    a cheapest option path) and ``available`` bool[H, W, 9]."""
+    model = fo.option_model(fmap, corner_cutting)
+    v = fo.smdp_values(fmap, corner_cutting, model)
+    optimal = (v.q == v.value[None]) & (v.q < fo.UNREACHABLE) & model.available
+    return v.label, jnp.moveaxis(optimal, 0, -1), jnp.moveaxis(model.available, 0, -1)
+
+
+def meta_cells_loss_fn(
+    config: vin.VINConfig, kind: str = "label", mask_unavailable: bool = True,
+    corner_cutting: bool = True,
+):  # fmt: skip
+    """``loss(params, maps, batch) -> (loss, accuracy)`` of the metacontroller scored at every
+    cell of each pair's map that has an option path to the goal. ``maps`` is a batched
+    FourRoomsMap (one per pair), ``batch["pair"]`` int32[B] the pairs of the step. The SMDP
+    expert's labels are computed in the step (:func:`four_rooms_options.smdp_values`, about 1 ms a
+    pair on this CPU), so no per-cell data is stored."""
+
+    def loss(params, maps, batch):
+        fmap = jax.tree.map(lambda x: x[batch["pair"]], maps)
+        label, optimal, available = jax.vmap(meta_cell_targets, (0, None))(fmap, corner_cutting)
+        g = fmap.goal
+        obs = jax.vmap(lambda o, gg: observation(o, gg, gg, False))(fmap.obstacles, g)
+        logits = hier.meta_apply(params, obs, config).policy_logits  # [B, H, W, 9]
+        if mask_unavailable:
+            logits = jnp.where(available, logits, hier.NEG)
+        b = logits.shape[0]
+        flat = {
+            "label": label.reshape(b, -1),
+            "optimal": optimal.reshape(b, -1, hier.NUM_OPTIONS),
+            "mask": (label >= 0).reshape(b, -1),
+        }
+        return _masked_loss(logits.reshape(b, -1, hier.NUM_OPTIONS), flat, kind)
 
     return loss
 
@@ -264,7 +304,7 @@ def train_subcontrollers(
                 progress, "sub-controllers")  # fmt: skip
 
 
-META_STATES = ("path", "all")
+META_STATES = ("path", "all", "cells")
 
 
 def train_metacontroller(
@@ -277,9 +317,13 @@ def train_metacontroller(
     resume: bool = False,
     progress: bool = True,
     extra_config: dict | None = None,
+    corner_cutting: bool = True,
 ) -> TrainResult:
-    """Train the metacontroller on the SMDP expert's decision states: ``states`` "path" (those on
-    the expert's option path, the paper's samples) or "all" (every decision state of each pair)."""
+    """Train the metacontroller on the SMDP expert's choices: ``states`` "path" (the decision
+    states on the expert's option path, the paper's samples), "all" (every decision state of each
+    pair: its start and every open gap) or "cells" (every cell with an option path to the goal, as
+    if each were a start; labels computed in the step; one forward pass per pair either way).
+    ``corner_cutting`` must match the maps' generator (used by "cells")."""
     if not isinstance(data, hd.MetaData):
         raise ValueError(f"data: expected a hierarchy_data.MetaData, got {type(data).__name__}")
     if states not in META_STATES:
@@ -291,17 +335,22 @@ def train_metacontroller(
         if states == "path"
         else (data.states, data.states_available)
     )
-    arrays, (avail,) = padded_paths(ds, avail)
-    arrays["available"] = avail
-    n = len(arrays["map"])
+    if states == "cells":
+        arrays = {"pair": np.arange(data.smdp_cost.shape[0], dtype=np.int32)}
+        loss = meta_cells_loss_fn(config, train_config.loss, mask_unavailable, corner_cutting)
+        inputs = jax.device_put(data.maps)
+    else:
+        arrays, (avail,) = padded_paths(ds, avail)
+        arrays["available"] = avail
+        loss = meta_loss_fn(config, train_config.loss, mask_unavailable)
+        inputs = jnp.asarray(ds.obstacles)
+    n = len(next(iter(arrays.values())))
     steps_per_epoch = max(n // bs, 1)
     optimizer = training.make_optimizer(train_config, steps_per_epoch * train_config.epochs)
     h, w = ds.obstacles.shape[1:]
     params = vin.init(jax.random.key(train_config.seed), config, (h, w, 2))
     state = TrainState(params, optimizer.init(params), jnp.int32(0))
-    loss = meta_loss_fn(config, train_config.loss, mask_unavailable)
     update = jax.jit(_update_fn(loss, optimizer))
-    obstacles = jnp.asarray(ds.obstacles)
 
     def batch_fn(epoch, i):
         perm = np.resize(np.random.default_rng([train_config.seed, epoch]).permutation(n), n + bs)
@@ -309,7 +358,7 @@ def train_metacontroller(
         return {k: v[idx] for k, v in arrays.items()}
 
     def step_fn(state, batch):
-        return update(state, obstacles, batch)
+        return update(state, inputs, batch)
 
     cfg = _run_config(
         config,

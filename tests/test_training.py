@@ -76,6 +76,37 @@ def test_curriculum_grows_distances(tiny):
     assert (batch["distance"] <= stage).all()
 
 
+def test_epoch_samples_walk_one_stream_of_shuffled_passes(tiny):
+    full = training.Batcher(tiny, False, training.TrainConfig(batch_size=16))
+    n = full.n
+    small = training.Batcher(tiny, False, training.TrainConfig(batch_size=16, epoch_samples=48))
+    assert small.steps_per_epoch() == 3 and full.steps_per_epoch() == n // 16
+    # Epochs of 3 batches: in order, they cover pass 0's order then pass 1's, never repeating
+    # a sample within a pass.
+    seen = []
+    for step in range(2 * n // 16 + 2):
+        batch, _ = small.batch(step // 3, step % 3, step, 100)
+        seen.append(batch["position"])
+    seen = np.concatenate(seen)
+    ref = full.arrays["position"]
+    order0 = np.random.default_rng([0, 0, 0]).permutation(n)
+    order1 = np.random.default_rng([0, 0, 1]).permutation(n)
+    np.testing.assert_array_equal(seen[:n], ref[order0])
+    np.testing.assert_array_equal(seen[n : 2 * n], ref[order1])
+    # Without epoch_samples an epoch is pass `epoch` (unchanged behaviour).
+    np.testing.assert_array_equal(full.batch(1, 0, 0, 10)[0]["position"], ref[order1[:16]])
+    with pytest.raises(ValueError, match="epoch_samples"):
+        training.TrainConfig(epoch_samples=0)
+
+
+def test_a_config_field_added_at_none_keeps_old_runs_resumable(tmp_path):
+    old = {"model": {"k": 3}, "train": {"epochs": 2}}
+    checkpoints.Manager(tmp_path, old).close()
+    checkpoints.Manager(tmp_path, {"model": {"k": 3}, "train": {"epochs": 2, "new": None}}).close()
+    with pytest.raises(ValueError, match="train.new: None != 5"):
+        checkpoints.Manager(tmp_path, {"model": {"k": 3}, "train": {"epochs": 2, "new": 5}})
+
+
 def _params_equal(a, b):
     return all(
         np.array_equal(np.asarray(x), np.asarray(y))

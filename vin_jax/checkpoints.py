@@ -14,7 +14,9 @@ class Manager:
     """Saves and restores ``TrainState``-like pytrees under ``directory``, one step per epoch.
 
     The run's config is written beside the checkpoints; restoring under a different config raises
-    a ValueError that says what differs (instead of a shape error deep inside orbax)."""
+    a ValueError that says what differs (instead of a shape error deep inside orbax). A key the
+    saved config lacks whose new value is None (a field added later, at its "off" default) is not
+    a difference, so runs written before it stay resumable."""
 
     def __init__(self, directory: str | Path, config: dict, max_to_keep: int = 2):
         self.directory = Path(directory).absolute()
@@ -23,8 +25,8 @@ class Manager:
         cfg_file = self.directory / "run_config.json"
         if cfg_file.exists():
             saved = json.loads(cfg_file.read_text())
-            if saved != self.config:
-                diff = _diff(saved, self.config)
+            if _strip_new_nones(self.config, saved) != saved:
+                diff = _diff(saved, _strip_new_nones(self.config, saved))
                 raise ValueError(
                     f"checkpoint: {self.directory} was written by another config ({diff}); "
                     f"use another run folder"
@@ -63,6 +65,18 @@ def _to_tree(state):
 def _from_tree(template, tree):
     treedef = jax.tree.structure(template)
     return jax.tree.unflatten(treedef, [tree[k] for k in sorted(tree)])
+
+
+def _strip_new_nones(new: dict, saved: dict) -> dict:
+    """``new`` without the keys that ``saved`` lacks and whose value is None (recursively)."""
+    out = {}
+    for k, v in new.items():
+        if k not in saved and v is None:
+            continue
+        if isinstance(v, dict) and isinstance(saved.get(k), dict):
+            v = _strip_new_nones(v, saved[k])
+        out[k] = v
+    return out
 
 
 def _diff(a: dict, b: dict, prefix: str = "") -> str:

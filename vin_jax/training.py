@@ -55,6 +55,10 @@ class TrainConfig:
       seed: the only source of randomness (init, shuffling).
       eval_pairs: test pairs rolled out after each epoch for the learning curve (0: none).
       grad_clip: global-norm gradient clipping (None: off).
+      epoch_samples: samples (pairs in path mode) per epoch; None: one pass over the training
+        set. Epochs then walk through one stream of shuffled passes (consecutive epochs see
+        different samples), so large sets get checkpoints and learning-curve points more often.
+        Not used with the curriculum, which draws each batch from the allowed distances.
     """
 
     optimizer: str = "adam"
@@ -67,6 +71,7 @@ class TrainConfig:
     seed: int = 0
     eval_pairs: int = 1000
     grad_clip: float | None = 1.0
+    epoch_samples: int | None = None
 
     def __post_init__(self):
         for name, allowed in (
@@ -84,6 +89,9 @@ class TrainConfig:
             raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate!r}")
         if self.eval_pairs < 0:
             raise ValueError(f"eval_pairs: expected >= 0, got {self.eval_pairs!r}")
+        e = self.epoch_samples
+        if e is not None and (isinstance(e, bool) or not isinstance(e, int) or e < 1):
+            raise ValueError(f"epoch_samples: expected an int >= 1 or None, got {e!r}")
 
 
 class TrainState(NamedTuple):
@@ -216,6 +224,7 @@ class Batcher:
                 "distance": np.asarray(ds.distance),
             }
         self.n = len(self.arrays["map"])
+        self._orders: dict[int, np.ndarray] = {}
         self.max_distance = int(np.asarray(ds.distance).max())
         min_dist = self.arrays["distance"]
         if path_mode:
@@ -226,7 +235,16 @@ class Batcher:
         )
 
     def steps_per_epoch(self) -> int:
-        return max(self.n // self.config.batch_size, 1)
+        per_epoch = self.config.epoch_samples or self.n
+        return max(per_epoch // self.config.batch_size, 1)
+
+    def _pass_order(self, p: int) -> np.ndarray:
+        """The shuffled order of pass ``p`` over the training set (cached: one per pass)."""
+        if p not in self._orders:
+            if len(self._orders) >= 2:
+                self._orders.pop(min(self._orders))
+            self._orders[p] = np.random.default_rng([self.config.seed, 0, p]).permutation(self.n)
+        return self._orders[p]
 
     def stage(self, step: int, total_steps: int) -> int:
         """The curriculum's largest allowed distance at ``step``."""
@@ -242,11 +260,18 @@ class Batcher:
             rng = np.random.default_rng([self.config.seed, 1, step])
             allowed = max(int(self.count_upto[stage - 1]), 1)
             idx = self.by_distance[rng.integers(0, allowed, bs)]
-        else:
-            perm = np.random.default_rng([self.config.seed, 0, epoch]).permutation(self.n)
+        elif self.config.epoch_samples is None:
+            perm = self._pass_order(epoch)
             if self.n < bs:
                 perm = np.resize(perm, bs)
             idx = perm[i * bs : (i + 1) * bs]
+        else:
+            # Position in the stream of passes: pass g // n, entry g % n of its order.
+            g = epoch * self.steps_per_epoch() * bs + i * bs + np.arange(bs)
+            idx = np.empty(bs, np.int64)
+            for p in np.unique(g // self.n):
+                sel = g // self.n == p
+                idx[sel] = self._pass_order(int(p))[g[sel] % self.n]
         return {k: v[idx] for k, v in self.arrays.items()}, stage
 
 

@@ -82,6 +82,8 @@ class Table1Experiment:
     cnn_batch_size: int = 64
     cnn_epochs: tuple[int, ...] = (2, 2, 2)
     cnn_max_samples: tuple[int, ...] = (40000, 20000, 4000)  # training states kept (0: all)
+    # CNN states per epoch, epochs walking one shuffled stream over them (0: one pass an epoch)
+    cnn_epoch_samples: tuple[int, ...] = (0, 0, 0)
     cnn_eval_pairs: int = 100  # test instances rolled out after each CNN epoch (per-step: costly)
     cnn_state_instances: int = 300  # test instances for the CNN's per-state metrics (costly)
     gen_maps: int = 5000  # 28x28 training maps (tiles or generated), one goal each
@@ -93,7 +95,7 @@ class Table1Experiment:
     eval_pairs: int = 300  # test instances rolled out after each epoch (the curve)
 
     def __post_init__(self):
-        for name in ("k", "vin_epochs", "cnn_epochs", "cnn_max_samples"):
+        for name in ("k", "vin_epochs", "cnn_epochs", "cnn_max_samples", "cnn_epoch_samples"):
             if len(getattr(self, name)) != len(SIZES):
                 raise ValueError(
                     f"{name}: expected one value per size {SIZES}, got {getattr(self, name)}"
@@ -173,6 +175,7 @@ def model_configs(exp: Table1Experiment, model: str, size: int):
     train = training.TrainConfig(
         optimizer=exp.optimizer, learning_rate=lr, batch_size=batch, epochs=epochs, loss=exp.loss,
         seed=exp.seed, eval_pairs=exp.eval_pairs if model == "vin" else exp.cnn_eval_pairs,
+        epoch_samples=(exp.per_size("cnn_epoch_samples", size) or None) if model == "cnn" else None,
     )  # fmt: skip
     return cfg, train
 

@@ -89,3 +89,17 @@ def test_every_entry_point_parses_its_presets(module):
         exp, out, _ = mod.parse_args(["--preset", preset, "--seed", "4"])
         assert exp == dataclasses.replace(mod.PRESETS[preset], seed=4)
         assert out == Path("runs") / module / preset
+
+
+def test_cnn_epoch_samples_flags_reach_only_the_cnn_train_configs():
+    from experiments import gridworld, vin_table1
+
+    exp, _, _ = gridworld.parse_args(["--cnn-epoch-samples", "500"])
+    assert gridworld.model_configs(exp, "cnn")[1].epoch_samples == 500
+    assert gridworld.model_configs(exp, "vin8")[1].epoch_samples is None
+    exp, _, _ = vin_table1.parse_args(["--cnn-epoch-samples", "300", "0", "0"])
+    assert vin_table1.model_configs(exp, "cnn", 8)[1].epoch_samples == 300
+    assert vin_table1.model_configs(exp, "cnn", 16)[1].epoch_samples is None
+    assert vin_table1.model_configs(exp, "vin", 8)[1].epoch_samples is None
+    with pytest.raises(ValueError, match="cnn_epoch_samples"):
+        dataclasses.replace(exp, cnn_epoch_samples=(1,))

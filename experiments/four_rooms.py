@@ -312,7 +312,9 @@ def summary_markdown(r: dict) -> str:
         f"Metacontroller at the expert's decision states ({m['decision_states']}): label "
         f"{_pct(m['label_accuracy'])}, optimal option {_pct(m['optimal_accuracy'])}; with more "
         f"than one available option ({m['states_with_choice']}): "
-        f"{_pct(m['optimal_accuracy_with_choice'])}.",
+        f"{_pct(m['optimal_accuracy_with_choice'])}; at the pairs' starts ({m['start_states']}): "
+        f"{_pct(m['optimal_accuracy_start'])}, at later decision states ({m['later_states']}): "
+        f"{_pct(m['optimal_accuracy_later'])}.",
         "",
         "| sub-controller | held-out starts | reaches a target | in BFS distance | state acc. |",
         "|---|---|---|---|---|",

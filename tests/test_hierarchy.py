@@ -314,6 +314,13 @@ def test_cells_mode_training_lowers_the_loss(data):
     meta_cfg = hier.meta_config(kernel_size=8, k=4, l_h=4)
     meta = ht.train_metacontroller(meta_cfg, tc, data.train.meta, states="cells", progress=False)
     assert meta.metrics[-1]["loss"] < meta.metrics[0]["loss"]
+    acc = he.metacontroller_accuracy(meta.params, meta_cfg, data.test.meta, chunk=8)
+    # The split into starts and later decisions partitions the decision states.
+    assert acc["start_states"] == data.test.meta.path.num_pairs
+    assert acc["start_states"] + acc["later_states"] == acc["decision_states"]
+    mixed = acc["optimal_accuracy_start"] * acc["start_states"]
+    mixed += acc["optimal_accuracy_later"] * acc["later_states"]
+    np.testing.assert_allclose(mixed / acc["decision_states"], acc["optimal_accuracy"])
     with pytest.raises(ValueError, match="states"):
         ht.train_metacontroller(meta_cfg, tc, data.train.meta, states="every", progress=False)
 

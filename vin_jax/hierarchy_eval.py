@@ -178,8 +178,9 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
 
 
 def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, chunk=512) -> dict:
-    """Masked greedy option at the expert's decision states: == label, in the optimal set; and the
-    same over decision states with more than one available option."""
+    """Masked greedy option at the expert's decision states: == label, in the optimal set; the
+    same over decision states with more than one available option, and split into the pairs'
+    starts and the later decision states (where an option ended: gaps)."""
     arrays, (avail,) = padded_paths(data.path, data.path_available)
     obstacles = np.asarray(data.path.obstacles)
 
@@ -202,12 +203,19 @@ def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, ch
     mask = arrays["mask"]
     in_opt = np.take_along_axis(arrays["optimal"], a[..., None], -1)[..., 0]
     choice = mask & (avail.sum(-1) > 1)
+    start = np.zeros_like(mask)
+    start[:, 0] = mask[:, 0]
+    later = mask & ~start
     return {
         "decision_states": int(mask.sum()),
         "label_accuracy": float((a == arrays["label"])[mask].mean()),
         "optimal_accuracy": float(in_opt[mask].mean()),
         "states_with_choice": int(choice.sum()),
         "optimal_accuracy_with_choice": float(in_opt[choice].mean()) if choice.any() else 1.0,
+        "start_states": int(start.sum()),
+        "optimal_accuracy_start": float(in_opt[start].mean()) if start.any() else 1.0,
+        "later_states": int(later.sum()),
+        "optimal_accuracy_later": float(in_opt[later].mean()) if later.any() else 1.0,
     }
 
 

@@ -63,7 +63,7 @@ class FourRoomsExperiment:
     meta_batch_size: int = 16  # pairs per step
     meta_lr: float = 3e-3  # 1e-2 spikes: 20x20 kernels make the VI operator blow up
     meta_mask_loss: bool = True  # mask unavailable options out of the loss (always in rollouts)
-    # "cells" (every cell that has an option path to the goal, labels computed in the step), "all"
+    # "cells" (every cell that has an option path to the goal, labels computed once), "all"
     # (every decision state of a pair) or "path" (the expert's decision states: the paper's samples)
     meta_states: str = "cells"
     loss: str = "optimal_set"  # "optimal_set" or "label" (see training.TrainConfig)

@@ -48,9 +48,7 @@ class GridworldExperiment:
     epochs: int = 30  # VIN epochs
     cnn_epochs: int = 10  # CNN epochs (it costs ~100x a VIN per state)
     cnn_max_samples: int | None = None  # a fixed subset of the CNN's training samples (None: all)
-    cnn_epoch_samples: int | None = (
-        None  # CNN samples per epoch, one shuffled stream (None: a pass)
-    )
+    cnn_epoch_samples: int | None = None  # CNN states per epoch from a stream (None: a pass)
     batch_size: int = 128  # samples (VIN no_agent: pairs) per step
     cnn_batch_size: int = 128
     cnn_learning_rate: float = 1e-3  # the CNN's own learning rate (3e-3 made its loss spike)

@@ -307,6 +307,11 @@ def test_cell_targets_agree_with_the_decision_state_data(data):
     assert (np.asarray(label)[np.arange(len(goal)), goal[:, 0], goal[:, 1]] == -1).all()
     assert (np.asarray(label)[np.asarray(meta.maps.obstacles)] == -1).all()
     assert (np.asarray(label) >= 0).sum() > 10 * len(goal)
+    # The packed copy the training step reads (odd chunk: the padded last chunk is cut off).
+    cells = ht.meta_cell_data(meta.maps, chunk=5)
+    np.testing.assert_array_equal(cells["label"], label)
+    np.testing.assert_array_equal(np.asarray(ht._unpack(cells["optimal"])), optimal)
+    np.testing.assert_array_equal(np.asarray(ht._unpack(cells["available"])), available)
 
 
 def test_cells_mode_training_lowers_the_loss(data):

@@ -25,8 +25,9 @@ class Manager:
         cfg_file = self.directory / "run_config.json"
         if cfg_file.exists():
             saved = json.loads(cfg_file.read_text())
-            if _strip_new_nones(self.config, saved) != saved:
-                diff = _diff(saved, _strip_new_nones(self.config, saved))
+            new = _strip_new_nones(self.config, saved)
+            if new != saved:
+                diff = _diff(saved, new)
                 raise ValueError(
                     f"checkpoint: {self.directory} was written by another config ({diff}); "
                     f"use another run folder"

@@ -127,28 +127,58 @@ def meta_cell_targets(fmap, corner_cutting: bool = True):
     return v.label, jnp.moveaxis(optimal, 0, -1), jnp.moveaxis(model.available, 0, -1)
 
 
-def meta_cells_loss_fn(
-    config: vin.VINConfig, kind: str = "label", mask_unavailable: bool = True,
-    corner_cutting: bool = True,
-):  # fmt: skip
-    """``loss(params, maps, batch) -> (loss, accuracy)`` of the metacontroller scored at every
-    cell of each pair's map that has an option path to the goal. ``maps`` is a batched
-    FourRoomsMap (one per pair), ``batch["pair"]`` int32[B] the pairs of the step. The SMDP
-    expert's labels are computed in the step (:func:`four_rooms_options.smdp_values`, about 1 ms a
-    pair on this CPU), so no per-cell data is stored."""
+def meta_cell_data(maps, corner_cutting: bool = True, chunk: int = 256) -> dict:
+    """The SMDP expert at every cell of each pair's map, computed once (it does not depend on the
+    parameters) and packed for the device: ``obstacles`` bool[P, H, W], ``goal`` int32[P, 2],
+    ``label`` int8[P, H, W] and ``optimal`` / ``available`` uint16[P, H, W] bit masks over the 9
+    options. ``maps`` is a batched FourRoomsMap (one per pair)."""
+    bits = jnp.left_shift(jnp.uint16(1), jnp.arange(hier.NUM_OPTIONS, dtype=jnp.uint16))
 
-    def loss(params, maps, batch):
-        fmap = jax.tree.map(lambda x: x[batch["pair"]], maps)
+    @jax.jit
+    def one_chunk(fmap):
         label, optimal, available = jax.vmap(meta_cell_targets, (0, None))(fmap, corner_cutting)
-        g = fmap.goal
-        obs = jax.vmap(lambda o, gg: observation(o, gg, gg, False))(fmap.obstacles, g)
+        pack = lambda m: jnp.sum(jnp.where(m, bits, 0), -1).astype(jnp.uint16)  # noqa: E731
+        return label.astype(jnp.int8), pack(optimal), pack(available)
+
+    n = int(maps.goal.shape[0])
+    parts = []
+    for i in range(0, n, chunk):
+        idx = np.minimum(np.arange(i, i + chunk), n - 1)  # one shape: one compile
+        out = one_chunk(jax.tree.map(lambda x, rows=idx: np.asarray(x)[rows], maps))
+        parts.append([np.asarray(x)[: min(chunk, n - i)] for x in out])
+    label, optimal, available = (np.concatenate(x) for x in zip(*parts, strict=True))
+    return {
+        "obstacles": np.asarray(maps.obstacles),
+        "goal": np.asarray(maps.goal, np.int32),
+        "label": label,
+        "optimal": optimal,
+        "available": available,
+    }
+
+
+def _unpack(bits: jax.Array) -> jax.Array:
+    """uint16[...] bit masks -> bool[..., 9]."""
+    shifts = jnp.arange(hier.NUM_OPTIONS, dtype=jnp.uint16)
+    return (jnp.right_shift(bits[..., None], shifts) & 1) > 0
+
+
+def meta_cells_loss_fn(config: vin.VINConfig, kind: str = "label", mask_unavailable: bool = True):
+    """``loss(params, cells, batch) -> (loss, accuracy)`` of the metacontroller scored at every
+    cell of each pair's map that has an option path to the goal; ``cells`` is
+    :func:`meta_cell_data`'s dict (on the device), ``batch["pair"]`` int32[B] the step's pairs."""
+
+    def loss(params, cells, batch):
+        p = batch["pair"]
+        obs = jax.vmap(lambda o, g: observation(o, g, g, False))(cells["obstacles"][p],
+                                                                 cells["goal"][p])  # fmt: skip
         logits = hier.meta_apply(params, obs, config).policy_logits  # [B, H, W, 9]
         if mask_unavailable:
-            logits = jnp.where(available, logits, hier.NEG)
+            logits = jnp.where(_unpack(cells["available"][p]), logits, hier.NEG)
+        label = cells["label"][p].astype(jnp.int32)
         b = logits.shape[0]
         flat = {
             "label": label.reshape(b, -1),
-            "optimal": optimal.reshape(b, -1, hier.NUM_OPTIONS),
+            "optimal": _unpack(cells["optimal"][p]).reshape(b, -1, hier.NUM_OPTIONS),
             "mask": (label >= 0).reshape(b, -1),
         }
         return _masked_loss(logits.reshape(b, -1, hier.NUM_OPTIONS), flat, kind)
@@ -322,7 +352,8 @@ def train_metacontroller(
     """Train the metacontroller on the SMDP expert's choices: ``states`` "path" (the decision
     states on the expert's option path, the paper's samples), "all" (every decision state of each
     pair: its start and every open gap) or "cells" (every cell with an option path to the goal, as
-    if each were a start; labels computed in the step; one forward pass per pair either way).
+    if each were a start; the SMDP expert's labels computed once by :func:`meta_cell_data`; one
+    forward pass per pair either way).
     ``corner_cutting`` must match the maps' generator (used by "cells")."""
     if not isinstance(data, hd.MetaData):
         raise ValueError(f"data: expected a hierarchy_data.MetaData, got {type(data).__name__}")
@@ -337,8 +368,8 @@ def train_metacontroller(
     )
     if states == "cells":
         arrays = {"pair": np.arange(data.smdp_cost.shape[0], dtype=np.int32)}
-        loss = meta_cells_loss_fn(config, train_config.loss, mask_unavailable, corner_cutting)
-        inputs = jax.device_put(data.maps)
+        loss = meta_cells_loss_fn(config, train_config.loss, mask_unavailable)
+        inputs = jax.device_put(meta_cell_data(data.maps, corner_cutting))
     else:
         arrays, (avail,) = padded_paths(ds, avail)
         arrays["available"] = avail

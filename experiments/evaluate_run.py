@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import checkpoints, datasets, models, training
+from vin_jax import checkpoints, datasets, evaluation, models, training
 
 
 def restore_params(run_dir: Path):
@@ -53,7 +53,7 @@ def main(argv=None) -> int:
     pairs = None
     if args.pairs is not None:
         pairs = np.sort(np.random.default_rng(0).permutation(test.num_pairs)[: args.pairs])
-    out = training.evaluate(params, model_cfg, test, data_cfg.grid.corner_cutting, pairs)
+    out = evaluation.evaluate(params, model_cfg, test, data_cfg.grid.corner_cutting, pairs)
     out = {"run_dir": str(args.run_dir), "epoch": epoch, **out}
     (args.run_dir / "eval.json").write_text(json.dumps(out, indent=2))
     print(json.dumps(out, indent=2))

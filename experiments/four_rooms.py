@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments import cli
+from vin_jax import evaluation, plotting, training, vin
 from vin_jax import four_rooms as fr
 from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy as hier
@@ -35,7 +36,6 @@ from vin_jax import hierarchy_data as hd
 from vin_jax import hierarchy_eval as he
 from vin_jax import hierarchy_train as ht
 from vin_jax import hierarchy_windows as hw
-from vin_jax import plotting, training, vin
 from vin_jax.gridworld import observation
 
 
@@ -245,7 +245,7 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
         flat = training.train(flat_cfg, flat_tc, train.flat, test.flat, out_dir / "flat", resume,
                               extra_config=extra)  # fmt: skip
         results["train_seconds"]["flat"] = time.perf_counter() - t
-        results["flat"] = training.evaluate(flat.params, flat_cfg, test.flat)
+        results["flat"] = evaluation.evaluate(flat.params, flat_cfg, test.flat)
         results["flat"]["k"] = flat_cfg.resolved_k(exp.size, exp.size)
         results["curves"]["flat_loss"] = [m["loss"] for m in flat.metrics]
 

@@ -24,7 +24,7 @@ import jax
 import numpy as np
 
 from experiments import cli
-from vin_jax import cnn, datasets, gridworld, plotting, training, vin
+from vin_jax import cnn, datasets, evaluation, gridworld, losses, plotting, training, vin
 
 VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curriculum", "cnn_curriculum")
 
@@ -176,7 +176,7 @@ def generalisation(params, model_cfg, exp: GridworldExperiment, size: int) -> di
     )
     ds = datasets.build_dataset(jax.random.key(cfg.seed), cfg)
     scaled = dataclasses.replace(model_cfg, k=vin.default_k(size, size))
-    out = training.evaluate(params, scaled, ds)
+    out = evaluation.evaluate(params, scaled, ds)
     return {"size": size, "k": scaled.k, "obstacles_max": grid.max_obstacles, **out}
 
 
@@ -273,7 +273,9 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
         if variant.startswith("cnn") and exp.cnn_final_eval_pairs is not None:
             rng = np.random.default_rng([exp.seed, 4])
             final_pairs = np.sort(rng.permutation(test_ds.num_pairs)[: exp.cnn_final_eval_pairs])
-        final = training.evaluate(res.params, model_cfg, test_ds, grid.corner_cutting, final_pairs)
+        final = evaluation.evaluate(
+            res.params, model_cfg, test_ds, grid.corner_cutting, final_pairs
+        )
         total_states = sum(m["samples_per_second"] * m["epoch_seconds"] for m in res.metrics)
         results["variants"][variant] = {
             "final": final,
@@ -287,7 +289,7 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
             # In path mode a "sample" is a pair whose whole path is scored: count states.
             "samples_per_second_mean": total_states
             / max(sum(m["epoch_seconds"] for m in res.metrics), 1e-9)
-            * (ds.num_samples / ds.num_pairs if training.uses_path_mode(model_cfg) else 1.0),
+            * (ds.num_samples / ds.num_pairs if losses.uses_path_mode(model_cfg) else 1.0),
             "curve_strict": [m.get("strict_success") for m in res.metrics],
         }
         curves[variant] = [m.get("strict_success", np.nan) for m in res.metrics]

@@ -144,7 +144,7 @@ def _pairs(ds: datasets.Dataset, n: int | None, seed: int) -> np.ndarray | None:
 
 class Runner:
     """Trains and scores models on the shared data: ``kind`` "options" (the option datasets, the
-    option-aware evaluation) or "flat" (the flat datasets, :func:`vin_jax.training.evaluate`)."""
+    option-aware evaluation) or "flat" (the flat datasets, :func:`vin_jax.evaluation.evaluate`)."""
 
     def __init__(self, exp: OptionsExperiment, out_dir: Path, resume: bool, data: dict, extra):
         self.exp, self.out_dir, self.resume, self.data, self.extra = (

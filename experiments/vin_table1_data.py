@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import bfs, block_maps, evaluation, models, training
+from vin_jax import bfs, block_maps, evaluation, models
 from vin_jax import original_data as od
 from vin_jax.datasets import Dataset
 from vin_jax.gridworld import observation
@@ -362,6 +362,6 @@ def evaluate(
     out = evaluate_test(apply, params, model_config.include_agent, test, idx)
     if test_ds is not None:
         sel = idx if state_idx is None else state_idx
-        out.update(training.state_accuracy(params, model_config, test_ds, sel, chunk=512))
+        out.update(evaluation.state_accuracy(params, model_config, test_ds, sel, chunk=512))
         out["state_instances"] = test.num_instances if sel is None else len(sel)
     return out

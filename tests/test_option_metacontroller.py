@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from option_helpers import flat_dataset, random_maps
 
-from vin_jax import bfs, gridworld, option_data, option_rollout, options, training, vin
+from vin_jax import batching, bfs, gridworld, option_data, option_rollout, options, training, vin
 from vin_jax.moves import MOVES
 
 
@@ -155,7 +155,7 @@ def test_hand_set_metacontroller_through_option_evaluation_scores_100_percent(fl
 def test_training_a_metacontroller_with_the_option_evaluation(flat, tmp_path):
     ds = option_data.option_dataset(flat)
     mc = options.metacontroller_config("5x5", k=8, l_h=16, include_agent=False)
-    batcher = training.Batcher(ds, True, training.TrainConfig(batch_size=8))
+    batcher = batching.Batcher(ds, True, training.TrainConfig(batch_size=8))
     counts = np.bincount(ds.sample_pair, minlength=ds.num_pairs)
     np.testing.assert_array_equal(batcher.arrays["mask"].sum(1), counts)
     tc = training.TrainConfig(batch_size=8, epochs=15, learning_rate=1e-2, eval_pairs=16)

@@ -7,7 +7,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import checkpoints, datasets, gridworld, models, training, vin
+from vin_jax import (
+    batching,
+    checkpoints,
+    datasets,
+    evaluation,
+    gridworld,
+    losses,
+    models,
+    training,
+    vin,
+)
 
 GRID = gridworld.GridWorldConfig(6, 6, 6)
 
@@ -26,14 +36,14 @@ def _vin(include_agent=True, **kw):
 def test_one_step_lowers_loss_on_fixed_batch(tiny, include_agent):
     mc = _vin(include_agent)
     tc = training.TrainConfig(batch_size=32, learning_rate=1e-2, schedule="constant")
-    batcher = training.Batcher(tiny, training.uses_path_mode(mc), tc)
+    batcher = batching.Batcher(tiny, losses.uses_path_mode(mc), tc)
     batch, stage = batcher.batch(0, 0, 0, 10)
     batch = {k: jnp.asarray(v) for k, v in batch.items()}
     opt = training.make_optimizer(tc, 10)
     params = models.init(jax.random.key(0), mc, (6, 6))
     state = training.TrainState(params, opt.init(params), jnp.int32(0))
     step = training.make_train_step(mc, tc, opt)
-    loss_fn = training.make_loss_fn(mc, tc)
+    loss_fn = losses.make_loss_fn(mc, tc)
     obstacles = jnp.asarray(tiny.obstacles)
     before = float(loss_fn(params, obstacles, batch, stage)[0])
     for _ in range(5):
@@ -48,8 +58,8 @@ def test_optimal_set_loss_is_at_most_label_loss():
     logits = jax.random.normal(jax.random.key(1), (20, 8))
     optimal = jax.random.bernoulli(jax.random.key(2), 0.4, (20, 8)).at[:, 3].set(True)
     label = jnp.full((20,), 3)
-    a = training.action_loss(logits, label, optimal, "label")
-    b = training.action_loss(logits, label, optimal, "optimal_set")
+    a = losses.action_loss(logits, label, optimal, "label")
+    b = losses.action_loss(logits, label, optimal, "optimal_set")
     assert (b <= a + 1e-6).all() and (b < a - 1e-6).any()
 
 
@@ -57,14 +67,14 @@ def test_tiny_run_learns_tiny_dataset(tiny):
     mc = _vin(False)
     tc = training.TrainConfig(batch_size=16, epochs=25, learning_rate=1e-2, eval_pairs=0)
     res = training.train(mc, tc, tiny, progress=False)
-    acc = training.state_accuracy(res.params, mc, tiny)
+    acc = evaluation.state_accuracy(res.params, mc, tiny)
     assert acc["optimal_accuracy"] > 0.9
     assert res.metrics[-1]["loss"] < res.metrics[0]["loss"] * 0.5
 
 
 def test_curriculum_grows_distances(tiny):
     tc = training.TrainConfig(batch_size=16, epochs=4, curriculum=True)
-    b = training.Batcher(tiny, False, tc)
+    b = batching.Batcher(tiny, False, tc)
     total = 40
     stages = [b.stage(s, total) for s in range(total)]
     assert stages[0] == 1 and stages[-1] == b.max_distance
@@ -77,9 +87,9 @@ def test_curriculum_grows_distances(tiny):
 
 
 def test_epoch_samples_walk_one_stream_of_shuffled_passes(tiny):
-    full = training.Batcher(tiny, False, training.TrainConfig(batch_size=16))
+    full = batching.Batcher(tiny, False, training.TrainConfig(batch_size=16))
     n = full.n
-    small = training.Batcher(tiny, False, training.TrainConfig(batch_size=16, epoch_samples=48))
+    small = batching.Batcher(tiny, False, training.TrainConfig(batch_size=16, epoch_samples=48))
     assert small.steps_per_epoch() == 3 and full.steps_per_epoch() == n // 16
     # Epochs of 3 batches: in order, they cover pass 0's order then pass 1's, never repeating
     # a sample within a pass.
@@ -166,8 +176,8 @@ def test_nan_loss_stops_with_step_and_keeps_checkpoint(tiny, tmp_path, monkeypat
         training.train(mc, tc, tiny, run_dir=tmp_path / "n", progress=False)
     monkeypatch.setattr(checkpoints.Manager, "save", real_save)
 
-    real = training.action_loss
-    monkeypatch.setattr(training, "action_loss", lambda *a: real(*a) * jnp.nan)
+    real = losses.action_loss
+    monkeypatch.setattr(losses, "action_loss", lambda *a: real(*a) * jnp.nan)
     with pytest.raises(FloatingPointError, match=r"step \d+ \(epoch 3\).*checkpoint: epoch 2"):
         training.train(mc, tc, tiny, run_dir=tmp_path / "n", resume=True, progress=False)
     manager = checkpoints.Manager(tmp_path / "n" / "checkpoints", _saved_config(tmp_path / "n"))

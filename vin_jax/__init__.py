@@ -1,7 +1,7 @@
 """vin_jax: Value Iteration Networks and differentiable planners with options, in JAX.
 
 The curated public API. Submodules hold the rest: ``vin_jax.gridworld``, ``four_rooms``, ``bfs``,
-``datasets``, ``vin``, ``cnn``, ``training``, ``evaluation``, ``options``, ``four_rooms_options``,
+``datasets``, ``vin``, ``cnn``, ``losses``, ``batching``, ``training``, ``evaluation``, ``options``, ``four_rooms_options``,
 ``hierarchy``, ``original_data``, ``plotting`` (imported on first use).
 """
 
@@ -26,6 +26,7 @@ from vin_jax.vin import VINConfig, VINOutput
 __version__ = "0.1.0"
 
 _SUBMODULES = (
+    "batching",
     "bfs",
     "checkpoints",
     "cnn",
@@ -36,6 +37,7 @@ _SUBMODULES = (
     "four_rooms_options",
     "gridworld",
     "hierarchy",
+    "losses",
     "models",
     "moves",
     "options",

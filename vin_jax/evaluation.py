@@ -20,7 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import fast_vi
+from vin_jax import fast_vi, models
+from vin_jax.datasets import Dataset
+from vin_jax.gridworld import observation
 from vin_jax.moves import step
 
 # policy(obstacles bool[H, W], position int32[2], goal int32[2]) -> action int32[]
@@ -134,7 +136,6 @@ def summarize(m: RolloutMetrics, bins: tuple[int, ...] = (1, 4, 8, 12, 16)) -> d
 def model_policy(apply_fn: Callable, params, include_agent: bool) -> Policy:
     """A greedy policy from a model: ``apply_fn(params, obs[1,H,W,C], pos[1,2])`` -> output with
     ``.logits`` [1, A]. The first 8 logits are primitive moves (used as is for 8-action models)."""
-    from vin_jax.gridworld import observation
 
     def policy(obstacles, position, goal):
         obs = observation(obstacles, position, goal, include_agent)[None]
@@ -199,7 +200,6 @@ def evaluate_rollouts(
 @functools.lru_cache(maxsize=32)
 def _rollout_fn(apply_fn: Callable, include_agent: bool, corner_cutting: bool, plan_once: bool):
     """The jitted batched rollout (cached: one compile per model, budget and chunk shape)."""
-    from vin_jax.gridworld import observation
 
     @fast_vi.plan_jit
     def run_agent(params, obs_b, start_b, goal_b, budget_arr):
@@ -220,3 +220,80 @@ def _rollout_fn(apply_fn: Callable, include_agent: bool, corner_cutting: bool, p
         )
 
     return run_planned if plan_once else run_agent
+
+
+# --- a model on a dataset --------------------------------------------------------------------------
+
+
+def evaluate(params, model_config, ds: Dataset, corner_cutting: bool = True, pairs=None) -> dict:
+    """A trained model on a dataset: rollout success (strict, loose, by length, length ratio) of
+    ``ds``'s pairs (or the subset ``pairs``) and per-state accuracy on their samples; a flat dict."""
+    apply = models.apply_fn(model_config)
+    pairs = np.arange(ds.num_pairs) if pairs is None else np.asarray(pairs)
+    obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[pairs]]
+    m = evaluate_rollouts(
+        apply,
+        params,
+        model_config.include_agent,
+        obstacles,
+        np.asarray(ds.start)[pairs],
+        np.asarray(ds.goal)[pairs],
+        np.asarray(ds.length)[pairs],
+        corner_cutting,
+    )
+    out = summarize(m)
+    out.update(state_accuracy(params, model_config, ds, pairs))
+    return out
+
+
+def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4096) -> dict:
+    """Per-state accuracy on the samples of ``pairs`` (greedy action == label; greedy action in the
+    optimal set) and the mean cross-entropy to the label (``test_loss``), over all the model's actions."""
+    apply = models.apply_fn(model_config)
+    include_agent = model_config.include_agent
+    sel = np.arange(ds.num_samples)
+    if pairs is not None:
+        sel = np.flatnonzero(np.isin(np.asarray(ds.sample_pair), pairs))
+    pair = np.asarray(ds.sample_pair)[sel]
+    maps = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[pair]]
+    goal = np.asarray(ds.goal)[pair]
+    pos = np.asarray(ds.position)[sel]
+
+    greedy = _greedy_fn(apply, include_agent)
+    label = np.asarray(ds.label)[sel].astype(np.int32)
+    acts, nll = [], []
+    for i in range(0, len(sel), chunk):
+        idx = np.minimum(np.arange(i, i + chunk), len(sel) - 1)  # pad the last chunk
+        n = min(chunk, len(sel) - i)
+        a, lp = greedy(
+            params, maps[idx], pos[idx].astype(np.int32), goal[idx].astype(np.int32), label[idx]
+        )
+        acts.append(np.asarray(a)[:n])
+        nll.append(-np.asarray(lp)[:n])
+    a = np.concatenate(acts) if acts else np.zeros(0, int)
+    optimal = np.asarray(ds.optimal)[sel]
+    return {
+        "label_accuracy": float((a == label).mean()),
+        "optimal_accuracy": float(optimal[np.arange(len(a)), a].mean()),
+        "test_loss": float(np.concatenate(nll).mean()) if nll else float("nan"),
+    }
+
+
+@functools.lru_cache(maxsize=32)
+def _greedy_fn(apply: Callable, include_agent: bool) -> Callable:
+    """Greedy action over all of the model's actions, and the log-probability of the label."""
+
+    @fast_vi.plan_jit
+    def greedy(params, o, p, g, label):
+        obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(o, p, g)
+        logits = apply(params, obs, p).logits
+        logp = jax.nn.log_softmax(logits, axis=-1)
+        return jnp.argmax(logits, axis=-1), jnp.take_along_axis(logp, label[:, None], 1)[:, 0]
+
+    return greedy
+
+
+def expanding_mean(values) -> np.ndarray:
+    """The paper's 'expanding mean' curve: mean of the first i values, for each i."""
+    v = np.asarray(values, float)
+    return np.cumsum(v) / np.arange(1, len(v) + 1) if len(v) else v

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vin_jax import checkpoints, models, training, vin
+from vin_jax import checkpoints, losses, models, training, vin
 from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy as hier
 from vin_jax import hierarchy_data as hd
@@ -67,7 +67,7 @@ def _expand(mask: np.ndarray, e: np.ndarray) -> np.ndarray:
 
 
 def _masked_loss(logits, batch, kind: str):
-    per = training.action_loss(logits, batch["label"], batch["optimal"], kind)
+    per = losses.action_loss(logits, batch["label"], batch["optimal"], kind)
     mask = batch["mask"]
     n = jnp.maximum(mask.sum(), 1)
     a = jnp.argmax(logits, axis=-1)

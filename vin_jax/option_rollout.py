@@ -236,10 +236,8 @@ def evaluate(params, model_config, ds, corner_cutting: bool = True, pairs=None) 
     """Option-aware rollout metrics and per-state accuracy / test loss on ``ds`` (an option
     dataset, :func:`vin_jax.option_data.option_dataset`), or on the given pair indices.
 
-    Same signature and keys as :func:`vin_jax.training.evaluate`, plus the option fractions: pass
+    Same signature and keys as :func:`vin_jax.evaluation.evaluate`, plus the option fractions: pass
     it as ``training.train(..., evaluate_fn=evaluate)``."""
-    from vin_jax import training
-
     if model_config.num_actions != options.NUM_ACTIONS:
         raise ValueError(
             f"model_config: expected num_actions={options.NUM_ACTIONS} (8 moves, 16 options), "
@@ -259,7 +257,7 @@ def evaluate(params, model_config, ds, corner_cutting: bool = True, pairs=None) 
     )
     out = summarize(m)
     # Chunks of 1024 states: a learning curve's few hundred pairs need one, not 4096.
-    out.update(training.state_accuracy(params, model_config, ds, pairs, chunk=1024))
+    out.update(evaluation.state_accuracy(params, model_config, ds, pairs, chunk=1024))
     return out
 
 

@@ -1,13 +1,8 @@
-"""Supervised imitation of the BFS expert (paper section 2.8): losses, the jitted train step, the loop.
+"""Supervised imitation of the BFS expert (paper section 2.8): the config, the jitted train step,
+the loop.
 
-Two ways to feed a model:
-- ``sample`` mode (any model): a batch is B (state, expert action) samples; the observation is built
-  inside the jitted step from the map, the agent's cell and the goal (nothing image-sized is stored).
-- ``path`` mode (a VIN without the agent channel): a batch is B (start, goal) pairs; one forward pass
-  gives the policy at every cell, and the loss scores every state of each pair's shortest path.
-
-Curriculum (section 2.8): training starts on states at distance 1 from the goal; after each further
-1/D of the training steps (D = the largest distance in the training set) the next distance is added.
+The losses (sample and path mode) are in :mod:`vin_jax.losses`, the batches and the curriculum in
+:mod:`vin_jax.batching`, the per-epoch evaluation in :func:`vin_jax.evaluation.evaluate`.
 
 The loop writes ``config.json``, ``metrics.jsonl`` (one line per epoch) and an orbax checkpoint per
 epoch under the run folder; ``resume=True`` restarts from the latest checkpoint and ends exactly where
@@ -17,7 +12,6 @@ an uninterrupted run would (all randomness is derived from the seed, the epoch a
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import sys
 import time
@@ -30,9 +24,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vin_jax import checkpoints, evaluation, fast_vi, models
-from vin_jax.datasets import Dataset, pair_paths
-from vin_jax.gridworld import observation
+from vin_jax import checkpoints, evaluation, models
+from vin_jax.batching import Batcher
+from vin_jax.datasets import Dataset
+from vin_jax.losses import make_loss_fn, uses_path_mode
 
 OPTIMIZERS = ("adam", "rmsprop")
 SCHEDULES = ("constant", "cosine")
@@ -114,65 +109,6 @@ def make_optimizer(config: TrainConfig, total_steps: int) -> optax.GradientTrans
     return opt
 
 
-def action_loss(logits: jax.Array, label: jax.Array, optimal: jax.Array, kind: str) -> jax.Array:
-    """Per-sample loss: float32[...] from logits [..., A], label int32[...], optimal bool[..., A]."""
-    logp = jax.nn.log_softmax(logits, axis=-1)
-    if kind == "label":
-        return -jnp.take_along_axis(logp, jnp.maximum(label, 0)[..., None], axis=-1)[..., 0]
-    return -jax.nn.logsumexp(jnp.where(optimal, logp, -jnp.inf), axis=-1)
-
-
-def uses_path_mode(model_config) -> bool:
-    """Path mode: a VIN without the agent channel scores whole paths with one forward pass."""
-    return models.is_vin(model_config) and not model_config.include_agent
-
-
-def make_loss_fn(model_config, train_config: TrainConfig) -> Callable:
-    """``loss_fn(params, obstacles, batch, max_distance) -> (loss, accuracy)``, pure.
-
-    ``batch`` is a dict of arrays (see :func:`sample_batch` / :func:`path_batch`); states farther than
-    ``max_distance`` from the goal are masked out (the curriculum)."""
-    apply_fn = models.apply_fn(model_config)
-    include_agent = model_config.include_agent
-
-    if uses_path_mode(model_config):
-
-        def loss_fn(params, obstacles, batch, max_distance):
-            maps = obstacles[batch["map"]]
-            obs = jax.vmap(lambda o, g: observation(o, g, g, False))(maps, batch["goal"])
-            out = apply_fn(params, obs, batch["goal"])
-            b = jnp.arange(obs.shape[0])[:, None]
-            pos = batch["position"]
-            logits = out.policy_logits[b, pos[..., 0], pos[..., 1]]  # [B, L, A]
-            mask = batch["mask"] & (batch["distance"] <= max_distance)
-            per = action_loss(logits, batch["label"], batch["optimal"], train_config.loss)
-            n = jnp.maximum(mask.sum(), 1)
-            correct = _correct(logits, batch["optimal"])
-            return jnp.sum(per * mask) / n, jnp.sum(correct * mask) / n
-
-        return loss_fn
-
-    def loss_fn(params, obstacles, batch, max_distance):
-        maps = obstacles[batch["map"]]
-        obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(
-            maps, batch["position"], batch["goal"]
-        )
-        out = apply_fn(params, obs, batch["position"])
-        mask = batch["distance"] <= max_distance
-        per = action_loss(out.logits, batch["label"], batch["optimal"], train_config.loss)
-        n = jnp.maximum(mask.sum(), 1)
-        correct = _correct(out.logits, batch["optimal"])
-        return jnp.sum(per * mask) / n, jnp.sum(correct * mask) / n
-
-    return loss_fn
-
-
-def _correct(logits: jax.Array, optimal: jax.Array) -> jax.Array:
-    """Whether the greedy action is one of the optimal ones (ties in the set all count)."""
-    a = jnp.argmax(logits[..., : optimal.shape[-1]], axis=-1)
-    return jnp.take_along_axis(optimal, a[..., None], axis=-1)[..., 0].astype(jnp.float32)
-
-
 def make_train_step(model_config, train_config: TrainConfig, optimizer) -> Callable:
     """``train_step(state, obstacles, batch, max_distance) -> (state, loss, accuracy)``, jitted."""
     loss_fn = make_loss_fn(model_config, train_config)
@@ -187,102 +123,6 @@ def make_train_step(model_config, train_config: TrainConfig, optimizer) -> Calla
         return TrainState(params, opt_state, state.step + 1), loss, acc
 
     return train_step
-
-
-# ---------------------------------------------------------------------------------------------
-# Batching (host side, NumPy; deterministic in (seed, epoch, step)).
-
-
-class Batcher:
-    """Yields the batches of one epoch for sample or path mode, with the curriculum's max distance."""
-
-    def __init__(self, ds: Dataset, path_mode: bool, config: TrainConfig):
-        self.path_mode = path_mode
-        self.config = config
-        if path_mode:
-            # A pair's sample count, not its length: option data has one sample per decision.
-            counts = np.bincount(np.asarray(ds.sample_pair), minlength=ds.num_pairs)
-            pos, lab, opt, mask = pair_paths(ds.replace(length=counts.astype(np.int32)))
-            dist = np.where(mask, _path_distances(ds, mask.shape[1]), np.iinfo(np.int32).max)
-            self.arrays = {
-                "map": np.asarray(ds.pair_map),
-                "goal": np.asarray(ds.goal),
-                "position": pos,
-                "label": lab,
-                "optimal": opt,
-                "mask": mask,
-                "distance": dist.astype(np.int32),
-            }
-        else:
-            pair = np.asarray(ds.sample_pair)
-            self.arrays = {
-                "map": np.asarray(ds.pair_map)[pair],
-                "goal": np.asarray(ds.goal)[pair],
-                "position": np.asarray(ds.position),
-                "label": np.asarray(ds.label),
-                "optimal": np.asarray(ds.optimal),
-                "distance": np.asarray(ds.distance),
-            }
-        self.n = len(self.arrays["map"])
-        self._orders: dict[int, np.ndarray] = {}
-        self.max_distance = int(np.asarray(ds.distance).max())
-        min_dist = self.arrays["distance"]
-        if path_mode:
-            min_dist = np.where(self.arrays["mask"], min_dist, np.iinfo(np.int32).max).min(1)
-        self.by_distance = np.argsort(min_dist, kind="stable")
-        self.count_upto = np.searchsorted(
-            min_dist[self.by_distance], np.arange(1, self.max_distance + 2), "right"
-        )
-
-    def steps_per_epoch(self) -> int:
-        per_epoch = self.config.epoch_samples or self.n
-        return max(per_epoch // self.config.batch_size, 1)
-
-    def _pass_order(self, p: int) -> np.ndarray:
-        """The shuffled order of pass ``p`` over the training set (cached: one per pass)."""
-        if p not in self._orders:
-            if len(self._orders) >= 2:
-                self._orders.pop(min(self._orders))
-            self._orders[p] = np.random.default_rng([self.config.seed, 0, p]).permutation(self.n)
-        return self._orders[p]
-
-    def stage(self, step: int, total_steps: int) -> int:
-        """The curriculum's largest allowed distance at ``step``."""
-        if not self.config.curriculum:
-            return self.max_distance
-        per_stage = total_steps / self.max_distance
-        return min(self.max_distance, 1 + int(step // per_stage))
-
-    def batch(self, epoch: int, i: int, step: int, total_steps: int) -> tuple[dict, int]:
-        bs = self.config.batch_size
-        stage = self.stage(step, total_steps)
-        if self.config.curriculum:
-            rng = np.random.default_rng([self.config.seed, 1, step])
-            allowed = max(int(self.count_upto[stage - 1]), 1)
-            idx = self.by_distance[rng.integers(0, allowed, bs)]
-        elif self.config.epoch_samples is None:
-            perm = self._pass_order(epoch)
-            if self.n < bs:
-                perm = np.resize(perm, bs)
-            idx = perm[i * bs : (i + 1) * bs]
-        else:
-            # Position in the stream of passes: pass g // n, entry g % n of its order.
-            g = epoch * self.steps_per_epoch() * bs + i * bs + np.arange(bs)
-            idx = np.empty(bs, np.int64)
-            for p in np.unique(g // self.n):
-                sel = g // self.n == p
-                idx[sel] = self._pass_order(int(p))[g[sel] % self.n]
-        return {k: v[idx] for k, v in self.arrays.items()}, stage
-
-
-def _path_distances(ds: Dataset, max_len: int) -> np.ndarray:
-    """int32[P, L]: the BFS distance of each state on each pair's path (padded with 0)."""
-    pair = np.asarray(ds.sample_pair)
-    first = np.searchsorted(pair, np.arange(ds.num_pairs))
-    offset = np.arange(len(pair)) - first[pair]
-    out = np.zeros((ds.num_pairs, max_len), np.int32)
-    out[pair, offset] = np.asarray(ds.distance)
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -430,7 +270,7 @@ def train(
         }
         if eval_idx is not None:
             row.update(
-                (evaluate_fn or evaluate)(
+                (evaluate_fn or evaluation.evaluate)(
                     state.params, model_config, test_ds, corner_cutting, eval_idx
                 )
             )
@@ -451,73 +291,6 @@ def train(
     return TrainResult(jax.device_get(state.params), metrics, run_dir)
 
 
-def evaluate(params, model_config, ds: Dataset, corner_cutting: bool = True, pairs=None) -> dict:
-    """Rollout success (strict, loose, by length) and per-state accuracy on ``ds`` (or a subset)."""
-    apply = models.apply_fn(model_config)
-    pairs = np.arange(ds.num_pairs) if pairs is None else np.asarray(pairs)
-    obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[pairs]]
-    m = evaluation.evaluate_rollouts(
-        apply,
-        params,
-        model_config.include_agent,
-        obstacles,
-        np.asarray(ds.start)[pairs],
-        np.asarray(ds.goal)[pairs],
-        np.asarray(ds.length)[pairs],
-        corner_cutting,
-    )
-    out = evaluation.summarize(m)
-    out.update(state_accuracy(params, model_config, ds, pairs))
-    return out
-
-
-def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4096) -> dict:
-    """Per-state accuracy on the samples of ``pairs`` (greedy action == label; greedy action in the
-    optimal set) and the mean cross-entropy to the label (``test_loss``), over all the model's actions."""
-    apply = models.apply_fn(model_config)
-    include_agent = model_config.include_agent
-    sel = np.arange(ds.num_samples)
-    if pairs is not None:
-        sel = np.flatnonzero(np.isin(np.asarray(ds.sample_pair), pairs))
-    pair = np.asarray(ds.sample_pair)[sel]
-    maps = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[pair]]
-    goal = np.asarray(ds.goal)[pair]
-    pos = np.asarray(ds.position)[sel]
-
-    greedy = _greedy_fn(apply, include_agent)
-    label = np.asarray(ds.label)[sel].astype(np.int32)
-    acts, nll = [], []
-    for i in range(0, len(sel), chunk):
-        idx = np.minimum(np.arange(i, i + chunk), len(sel) - 1)  # pad the last chunk
-        n = min(chunk, len(sel) - i)
-        a, lp = greedy(
-            params, maps[idx], pos[idx].astype(np.int32), goal[idx].astype(np.int32), label[idx]
-        )
-        acts.append(np.asarray(a)[:n])
-        nll.append(-np.asarray(lp)[:n])
-    a = np.concatenate(acts) if acts else np.zeros(0, int)
-    optimal = np.asarray(ds.optimal)[sel]
-    return {
-        "label_accuracy": float((a == label).mean()),
-        "optimal_accuracy": float(optimal[np.arange(len(a)), a].mean()),
-        "test_loss": float(np.concatenate(nll).mean()) if nll else float("nan"),
-    }
-
-
-@functools.lru_cache(maxsize=32)
-def _greedy_fn(apply: Callable, include_agent: bool) -> Callable:
-    """Greedy action over all of the model's actions, and the log-probability of the label."""
-
-    @fast_vi.plan_jit
-    def greedy(params, o, p, g, label):
-        obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(o, p, g)
-        logits = apply(params, obs, p).logits
-        logp = jax.nn.log_softmax(logits, axis=-1)
-        return jnp.argmax(logits, axis=-1), jnp.take_along_axis(logp, label[:, None], 1)[:, 0]
-
-    return greedy
-
-
 def _write_metrics(path: Path, metrics: list[dict]) -> None:
     tmp = path.with_suffix(".tmp")
     tmp.write_text("".join(json.dumps(m) + "\n" for m in metrics))
@@ -531,22 +304,11 @@ def _read_metrics(path: Path, upto_epoch: int) -> list[dict]:
     return [r for r in rows if r["epoch"] <= upto_epoch]
 
 
-def expanding_mean(values) -> np.ndarray:
-    """The paper's 'expanding mean' curve: mean of the first i values, for each i."""
-    v = np.asarray(values, float)
-    return np.cumsum(v) / np.arange(1, len(v) + 1) if len(v) else v
-
-
 __all__ = [
     "TrainConfig",
     "TrainResult",
     "TrainState",
-    "action_loss",
-    "evaluate",
-    "expanding_mean",
-    "make_loss_fn",
     "make_optimizer",
     "make_train_step",
-    "state_accuracy",
     "train",
 ]

@@ -45,6 +45,7 @@ class GridworldExperiment:
     head_large: str = "linear"  # head of the larger-A_bar VIN
     cnn_channels: int = 250  # CNN baseline width (paper: 250)
     cnn_k: int | None = None  # CNN recurrence (None: same as the VIN)
+    cnn_mlp_hidden: int = 256  # hidden width of the CNN's MLP head (the paper does not give it)
     epochs: int = 30  # VIN epochs
     cnn_epochs: int = 10  # CNN epochs (it costs ~100x a VIN per state)
     cnn_max_samples: int | None = None  # a fixed subset of the CNN's training samples (None: all)
@@ -105,7 +106,12 @@ def model_configs(exp: GridworldExperiment, variant: str):
     base = variant.removesuffix("_curriculum")
     include_agent = exp.vin_input == "agent"
     if base == "cnn":
-        model = cnn.CNNConfig(k=exp.cnn_k or exp.k, channels=exp.cnn_channels, impl=exp.impl)
+        model = cnn.CNNConfig(
+            k=exp.cnn_k or exp.k,
+            channels=exp.cnn_channels,
+            mlp_hidden=exp.cnn_mlp_hidden,
+            impl=exp.impl,
+        )
         batch, epochs = exp.cnn_batch_size, exp.cnn_epochs
         eval_pairs = exp.cnn_eval_pairs
         lr = exp.cnn_learning_rate

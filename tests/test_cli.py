@@ -103,3 +103,12 @@ def test_cnn_epoch_samples_flags_reach_only_the_cnn_train_configs():
     assert vin_table1.model_configs(exp, "vin", 8)[1].epoch_samples is None
     with pytest.raises(ValueError, match="cnn_epoch_samples"):
         dataclasses.replace(exp, cnn_epoch_samples=(1,))
+
+
+def test_cnn_mlp_hidden_flag_reaches_the_cnn_config():
+    from experiments import gridworld
+
+    exp, _, _ = gridworld.parse_args(["--cnn-mlp-hidden", "64"])
+    assert gridworld.model_configs(exp, "cnn")[0].mlp_hidden == 64
+    exp, _, _ = gridworld.parse_args([])
+    assert gridworld.model_configs(exp, "cnn")[0].mlp_hidden == 256

@@ -279,6 +279,7 @@ def summary_markdown(r: dict) -> str:
         f"({'met' if learned['success'] >= 0.99 else 'not met'})",
         f"- mean primitive length <= 1.05 x BFS (mean over solved pairs of length / BFS "
         f"length): **{learned['length_ratio_bfs']:.4f}** "
+        f"(standard error {learned.get('length_ratio_bfs_se', float('nan')):.4f}) "
         f"({'met' if learned['length_ratio_bfs'] <= 1.05 else 'not met'}); the option-level "
         f"optimum's own ratio: {h['expert']['length_ratio_bfs']:.4f} (all pairs), "
         f"{learned['smdp_ratio_bfs_on_successes']:.4f} (on the pairs the hierarchy solved). "

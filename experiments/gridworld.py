@@ -45,7 +45,7 @@ class GridworldExperiment:
     head_large: str = "linear"  # head of the larger-A_bar VIN
     cnn_channels: int = 250  # CNN baseline width (paper: 250)
     cnn_k: int | None = None  # CNN recurrence (None: same as the VIN)
-    cnn_mlp_hidden: int = 256  # hidden width of the CNN's MLP head (the paper does not give it)
+    cnn_mlp_hidden: int = 1024  # width of the CNN's MLP head (the paper does not give it)
     epochs: int = 30  # VIN epochs
     cnn_epochs: int = 10  # CNN epochs (it costs ~100x a VIN per state)
     cnn_max_samples: int | None = None  # a fixed subset of the CNN's training samples (None: all)

@@ -111,4 +111,4 @@ def test_cnn_mlp_hidden_flag_reaches_the_cnn_config():
     exp, _, _ = gridworld.parse_args(["--cnn-mlp-hidden", "64"])
     assert gridworld.model_configs(exp, "cnn")[0].mlp_hidden == 64
     exp, _, _ = gridworld.parse_args([])
-    assert gridworld.model_configs(exp, "cnn")[0].mlp_hidden == 256
+    assert gridworld.model_configs(exp, "cnn")[0].mlp_hidden == 1024

@@ -222,6 +222,24 @@ def test_leaving_the_region_ends_the_rollout():
     assert summary["failure_breakdown"]["strayed"] == 1 and summary["success"] == 0.0
 
 
+def test_summary_length_ratio_and_its_standard_error():
+    n = 4
+    r = {k: np.zeros(n, bool) for k in ("hit", "strayed", "stuck", "detour")}
+    r.update(
+        steps=np.array([4, 5, 6, 9]),
+        reached=np.array([True, True, True, False]),
+        capped=np.zeros(n, int),
+        decisions=np.ones(n, int),
+        optimal=np.ones(n, int),
+        choices=np.zeros(n, int),
+        optimal_choices=np.zeros(n, int),
+    )
+    s = he.summarize(r, np.full(n, 4), np.full(n, 4))
+    ratios = np.array([1.0, 1.25, 1.5])  # the failed pair is not in the length ratio
+    assert s["length_ratio_bfs"] == pytest.approx(ratios.mean())
+    assert s["length_ratio_bfs_se"] == pytest.approx(0.25 / np.sqrt(3))
+
+
 # --- windows and data -----------------------------------------------------------------------------
 
 

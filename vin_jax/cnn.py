@@ -53,7 +53,9 @@ class CNNConfig:
       include_agent: must be True (3-channel input: agent, goal, obstacles); the field exists to
         mirror :class:`vin_jax.vin.VINConfig`.
       num_actions: actions read out (8 primitive moves).
-      mlp_hidden: hidden width of the MLP head (the paper does not give it).
+      mlp_hidden: hidden width of the MLP head (the paper does not give it). 1024: on 12x12 maps
+        it beat 256 by 6.5 points of strict success for the same training (RESULTS.md), at a
+        negligible cost next to the recurrence.
       concat_obs: also feed the flattened observation to the MLP (not in the paper).
       impl: "reference" (lax.conv, autodiff), "fast" (im2col matmuls, custom backward), "auto"
         (fast on the CPU backend, reference elsewhere).
@@ -66,7 +68,7 @@ class CNNConfig:
     channels: int = 250
     include_agent: bool = True
     num_actions: int = 8
-    mlp_hidden: int = 256
+    mlp_hidden: int = 1024
     concat_obs: bool = False
     impl: str = "reference"
     remat: bool = False

@@ -159,6 +159,7 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
         "failures": int(fail.sum()),
         "failure_breakdown": breakdown,
         "length_ratio_bfs": mean(steps[ok] / length[ok]),
+        "length_ratio_bfs_se": _standard_error(steps[ok] / length[ok]),
         "length_ratio_smdp": mean(steps[ok] / cost[ok]),
         "length_ratio_bfs_of_means": float(steps[ok].sum() / max(length[ok].sum(), 1)),
         "smdp_ratio_bfs": mean(cost / length),
@@ -175,6 +176,11 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
         "mean_steps": mean(steps[ok]),
         "mean_bfs_length": mean(length[ok]),
     }
+
+
+def _standard_error(x: np.ndarray) -> float:
+    """The standard error of the mean of ``x`` (NaN for fewer than 2 values)."""
+    return float(np.std(x, ddof=1) / np.sqrt(x.size)) if x.size > 1 else float("nan")
 
 
 def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, chunk=512) -> dict:

@@ -66,6 +66,9 @@ class FourRoomsExperiment:
     # "cells" (every cell that has an option path to the goal, labels computed once), "all"
     # (every decision state of a pair) or "path" (the expert's decision states: the paper's samples)
     meta_states: str = "cells"
+    # with "cells": weight of a cost-sensitive term, the expected relative regret of the chosen
+    # option (hierarchy_train.meta_cells_loss_fn); None: imitation only
+    meta_regret_weight: float | None = None
     loss: str = "optimal_set"  # "optimal_set" or "label" (see training.TrainConfig)
     option_cap: int | None = None  # moves before an option is stopped (None: the room side x 2)
     flat: bool = True  # train the flat VIN baseline
@@ -227,6 +230,7 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
     meta = ht.train_metacontroller(
         meta_cfg, meta_tc, train.meta, exp.meta_mask_loss, exp.meta_states, out_dir / "meta",
         resume, extra_config=extra, corner_cutting=rooms.corner_cutting,
+        regret_weight=exp.meta_regret_weight,
     )  # fmt: skip
     meta_s = time.perf_counter() - t
     results["train_seconds"] = {"sub": sub_s, "meta": meta_s}

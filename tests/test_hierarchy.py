@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import bfs, training, vin
+from vin_jax import bfs, gridworld, training, vin
 from vin_jax import four_rooms as fr
 from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy as hier
@@ -330,6 +330,44 @@ def test_cell_targets_agree_with_the_decision_state_data(data):
     np.testing.assert_array_equal(cells["label"], label)
     np.testing.assert_array_equal(np.asarray(ht._unpack(cells["optimal"])), optimal)
     np.testing.assert_array_equal(np.asarray(ht._unpack(cells["available"])), available)
+
+
+def test_cell_regret_is_zero_on_the_optimal_options_and_the_cost_sensitive_loss_adds_it(data):
+    meta = data.train.meta
+    label, optimal, available = jax.jit(jax.vmap(ht.meta_cell_targets))(meta.maps)
+    regret = np.asarray(jax.jit(jax.vmap(ht.meta_cell_regret))(meta.maps))
+    optimal, available = np.asarray(optimal), np.asarray(available)
+    solvable = np.broadcast_to((np.asarray(label) >= 0)[..., None], optimal.shape)
+    assert (regret >= 0).all() and (regret <= 1).all()
+    assert (regret[optimal] == 0).all()
+    assert (regret[~available | ~solvable] == 0).all()
+    assert (regret[available & solvable & ~optimal] > 0).all()  # strictly worse options
+    # At the pairs' starts: (q - value) / value from the SMDP expert's option costs.
+    start = np.asarray(meta.maps.start)
+    p = np.arange(len(start))
+    at_start = regret[p, start[:, 0], start[:, 1]]
+    assert (at_start[optimal[p, start[:, 0], start[:, 1]]] == 0).all()
+
+    cfg = hier.meta_config(kernel_size=8, k=4, l_h=4)
+    params = vin.init(jax.random.key(0), cfg, (9, 9, 2))
+    cells = ht.meta_cell_data(meta.maps, regret=True)
+    np.testing.assert_array_equal(cells["regret"], np.round(regret * 255).astype(np.uint8))
+    batch = {"pair": jnp.arange(6, dtype=jnp.int32)}
+    plain, acc = ht.meta_cells_loss_fn(cfg, "optimal_set")(params, cells, batch)
+    both, acc2 = ht.meta_cells_loss_fn(cfg, "optimal_set", regret_weight=2.0)(params, cells, batch)
+    obs = jax.vmap(lambda o, g: gridworld.observation(o, g, g, False))(
+        cells["obstacles"][:6], cells["goal"][:6]
+    )
+    logits = hier.meta_apply(params, obs, cfg).policy_logits
+    logits = jnp.where(ht._unpack(cells["available"][:6]), logits, hier.NEG)
+    mask = cells["label"][:6] >= 0
+    rel = cells["regret"][:6].astype(np.float32) / 255
+    expected = (np.asarray(jax.nn.softmax(logits, -1)) * rel).sum(-1)
+    assert float(both - plain) == pytest.approx(2.0 * expected[mask].mean(), rel=1e-4)
+    assert float(acc2) == float(acc)
+    with pytest.raises(ValueError, match="regret_weight.*cells"):
+        tc = training.TrainConfig(batch_size=4, epochs=1)
+        ht.train_metacontroller(cfg, tc, meta, states="path", regret_weight=1.0, progress=False)
 
 
 def test_cells_mode_training_lowers_the_loss(data):

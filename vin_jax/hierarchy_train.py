@@ -121,24 +121,51 @@ def meta_cell_targets(fmap, corner_cutting: bool = True):
     """The SMDP expert at every cell of one four-rooms map: ``label`` int32[H, W] (-1 at the goal,
     on walls and where no option path exists), ``optimal`` bool[H, W, 9] (the options that start
     a cheapest option path) and ``available`` bool[H, W, 9]."""
+    label, optimal, available, _ = _cell_targets(fmap, corner_cutting)
+    return label, optimal, available
+
+
+def meta_cell_regret(fmap, corner_cutting: bool = True) -> jax.Array:
+    """float32[H, W, 9]: the relative regret of starting with each option at each cell,
+    ``(q - value) / value`` (the extra primitive moves of the best option path that starts with
+    it, over the cheapest one's), capped at 1 (also for options with no path to the goal); 0 at
+    the goal, on walls and where no option path exists. Starting a rollout at a cell, it is what
+    that choice adds to the length ratio (against the option-level optimum)."""
+    return _cell_targets(fmap, corner_cutting)[3]
+
+
+def _cell_targets(fmap, corner_cutting: bool):
     model = fo.option_model(fmap, corner_cutting)
     v = fo.smdp_values(fmap, corner_cutting, model)
     optimal = (v.q == v.value[None]) & (v.q < fo.UNREACHABLE) & model.available
-    return v.label, jnp.moveaxis(optimal, 0, -1), jnp.moveaxis(model.available, 0, -1)
+    solvable = (v.value > 0) & (v.value < fo.UNREACHABLE)
+    extra = (v.q - v.value[None]).astype(jnp.float32) / jnp.maximum(v.value, 1)[None]
+    regret = jnp.where(v.q < fo.UNREACHABLE, jnp.minimum(extra, 1.0), 1.0)
+    regret = jnp.where(solvable[None] & model.available, regret, 0.0)
+    return (
+        v.label,
+        jnp.moveaxis(optimal, 0, -1),
+        jnp.moveaxis(model.available, 0, -1),
+        jnp.moveaxis(regret, 0, -1),
+    )
 
 
-def meta_cell_data(maps, corner_cutting: bool = True, chunk: int = 256) -> dict:
+def meta_cell_data(
+    maps, corner_cutting: bool = True, chunk: int = 256, regret: bool = False
+) -> dict:
     """The SMDP expert at every cell of each pair's map, computed once (it does not depend on the
     parameters) and packed for the device: ``obstacles`` bool[P, H, W], ``goal`` int32[P, 2],
     ``label`` int8[P, H, W] and ``optimal`` / ``available`` uint16[P, H, W] bit masks over the 9
-    options. ``maps`` is a batched FourRoomsMap (one per pair)."""
+    options; with ``regret``, also ``regret`` uint8[P, H, W, 9], :func:`meta_cell_regret` in
+    steps of 1/255. ``maps`` is a batched FourRoomsMap (one per pair)."""
     bits = jnp.left_shift(jnp.uint16(1), jnp.arange(hier.NUM_OPTIONS, dtype=jnp.uint16))
 
     @jax.jit
     def one_chunk(fmap):
-        label, optimal, available = jax.vmap(meta_cell_targets, (0, None))(fmap, corner_cutting)
+        label, optimal, available, rel = jax.vmap(_cell_targets, (0, None))(fmap, corner_cutting)
         pack = lambda m: jnp.sum(jnp.where(m, bits, 0), -1).astype(jnp.uint16)  # noqa: E731
-        return label.astype(jnp.int8), pack(optimal), pack(available)
+        out = (label.astype(jnp.int8), pack(optimal), pack(available))
+        return out + ((jnp.round(rel * 255).astype(jnp.uint8),) if regret else ())
 
     n = int(maps.goal.shape[0])
     parts = []
@@ -146,14 +173,17 @@ def meta_cell_data(maps, corner_cutting: bool = True, chunk: int = 256) -> dict:
         idx = np.minimum(np.arange(i, i + chunk), n - 1)  # one shape: one compile
         out = one_chunk(jax.tree.map(lambda x, rows=idx: np.asarray(x)[rows], maps))
         parts.append([np.asarray(x)[: min(chunk, n - i)] for x in out])
-    label, optimal, available = (np.concatenate(x) for x in zip(*parts, strict=True))
-    return {
+    label, optimal, available, *rel = (np.concatenate(x) for x in zip(*parts, strict=True))
+    out = {
         "obstacles": np.asarray(maps.obstacles),
         "goal": np.asarray(maps.goal, np.int32),
         "label": label,
         "optimal": optimal,
         "available": available,
     }
+    if regret:
+        out["regret"] = rel[0]
+    return out
 
 
 def _unpack(bits: jax.Array) -> jax.Array:
@@ -162,10 +192,20 @@ def _unpack(bits: jax.Array) -> jax.Array:
     return (jnp.right_shift(bits[..., None], shifts) & 1) > 0
 
 
-def meta_cells_loss_fn(config: vin.VINConfig, kind: str = "label", mask_unavailable: bool = True):
+def meta_cells_loss_fn(
+    config: vin.VINConfig,
+    kind: str = "label",
+    mask_unavailable: bool = True,
+    regret_weight: float = 0.0,
+):
     """``loss(params, cells, batch) -> (loss, accuracy)`` of the metacontroller scored at every
     cell of each pair's map that has an option path to the goal; ``cells`` is
-    :func:`meta_cell_data`'s dict (on the device), ``batch["pair"]`` int32[B] the step's pairs."""
+    :func:`meta_cell_data`'s dict (on the device), ``batch["pair"]`` int32[B] the step's pairs.
+
+    ``regret_weight`` > 0 adds that times the policy's expected relative regret (the softmax over
+    the options weighting :func:`meta_cell_regret`; ``cells`` must hold ``regret``), a
+    cost-sensitive term: choosing an option that makes the path 20% longer costs more than one
+    that adds a move to a long path, as in the length ratio. The imitation loss treats them alike."""
 
     def loss(params, cells, batch):
         p = batch["pair"]
@@ -181,7 +221,14 @@ def meta_cells_loss_fn(config: vin.VINConfig, kind: str = "label", mask_unavaila
             "optimal": _unpack(cells["optimal"][p]).reshape(b, -1, hier.NUM_OPTIONS),
             "mask": (label >= 0).reshape(b, -1),
         }
-        return _masked_loss(logits.reshape(b, -1, hier.NUM_OPTIONS), flat, kind)
+        logits = logits.reshape(b, -1, hier.NUM_OPTIONS)
+        value, acc = _masked_loss(logits, flat, kind)
+        if regret_weight:
+            rel = cells["regret"][p].reshape(logits.shape).astype(jnp.float32) / 255
+            expected = jnp.sum(jax.nn.softmax(logits, axis=-1) * rel, axis=-1)
+            mask = flat["mask"]
+            value = value + regret_weight * jnp.sum(expected * mask) / jnp.maximum(mask.sum(), 1)
+        return value, acc
 
     return loss
 
@@ -348,17 +395,26 @@ def train_metacontroller(
     progress: bool = True,
     extra_config: dict | None = None,
     corner_cutting: bool = True,
+    regret_weight: float | None = None,
 ) -> TrainResult:
     """Train the metacontroller on the SMDP expert's choices: ``states`` "path" (the decision
     states on the expert's option path, the paper's samples), "all" (every decision state of each
     pair: its start and every open gap) or "cells" (every cell with an option path to the goal, as
     if each were a start; the SMDP expert's labels computed once by :func:`meta_cell_data`; one
     forward pass per pair either way).
-    ``corner_cutting`` must match the maps' generator (used by "cells")."""
+    ``corner_cutting`` must match the maps' generator (used by "cells"). ``regret_weight``
+    (with "cells" only): the weight of the cost-sensitive term of :func:`meta_cells_loss_fn`;
+    None or 0: imitation only."""
     if not isinstance(data, hd.MetaData):
         raise ValueError(f"data: expected a hierarchy_data.MetaData, got {type(data).__name__}")
     if states not in META_STATES:
         raise ValueError(f"states: expected one of {META_STATES}, got {states!r}")
+    if regret_weight is not None and not (
+        isinstance(regret_weight, int | float) and regret_weight >= 0
+    ):
+        raise ValueError(f"regret_weight: expected a number >= 0 or None, got {regret_weight!r}")
+    if regret_weight and states != "cells":
+        raise ValueError(f"regret_weight: needs states='cells', got states={states!r}")
     hier._check_meta(config)
     bs = train_config.batch_size
     ds, avail = (
@@ -368,8 +424,9 @@ def train_metacontroller(
     )
     if states == "cells":
         arrays = {"pair": np.arange(data.smdp_cost.shape[0], dtype=np.int32)}
-        loss = meta_cells_loss_fn(config, train_config.loss, mask_unavailable)
-        inputs = jax.device_put(meta_cell_data(data.maps, corner_cutting))
+        w = float(regret_weight or 0.0)
+        loss = meta_cells_loss_fn(config, train_config.loss, mask_unavailable, w)
+        inputs = jax.device_put(meta_cell_data(data.maps, corner_cutting, regret=w > 0))
     else:
         arrays, (avail,) = padded_paths(ds, avail)
         arrays["available"] = avail
@@ -394,7 +451,12 @@ def train_metacontroller(
     cfg = _run_config(
         config,
         train_config,
-        {"mask_unavailable": mask_unavailable, "states": states, **(extra_config or {})},
+        {
+            "mask_unavailable": mask_unavailable,
+            "states": states,
+            "regret_weight": regret_weight or None,
+            **(extra_config or {}),
+        },
     )
     return _fit(state, step_fn, batch_fn, steps_per_epoch, train_config, run_dir, cfg, resume,
                 progress, "metacontroller")  # fmt: skip

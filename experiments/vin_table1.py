@@ -78,6 +78,7 @@ class Table1Experiment:
     vin_epochs: tuple[int, ...] = (100, 60, 60)
     group_by_goal: bool = True  # one forward pass per (map, goal): the same samples, ~7x less work
     cnn_channels: int = 250
+    cnn_mlp_hidden: int = 1024  # width of the CNN's MLP head (256 before 2026-12-13 10:10)
     cnn_learning_rate: float = 1e-3
     cnn_batch_size: int = 64
     cnn_epochs: tuple[int, ...] = (2, 2, 2)
@@ -164,7 +165,9 @@ def model_configs(exp: Table1Experiment, model: str, size: int):
         )  # fmt: skip
         epochs, batch, lr = exp.per_size("vin_epochs", size), exp.batch_size, exp.learning_rate
     elif model == "cnn":
-        cfg = cnn.CNNConfig(k=k, channels=exp.cnn_channels, impl="auto")
+        cfg = cnn.CNNConfig(
+            k=k, channels=exp.cnn_channels, mlp_hidden=exp.cnn_mlp_hidden, impl="auto"
+        )
         epochs, batch, lr = (
             exp.per_size("cnn_epochs", size),
             exp.cnn_batch_size,

@@ -106,9 +106,11 @@ def test_cnn_epoch_samples_flags_reach_only_the_cnn_train_configs():
 
 
 def test_cnn_mlp_hidden_flag_reaches_the_cnn_config():
-    from experiments import gridworld
+    from experiments import gridworld, vin_table1
 
     exp, _, _ = gridworld.parse_args(["--cnn-mlp-hidden", "64"])
     assert gridworld.model_configs(exp, "cnn")[0].mlp_hidden == 64
     exp, _, _ = gridworld.parse_args([])
     assert gridworld.model_configs(exp, "cnn")[0].mlp_hidden == 1024
+    exp, _, _ = vin_table1.parse_args(["--cnn-mlp-hidden", "256"])
+    assert vin_table1.model_configs(exp, "cnn", 16)[0].mlp_hidden == 256

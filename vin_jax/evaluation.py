@@ -291,9 +291,3 @@ def _greedy_fn(apply: Callable, include_agent: bool) -> Callable:
         return jnp.argmax(logits, axis=-1), jnp.take_along_axis(logp, label[:, None], 1)[:, 0]
 
     return greedy
-
-
-def expanding_mean(values) -> np.ndarray:
-    """The paper's 'expanding mean' curve: mean of the first i values, for each i."""
-    v = np.asarray(values, float)
-    return np.cumsum(v) / np.arange(1, len(v) + 1) if len(v) else v

@@ -67,12 +67,7 @@ def _expand(mask: np.ndarray, e: np.ndarray) -> np.ndarray:
 
 
 def _masked_loss(logits, batch, kind: str):
-    per = losses.action_loss(logits, batch["label"], batch["optimal"], kind)
-    mask = batch["mask"]
-    n = jnp.maximum(mask.sum(), 1)
-    a = jnp.argmax(logits, axis=-1)
-    correct = jnp.take_along_axis(batch["optimal"], a[..., None], axis=-1)[..., 0]
-    return jnp.sum(per * mask) / n, jnp.sum(correct * mask) / n
+    return losses.masked_loss(logits, batch["label"], batch["optimal"], batch["mask"], kind)
 
 
 def sub_loss_fn(config: vin.VINConfig, kind: str = "label") -> Callable:
@@ -226,8 +221,7 @@ def meta_cells_loss_fn(
         if regret_weight:
             rel = cells["regret"][p].reshape(logits.shape).astype(jnp.float32) / 255
             expected = jnp.sum(jax.nn.softmax(logits, axis=-1) * rel, axis=-1)
-            mask = flat["mask"]
-            value = value + regret_weight * jnp.sum(expected * mask) / jnp.maximum(mask.sum(), 1)
+            value = value + regret_weight * losses.masked_mean(expected, flat["mask"])
         return value, acc
 
     return loss
@@ -409,8 +403,10 @@ def train_metacontroller(
         raise ValueError(f"data: expected a hierarchy_data.MetaData, got {type(data).__name__}")
     if states not in META_STATES:
         raise ValueError(f"states: expected one of {META_STATES}, got {states!r}")
-    if regret_weight is not None and not (
-        isinstance(regret_weight, int | float) and regret_weight >= 0
+    if regret_weight is not None and (
+        isinstance(regret_weight, bool)
+        or not isinstance(regret_weight, int | float)
+        or not regret_weight >= 0
     ):
         raise ValueError(f"regret_weight: expected a number >= 0 or None, got {regret_weight!r}")
     if regret_weight and states != "cells":

@@ -31,6 +31,20 @@ def action_loss(logits: jax.Array, label: jax.Array, optimal: jax.Array, kind: s
     return -jax.nn.logsumexp(jnp.where(optimal, logp, -jnp.inf), axis=-1)
 
 
+def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """The mean of ``x`` over the entries where ``mask`` holds (0 if none does)."""
+    return jnp.sum(x * mask) / jnp.maximum(mask.sum(), 1)
+
+
+def masked_loss(
+    logits: jax.Array, label: jax.Array, optimal: jax.Array, mask: jax.Array, kind: str
+) -> tuple[jax.Array, jax.Array]:
+    """``(loss, accuracy)`` over the states where ``mask`` holds: the mean :func:`action_loss`
+    and the fraction whose greedy action is optimal. Shapes as :func:`action_loss`, mask bool[...]."""
+    per = action_loss(logits, label, optimal, kind)
+    return masked_mean(per, mask), masked_mean(greedy_is_optimal(logits, optimal), mask)
+
+
 def uses_path_mode(model_config) -> bool:
     """Path mode: a VIN without the agent channel scores whole paths with one forward pass."""
     return models.is_vin(model_config) and not model_config.include_agent
@@ -56,10 +70,7 @@ def make_loss_fn(model_config, train_config: TrainConfig) -> Callable:
             pos = batch["position"]
             logits = out.policy_logits[b, pos[..., 0], pos[..., 1]]  # [B, L, A]
             mask = batch["mask"] & (batch["distance"] <= max_distance)
-            per = action_loss(logits, batch["label"], batch["optimal"], train_config.loss)
-            n = jnp.maximum(mask.sum(), 1)
-            correct = greedy_is_optimal(logits, batch["optimal"])
-            return jnp.sum(per * mask) / n, jnp.sum(correct * mask) / n
+            return masked_loss(logits, batch["label"], batch["optimal"], mask, train_config.loss)
 
         return loss_fn
 
@@ -70,10 +81,7 @@ def make_loss_fn(model_config, train_config: TrainConfig) -> Callable:
         )
         out = apply_fn(params, obs, batch["position"])
         mask = batch["distance"] <= max_distance
-        per = action_loss(out.logits, batch["label"], batch["optimal"], train_config.loss)
-        n = jnp.maximum(mask.sum(), 1)
-        correct = greedy_is_optimal(out.logits, batch["optimal"])
-        return jnp.sum(per * mask) / n, jnp.sum(correct * mask) / n
+        return masked_loss(out.logits, batch["label"], batch["optimal"], mask, train_config.loss)
 
     return loss_fn
 
@@ -84,4 +92,11 @@ def greedy_is_optimal(logits: jax.Array, optimal: jax.Array) -> jax.Array:
     return jnp.take_along_axis(optimal, a[..., None], axis=-1)[..., 0].astype(jnp.float32)
 
 
-__all__ = ["action_loss", "greedy_is_optimal", "make_loss_fn", "uses_path_mode"]
+__all__ = [
+    "action_loss",
+    "greedy_is_optimal",
+    "make_loss_fn",
+    "masked_loss",
+    "masked_mean",
+    "uses_path_mode",
+]

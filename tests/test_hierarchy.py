@@ -11,6 +11,7 @@ from vin_jax import bfs, gridworld, training, vin
 from vin_jax import four_rooms as fr
 from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy as hier
+from vin_jax import hierarchy_cells as hc
 from vin_jax import hierarchy_data as hd
 from vin_jax import hierarchy_eval as he
 from vin_jax import hierarchy_train as ht
@@ -313,7 +314,7 @@ def test_metacontroller_data_is_the_smdp_experts(data):
 
 def test_cell_targets_agree_with_the_decision_state_data(data):
     meta = data.train.meta
-    label, optimal, available = jax.jit(jax.vmap(ht.meta_cell_targets))(meta.maps)
+    label, optimal, available = jax.jit(jax.vmap(hc.meta_cell_targets))(meta.maps)
     ds, pair = meta.states, np.asarray(meta.states.sample_pair)
     pos = np.asarray(ds.position)
     r, c = pos[:, 0], pos[:, 1]
@@ -326,16 +327,16 @@ def test_cell_targets_agree_with_the_decision_state_data(data):
     assert (np.asarray(label)[np.asarray(meta.maps.obstacles)] == -1).all()
     assert (np.asarray(label) >= 0).sum() > 10 * len(goal)
     # The packed copy the training step reads (odd chunk: the padded last chunk is cut off).
-    cells = ht.meta_cell_data(meta.maps, chunk=5)
+    cells = hc.meta_cell_data(meta.maps, chunk=5)
     np.testing.assert_array_equal(cells["label"], label)
-    np.testing.assert_array_equal(np.asarray(ht._unpack(cells["optimal"])), optimal)
-    np.testing.assert_array_equal(np.asarray(ht._unpack(cells["available"])), available)
+    np.testing.assert_array_equal(np.asarray(hc.unpack_options(cells["optimal"])), optimal)
+    np.testing.assert_array_equal(np.asarray(hc.unpack_options(cells["available"])), available)
 
 
 def test_cell_regret_is_zero_on_the_optimal_options_and_the_cost_sensitive_loss_adds_it(data):
     meta = data.train.meta
-    label, optimal, available = jax.jit(jax.vmap(ht.meta_cell_targets))(meta.maps)
-    regret = np.asarray(jax.jit(jax.vmap(ht.meta_cell_regret))(meta.maps))
+    label, optimal, available = jax.jit(jax.vmap(hc.meta_cell_targets))(meta.maps)
+    regret = np.asarray(jax.jit(jax.vmap(hc.meta_cell_regret))(meta.maps))
     optimal, available = np.asarray(optimal), np.asarray(available)
     solvable = np.broadcast_to((np.asarray(label) >= 0)[..., None], optimal.shape)
     assert (regret >= 0).all() and (regret <= 1).all()
@@ -350,7 +351,7 @@ def test_cell_regret_is_zero_on_the_optimal_options_and_the_cost_sensitive_loss_
 
     cfg = hier.meta_config(kernel_size=8, k=4, l_h=4)
     params = vin.init(jax.random.key(0), cfg, (9, 9, 2))
-    cells = ht.meta_cell_data(meta.maps, regret=True)
+    cells = hc.meta_cell_data(meta.maps, regret=True)
     np.testing.assert_array_equal(cells["regret"], np.round(regret * 255).astype(np.uint8))
     batch = {"pair": jnp.arange(6, dtype=jnp.int32)}
     plain, acc = ht.meta_cells_loss_fn(cfg, "optimal_set")(params, cells, batch)
@@ -359,7 +360,7 @@ def test_cell_regret_is_zero_on_the_optimal_options_and_the_cost_sensitive_loss_
         cells["obstacles"][:6], cells["goal"][:6]
     )
     logits = hier.meta_apply(params, obs, cfg).policy_logits
-    logits = jnp.where(ht._unpack(cells["available"][:6]), logits, hier.NEG)
+    logits = jnp.where(hc.unpack_options(cells["available"][:6]), logits, hier.NEG)
     mask = cells["label"][:6] >= 0
     rel = cells["regret"][:6].astype(np.float32) / 255
     expected = (np.asarray(jax.nn.softmax(logits, -1)) * rel).sum(-1)

@@ -32,12 +32,12 @@ import numpy as np
 import optax
 
 from vin_jax import checkpoints, losses, models, training, vin
-from vin_jax import four_rooms_options as fo
 from vin_jax import hierarchy as hier
 from vin_jax import hierarchy_data as hd
 from vin_jax import hierarchy_windows as hw
 from vin_jax.datasets import Dataset
 from vin_jax.gridworld import observation
+from vin_jax.hierarchy_cells import meta_cell_data, unpack_options
 from vin_jax.training import TrainConfig, TrainResult, TrainState
 
 
@@ -112,81 +112,6 @@ def meta_loss_fn(config: vin.VINConfig, kind: str = "label", mask_unavailable: b
     return loss
 
 
-def meta_cell_targets(fmap, corner_cutting: bool = True):
-    """The SMDP expert at every cell of one four-rooms map: ``label`` int32[H, W] (-1 at the goal,
-    on walls and where no option path exists), ``optimal`` bool[H, W, 9] (the options that start
-    a cheapest option path) and ``available`` bool[H, W, 9]."""
-    label, optimal, available, _ = _cell_targets(fmap, corner_cutting)
-    return label, optimal, available
-
-
-def meta_cell_regret(fmap, corner_cutting: bool = True) -> jax.Array:
-    """float32[H, W, 9]: the relative regret of starting with each option at each cell,
-    ``(q - value) / value`` (the extra primitive moves of the best option path that starts with
-    it, over the cheapest one's), capped at 1 (also for options with no path to the goal); 0 at
-    the goal, on walls and where no option path exists. Starting a rollout at a cell, it is what
-    that choice adds to the length ratio (against the option-level optimum)."""
-    return _cell_targets(fmap, corner_cutting)[3]
-
-
-def _cell_targets(fmap, corner_cutting: bool):
-    model = fo.option_model(fmap, corner_cutting)
-    v = fo.smdp_values(fmap, corner_cutting, model)
-    optimal = (v.q == v.value[None]) & (v.q < fo.UNREACHABLE) & model.available
-    solvable = (v.value > 0) & (v.value < fo.UNREACHABLE)
-    extra = (v.q - v.value[None]).astype(jnp.float32) / jnp.maximum(v.value, 1)[None]
-    regret = jnp.where(v.q < fo.UNREACHABLE, jnp.minimum(extra, 1.0), 1.0)
-    regret = jnp.where(solvable[None] & model.available, regret, 0.0)
-    return (
-        v.label,
-        jnp.moveaxis(optimal, 0, -1),
-        jnp.moveaxis(model.available, 0, -1),
-        jnp.moveaxis(regret, 0, -1),
-    )
-
-
-def meta_cell_data(
-    maps, corner_cutting: bool = True, chunk: int = 256, regret: bool = False
-) -> dict:
-    """The SMDP expert at every cell of each pair's map, computed once (it does not depend on the
-    parameters) and packed for the device: ``obstacles`` bool[P, H, W], ``goal`` int32[P, 2],
-    ``label`` int8[P, H, W] and ``optimal`` / ``available`` uint16[P, H, W] bit masks over the 9
-    options; with ``regret``, also ``regret`` uint8[P, H, W, 9], :func:`meta_cell_regret` in
-    steps of 1/255. ``maps`` is a batched FourRoomsMap (one per pair)."""
-    bits = jnp.left_shift(jnp.uint16(1), jnp.arange(hier.NUM_OPTIONS, dtype=jnp.uint16))
-
-    @jax.jit
-    def one_chunk(fmap):
-        label, optimal, available, rel = jax.vmap(_cell_targets, (0, None))(fmap, corner_cutting)
-        pack = lambda m: jnp.sum(jnp.where(m, bits, 0), -1).astype(jnp.uint16)  # noqa: E731
-        out = (label.astype(jnp.int8), pack(optimal), pack(available))
-        return out + ((jnp.round(rel * 255).astype(jnp.uint8),) if regret else ())
-
-    n = int(maps.goal.shape[0])
-    parts = []
-    for i in range(0, n, chunk):
-        idx = np.minimum(np.arange(i, i + chunk), n - 1)  # one shape: one compile
-        out = one_chunk(jax.tree.map(lambda x, rows=idx: np.asarray(x)[rows], maps))
-        parts.append([np.asarray(x)[: min(chunk, n - i)] for x in out])
-    label, optimal, available, *rel = (np.concatenate(x) for x in zip(*parts, strict=True))
-    out = {
-        "obstacles": np.asarray(maps.obstacles),
-        "goal": np.asarray(maps.goal, np.int32),
-        "label": label,
-        "optimal": optimal,
-        "available": available,
-    }
-    if regret:
-        out["regret"] = rel[0]
-    return out
-
-
-def _unpack(bits: jax.Array) -> jax.Array:
-    """uint16[...] bit masks -> bool[..., 9]."""
-    shifts = jnp.arange(hier.NUM_OPTIONS, dtype=jnp.uint16)
-    return (jnp.right_shift(bits[..., None], shifts) & 1) > 0
-
-
 def meta_cells_loss_fn(
     config: vin.VINConfig,
     kind: str = "label",
@@ -195,11 +120,12 @@ def meta_cells_loss_fn(
 ):
     """``loss(params, cells, batch) -> (loss, accuracy)`` of the metacontroller scored at every
     cell of each pair's map that has an option path to the goal; ``cells`` is
-    :func:`meta_cell_data`'s dict (on the device), ``batch["pair"]`` int32[B] the step's pairs.
+    :func:`vin_jax.hierarchy_cells.meta_cell_data`'s dict (on the device), ``batch["pair"]``
+    int32[B] the step's pairs.
 
     ``regret_weight`` > 0 adds that times the policy's expected relative regret (the softmax over
-    the options weighting :func:`meta_cell_regret`; ``cells`` must hold ``regret``), a
-    cost-sensitive term: choosing an option that makes the path 20% longer costs more than one
+    the options weighting :func:`vin_jax.hierarchy_cells.meta_cell_regret`; ``cells`` must hold
+    ``regret``), a cost-sensitive term: choosing an option that makes the path 20% longer costs more than one
     that adds a move to a long path, as in the length ratio. The imitation loss treats them alike."""
 
     def loss(params, cells, batch):
@@ -208,12 +134,12 @@ def meta_cells_loss_fn(
                                                                  cells["goal"][p])  # fmt: skip
         logits = hier.meta_apply(params, obs, config).policy_logits  # [B, H, W, 9]
         if mask_unavailable:
-            logits = jnp.where(_unpack(cells["available"][p]), logits, hier.NEG)
+            logits = jnp.where(unpack_options(cells["available"][p]), logits, hier.NEG)
         label = cells["label"][p].astype(jnp.int32)
         b = logits.shape[0]
         flat = {
             "label": label.reshape(b, -1),
-            "optimal": _unpack(cells["optimal"][p]).reshape(b, -1, hier.NUM_OPTIONS),
+            "optimal": unpack_options(cells["optimal"][p]).reshape(b, -1, hier.NUM_OPTIONS),
             "mask": (label >= 0).reshape(b, -1),
         }
         logits = logits.reshape(b, -1, hier.NUM_OPTIONS)
@@ -394,8 +320,8 @@ def train_metacontroller(
     """Train the metacontroller on the SMDP expert's choices: ``states`` "path" (the decision
     states on the expert's option path, the paper's samples), "all" (every decision state of each
     pair: its start and every open gap) or "cells" (every cell with an option path to the goal, as
-    if each were a start; the SMDP expert's labels computed once by :func:`meta_cell_data`; one
-    forward pass per pair either way).
+    if each were a start; the SMDP expert's labels computed once by
+    :func:`vin_jax.hierarchy_cells.meta_cell_data`; one forward pass per pair either way).
     ``corner_cutting`` must match the maps' generator (used by "cells"). ``regret_weight``
     (with "cells" only): the weight of the cost-sensitive term of :func:`meta_cells_loss_fn`;
     None or 0: imitation only."""

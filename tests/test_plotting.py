@@ -2,6 +2,7 @@
 
 import matplotlib.image as mpimg
 import numpy as np
+import pytest
 
 from vin_jax import plotting
 
@@ -57,3 +58,10 @@ def test_kernels_show_one_column_per_q_channel():
     fig = plotting.plot_kernels(kr, -kr)
     assert len(fig.axes) == 2 * 8 + 1  # two rows of 8 and the shared colour bar
     np.testing.assert_array_equal(fig.axes[0].images[0].get_array(), kr[:, :, 0, 0])
+
+
+def test_curves_use_the_given_x_values_and_check_their_length():
+    fig = plotting.plot_curves({"a": [0.1, 0.2]}, "s", expanding_mean=False, x={"a": [0.5, 1.0]})
+    np.testing.assert_allclose(fig.axes[0].lines[0].get_xdata(), [0.5, 1.0])
+    with pytest.raises(ValueError, match=r"x\['a'\]: expected 2 values"):
+        plotting.plot_curves({"a": [0.1, 0.2]}, "s", x={"a": [1.0]})

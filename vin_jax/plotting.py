@@ -114,14 +114,21 @@ def plot_curves(
     xlabel: str = "epoch",
     ax=None,
     expanding_mean: bool = True,
+    x: Mapping[str, Sequence[float]] | None = None,
 ):
-    """One line per run (e.g. test success per epoch), as the paper's expanding mean by default."""
+    """One line per run (e.g. test success per epoch), as the paper's expanding mean by default.
+
+    ``x``: each run's x values (e.g. training passes when runs' epochs differ in size); default
+    1, 2, ... (epochs)."""
     fig, ax = _ax(ax, size=(6, 4))
     for name, values in curves.items():
         v = np.asarray(values, float)
         if expanding_mean and len(v):
             v = np.cumsum(v) / np.arange(1, len(v) + 1)
-        ax.plot(np.arange(1, len(v) + 1), v, marker=".", label=name)
+        xs = np.arange(1, len(v) + 1) if x is None else np.asarray(x[name], float)
+        if xs.shape != v.shape:
+            raise ValueError(f"x[{name!r}]: expected {v.shape[0]} values, got {xs.shape}")
+        ax.plot(xs, v, marker=".", label=name)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(("expanding mean " if expanding_mean else "") + ylabel)
     ax.set_title(title)

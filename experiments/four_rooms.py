@@ -289,6 +289,12 @@ def summary_markdown(r: dict) -> str:
         f"{learned['smdp_ratio_bfs_on_successes']:.4f} (on the pairs the hierarchy solved). "
         f"Total moves / total BFS moves: {learned['length_ratio_bfs_of_means']:.4f} (option-level "
         f"optimum: {h['expert']['length_ratio_bfs_of_means']:.4f}).",
+        "- against the option-level optimum, pair by pair: "
+        f"{learned.get('pairs_longer_than_option_level', '-')} solved pairs longer, "
+        f"{learned.get('pairs_shorter_than_option_level', '-')} shorter; excess of the ratio "
+        f"{learned.get('ratio_excess_over_option_level', float('nan')):+.4f}, of which "
+        f"{learned.get('ratio_excess_from_worst_1pct', float('nan')):+.4f} from the worst 1% "
+        "of pairs.",
         "",
         "## Hierarchical rollouts",
         "",

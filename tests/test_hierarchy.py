@@ -241,6 +241,26 @@ def test_summary_length_ratio_and_its_standard_error():
     assert s["length_ratio_bfs_se"] == pytest.approx(0.25 / np.sqrt(3))
 
 
+def test_summary_says_where_the_excess_over_the_option_level_optimum_comes_from():
+    n = 200
+    r = {k: np.zeros(n, bool) for k in ("hit", "strayed", "stuck", "detour")}
+    cost = np.full(n, 10)
+    steps = cost.copy()
+    steps[:3] = [20, 15, 11]  # two detours and one extra move
+    steps[3:5] = 9  # two pairs shorter than the option-level cost
+    r.update(
+        steps=steps, reached=np.ones(n, bool), capped=np.zeros(n, int),
+        decisions=np.ones(n, int), optimal=np.ones(n, int), choices=np.zeros(n, int),
+        optimal_choices=np.zeros(n, int),
+    )  # fmt: skip
+    s = he.summarize(r, np.full(n, 10), cost)
+    assert s["pairs_longer_than_option_level"] == 3
+    assert s["pairs_shorter_than_option_level"] == 2
+    assert s["ratio_excess_over_option_level"] == pytest.approx((1.0 + 0.5 + 0.1 - 0.2) / n)
+    # The worst 1% of 200 pairs is the two detours.
+    assert s["ratio_excess_from_worst_1pct"] == pytest.approx(1.5 / n)
+
+
 # --- windows and data -----------------------------------------------------------------------------
 
 

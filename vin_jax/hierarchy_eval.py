@@ -162,6 +162,7 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
         "length_ratio_bfs_se": _standard_error(steps[ok] / length[ok]),
         "length_ratio_smdp": mean(steps[ok] / cost[ok]),
         "length_ratio_bfs_of_means": float(steps[ok].sum() / max(length[ok].sum(), 1)),
+        **_excess_over_option_level(steps[ok], length[ok], cost[ok]),
         "smdp_ratio_bfs": mean(cost / length),
         "smdp_ratio_bfs_on_successes": mean(cost[ok] / length[ok]),
         "bfs_length_fraction": mean(r["steps"][ok] == length[ok]),
@@ -175,6 +176,25 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
         "pairs_with_sub_detour": int(r["detour"].sum()),
         "mean_steps": mean(steps[ok]),
         "mean_bfs_length": mean(length[ok]),
+    }
+
+
+def _excess_over_option_level(steps, length, cost, worst: float = 0.01) -> dict:
+    """Where the length ratio's excess over the option-level optimum comes from, on solved pairs:
+    how many pairs are longer / shorter than the option-level cost (learned sub-controllers can
+    beat the option model's tie-broken gaps), the excess ``mean((steps - cost) / length)``, and
+    the part of it from the worst ``worst`` fraction of pairs (a few wrong-room detours or many
+    small ones)."""
+    n = steps.size
+    excess = (steps - cost) / np.maximum(length, 1)
+    k = max(int(np.ceil(worst * n)), 1) if n else 0
+    return {
+        "pairs_longer_than_option_level": int((steps > cost).sum()),
+        "pairs_shorter_than_option_level": int((steps < cost).sum()),
+        "ratio_excess_over_option_level": float(excess.sum() / n) if n else float("nan"),
+        "ratio_excess_from_worst_1pct": float(np.sort(excess)[::-1][:k].sum() / n)
+        if n
+        else float("nan"),
     }
 
 

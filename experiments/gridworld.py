@@ -138,38 +138,6 @@ def model_configs(exp: GridworldExperiment, variant: str):
     return model, train
 
 
-def select_pairs(ds: datasets.Dataset, pairs: np.ndarray) -> datasets.Dataset:
-    """The sub-dataset of the given pair indices (sorted), with all their samples."""
-    pairs = np.sort(np.asarray(pairs))
-    sel = np.flatnonzero(np.isin(np.asarray(ds.sample_pair), pairs))
-    remap = np.full(ds.num_pairs, -1, np.int32)
-    remap[pairs] = np.arange(len(pairs), dtype=np.int32)
-    take = lambda x, i: np.asarray(x)[i]  # noqa: E731
-    return datasets.Dataset(
-        obstacles=np.asarray(ds.obstacles),
-        pair_map=take(ds.pair_map, pairs),
-        start=take(ds.start, pairs),
-        goal=take(ds.goal, pairs),
-        length=take(ds.length, pairs),
-        sample_pair=remap[take(ds.sample_pair, sel)],
-        position=take(ds.position, sel),
-        label=take(ds.label, sel),
-        optimal=take(ds.optimal, sel),
-        distance=take(ds.distance, sel),
-    )
-
-
-def _subsample_samples(ds: datasets.Dataset, n: int | None, seed: int) -> datasets.Dataset:
-    """At most n samples (whole pairs kept together), for the expensive CNN."""
-    if n is None or ds.num_samples <= n:
-        return ds
-    rng = np.random.default_rng([seed, 3])
-    order = rng.permutation(ds.num_pairs)
-    lengths = np.bincount(np.asarray(ds.sample_pair), minlength=ds.num_pairs)[order]
-    keep = np.sort(order[: max(int(np.searchsorted(np.cumsum(lengths), n)), 1)])
-    return select_pairs(ds, keep)
-
-
 def generalisation(params, model_cfg, exp: GridworldExperiment, size: int) -> dict:
     """Strict success of a trained VIN on freshly generated ``size`` x ``size`` maps (K scaled)."""
     scale = size * size / (exp.size * exp.size)
@@ -261,7 +229,7 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
         model_cfg, train_cfg = model_configs(exp, variant)
         ds = train_ds
         if variant.startswith("cnn"):
-            ds = _subsample_samples(train_ds, exp.cnn_max_samples, exp.seed)
+            ds = datasets.subsample_pairs(train_ds, exp.cnn_max_samples, exp.seed)
         print(f"== {variant}: {type(model_cfg).__name__} {ds.num_samples} samples")
         t = time.perf_counter()
         res = training.train(

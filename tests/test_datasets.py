@@ -151,6 +151,30 @@ def test_pair_paths(splits):
         assert (positions[i, n:] == ds.goal[i]).all()
 
 
+def test_select_pairs_keeps_each_pairs_samples_and_subsample_stays_within_n(splits):
+    train = splits[0]
+    pairs = np.array([7, 2, 11])
+    sub = datasets.select_pairs(train, pairs)
+    assert sub.num_pairs == 3
+    for new, old in enumerate(np.sort(pairs)):
+        want = np.flatnonzero(np.asarray(train.sample_pair) == old)
+        got = np.flatnonzero(np.asarray(sub.sample_pair) == new)
+        np.testing.assert_array_equal(
+            np.asarray(sub.position)[got], np.asarray(train.position)[want]
+        )
+        np.testing.assert_array_equal(np.asarray(sub.label)[got], np.asarray(train.label)[want])
+        assert int(sub.pair_map[new]) == int(train.pair_map[old])
+        np.testing.assert_array_equal(sub.goal[new], train.goal[old])
+    n = train.num_samples // 3
+    small = datasets.subsample_pairs(train, n, seed=0)
+    assert 0 < small.num_samples <= n
+    counts = np.bincount(np.asarray(small.sample_pair), minlength=small.num_pairs)
+    np.testing.assert_array_equal(counts, np.asarray(small.length))  # whole paths kept
+    assert datasets.subsample_pairs(train, None, seed=0) is train
+    again = datasets.subsample_pairs(train, n, seed=0)
+    np.testing.assert_array_equal(np.asarray(again.start), np.asarray(small.start))
+
+
 def test_summary(splits):
     ds = splits.train
     s = datasets.summary(ds)

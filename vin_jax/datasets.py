@@ -362,6 +362,40 @@ def pair_paths(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     return positions.astype(np.int32), labels.astype(np.int32), optimal, mask
 
 
+def select_pairs(ds: Dataset, pairs: np.ndarray) -> Dataset:
+    """The sub-dataset of the given pair indices (sorted), with all their samples; the maps are
+    kept (``pair_map`` still indexes ``obstacles``)."""
+    pairs = np.sort(np.asarray(pairs))
+    sel = np.flatnonzero(np.isin(np.asarray(ds.sample_pair), pairs))
+    remap = np.full(ds.num_pairs, -1, np.int32)
+    remap[pairs] = np.arange(len(pairs), dtype=np.int32)
+    take = lambda x, i: np.asarray(x)[i]  # noqa: E731
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=take(ds.pair_map, pairs),
+        start=take(ds.start, pairs),
+        goal=take(ds.goal, pairs),
+        length=take(ds.length, pairs),
+        sample_pair=remap[take(ds.sample_pair, sel)],
+        position=take(ds.position, sel),
+        label=take(ds.label, sel),
+        optimal=take(ds.optimal, sel),
+        distance=take(ds.distance, sel),
+    )
+
+
+def subsample_pairs(ds: Dataset, n: int | None, seed: int) -> Dataset:
+    """Whole pairs drawn at random (fixed by ``seed``) up to at most ``n`` samples (None: all),
+    for the expensive CNN."""
+    if n is None or ds.num_samples <= n:
+        return ds
+    rng = np.random.default_rng([seed, 3])
+    order = rng.permutation(ds.num_pairs)
+    lengths = np.bincount(np.asarray(ds.sample_pair), minlength=ds.num_pairs)[order]
+    keep = np.sort(order[: max(int(np.searchsorted(np.cumsum(lengths), n)), 1)])
+    return select_pairs(ds, keep)
+
+
 def to_jax(ds: Dataset) -> Dataset:
     """The same dataset with every field a jax.Array (on the default device)."""
     return jax.tree.map(jnp.asarray, ds)

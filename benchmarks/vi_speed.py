@@ -2,6 +2,7 @@
 
     python -m benchmarks.vi_speed              # the full sweep (tens of minutes on 2 shared cores)
     python -m benchmarks.vi_speed --quick      # 1-2 minutes: 8x8 and 20x20, 3x3 kernels, K <= 30
+    python -m benchmarks.vi_speed --targets    # 1-2 minutes: the target cases against the targets
     python -m benchmarks.vi_speed --sizes 20 --ks 10,30,60 --batches 128 --kernels 3
 
 The model is the paper's VIN (l_h = 150, l_q = 10, 2 input channels: goal and obstacles, a linear
@@ -66,6 +67,10 @@ class Case:
             k=self.resolved_k, l_h=150, l_q=10, num_actions=8, kernel_size=self.kernel,
             include_agent=False, impl=impl, remat=self.remat,
         )  # fmt: skip
+
+
+# The speed issue's targets (samples/s of the fast path, batch 128): (train, plan) per case.
+TARGETS = {Case(20, 30, 128): (3000, 25000), Case(28, 36, 128): (1200, 13000)}
 
 
 def random_batch(case: Case, seed: int = 0):
@@ -214,6 +219,8 @@ def cases(opts) -> list[Case]:
     """The sweep: sizes at the default K; K and batch sweeps at 20x20; kernels; remat at 64x64."""
     if opts.quick:
         return [Case(8, None, 32), Case(20, 30, 128), Case(20, 10, 32)]
+    if opts.targets:
+        return list(TARGETS)
     out = [Case(s, None, b) for s in opts.sizes for b in opts.batches]
     out += [Case(20, k, 128) for k in opts.ks] + [Case(28, 36, 128)]
     for kernel in opts.kernels:
@@ -351,6 +358,10 @@ def parse(argv=None):
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="a 1-2 minute run")
+    p.add_argument(
+        "--targets", action="store_true",
+        help="only the target cases (20x20 K=30 and 28x28 K=36, batch 128), against the targets",
+    )  # fmt: skip
     p.add_argument("--sizes", type=ints, default=[8, 16, 20, 28, 64])
     p.add_argument("--ks", type=ints, default=[10, 20, 30, 40, 60], help="K sweep at 20x20")
     p.add_argument("--batches", type=ints, default=[32, 128])
@@ -377,21 +388,41 @@ def main(argv=None) -> None:
         for r in rows:
             f.write(json.dumps(r) + "\n")
     m = rows[0]
+    kind = "quick" if opts.quick else "targets" if opts.targets else "full"
+    flag = {"quick": " --quick", "targets": " --targets", "full": ""}[kind]
     header = (
-        f"# VI speed ({'quick' if opts.quick else 'full'} run {m['run']})\n\n"
+        f"# VI speed ({kind} run {m['run']})\n\n"
         f"jax {m['jax']}, flax {m['flax']}, {m['device_kind']} ({m['cpu_count']} cores), "
         f"{m['date'][:19]} UTC. Load average at start {load[0]:.1f}, at end "
         f"{os.getloadavg()[0]:.1f} (a shared machine: compare ratios). Samples/s = B / median "
         "time per call; plan = forward + argmax; train = forward, backward, Adam; numpy VI = the "
         "value iteration alone in vectorised NumPy. Peak RSS "
-        f"{peak_rss_mb():.0f} MiB. Command: `python -m benchmarks.vi_speed"
-        f"{' --quick' if opts.quick else ''}`.\n\n"
+        f"{peak_rss_mb():.0f} MiB. Command: `python -m benchmarks.vi_speed{flag}`.\n\n"
     )
-    with open(os.path.join(opts.out, "vi_speed.md"), "w") as f:
-        f.write(header + table(rows))
-    if not opts.no_plot:
+    body = table(rows) + (("\n" + target_table(rows)) if opts.targets else "")
+    name = "vi_speed_targets.md" if opts.targets else "vi_speed.md"
+    with open(os.path.join(opts.out, name), "w") as f:
+        f.write(header + body)
+    if not opts.no_plot and not opts.targets:
         plot(rows, os.path.join(opts.out, "vi_speed.png"))
-    print(table(rows))
+    print(body)
+
+
+def target_table(rows: list[dict]) -> str:
+    """Markdown: the fast path's samples/s in the target cases against the targets."""
+    out = ["| case | mode | target /s | fast /s | fast / target |", "|---|---|---|---|---|"]
+    for case, goals in TARGETS.items():
+        for mode, goal in zip(("train", "plan"), goals, strict=True):
+            got = [
+                r for r in rows
+                if r["impl"] == "fast" and r["mode"] == mode and r["case"] == dataclasses.asdict(case)
+            ]  # fmt: skip
+            rate = got[-1]["samples_per_s"] if got else float("nan")
+            out.append(
+                f"| {case.size}x{case.size}, K = {case.resolved_k}, B = {case.batch} | {mode} | "
+                f"{goal:,} | {rate:,.0f} | {rate / goal:.2f} |"
+            )
+    return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":

@@ -78,6 +78,7 @@ class FourRoomsExperiment:
     flat_batch_size: int = 32
     flat_lr: float = 3e-3
     seed: int = 0
+    test_seed: int | None = None  # draw the test split from another seed (fresh held-out layouts)
     pictures: bool = True
     impl: str = "auto"  # sub-controller / flat VIN implementation
 
@@ -193,7 +194,7 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
     rooms = fr.FourRoomsConfig(size=exp.size, max_gaps=exp.max_gaps)
     data_cfg = hd.DataConfig(rooms, exp.maps, exp.test_maps, exp.pairs, exp.sub_starts, exp.seed)
     t0 = time.perf_counter()
-    data = hd.build(data_cfg)
+    data = hd.build(data_cfg, test_seed=exp.test_seed)
     data_s = time.perf_counter() - t0
     train, test = data.train, data.test
     print(

@@ -88,8 +88,11 @@ def figure(curves: list[Curve], expanding_mean: bool = False, title: str = "", l
         expanding_mean=expanding_mean,
         x={lab: c.passes for lab, c in zip(labels, curves, strict=True)},
     )
+    ax = fig.axes[0]
+    fig.set_size_inches(7, 4.5)
     if log_x:
-        fig.axes[0].set_xscale("log")
+        ax.set_xscale("log")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2))  # below, off the curves
     return fig
 
 

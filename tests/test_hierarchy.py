@@ -432,3 +432,18 @@ def test_tiny_training_lowers_the_losses(data):
     assert res["expert"]["pairs_with_sub_detour"] == 0 and res["expert"]["option_accuracy"] == 1.0
     for v in res.values():
         assert sum(v["failure_breakdown"].values()) == v["failures"]
+
+
+def test_a_test_seed_draws_fresh_test_layouts_and_keeps_the_training_split(data):
+    rooms = fr.FourRoomsConfig(size=9, max_gaps=2)
+    cfg = hd.DataConfig(rooms, num_maps=12, test_maps=4, pairs_per_map=3, sub_starts=3, seed=3)
+    fresh = hd.build(cfg, chunk=8, test_seed=7)
+    np.testing.assert_array_equal(fresh.train.meta.maps.obstacles, data.train.meta.maps.obstacles)
+    np.testing.assert_array_equal(fresh.train.meta.maps.goal, data.train.meta.maps.goal)
+    old = np.asarray(data.test.meta.maps.goal)
+    new = np.asarray(fresh.test.meta.maps.goal)
+    assert old.shape == new.shape and not np.array_equal(old, new)
+    train_layouts = {o.tobytes() for o in np.asarray(data.train.meta.maps.obstacles)}
+    assert not any(o.tobytes() in train_layouts for o in np.asarray(fresh.test.meta.maps.obstacles))
+    with pytest.raises(ValueError, match="test_seed: expected an int >= 0 or None"):
+        hd.build(cfg, test_seed=-1)

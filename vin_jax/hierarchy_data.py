@@ -369,19 +369,26 @@ class HierarchyData(NamedTuple):
     test: Split
 
 
-def build(config: DataConfig, chunk: int = 64) -> HierarchyData:
-    """Train and test splits (NumPy); no test layout equals a training layout."""
+def build(config: DataConfig, chunk: int = 64, test_seed: int | None = None) -> HierarchyData:
+    """Train and test splits (NumPy); no test layout equals a training layout.
+
+    ``test_seed``: draw the test split from ``fold_in(key(test_seed), 1)`` instead of the config's
+    seed (fresh held-out layouts and pairs for a model already trained on the config's training
+    split; still none equal to a training layout). None: the config's seed."""
     if not isinstance(config, DataConfig):
         raise ValueError(f"config: expected a DataConfig, got {type(config).__name__}")
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"chunk: expected an int >= 1, got {chunk!r}")
+    if test_seed is not None and (not isinstance(test_seed, int) or test_seed < 0):
+        raise ValueError(f"test_seed: expected an int >= 0 or None, got {test_seed!r}")
     root = jax.random.key(config.seed)
     chunk_train = min(chunk, config.num_maps)
     train, seen = _generate(
         jax.random.fold_in(root, 0), config, config.num_maps, None, chunk_train, "train"
     )
     chunk_test = min(chunk, config.test_maps)
+    test_root = root if test_seed is None else jax.random.key(test_seed)
     test, _ = _generate(
-        jax.random.fold_in(root, 1), config, config.test_maps, seen, chunk_test, "test"
+        jax.random.fold_in(test_root, 1), config, config.test_maps, seen, chunk_test, "test"
     )
     return HierarchyData(train, test)

@@ -407,6 +407,24 @@ def test_cells_mode_training_lowers_the_loss(data):
         ht.train_metacontroller(meta_cfg, tc, data.train.meta, states="every", progress=False)
 
 
+def test_resuming_a_finished_cells_run_does_not_rebuild_the_cell_targets(
+    data, tmp_path, monkeypatch
+):
+    tc = training.TrainConfig(batch_size=8, epochs=1, learning_rate=1e-2, schedule="constant")
+    meta_cfg = hier.meta_config(kernel_size=8, k=4, l_h=4)
+    args = (meta_cfg, tc, data.train.meta)
+    kw = dict(states="cells", run_dir=tmp_path / "meta", progress=False)
+    first = ht.train_metacontroller(*args, **kw)
+
+    def fail(*a, **k):
+        raise AssertionError("meta_cell_data called for a finished run")
+
+    monkeypatch.setattr(ht, "meta_cell_data", fail)
+    again = ht.train_metacontroller(*args, resume=True, **kw)
+    chex.assert_trees_all_close(again.params, first.params)
+    assert again.metrics == first.metrics
+
+
 def test_tiny_training_lowers_the_losses(data):
     tc = training.TrainConfig(batch_size=8, epochs=4, learning_rate=1e-2, schedule="constant")
     sub_cfg = hier.sub_config(9, l_h=4)

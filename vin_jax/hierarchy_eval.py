@@ -181,10 +181,10 @@ def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
 
 def _excess_over_option_level(steps, length, cost, worst: float = 0.01) -> dict:
     """Where the length ratio's excess over the option-level optimum comes from, on solved pairs:
-    how many pairs are longer / shorter than the option-level cost (learned sub-controllers can
-    beat the option model's tie-broken gaps), the excess ``mean((steps - cost) / length)``, and
-    the part of it from the worst ``worst`` fraction of pairs (a few wrong-room detours or many
-    small ones)."""
+    how many pairs are longer / shorter than the option-level cost (not a lower bound: learned
+    sub-controllers need not end where the option model's do), the excess
+    ``mean((steps - cost) / length)``, and the part of it from the worst ``worst`` fraction of
+    pairs (whether a few large detours or many small ones make it)."""
     n = steps.size
     excess = (steps - cost) / np.maximum(length, 1)
     k = max(int(np.ceil(worst * n)), 1) if n else 0

@@ -20,6 +20,7 @@ that.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -348,12 +349,20 @@ def train_metacontroller(
         arrays = {"pair": np.arange(data.smdp_cost.shape[0], dtype=np.int32)}
         w = float(regret_weight or 0.0)
         loss = meta_cells_loss_fn(config, train_config.loss, mask_unavailable, w)
-        inputs = jax.device_put(meta_cell_data(data.maps, corner_cutting, regret=w > 0))
+
+        def make_inputs():
+            return jax.device_put(meta_cell_data(data.maps, corner_cutting, regret=w > 0))
     else:
         arrays, (avail,) = padded_paths(ds, avail)
         arrays["available"] = avail
         loss = meta_loss_fn(config, train_config.loss, mask_unavailable)
-        inputs = jnp.asarray(ds.obstacles)
+
+        def make_inputs():
+            return jnp.asarray(ds.obstacles)
+
+    # Built at the first step: a finished run resumed to re-evaluate it never pays for the
+    # every-cell targets (minutes for tens of thousands of pairs).
+    inputs = functools.cache(make_inputs)
     n = len(next(iter(arrays.values())))
     steps_per_epoch = max(n // bs, 1)
     optimizer = training.make_optimizer(train_config, steps_per_epoch * train_config.epochs)
@@ -368,7 +377,7 @@ def train_metacontroller(
         return {k: v[idx] for k, v in arrays.items()}
 
     def step_fn(state, batch):
-        return update(state, inputs, batch)
+        return update(state, inputs(), batch)
 
     cfg = _run_config(
         config,

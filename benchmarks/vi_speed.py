@@ -11,6 +11,11 @@ batch B, transition kernel k x k) and each impl ("reference": lax.conv and autod
 vin_jax.fast_vi):
   * plan: ``argmax(vin.apply(...).logits)``, jitted.
   * train: forward, cross-entropy, backward and an optax Adam update, jitted.
+  * train_paths (``--paths``): the library's own training step in path mode
+    (``vin_jax.training.make_train_step``, the step paper-size VIN runs take): B (start, goal)
+    pairs of generated S x S maps (at most S * S / 8 obstacles), one forward pass per pair scoring
+    every state of its BFS path. Samples/s there counts the states scored (~ B x the mean path
+    length), the unit the other train rows use; pairs/s is recorded beside it.
   * numpy: K steps of a vectorised NumPy value iteration (shifted multiply-adds over the whole
     batch, float32) on the same reward images: the VI module alone, a floor to compare against.
 Timing: ``jit(f).lower(...)`` and ``.compile()`` timed apart; one warm-up call; then repeats of
@@ -43,6 +48,10 @@ import numpy as np
 import optax
 
 from vin_jax import fast_vi, vin
+from vin_jax.batching import Batcher
+from vin_jax.datasets import DatasetConfig, build_dataset
+from vin_jax.gridworld import GridWorldConfig
+from vin_jax.training import TrainConfig, TrainState, make_optimizer, make_train_step
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 IMPLS = ("reference", "fast")
@@ -172,6 +181,38 @@ def numpy_value_iteration(reward: np.ndarray, kernel_r, kernel_v, k: int) -> np.
     return v
 
 
+def path_batch(case: Case, seed: int = 0):
+    """(obstacles bool[M, S, S], a path-mode batch of ``case.batch`` pairs, states in it)."""
+    grid = GridWorldConfig(case.size, case.size, max_obstacles=case.size * case.size // 8)
+    maps = max(1, case.batch // 4)
+    ds = build_dataset(jax.random.key(seed), DatasetConfig(grid, num_maps=maps, pairs_per_map=4))
+    batcher = Batcher(ds, True, TrainConfig(batch_size=case.batch, seed=seed))
+    batch, max_distance = batcher.batch(0, 0, 0, 1)
+    return jnp.asarray(ds.obstacles), batch, max_distance, int(batch["mask"].sum())
+
+
+def measure_paths(case: Case, impl: str, opts) -> dict:
+    """The library's path-mode train step (forward, backward, Adam) on one batch of pairs."""
+    cfg = case.config(impl)
+    obstacles, batch, max_distance, states = path_batch(case)
+    train_cfg = TrainConfig(batch_size=case.batch)
+    optimizer = make_optimizer(train_cfg, 1000)
+    step = make_train_step(cfg, train_cfg, optimizer)
+    params = vin.init(jax.random.key(0), cfg, (case.size, case.size, 2))
+    state = TrainState(params, optimizer.init(params), jnp.int32(0))
+    args = (state, obstacles, {k: jnp.asarray(v) for k, v in batch.items()}, max_distance)
+    t0 = time.perf_counter()
+    lowered = step.lower(*args)
+    t1 = time.perf_counter()
+    compiled = lowered.compile()
+    t2 = time.perf_counter()
+    times = time_calls(compiled, args, opts.min_time, opts.repeats, opts.max_repeats)
+    return {
+        "lower_s": t1 - t0, "compile_s": t2 - t1, "times_s": times, "samples": states,
+        "pairs_per_s": case.batch / statistics.median(times), **memory(compiled),
+    }  # fmt: skip
+
+
 def measure_numpy(case: Case, opts) -> dict:
     rng = np.random.default_rng(0)
     reward = rng.standard_normal((case.batch, case.size, case.size)).astype(np.float32)
@@ -202,12 +243,13 @@ def machine() -> dict:
 def record(case: Case, impl: str, mode: str, result: dict, run_id: str, meta: dict) -> dict:
     times = result.pop("times_s")
     median = statistics.median(times)
+    samples = result.pop("samples", case.batch)
     return {
         "run": run_id, "date": datetime.datetime.now(datetime.UTC).isoformat(), **meta,
         "loadavg": list(os.getloadavg()), "case": dataclasses.asdict(case),
         "k": case.resolved_k, "impl": impl, "mode": mode, "n": len(times),
         "median_s": median, "min_s": min(times), "max_s": max(times),
-        "samples_per_s": case.batch / median, "maxrss_mb": peak_rss_mb(), **result,
+        "samples": samples, "samples_per_s": samples / median, "maxrss_mb": peak_rss_mb(), **result,
     }  # fmt: skip
 
 
@@ -247,6 +289,11 @@ def run(opts) -> list[dict]:
                 res = measure_jax(case, impl, mode, opts)
                 rows.append(record(case, impl, mode, res, run_id, meta))
                 print(line(rows[-1]), flush=True)
+        if opts.paths and not case.remat:
+            for impl in opts.impls:
+                res = measure_paths(case, impl, opts)
+                rows.append(record(case, impl, "train_paths", res, run_id, meta))
+                print(line(rows[-1]), flush=True)
         if not case.remat:
             rows.append(record(case, "numpy", "plan", measure_numpy(case, opts), run_id, meta))
             print(line(rows[-1]), flush=True)
@@ -258,7 +305,7 @@ def line(r: dict) -> str:
     mem = r.get("temp_bytes")
     return (
         f"{c['size']:3d}x{c['size']:<3d} K={r['k']:<3d} B={c['batch']:<4d} k={c['kernel']:<2d}"
-        f"{' remat' if c['remat'] else ''} {r['mode']:5s} {r['impl']:9s} "
+        f"{' remat' if c['remat'] else ''} {r['mode']:11s} {r['impl']:9s} "
         f"{r['samples_per_s']:10.0f}/s  median {r['median_s'] * 1e3:8.2f} ms "
         f"[{r['min_s'] * 1e3:.2f}, {r['max_s'] * 1e3:.2f}] n={r['n']}"
         + (f"  compile {r['compile_s']:.2f} s" if "compile_s" in r else "")
@@ -362,6 +409,10 @@ def parse(argv=None):
         "--targets", action="store_true",
         help="only the target cases (20x20 K=30 and 28x28 K=36, batch 128), against the targets",
     )  # fmt: skip
+    p.add_argument(
+        "--paths", action="store_true",
+        help="also the library's path-mode train step (B pairs, every state of each path scored)",
+    )  # fmt: skip
     p.add_argument("--sizes", type=ints, default=[8, 16, 20, 28, 64])
     p.add_argument("--ks", type=ints, default=[10, 20, 30, 40, 60], help="K sweep at 20x20")
     p.add_argument("--batches", type=ints, default=[32, 128])
@@ -390,13 +441,15 @@ def main(argv=None) -> None:
     m = rows[0]
     kind = "quick" if opts.quick else "targets" if opts.targets else "full"
     flag = {"quick": " --quick", "targets": " --targets", "full": ""}[kind]
+    flag += " --paths" if opts.paths else ""
     header = (
         f"# VI speed ({kind} run {m['run']})\n\n"
         f"jax {m['jax']}, flax {m['flax']}, {m['device_kind']} ({m['cpu_count']} cores), "
         f"{m['date'][:19]} UTC. Load average at start {load[0]:.1f}, at end "
         f"{os.getloadavg()[0]:.1f} (a shared machine: compare ratios). Samples/s = B / median "
         "time per call; plan = forward + argmax; train = forward, backward, Adam; numpy VI = the "
-        "value iteration alone in vectorised NumPy. Peak RSS "
+        "value iteration alone in vectorised NumPy; train_paths = the library's path-mode train "
+        "step, B pairs a batch, samples/s = states scored / median time. Peak RSS "
         f"{peak_rss_mb():.0f} MiB. Command: `python -m benchmarks.vi_speed{flag}`.\n\n"
     )
     body = table(rows) + (("\n" + target_table(rows)) if opts.targets else "")
@@ -422,6 +475,18 @@ def target_table(rows: list[dict]) -> str:
                 f"| {case.size}x{case.size}, K = {case.resolved_k}, B = {case.batch} | {mode} | "
                 f"{goal:,} | {rate:,.0f} | {rate / goal:.2f} |"
             )
+            paths = [
+                r for r in rows
+                if r["impl"] == "fast" and r["mode"] == "train_paths" and mode == "train"
+                and r["case"] == dataclasses.asdict(case)
+            ]  # fmt: skip
+            if paths:
+                r = paths[-1]
+                out.append(
+                    f"| {case.size}x{case.size}, K = {case.resolved_k}, B = {case.batch} pairs "
+                    f"({r['samples']} states) | train_paths (states/s) | {goal:,} | "
+                    f"{r['samples_per_s']:,.0f} | {r['samples_per_s'] / goal:.2f} |"
+                )
     return "\n".join(out) + "\n"
 
 

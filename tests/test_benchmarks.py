@@ -28,3 +28,25 @@ def test_target_table_compares_the_fast_path_with_each_target():
     assert "| 20x20, K = 30, B = 128 | plan | 25,000 | 50,000 | 2.00 |" in table
     assert "| 28x28, K = 36, B = 128 | plan | 13,000 | 6,500 | 0.50 |" in table
     assert "| 28x28, K = 36, B = 128 | train | 1,200 | nan | nan |" in table
+
+
+def test_path_batch_counts_the_states_its_pairs_score():
+    case = vi_speed.Case(8, None, 8)
+    obstacles, batch, max_distance, states = vi_speed.path_batch(case)
+    assert batch["position"].shape[0] == 8 and obstacles.shape[1:] == (8, 8)
+    mask = batch["mask"]
+    # Each pair scores its path's states (its BFS distance of them), so more states than pairs.
+    assert states == int(mask.sum()) and states > 8
+    assert (batch["distance"][mask] >= 1).all() and max_distance >= batch["distance"][mask].max()
+    goal = batch["goal"][:, None, :]
+    assert not (batch["position"] == goal).all(-1)[mask].any()  # the goal itself is not a state
+
+
+def test_target_table_adds_the_path_mode_row_in_states_per_second():
+    c20, _ = vi_speed.TARGETS
+    row = {**_row(c20, "fast", "train_paths", 6000.0), "samples": 1200}
+    table = vi_speed.target_table([row]).splitlines()
+    assert (
+        "| 20x20, K = 30, B = 128 pairs (1200 states) | train_paths (states/s) | 3,000 | 6,000 | 2.00 |"
+        in table
+    )

@@ -143,11 +143,16 @@ def measure_jax(case: Case, impl: str, mode: str, opts) -> dict:
         fn, args = plan, (params, obs, pos)
     else:
         fn, args = train, (params, opt.init(params), obs, pos, labels)
-    t0 = time.perf_counter()
     # Planning is jitted as the library's own planning code is (vin_jax.fast_vi.plan_jit), for
     # both impls; training steps with plain jax.jit, as vin_jax.training does.
     jit = fast_vi.plan_jit if mode == "plan" else jax.jit
-    lowered = jit(fn).lower(*args)
+    return compile_and_time(jit(fn), args, opts)
+
+
+def compile_and_time(jitted, args, opts) -> dict:
+    """Lower and compile ``jitted`` for ``args`` (each timed), then time calls of the executable."""
+    t0 = time.perf_counter()
+    lowered = jitted.lower(*args)
     t1 = time.perf_counter()
     compiled = lowered.compile()
     t2 = time.perf_counter()
@@ -201,16 +206,8 @@ def measure_paths(case: Case, impl: str, opts) -> dict:
     params = vin.init(jax.random.key(0), cfg, (case.size, case.size, 2))
     state = TrainState(params, optimizer.init(params), jnp.int32(0))
     args = (state, obstacles, {k: jnp.asarray(v) for k, v in batch.items()}, max_distance)
-    t0 = time.perf_counter()
-    lowered = step.lower(*args)
-    t1 = time.perf_counter()
-    compiled = lowered.compile()
-    t2 = time.perf_counter()
-    times = time_calls(compiled, args, opts.min_time, opts.repeats, opts.max_repeats)
-    return {
-        "lower_s": t1 - t0, "compile_s": t2 - t1, "times_s": times, "samples": states,
-        "pairs_per_s": case.batch / statistics.median(times), **memory(compiled),
-    }  # fmt: skip
+    res = compile_and_time(step, args, opts)
+    return {**res, "samples": states, "pairs_per_s": case.batch / statistics.median(res["times_s"])}
 
 
 def measure_numpy(case: Case, opts) -> dict:
@@ -477,10 +474,10 @@ def target_table(rows: list[dict]) -> str:
             )
             paths = [
                 r for r in rows
-                if r["impl"] == "fast" and r["mode"] == "train_paths" and mode == "train"
+                if r["impl"] == "fast" and r["mode"] == "train_paths"
                 and r["case"] == dataclasses.asdict(case)
             ]  # fmt: skip
-            if paths:
+            if mode == "train" and paths:
                 r = paths[-1]
                 out.append(
                     f"| {case.size}x{case.size}, K = {case.resolved_k}, B = {case.batch} pairs "

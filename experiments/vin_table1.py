@@ -1,8 +1,12 @@
 """The VIN paper's Table 1 (Tamar et al. 2016) on its original grid-world data.
 
     python -m experiments.vin_table1                       # quick preset (a few minutes on a CPU)
-    python -m experiments.vin_table1 --preset paper        # 8/16/28, VIN and CNN
+    python -m experiments.vin_table1 --preset paper        # 8/16/28, VIN and the two CNNs
     python -m experiments.vin_table1 --preset paper --sizes 28 --models vin --resume
+
+Models: ``vin``; ``cnn``, the report's tied-weight recurrent CNN (:mod:`vin_jax.cnn`, K steps as
+the VIN); ``reactive_cnn``, the VIN paper's own feed-forward CNN baseline
+(:mod:`vin_jax.reactive_cnn`), the network its Table 1 "CNN" column measured.
 
 Training data: the original ``gridworld_{8,16}.mat``. The 28x28 training file is not available:
 28x28 trains on 28x28 maps with a wall ring and the test maps' obstacle density, 7 BFS paths per
@@ -49,15 +53,21 @@ from experiments.vin_table1_data import (
     test_dataset,
     tiled_maps,
 )
-from vin_jax import block_maps, cnn, datasets, training, vin
+from vin_jax import block_maps, cnn, datasets, reactive_cnn, training, vin
 from vin_jax import original_data as od
 from vin_jax.datasets import Dataset
 from vin_jax.gridworld import GridWorldConfig
 
 SIZES = (8, 16, 28)  # per-size fields below are tuples in this order
-MODELS = ("vin", "cnn")
+MODELS = ("vin", "cnn", "reactive_cnn")
 SOURCES_28 = ("tiles", "generator", "blocks")  # where the 28x28 training maps come from
-PAPER_SUCCESS = {"vin": (99.6, 99.3, 97.0), "cnn": (97.9, 87.6, 74.2)}  # Table 1, % (8, 16, 28)
+# Table 1, % (8, 16, 28). Its CNN column is the reactive CNN's; our tied CNN is compared with it too.
+PAPER_SUCCESS = {
+    "vin": (99.6, 99.3, 97.0),
+    "cnn": (97.9, 87.6, 74.2),
+    "reactive_cnn": (97.9, 87.6, 74.2),
+}
+MODEL_LABELS = {"vin": "VIN", "cnn": "CNN", "reactive_cnn": "reactive CNN"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +97,11 @@ class Table1Experiment:
     cnn_epoch_samples: tuple[int, ...] = (0, 0, 0)
     cnn_eval_pairs: int = 100  # test instances rolled out after each CNN epoch (per-step: costly)
     cnn_state_instances: int = 300  # test instances for the CNN's per-state metrics (costly)
+    # The VIN paper's reactive CNN: cheap (no recurrence), so all states, full evaluation.
+    reactive_learning_rate: float = 1e-3
+    reactive_batch_size: int = 128
+    reactive_epochs: tuple[int, ...] = (30, 20, 10)
+    reactive_max_samples: tuple[int, ...] = (0, 0, 0)  # training states kept (0: all)
     gen_maps: int = 5000  # 28x28 training maps (tiles or generated), one goal each
     gen_max_obstacles: int = 280  # inner obstacles uniform in [0, 280]: mean 20.7% as the test
     source_28: str = "tiles"  # 28x28 maps: "tiles" (of the 16x16 maps), "generator" or "blocks"
@@ -96,7 +111,8 @@ class Table1Experiment:
     eval_pairs: int = 300  # test instances rolled out after each epoch (the curve)
 
     def __post_init__(self):
-        for name in ("k", "vin_epochs", "cnn_epochs", "cnn_max_samples", "cnn_epoch_samples"):
+        per_size = ("k", "vin_epochs", "cnn_epochs", "cnn_max_samples", "cnn_epoch_samples")
+        for name in (*per_size, "reactive_epochs", "reactive_max_samples"):
             if len(getattr(self, name)) != len(SIZES):
                 raise ValueError(
                     f"{name}: expected one value per size {SIZES}, got {getattr(self, name)}"
@@ -126,6 +142,8 @@ PRESETS = {
         cnn_epochs=(1, 1, 1),
         cnn_max_samples=(1500, 600, 200),
         cnn_eval_pairs=50,
+        reactive_epochs=(2, 2, 1),
+        reactive_max_samples=(3000, 1500, 500),
         gen_maps=200,
         eval_pairs=100,
     ),
@@ -173,11 +191,18 @@ def model_configs(exp: Table1Experiment, model: str, size: int):
             exp.cnn_batch_size,
             exp.cnn_learning_rate,
         )
+    elif model == "reactive_cnn":
+        cfg = reactive_cnn.ReactiveCNNConfig()
+        epochs, batch, lr = (
+            exp.per_size("reactive_epochs", size),
+            exp.reactive_batch_size,
+            exp.reactive_learning_rate,
+        )
     else:
         raise ValueError(f"models: unknown model {model!r}; expected one of {MODELS}")
     train = training.TrainConfig(
         optimizer=exp.optimizer, learning_rate=lr, batch_size=batch, epochs=epochs, loss=exp.loss,
-        seed=exp.seed, eval_pairs=exp.eval_pairs if model == "vin" else exp.cnn_eval_pairs,
+        seed=exp.seed, eval_pairs=exp.cnn_eval_pairs if model == "cnn" else exp.eval_pairs,
         epoch_samples=(exp.per_size("cnn_epoch_samples", size) or None) if model == "cnn" else None,
     )  # fmt: skip
     return cfg, train
@@ -210,8 +235,9 @@ def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[Dataset
         # dense: every reachable cell (learns far slower, see the report); else paths per goal
         ds = densify(maps) if dense else goal_paths(maps, exp.gen_starts, exp.seed)
         info["supervision"] = "dense" if dense else f"{exp.gen_starts} paths per goal"
-    if model == "cnn":
-        ds = subsample(ds, exp.per_size("cnn_max_samples", size), exp.seed)
+    if model in ("cnn", "reactive_cnn"):
+        prefix = "cnn" if model == "cnn" else "reactive"
+        ds = subsample(ds, exp.per_size(f"{prefix}_max_samples", size), exp.seed)
     info["samples"] = ds.num_samples
     return ds, info
 
@@ -222,11 +248,12 @@ def run_one(exp: Table1Experiment, model: str, size: int, out_dir: Path, resume:
     test_ds = test_dataset(test)
     train_ds, info = training_data(exp, model, size)
     print(
-        f"== {model} {size}x{size}: {info['samples']} training states, K={model_cfg.k}", flush=True
+        f"== {model} {size}x{size}: {info['samples']} training states, K={_k(model_cfg)}",
+        flush=True,
     )
 
     def per_epoch(params, cfg, _ds, _cc, idx):  # the curve: Table 1's metrics on a test subset
-        return evaluate(params, cfg, test, test_ds if model == "vin" else None, idx)
+        return evaluate(params, cfg, test, test_ds if model != "cnn" else None, idx)
 
     t0 = time.perf_counter()
     res = training.train(
@@ -243,7 +270,7 @@ def run_one(exp: Table1Experiment, model: str, size: int, out_dir: Path, resume:
     row = {
         "model": model,
         "size": size,
-        "k": model_cfg.k,
+        "k": _k(model_cfg),
         "final": final,
         "paper_success": PAPER_SUCCESS[model][SIZES.index(size)] / 100,
         "train_data": info,
@@ -266,6 +293,11 @@ def run_one(exp: Table1Experiment, model: str, size: int, out_dir: Path, resume:
         flush=True,
     )
     return row
+
+
+def _k(model_config) -> int | None:
+    """The model's recurrence steps (None for the reactive CNN, which has none)."""
+    return getattr(model_config, "k", None)
 
 
 def machine() -> str:
@@ -322,8 +354,10 @@ def summary_markdown(results: dict) -> str:
     for name, r in runs:
         f = r["final"]
         src = _SOURCE_LABELS.get(r["train_data"]["source"], "orig.")
+        k = f" (K={r['k']})" if r["k"] else ""
+        label = MODEL_LABELS[r["model"]]
         lines.append(
-            f"| {name} | {r['size']}x{r['size']} (K={r['k']}) | {r['model'].upper()} | {f['success']:.1%} | "
+            f"| {name} | {r['size']}x{r['size']}{k} | {label} | {f['success']:.1%} | "
             f"{r['paper_success']:.1%} | {f['traj_diff']:.3f} | {f['strict_success']:.1%} | "
             f"{f['optimal_accuracy']:.1%} | {f['test_loss']:.3f} | {r['train_data']['samples']:,} "
             f"({src}) | {r['epochs']} | {r['train_seconds'] / 60:.1f} min |"

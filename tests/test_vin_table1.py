@@ -283,7 +283,8 @@ def test_group_by_goal_keeps_the_samples():
 def test_presets_and_flags_parse():
     exp, out, resume = t1.parse_args(["--preset", "paper"])
     assert exp == t1.PRESETS["paper"] and str(out) == "runs/vin_table1/paper" and not resume
-    assert exp.k == (10, 20, 36) and exp.sizes == (8, 16, 28) and exp.models == ("vin", "cnn")
+    assert exp.k == (10, 20, 36) and exp.sizes == (8, 16, 28)
+    assert exp.models == ("vin", "cnn", "reactive_cnn")
     exp, _, resume = t1.parse_args(
         ["--sizes", "28", "--models", "vin", "--k", "10", "20", "40", "--supervision-28", "dense",
          "--learning-rate", "0.01", "--resume"]
@@ -308,3 +309,31 @@ def test_bad_flags_are_usage_errors(capsys):
         with pytest.raises(SystemExit):
             t1.parse_args(argv)
         assert message in capsys.readouterr().err
+
+
+def test_reactive_cnn_row_end_to_end(tmp_path):
+    """The VIN paper's CNN trains on the 8x8 file and gets a row: its metrics are the rollouts'
+    (a perfect score is impossible after 1 epoch of 400 states, a zero one unlikely), its
+    summary line has no K and compares with the paper's CNN column."""
+    _need("gridworld_8.mat")
+    _test(8)
+    exp = dataclasses.replace(
+        t1.PRESETS["quick"], sizes=(8,), models=("reactive_cnn",), reactive_epochs=(1, 1, 1),
+        reactive_max_samples=(400, 400, 400), eval_pairs=20,
+    )  # fmt: skip
+    cfg, train = t1.model_configs(exp, "reactive_cnn", 8)
+    assert cfg.filters == (50, 50, 100, 100, 100) and cfg.pool_after == (0, 2)
+    assert train.batch_size == exp.reactive_batch_size and train.epoch_samples is None
+    results = t1.run(exp, tmp_path)
+    row = results["runs"]["reactive_cnn8"]
+    assert row["k"] is None and row["train_data"]["samples"] == 400
+    assert row["paper_success"] == pytest.approx(0.979)
+    f = row["final"]
+    assert 0 < f["success"] < 1 and 0 <= f["strict_success"] <= f["success"]
+    assert f["state_instances"] == 1000  # all test instances' states (cheap, unlike the tied CNN)
+    assert len(row["curve"]) == 1 and row["curve"][0]["success"] is not None
+    line = next(
+        x for x in (tmp_path / "summary.md").read_text().splitlines() if "reactive_cnn8" in x
+    )
+    assert "| 8x8 | reactive CNN |" in line and "97.9%" in line
+    assert (tmp_path / "reactive_cnn8" / "checkpoints").is_dir()

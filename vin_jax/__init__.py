@@ -1,9 +1,9 @@
 """vin_jax: Value Iteration Networks and differentiable planners with options, in JAX.
 
 The curated public API. Submodules hold the rest: ``vin_jax.gridworld``, ``four_rooms``, ``bfs``,
-``datasets``, ``block_maps``, ``vin``, ``cnn``, ``losses``, ``batching``, ``training``, ``evaluation``,
-``options``, ``four_rooms_options``, ``hierarchy``, ``original_data``, ``plotting`` (imported on first
-use).
+``datasets``, ``block_maps``, ``vin``, ``cnn``, ``reactive_cnn``, ``losses``, ``batching``,
+``training``, ``evaluation``, ``options``, ``four_rooms_options``, ``hierarchy``,
+``original_data``, ``plotting`` (imported on first use).
 """
 
 import importlib
@@ -45,6 +45,7 @@ _SUBMODULES = (
     "options",
     "original_data",
     "plotting",
+    "reactive_cnn",
     "training",
     "vin",
 )

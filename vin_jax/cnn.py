@@ -127,8 +127,8 @@ class CNNOutput(NamedTuple):
     state: jax.Array
 
 
-def _conv(x: jax.Array, kernel: jax.Array) -> jax.Array:
-    """SAME zero-padded NHWC 3x3 cross-correlation (HWIO kernel), as ``vin._conv``."""
+def conv3x3(x: jax.Array, kernel: jax.Array) -> jax.Array:
+    """SAME zero-padded NHWC 3x3 cross-correlation (HWIO kernel), as ``vin.conv3x3``."""
     return jax.lax.conv_general_dilated(
         x,
         kernel,
@@ -161,8 +161,8 @@ def recurrence_reference(
 
     def body(s, _):
         x = jnp.concatenate([obs, s], axis=-1)
-        h = jax.nn.relu(_conv(x, kernel1) + bias1)
-        return _conv(h, kernel2) + bias2, None
+        h = jax.nn.relu(conv3x3(x, kernel1) + bias1)
+        return conv3x3(h, kernel2) + bias2, None
 
     if remat:
         body = jax.checkpoint(body)
@@ -179,7 +179,7 @@ def _recurrence(config: CNNConfig, obs, kernel1, bias1, kernel2, bias2, k):
     return recurrence_reference(obs, kernel1, bias1, kernel2, bias2, k, config.remat)
 
 
-def _conv_init(key: jax.Array, shape: tuple[int, ...], dtype=jnp.float32) -> jax.Array:
+def conv_init(key: jax.Array, shape: tuple[int, ...], dtype=jnp.float32) -> jax.Array:
     """Lecun normal for an HWIO kernel (fan in = H * W * I), as nn.Conv draws it, but drawn as a
     [H * W * I, O] matrix (same distribution): XLA:CPU compiles rank-4 random draws very slowly
     (about 10 s for a 3x3x4x7 one on this machine, against 1-2 s for rank 2)."""
@@ -196,8 +196,8 @@ class CNNModule(nn.Module):
     def __call__(self, obs: jax.Array) -> CNNOutput:
         cfg = self.config
         b, h, w, c = obs.shape
-        # nn.Conv's initialisers (lecun normal kernels, zero biases), see _conv_init.
-        kinit, binit = _conv_init, nn.initializers.zeros_init()
+        # nn.Conv's initialisers (lecun normal kernels, zero biases), see conv_init.
+        kinit, binit = conv_init, nn.initializers.zeros_init()
         kernel1 = self.param("conv1_kernel", kinit, (3, 3, c + 1, cfg.channels))
         bias1 = self.param("conv1_bias", binit, (cfg.channels,))
         kernel2 = self.param("conv2_kernel", kinit, (3, 3, cfg.channels, 1))

@@ -1,4 +1,4 @@
-"""One interface over the planners (VIN, CNN baseline): init, apply and config (de)serialisation.
+"""One interface over the planners (VIN, the CNN baselines): init, apply and config (de)serialisation.
 
 Training, evaluation and checkpoints dispatch on the config's type, so they treat every model alike.
 """
@@ -21,7 +21,13 @@ def _module(config):
 
     if isinstance(config, cnn.CNNConfig):
         return cnn
-    raise ValueError(f"config: expected a VINConfig or CNNConfig, got {type(config).__name__}")
+    from vin_jax import reactive_cnn
+
+    if isinstance(config, reactive_cnn.ReactiveCNNConfig):
+        return reactive_cnn
+    raise ValueError(
+        f"config: expected a VINConfig, CNNConfig or ReactiveCNNConfig, got {type(config).__name__}"
+    )
 
 
 def is_vin(config) -> bool:
@@ -52,11 +58,15 @@ def config_to_dict(config) -> dict:
 
 
 def config_from_dict(d: dict):
-    from vin_jax import cnn, vin
+    from vin_jax import cnn, reactive_cnn, vin
 
     d = dict(d)
     kind = d.pop("type", None)
-    types = {"VINConfig": vin.VINConfig, "CNNConfig": cnn.CNNConfig}
+    types = {
+        "VINConfig": vin.VINConfig,
+        "CNNConfig": cnn.CNNConfig,
+        "ReactiveCNNConfig": reactive_cnn.ReactiveCNNConfig,
+    }
     if kind not in types:
         raise ValueError(f"config: unknown model type {kind!r}; expected one of {list(types)}")
     return types[kind](**d)

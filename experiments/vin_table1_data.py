@@ -70,36 +70,12 @@ def subsample(ds: Dataset, n: int, seed: int) -> Dataset:
     return select_samples(ds, sel)
 
 
-@functools.partial(jax.jit, static_argnames=("corner_cutting",))
-def _bfs_batch(obstacles, goal, corner_cutting: bool = True):
-    def one(o, g):
-        h, w = o.shape
-        targets = (jnp.arange(h)[:, None] == g[0]) & (jnp.arange(w)[None, :] == g[1])
-        dist = bfs.multi_source_distance(o, targets, corner_cutting)
-        return dist, bfs.optimal_actions(o, dist, corner_cutting)
-
-    return jax.vmap(one)(obstacles, goal)
-
-
-def bfs_maps(obstacles: np.ndarray, goal: np.ndarray, chunk: int = 256):
-    """Unit-cost BFS (corner cutting) from each goal: int32[N, H, W] distances, bool[N, H, W, 8]."""
-    out = []
-    for i in range(0, len(goal), chunk):
-        o, g = obstacles[i : i + chunk], goal[i : i + chunk]
-        pad = chunk - len(g)
-        o = np.concatenate([o, np.repeat(o[:1], pad, 0)])
-        g = np.concatenate([g, np.repeat(g[:1], pad, 0)]).astype(np.int32)
-        d, a = jax.device_get(_bfs_batch(o, g))
-        out.append((d[: chunk - pad], a[: chunk - pad]))
-    return np.concatenate([d for d, _ in out]), np.concatenate([a for _, a in out])
-
-
 def densify(ds: Dataset) -> Dataset:
     """One pair per (map, goal) of ``ds`` whose samples are every cell that can reach the goal,
     labelled by our BFS expert (lowest-index optimal move) with the full optimal set."""
     key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
     uniq, first = np.unique(key, axis=0, return_index=True)
-    dist, opt = bfs_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
+    dist, opt = bfs.goal_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
     g, r, c = np.nonzero((dist > 0) & (dist < bfs.UNREACHABLE))
     optimal = opt[g, r, c]
     return Dataset(
@@ -123,7 +99,7 @@ def goal_paths(ds: Dataset, starts: int, seed: int) -> Dataset:
     Only ``ds``'s maps and goals are read; a goal that no cell reaches is dropped."""
     key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
     uniq = np.unique(key, axis=0)
-    dist, opt = bfs_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
+    dist, opt = bfs.goal_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
     reach = ((dist > 0) & (dist < bfs.UNREACHABLE)).reshape(len(uniq), -1)
     keep = reach.any(1)
     uniq, dist, opt, reach = uniq[keep], dist[keep], opt[keep], reach[keep]
@@ -224,7 +200,7 @@ def test_dataset(test: od.TestSet) -> Dataset:
     pair, t = np.nonzero(mask)
     pos, delta = path[pair, t], path[pair, t + 1] - path[pair, t]
     label = np.argmax((MOVES[None] == delta[:, None]).all(-1), -1)
-    dist, opt = bfs_maps(np.asarray(test.obstacles), np.asarray(test.goal))
+    dist, opt = bfs.goal_maps(np.asarray(test.obstacles), np.asarray(test.goal))
     return Dataset(
         obstacles=np.asarray(test.obstacles),
         pair_map=np.arange(len(n), dtype=np.int32),

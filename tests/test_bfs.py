@@ -248,3 +248,29 @@ def test_input_validation():
         bfs.shortest_path(jnp.zeros((4, 5), jnp.int32), jnp.zeros((4, 5), jnp.int32), [0, 0], 0)
     with pytest.raises(ValueError, match="start"):
         bfs.shortest_path(jnp.zeros((4, 5), jnp.int32), jnp.zeros((4, 5), jnp.int32), [0], 3)
+
+
+@pytest.mark.parametrize("corner_cutting", [True, False])
+def test_goal_maps_equal_per_goal_bfs_across_chunks(corner_cutting):
+    """5 maps in chunks of 2: the padded last chunk changes nothing."""
+    maps, goals = random_maps(11, 5, 6, 7)
+    maps[np.arange(5), goals[:, 0], goals[:, 1]] = False
+    dist, opt = bfs.goal_maps(maps, goals, corner_cutting, chunk=2)
+    chex.assert_shape(dist, (5, 6, 7))
+    chex.assert_shape(opt, (5, 6, 7, 8))
+    for i in range(5):
+        np.testing.assert_array_equal(dist[i], numpy_bfs(maps[i], goals[i], corner_cutting))
+        d = bfs.distance_map(jnp.asarray(maps[i]), jnp.asarray(goals[i]), corner_cutting)
+        np.testing.assert_array_equal(
+            opt[i], bfs.optimal_actions(jnp.asarray(maps[i]), d, corner_cutting)
+        )
+
+
+def test_goal_maps_validation():
+    maps = np.zeros((2, 4, 4), bool)
+    with pytest.raises(ValueError, match="^obstacles:"):
+        bfs.goal_maps(maps.astype(np.int32), np.zeros((2, 2), np.int32))
+    with pytest.raises(ValueError, match="^goal:"):
+        bfs.goal_maps(maps, np.zeros((3, 2), np.int32))
+    with pytest.raises(ValueError, match="^goal:"):
+        bfs.goal_maps(maps, np.zeros((2, 2), np.float32))

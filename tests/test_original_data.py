@@ -179,11 +179,11 @@ def test_bfs_compiles_once_per_grid_size(tmp_path):
     _write_test(tmp_path / "a.mat", [[(2, 2), (3, 3)]])
     _write_test(tmp_path / "b.mat", [[(2, 2), (3, 3)], [(4, 4), (3, 3)], [(4, 2), (3, 3)]])
     od.load_test(tmp_path / "a.mat")
-    before = od._bfs_chunk._cache_size()
+    before = bfs._goal_maps_chunk._cache_size()
     od.load_test(tmp_path / "b.mat")
     _write_train(tmp_path / "c.mat", [(FREE, (3, 3), [((1, 1), 6), ((2, 2), 6)])])
     od.load_train(tmp_path / "c.mat")
-    assert od._bfs_chunk._cache_size() == before  # fixed chunk shape: no retrace
+    assert bfs._goal_maps_chunk._cache_size() == before  # fixed chunk shape: no retrace
 
 
 def test_non_optimal_labels_counts_labels_outside_optimal():

@@ -82,7 +82,7 @@ def test_perfect_policy_scores_full_success(n, with_agent):
 
 def test_map_policy_rollouts_reach_goal_in_bfs_steps():
     test = _test(8)
-    dist, opt = lib.bfs_maps(np.asarray(test.obstacles), np.asarray(test.goal))
+    dist, opt = bfs.goal_maps(np.asarray(test.obstacles), np.asarray(test.goal))
     np.testing.assert_array_equal(
         dist[np.arange(1000), test.start[:, 0], test.start[:, 1]], test.bfs_length
     )

@@ -17,6 +17,7 @@ BFS level, distances kept bit-sliced): exact, and tested equal to the plain-Pyth
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -234,6 +235,51 @@ def optimal_actions(
         nxt = _shift(dist, dr, dc, UNREACHABLE)
         out.append(legal[..., a] & (dist < UNREACHABLE) & (dist > 0) & (nxt == dist - 1))
     return jnp.stack(out, axis=-1)
+
+
+@functools.partial(jax.jit, static_argnames="corner_cutting")
+def _goal_maps_chunk(obstacles, goal, corner_cutting):
+    def one(o, g):
+        dist = distance_map(o, g, corner_cutting)
+        return dist, optimal_actions(o, dist, corner_cutting)
+
+    return jax.vmap(one)(obstacles, goal)
+
+
+def goal_maps(
+    obstacles, goal, corner_cutting: bool = True, chunk: int = 512
+) -> tuple[np.ndarray, np.ndarray]:
+    """BFS from each of N goals, on the host: ``obstacles`` bool[N, H, W], ``goal`` int[N, 2] ->
+    (int32[N, H, W] distances, bool[N, H, W, 8] optimal moves) as numpy arrays.
+
+    Runs in jitted chunks of ``chunk`` maps (the last one padded with a copy of the first map),
+    so it compiles once per grid size however many maps there are."""
+    obstacles, goal = np.asarray(obstacles), np.asarray(goal)
+    if obstacles.ndim != 3 or obstacles.dtype != bool:
+        raise ValueError(
+            f"obstacles: expected bool[N, H, W], got {obstacles.dtype}{list(obstacles.shape)}"
+        )
+    n = len(obstacles)
+    if goal.shape != (n, 2) or not np.issubdtype(goal.dtype, np.integer):
+        raise ValueError(
+            f"goal: expected int[{n}, 2] (row, col), got {goal.dtype}{list(goal.shape)}"
+        )
+    if n == 0:
+        raise ValueError("obstacles: expected at least one map, got 0")
+    dists, opts = [], []
+    for i in range(0, n, chunk):
+        o, g = obstacles[i : i + chunk], goal[i : i + chunk].astype(np.int32)
+        pad = chunk - len(g)
+        d, a = jax.device_get(
+            _goal_maps_chunk(
+                np.concatenate([o, np.repeat(o[:1], pad, 0)]),
+                np.concatenate([g, np.repeat(g[:1], pad, 0)]),
+                corner_cutting,
+            )
+        )
+        dists.append(d[: chunk - pad])
+        opts.append(a[: chunk - pad])
+    return np.concatenate(dists), np.concatenate(opts)
 
 
 def expert_labels(optimal: jax.Array) -> jax.Array:

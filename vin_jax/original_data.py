@@ -43,8 +43,6 @@ GOAL_VALUE: int = 10
 TRAIN_KEYS: tuple[str, ...] = ("im_data", "value_data", "state_xy_data", "label_data")
 TEST_KEYS: tuple[str, ...] = ("all_im_data", "all_value_data", "all_states_xy")
 
-_BFS_CHUNK = 512  # maps per jitted BFS call: a fixed shape, so it compiles once per grid size
-
 
 @struct.dataclass
 class TestSet:
@@ -199,31 +197,6 @@ def _distinct_maps(im: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return runs[np.sort(first)], rank[inverse.reshape(-1)][np.cumsum(change) - 1]
 
 
-@jax.jit
-def _bfs_chunk(obstacles: jax.Array, goal: jax.Array) -> tuple[jax.Array, jax.Array]:
-    def one(obs, g):
-        h, w = obs.shape
-        targets = (jnp.arange(h)[:, None] == g[0]) & (jnp.arange(w)[None, :] == g[1])
-        dist = bfs.multi_source_distance(obs, targets, corner_cutting=True)
-        return dist, bfs.optimal_actions(obs, dist, corner_cutting=True)
-
-    return jax.vmap(one)(obstacles, goal)
-
-
-def _bfs_all(obstacles: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit-cost BFS from each goal: int32[B, H, W] distances and bool[B, H, W, 8] optimal moves."""
-    dists, opts = [], []
-    for i in range(0, len(goal), _BFS_CHUNK):
-        o, g = obstacles[i : i + _BFS_CHUNK], goal[i : i + _BFS_CHUNK]
-        pad = _BFS_CHUNK - len(g)
-        o = np.concatenate([o, np.repeat(o[:1], pad, 0)])  # pad with a real map: always valid
-        g = np.concatenate([g, np.repeat(g[:1], pad, 0)]).astype(np.int32)
-        d, a = jax.device_get(_bfs_chunk(o, g))
-        dists.append(d[: len(d) - pad])
-        opts.append(a[: len(a) - pad])
-    return np.concatenate(dists), np.concatenate(opts)
-
-
 def load_train(
     path_or_size: int | str | os.PathLike, data_dir: str | os.PathLike | None = None
 ) -> Dataset:
@@ -296,7 +269,7 @@ def load_train(
         np.stack([map_id, goal[:, 0], goal[:, 1]], 1), axis=0, return_inverse=True
     )
     combo_of_row = combo_of_row.reshape(-1)
-    dist, opt = _bfs_all(maps[combos[:, 0]], combos[:, 1:])
+    dist, opt = bfs.goal_maps(maps[combos[:, 0]], combos[:, 1:], corner_cutting=True)
     distance = dist[combo_of_row, xy[:, 0], xy[:, 1]]
     return Dataset(
         obstacles=jnp.asarray(maps),
@@ -363,7 +336,7 @@ def load_test(
     for i, p in enumerate(paths):
         demo_path[i, : len(p)] = p
     start = demo_path[:, 0]
-    dist, _ = _bfs_all(obstacles, goal)
+    dist, _ = bfs.goal_maps(obstacles, goal, corner_cutting=True)
     d = dist[np.arange(num), start[:, 0], start[:, 1]]
     return TestSet(
         obstacles=jnp.asarray(obstacles),

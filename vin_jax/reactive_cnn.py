@@ -26,6 +26,7 @@ im2col formulation trained at the same speed on this CPU.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -139,7 +140,14 @@ def init(key: jax.Array, config: ReactiveCNNConfig, obs_shape: tuple[int, int, i
     h, w, c = obs_shape
     obs = jnp.zeros((1, h, w, c), jnp.float32)
     check_inputs(config, obs, jnp.zeros((1, 2), jnp.int32))
-    return jax.jit(ReactiveCNNModule(config).init)(key, obs)["params"]
+    return _init(key, config, tuple(obs_shape))
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _init(key: jax.Array, config: ReactiveCNNConfig, obs_shape: tuple[int, int, int]) -> dict:
+    # Jitted: flax's init run op by op costs seconds of dispatch and small compiles.
+    obs = jnp.zeros((1, *obs_shape), jnp.float32)
+    return ReactiveCNNModule(config).init(key, obs)["params"]
 
 
 def apply(

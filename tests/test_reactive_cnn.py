@@ -105,6 +105,8 @@ def test_init_scale_and_zero_biases():
     "kwargs,field",
     [
         ({"filters": ()}, "filters"),
+        ({"filters": 50}, "filters"),
+        ({"pool_after": 0}, "pool_after"),
         ({"filters": (4, 0)}, "filters"),
         ({"pool_after": (5,)}, "pool_after"),
         ({"pool_after": (1, 1)}, "pool_after"),

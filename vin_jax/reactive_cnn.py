@@ -55,9 +55,11 @@ class ReactiveCNNConfig:
     include_agent: bool = True
 
     def __post_init__(self):
-        # JSON round trips (checkpoints' config.json) give lists.
-        object.__setattr__(self, "filters", tuple(self.filters))
-        object.__setattr__(self, "pool_after", tuple(self.pool_after))
+        for name in ("filters", "pool_after"):
+            if not isinstance(getattr(self, name), (tuple, list)):
+                raise ValueError(f"{name}: expected a tuple of ints, got {getattr(self, name)!r}")
+            # JSON round trips (checkpoints' config.json) give lists.
+            object.__setattr__(self, name, tuple(getattr(self, name)))
         if not self.filters or not all(_is_int(f) and f >= 1 for f in self.filters):
             raise ValueError(
                 f"filters: expected a non-empty tuple of ints >= 1, got {self.filters}"

@@ -128,7 +128,7 @@ class CNNOutput(NamedTuple):
 
 
 def conv3x3(x: jax.Array, kernel: jax.Array) -> jax.Array:
-    """SAME zero-padded NHWC 3x3 cross-correlation (HWIO kernel), as ``vin.conv3x3``."""
+    """SAME zero-padded NHWC 3x3 cross-correlation (HWIO kernel), as ``vin._conv``."""
     return jax.lax.conv_general_dilated(
         x,
         kernel,

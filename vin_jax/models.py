@@ -12,22 +12,22 @@ from collections.abc import Callable
 import jax
 
 
+def _registry() -> dict[str, tuple[type, object]]:
+    """Config class name -> (config class, module with ``init`` and ``apply``), every planner."""
+    from vin_jax import cnn, reactive_cnn, vin
+
+    return {
+        "VINConfig": (vin.VINConfig, vin),
+        "CNNConfig": (cnn.CNNConfig, cnn),
+        "ReactiveCNNConfig": (reactive_cnn.ReactiveCNNConfig, reactive_cnn),
+    }
+
+
 def _module(config):
-    from vin_jax import vin
-
-    if isinstance(config, vin.VINConfig):
-        return vin
-    from vin_jax import cnn
-
-    if isinstance(config, cnn.CNNConfig):
-        return cnn
-    from vin_jax import reactive_cnn
-
-    if isinstance(config, reactive_cnn.ReactiveCNNConfig):
-        return reactive_cnn
-    raise ValueError(
-        f"config: expected a VINConfig, CNNConfig or ReactiveCNNConfig, got {type(config).__name__}"
-    )
+    for cls, module in _registry().values():
+        if isinstance(config, cls):
+            return module
+    raise ValueError(f"config: expected one of {list(_registry())}, got {type(config).__name__}")
 
 
 def is_vin(config) -> bool:
@@ -58,15 +58,9 @@ def config_to_dict(config) -> dict:
 
 
 def config_from_dict(d: dict):
-    from vin_jax import cnn, reactive_cnn, vin
-
     d = dict(d)
     kind = d.pop("type", None)
-    types = {
-        "VINConfig": vin.VINConfig,
-        "CNNConfig": cnn.CNNConfig,
-        "ReactiveCNNConfig": reactive_cnn.ReactiveCNNConfig,
-    }
+    types = _registry()
     if kind not in types:
         raise ValueError(f"config: unknown model type {kind!r}; expected one of {list(types)}")
-    return types[kind](**d)
+    return types[kind][0](**d)

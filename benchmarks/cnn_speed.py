@@ -1,4 +1,4 @@
-"""Train-step speed of the recurrent CNN (vin_jax.cnn), reference against fast, against matmul.
+"""Train-step speed of the recurrent CNN (vin_jax.models.cnn), reference against fast, against matmul.
 
     python -m benchmarks.cnn_speed                # 20x20, batch 128, K = 30 and K = 10
     python -m benchmarks.cnn_speed --quick        # about a minute: batch 32, K = 10, fewer repeats
@@ -21,7 +21,7 @@ FLOPs are counted analytically (multiply-add = 2), per state (one map) and step:
     (forward, and backward for activations and weights), plus the MLP head likewise. 20x20,
     K = 30, L = 250, C = 3: 0.81 GFLOP. This is the count of the reference (lax.conv) path and
     the one both impls' "GFLOP/s" use, so the column compares like with like.
-  * executed (fast path only): what ``vin_jax.cnn_fast`` computes, which skips the obs part of
+  * executed (fast path only): what ``vin_jax.models.cnn_fast`` computes, which skips the obs part of
     the first conv at every step: ``H W K * 31500 + H W * 4 * 2 * 9 C L`` (+ head), 0.38 GFLOP.
     Its GFLOP/s is the honest hardware-utilisation figure.
 
@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vin_jax import cnn
+from vin_jax.models import cnn
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 

@@ -28,9 +28,10 @@ import time
 import jax
 import numpy as np
 
-from vin_jax import bfs, datasets, gridworld
-from vin_jax.datasets import DatasetConfig
-from vin_jax.gridworld import GridWorldConfig
+from vin_jax.data import datasets
+from vin_jax.data.datasets import DatasetConfig
+from vin_jax.domains import bfs, gridworld
+from vin_jax.domains.gridworld import GridWorldConfig
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 

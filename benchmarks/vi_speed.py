@@ -8,7 +8,7 @@
 The model is the paper's VIN (l_h = 150, l_q = 10, 2 input channels: goal and obstacles, a linear
 head, attention at the agent's cell) on random maps, for each case (grid size S, iterations K,
 batch B, transition kernel k x k) and each impl ("reference": lax.conv and autodiff; "fast":
-vin_jax.fast_vi):
+vin_jax.models.fast_vi):
   * plan: ``argmax(vin.apply(...).logits)``, jitted.
   * train: forward, cross-entropy, backward and an optax Adam update, jitted.
   * train_paths (``--paths``): the library's own training step in path mode
@@ -48,11 +48,11 @@ import numpy as np
 import optax
 
 from benchmarks.vi_speed_report import line, plot, table, target_table
-from vin_jax import fast_vi, vin
-from vin_jax.batching import Batcher
-from vin_jax.datasets import DatasetConfig, build_dataset
-from vin_jax.gridworld import GridWorldConfig
-from vin_jax.training import TrainConfig, TrainState, make_optimizer, make_train_step
+from vin_jax.data.datasets import DatasetConfig, build_dataset
+from vin_jax.domains.gridworld import GridWorldConfig
+from vin_jax.models import fast_vi, vin
+from vin_jax.training.batching import Batcher
+from vin_jax.training.loop import TrainConfig, TrainState, make_optimizer, make_train_step
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 IMPLS = ("reference", "fast")
@@ -144,7 +144,7 @@ def measure_jax(case: Case, impl: str, mode: str, opts) -> dict:
         fn, args = plan, (params, obs, pos)
     else:
         fn, args = train, (params, opt.init(params), obs, pos, labels)
-    # Planning is jitted as the library's own planning code is (vin_jax.fast_vi.plan_jit), for
+    # Planning is jitted as the library's own planning code is (vin_jax.models.fast_vi.plan_jit), for
     # both impls; training steps with plain jax.jit, as vin_jax.training does.
     jit = fast_vi.plan_jit if mode == "plan" else jax.jit
     return compile_and_time(jit(fn), args, opts)

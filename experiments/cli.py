@@ -4,7 +4,7 @@ Every field ``some_name`` becomes ``--some-name``; the type annotation picks the
 ``int``/``float``/``str``, ``bool`` (``true``/``false``, ``1``/``0``, ``yes``/``no``), ``X | None``
 (``none`` gives None), ``tuple[X, ...]`` (zero or more values; the config's own checks say where
 an empty tuple is refused). A flag not given keeps the preset's value. Every entry point also gets ``--preset``,
-``--out``, ``--resume`` and the multi-host flags of :mod:`vin_jax.distributed`, which are acted on
+``--out``, ``--resume`` and the multi-host flags of :mod:`vin_jax.training.distributed`, which are acted on
 here (``jax.distributed.initialize`` before any training).
 """
 
@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from vin_jax import distributed
+from vin_jax.training import distributed
 
 _SCALARS: dict[str, Callable[[str], Any]] = {"int": int, "float": float, "str": str}
 

@@ -18,7 +18,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import checkpoints, datasets, evaluation, models, training
+from vin_jax import evaluation, models, training
+from vin_jax.data import datasets
+from vin_jax.training import checkpoints
 
 
 def restore_params(run_dir: Path):

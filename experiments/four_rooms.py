@@ -4,7 +4,7 @@
     python -m experiments.four_rooms --preset paper      # 33x33, 5000 x 10 pairs, 20x20 kernels
     python -m experiments.four_rooms --meta-kernel 31 --meta-epochs 20 --resume
 
-Builds the data (:mod:`vin_jax.hierarchy_data`), trains the 9 sub-controllers (stacked, vmapped),
+Builds the data (:mod:`vin_jax.hierarchy.data`), trains the 9 sub-controllers (stacked, vmapped),
 then the metacontroller (large kernels, options only), then a flat 8-move VIN on the same pairs
 (``training.train``), and evaluates hierarchical rollouts on the held-out pairs: with both levels
 learned, and with one or both levels replaced by the exact experts (to see where failures come
@@ -28,15 +28,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments import cli
-from vin_jax import evaluation, plotting, training, vin
-from vin_jax import four_rooms as fr
-from vin_jax import four_rooms_options as fo
-from vin_jax import hierarchy as hier
-from vin_jax import hierarchy_data as hd
-from vin_jax import hierarchy_eval as he
-from vin_jax import hierarchy_train as ht
-from vin_jax import hierarchy_windows as hw
-from vin_jax.gridworld import observation
+from vin_jax import evaluation, plotting, training
+from vin_jax.domains import four_rooms as fr
+from vin_jax.domains.gridworld import observation
+from vin_jax.hierarchy import controllers as hier
+from vin_jax.hierarchy import data as hd
+from vin_jax.hierarchy import evaluation as he
+from vin_jax.hierarchy import options as fo
+from vin_jax.hierarchy import train as ht
+from vin_jax.hierarchy import windows as hw
+from vin_jax.models import vin
 
 
 @dataclasses.dataclass(frozen=True)

@@ -24,7 +24,11 @@ import jax
 import numpy as np
 
 from experiments import cli
-from vin_jax import cnn, datasets, evaluation, gridworld, losses, plotting, training, vin
+from vin_jax import evaluation, plotting, training
+from vin_jax.data import datasets
+from vin_jax.domains import gridworld
+from vin_jax.models import cnn, vin
+from vin_jax.training import losses
 
 VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curriculum", "cnn_curriculum")
 

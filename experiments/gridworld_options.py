@@ -4,7 +4,7 @@
     python -m experiments.gridworld_options --preset paper     # 20x20, 5000 x 10 pairs per split
     python -m experiments.gridworld_options --kernels 5x5 --k 12 --epochs 20 --sweep-k 6 12 29
 
-A VIN with >= 24 Q channels (8 moves, 16 length-2 options: :mod:`vin_jax.options`) imitates the
+A VIN with >= 24 Q channels (8 moves, 16 length-2 options: :mod:`vin_jax.options.grid_options`) imitates the
 option-aware BFS expert, once per transition-kernel variant (3x3, 5x5, 3x3 dilated rate 2).
 Each epoch it is scored on held-out pairs: per-state test loss and accuracy, and option-aware plan
 rollouts (success = the goal within the BFS length in primitive steps, an option counting as two).
@@ -33,15 +33,13 @@ import numpy as np
 
 from experiments import cli
 from experiments import gridworld_options_report as report
-from vin_jax import (
-    datasets,
-    gridworld,
-    option_data,
-    option_rollout,
-    options,
-    training,
-    vin,
-)
+from vin_jax import training
+from vin_jax.data import datasets
+from vin_jax.domains import gridworld
+from vin_jax.models import vin
+from vin_jax.options import data as option_data
+from vin_jax.options import grid_options as options
+from vin_jax.options import rollout as option_rollout
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,7 +8,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import datasets, gridworld, models, option_rollout, options, plotting, vin
+from vin_jax import models, plotting
+from vin_jax.data import datasets
+from vin_jax.domains import gridworld
+from vin_jax.models import vin
+from vin_jax.options import grid_options as options
+from vin_jax.options import rollout as option_rollout
 
 
 def figures(results: dict, out_dir: Path) -> None:

@@ -4,17 +4,17 @@
     python -m experiments.vin_table1 --preset paper        # 8/16/28, VIN and the two CNNs
     python -m experiments.vin_table1 --preset paper --sizes 28 --models vin --resume
 
-Models: ``vin``; ``cnn``, the report's tied-weight recurrent CNN (:mod:`vin_jax.cnn`, K steps as
+Models: ``vin``; ``cnn``, the report's tied-weight recurrent CNN (:mod:`vin_jax.models.cnn`, K steps as
 the VIN); ``reactive_cnn``, the VIN paper's own feed-forward CNN baseline
-(:mod:`vin_jax.reactive_cnn`), the network its Table 1 "CNN" column measured.
+(:mod:`vin_jax.models.reactive_cnn`), the network its Table 1 "CNN" column measured.
 
 Training data: the original ``gridworld_{8,16}.mat``. The 28x28 training file is not available:
 28x28 trains on 28x28 maps with a wall ring and the test maps' obstacle density, 7 BFS paths per
 goal, either (``--source-28 generator``) from our generator (single-cell obstacles, where the
 original's are blobs, see :func:`generated_config`; the VIN then walks into the test maps' blobs)
 or (``tiles``, the default) tiled from crops of the original 16x16 training maps
-(:func:`experiments.vin_table1_data.tiled_maps`), or (``blocks``) from
-:mod:`vin_jax.block_maps`, which draws rectangles and discs as the original generator did (the
+(:func:`vin_jax.data.table1.tiled_maps`), or (``blocks``) from
+:mod:`vin_jax.domains.block_maps`, which draws rectangles and discs as the original generator did (the
 test maps' density and component sizes, see :func:`blocks_config`). Test data: the three original
 test files.
 
@@ -43,7 +43,11 @@ import jax
 import numpy as np
 
 from experiments import cli
-from experiments.vin_table1_data import (
+from vin_jax import training
+from vin_jax.data import datasets
+from vin_jax.data import original as od
+from vin_jax.data.datasets import Dataset
+from vin_jax.data.table1 import (
     block_map_set,
     densify,
     evaluate,
@@ -53,10 +57,9 @@ from experiments.vin_table1_data import (
     test_dataset,
     tiled_maps,
 )
-from vin_jax import block_maps, cnn, datasets, reactive_cnn, training, vin
-from vin_jax import original_data as od
-from vin_jax.datasets import Dataset
-from vin_jax.gridworld import GridWorldConfig
+from vin_jax.domains import block_maps
+from vin_jax.domains.gridworld import GridWorldConfig
+from vin_jax.models import cnn, reactive_cnn, vin
 
 SIZES = (8, 16, 28)  # per-size fields below are tuples in this order
 MODELS = ("vin", "cnn", "reactive_cnn")

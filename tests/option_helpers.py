@@ -3,8 +3,10 @@
 import jax
 import numpy as np
 
-from vin_jax import bfs, datasets, gridworld, options
-from vin_jax.moves import MOVES
+from vin_jax.data import datasets
+from vin_jax.domains import bfs, gridworld
+from vin_jax.domains.moves import MOVES
+from vin_jax.options import grid_options as options
 
 
 def py_move(obstacles, cell, move, corner_cutting):

@@ -1,11 +1,11 @@
-"""The package's curated public API: every exported name resolves, submodules load on first use."""
+"""The package's curated public API: every exported name resolves; subpackages are real modules."""
 
 import importlib
-import sys
-
-import pytest
+import types
 
 import vin_jax
+
+SUBPACKAGES = ("data", "domains", "evaluation", "hierarchy", "models", "options", "training")
 
 
 def test_every_exported_name_resolves():
@@ -13,13 +13,13 @@ def test_every_exported_name_resolves():
     assert missing == []
 
 
-def test_submodules_load_lazily_and_are_the_real_modules():
-    for name in vin_jax._SUBMODULES:
+def test_subpackages_are_exported_and_are_the_real_packages():
+    for name in SUBPACKAGES:
+        assert name in vin_jax.__all__
         module = getattr(vin_jax, name)
+        assert isinstance(module, types.ModuleType)
         assert module is importlib.import_module(f"vin_jax.{name}")
-        assert sys.modules[f"vin_jax.{name}"] is module
 
 
-def test_unknown_attribute_is_a_clear_attribute_error():
-    with pytest.raises(AttributeError, match="no attribute 'not_a_module'"):
-        vin_jax.not_a_module  # noqa: B018
+def test_all_has_no_duplicates():
+    assert len(set(vin_jax.__all__)) == len(vin_jax.__all__)

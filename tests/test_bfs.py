@@ -1,4 +1,4 @@
-"""The jitted BFS expert (vin_jax.bfs) against the plain-Python deque BFS and brute force."""
+"""The jitted BFS expert (vin_jax.domains.bfs) against the plain-Python deque BFS and brute force."""
 
 import chex
 import jax
@@ -6,9 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import bfs
-from vin_jax.bfs import UNREACHABLE, numpy_bfs
-from vin_jax.moves import MOVES, legal_moves, step
+from vin_jax.domains import bfs
+from vin_jax.domains.bfs import UNREACHABLE, numpy_bfs
+from vin_jax.domains.moves import MOVES, legal_moves, step
 
 
 def random_maps(seed, n, h, w):

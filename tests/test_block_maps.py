@@ -1,4 +1,4 @@
-"""Tests of vin_jax.block_maps (rectangle and disc obstacles in a wall ring) and of the
+"""Tests of vin_jax.domains.block_maps (rectangle and disc obstacles in a wall ring) and of the
 ``--source-28 blocks`` training data of experiments.vin_table1."""
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import pytest
 import scipy.ndimage
 
 from experiments import vin_table1 as t1
-from experiments import vin_table1_data as lib
-from vin_jax import bfs
-from vin_jax import block_maps as bm
-from vin_jax import original_data as od
-from vin_jax.moves import MOVES
+from vin_jax.data import original as od
+from vin_jax.data import table1 as lib
+from vin_jax.domains import bfs
+from vin_jax.domains import block_maps as bm
+from vin_jax.domains.moves import MOVES
 
 CFG = bm.BlockMapConfig()
 PLUS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool)

@@ -1,4 +1,4 @@
-"""Tests of the tied-weight recurrent CNN (vin_jax.cnn) and its fast path (vin_jax.cnn_fast).
+"""Tests of the tied-weight recurrent CNN (vin_jax.models.cnn) and its fast path (vin_jax.models.cnn_fast).
 
 Data and random parameters come from numpy (XLA:CPU compiles rank-4 jax.random draws slowly).
 """
@@ -12,8 +12,8 @@ import numpy as np
 import optax
 import pytest
 
-from vin_jax import cnn, cnn_fast, vin
-from vin_jax.cnn import CNNConfig
+from vin_jax.models import cnn, cnn_fast, vin
+from vin_jax.models.cnn import CNNConfig
 
 H, W, C = 5, 6, 3
 IMPLS = ["reference", "fast"]

@@ -1,4 +1,4 @@
-"""Dataset building, the train/test split, views, and the .npz format (vin_jax.datasets)."""
+"""Dataset building, the train/test split, views, and the .npz format (vin_jax.data.datasets)."""
 
 import dataclasses
 import os
@@ -8,11 +8,12 @@ import jax
 import numpy as np
 import pytest
 
-from vin_jax import dataset_io, datasets
-from vin_jax.bfs import UNREACHABLE, numpy_bfs
-from vin_jax.datasets import DatasetConfig
-from vin_jax.gridworld import GridWorldConfig
-from vin_jax.moves import MOVES
+from vin_jax.data import datasets
+from vin_jax.data import io as dataset_io
+from vin_jax.data.datasets import DatasetConfig
+from vin_jax.domains.bfs import UNREACHABLE, numpy_bfs
+from vin_jax.domains.gridworld import GridWorldConfig
+from vin_jax.domains.moves import MOVES
 
 GRID = GridWorldConfig(height=7, width=9, max_obstacles=20, corner_cutting=False)
 CONFIG = DatasetConfig(grid=GRID, num_maps=30, pairs_per_map=4, seed=3)
@@ -29,7 +30,7 @@ def _free(obstacles, r, c):
 
 
 def _brute_optimal(obstacles, dist, r, c, corner_cutting):
-    """The optimal move set at (r, c) from first principles (independent of vin_jax.moves)."""
+    """The optimal move set at (r, c) from first principles (independent of vin_jax.domains.moves)."""
     out = np.zeros(8, bool)
     for a, (dr, dc) in enumerate(MOVES.tolist()):
         nr, nc = r + dr, c + dc

@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import bfs, evaluation, gridworld
+from vin_jax import evaluation
+from vin_jax.domains import bfs, gridworld
 
 
 def _maps(n=64, size=10, obstacles=30, seed=0):

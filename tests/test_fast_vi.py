@@ -1,4 +1,4 @@
-"""The fast formulation (vin_jax.fast_vi) equals the reference one: values and gradients."""
+"""The fast formulation (vin_jax.models.fast_vi) equals the reference one: values and gradients."""
 
 import dataclasses
 import functools
@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import fast_vi, vin
+from vin_jax.models import fast_vi, vin
 
 
 def rel_err(a, b) -> float:

@@ -4,8 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import bfs
-from vin_jax import four_rooms as fr
+from vin_jax.domains import bfs
+from vin_jax.domains import four_rooms as fr
 
 CFG = fr.FourRoomsConfig()  # 33 x 33, up to 5 gaps per segment
 # 7 x 7, segments of 2 cells, often sealed; max_gaps == segment length.

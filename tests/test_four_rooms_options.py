@@ -7,9 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import bfs, moves
-from vin_jax import four_rooms as fr
-from vin_jax import four_rooms_options as fo
+from vin_jax.domains import bfs, moves
+from vin_jax.domains import four_rooms as fr
+from vin_jax.hierarchy import options as fo
 
 U = bfs.UNREACHABLE
 

@@ -1,4 +1,4 @@
-"""The grid-world generator and observations (vin_jax.gridworld)."""
+"""The grid-world generator and observations (vin_jax.domains.gridworld)."""
 
 import functools
 
@@ -8,9 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import bfs, gridworld
-from vin_jax.bfs import UNREACHABLE, numpy_bfs
-from vin_jax.gridworld import GridWorldConfig
+from vin_jax.domains import bfs, gridworld
+from vin_jax.domains.bfs import UNREACHABLE, numpy_bfs
+from vin_jax.domains.gridworld import GridWorldConfig
 
 PAPER = GridWorldConfig()  # 20 x 20, 0-50 obstacles
 

@@ -7,16 +7,18 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import bfs, gridworld, training, vin
-from vin_jax import four_rooms as fr
-from vin_jax import four_rooms_options as fo
-from vin_jax import hierarchy as hier
-from vin_jax import hierarchy_cells as hc
-from vin_jax import hierarchy_data as hd
-from vin_jax import hierarchy_eval as he
-from vin_jax import hierarchy_train as ht
-from vin_jax import hierarchy_windows as hw
-from vin_jax.moves import MOVES
+from vin_jax import training
+from vin_jax.domains import bfs, gridworld
+from vin_jax.domains import four_rooms as fr
+from vin_jax.domains.moves import MOVES
+from vin_jax.hierarchy import cells as hc
+from vin_jax.hierarchy import controllers as hier
+from vin_jax.hierarchy import data as hd
+from vin_jax.hierarchy import evaluation as he
+from vin_jax.hierarchy import options as fo
+from vin_jax.hierarchy import train as ht
+from vin_jax.hierarchy import windows as hw
+from vin_jax.models import vin
 
 SIZE = 11  # m = 5: rooms of 4 x 4 cells, segments of 4 cells, windows of 8 x 8
 

@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 from option_helpers import flat_dataset, random_maps
 
-from vin_jax import batching, bfs, gridworld, option_data, option_rollout, options, training, vin
-from vin_jax.moves import MOVES
+from vin_jax import training
+from vin_jax.domains import bfs, gridworld
+from vin_jax.domains.moves import MOVES
+from vin_jax.models import vin
+from vin_jax.options import data as option_data
+from vin_jax.options import grid_options as options
+from vin_jax.options import rollout as option_rollout
+from vin_jax.training import batching
 
 
 @pytest.fixture(scope="module")

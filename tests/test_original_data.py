@@ -13,10 +13,11 @@ import scipy.io
 import scipy.sparse
 import scipy.sparse.csgraph
 
-from vin_jax import bfs, dataset_io
-from vin_jax import original_data as od
-from vin_jax.datasets import FIELDS, Dataset
-from vin_jax.moves import MOVES, step
+from vin_jax.data import io as dataset_io
+from vin_jax.data import original as od
+from vin_jax.data.datasets import FIELDS, Dataset
+from vin_jax.domains import bfs
+from vin_jax.domains.moves import MOVES, step
 
 DATA = od.resolve_data_dir()
 SQRT2_COST = np.where(np.abs(MOVES).sum(1) == 2, np.sqrt(2), 1.0)
@@ -421,7 +422,7 @@ def test_overlap_8x8_against_raw_files():
 
 
 def test_data_dir_resolution(monkeypatch, tmp_path):
-    repo = Path(od.__file__).resolve().parents[1]
+    repo = Path(od.__file__).resolve().parents[2]
     assert od.DEFAULT_DATA_DIR == repo.parent / "shared" / "data" / "vin_tamar"
     monkeypatch.delenv(od.ENV_VAR, raising=False)
     assert od.resolve_data_dir() == od.DEFAULT_DATA_DIR

@@ -1,4 +1,4 @@
-"""Tests of the VIN paper's reactive CNN baseline (vin_jax.reactive_cnn)."""
+"""Tests of the VIN paper's reactive CNN baseline (vin_jax.models.reactive_cnn)."""
 
 import chex
 import jax
@@ -6,8 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import datasets, evaluation, gridworld, models, reactive_cnn, training
-from vin_jax.reactive_cnn import ReactiveCNNConfig
+from vin_jax import evaluation, models, training
+from vin_jax.data import datasets
+from vin_jax.domains import gridworld
+from vin_jax.models import reactive_cnn
+from vin_jax.models.reactive_cnn import ReactiveCNNConfig
 
 H, W, C = 5, 7, 3  # odd sides: the pooling's ragged last row and column are exercised
 SMALL = ReactiveCNNConfig(filters=(4, 5, 6), pool_after=(0, 1))

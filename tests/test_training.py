@@ -7,17 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import (
-    batching,
-    checkpoints,
-    datasets,
-    evaluation,
-    gridworld,
-    losses,
-    models,
-    training,
-    vin,
-)
+from vin_jax import evaluation, models, training
+from vin_jax.data import datasets
+from vin_jax.domains import gridworld
+from vin_jax.models import vin
+from vin_jax.training import batching, checkpoints, losses
 
 GRID = gridworld.GridWorldConfig(6, 6, 6)
 

@@ -10,8 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import bfs, gridworld, vin
-from vin_jax.moves import MOVES
+from vin_jax.domains import bfs, gridworld
+from vin_jax.domains.moves import MOVES
+from vin_jax.models import vin
 
 IMPLS = ("reference", "fast")
 

@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 from experiments import vin_table1 as t1
-from experiments import vin_table1_data as lib
-from vin_jax import bfs, datasets, evaluation, gridworld
-from vin_jax import original_data as od
-from vin_jax.gridworld import GridWorldConfig
-from vin_jax.moves import MOVES
+from vin_jax import evaluation
+from vin_jax.data import datasets
+from vin_jax.data import original as od
+from vin_jax.data import table1 as lib
+from vin_jax.domains import bfs, gridworld
+from vin_jax.domains.gridworld import GridWorldConfig
+from vin_jax.domains.moves import MOVES
 
 DATA = od.resolve_data_dir()
 

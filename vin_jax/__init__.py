@@ -1,14 +1,20 @@
 """vin_jax: Value Iteration Networks and differentiable planners with options, in JAX.
 
-The curated public API. Submodules hold the rest: ``vin_jax.gridworld``, ``four_rooms``, ``bfs``,
-``datasets``, ``block_maps``, ``vin``, ``cnn``, ``reactive_cnn``, ``losses``, ``batching``,
-``training``, ``evaluation``, ``options``, ``four_rooms_options``, ``hierarchy``,
-``original_data``, ``plotting`` (imported on first use).
+The curated public API. The subpackages follow the paper's concepts:
+
+- :mod:`vin_jax.domains`: moves, the grid world, four rooms, block maps, the BFS expert (pure JAX);
+- :mod:`vin_jax.models`: the VIN, its fast VI path, the CNN baselines, one registry;
+- :mod:`vin_jax.data`: imitation datasets, their cache, the original VIN paper's files;
+- :mod:`vin_jax.training`: the config, losses, batching, checkpoints and the one training loop;
+- :mod:`vin_jax.evaluation`: plan rollouts and the paper's success metrics;
+- :mod:`vin_jax.options`: the grid world's 16 two-step options and their data;
+- :mod:`vin_jax.hierarchy`: the four-rooms options, sub-controllers and metacontroller;
+- :mod:`vin_jax.plotting` (matplotlib; imported explicitly).
 """
 
-import importlib
-
-from vin_jax.bfs import (
+from vin_jax import data, domains, evaluation, hierarchy, models, options, training
+from vin_jax.data.datasets import Dataset, DatasetConfig
+from vin_jax.domains.bfs import (
     UNREACHABLE,
     distance_map,
     expert_labels,
@@ -16,46 +22,14 @@ from vin_jax.bfs import (
     optimal_actions,
     shortest_path,
 )
-from vin_jax.datasets import Dataset, DatasetConfig
+from vin_jax.domains.four_rooms import FourRoomsConfig, FourRoomsMap
+from vin_jax.domains.gridworld import GridMap, GridWorldConfig, observation
+from vin_jax.domains.moves import MOVE_NAMES, MOVES, NUM_MOVES, legal_moves, step
 from vin_jax.evaluation import Rollout, rollout
-from vin_jax.four_rooms import FourRoomsConfig, FourRoomsMap
-from vin_jax.gridworld import GridMap, GridWorldConfig, observation
-from vin_jax.moves import MOVE_NAMES, MOVES, NUM_MOVES, legal_moves, step
+from vin_jax.models.vin import VINConfig, VINOutput
 from vin_jax.training import TrainConfig
-from vin_jax.vin import VINConfig, VINOutput
 
-__version__ = "0.1.0"
-
-_SUBMODULES = (
-    "batching",
-    "bfs",
-    "block_maps",
-    "checkpoints",
-    "cnn",
-    "datasets",
-    "distributed",
-    "evaluation",
-    "four_rooms",
-    "four_rooms_options",
-    "gridworld",
-    "hierarchy",
-    "losses",
-    "models",
-    "moves",
-    "options",
-    "original_data",
-    "plotting",
-    "reactive_cnn",
-    "training",
-    "vin",
-)
-
-
-def __getattr__(name: str):
-    if name in _SUBMODULES:
-        return importlib.import_module(f"vin_jax.{name}")
-    raise AttributeError(f"module 'vin_jax' has no attribute {name!r}")
-
+__version__ = "0.2.0"
 
 __all__ = [
     "MOVES",
@@ -72,14 +46,20 @@ __all__ = [
     "TrainConfig",
     "VINConfig",
     "VINOutput",
+    "data",
     "distance_map",
+    "domains",
+    "evaluation",
     "expert_labels",
+    "hierarchy",
     "legal_moves",
+    "models",
     "multi_source_distance",
     "observation",
     "optimal_actions",
+    "options",
     "rollout",
     "shortest_path",
     "step",
-    *_SUBMODULES,
+    "training",
 ]

@@ -15,7 +15,7 @@ matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vin_jax.moves import MOVE_NAMES  # noqa: E402
+from vin_jax.domains.moves import MOVE_NAMES  # noqa: E402
 
 
 def _ax(ax, size=(4.5, 4)):

@@ -1,0 +1,344 @@
+"""Data and metrics of the Table 1 experiment (:mod:`experiments.vin_table1`).
+
+Data: the original training files regrouped so that one VIN pass serves every path to the same
+goal (:func:`group_by_goal`), a uniform subsample for the costly CNN (:func:`subsample`), dense
+BFS supervision for generated maps (:func:`densify`), 28x28 maps tiled from the 16x16 ones
+(:func:`tiled_maps`) or made of blocks (:func:`block_map_set`), and the test files as Datasets
+(:func:`test_dataset`). Metrics: :func:`score` (the original test_network.m's success and
+trajectory difference, and our strict BFS success) and the rollouts behind it.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax import evaluation, models
+from vin_jax.data import original as od
+from vin_jax.data.datasets import Dataset
+from vin_jax.domains import bfs, block_maps
+from vin_jax.domains.gridworld import observation
+from vin_jax.domains.moves import MOVES, step
+
+# ---------------------------------------------------------------------------------------------
+# Data.
+
+
+def select_samples(ds: Dataset, sel: np.ndarray, pair_of: np.ndarray | None = None) -> Dataset:
+    """The samples ``sel`` (in order) of ``ds``, regrouped into pairs by ``pair_of`` (one id per
+    selected sample, non-decreasing; default: their own pairs). Pairs keep their map, goal and
+    first selected sample's start; ``length`` is each pair's sample count."""
+    sel = np.asarray(sel)
+    old = np.asarray(ds.sample_pair)[sel]
+    pair_of = old if pair_of is None else np.asarray(pair_of)
+    uniq, first, new = np.unique(pair_of, return_index=True, return_inverse=True)
+    rep = old[first]  # a representative old pair of each new pair
+    take = lambda x, i: np.asarray(x)[i]  # noqa: E731
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=take(ds.pair_map, rep),
+        start=take(ds.position, sel[first]),
+        goal=take(ds.goal, rep),
+        length=np.bincount(new.reshape(-1), minlength=len(uniq)).astype(np.int32),
+        sample_pair=new.reshape(-1).astype(np.int32),
+        position=take(ds.position, sel),
+        label=take(ds.label, sel),
+        optimal=take(ds.optimal, sel),
+        distance=take(ds.distance, sel),
+    )
+
+
+def group_by_goal(ds: Dataset) -> Dataset:
+    """Merge the pairs that share (map, goal) into one: the same samples, one VIN pass for all.
+
+    (The original files hold ~7 paths to one goal per map; a VIN without the agent channel sees
+    the same input for each.)"""
+    key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
+    _, group = np.unique(key, axis=0, return_inverse=True)
+    group = group.reshape(-1)[np.asarray(ds.sample_pair)]
+    order = np.argsort(group, kind="stable")
+    return select_samples(ds, order, group[order])
+
+
+def subsample(ds: Dataset, n: int, seed: int) -> Dataset:
+    """At most ``n`` samples drawn uniformly (0: all), for the expensive CNN (sample mode)."""
+    if not n or ds.num_samples <= n:
+        return ds
+    sel = np.sort(np.random.default_rng([seed, 3]).choice(ds.num_samples, n, replace=False))
+    return select_samples(ds, sel)
+
+
+def densify(ds: Dataset) -> Dataset:
+    """One pair per (map, goal) of ``ds`` whose samples are every cell that can reach the goal,
+    labelled by our BFS expert (lowest-index optimal move) with the full optimal set."""
+    key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
+    uniq, first = np.unique(key, axis=0, return_index=True)
+    dist, opt = bfs.goal_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
+    g, r, c = np.nonzero((dist > 0) & (dist < bfs.UNREACHABLE))
+    optimal = opt[g, r, c]
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=uniq[:, 0].astype(np.int32),
+        start=np.asarray(ds.start)[first].astype(np.int32),
+        goal=uniq[:, 1:].astype(np.int32),
+        length=np.bincount(g, minlength=len(uniq)).astype(np.int32),
+        sample_pair=g.astype(np.int32),
+        position=np.stack([r, c], 1).astype(np.int32),
+        label=np.argmax(optimal, -1).astype(np.int32),
+        optimal=optimal,
+        distance=dist[g, r, c].astype(np.int32),
+    )
+
+
+def goal_paths(ds: Dataset, starts: int, seed: int) -> Dataset:
+    """One pair per (map, goal) of ``ds`` holding our BFS expert's paths from ``starts`` uniformly
+    random cells (with replacement, among those that reach the goal) to it, as the original files
+    hold ~7 paths per goal: one VIN pass scores them all. Paths in order, states in path order.
+    Only ``ds``'s maps and goals are read; a goal that no cell reaches is dropped."""
+    key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
+    uniq = np.unique(key, axis=0)
+    dist, opt = bfs.goal_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
+    reach = ((dist > 0) & (dist < bfs.UNREACHABLE)).reshape(len(uniq), -1)
+    keep = reach.any(1)
+    uniq, dist, opt, reach = uniq[keep], dist[keep], opt[keep], reach[keep]
+    labels = np.argmax(opt, -1)
+    n, h, w = dist.shape
+    pick = (np.random.default_rng([seed, 5]).random((n, starts)) * reach.sum(1)[:, None]).astype(
+        int
+    )
+    cum = np.cumsum(reach, 1)
+    flat = np.array([np.searchsorted(cum[i], pick[i] + 1) for i in range(n)])  # k-th reachable cell
+    group = np.repeat(np.arange(n), starts)
+    r, c = (x.reshape(-1) for x in np.unravel_index(flat, (h, w)))
+    rows = []  # (group, path, t, row, col)
+    for t in range(int(dist[group, r, c].max())):
+        d = dist[group, r, c]
+        on = np.flatnonzero(d > 0)
+        rows.append(np.stack([group[on], on, np.full(len(on), t), r[on], c[on]], 1))
+        a = labels[group, r, c]
+        r, c = np.where(d > 0, r + MOVES[a, 0], r), np.where(d > 0, c + MOVES[a, 1], c)
+    rows = np.concatenate(rows)
+    rows = rows[np.lexsort((rows[:, 2], rows[:, 1]))]  # path by path (paths are in group order)
+    g, pr, pc = rows[:, 0], rows[:, 3], rows[:, 4]
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=uniq[:, 0].astype(np.int32),
+        start=np.stack(np.unravel_index(flat[:, 0], (h, w)), 1).astype(np.int32),
+        goal=uniq[:, 1:].astype(np.int32),
+        length=np.bincount(g, minlength=n).astype(np.int32),
+        sample_pair=g.astype(np.int32),
+        position=np.stack([pr, pc], 1).astype(np.int32),
+        label=labels[g, pr, pc].astype(np.int32),
+        optimal=opt[g, pr, pc],
+        distance=dist[g, pr, pc].astype(np.int32),
+    )
+
+
+def tiled_maps(sources: np.ndarray, num_maps: int, size: int, seed: int) -> Dataset:
+    """``num_maps`` size x size maps with a wall ring whose inside is a 2 x 2 tiling of random
+    crops of ``sources`` (bool[M, n, n] maps with a ring, e.g. the original 16x16 training maps),
+    each crop randomly rotated and flipped, and one random free goal per map: maps with the
+    original's blob obstacles at sizes it has no training file for. Only maps, ``pair_map`` and
+    ``goal`` are set (no samples): feed it to :func:`goal_paths`."""
+    inner = size - 2
+    tile = (inner + 1) // 2
+    src = sources[:, 1:-1, 1:-1]
+    if tile > src.shape[1]:
+        raise ValueError(
+            f"size: a {size}x{size} map needs {tile}x{tile} crops of {src.shape[1:]} insides"
+        )
+    rng = np.random.default_rng([seed, 6])
+    maps = np.ones((num_maps, size, size), bool)
+    for i in range(num_maps):
+        quad = []
+        for m, (r0, c0), k, flip in zip(
+            rng.integers(0, len(src), 4),
+            rng.integers(0, src.shape[1] - tile + 1, (4, 2)),
+            rng.integers(0, 4, 4),
+            rng.integers(0, 2, 4),
+            strict=True,
+        ):
+            t = np.rot90(src[m, r0 : r0 + tile, c0 : c0 + tile], k)
+            quad.append(t[:, ::-1] if flip else t)
+        full = np.block([[quad[0], quad[1]], [quad[2], quad[3]]])
+        maps[i, 1:-1, 1:-1] = full[:inner, :inner]
+    free = ~maps.reshape(num_maps, -1)
+    pick = (rng.random(num_maps) * free.sum(1)).astype(int)
+    flat = np.array([np.searchsorted(np.cumsum(f), p + 1) for f, p in zip(free, pick, strict=True)])
+    goal = np.stack(np.unravel_index(flat, (size, size)), 1).astype(np.int32)
+    none = np.zeros(0, np.int32)
+    return Dataset(
+        obstacles=maps, pair_map=np.arange(num_maps, dtype=np.int32), start=goal, goal=goal,
+        length=np.zeros(num_maps, np.int32), sample_pair=none, position=np.zeros((0, 2), np.int32),
+        label=none, optimal=np.zeros((0, 8), bool), distance=none,
+    )  # fmt: skip
+
+
+def block_map_set(config: block_maps.BlockMapConfig, num_maps: int, seed: int) -> Dataset:
+    """``num_maps`` maps of rectangle and disc obstacles in a wall ring
+    (:func:`vin_jax.domains.block_maps.generate_block_maps`, map ``i`` from ``fold_in(key(seed), i)``),
+    each with the goal and start of :func:`vin_jax.domains.gridworld.sample_pair` (the goal has a legal
+    move, so some cell reaches it). Only maps, ``pair_map``, ``start`` and ``goal`` are set (no
+    samples): feed it to :func:`goal_paths` or :func:`densify`, as :func:`tiled_maps`."""
+    maps = block_maps.generate_block_maps(jax.random.key(seed), config, num_maps)
+    none = np.zeros(0, np.int32)
+    return Dataset(
+        obstacles=np.asarray(maps.obstacles), pair_map=np.arange(num_maps, dtype=np.int32),
+        start=np.asarray(maps.start, np.int32), goal=np.asarray(maps.goal, np.int32),
+        length=np.zeros(num_maps, np.int32), sample_pair=none, position=np.zeros((0, 2), np.int32),
+        label=none, optimal=np.zeros((0, 8), bool), distance=none,
+    )  # fmt: skip
+
+
+def test_dataset(test: od.TestSet) -> Dataset:
+    """The test instances as a Dataset: each demonstration's states, its moves as labels, our
+    BFS optimal sets and distances (for the per-state accuracy and prediction loss)."""
+    path, n = np.asarray(test.demo_path), np.asarray(test.demo_length)
+    mask = np.arange(path.shape[1] - 1)[None] < n[:, None]
+    pair, t = np.nonzero(mask)
+    pos, delta = path[pair, t], path[pair, t + 1] - path[pair, t]
+    label = np.argmax((MOVES[None] == delta[:, None]).all(-1), -1)
+    dist, opt = bfs.goal_maps(np.asarray(test.obstacles), np.asarray(test.goal))
+    return Dataset(
+        obstacles=np.asarray(test.obstacles),
+        pair_map=np.arange(len(n), dtype=np.int32),
+        start=np.asarray(test.start),
+        goal=np.asarray(test.goal),
+        length=n.astype(np.int32),
+        sample_pair=pair.astype(np.int32),
+        position=pos.astype(np.int32),
+        label=label.astype(np.int32),
+        optimal=opt[pair, pos[:, 0], pos[:, 1]],
+        distance=dist[pair, pos[:, 0], pos[:, 1]].astype(np.int32),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation.
+
+
+def score(steps, reached, demo_length, bfs_length) -> dict:
+    """Table 1's metrics from rollout outcomes (arrays [N]); see the module docstring."""
+    steps, reached = np.asarray(steps), np.asarray(reached, bool)
+    demo, short = np.asarray(demo_length), np.asarray(bfs_length)
+    success = reached & (steps <= 2 * demo + 1)
+    strict = reached & (steps <= short)
+
+    def mean(x):
+        return float(x.mean()) if x.size else float("nan")
+
+    return {
+        "instances": int(steps.size),
+        "success": mean(success),
+        "traj_diff": mean((steps - demo)[success]),
+        "traj_diff_bfs": mean((steps - short)[success]),
+        "strict_success": mean(strict),
+        "budget": "2 * (demo_length + 1) - 1 moves",
+    }
+
+
+def rollouts_early_exit(
+    apply_fn, params, obstacles, start, goal, budget, chunk: int = 64
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Greedy rollouts of a model with the agent channel, stopped as soon as every rollout of a
+    chunk is over: ``(steps, reached, hit)``, arrays [N].
+
+    A rollout ends at the goal, at a blocked move, after ``budget[i]`` moves, or when it revisits
+    a cell: the policy is a deterministic function of (map, cell, goal), so a revisit is a cycle
+    that never reaches the goal (the same outcome as running out the budget, much sooner). This
+    is what makes the per-step CNN affordable; the VIN uses one plan per instance instead."""
+    n = len(start)
+    order = np.argsort(budget, kind="stable")  # similar lengths share a chunk
+    steps, reached, hit = np.zeros(n, np.int32), np.zeros(n, bool), np.zeros(n, bool)
+    run = _early_exit_fn(apply_fn)
+    for i in range(0, n, chunk):
+        idx = order[i : i + chunk]
+        pad = np.concatenate([idx, np.repeat(idx[-1:], chunk - len(idx))])
+        out = run(
+            params, jnp.asarray(obstacles[pad]), jnp.asarray(start[pad], jnp.int32),
+            jnp.asarray(goal[pad], jnp.int32), jnp.asarray(budget[pad], jnp.int32),
+        )  # fmt: skip
+        for arr, o in zip((steps, reached, hit), out, strict=True):
+            arr[idx] = np.asarray(o)[: len(idx)]
+    return steps, reached, hit
+
+
+@functools.lru_cache(maxsize=16)
+def _early_exit_fn(apply_fn):
+    @jax.jit
+    def run(params, obstacles, start, goal, budget):
+        b = jnp.arange(start.shape[0])
+        visited = jnp.zeros(obstacles.shape, bool).at[b, start[:, 0], start[:, 1]].set(True)
+        zeros = jnp.zeros(start.shape[0], jnp.int32)
+        at_goal = jnp.all(start == goal, -1)
+        carry = (start, at_goal, zeros, at_goal, at_goal & False, visited)
+
+        def body(c):
+            pos, done, steps, reached, hit, visited = c
+            obs = jax.vmap(lambda o, p, g: observation(o, p, g, True))(obstacles, pos, goal)
+            action = jnp.argmax(apply_fn(params, obs, pos).logits[:, :8], -1)
+            new, blocked = jax.vmap(lambda o, p, a: step(o, p, a, True))(obstacles, pos, action)
+            active = ~done
+            moved = active & ~blocked
+            pos = jnp.where(moved[:, None], new, pos)
+            steps = steps + active
+            hit = hit | (active & blocked)
+            reached = reached | (moved & jnp.all(pos == goal, -1))
+            cycle = moved & visited[b, pos[:, 0], pos[:, 1]]
+            visited = visited.at[b, pos[:, 0], pos[:, 1]].set(True)
+            done = done | hit | reached | cycle | (steps >= budget)
+            return pos, done, steps, reached, hit, visited
+
+        _, _, steps, reached, hit, _ = jax.lax.while_loop(lambda c: ~c[1].all(), body, carry)
+        return steps, reached, hit
+
+    return run
+
+
+def evaluate_test(apply_fn, params, include_agent: bool, test: od.TestSet, idx=None) -> dict:
+    """Greedy rollouts of a model on the test instances ``idx`` (default all), scored by
+    :func:`score`: one plan per instance without the agent channel (vin_jax.evaluation), else
+    per-step rollouts with early exit (:func:`rollouts_early_exit`)."""
+    idx = np.arange(test.num_instances) if idx is None else np.asarray(idx)
+    get = lambda x: np.asarray(x)[idx]  # noqa: E731
+    demo, obstacles, start, goal = (
+        get(x) for x in (test.demo_length, test.obstacles, test.start, test.goal)
+    )
+    if include_agent:
+        steps, reached, hit = rollouts_early_exit(
+            apply_fn, params, obstacles, start, goal, 2 * demo + 1
+        )
+    else:
+        # Budget >= 2 * (demo + 1) (evaluate_rollouts gives 2 x length): room for 2 * demo + 1 moves.
+        m = evaluation.evaluate_rollouts(
+            apply_fn,
+            params,
+            False,
+            obstacles,
+            start,
+            goal,
+            demo + 1,
+            corner_cutting=True,
+            chunk=256,
+        )
+        steps, reached, hit = m.steps, m.reached, m.hit
+    out = score(steps, reached, demo, get(test.bfs_length))
+    out["hit_rate"] = float(np.mean(hit))
+    return out
+
+
+def evaluate(
+    params, model_config, test: od.TestSet, test_ds: Dataset | None, idx=None, state_idx=None
+) -> dict:
+    """Rollout metrics on ``idx`` and, with ``test_ds``, per-state accuracy and prediction loss
+    (the paper's "prediction loss": cross-entropy to the demonstrated move) on ``state_idx``."""
+    apply = models.apply_fn(model_config)
+    out = evaluate_test(apply, params, model_config.include_agent, test, idx)
+    if test_ds is not None:
+        sel = idx if state_idx is None else state_idx
+        out.update(evaluation.state_accuracy(params, model_config, test_ds, sel, chunk=512))
+        out["state_instances"] = test.num_instances if sel is None else len(sel)
+    return out

@@ -1,0 +1,332 @@
+"""The four-rooms hierarchy (paper sections 2.7-2.8, Figure 1): sub-controllers, metacontroller, rollout.
+
+- Sub-controllers: one VIN per option (3x3 kernels, 8 primitive moves, no agent channel), each
+  with its own parameters; the 9 parameter sets are stacked on a leading axis and vmapped. Each
+  plans on its option's window (:mod:`vin_jax.hierarchy.windows`: the goal channel marks the option's
+  targets, the obstacle channel everything outside its region); one forward pass gives its move
+  at every cell of the room. Their value kernels start as the true moves
+  (:func:`init_subcontrollers`), which makes them learn in a few epochs what a random start
+  needs dozens for (the goal option, with its point target, the most).
+- Metacontroller: a VIN over options only: 9 Q channels read directly as 9 logits, large
+  transition kernels (paper: 20 x 20 on 33 x 33, meant to reach a room's gaps from its cells; a
+  room is 15 cells wide, so 31 x 31 reaches all of them), attention at the agent's cell,
+  unavailable options masked. Its input is the 2-channel
+  observation (goal, obstacles): the SMDP expert's choice depends only on the cell, the walls and
+  the goal, so one pass gives the choice at every decision state. Its parameters are
+  ``vin.init``'s; :func:`meta_apply` equals ``vin.apply`` but runs large kernels' value iteration
+  with FFTs (:func:`vin_jax.models.fast_vi.fft_value_iteration`), ~20x faster than ``lax.conv`` on CPU.
+- :func:`hierarchical_rollout`: the metacontroller picks an available option, its sub-controller
+  moves until it terminates, repeat. An option terminates on one of its target cells (the paper:
+  "a state with maximal value", which for a trained sub-controller are its targets; here they are
+  read from the map, so a bad value image cannot end an option early), at the goal, or after
+  ``option_cap`` moves (counted).
+  The rollout ends at the goal, on a hit (a blocked move), when the agent leaves the running
+  option's region (``strayed``), when no option is available (``stuck``), or when the budget runs
+  out. A fixed-length ``lax.scan`` over primitive steps with done masks, vmappable.
+
+A :class:`Plan` holds everything a rollout reads (the metacontroller's logits and the
+sub-controllers' moves at every cell); :func:`learned_plan` and :func:`expert_plan` build one, and
+their fields can be mixed to test one learned level with the other exact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.domains import four_rooms as fr
+from vin_jax.domains.gridworld import observation
+from vin_jax.domains.moves import MOVES, step
+from vin_jax.hierarchy import options as fo
+from vin_jax.hierarchy import windows as hw
+from vin_jax.models import vin
+from vin_jax.models.fast_vi import fft_value_iteration  # noqa: F401  (part of this module's API)
+
+NUM_OPTIONS = fo.NUM_OPTIONS
+NEG = -1e9  # the logit of a masked option (finite: no NaN when everything is masked)
+
+
+def sub_config(size: int, k: int | None = None, l_h: int = 32, impl: str = "auto") -> vin.VINConfig:
+    """A sub-controller VIN for ``size x size`` maps; ``k`` default: room side + 4."""
+    return vin.VINConfig(
+        k=k if k is not None else size // 2 + 4,
+        l_h=l_h,
+        l_q=8,
+        num_actions=8,
+        kernel_size=3,
+        include_agent=False,
+        head="direct",
+        impl=impl,
+    )
+
+
+def meta_config(kernel_size: int = 20, k: int = 10, l_h: int = 32) -> vin.VINConfig:
+    """The metacontroller VIN: 9 options read directly from 9 Q channels."""
+    return vin.VINConfig(
+        k=k,
+        l_h=l_h,
+        l_q=NUM_OPTIONS,
+        num_actions=NUM_OPTIONS,
+        kernel_size=kernel_size,
+        include_agent=False,
+        head="direct",
+        impl="auto",
+    )
+
+
+def _check_meta(config: vin.VINConfig) -> None:
+    if not isinstance(config, vin.VINConfig):
+        raise ValueError(f"config: expected a vin.VINConfig, got {type(config).__name__}")
+    if config.num_actions != NUM_OPTIONS or config.resolved_head != "direct":
+        raise ValueError(
+            f"config: the metacontroller reads 9 Q channels as its logits (l_q = num_actions = 9, "
+            f"head 'direct'), got l_q={config.l_q}, num_actions={config.num_actions}, "
+            f"head={config.resolved_head!r}"
+        )
+    if config.include_agent or config.dilation != 1:
+        raise ValueError("config: the metacontroller takes no agent channel and no dilation")
+
+
+# ---------------------------------------------------------------------------------------------
+# Models.
+
+
+def meta_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOutput:
+    """The metacontroller on float32[B, H, W, 2] observations: ``vin.apply`` with FFT value
+    iteration for kernels over 7x7 (``logits`` are read at cell (0, 0): use ``policy_logits``)."""
+    _check_meta(config)
+    # impl "fast": fast_vi's stencils up to 7x7, its FFT value iteration for larger kernels.
+    fast = dataclasses.replace(config, impl="fast")
+    return vin.apply(params, obs, jnp.zeros((obs.shape[0], 2), jnp.int32), fast)
+
+
+SUB_INITS = ("moves", "random")
+
+
+def move_kernels(config: vin.VINConfig, discount: float = 0.9) -> jax.Array:
+    """float32[3, 3, 1, 8]: Q channel a reads ``discount x V`` at the cell that move a reaches."""
+    kernel = np.zeros((3, 3, 1, 8), np.float32)
+    for a, (dr, dc) in enumerate(MOVES.tolist()):
+        kernel[dr + 1, dc + 1, 0, a] = discount
+    return jnp.asarray(kernel)
+
+
+def init_subcontrollers(
+    key: jax.Array, config: vin.VINConfig, size: int, init: str = "moves"
+) -> dict:
+    """Nine stacked parameter sets (leading axis: the option) for ``size x size`` maps.
+
+    ``init``: "random" (``vin.init``), or "moves": the value kernels start as the true
+    deterministic moves, ``Q_a(s) = 0.9 V(s + move_a)`` (the paper's f_P "can simply encode the
+    deterministic movements"); the reward layers start random and everything is trained."""
+    if init not in SUB_INITS:
+        raise ValueError(f"init: expected one of {SUB_INITS}, got {init!r}")
+    if init == "moves" and (config.kernel_size != 3 or config.l_q != 8 or config.dilation != 1):
+        raise ValueError("init: 'moves' needs 3x3 undilated kernels with l_q = 8 (one per move)")
+    w = hw.window_size(size)
+    keys = jax.random.split(key, NUM_OPTIONS)
+    params = [vin.init(k, config, (w, w, 2)) for k in keys]
+    if init == "moves":
+        params = [dict(p, q_v=move_kernels(config)) for p in params]
+    return jax.tree.map(lambda *x: jnp.stack(x), *params)
+
+
+def sub_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOutput:
+    """The 9 sub-controllers on their windows: obs float32[9, B, w, w, 2] -> outputs [9, B, ...]."""
+    pos = jnp.zeros(obs.shape[1:2] + (2,), jnp.int32)
+    return jax.vmap(lambda p, o: vin.apply(p, o, pos, config))(params, obs)
+
+
+# ---------------------------------------------------------------------------------------------
+# Plans.
+
+
+class Plan(NamedTuple):
+    """What a hierarchical rollout reads on one map (add a leading batch axis under vmap).
+
+    Attributes:
+      meta_logits: float32[H, W, 9], the metacontroller's option logits at every cell.
+      sub_actions: int32[9, H, W], each sub-controller's move (-1 outside its region).
+      targets: bool[9, H, W], each option's termination cells.
+      available: bool[9, H, W], where each option may be started.
+      regions: bool[9, H, W], where each option may move.
+    """
+
+    meta_logits: jax.Array
+    sub_actions: jax.Array
+    targets: jax.Array
+    available: jax.Array
+    regions: jax.Array
+
+
+def sub_action_maps(params: dict, config: vin.VINConfig, fmap: fr.FourRoomsMap) -> jax.Array:
+    """int32[9, H, W]: each learned sub-controller's greedy move, -1 outside its region."""
+    win = hw.option_windows(fmap)
+    out = sub_apply(params, hw.sub_observation(win.obstacles, win.targets)[:, None], config)
+    act = jnp.where(win.obstacles, -1, jnp.argmax(out.policy_logits[:, 0], axis=-1))
+    return jax.vmap(lambda a, o: hw.paste(a, o, fmap.size, -1))(act.astype(jnp.int32), win.origin)
+
+
+def meta_logits_image(params: dict, config: vin.VINConfig, fmap: fr.FourRoomsMap) -> jax.Array:
+    """float32[H, W, 9]: the metacontroller's logits at every cell of ``fmap``."""
+    obs = observation(fmap.obstacles, fmap.goal, fmap.goal, False)[None]
+    return meta_apply(params, obs, config).policy_logits[0]
+
+
+def learned_plan(sub_params, sub_cfg, meta_params, meta_cfg, fmap: fr.FourRoomsMap) -> Plan:
+    """The plan of the learned sub-controllers and metacontroller on one map."""
+    model = fo.option_model(fmap)
+    return Plan(
+        meta_logits_image(meta_params, meta_cfg, fmap),
+        sub_action_maps(sub_params, sub_cfg, fmap),
+        model.targets,
+        model.available,
+        model.regions,
+    )
+
+
+def expert_plan(fmap: fr.FourRoomsMap, corner_cutting: bool = True) -> Plan:
+    """The exact plan: the SMDP expert's option (logit 1, others 0) and BFS sub-policies."""
+    model = fo.option_model(fmap, corner_cutting)
+    label = fo.smdp_values(fmap, corner_cutting, model).label
+    logits = jax.nn.one_hot(label, NUM_OPTIONS)  # label -1 (goal, walls): all zero
+    return Plan(logits, model.labels, model.targets, model.available, model.regions)
+
+
+# ---------------------------------------------------------------------------------------------
+# The rollout.
+
+
+class HierarchyRollout(NamedTuple):
+    """One hierarchical rollout over a budget of T primitive steps (batch axis under vmap).
+
+    Attributes:
+      positions: int32[T + 1, 2], the cell after each step; frozen after the end.
+      options: int32[T], the option running at each step; -1 after the end.
+      decisions: bool[T], a new option was chosen at this step (at ``positions[t]``).
+      steps: int32[], primitive moves taken.
+      reached: bool[], reached the goal (without a hit).
+      hit: bool[], a move was blocked (obstacle, edge, corner rule).
+      strayed: bool[], the agent left the running option's region (its sub-controller's failure).
+      stuck: bool[], no option was available at a decision state.
+      capped: int32[], options stopped by ``option_cap``.
+      num_decisions: int32[], options chosen.
+    """
+
+    positions: jax.Array
+    options: jax.Array
+    decisions: jax.Array
+    steps: jax.Array
+    reached: jax.Array
+    hit: jax.Array
+    strayed: jax.Array
+    stuck: jax.Array
+    capped: jax.Array
+    num_decisions: jax.Array
+
+
+def hierarchical_rollout(
+    plan: Plan,
+    obstacles: jax.Array,
+    start: jax.Array,
+    goal: jax.Array,
+    max_steps: int,
+    option_cap: int,
+    budget: jax.Array | None = None,
+    corner_cutting: bool = True,
+) -> HierarchyRollout:
+    """Run the hierarchy for at most ``max_steps`` (static) primitive moves, or ``budget`` (traced,
+    <= max_steps) if given; options stop after ``option_cap`` (static) moves."""
+    for name, v in (("max_steps", max_steps), ("option_cap", option_cap)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    budget = jnp.int32(max_steps) if budget is None else jnp.asarray(budget, jnp.int32)
+
+    def body(c, _):
+        pos, option, n_in, done = c["pos"], c["option"], c["n_in"], c["done"]
+        r, col = pos[0], pos[1]
+        choose = ~done & (option < 0)
+        avail = plan.available[:, r, col]
+        o_new = jnp.argmax(jnp.where(avail, plan.meta_logits[r, col], NEG)).astype(jnp.int32)
+        stuck = choose & ~avail.any()
+        option = jnp.where(choose, o_new, option)
+        n_in = jnp.where(choose, 0, n_in)
+        active = ~done & ~stuck
+        oc = jnp.maximum(option, 0)
+        new, blocked = step(obstacles, pos, plan.sub_actions[oc, r, col], corner_cutting)
+        hit = active & blocked
+        pos = jnp.where(active & ~blocked, new, pos)
+        at_goal = jnp.all(pos == goal)
+        strayed = active & ~hit & ~at_goal & ~plan.regions[oc, pos[0], pos[1]]
+        n_in = n_in + active.astype(jnp.int32)
+        steps = c["steps"] + active.astype(jnp.int32)
+        at_target = plan.targets[oc, pos[0], pos[1]]
+        capped = active & ~at_target & ~at_goal & (n_in >= option_cap)
+        ends = at_target | at_goal | capped
+        out = (pos, jnp.where(active, option, -1), choose & ~stuck)
+        new_c = dict(
+            pos=pos,
+            option=jnp.where(active & ends, -1, option),
+            n_in=n_in,
+            steps=steps,
+            done=done | stuck | hit | strayed | at_goal | (steps >= budget),
+            hit=c["hit"] | hit,
+            strayed=c["strayed"] | strayed,
+            stuck=c["stuck"] | stuck,
+            capped=c["capped"] + capped.astype(jnp.int32),
+            decisions=c["decisions"] + (choose & ~stuck).astype(jnp.int32),
+        )
+        return new_c, out
+
+    z = jnp.int32(0)
+    f = jnp.array(False)
+    init = dict(
+        pos=start,
+        option=jnp.int32(-1),
+        n_in=z,
+        steps=z,
+        done=jnp.all(start == goal) | (budget <= 0),
+        hit=f,
+        strayed=f,
+        stuck=f,
+        capped=z,
+        decisions=z,
+    )
+    c, (positions, options, decisions) = jax.lax.scan(body, init, None, length=max_steps)
+    reached = jnp.all(c["pos"] == goal) & ~c["hit"]
+    return HierarchyRollout(
+        jnp.concatenate([start[None], positions]),
+        options,
+        decisions,
+        c["steps"],
+        reached,
+        c["hit"],
+        c["strayed"],
+        c["stuck"],
+        c["capped"],
+        c["decisions"],
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("max_steps", "option_cap", "corner_cutting"))
+def batched_rollout(
+    plan: Plan,
+    maps: fr.FourRoomsMap,
+    budget: jax.Array,
+    max_steps: int,
+    option_cap: int,
+    corner_cutting: bool = True,
+) -> HierarchyRollout:
+    """:func:`hierarchical_rollout` vmapped over a batch of plans and maps (budget int32[B])."""
+    return jax.vmap(
+        lambda p, m, b: hierarchical_rollout(
+            p, m.obstacles, m.start, m.goal, max_steps, option_cap, b, corner_cutting
+        )
+    )(plan, maps, budget)

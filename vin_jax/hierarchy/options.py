@@ -1,0 +1,341 @@
+"""The 9 options of the four-rooms domain, their BFS sub-controllers, and the SMDP expert.
+
+Options (paper section 2.7), in a fixed order: for each room r = 1..4, "from room r, go to the
+nearest gap into its clockwise neighbour", then "... into its counter-clockwise neighbour"; option 8
+is "go to the goal" (0-based indices; the paper's 1-based "option 5: room 3 to the room 3 / room 4
+gap" is index 4 here)::
+
+    index  0    1    2    3    4    5    6    7    8
+    room   1    1    2    2    3    3    4    4    goal's room
+    to     2    4    3    1    4    2    1    3    the goal
+    via    s1   s4   s2   s1   s3   s2   s4   s3   -
+
+(``OPTION_ROOM``, ``OPTION_TARGET_ROOM``, ``OPTION_SEGMENT``; segments as in
+:mod:`vin_jax.domains.four_rooms`.)
+
+Per option o:
+
+- region: the cells the option may start in and move through: the cells of its room (room cells
+  plus the gaps of the room's two segments, see ``four_rooms.room_masks``). Option 8's room is the
+  goal's room. Each sub-controller's BFS is restricted to its region, so an option never wanders
+  through other rooms. (In this layout the restriction never lengthens a path: rooms are
+  obstacle-free rectangles and every target borders its room. It fixes what each sub-controller
+  sees and does.)
+- targets: the gap cells of its segment (option 8: the goal cell).
+- initiation: region minus targets (an option cannot start on one of its own targets, so every
+  option takes at least one step). A gap cell is in two rooms, so options of either room may start
+  there.
+- available: initiation, and the option has a target: a gap option is unavailable (everywhere) when
+  its segment has no gap; option 8 is available everywhere in the goal's room (the goal is a room
+  cell, so its room always reaches it) and nowhere else.
+- policy: the BFS expert toward the nearest target within the region (lowest-index optimal move,
+  as in :func:`vin_jax.domains.bfs.expert_labels`); it terminates on the first target cell it reaches (the
+  end of a shortest path to the nearest target: no earlier cell of the path is a target). Gap
+  options do not stop at the goal: the expert's option path never crosses the goal before its last
+  option, so a rollout that stops at the goal agrees with it.
+
+The SMDP expert plans over decision states (the start, the gap cells and the goal): each available
+option is an edge to its end cell with its primitive cost. Bellman-Ford with a fixed number of
+sweeps gives the option-level optimal cost-to-go; the expert's label is the first option of a
+cheapest option path, ties broken by the lowest option index. Every option costs >= 1, so following
+the labels strictly decreases the cost-to-go and reaches the goal.
+
+All functions are pure and jittable (``corner_cutting`` and ``num_iters`` are static); vmap over
+maps to batch.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.domains import bfs
+from vin_jax.domains.four_rooms import (
+    NUM_SEGMENTS,
+    ROOM_SEGMENTS,
+    SEGMENT_ROOMS,
+    FourRoomsMap,
+    check_map,
+    room_masks,
+    segment_cells,
+)
+from vin_jax.domains.moves import MOVES, shift
+
+UNREACHABLE = bfs.UNREACHABLE
+NUM_OPTIONS: int = 9
+GOAL_OPTION: int = 8
+# int32[9]: the room each option starts in (0 for the goal option: the goal's room).
+OPTION_ROOM: np.ndarray = np.array([1, 1, 2, 2, 3, 3, 4, 4, 0], np.int32)
+# int32[9]: the segment whose gaps are the option's targets (0 for the goal option).
+OPTION_SEGMENT: np.ndarray = np.append(ROOM_SEGMENTS.reshape(-1), 0).astype(np.int32)
+# int32[9]: the room the option leads into (0 for the goal option).
+OPTION_TARGET_ROOM: np.ndarray = np.array(
+    [
+        SEGMENT_ROOMS[s - 1][SEGMENT_ROOMS[s - 1] != r][0]
+        for r, s in zip(OPTION_ROOM[:-1], OPTION_SEGMENT[:-1], strict=True)
+    ]
+    + [0],
+    np.int32,
+)
+OPTION_NAMES: tuple[str, ...] = tuple(
+    f"room{r}->room{t}" for r, t in zip(OPTION_ROOM[:-1], OPTION_TARGET_ROOM[:-1], strict=True)
+) + ("goal",)
+for _a in (OPTION_ROOM, OPTION_SEGMENT, OPTION_TARGET_ROOM):
+    _a.setflags(write=False)
+
+
+def _goal_mask(fmap: FourRoomsMap) -> jax.Array:
+    h, w = fmap.obstacles.shape
+    return (jnp.arange(h)[:, None] == fmap.goal[0]) & (jnp.arange(w)[None, :] == fmap.goal[1])
+
+
+def option_regions(fmap: FourRoomsMap) -> jax.Array:
+    """bool[9, H, W]: where each option may start and move (its room's cells, gaps included)."""
+    check_map(fmap)
+    masks = room_masks(fmap)
+    goal_room = fmap.room[fmap.goal[0], fmap.goal[1]]
+    # A goal off the room cells (only in hand-made maps) gets a region of the goal alone.
+    goal_region = jnp.where(goal_room > 0, masks[jnp.maximum(goal_room - 1, 0)], _goal_mask(fmap))
+    return jnp.concatenate([masks[OPTION_ROOM[:-1] - 1], goal_region[None]])
+
+
+def option_targets(fmap: FourRoomsMap) -> jax.Array:
+    """bool[9, H, W]: each option's termination cells (its segment's gaps; option 8: the goal)."""
+    check_map(fmap)
+    segs = jnp.asarray(OPTION_SEGMENT[:-1])[:, None, None]
+    return jnp.concatenate([fmap.gap_segment[None] == segs, _goal_mask(fmap)[None]])
+
+
+def option_initiation(fmap: FourRoomsMap) -> jax.Array:
+    """bool[9, H, W]: the option's region minus its targets (regardless of availability)."""
+    return option_regions(fmap) & ~option_targets(fmap)
+
+
+def option_availability(fmap: FourRoomsMap) -> jax.Array:
+    """bool[9, H, W]: initiable there and the option has a target (its segment has a gap)."""
+    has_target = jnp.append(fmap.num_gaps[OPTION_SEGMENT[:-1] - 1] > 0, True)
+    return option_initiation(fmap) & has_target[:, None, None]
+
+
+def _check_position(position) -> jax.Array:
+    position = jnp.asarray(position)
+    if position.shape != (2,) or not jnp.issubdtype(position.dtype, jnp.integer):
+        raise ValueError(f"position: expected int (row, col) of shape (2,), got {position.shape}")
+    return position.astype(jnp.int32)
+
+
+def option_available(fmap: FourRoomsMap, position: jax.Array) -> jax.Array:
+    """bool[9]: which options may be started at ``position`` (int32[2]); all False on walls."""
+    position = _check_position(position)
+    return option_availability(fmap)[:, position[0], position[1]]
+
+
+class OptionModel(NamedTuple):
+    """Everything about the 9 options on one map (the leading axis of every array is the option).
+
+    Attributes:
+      regions, targets, initiation, available: bool[9, H, W], see the module docstring.
+      distance: int32[9, H, W], primitive steps to the option's nearest target within its region
+        (0 on targets; ``UNREACHABLE`` outside the region or when it has no target).
+      optimal: bool[9, H, W, 8], the sub-controller's optimal moves (``bfs.optimal_actions`` on the
+        region).
+      labels: int32[9, H, W], the sub-controller's move (lowest-index optimal move; -1 on targets
+        and outside the region): the option's policy.
+      end: int32[9, H, W, 2], where the option terminates when started there; -1 where unavailable.
+      cost: int32[9, H, W], its primitive steps (== distance); ``UNREACHABLE`` where unavailable.
+    """
+
+    regions: jax.Array
+    targets: jax.Array
+    initiation: jax.Array
+    available: jax.Array
+    distance: jax.Array
+    optimal: jax.Array
+    labels: jax.Array
+    end: jax.Array
+    cost: jax.Array
+
+
+def _follow_to_end(labels: jax.Array) -> jax.Array:
+    """int32[..., H, W, 2]: the cell reached by following ``labels`` (move ids) until a -1.
+
+    Sweeps ``end(p) <- end(p + move(label(p)))`` with edge-safe shifts (no gathers, which are
+    slow on CPU) until nothing changes: one sweep per step of the longest path. Labels must not
+    cycle (true of BFS labels, which strictly decrease the distance)."""
+    h, w = labels.shape[-2:]
+    flat = jnp.broadcast_to(jnp.arange(h * w, dtype=jnp.int32).reshape(h, w), labels.shape)
+
+    def sweep(end):
+        new = end
+        for a, (dr, dc) in enumerate(MOVES.tolist()):
+            new = jnp.where(labels == a, shift(end, dr, dc, -1), new)
+        return new
+
+    def body(carry):
+        end, _ = carry
+        new = sweep(end)
+        return new, jnp.any(new != end)
+
+    end = jax.lax.while_loop(lambda c: c[1], body, (flat, jnp.array(True)))[0]
+    return jnp.stack([end // w, end % w], axis=-1)
+
+
+def option_model(
+    fmap: FourRoomsMap, corner_cutting: bool = True, num_iters: int | None = None
+) -> OptionModel:
+    """The options' regions, targets, sub-controller experts and outcomes on one map.
+
+    ``num_iters``: static, passed to :func:`vin_jax.domains.bfs.multi_source_distance` (``None``: exact).
+    """
+    check_map(fmap)
+    regions = option_regions(fmap)
+    targets = option_targets(fmap)
+    initiation = regions & ~targets
+    outside = ~regions
+    distance = bfs.multi_source_distance(outside, targets, corner_cutting, num_iters)
+    optimal = bfs.optimal_actions(outside, distance, corner_cutting)
+    labels = bfs.expert_labels(optimal)
+    available = initiation & (distance < UNREACHABLE)
+    end = jnp.where(available[..., None], _follow_to_end(labels), -1)
+    cost = jnp.where(available, distance, UNREACHABLE)
+    return OptionModel(
+        regions, targets, initiation, available, distance, optimal, labels, end, cost
+    )
+
+
+def option_outcomes(fmap: FourRoomsMap, corner_cutting: bool = True) -> tuple[jax.Array, jax.Array]:
+    """``(end int32[9, H, W, 2], cost int32[9, H, W])``: where each option ends when started at
+    each cell, and its primitive steps; ``end = -1`` and ``cost = UNREACHABLE`` where it is not
+    available."""
+    model = option_model(fmap, corner_cutting)
+    return model.end, model.cost
+
+
+# ---------------------------------------------------------------------------------------------
+# The SMDP expert.
+
+
+class SMDPValues(NamedTuple):
+    """The option-level optimum from every cell taken as a decision state.
+
+    Attributes:
+      value: int32[H, W], the least primitive cost of an option path to the goal (0 at the goal;
+        ``UNREACHABLE`` on walls and where no option path exists).
+      label: int32[H, W], the first option of a cheapest path (lowest index among ties); -1 at the
+        goal and where ``value`` is ``UNREACHABLE``.
+      q: int32[9, H, W], the cost of starting with each option then following the expert
+        (``UNREACHABLE`` where unavailable or no path).
+    """
+
+    value: jax.Array
+    label: jax.Array
+    q: jax.Array
+
+
+class OptionPath(NamedTuple):
+    """The SMDP expert's option path from the start, padded to ``P = 4 L + 1`` options.
+
+    Attributes:
+      cells: int32[P + 1, 2], the decision cells: the start, then the end of each option; after
+        the goal (or once stuck), the last cell repeated.
+      options: int32[P], the option taken at ``cells[t]``; -1 after the last.
+      costs: int32[P], each option's primitive steps; 0 after the last.
+      length: int32[], the number of options (0 if start == goal); -1 if there is no option path.
+      cost: int32[], the total primitive cost (the option-level optimal cost); ``UNREACHABLE`` if
+        there is no option path.
+    """
+
+    cells: jax.Array
+    options: jax.Array
+    costs: jax.Array
+    length: jax.Array
+    cost: jax.Array
+
+
+def decision_states(fmap: FourRoomsMap) -> jax.Array:
+    """bool[H, W]: the SMDP's decision states: the start, the gap cells and the goal."""
+    check_map(fmap)
+    h, w = fmap.obstacles.shape
+    start = (jnp.arange(h)[:, None] == fmap.start[0]) & (jnp.arange(w)[None, :] == fmap.start[1])
+    return start | (fmap.gap_segment > 0) | _goal_mask(fmap)
+
+
+def _add(cost: jax.Array, value: jax.Array) -> jax.Array:
+    """cost + value without int32 overflow: ``UNREACHABLE`` if either is."""
+    return jnp.where((cost < UNREACHABLE) & (value < UNREACHABLE), cost + value, UNREACHABLE)
+
+
+def _node_values(fmap: FourRoomsMap, model: OptionModel) -> tuple[jax.Array, jax.Array]:
+    """Bellman-Ford over the gap cells and the goal: (node cells int32[M, 2], values int32[M]).
+
+    Nodes 0..4L-1 are the candidate gap cells (``segment_cells``, segment-major; closed ones
+    have no available option, so they stay ``UNREACHABLE`` and nothing ends on them); node 4L
+    is the goal."""
+    size = fmap.obstacles.shape[0]
+    gaps = segment_cells(size).reshape(-1, 2)
+    num_nodes = gaps.shape[0] + 1
+    gap_node = np.full((size, size), num_nodes - 1, np.int32)  # cells ending no option: ignored
+    gap_node[gaps[:, 0], gaps[:, 1]] = np.arange(num_nodes - 1)
+    cells = jnp.concatenate([jnp.asarray(gaps), fmap.goal[None]])
+    cost = model.cost[:, cells[:, 0], cells[:, 1]].T  # [M, 9]
+    end = jnp.maximum(model.end[:, cells[:, 0], cells[:, 1]], 0)  # [9, M, 2] -> node ids [M, 9]
+    at_goal = (end[..., 0] == fmap.goal[0]) & (end[..., 1] == fmap.goal[1])
+    end_node = jnp.where(at_goal, num_nodes - 1, jnp.asarray(gap_node)[end[..., 0], end[..., 1]]).T
+    is_goal = jnp.arange(num_nodes) == num_nodes - 1
+
+    def sweep(_, value):
+        best = _add(cost, value[end_node]).min(-1)
+        return jnp.where(is_goal, 0, best)
+
+    # An optimal option path visits each node at most once, so num_nodes sweeps converge.
+    init = jnp.where(is_goal, 0, UNREACHABLE).astype(jnp.int32)
+    return cells, jax.lax.fori_loop(0, num_nodes, sweep, init)
+
+
+def smdp_values(
+    fmap: FourRoomsMap, corner_cutting: bool = True, model: OptionModel | None = None
+) -> SMDPValues:
+    """The SMDP expert's cost-to-go and label from every cell (see :class:`SMDPValues`).
+
+    ``model``: a precomputed ``option_model(fmap, corner_cutting)`` to reuse (optional)."""
+    check_map(fmap)
+    if model is None:
+        model = option_model(fmap, corner_cutting)
+    cells, node_value = _node_values(fmap, model)
+    grid = jnp.full(fmap.obstacles.shape, UNREACHABLE, jnp.int32)
+    grid = grid.at[cells[:, 0], cells[:, 1]].min(node_value)  # closed gaps stay UNREACHABLE
+    end = jnp.maximum(model.end, 0)
+    q = _add(model.cost, grid[end[..., 0], end[..., 1]])
+    goal = _goal_mask(fmap)
+    value = jnp.where(goal, 0, q.min(0))
+    label = jnp.where(goal | (value >= UNREACHABLE), -1, jnp.argmin(q, axis=0)).astype(jnp.int32)
+    return SMDPValues(value.astype(jnp.int32), label, q)
+
+
+def smdp_expert(
+    fmap: FourRoomsMap, corner_cutting: bool = True, model: OptionModel | None = None
+) -> OptionPath:
+    """The SMDP expert's option path from ``fmap.start`` to the goal (see :class:`OptionPath`)."""
+    check_map(fmap)
+    if model is None:
+        model = option_model(fmap, corner_cutting)
+    values = smdp_values(fmap, corner_cutting, model)
+    max_options = NUM_SEGMENTS * ((fmap.obstacles.shape[0] - 3) // 2) + 1
+
+    def body(pos, _):
+        o = values.label[pos[0], pos[1]]
+        ok = o >= 0
+        oc = jnp.maximum(o, 0)
+        nxt = jnp.where(ok, model.end[oc, pos[0], pos[1]], pos)
+        cost = jnp.where(ok, model.cost[oc, pos[0], pos[1]], 0)
+        return nxt, (pos, jnp.where(ok, o, -1), cost)
+
+    last, (cells, options, costs) = jax.lax.scan(body, fmap.start, None, length=max_options)
+    cells = jnp.concatenate([cells, last[None]])
+    total = values.value[fmap.start[0], fmap.start[1]]
+    found = total < UNREACHABLE
+    length = jnp.where(found, (options >= 0).sum(), -1).astype(jnp.int32)
+    return OptionPath(cells, options, costs, length, total)

@@ -1,0 +1,7 @@
+"""Supervised imitation of the expert: the config, losses, batching, checkpoints, sharding and the
+one training loop every planner trains through."""
+
+from vin_jax.training.config import TrainConfig
+from vin_jax.training.loop import TrainResult, TrainState, make_optimizer, make_train_step, train
+
+__all__ = ["TrainConfig", "TrainResult", "TrainState", "make_optimizer", "make_train_step", "train"]

@@ -1,0 +1,99 @@
+"""Imitation losses of the BFS expert (paper section 2.8), for the two ways to feed a model.
+
+- ``sample`` mode (any model): a batch is B (state, expert action) samples; the observation is built
+  inside the loss from the map, the agent's cell and the goal (nothing image-sized is stored).
+- ``path`` mode (a VIN without the agent channel): a batch is B (start, goal) pairs; one forward pass
+  gives the policy at every cell, and the loss scores every state of each pair's shortest path.
+
+The batches are dicts of arrays made by :class:`vin_jax.training.batching.Batcher`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from vin_jax import models
+from vin_jax.domains.gridworld import observation
+from vin_jax.training.config import TrainConfig
+
+
+def action_loss(logits: jax.Array, label: jax.Array, optimal: jax.Array, kind: str) -> jax.Array:
+    """Per-sample loss: float32[...] from logits [..., A], label int32[...], optimal bool[..., A]."""
+    logp = jax.nn.log_softmax(logits, axis=-1)
+    if kind == "label":
+        return -jnp.take_along_axis(logp, jnp.maximum(label, 0)[..., None], axis=-1)[..., 0]
+    return -jax.nn.logsumexp(jnp.where(optimal, logp, -jnp.inf), axis=-1)
+
+
+def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """The mean of ``x`` over the entries where ``mask`` holds (0 if none does)."""
+    return jnp.sum(x * mask) / jnp.maximum(mask.sum(), 1)
+
+
+def masked_loss(
+    logits: jax.Array, label: jax.Array, optimal: jax.Array, mask: jax.Array, kind: str
+) -> tuple[jax.Array, jax.Array]:
+    """``(loss, accuracy)`` over the states where ``mask`` holds: the mean :func:`action_loss`
+    and the fraction whose greedy action is optimal. Shapes as :func:`action_loss`, mask bool[...]."""
+    per = action_loss(logits, label, optimal, kind)
+    return masked_mean(per, mask), masked_mean(greedy_is_optimal(logits, optimal), mask)
+
+
+def uses_path_mode(model_config) -> bool:
+    """Path mode: a VIN without the agent channel scores whole paths with one forward pass."""
+    return models.is_vin(model_config) and not model_config.include_agent
+
+
+def make_loss_fn(model_config, train_config: TrainConfig) -> Callable:
+    """``loss_fn(params, obstacles, batch, max_distance) -> (loss, accuracy)``, pure.
+
+    ``obstacles`` bool[M, H, W] are the training maps; ``batch`` is a dict of arrays indexing them
+    (see :class:`vin_jax.training.batching.Batcher`); states farther than ``max_distance`` from the goal are
+    masked out (the curriculum). ``accuracy`` is the fraction of scored states whose greedy action
+    is optimal."""
+    apply_fn = models.apply_fn(model_config)
+    include_agent = model_config.include_agent
+
+    if uses_path_mode(model_config):
+
+        def loss_fn(params, obstacles, batch, max_distance):
+            maps = obstacles[batch["map"]]
+            obs = jax.vmap(lambda o, g: observation(o, g, g, False))(maps, batch["goal"])
+            out = apply_fn(params, obs, batch["goal"])
+            b = jnp.arange(obs.shape[0])[:, None]
+            pos = batch["position"]
+            logits = out.policy_logits[b, pos[..., 0], pos[..., 1]]  # [B, L, A]
+            mask = batch["mask"] & (batch["distance"] <= max_distance)
+            return masked_loss(logits, batch["label"], batch["optimal"], mask, train_config.loss)
+
+        return loss_fn
+
+    def loss_fn(params, obstacles, batch, max_distance):
+        maps = obstacles[batch["map"]]
+        obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(
+            maps, batch["position"], batch["goal"]
+        )
+        out = apply_fn(params, obs, batch["position"])
+        mask = batch["distance"] <= max_distance
+        return masked_loss(out.logits, batch["label"], batch["optimal"], mask, train_config.loss)
+
+    return loss_fn
+
+
+def greedy_is_optimal(logits: jax.Array, optimal: jax.Array) -> jax.Array:
+    """Whether the greedy action is one of the optimal ones (ties in the set all count)."""
+    a = jnp.argmax(logits[..., : optimal.shape[-1]], axis=-1)
+    return jnp.take_along_axis(optimal, a[..., None], axis=-1)[..., 0].astype(jnp.float32)
+
+
+__all__ = [
+    "action_loss",
+    "greedy_is_optimal",
+    "make_loss_fn",
+    "masked_loss",
+    "masked_mean",
+    "uses_path_mode",
+]

@@ -131,16 +131,38 @@ def test_data_does_not_import_training():
     assert _layer_violations("data", ("vin_jax.training",)) == []
 
 
-def test_no_private_name_is_imported_across_packages():
+def test_no_private_name_is_imported_from_another_module():
     bad = []
     for m, path in _library_modules().items():
         for target, names, line in _imports(path):
             if not target.startswith("vin_jax"):
                 continue
             for n in names:
-                if n.startswith("_") and target.rsplit(".", 1)[0] != m.rsplit(".", 1)[0]:
+                if n.startswith("_") and not n.startswith("__"):
                     bad.append(f"{path.relative_to(ROOT)}:{line} imports {target}.{n}")
+        bad += _private_attribute_uses(path)
     assert bad == []
+
+
+def _private_attribute_uses(path: Path) -> list[str]:
+    """``alias._name`` where ``alias`` is a vin_jax module imported into this file."""
+    tree = ast.parse(path.read_text())
+    aliases = set()
+    mods = _library_modules()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("vin_jax"):
+            for a in node.names:
+                if f"{node.module}.{a.name}" in mods:
+                    aliases.add(a.asname or a.name)
+    return [
+        f"{path.relative_to(ROOT)}:{node.lineno} uses {node.value.id}.{node.attr}"
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Attribute)
+        and isinstance(node.value, ast.Name)
+        and node.value.id in aliases
+        and node.attr.startswith("_")
+        and not node.attr.startswith("__")
+    ]
 
 
 def test_experiments_and_benchmarks_import_only_the_public_surface():

@@ -28,10 +28,9 @@ import time
 import jax
 import numpy as np
 
+from vin_jax import DatasetConfig, GridWorldConfig
 from vin_jax.data import datasets
-from vin_jax.data.datasets import DatasetConfig
 from vin_jax.domains import bfs, gridworld
-from vin_jax.domains.gridworld import GridWorldConfig
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 

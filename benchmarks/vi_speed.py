@@ -48,11 +48,10 @@ import numpy as np
 import optax
 
 from benchmarks.vi_speed_report import line, plot, table, target_table
-from vin_jax.data.datasets import DatasetConfig, build_dataset
-from vin_jax.domains.gridworld import GridWorldConfig
-from vin_jax.models import fast_vi, vin
-from vin_jax.training.batching import Batcher
-from vin_jax.training.loop import TrainConfig, TrainState, make_optimizer, make_train_step
+from vin_jax import DatasetConfig, GridWorldConfig
+from vin_jax.data import datasets
+from vin_jax.models import plan_jit, vin
+from vin_jax.training import TrainConfig, TrainState, batching, make_optimizer, make_train_step
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 IMPLS = ("reference", "fast")
@@ -144,9 +143,9 @@ def measure_jax(case: Case, impl: str, mode: str, opts) -> dict:
         fn, args = plan, (params, obs, pos)
     else:
         fn, args = train, (params, opt.init(params), obs, pos, labels)
-    # Planning is jitted as the library's own planning code is (vin_jax.models.fast_vi.plan_jit), for
+    # Planning is jitted as the library's own planning code is (vin_jax.models.plan_jit), for
     # both impls; training steps with plain jax.jit, as vin_jax.training does.
-    jit = fast_vi.plan_jit if mode == "plan" else jax.jit
+    jit = plan_jit if mode == "plan" else jax.jit
     return compile_and_time(jit(fn), args, opts)
 
 
@@ -191,8 +190,10 @@ def path_batch(case: Case, seed: int = 0):
     """(obstacles bool[M, S, S], a path-mode batch of ``case.batch`` pairs, states in it)."""
     grid = GridWorldConfig(case.size, case.size, max_obstacles=case.size * case.size // 8)
     maps = max(1, case.batch // 4)
-    ds = build_dataset(jax.random.key(seed), DatasetConfig(grid, num_maps=maps, pairs_per_map=4))
-    batcher = Batcher(ds, True, TrainConfig(batch_size=case.batch, seed=seed))
+    ds = datasets.build_dataset(
+        jax.random.key(seed), DatasetConfig(grid, num_maps=maps, pairs_per_map=4)
+    )
+    batcher = batching.Batcher(ds, True, TrainConfig(batch_size=case.batch, seed=seed))
     batch, max_distance = batcher.batch(0, 0, 0, 1)
     return jnp.asarray(ds.obstacles), batch, max_distance, int(batch["mask"].sum())
 

@@ -4,19 +4,31 @@ Every field ``some_name`` becomes ``--some-name``; the type annotation picks the
 ``int``/``float``/``str``, ``bool`` (``true``/``false``, ``1``/``0``, ``yes``/``no``), ``X | None``
 (``none`` gives None), ``tuple[X, ...]`` (zero or more values; the config's own checks say where
 an empty tuple is refused). A flag not given keeps the preset's value. Every entry point also gets ``--preset``,
-``--out``, ``--resume`` and the multi-host flags of :mod:`vin_jax.training.distributed`, which are acted on
-here (``jax.distributed.initialize`` before any training).
+``--out``, ``--resume`` and the multi-host flags (:func:`add_distributed_flags`), which are acted on here
+(``jax.distributed.initialize`` before any training). :func:`setup_logging` sends the library's
+``logging`` records (level INFO) to stderr. Flags are never abbreviated; a value the config
+refuses is a usage error (exit 2) naming the flag, before any work; ``--debug`` shows the
+traceback of a runtime failure, which :func:`entry_point` otherwise prints as one line.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
+import inspect
+import logging
+import os
+import platform
+import re
+import shlex
+import sys
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from vin_jax.training import distributed
+import jax
 
 _SCALARS: dict[str, Callable[[str], Any]] = {"int": int, "float": float, "str": str}
 
@@ -43,22 +55,117 @@ def _scalar(type_str: str) -> Callable[[str], Any]:
     return lambda s: None if s.lower() == "none" else conv(s)
 
 
+def field_help(cls: type) -> dict[str, str]:
+    """Each field's help: the comment after it in ``cls``'s source (``name: type = x  # help``),
+    else its entry in an ``Attributes:`` docstring section."""
+    out: dict[str, str] = {}
+    try:
+        source = inspect.getsource(cls)
+    except (OSError, TypeError):
+        source = ""
+    names = {f.name for f in dataclasses.fields(cls)}
+    current = None
+    for line in source.splitlines():
+        m = re.match(r"\s+(\w+)\s*:\s*[^=#]+(?:=[^#]*)?(?:#\s*(.*))?$", line)
+        if m and m.group(1) in names:
+            current = m.group(1)
+            if m.group(2):
+                out[current] = m.group(2).strip()
+            continue
+        c = re.match(r"\s+#\s*(.*)$", line)  # a comment line continuing the previous field's
+        if c and current in out:
+            out[current] += " " + c.group(1).strip()
+        elif line.strip():
+            current = None
+    doc = inspect.getdoc(cls) or ""
+    if "Attributes:" in doc:
+        for m in re.finditer(r"^\s*(\w+):\s*(.+(?:\n\s{4,}.+)*)", doc.split("Attributes:", 1)[1], re.M):
+            if m.group(1) in names and m.group(1) not in out:
+                out[m.group(1)] = " ".join(m.group(2).split())
+    return out
+
+
+def _group_name(field: str, prefixes: Sequence[str]) -> str | None:
+    for p in prefixes:
+        if field.startswith(p + "_"):
+            return p
+    return None
+
+
 def add_config_flags(
-    parser: argparse.ArgumentParser, cls: type, choices: Mapping[str, Sequence] | None = None
+    parser: argparse.ArgumentParser,
+    cls: type,
+    choices: Mapping[str, Sequence] | None = None,
+    presets: Mapping[str, Any] | None = None,
 ) -> None:
-    """One flag per field of the dataclass ``cls``; ``choices`` restricts a field's values."""
+    """One flag per field of the dataclass ``cls``, with its help (:func:`field_help`) and each
+    preset's value; ``choices`` restricts a field's values. Fields that share a prefix (``cnn_``,
+    ``meta_``, ...) are grouped."""
     choices = choices or {}
-    for f in dataclasses.fields(cls):
-        flag = "--" + f.name.replace("_", "-")
+    helps = field_help(cls)
+    fields = dataclasses.fields(cls)
+    counts: dict[str, int] = {}
+    for f in fields:
+        if "_" in f.name:
+            counts[f.name.split("_")[0]] = counts.get(f.name.split("_")[0], 0) + 1
+    prefixes = [p for p, n in counts.items() if n >= 3]
+    groups: dict[str, Any] = {}
+    for f in fields:
+        g = _group_name(f.name, prefixes)
+        target = parser
+        if g is not None:
+            if g not in groups:
+                groups[g] = parser.add_argument_group(f"{g} options")
+            target = groups[g]
+        flag = _flag(f.name)
         t = str(f.type)
-        kw: dict[str, Any] = {"default": argparse.SUPPRESS, "dest": f.name}
+        text = helps.get(f.name, "")
+        if presets:
+            values = ", ".join(f"{k}: {_show(getattr(v, f.name))}" for k, v in presets.items())
+            text = f"{text} [{values}]" if text else f"[{values}]"
+        text = text.replace("%", "%%")  # argparse formats help strings with %
+        kw: dict[str, Any] = {"default": argparse.SUPPRESS, "dest": f.name, "help": text}
         if f.name in choices:
             kw["choices"] = list(choices[f.name])
         if t.startswith("tuple["):
             item = t[len("tuple[") :].split(",")[0].strip()
-            parser.add_argument(flag, nargs="*", type=_scalar(item), **kw)
+            target.add_argument(flag, nargs="*", type=_scalar(item), **kw)
         else:
-            parser.add_argument(flag, type=_scalar(t), **kw)
+            target.add_argument(flag, type=_scalar(t), **kw)
+
+
+def _flag(field: str) -> str:
+    return "--" + field.replace("_", "-")
+
+
+def apply_overrides(parser: argparse.ArgumentParser, preset: Any, overrides: dict[str, Any]):
+    """``preset`` with ``overrides`` applied; a value its checks refuse is a usage error (exit 2)
+    that names the flag that caused it (found by applying the given flags one at a time)."""
+    try:
+        return dataclasses.replace(preset, **overrides)
+    except (ValueError, TypeError) as e:
+        culprit = None
+        for name, value in overrides.items():
+            try:
+                dataclasses.replace(preset, **{name: value})
+            except (ValueError, TypeError):
+                culprit = name
+                break
+        message = str(e)
+        if culprit is not None:
+            head = message.split(":", 1)[0].strip()
+            if head == culprit:
+                message = message.split(":", 1)[1].strip()
+            elif head.isidentifier():  # an inner config's field: say which flag set it
+                message = f"{message} (from {_flag(culprit)} {_show(overrides[culprit])})"
+            parser.error(f"{_flag(culprit)}: {message}")
+        parser.error(message)
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, tuple):
+        return " ".join(str(v) for v in value)
+    return str(value)
 
 
 def config_overrides(args: argparse.Namespace, cls: type) -> dict[str, Any]:
@@ -69,6 +176,168 @@ def config_overrides(args: argparse.Namespace, cls: type) -> dict[str, Any]:
             v = getattr(args, f.name)
             out[f.name] = tuple(v) if isinstance(v, list) else v
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Multi-host start-up: JAX's own distributed runtime. On one host nothing is needed: training
+# shards each batch over all local devices. On a cluster, start the same command on every host
+# with --coordinator-address HOST:PORT --num-processes N --process-id I.
+
+
+def add_distributed_flags(parser: argparse.ArgumentParser) -> None:
+    """Add --coordinator-address, --num-processes and --process-id to ``parser``."""
+    g = parser.add_argument_group("multi-host (jax.distributed)")
+    g.add_argument("--coordinator-address", default=None, help="HOST:PORT of process 0")
+    g.add_argument("--num-processes", type=int, default=None, help="number of processes (hosts)")
+    g.add_argument("--process-id", type=int, default=None, help="this process's index")
+
+
+def initialize_distributed(args: argparse.Namespace) -> bool:
+    """Call ``jax.distributed.initialize`` when a coordinator is given; True if it was called.
+
+    Raises ValueError (naming the flag) for an incomplete or inconsistent set of flags."""
+    addr = getattr(args, "coordinator_address", None)
+    if addr is None:
+        if getattr(args, "num_processes", None) or getattr(args, "process_id", None) is not None:
+            raise ValueError("--num-processes/--process-id: need --coordinator-address as well")
+        return False
+    if args.num_processes is None or args.process_id is None:
+        raise ValueError("--coordinator-address: needs --num-processes and --process-id")
+    if not 0 <= args.process_id < args.num_processes:
+        raise ValueError(
+            f"--process-id: expected 0 <= id < {args.num_processes}, got {args.process_id}"
+        )
+    jax.distributed.initialize(addr, args.num_processes, args.process_id)
+    return True
+
+
+# ---------------------------------------------------------------------------------------------
+# Failures: a usage error before any work, one line for a runtime failure.
+
+
+def add_debug_flag(parser: argparse.ArgumentParser) -> None:
+    """``--debug`` (a failure's traceback) and ``--quiet`` (no progress lines)."""
+    parser.add_argument(
+        "--debug", action="store_true", help="on a failure, show the Python traceback"
+    )
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress lines (warnings and errors only)"
+    )
+
+
+def apply_quiet(args: argparse.Namespace) -> None:
+    if getattr(args, "quiet", False):
+        for name in LOGGERS:
+            logging.getLogger(name).setLevel(logging.WARNING)
+
+
+def check_out_folder(parser: argparse.ArgumentParser, out: Path) -> None:
+    """A usage error unless ``out`` is a folder that exists or can be created (checked without
+    creating it)."""
+    p = Path(out).absolute()
+    if p.exists() and not p.is_dir():
+        parser.error(f"--out: {out} exists and is not a folder")
+    parent = p
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        parser.error(f"--out: {out} cannot be created: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        parser.error(f"--out: {out} cannot be created: {parent} is not writable")
+
+
+def entry_point(main: Callable[[Sequence[str] | None], Any]) -> Callable:
+    """Wrap an experiment's ``main(argv)``: a runtime failure prints one line (what failed, and
+    what to do) and exits 1; ``--debug`` shows the traceback instead; Ctrl-C exits 130. Usage
+    errors (argparse, exit 2) pass through. A folder the failed run created and left empty is
+    removed."""
+
+    @functools.wraps(main)
+    def wrapped(argv: Sequence[str] | None = None):
+        args = sys.argv[1:] if argv is None else list(argv)
+        debug = "--debug" in args
+        before = _existing_out(args)
+        try:
+            return main(argv)
+        except KeyboardInterrupt:
+            print("interrupted; --resume continues from the last checkpoint", file=sys.stderr)
+            return 130
+        except Exception as e:
+            if debug:
+                raise
+            _remove_if_new_and_empty(args, before)
+            text = " ".join(str(e).split()) or type(e).__name__
+            print(f"error: {text}", file=sys.stderr)
+            print("(run again with --debug to see the traceback)", file=sys.stderr)
+            return 1
+
+    return wrapped
+
+
+def _out_arg(args: list[str]) -> Path | None:
+    for i, a in enumerate(args):
+        if a == "--out" and i + 1 < len(args):
+            return Path(args[i + 1])
+        if a.startswith("--out="):
+            return Path(a.split("=", 1)[1])
+    return None
+
+
+def _existing_out(args: list[str]) -> bool | None:
+    out = _out_arg(args)
+    return None if out is None else out.exists()
+
+
+def _remove_if_new_and_empty(args: list[str], existed: bool | None) -> None:
+    out = _out_arg(args)
+    if out is None or existed or not out.is_dir():
+        return
+    for folder in sorted((p for p in [out, *out.rglob("*")] if p.is_dir()), reverse=True):
+        try:
+            folder.rmdir()  # only empty folders; anything written stays
+        except OSError:
+            pass
+
+
+# ---------------------------------------------------------------------------------------------
+# Start-up and run metadata.
+
+
+LOGGERS = ("vin_jax", "experiments", "__main__")
+
+
+def setup_logging(level: int = logging.INFO) -> None:
+    """Log the library's and the experiments' records of ``level`` and above to stderr as plain
+    ``message`` lines (the library reports progress through :mod:`logging`); other packages'
+    (orbax, absl, jax) from WARNING up."""
+    logging.basicConfig(level=logging.WARNING, format="%(message)s", stream=sys.stderr, force=True)
+    for name in LOGGERS:
+        logging.getLogger(name).setLevel(level)
+
+
+def machine() -> str:
+    """The machine, for results files: architecture, processor, device kind, cores, devices."""
+    parts = (platform.machine(), platform.processor(), jax.devices()[0].device_kind)
+    return " ".join(x for x in parts if x) + (
+        f", {os.cpu_count()} cores, {jax.device_count()} device(s)"
+    )
+
+
+def run_metadata(command: str = "") -> dict:
+    """``command``, ``machine``, ``devices``, ``date`` (UTC) and ``jax`` of a results file."""
+    return {
+        "command": command,
+        "machine": machine(),
+        "devices": jax.device_count(),
+        "date": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+        "jax": jax.__version__,
+    }
+
+
+def command_line(module: str, argv: Sequence[str] | None) -> str:
+    """The shell command that ran ``python -m module`` with ``argv`` (default: ``sys.argv[1:]``)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return shlex.join(["python", "-m", module, *argv])
 
 
 def parse_experiment(
@@ -87,24 +356,32 @@ def parse_experiment(
     defaults to ``runs/<name>/<preset>``.
     """
     parser = argparse.ArgumentParser(
-        description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+        description=description,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        allow_abbrev=False,
     )
-    parser.add_argument("--preset", choices=sorted(presets), default="quick")
+    parser.add_argument(
+        "--preset",
+        choices=sorted(presets),
+        default="quick",
+        help="the settings the other flags start from (default: quick)",
+    )
     parser.add_argument(
         "--out", type=Path, default=None, help=f"output folder (runs/{name}/<preset>)"
     )
     parser.add_argument(
         "--resume", action="store_true", help="continue killed runs from checkpoints"
     )
-    add_config_flags(parser, cls, choices)
-    distributed.add_flags(parser)
+    add_debug_flag(parser)
+    add_config_flags(parser, cls, choices, presets)
+    add_distributed_flags(parser)
     args = parser.parse_args(argv)
+    exp = apply_overrides(parser, presets[args.preset], config_overrides(args, cls))
+    apply_quiet(args)
+    if args.out is not None:
+        check_out_folder(parser, args.out)
     try:
-        exp = dataclasses.replace(presets[args.preset], **config_overrides(args, cls))
-    except ValueError as e:
-        parser.error(str(e))
-    try:
-        distributed.initialize_from_args(args)
+        initialize_distributed(args)
     except ValueError as e:
         parser.error(str(e))
     return exp, args.out or Path("runs") / name / args.preset, args.resume

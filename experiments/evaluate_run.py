@@ -2,9 +2,10 @@
 
     python -m experiments.evaluate_run runs/gridworld/paper/vin8 [--test-maps 5000] [--pairs N]
 
-Reads the run's ``config.json`` (model, training and data configs), restores the latest orbax
-checkpoint, rebuilds (or loads from the cache) the same held-out test set, and writes
-``eval.json`` in the run folder: strict/loose success, success by path length, per-state accuracy.
+Reads the run folder back (:func:`vin_jax.restore_run`: the model, training and data configs and the
+latest checkpoint's parameters), rebuilds (or loads from the cache) the same held-out test set, and
+writes ``eval.json`` in the run folder: strict/loose success, success by path length, per-state
+accuracy.
 """
 
 from __future__ import annotations
@@ -14,50 +15,93 @@ import json
 import sys
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from vin_jax import evaluation, models, training
+import vin_jax
+from experiments import checks, cli
+from vin_jax import evaluation
 from vin_jax.data import datasets
-from vin_jax.training import checkpoints
+from vin_jax.data import io as data_io
 
 
-def restore_params(run_dir: Path):
-    """(params, model_config, full_config) of the latest checkpoint in ``run_dir``."""
-    cfg = json.loads((run_dir / "config.json").read_text())
-    model_cfg = models.config_from_dict(cfg["model"])
-    train_cfg = training.TrainConfig(**cfg["train"])
-    data_cfg = datasets.DatasetConfig.from_dict(cfg["data"])
-    g = data_cfg.grid
-    params = models.init(jax.random.key(0), model_cfg, (g.height, g.width))
-    opt = training.make_optimizer(train_cfg, 1)
-    template = training.TrainState(params, opt.init(params), jnp.int32(0))
-    manager = checkpoints.Manager(run_dir / "checkpoints", cfg)
-    state, epoch = manager.restore(template)
-    manager.close()
-    return state.params, model_cfg, cfg, epoch
+def evaluate_run(
+    run_dir: Path, test_maps: int | None = None, pairs: int | None = None, seed: int = 0
+) -> dict:
+    """Score the latest checkpoint of ``run_dir`` on its held-out test set; writes ``eval.json``.
+
+    ``test_maps``: held-out maps (default: as the training split); ``pairs``: a random subset of
+    that many test pairs (default: all)."""
+    for name, v in (("test_maps", test_maps), ("pairs", pairs)):
+        if v is not None and (not checks.is_int(v) or v < 1):
+            raise ValueError(f"{name}: expected an int >= 1 or None (all), got {v!r}")
+    run = vin_jax.restore_run(run_dir)
+    if "data" not in run.config:
+        raise ValueError(
+            f"run_dir: {run_dir}/config.json has no data config (not a grid-world run)"
+        )
+    data_cfg = datasets.DatasetConfig.from_dict(run.config["data"])
+    _, test = data_io.load_or_build(data_cfg, num_test_maps=test_maps, progress=True)
+    subset = None
+    if pairs is not None:
+        subset = np.sort(np.random.default_rng(seed).permutation(test.num_pairs)[:pairs])
+    out = evaluation.evaluate(
+        run.params, run.model_config, test, data_cfg.grid.corner_cutting, subset
+    )
+    out = {"run_dir": str(run_dir), "epoch": run.epoch, **out}
+    (Path(run_dir) / "eval.json").write_text(json.dumps(out, indent=2))
+    return out
 
 
-def main(argv=None) -> int:
+def check_run_dir(run_dir: Path) -> str | None:
+    """Why ``run_dir`` is not a grid-world variant run with a checkpoint (None if it is one);
+    reads only ``config.json``."""
+    err = checks.run_folder_error(run_dir)
+    if err:
+        return err
+    try:
+        config = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError) as e:
+        return f"run_dir: {run_dir}/config.json is not readable JSON ({e})"
+    if not isinstance(config, dict) or "data" not in config:
+        return (
+            f"run_dir: {run_dir}/config.json has no data config (not a grid-world run); expected "
+            "a variant folder written by experiments.gridworld (e.g. runs/gridworld/quick/vin8)"
+        )
+    if not (run_dir / "checkpoints").is_dir():
+        return f"run_dir: {run_dir} has no checkpoints folder (the run saved no epoch yet)"
+    return None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line: the run folder, ``--test-maps`` and ``--pairs``."""
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("run_dir", type=Path)
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        allow_abbrev=False,
+    )  # fmt: skip
     parser.add_argument(
-        "--test-maps", type=int, default=None, help="held-out maps (default: as train)"
+        "run_dir", type=Path, help="a variant folder, e.g. runs/gridworld/quick/vin8"
     )
-    parser.add_argument("--pairs", type=int, default=None, help="evaluate a random subset of pairs")
+    parser.add_argument(
+        "--test-maps", type=checks.count, default=None, help="held-out maps (default: as train)"
+    )
+    parser.add_argument(
+        "--pairs", type=checks.count, default=None, help="evaluate a random subset of pairs (>= 1)"
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse the flags, check the run folder (before any work), evaluate it, print the metrics."""
+    cli.setup_logging()
+    parser = build_parser()
     args = parser.parse_args(argv)
-    params, model_cfg, cfg, epoch = restore_params(args.run_dir)
-    data_cfg = datasets.DatasetConfig.from_dict(cfg["data"])
-    _, test = datasets.load_or_build(data_cfg, num_test_maps=args.test_maps, progress=True)
-    pairs = None
-    if args.pairs is not None:
-        pairs = np.sort(np.random.default_rng(0).permutation(test.num_pairs)[: args.pairs])
-    out = evaluation.evaluate(params, model_cfg, test, data_cfg.grid.corner_cutting, pairs)
-    out = {"run_dir": str(args.run_dir), "epoch": epoch, **out}
-    (args.run_dir / "eval.json").write_text(json.dumps(out, indent=2))
+    err = check_run_dir(args.run_dir)
+    if err:
+        parser.error(err)
+    try:
+        out = evaluate_run(args.run_dir, args.test_maps, args.pairs)
+    except (FileNotFoundError, ValueError) as e:
+        parser.error(str(e))
     print(json.dumps(out, indent=2))
     return 0
 

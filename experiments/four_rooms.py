@@ -2,6 +2,7 @@
 
     python -m experiments.four_rooms                     # quick preset (minutes on a laptop CPU)
     python -m experiments.four_rooms --preset paper      # 33x33, 5000 x 10 pairs, 20x20 kernels
+    python -m experiments.four_rooms --preset tiny       # about a minute: every step on 9x9 maps
     python -m experiments.four_rooms --meta-kernel 31 --meta-epochs 20 --resume
 
 Builds the data (:mod:`vin_jax.hierarchy.data`), trains the 9 sub-controllers (stacked, vmapped),
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
+import logging
 import sys
 import time
 from pathlib import Path
@@ -27,10 +28,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import cli
-from vin_jax import evaluation, plotting, training
+import vin_jax
+from experiments import checks, cli
+from vin_jax import plotting, training
 from vin_jax.domains import four_rooms as fr
-from vin_jax.domains.gridworld import observation
+from vin_jax.domains import gridworld
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd
 from vin_jax.hierarchy import evaluation as he
@@ -38,6 +40,9 @@ from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import train as ht
 from vin_jax.hierarchy import windows as hw
 from vin_jax.models import vin
+from vin_jax.training import config as training_config
+
+log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,37 +56,92 @@ class FourRoomsExperiment:
     pairs: int = 10  # (start, goal) pairs per layout (metacontroller, flat VIN, evaluation)
     sub_starts: int = 10  # starts per (layout, option) for the sub-controllers
     sub_k: int | None = None  # sub-controller VI iterations (None: room side + 4)
-    sub_l_h: int = 150
-    sub_epochs: int = 10
+    sub_l_h: int = 150  # sub-controller VINs' hidden channels
+    sub_epochs: int = 10  # sub-controller training epochs
     sub_batch_size: int = 16  # windows per option per step
-    sub_lr: float = 1e-2
+    sub_lr: float = 1e-2  # sub-controllers' learning rate
     sub_supervision: str = "cells"  # "cells" (the whole room) or "paths" (the BFS paths' states)
     sub_init: str = "moves"  # "moves" (value kernels start as the true moves) or "random"
     meta_kernel: int = 20  # the metacontroller's transition kernel (paper: 20 on 33x33)
     meta_k: int = 10  # metacontroller VI iterations
-    meta_l_h: int = 150
-    meta_epochs: int = 10
+    meta_l_h: int = 150  # metacontroller VIN's hidden channels
+    meta_epochs: int = 10  # metacontroller training epochs
     meta_batch_size: int = 16  # pairs per step
     meta_lr: float = 3e-3  # 1e-2 spikes: 20x20 kernels make the VI operator blow up
     meta_mask_loss: bool = True  # mask unavailable options out of the loss (always in rollouts)
     # "cells" (every cell that has an option path to the goal, labels computed once), "all"
     # (every decision state of a pair) or "path" (the expert's decision states: the paper's samples)
-    meta_states: str = "cells"
+    meta_states: str = "cells"  # the metacontroller's training states: path, all or cells
     # with "cells": weight of a cost-sensitive term, the expected relative regret of the chosen
     # option (hierarchy_train.meta_cells_loss_fn); None: imitation only
-    meta_regret_weight: float | None = None
+    meta_regret_weight: float | None = None  # weight of the cost-sensitive regret loss (cells only; none or 0: off)
     loss: str = "optimal_set"  # "optimal_set" or "label" (see training.TrainConfig)
     option_cap: int | None = None  # moves before an option is stopped (None: the room side x 2)
     flat: bool = True  # train the flat VIN baseline
     flat_k: int | None = None  # None: the paper's rule, floor(diagonal) + 1
-    flat_l_h: int = 150
-    flat_epochs: int = 30
-    flat_batch_size: int = 32
-    flat_lr: float = 3e-3
-    seed: int = 0
+    flat_l_h: int = 150  # the flat VIN baseline's hidden channels
+    flat_epochs: int = 30  # the flat VIN baseline's epochs
+    flat_batch_size: int = 32  # the flat VIN baseline's batch size
+    flat_lr: float = 3e-3  # the flat VIN baseline's learning rate
+    seed: int = 0  # the only source of randomness (data, init, shuffling)
     test_seed: int | None = None  # draw the test split from another seed (fresh held-out layouts)
-    pictures: bool = True
+    pictures: bool = True  # draw the plan, reward and value pictures
     impl: str = "auto"  # sub-controller / flat VIN implementation
+
+    def __post_init__(self) -> None:
+        """Check every field (a ValueError naming it); ``meta_regret_weight`` 0 means None (off)."""
+        checks.zero_is_none(self, "meta_regret_weight")
+        for name in ("size", "max_gaps"):
+            checks.integer(self, name, lo=0)
+        # odd size >= 7, max_gaps at most the segment length
+        rooms = lambda: fr.FourRoomsConfig(size=self.size, max_gaps=self.max_gaps)  # noqa: E731
+        checks.checked(self, rooms, {"size": "size", "max_gaps": "max_gaps"}, "size")
+        checks.one_of(self, "sub_supervision", ht.SUPERVISION)
+        checks.one_of(self, "sub_init", hier.SUB_INITS)
+        checks.one_of(self, "meta_states", ht.META_STATES)
+        checks.one_of(self, "loss", training_config.LOSSES)
+        checks.one_of(self, "impl", vin.IMPLS)
+        for name in ("maps", "test_maps", "pairs", "sub_starts", "sub_l_h", "sub_epochs"):
+            checks.integer(self, name)
+        for name in ("sub_batch_size", "meta_k", "meta_l_h", "meta_epochs", "meta_batch_size"):
+            checks.integer(self, name)
+        for name in ("flat_l_h", "flat_epochs", "flat_batch_size"):
+            checks.integer(self, name)
+        checks.integer(self, "meta_kernel")
+        if self.meta_kernel > self.size:  # the metacontroller plans on the whole map
+            raise ValueError(
+                f"meta_kernel: expected at most the map's side {self.size} (the kernel must fit "
+                f"the {self.size}x{self.size} map), got {self.meta_kernel}"
+            )
+        checks.integer(self, "sub_k", none="the room side + 4")
+        checks.integer(self, "option_cap", none="twice the room side")
+        checks.integer(self, "flat_k", none="the paper's rule")
+        checks.integer(self, "seed", lo=0)
+        checks.integer(self, "test_seed", lo=0, none="the train seed")
+        for name in ("sub_lr", "meta_lr", "flat_lr"):
+            checks.number(self, name)
+        checks.number(self, "meta_regret_weight", none="imitation only")
+        for name in ("meta_mask_loss", "flat", "pictures"):
+            checks.boolean(self, name)
+        if self.meta_regret_weight is not None and self.meta_states != "cells":
+            raise ValueError(
+                f"meta_regret_weight: needs meta_states 'cells', got {self.meta_states!r}"
+            )
+        for build, fields in (  # the library's own checks, under these fields' names
+            (
+                lambda: hier.sub_config(self.size, self.sub_k, self.sub_l_h, self.impl),
+                {"k": "sub_k", "l_h": "sub_l_h"},
+            ),
+            (
+                lambda: hier.meta_config(self.meta_kernel, self.meta_k, self.meta_l_h),
+                {"kernel_size": "meta_kernel", "k": "meta_k", "l_h": "meta_l_h"},
+            ),
+            (
+                lambda: vin.VINConfig(k=self.flat_k, l_h=self.flat_l_h, include_agent=False),
+                {"k": "flat_k", "l_h": "flat_l_h"},
+            ),
+        ):
+            checks.checked(self, build, fields, "size")
 
 
 PRESETS = {
@@ -96,6 +156,27 @@ PRESETS = {
         flat_epochs=8,
     ),
     "paper": FourRoomsExperiment(test_maps=5000, flat_epochs=30),
+    # Seconds on a CPU: every step of run() on 9x9 four-rooms maps (the tests run it end to end).
+    "tiny": FourRoomsExperiment(
+        size=9,
+        max_gaps=2,
+        maps=6,
+        test_maps=6,  # as maps: the two splits share one compiled data generator
+        pairs=2,
+        sub_starts=2,
+        sub_l_h=8,
+        sub_epochs=1,
+        sub_batch_size=4,
+        meta_kernel=5,
+        meta_k=3,
+        meta_l_h=8,
+        meta_epochs=1,
+        meta_batch_size=4,
+        flat_l_h=8,
+        flat_epochs=1,
+        flat_batch_size=4,
+        impl="reference",  # compiles faster than the fast paths
+    ),
 }
 
 
@@ -123,6 +204,7 @@ def configs(exp: FourRoomsExperiment):
 
 
 def option_cap(exp: FourRoomsExperiment) -> int:
+    """Moves before an option is stopped: ``option_cap``, default twice the room side."""
     return exp.option_cap or 2 * (exp.size // 2)
 
 
@@ -143,14 +225,13 @@ def pictures(sub_params, sub_cfg, meta_params, meta_cfg, test: hd.MetaData, cap,
     pos = np.asarray(ro.positions)[: steps + 1]
     bounds = np.flatnonzero(np.asarray(ro.decisions)[:steps])
     chosen = [fo.OPTION_NAMES[int(o)] for o in np.asarray(ro.options)[bounds]]
-    obs = observation(fmap.obstacles, fmap.goal, fmap.goal, False)[None]
-    out = hier.meta_apply(meta_params, obs, meta_cfg)
+    obs = gridworld.observation(fmap.obstacles, fmap.goal, fmap.goal, False)[None]
+    out = jax.jit(hier.meta_apply, static_argnums=2)(meta_params, obs, meta_cfg)
     marks = {"agent": start, "goal": goal}
     first = int(np.asarray(ro.options)[0]) if steps else fo.GOAL_OPTION
-    win = hw.option_windows(fmap)
-    sub_out = hier.sub_apply(
-        sub_params, hw.sub_observation(win.obstacles, win.targets)[:, None], sub_cfg
-    )
+    win = jax.jit(hw.option_windows)(fmap)
+    sub_obs = hw.sub_observation(win.obstacles, win.targets)[:, None]
+    sub_out = jax.jit(hier.sub_apply, static_argnums=2)(sub_params, sub_obs, sub_cfg)
     origin = np.asarray(win.origin[first])
     title = (
         f"hierarchical plan: {steps} moves (BFS {length}, option-level "
@@ -189,7 +270,7 @@ def pictures(sub_params, sub_cfg, meta_params, meta_cfg, test: hd.MetaData, cap,
     ]
 
 
-def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
+def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False, command: str = "") -> dict:
     """Build the data, train both levels and the flat VIN, evaluate, write results and pictures."""
     out_dir.mkdir(parents=True, exist_ok=True)
     rooms = fr.FourRoomsConfig(size=exp.size, max_gaps=exp.max_gaps)
@@ -198,20 +279,19 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
     data = hd.build(data_cfg, test_seed=exp.test_seed)
     data_s = time.perf_counter() - t0
     train, test = data.train, data.test
-    print(
-        f"data: {train.meta.path.num_pairs} train pairs, {test.meta.path.num_pairs} test "
-        f"pairs, sub-controller pairs per option {[d.num_pairs for d in train.sub.datasets]} "
-        f"({data_s:.0f}s)"
+    log.info(
+        "data: %d train pairs, %d test pairs, sub-controller pairs per option %s (%.0fs)",
+        train.meta.path.num_pairs,
+        test.meta.path.num_pairs,
+        [d.num_pairs for d in train.sub.datasets],
+        data_s,
     )
     (sub_cfg, sub_tc), (meta_cfg, meta_tc), (flat_cfg, flat_tc) = configs(exp)
     cap = option_cap(exp)
     extra = {"data": dataclasses.asdict(data_cfg)}
     results = {
+        **cli.run_metadata(command),
         "experiment": dataclasses.asdict(exp),
-        "machine": f"{platform.machine()} {platform.processor() or ''} "
-        f"{jax.devices()[0].device_kind}, shared with other jobs".strip(),
-        "date": time.strftime("%Y-%m-%d"),
-        "jax": jax.__version__,
         "data_seconds": data_s,
         "option_cap": cap,
     }
@@ -247,12 +327,12 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False) -> dict:
                          "meta_loss": [m["loss"] for m in meta.metrics]}  # fmt: skip
 
     if exp.flat:
-        t = time.perf_counter()
-        flat = training.train(flat_cfg, flat_tc, train.flat, test.flat, out_dir / "flat", resume,
-                              extra_config=extra)  # fmt: skip
-        results["train_seconds"]["flat"] = time.perf_counter() - t
-        results["flat"] = evaluation.evaluate(flat.params, flat_cfg, test.flat)
-        results["flat"]["k"] = flat_cfg.resolved_k(exp.size, exp.size)
+        flat = vin_jax.train_and_evaluate(
+            flat_cfg, flat_tc, train.flat, test.flat, run_dir=out_dir / "flat", resume=resume,
+            corner_cutting=rooms.corner_cutting, extra_config=extra,
+        )  # fmt: skip
+        results["train_seconds"]["flat"] = flat.train_seconds
+        results["flat"] = {**flat.final, "k": flat_cfg.resolved_k(exp.size, exp.size)}
         results["curves"]["flat_loss"] = [m["loss"] for m in flat.metrics]
 
     if exp.pictures:
@@ -268,6 +348,7 @@ def _pct(x) -> str:
 
 
 def summary_markdown(r: dict) -> str:
+    """The summary of ``results.json``: targets, hierarchical rollouts, the flat VIN."""
     exp = r["experiment"]
     h = r["hierarchy"]
     learned = h["learned"]
@@ -355,15 +436,27 @@ def summary_markdown(r: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def parse_args(argv=None) -> tuple[FourRoomsExperiment, Path, bool]:
+def parse_args(argv: list[str] | None = None) -> tuple[FourRoomsExperiment, Path, bool]:
     return cli.parse_experiment(
-        FourRoomsExperiment, PRESETS, argv, name="four_rooms", description=__doc__
+        FourRoomsExperiment,
+        PRESETS,
+        argv,
+        name="four_rooms",
+        description=__doc__,
+        choices={
+            "sub_supervision": ht.SUPERVISION,
+            "sub_init": hier.SUB_INITS,
+            "meta_states": ht.META_STATES,
+            "loss": training_config.LOSSES,
+            "impl": vin.IMPLS,
+        },
     )
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
+    cli.setup_logging()
     exp, out, resume = parse_args(argv)
-    run(exp, out, resume)
+    run(exp, out, resume, cli.command_line("experiments.four_rooms", argv))
     return 0
 
 

@@ -2,6 +2,7 @@
 
     python -m experiments.gridworld                      # quick preset (minutes on a laptop CPU)
     python -m experiments.gridworld --preset paper       # 20x20, 5000 x 10 pairs per split
+    python -m experiments.gridworld --preset tiny        # seconds: every step on 6x6 maps
     python -m experiments.gridworld --variants vin8 --k 30 --epochs 20 --resume
 
 Trains the paper's comparison (CNN baseline; VIN with A_bar = 8; VIN with a larger A_bar; each with and
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
+import logging
 import sys
 import time
 from pathlib import Path
@@ -23,12 +24,17 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from experiments import cli
-from vin_jax import evaluation, plotting, training
+import vin_jax
+from experiments import checks, cli
+from vin_jax import evaluation, models, plotting, training
 from vin_jax.data import datasets
+from vin_jax.data import io as data_io
 from vin_jax.domains import gridworld
 from vin_jax.models import cnn, vin
+from vin_jax.training import config as training_config
 from vin_jax.training import losses
+
+log = logging.getLogger(__name__)
 
 VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curriculum", "cnn_curriculum")
 
@@ -55,16 +61,16 @@ class GridworldExperiment:
     cnn_max_samples: int | None = None  # a fixed subset of the CNN's training samples (None: all)
     cnn_epoch_samples: int | None = None  # CNN states per epoch from a stream (None: a pass)
     batch_size: int = 128  # samples (VIN no_agent: pairs) per step
-    cnn_batch_size: int = 128
-    cnn_learning_rate: float = 1e-3  # the CNN's own learning rate (3e-3 made its loss spike)
+    cnn_batch_size: int = 128  # the CNN's samples per step
+    cnn_learning_rate: float = 1e-3  # the CNN's own learning rate
     cnn_eval_pairs: int = 200  # test pairs rolled out per CNN epoch (one forward per step: costly)
     cnn_final_eval_pairs: int | None = 1000  # test pairs of the CNN's final rollouts (None: all)
-    learning_rate: float = 3e-3
-    optimizer: str = "adam"
+    learning_rate: float = 3e-3  # the VINs' peak learning rate (cosine decay)
+    optimizer: str = "adam"  # adam or rmsprop
     loss: str = "label"  # "label" or "optimal_set"
-    seed: int = 0
+    seed: int = 0  # the only source of randomness (data, init, shuffling)
     eval_pairs: int = 1000  # test pairs rolled out after each epoch (the learning curve)
-    variants: tuple[str, ...] = (
+    variants: tuple[str, ...] = (  # the models to train (cnn, vin8, vin_large, with or without _curriculum)
         "cnn",
         "vin8",
         "vin8_curriculum",
@@ -72,34 +78,80 @@ class GridworldExperiment:
         "vin_large_curriculum",
     )
     generalise: tuple[int, ...] = (28, 40, 64)  # larger generated test maps for the trained vin8
-    generalise_maps: int = 500
-    pictures: bool = True
+    generalise_maps: int = 500  # maps per larger size for the generalisation test
+    pictures: bool = True  # draw the value, reward and plan pictures
     impl: str = "auto"  # VIN/CNN implementation ("reference", "fast", "auto")
 
+    def __post_init__(self) -> None:
+        """Check every field (a ValueError naming it); 0 means None for the "all" fields."""
+        checks.zero_is_none(self, "cnn_max_samples", "cnn_epoch_samples", "cnn_final_eval_pairs")
+        checks.subset(self, "variants", VARIANTS)
+        checks.one_of(self, "vin_input", VIN_INPUTS)
+        checks.one_of(self, "head_large", vin.HEADS)
+        checks.one_of(self, "optimizer", training_config.OPTIMIZERS)
+        checks.one_of(self, "loss", training_config.LOSSES)
+        checks.one_of(self, "impl", vin.IMPLS)
+        # 3: the models' 3x3 kernels must fit the map
+        checks.integer(self, "size", lo=3)
+        checks.integer(self, "max_obstacles", lo=0, hi=self.size * self.size - 2)
+        for name in ("maps", "test_maps", "pairs", "l_h", "l_q_large", "cnn_channels"):
+            checks.integer(self, name)
+        for name in ("cnn_mlp_hidden", "epochs", "cnn_epochs", "batch_size", "cnn_batch_size"):
+            checks.integer(self, name)
+        checks.integer(self, "generalise_maps")
+        checks.integer(self, "k", none="the paper's rule")
+        checks.integer(self, "cnn_k", none="as the VIN")
+        checks.integer(self, "cnn_max_samples", none="all")
+        checks.integer(self, "cnn_epoch_samples", none="one pass an epoch")
+        checks.integer(self, "cnn_final_eval_pairs", none="all")
+        for name in ("cnn_eval_pairs", "eval_pairs", "seed"):
+            checks.integer(self, name, lo=0)
+        checks.number(self, "learning_rate")
+        checks.number(self, "cnn_learning_rate")
+        checks.boolean(self, "pictures")
+        checks.integers(self, "generalise", lo=3, empty_ok=True, distinct=True)
+        if self.head_large == "direct" and self.l_q_large != 8:
+            raise ValueError(
+                f"head_large: 'direct' reads the 8 moves from Q and needs l_q_large = 8, "
+                f"got l_q_large={self.l_q_large}"
+            )
+        for s in self.generalise:  # the obstacle count, scaled with the area, must fit each map
+            scaled = scaled_obstacles(self, s)
+            if scaled > s * s - 2:
+                raise ValueError(
+                    f"generalise: {s}x{s} maps would get up to {scaled} obstacles (max_obstacles "
+                    f"scaled with the area), more than the {s * s - 2} they can hold"
+                )
+            grid = lambda s=s: generalise_grid(self, s)  # noqa: E731
+            checks.checked(self, grid, dict.fromkeys(_GRID_FIELDS, "generalise"), "generalise")
+        for variant in self.variants:  # the library's own checks, under this config's names
+            base = variant.removesuffix("_curriculum")
+            fields = _CNN_FIELDS if base == "cnn" else {"head": "head_large", "l_q": "l_q_large"}
+            checks.checked(self, lambda v=variant: model_configs(self, v), fields, "variants")
 
-PRESETS = {
-    "quick": GridworldExperiment(
-        size=12,
-        max_obstacles=20,
-        maps=1000,
-        test_maps=300,
-        pairs=5,
-        l_h=64,
-        epochs=12,
-        cnn_channels=64,
-        cnn_epochs=3,
-        cnn_max_samples=6000,
-        batch_size=64,
-        cnn_batch_size=64,
-        cnn_eval_pairs=150,
-        cnn_final_eval_pairs=500,
-        eval_pairs=300,
-        variants=("cnn", "vin8"),
-        generalise=(16, 20),
-        generalise_maps=200,
-    ),
-    "paper": GridworldExperiment(),
+
+VIN_INPUTS = ("no_agent", "agent")
+_GRID_FIELDS = ("height", "width", "max_obstacles")
+_CNN_FIELDS = {
+    "k": "cnn_k",
+    "channels": "cnn_channels",
+    "mlp_hidden": "cnn_mlp_hidden",
+    "batch_size": "cnn_batch_size",
+    "epochs": "cnn_epochs",
+    "learning_rate": "cnn_learning_rate",
+    "epoch_samples": "cnn_epoch_samples",
+    "eval_pairs": "cnn_eval_pairs",
 }
+
+
+def scaled_obstacles(exp: GridworldExperiment, size: int) -> int:
+    """``max_obstacles`` scaled from ``exp.size`` to ``size`` maps with the area."""
+    return int(round(exp.max_obstacles * size * size / (exp.size * exp.size)))
+
+
+def generalise_grid(exp: GridworldExperiment, size: int) -> gridworld.GridWorldConfig:
+    """The ``size`` x ``size`` generalisation maps: obstacles scaled with the area."""
+    return gridworld.GridWorldConfig(size, size, scaled_obstacles(exp, size))
 
 
 def model_configs(exp: GridworldExperiment, variant: str):
@@ -142,10 +194,57 @@ def model_configs(exp: GridworldExperiment, variant: str):
     return model, train
 
 
+PRESETS = {
+    "quick": GridworldExperiment(
+        size=12,
+        max_obstacles=20,
+        maps=1000,
+        test_maps=300,
+        pairs=5,
+        l_h=64,
+        epochs=12,
+        cnn_channels=64,
+        cnn_epochs=3,
+        cnn_max_samples=6000,
+        batch_size=64,
+        cnn_batch_size=64,
+        cnn_eval_pairs=150,
+        cnn_final_eval_pairs=500,
+        eval_pairs=300,
+        variants=("cnn", "vin8"),
+        generalise=(16, 20),
+        generalise_maps=200,
+    ),
+    "paper": GridworldExperiment(),
+    # Seconds on a CPU: every step of run() on 6x6 maps (the tests run it end to end).
+    "tiny": GridworldExperiment(
+        size=6,
+        max_obstacles=4,
+        maps=16,
+        test_maps=4,
+        pairs=2,
+        l_h=8,
+        epochs=2,
+        cnn_channels=4,
+        cnn_mlp_hidden=16,
+        cnn_epochs=1,
+        cnn_max_samples=40,
+        batch_size=8,
+        cnn_batch_size=8,
+        cnn_eval_pairs=4,
+        cnn_final_eval_pairs=8,
+        eval_pairs=8,
+        variants=("cnn", "vin8"),
+        generalise=(8,),
+        generalise_maps=4,
+        impl="reference",  # compiles faster than the fast paths
+    ),
+}
+
+
 def generalisation(params, model_cfg, exp: GridworldExperiment, size: int) -> dict:
     """Strict success of a trained VIN on freshly generated ``size`` x ``size`` maps (K scaled)."""
-    scale = size * size / (exp.size * exp.size)
-    grid = gridworld.GridWorldConfig(size, size, int(round(exp.max_obstacles * scale)))
+    grid = generalise_grid(exp, size)
     cfg = datasets.DatasetConfig(
         grid=grid,
         num_maps=exp.generalise_maps,
@@ -160,8 +259,6 @@ def generalisation(params, model_cfg, exp: GridworldExperiment, size: int) -> di
 
 def pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str) -> list[Path]:
     """Figures 3, 6, 7, 8 and the kernels, for the longest test pair."""
-    from vin_jax import evaluation, models
-
     i = int(np.argmax(np.asarray(test.length)))
     obstacles = np.asarray(test.obstacles)[int(test.pair_map[i])]
     start, goal = np.asarray(test.start[i]), np.asarray(test.goal[i])
@@ -205,7 +302,7 @@ def pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str
     return paths
 
 
-def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
+def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False, command: str = "") -> dict:
     """Build the data, train and evaluate every variant, write results and pictures."""
     out_dir.mkdir(parents=True, exist_ok=True)
     grid = gridworld.GridWorldConfig(exp.size, exp.size, exp.max_obstacles)
@@ -213,18 +310,18 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
         grid=grid, num_maps=exp.maps, pairs_per_map=exp.pairs, seed=exp.seed
     )
     t0 = time.perf_counter()
-    train_ds, test_ds = datasets.load_or_build(data_cfg, num_test_maps=exp.test_maps, progress=True)
+    train_ds, test_ds = data_io.load_or_build(data_cfg, num_test_maps=exp.test_maps, progress=True)
     data_s = time.perf_counter() - t0
-    print(
-        f"data: {train_ds.num_samples} train samples, {test_ds.num_pairs} test pairs ({data_s:.1f}s)"
+    log.info(
+        "data: %d train samples, %d test pairs (%.1fs)",
+        train_ds.num_samples,
+        test_ds.num_pairs,
+        data_s,
     )
 
     results = {
+        **cli.run_metadata(command),
         "experiment": dataclasses.asdict(exp),
-        "machine": f"{platform.machine()} {platform.processor() or ''} {jax.devices()[0].device_kind}".strip(),
-        "devices": jax.device_count(),
-        "date": time.strftime("%Y-%m-%d"),
-        "jax": jax.__version__,
         "data": {"train": datasets.summary(train_ds), "test": datasets.summary(test_ds)},
         "variants": {},
     }
@@ -232,11 +329,14 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
     for variant in exp.variants:
         model_cfg, train_cfg = model_configs(exp, variant)
         ds = train_ds
+        final_pairs = None
         if variant.startswith("cnn"):
             ds = datasets.subsample_pairs(train_ds, exp.cnn_max_samples, exp.seed)
-        print(f"== {variant}: {type(model_cfg).__name__} {ds.num_samples} samples")
-        t = time.perf_counter()
-        res = training.train(
+            final_pairs = vin_jax.runs.pair_subset(
+                test_ds.num_pairs, exp.cnn_final_eval_pairs, exp.seed
+            )
+        log.info("== %s: %s %d samples", variant, type(model_cfg).__name__, ds.num_samples)
+        res = vin_jax.train_and_evaluate(
             model_cfg,
             train_cfg,
             ds,
@@ -244,38 +344,12 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
             run_dir=out_dir / variant,
             resume=resume,
             corner_cutting=grid.corner_cutting,
+            final_pairs=final_pairs,
             extra_config={"data": data_cfg.to_dict(), "train_samples": ds.num_samples},
         )
-        train_s = time.perf_counter() - t
-        final_pairs = None
-        if variant.startswith("cnn") and exp.cnn_final_eval_pairs is not None:
-            rng = np.random.default_rng([exp.seed, 4])
-            final_pairs = np.sort(rng.permutation(test_ds.num_pairs)[: exp.cnn_final_eval_pairs])
-        final = evaluation.evaluate(
-            res.params, model_cfg, test_ds, grid.corner_cutting, final_pairs
-        )
-        total_states = sum(m["samples_per_second"] * m["epoch_seconds"] for m in res.metrics)
-        results["variants"][variant] = {
-            "final": final,
-            "train_seconds": train_s,
-            "epochs": train_cfg.epochs,
-            "train_samples": ds.num_samples,
-            "steps_per_second_last_epoch": res.metrics[-1]["samples_per_second"]
-            / train_cfg.batch_size
-            if res.metrics
-            else None,
-            # In path mode a "sample" is a pair whose whole path is scored: count states.
-            "samples_per_second_mean": total_states
-            / max(sum(m["epoch_seconds"] for m in res.metrics), 1e-9)
-            * (ds.num_samples / ds.num_pairs if losses.uses_path_mode(model_cfg) else 1.0),
-            "curve_strict": [m.get("strict_success") for m in res.metrics],
-        }
+        results["variants"][variant] = variant_row(res, train_cfg, ds, model_cfg)
         curves[variant] = [m.get("strict_success", np.nan) for m in res.metrics]
         trained[variant] = (res.params, model_cfg)
-        print(
-            f"   {variant}: strict {final['strict_success']:.4f} loose {final['loose_success']:.4f} "
-            f"({train_s:.0f}s)"
-        )
 
     if "vin8" in trained and exp.generalise:
         params, cfg = trained["vin8"]
@@ -299,7 +373,27 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False) -> dict:
     return results
 
 
+def variant_row(res: vin_jax.RunResult, train_cfg, ds: datasets.Dataset, model_cfg) -> dict:
+    """One variant's entry of ``results.json``: the final metrics, timing and its curve."""
+    epoch_s = sum(m["epoch_seconds"] for m in res.metrics)
+    total = sum(m["samples_per_second"] * m["epoch_seconds"] for m in res.metrics)
+    # In path mode a "sample" is a pair whose whole path is scored: count states.
+    per_sample = ds.num_samples / ds.num_pairs if losses.uses_path_mode(model_cfg) else 1.0
+    return {
+        "final": res.final,
+        "train_seconds": res.train_seconds,
+        "epochs": train_cfg.epochs,
+        "train_samples": ds.num_samples,
+        "steps_per_second_last_epoch": res.metrics[-1]["samples_per_second"] / train_cfg.batch_size
+        if res.metrics
+        else None,
+        "samples_per_second_mean": total / max(epoch_s, 1e-9) * per_sample,
+        "curve_strict": [m.get("strict_success") for m in res.metrics],
+    }
+
+
 def summary_markdown(results: dict) -> str:
+    """The summary table of ``results.json`` (one row per variant, the generalisation)."""
     exp = results["experiment"]
     lines = [
         f"# Grid world {exp['size']}x{exp['size']}: {exp['maps']}x{exp['pairs']} train pairs, "
@@ -328,20 +422,28 @@ def summary_markdown(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def parse_args(argv=None) -> tuple[GridworldExperiment, Path, bool]:
+def parse_args(argv: list[str] | None = None) -> tuple[GridworldExperiment, Path, bool]:
     return cli.parse_experiment(
         GridworldExperiment,
         PRESETS,
         argv,
         name="gridworld",
         description=__doc__,
-        choices={"variants": VARIANTS},
+        choices={
+            "variants": VARIANTS,
+            "vin_input": VIN_INPUTS,
+            "head_large": vin.HEADS,
+            "optimizer": training_config.OPTIMIZERS,
+            "loss": training_config.LOSSES,
+            "impl": vin.IMPLS,
+        },
     )
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
+    cli.setup_logging()
     exp, out, resume = parse_args(argv)
-    run(exp, out, resume)
+    run(exp, out, resume, cli.command_line("experiments.gridworld", argv))
     return 0
 
 

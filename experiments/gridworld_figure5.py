@@ -21,7 +21,9 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+from matplotlib.backend_bases import FigureCanvasBase
 
+from experiments import checks, cli
 from vin_jax import plotting
 
 
@@ -77,6 +79,7 @@ def load_run(run_dir: str | Path) -> Curve:
 
 
 def figure(curves: list[Curve], expanding_mean: bool = False, title: str = "", log_x: bool = True):
+    """Figure 5: each curve's test strict success against passes over the training states."""
     labels = [f"{c.label} [{c.eval_pairs} test pairs]" for c in curves]
     if len(set(labels)) != len(labels):
         labels = [f"{lab} ({i + 1})" for i, lab in enumerate(labels)]
@@ -96,8 +99,21 @@ def figure(curves: list[Curve], expanding_mean: bool = False, title: str = "", l
     return fig
 
 
-def main(argv=None) -> list[Curve]:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def check_out(out: Path) -> str | None:
+    """Why ``--out`` cannot be written as a figure (None if it can): an image suffix matplotlib
+    writes, not an existing folder."""
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if out.is_dir():
+        return f"--out: {out} is a folder; expected an image file such as {out / 'figure5.png'}"
+    if out.suffix.lstrip(".").lower() not in formats:
+        return f"--out: expected a file ending in one of {sorted(formats)}, got {str(out)!r}"
+    return None
+
+
+def main(argv: list[str] | None = None) -> list[Curve]:
+    """Parse the flags, draw the figure from the run folders, write it; returns the curves."""
+    cli.setup_logging()
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False)
     p.add_argument("runs", nargs="+", help="variant run folders (config.json + metrics.jsonl)")
     p.add_argument("--out", default="runs/gridworld/figure5.png", help="the PNG to write")
     p.add_argument("--expanding-mean", action="store_true", help="the paper's expanding mean")
@@ -107,7 +123,18 @@ def main(argv=None) -> list[Curve]:
         help="passes on a log scale (CNN epochs are a fraction of a pass)",
     )  # fmt: skip
     opts = p.parse_args(argv)
-    curves = [load_run(r) for r in opts.runs]
+    err = check_out(Path(opts.out))
+    if err:
+        p.error(err)
+    curves = []
+    for r in opts.runs:  # every folder read (small files) before anything is drawn
+        err = checks.run_folder_error(Path(r), ("config.json", "metrics.jsonl"))
+        if err:
+            p.error(err)
+        try:
+            curves.append(load_run(r))
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            p.error(f"run_dir: {r}: {e}" if not str(e).startswith("run_dir:") else str(e))
     path = plotting.save(figure(curves, opts.expanding_mean, opts.title, opts.log_x), opts.out)
     for c in curves:
         print(

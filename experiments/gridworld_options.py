@@ -2,6 +2,7 @@
 
     python -m experiments.gridworld_options                    # quick preset (minutes on a CPU)
     python -m experiments.gridworld_options --preset paper     # 20x20, 5000 x 10 pairs per split
+    python -m experiments.gridworld_options --preset tiny      # seconds: every step on 6x6 maps
     python -m experiments.gridworld_options --kernels 5x5 --k 12 --epochs 20 --sweep-k 6 12 29
 
 A VIN with >= 24 Q channels (8 moves, 16 length-2 options: :mod:`vin_jax.options.grid_options`) imitates the
@@ -21,25 +22,25 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import platform
-import shlex
+import logging
 import sys
 import time
 from pathlib import Path
 
-import jax
-import numpy as np
-
-from experiments import cli
+import vin_jax
+from experiments import checks, cli
 from experiments import gridworld_options_report as report
-from vin_jax import training
+from vin_jax import evaluation, training
 from vin_jax.data import datasets
+from vin_jax.data import io as data_io
 from vin_jax.domains import gridworld
 from vin_jax.models import vin
 from vin_jax.options import data as option_data
 from vin_jax.options import grid_options as options
 from vin_jax.options import rollout as option_rollout
+from vin_jax.training import config as training_config
+
+log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,32 +57,91 @@ class OptionsExperiment:
     l_h: int = 150  # VIN hidden channels
     l_q: int = 24  # A_bar, Q channels (>= 24; head "direct" at 24, else "linear")
     vin_input: str = "no_agent"  # "no_agent" (2 channels, one pass per path) or "agent"
-    epochs: int = 30
+    epochs: int = 30  # epochs of each kernel variant
     batch_size: int = 128  # pairs per step ("no_agent") or samples per step ("agent")
-    learning_rate: float = 3e-3
-    optimizer: str = "adam"
+    learning_rate: float = 3e-3  # peak learning rate (cosine decay)
+    optimizer: str = "adam"  # adam or rmsprop
     loss: str = "label"  # "label" or "optimal_set"
-    curriculum: bool = False
-    seed: int = 0
+    curriculum: bool = False  # grow the training states' distance to the goal over the run
+    seed: int = 0  # the only source of randomness (data, init, shuffling)
     eval_pairs: int = 1000  # test pairs scored after each epoch (the learning curves)
     final_pairs: int | None = None  # test pairs of the final table (None: all)
     sweep_k: tuple[int, ...] = ()  # K values of the flat-vs-options sweep (empty: no sweep)
     sweep_kernel: str = "5x5"  # the metacontroller's kernel in the sweep
     sweep_epochs: int | None = None  # epochs of each sweep run (None: epochs)
-    pictures: bool = True
+    pictures: bool = True  # draw the Figure 9-10 curves and the value images
     impl: str = "auto"  # VIN implementation ("reference", "fast", "auto": fast where supported)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
+        """Check every field (a ValueError naming it); ``final_pairs`` 0 means None (all)."""
+        checks.zero_is_none(self, "final_pairs")
         known = tuple(options.KERNEL_VARIANTS)
-        for name, values in (("kernels", self.kernels), ("sweep_kernel", (self.sweep_kernel,))):
-            if not values or any(v not in known for v in values):
-                raise ValueError(f"{name}: expected kernels from {known}, got {values!r}")
-        if self.l_q < options.NUM_ACTIONS:
-            raise ValueError(f"l_q: expected >= {options.NUM_ACTIONS}, got {self.l_q}")
-        if self.vin_input not in ("no_agent", "agent"):
-            raise ValueError(f"vin_input: expected 'no_agent' or 'agent', got {self.vin_input!r}")
-        if any(k < 1 for k in self.sweep_k):
-            raise ValueError(f"sweep_k: expected K values >= 1, got {self.sweep_k}")
+        checks.subset(self, "kernels", known)
+        checks.one_of(self, "sweep_kernel", known)
+        checks.one_of(self, "vin_input", VIN_INPUTS)
+        checks.one_of(self, "optimizer", training_config.OPTIMIZERS)
+        checks.one_of(self, "loss", training_config.LOSSES)
+        checks.one_of(self, "impl", vin.IMPLS)
+        checks.integer(self, "size", lo=3)
+        checks.integer(self, "max_obstacles", lo=0, hi=self.size * self.size - 2)
+        for name in ("maps", "test_maps", "pairs", "l_h", "epochs", "batch_size"):
+            checks.integer(self, name)
+        checks.integer(self, "l_q", lo=options.NUM_ACTIONS)
+        checks.integer(self, "k", none="the paper's rule")
+        checks.integer(self, "final_pairs", none="all")
+        checks.integer(self, "sweep_epochs", none="as epochs")
+        checks.integer(self, "eval_pairs", lo=0)
+        checks.integer(self, "seed", lo=0)
+        checks.number(self, "learning_rate")
+        checks.boolean(self, "curriculum")
+        checks.boolean(self, "pictures")
+        checks.integers(self, "sweep_k", empty_ok=True, distinct=True)
+        used = [("kernels", kernel) for kernel in self.kernels]
+        if self.sweep_k:
+            used.append(("sweep_kernel", self.sweep_kernel))
+        for name, kernel in used:  # each transition kernel must fit the map
+            size, dilation = options.KERNEL_VARIANTS[kernel]
+            cells = dilation * (size - 1) + 1
+            if cells > self.size:
+                raise ValueError(
+                    f"{name}: the {kernel} kernel spans {cells} cells, more than the "
+                    f"{self.size}x{self.size} map (size)"
+                )
+        fields = {"kernel": "kernels"}
+        for kernel in {*self.kernels, self.sweep_kernel}:  # the library's own checks
+            checks.checked(
+                self, lambda kernel=kernel: metacontroller(self, kernel), fields, "kernels"
+            )
+        checks.checked(self, lambda: train_config(self), {}, "epochs")
+
+
+VIN_INPUTS = ("no_agent", "agent")
+
+
+def train_config(exp: OptionsExperiment, epochs: int | None = None) -> training.TrainConfig:
+    """The training config of a run (``epochs``: the sweep's, default the experiment's)."""
+    return training.TrainConfig(
+        optimizer=exp.optimizer,
+        learning_rate=exp.learning_rate,
+        batch_size=exp.batch_size,
+        epochs=epochs or exp.epochs,
+        loss=exp.loss,
+        curriculum=exp.curriculum,
+        seed=exp.seed,
+        eval_pairs=exp.eval_pairs,
+    )
+
+
+def metacontroller(exp: OptionsExperiment, kernel: str, k: int | None = None) -> vin.VINConfig:
+    """The metacontroller VIN (8 moves + 16 options) with the given transition kernel."""
+    return options.metacontroller_config(
+        kernel,
+        l_q=exp.l_q,
+        k=k or exp.k,
+        l_h=exp.l_h,
+        include_agent=exp.vin_input == "agent",
+        impl=exp.impl,
+    )
 
 
 PRESETS = {
@@ -101,94 +161,73 @@ PRESETS = {
     ),
     # As the flat experiment's paper preset (20x20, 5000 x 10 pairs per split, K = 29).
     "paper": OptionsExperiment(final_pairs=10000, sweep_k=(8, 15, 29), sweep_epochs=10),
+    # Seconds on a CPU: every step of run() on 6x6 maps, the K sweep included (the tests run it).
+    "tiny": OptionsExperiment(
+        size=6,
+        max_obstacles=4,
+        maps=12,
+        test_maps=6,
+        pairs=2,
+        kernels=("3x3", "5x5"),
+        l_h=8,
+        epochs=1,
+        batch_size=8,
+        eval_pairs=6,
+        final_pairs=8,
+        sweep_k=(3, 9),
+        impl="reference",  # compiles faster than the fast paths
+    ),
 }
 
 
-def train_config(exp: OptionsExperiment, epochs: int | None = None) -> training.TrainConfig:
-    return training.TrainConfig(
-        optimizer=exp.optimizer,
-        learning_rate=exp.learning_rate,
-        batch_size=exp.batch_size,
-        epochs=epochs or exp.epochs,
-        loss=exp.loss,
-        curriculum=exp.curriculum,
-        seed=exp.seed,
-        eval_pairs=exp.eval_pairs,
-    )
-
-
-def metacontroller(exp: OptionsExperiment, kernel: str, k: int | None = None) -> vin.VINConfig:
-    return options.metacontroller_config(
-        kernel,
-        l_q=exp.l_q,
-        k=k or exp.k,
-        l_h=exp.l_h,
-        include_agent=exp.vin_input == "agent",
-        impl=exp.impl,
-    )
-
-
 def flat_vin(exp: OptionsExperiment, k: int | None) -> vin.VINConfig:
+    """The flat 8-move VIN of the K sweep."""
     return vin.VINConfig(
         k=k, l_h=exp.l_h, l_q=8, include_agent=exp.vin_input == "agent", impl=exp.impl
     )
 
 
-def _pairs(ds: datasets.Dataset, n: int | None, seed: int) -> np.ndarray | None:
-    if n is None or n >= ds.num_pairs:
-        return None
-    return np.sort(np.random.default_rng([seed, 4]).permutation(ds.num_pairs)[:n])
-
-
-class Runner:
-    """Trains and scores models on the shared data: ``kind`` "options" (the option datasets, the
-    option-aware evaluation) or "flat" (the flat datasets, :func:`vin_jax.evaluation.evaluate`)."""
-
-    def __init__(self, exp: OptionsExperiment, out_dir: Path, resume: bool, data: dict, extra):
-        self.exp, self.out_dir, self.resume, self.data, self.extra = (
-            exp,
-            out_dir,
-            resume,
-            data,
-            extra,
-        )
-
-    def __call__(self, name: str, model_cfg, tc: training.TrainConfig, kind: str):
-        exp = self.exp
-        train_ds, test_ds = self.data[kind]
-        evaluate_fn = option_rollout.evaluate if kind == "options" else training.evaluate
-        k = model_cfg.resolved_k(exp.size, exp.size)
-        print(f"== {name}: k={k} {train_ds.num_samples} samples")
-        t = time.perf_counter()
-        res = training.train(
-            model_cfg,
-            tc,
-            train_ds,
-            test_ds,
-            run_dir=self.out_dir / name,
-            resume=self.resume,
-            extra_config={**self.extra, "actions": kind},
-            evaluate_fn=evaluate_fn,
-        )
-        train_s = time.perf_counter() - t
-        pairs = _pairs(test_ds, exp.final_pairs, exp.seed)
-        final = evaluate_fn(res.params, model_cfg, test_ds, True, pairs)
-        print(
-            f"   {name}: strict {final['strict_success']:.4f} loose {final['loose_success']:.4f} "
-            f"options {final.get('option_fraction', 0.0):.3f} ({train_s:.0f}s)"
-        )
-        keys = ("train_accuracy", "loss", "test_loss", "optimal_accuracy", "strict_success")
-        row = {
-            "k": k,
-            "kernel_size": model_cfg.kernel_size,
-            "dilation": model_cfg.dilation,
-            "final": final,
-            "train_seconds": train_s,
-            "epochs": tc.epochs,
-            "train_samples": train_ds.num_samples,
-            "curves": {key: [m.get(key) for m in res.metrics] for key in keys},
-        }
-        return row, res.params
+def train_one(
+    exp: OptionsExperiment,
+    name: str,
+    model_cfg: vin.VINConfig,
+    tc: training.TrainConfig,
+    data: tuple[datasets.Dataset, datasets.Dataset],
+    kind: str,
+    out_dir: Path,
+    resume: bool,
+    extra: dict,
+) -> tuple[dict, dict]:
+    """Train and score one model: ``kind`` "options" (the option datasets, the option-aware
+    evaluation) or "flat" (the flat datasets, :func:`vin_jax.evaluation.evaluate`).
+    Returns its ``results.json`` row and its parameters."""
+    train_ds, test_ds = data
+    evaluate_fn = option_rollout.evaluate if kind == "options" else evaluation.evaluate
+    k = model_cfg.resolved_k(exp.size, exp.size)
+    log.info("== %s: k=%d %d samples", name, k, train_ds.num_samples)
+    res = vin_jax.train_and_evaluate(
+        model_cfg,
+        tc,
+        train_ds,
+        test_ds,
+        run_dir=out_dir / name,
+        resume=resume,
+        evaluate_fn=evaluate_fn,
+        final_pairs=vin_jax.runs.pair_subset(test_ds.num_pairs, exp.final_pairs, exp.seed),
+        extra_config={**extra, "actions": kind},
+    )
+    keys = ("train_accuracy", "loss", "test_loss", "optimal_accuracy", "strict_success")
+    row = {
+        "k": k,
+        "kernel_size": model_cfg.kernel_size,
+        "dilation": model_cfg.dilation,
+        "final": res.final,
+        "train_seconds": res.train_seconds,
+        "epochs": tc.epochs,
+        "train_samples": train_ds.num_samples,
+        "curves": {key: [m.get(key) for m in res.metrics] for key in keys},
+    }
+    return row, res.params
 
 
 def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: str = "") -> dict:
@@ -199,25 +238,22 @@ def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: st
         grid=grid, num_maps=exp.maps, pairs_per_map=exp.pairs, seed=exp.seed
     )
     t0 = time.perf_counter()
-    flat_train, flat_test = datasets.load_or_build(
+    flat_train, flat_test = data_io.load_or_build(
         data_cfg, num_test_maps=exp.test_maps, progress=True
     )
     opt_train = option_data.option_dataset(flat_train, grid.corner_cutting)
     opt_test = option_data.option_dataset(flat_test, grid.corner_cutting)
     data_s = time.perf_counter() - t0
-    print(
-        f"data: {flat_train.num_samples} flat / {opt_train.num_samples} option train samples, "
-        f"{flat_test.num_pairs} test pairs ({data_s:.1f}s)"
+    log.info(
+        "data: %d flat / %d option train samples, %d test pairs (%.1fs)",
+        flat_train.num_samples,
+        opt_train.num_samples,
+        flat_test.num_pairs,
+        data_s,
     )
     results = {
-        "command": command,
+        **cli.run_metadata(command),
         "experiment": dataclasses.asdict(exp),
-        "machine": " ".join(
-            x for x in (platform.machine(), platform.processor(), jax.devices()[0].device_kind) if x
-        )
-        + f", {os.cpu_count()} cores, {jax.device_count()} device(s)",
-        "date": time.strftime("%Y-%m-%d %H:%M"),
-        "jax": jax.__version__,
         "data": {
             "train": datasets.summary(flat_train),
             "test": datasets.summary(flat_test),
@@ -228,11 +264,15 @@ def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: st
         "sweep": {"flat": {}, "options": {}},
     }
     data = {"options": (opt_train, opt_test), "flat": (flat_train, flat_test)}
-    train_one = Runner(exp, out_dir, resume, data, {"data": data_cfg.to_dict()})
+    extra = {"data": data_cfg.to_dict()}
+
+    def one(name, cfg, tc, kind):
+        return train_one(exp, name, cfg, tc, data[kind], kind, out_dir, resume, extra)
+
     trained = {}
     for kernel in exp.kernels:
         name = f"options_{kernel}"
-        row, params = train_one(name, metacontroller(exp, kernel), train_config(exp), "options")
+        row, params = one(name, metacontroller(exp, kernel), train_config(exp), "options")
         results["variants"][name] = row
         trained[kernel] = params
 
@@ -245,10 +285,8 @@ def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: st
         else:
             name = f"sweep/options_{exp.sweep_kernel}_k{k}"
             cfg = metacontroller(exp, exp.sweep_kernel, k)
-            results["sweep"]["options"][k] = train_one(name, cfg, sweep_tc, "options")[0]
-        results["sweep"]["flat"][k] = train_one(
-            f"sweep/flat_k{k}", flat_vin(exp, k), sweep_tc, "flat"
-        )[0]
+            results["sweep"]["options"][k] = one(name, cfg, sweep_tc, "options")[0]
+        results["sweep"]["flat"][k] = one(f"sweep/flat_k{k}", flat_vin(exp, k), sweep_tc, "flat")[0]
 
     if exp.pictures and results["variants"]:
         report.figures(results, out_dir)
@@ -263,22 +301,28 @@ def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: st
     return results
 
 
-def parse_args(argv=None) -> tuple[OptionsExperiment, Path, bool]:
+def parse_args(argv: list[str] | None = None) -> tuple[OptionsExperiment, Path, bool]:
     return cli.parse_experiment(
         OptionsExperiment,
         PRESETS,
         argv,
         name="gridworld_options",
         description=__doc__,
-        choices={"kernels": options.KERNEL_VARIANTS},
+        choices={
+            "kernels": tuple(options.KERNEL_VARIANTS),
+            "sweep_kernel": tuple(options.KERNEL_VARIANTS),
+            "vin_input": VIN_INPUTS,
+            "optimizer": training_config.OPTIMIZERS,
+            "loss": training_config.LOSSES,
+            "impl": vin.IMPLS,
+        },
     )
 
 
-def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+def main(argv: list[str] | None = None) -> int:
+    cli.setup_logging()
     exp, out, resume = parse_args(argv)
-    command = shlex.join(["python", "-m", "experiments.gridworld_options", *argv])
-    run(exp, out, resume, command)
+    run(exp, out, resume, cli.command_line("experiments.gridworld_options", argv))
     return 0
 
 

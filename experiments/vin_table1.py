@@ -2,6 +2,7 @@
 
     python -m experiments.vin_table1                       # quick preset (a few minutes on a CPU)
     python -m experiments.vin_table1 --preset paper        # 8/16/28, VIN and the two CNNs
+    python -m experiments.vin_table1 --preset tiny         # about a minute: every step on 8x8
     python -m experiments.vin_table1 --preset paper --sizes 28 --models vin --resume
 
 Models: ``vin``; ``cnn``, the report's tied-weight recurrent CNN (:mod:`vin_jax.models.cnn`, K steps as
@@ -32,38 +33,30 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import platform
-import shlex
+import logging
 import sys
-import time
 from pathlib import Path
 
 import jax
 import numpy as np
 
-from experiments import cli
+import vin_jax
+from experiments import checks, cli
 from vin_jax import training
 from vin_jax.data import datasets
+from vin_jax.data import io as data_io
 from vin_jax.data import original as od
-from vin_jax.data.datasets import Dataset
-from vin_jax.data.table1 import (
-    block_map_set,
-    densify,
-    evaluate,
-    goal_paths,
-    group_by_goal,
-    subsample,
-    test_dataset,
-    tiled_maps,
-)
-from vin_jax.domains import block_maps
-from vin_jax.domains.gridworld import GridWorldConfig
+from vin_jax.data import table1 as t1
+from vin_jax.domains import block_maps, gridworld
 from vin_jax.models import cnn, reactive_cnn, vin
+from vin_jax.training import config as training_config
+
+log = logging.getLogger(__name__)
 
 SIZES = (8, 16, 28)  # per-size fields below are tuples in this order
 MODELS = ("vin", "cnn", "reactive_cnn")
 SOURCES_28 = ("tiles", "generator", "blocks")  # where the 28x28 training maps come from
+SUPERVISIONS_28 = ("paths", "dense")  # the VIN's 28x28 samples: paths per goal, or every cell
 # Table 1, % (8, 16, 28). Its CNN column is the reactive CNN's; our tied CNN is compared with it too.
 PAPER_SUCCESS = {
     "vin": (99.6, 99.3, 97.0),
@@ -77,104 +70,92 @@ MODEL_LABELS = {"vin": "VIN", "cnn": "CNN", "reactive_cnn": "reactive CNN"}
 class Table1Experiment:
     """One run of the table. Every field is a flag (``--field-name``); tuples are per size."""
 
-    sizes: tuple[int, ...] = SIZES
-    models: tuple[str, ...] = MODELS
+    sizes: tuple[int, ...] = SIZES  # grid sizes to run (8, 16, 28)
+    models: tuple[str, ...] = MODELS  # models to train (vin, cnn, reactive_cnn)
     k: tuple[int, ...] = (10, 20, 36)  # VI / recurrence steps for 8, 16, 28 (the paper's)
     l_h: int = 150  # VIN hidden channels (original: 150)
     l_q: int = 10  # VIN Q channels (original: 10, linear head)
     head: str = "linear"  # "linear" (original) or "direct" (needs l_q = 8)
     r_kernel: int = 1  # reward layer kernel (original: 1x1)
     loss: str = "optimal_set"  # "label" (the original expert's move) or "optimal_set" (our BFS)
-    optimizer: str = "adam"
-    learning_rate: float = 1e-2  # 3e-3 reached 95.6% on 16x16 in 60 epochs, 1e-2 99.4%
+    optimizer: str = "adam"  # adam or rmsprop
+    learning_rate: float = 1e-2  # the VIN's peak learning rate
     batch_size: int = 32  # VIN: (map, goal) groups per step
-    vin_epochs: tuple[int, ...] = (100, 60, 60)
+    vin_epochs: tuple[int, ...] = (100, 60, 60)  # VIN epochs per size (one value per size in SIZES order)
     group_by_goal: bool = True  # one forward pass per (map, goal): the same samples, ~7x less work
-    cnn_channels: int = 250
-    cnn_mlp_hidden: int = 1024  # width of the CNN's MLP head (256 before 2026-12-13 10:10)
-    cnn_learning_rate: float = 1e-3
-    cnn_batch_size: int = 64
-    cnn_epochs: tuple[int, ...] = (2, 2, 2)
+    cnn_channels: int = 250  # the tied CNN's width
+    cnn_mlp_hidden: int = 1024  # width of the tied CNN's MLP head
+    cnn_learning_rate: float = 1e-3  # the tied CNN's learning rate
+    cnn_batch_size: int = 64  # the tied CNN's batch size
+    cnn_epochs: tuple[int, ...] = (2, 2, 2)  # tied CNN epochs per size
     cnn_max_samples: tuple[int, ...] = (40000, 20000, 4000)  # training states kept (0: all)
     # CNN states per epoch, epochs walking one shuffled stream over them (0: one pass an epoch)
-    cnn_epoch_samples: tuple[int, ...] = (0, 0, 0)
+    cnn_epoch_samples: tuple[int, ...] = (0, 0, 0)  # tied CNN states per epoch per size from a stream (0: a pass)
     cnn_eval_pairs: int = 100  # test instances rolled out after each CNN epoch (per-step: costly)
     cnn_state_instances: int = 300  # test instances for the CNN's per-state metrics (costly)
     # The VIN paper's reactive CNN: cheap (no recurrence), so all states, full evaluation.
-    reactive_learning_rate: float = 1e-3
-    reactive_batch_size: int = 128
-    reactive_epochs: tuple[int, ...] = (30, 20, 10)
+    reactive_learning_rate: float = 1e-3  # the reactive CNN's learning rate
+    reactive_batch_size: int = 128  # the reactive CNN's batch size
+    reactive_epochs: tuple[int, ...] = (30, 20, 10)  # reactive CNN epochs per size
     reactive_max_samples: tuple[int, ...] = (0, 0, 0)  # training states kept (0: all)
     gen_maps: int = 5000  # 28x28 training maps (tiles or generated), one goal each
     gen_max_obstacles: int = 280  # inner obstacles uniform in [0, 280]: mean 20.7% as the test
     source_28: str = "tiles"  # 28x28 maps: "tiles" (of the 16x16 maps), "generator" or "blocks"
     supervision_28: str = "paths"  # VIN, 28x28: "paths" (gen_starts paths per goal) or "dense"
     gen_starts: int = 7  # paths to each goal, as the original files (~7)
-    seed: int = 0
+    seed: int = 0  # the only source of randomness (data, init, shuffling)
     eval_pairs: int = 300  # test instances rolled out after each epoch (the curve)
+    final_instances: int | None = None  # test instances of the final row (None: all 1000)
 
-    def __post_init__(self):
-        per_size = ("k", "vin_epochs", "cnn_epochs", "cnn_max_samples", "cnn_epoch_samples")
-        for name in (*per_size, "reactive_epochs", "reactive_max_samples"):
-            if len(getattr(self, name)) != len(SIZES):
-                raise ValueError(
-                    f"{name}: expected one value per size {SIZES}, got {getattr(self, name)}"
-                )
-        if not set(self.sizes) <= set(SIZES) or not self.sizes:
-            raise ValueError(f"sizes: expected a non-empty subset of {SIZES}, got {self.sizes}")
-        if self.source_28 not in SOURCES_28:
-            raise ValueError(f"source_28: expected one of {SOURCES_28}, got {self.source_28!r}")
-        if self.supervision_28 not in ("paths", "dense"):
+    def __post_init__(self) -> None:
+        """Check every field (a ValueError naming it); ``final_instances`` 0 means None (all)."""
+        checks.zero_is_none(self, "final_instances")
+        checks.subset(self, "sizes", SIZES)
+        checks.subset(self, "models", MODELS)
+        checks.one_of(self, "head", vin.HEADS)
+        checks.one_of(self, "loss", training_config.LOSSES)
+        checks.one_of(self, "optimizer", training_config.OPTIMIZERS)
+        checks.one_of(self, "source_28", SOURCES_28)
+        checks.one_of(self, "supervision_28", SUPERVISIONS_28)
+        for name in ("k", "vin_epochs", "cnn_epochs", "reactive_epochs"):
+            checks.integers(self, name, lo=1, length=len(SIZES), what=f"size of {SIZES}")
+        for name in ("cnn_max_samples", "cnn_epoch_samples", "reactive_max_samples"):
+            checks.integers(self, name, lo=0, length=len(SIZES), what=f"size of {SIZES}")
+        for name in ("l_h", "l_q", "batch_size", "cnn_channels", "cnn_mlp_hidden"):
+            checks.integer(self, name)
+        for name in ("cnn_batch_size", "reactive_batch_size", "gen_maps", "gen_starts"):
+            checks.integer(self, name)
+        checks.integer(self, "cnn_state_instances")
+        checks.integer(self, "r_kernel", hi=min(self.sizes))  # the reward kernel fits the maps
+        inner = (28 - 2) ** 2  # the generated 28x28 maps' inner cells (a wall ring)
+        checks.integer(self, "gen_max_obstacles", lo=0, hi=inner - 2)
+        for name in ("seed", "eval_pairs", "cnn_eval_pairs"):
+            checks.integer(self, name, lo=0)
+        checks.integer(self, "final_instances", none="all")
+        for name in ("learning_rate", "cnn_learning_rate", "reactive_learning_rate"):
+            checks.number(self, name)
+        checks.boolean(self, "group_by_goal")
+        if self.head == "direct" and self.l_q != 8:
             raise ValueError(
-                f"supervision_28: expected 'paths' or 'dense', got {self.supervision_28!r}"
+                f"head: 'direct' reads the 8 moves from Q and needs l_q = 8, got l_q={self.l_q}"
             )
-        if not set(self.models) <= set(MODELS) or not self.models:
-            raise ValueError(f"models: expected a non-empty subset of {MODELS}, got {self.models}")
+        fields = {
+            "k": "k",
+            "l_h": "l_h",
+            "l_q": "l_q",
+            "head": "head",
+            "r_kernel": "r_kernel",
+            "channels": "cnn_channels",
+            "mlp_hidden": "cnn_mlp_hidden",
+        }
+        for model in self.models:  # the library's own checks, under these fields' names
+            for size in self.sizes:
+                checks.checked(
+                    self, lambda m=model, s=size: model_configs(self, m, s), fields, "models"
+                )
 
     def per_size(self, name: str, size: int):
         return getattr(self, name)[SIZES.index(size)]
-
-
-PRESETS = {
-    "quick": Table1Experiment(
-        sizes=(8, 16, 28),
-        l_h=32,
-        vin_epochs=(3, 2, 2),
-        batch_size=32,
-        cnn_channels=16,
-        cnn_epochs=(1, 1, 1),
-        cnn_max_samples=(1500, 600, 200),
-        cnn_eval_pairs=50,
-        reactive_epochs=(2, 2, 1),
-        reactive_max_samples=(3000, 1500, 500),
-        gen_maps=200,
-        eval_pairs=100,
-    ),
-    "paper": Table1Experiment(),
-}
-
-
-# ---------------------------------------------------------------------------------------------
-# The runs.
-
-
-def generated_config(exp: Table1Experiment) -> datasets.DatasetConfig:
-    """28x28 maps with a wall ring and 0..gen_max_obstacles single-cell inner obstacles.
-
-    The original 28x28 maps hold up to 10 random rectangles and discs (avivt/VIN
-    ``obstacle_gen``): blobs, not cells. We match the inner density (test maps: mean 140 of 676
-    inner cells, 20.7%, spread roughly uniformly over 0..~300) with a uniform count, not the shapes.
-    """
-    grid = GridWorldConfig(28, 28, exp.gen_max_obstacles, corner_cutting=True, wall_ring=True)
-    return datasets.DatasetConfig(grid=grid, num_maps=exp.gen_maps, pairs_per_map=1, seed=exp.seed)
-
-
-def blocks_config(size: int = 28) -> block_maps.BlockMapConfig:
-    """size x size maps of 1..50 rectangles (1..2 cells a side) and discs (radius 1..2) in a
-    wall ring, the original 28x28 generator's settings: on 1000 maps, inner density 20.9% (sd
-    11.7%) and 12.7 components of mean size 11.1 cells a map, vs the 28x28 test maps' 20.7%
-    (11.3%), 13.1 and 10.7 (``runs/scratch/block_stats.py``)."""
-    return block_maps.BlockMapConfig(height=size, width=size, corner_cutting=True)
 
 
 def model_configs(exp: Table1Experiment, model: str, size: int):
@@ -211,90 +192,151 @@ def model_configs(exp: Table1Experiment, model: str, size: int):
     return cfg, train
 
 
-def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[Dataset, dict]:
+PRESETS = {
+    "quick": Table1Experiment(
+        sizes=(8, 16, 28),
+        l_h=32,
+        vin_epochs=(3, 2, 2),
+        batch_size=32,
+        cnn_channels=16,
+        cnn_epochs=(1, 1, 1),
+        cnn_max_samples=(1500, 600, 200),
+        cnn_eval_pairs=50,
+        reactive_epochs=(2, 2, 1),
+        reactive_max_samples=(3000, 1500, 500),
+        gen_maps=200,
+        eval_pairs=100,
+    ),
+    "paper": Table1Experiment(),
+    # Seconds on a CPU: the three models on the 8x8 files, every step of run() (the tests run it).
+    "tiny": Table1Experiment(
+        sizes=(8,),
+        l_h=8,
+        vin_epochs=(1, 1, 1),
+        batch_size=128,
+        cnn_channels=4,
+        cnn_mlp_hidden=16,
+        cnn_epochs=(1, 1, 1),
+        cnn_max_samples=(200, 200, 200),
+        cnn_eval_pairs=100,  # as final_instances: one compiled rollout
+        cnn_state_instances=20,
+        reactive_epochs=(1, 1, 1),
+        reactive_max_samples=(400, 400, 400),
+        gen_maps=4,
+        eval_pairs=100,
+        final_instances=100,
+    ),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# The runs.
+
+
+def generated_config(exp: Table1Experiment) -> datasets.DatasetConfig:
+    """28x28 maps with a wall ring and 0..gen_max_obstacles single-cell inner obstacles.
+
+    The original 28x28 maps hold up to 10 random rectangles and discs (avivt/VIN
+    ``obstacle_gen``): blobs, not cells. We match the inner density (test maps: mean 140 of 676
+    inner cells, 20.7%, spread roughly uniformly over 0..~300) with a uniform count, not the shapes.
+    """
+    grid = gridworld.GridWorldConfig(
+        28, 28, exp.gen_max_obstacles, corner_cutting=True, wall_ring=True
+    )
+    return datasets.DatasetConfig(grid=grid, num_maps=exp.gen_maps, pairs_per_map=1, seed=exp.seed)
+
+
+def blocks_config(size: int = 28) -> block_maps.BlockMapConfig:
+    """size x size maps of 1..50 rectangles (1..2 cells a side) and discs (radius 1..2) in a
+    wall ring, the original 28x28 generator's settings: on 1000 maps, inner density 20.9% (sd
+    11.7%) and 12.7 components of mean size 11.1 cells a map, vs the 28x28 test maps' 20.7%
+    (11.3%), 13.1 and 10.7 (``runs/scratch/block_stats.py``)."""
+    return block_maps.BlockMapConfig(height=size, width=size, corner_cutting=True)
+
+
+def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[datasets.Dataset, dict]:
     """The training set of one run and a description of it."""
     if size in (8, 16):
         ds = od.load_train(size)
         info = {"source": str(od.file_path(size)), "pairs": ds.num_pairs}
         if model == "vin" and exp.group_by_goal:
-            ds = group_by_goal(ds)
+            ds = t1.group_by_goal(ds)
             info["grouped_by_goal"] = ds.num_pairs
     else:  # no 28x28 training file: tiles of the original 16x16 maps, or our generators
         if exp.source_28 == "tiles":
             sources = np.asarray(od.load_train(16).obstacles)
-            maps = tiled_maps(sources, exp.gen_maps, size, exp.seed)
+            maps = t1.tiled_maps(sources, exp.gen_maps, size, exp.seed)
             info = {"source": "tiles", "of": str(od.file_path(16)), "maps": exp.gen_maps}
         elif exp.source_28 == "blocks":
             cfg = blocks_config(size)
-            maps = block_map_set(cfg, exp.gen_maps, exp.seed)
+            maps = t1.block_map_set(cfg, exp.gen_maps, exp.seed)
             info = {"source": "blocks", "config": cfg.to_dict(), "maps": exp.gen_maps}
         else:
             cfg = generated_config(exp)
-            maps, _ = datasets.load_or_build(cfg, num_test_maps=100, progress=True)  # test unused
+            maps, _ = data_io.load_or_build(cfg, num_test_maps=100, progress=True)  # test unused
             info = {"source": "generated", "config": cfg.to_dict(), "maps": maps.num_maps}
         inner = np.asarray(maps.obstacles)[:, 1:-1, 1:-1]
         info["inner_density"] = round(float(inner.mean()), 4)
         dense = model == "vin" and exp.supervision_28 == "dense"
         # dense: every reachable cell (learns far slower, see the report); else paths per goal
-        ds = densify(maps) if dense else goal_paths(maps, exp.gen_starts, exp.seed)
+        ds = t1.densify(maps) if dense else t1.goal_paths(maps, exp.gen_starts, exp.seed)
         info["supervision"] = "dense" if dense else f"{exp.gen_starts} paths per goal"
     if model in ("cnn", "reactive_cnn"):
         prefix = "cnn" if model == "cnn" else "reactive"
-        ds = subsample(ds, exp.per_size(f"{prefix}_max_samples", size), exp.seed)
+        ds = t1.subsample(ds, exp.per_size(f"{prefix}_max_samples", size), exp.seed)
     info["samples"] = ds.num_samples
     return ds, info
 
 
-def run_one(exp: Table1Experiment, model: str, size: int, out_dir: Path, resume: bool) -> dict:
+def run_one(
+    exp: Table1Experiment, model: str, size: int, out_dir: Path, resume: bool, command: str = ""
+) -> dict:
+    """Train and score one (model, size): its row of ``results.json``."""
     model_cfg, train_cfg = model_configs(exp, model, size)
     test = od.load_test(size)
-    test_ds = test_dataset(test)
+    test_ds = t1.test_dataset(test)
     train_ds, info = training_data(exp, model, size)
-    print(
-        f"== {model} {size}x{size}: {info['samples']} training states, K={_k(model_cfg)}",
-        flush=True,
-    )
+    log.info("== %s %dx%d: %d training states, K=%s", model, size, size, info["samples"],
+             _k(model_cfg))  # fmt: skip
 
     def per_epoch(params, cfg, _ds, _cc, idx):  # the curve: Table 1's metrics on a test subset
-        return evaluate(params, cfg, test, test_ds if model != "cnn" else None, idx)
+        return t1.evaluate(params, cfg, test, test_ds if model != "cnn" else None, idx)
 
-    t0 = time.perf_counter()
-    res = training.train(
-        model_cfg, train_cfg, train_ds, test_ds, run_dir=out_dir / f"{model}{size}", resume=resume,
-        corner_cutting=True, extra_config={"data": info}, evaluate_fn=per_epoch,
-    )  # fmt: skip
-    train_s = time.perf_counter() - t0
-    t1 = time.perf_counter()
     state_idx = None  # the CNN's per-state pass is costly: its state metrics use a subset
-    if model == "cnn" and exp.cnn_state_instances < test.num_instances:
-        rng = np.random.default_rng([exp.seed, 4])
-        state_idx = np.sort(rng.permutation(test.num_instances)[: exp.cnn_state_instances])
-    final = evaluate(res.params, model_cfg, test, test_ds, state_idx=state_idx)
+    if model == "cnn":
+        state_idx = vin_jax.runs.pair_subset(test.num_instances, exp.cnn_state_instances, exp.seed)
+
+    final_idx = vin_jax.runs.pair_subset(test.num_instances, exp.final_instances, exp.seed + 1)
+
+    def final(params, cfg, _ds, _cc, _pairs):  # every instance's rollout (or final_instances)
+        return t1.evaluate(params, cfg, test, test_ds, final_idx, state_idx)
+
+    res = vin_jax.train_and_evaluate(
+        model_cfg, train_cfg, train_ds, test_ds, run_dir=out_dir / f"{model}{size}",
+        resume=resume, corner_cutting=True, evaluate_fn=per_epoch, final_evaluate_fn=final,
+        extra_config={"data": info},
+    )  # fmt: skip
     row = {
         "model": model,
         "size": size,
         "k": _k(model_cfg),
-        "final": final,
+        "final": res.final,
         "paper_success": PAPER_SUCCESS[model][SIZES.index(size)] / 100,
         "train_data": info,
         "epochs": train_cfg.epochs,
-        "train_seconds": train_s,
-        "eval_seconds": time.perf_counter() - t1,
+        "train_seconds": res.train_seconds,
+        "eval_seconds": res.eval_seconds,
         "curve": [
             {k: m.get(k) for k in ("epoch", "loss", "success", "strict_success", "test_loss")}
             for m in res.metrics
         ],
-        "command": shlex.join(
-            [sys.executable.split("/")[-1], "-m", "experiments.vin_table1", *sys.argv[1:]]
-        ),
-        "date": time.strftime("%Y-%m-%d %H:%M"),
-        "machine": machine(),
+        **cli.run_metadata(command),
     }
-    print(
-        f"   {model} {size}: success {final['success']:.2%} (paper {row['paper_success']:.1%}), "
-        f"traj diff {final['traj_diff']:.3f}, strict {final['strict_success']:.2%} ({train_s:.0f}s)",
-        flush=True,
-    )
+    log.info(
+        "   %s %d: success %.2f%% (paper %.1f%%), traj diff %.3f, strict %.2f%%",
+        model, size, 100 * res.final["success"], 100 * row["paper_success"],
+        res.final["traj_diff"], 100 * res.final["strict_success"],
+    )  # fmt: skip
     return row
 
 
@@ -303,17 +345,12 @@ def _k(model_config) -> int | None:
     return getattr(model_config, "k", None)
 
 
-def machine() -> str:
-    cores = os.cpu_count()
-    return f"{platform.machine()} {jax.devices()[0].device_kind}, {cores} cores (shared)"
-
-
-def run(exp: Table1Experiment, out_dir: Path, resume: bool = False) -> dict:
+def run(exp: Table1Experiment, out_dir: Path, resume: bool = False, command: str = "") -> dict:
     """Train and evaluate every (model, size); results merge into ``out_dir/results.json``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     for size in exp.sizes:
         for model in exp.models:
-            row = run_one(exp, model, size, out_dir, resume)
+            row = run_one(exp, model, size, out_dir, resume, command)
             results = _merge(out_dir / "results.json", f"{model}{size}", row, exp)
             (out_dir / "summary.md").write_text(summary_markdown(results))
     print(summary_markdown(results))
@@ -385,20 +422,29 @@ def summary_markdown(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def parse_args(argv=None) -> tuple[Table1Experiment, Path, bool]:
+def parse_args(argv: list[str] | None = None) -> tuple[Table1Experiment, Path, bool]:
     return cli.parse_experiment(
         Table1Experiment,
         PRESETS,
         argv,
         name="vin_table1",
         description=__doc__,
-        choices={"models": MODELS, "source_28": SOURCES_28},
+        choices={
+            "sizes": SIZES,
+            "models": MODELS,
+            "head": vin.HEADS,
+            "loss": training_config.LOSSES,
+            "optimizer": training_config.OPTIMIZERS,
+            "source_28": SOURCES_28,
+            "supervision_28": SUPERVISIONS_28,
+        },
     )
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
+    cli.setup_logging()
     exp, out, resume = parse_args(argv)
-    run(exp, out, resume)
+    run(exp, out, resume, cli.command_line("experiments.vin_table1", argv))
     return 0
 
 

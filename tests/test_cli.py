@@ -114,3 +114,24 @@ def test_cnn_mlp_hidden_flag_reaches_the_cnn_config():
     assert gridworld.model_configs(exp, "cnn")[0].mlp_hidden == 1024
     exp, _, _ = vin_table1.parse_args(["--cnn-mlp-hidden", "256"])
     assert vin_table1.model_configs(exp, "cnn", 16)[0].mlp_hidden == 256
+
+
+def test_distributed_start_up_is_the_experiments_and_needs_a_complete_set_of_flags():
+    import argparse
+    import importlib.util
+
+    assert importlib.util.find_spec("vin_jax.training.distributed") is None  # not the library's
+    none = argparse.Namespace(coordinator_address=None, num_processes=None, process_id=None)
+    assert cli.initialize_distributed(none) is False
+    bad = argparse.Namespace(coordinator_address="h:1", num_processes=2, process_id=2)
+    with pytest.raises(ValueError, match="--process-id: expected 0 <= id < 2"):
+        cli.initialize_distributed(bad)
+
+
+def test_run_metadata_and_command_line():
+    meta = cli.run_metadata("python -m experiments.toy --seed 1")
+    assert meta["command"] == "python -m experiments.toy --seed 1" and meta["devices"] >= 1
+    assert set(meta) == {"command", "machine", "devices", "date", "jax"}
+    assert cli.command_line("experiments.toy", ["--out", "a b"]) == (
+        "python -m experiments.toy --out 'a b'"
+    )

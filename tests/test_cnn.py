@@ -12,6 +12,7 @@ import numpy as np
 import optax
 import pytest
 
+from vin_jax import models
 from vin_jax.models import cnn, cnn_fast, vin
 from vin_jax.models.cnn import CNNConfig
 
@@ -152,7 +153,6 @@ def test_default_k_is_the_vins(small_params):
         ({"channels": 0}, "channels"),
         ({"num_actions": True}, "num_actions"),
         ({"mlp_hidden": -1}, "mlp_hidden"),
-        ({"include_agent": False}, "include_agent"),
         ({"concat_obs": 1}, "concat_obs"),
         ({"remat": None}, "remat"),
         ({"impl": "cudnn"}, "impl"),
@@ -162,6 +162,19 @@ def test_default_k_is_the_vins(small_params):
 def test_config_validation_names_the_field(kwargs, field):
     with pytest.raises(ValueError, match=f"^{field}:"):
         CNNConfig(**kwargs)
+
+
+def test_the_cnn_always_reads_the_agent_channel():
+    """include_agent / in_channels are properties of the protocol, not fields; configs saved
+    when they were fields (always True) still load."""
+    assert SMALL.include_agent is True and SMALL.in_channels == 3
+    assert "include_agent" not in {f.name for f in dataclasses.fields(CNNConfig)}
+    with pytest.raises(TypeError):
+        CNNConfig(include_agent=True)
+    old = dict(models.config_to_dict(SMALL), include_agent=True)
+    assert models.config_from_dict(old) == SMALL
+    with pytest.raises(ValueError, match="^include_agent:"):
+        models.config_from_dict(dict(old, include_agent=False))
 
 
 def test_apply_validation_names_the_argument(small_params):
@@ -259,19 +272,61 @@ def test_fast_recurrence_matches_reference(k, b, chunk):
 
 
 def test_fast_apply_matches_reference_with_paper_channels(paper_params):
-    """The full model at 250 channels: loss and every parameter gradient."""
+    """The full model at 250 channels: loss and every parameter gradient, compared in float64.
+
+    In float32 the comparison is not meaningful at initialised parameters: with 250 x 8 x 30
+    hidden units per step, some pre-activation lies within float32 rounding of the ReLU's kink
+    (here one at 3e-8), and the two formulations' different summation orders may put it on
+    different sides; the gradient is discontinuous there (a 5e-3 jump in conv1_bias's). In
+    float64 both formulations are exact to ~1e-15, so any real difference in the fast backward
+    shows up far above the tolerance."""
     cfgs = [dataclasses.replace(PAPER, impl=impl) for impl in ("reference", "fast")]
     obs, labels = _obs(1, b=8), jnp.arange(8) % 8  # as in test_one_adam_step_lowers_the_loss
-    (l_ref, g_ref), (l_fast, g_fast) = (
-        _loss_and_grad(paper_params, obs, labels, cfg=c) for c in cfgs
-    )
-    assert abs(float(l_ref) - float(l_fast)) < 1e-5 * abs(float(l_ref))
+    (l32_ref, _), (l32_fast, _) = (_loss_and_grad(paper_params, obs, labels, cfg=c) for c in cfgs)
+    assert abs(float(l32_ref) - float(l32_fast)) < 1e-5 * abs(float(l32_ref))
+    with jax.enable_x64(True):
+        params = jax.tree.map(lambda a: jnp.asarray(np.asarray(a), jnp.float64), paper_params)
+        obs64 = jnp.asarray(np.asarray(obs), jnp.float64)
+        (l_ref, g_ref), (l_fast, g_fast) = (
+            jax.value_and_grad(_ce_loss)(params, obs64, labels, c) for c in cfgs
+        )
+        assert g_fast["conv1_bias"].dtype == jnp.float64
+    assert abs(float(l_ref) - float(l_fast)) < 1e-12 * abs(float(l_ref))
     fast = dict(jax.tree_util.tree_leaves_with_path(g_fast))
     for path, gr in jax.tree_util.tree_leaves_with_path(g_ref):
-        assert _rel_err(fast[path], gr) < 1e-5, path
+        assert _rel_err(fast[path], gr) < 1e-10, path
 
 
 def test_auto_impl_is_fast_on_cpu():
     expected = "fast" if jax.default_backend() == "cpu" else "reference"
     assert CNNConfig(impl="auto").resolved_impl == expected
     assert CNNConfig(impl="reference").resolved_impl == "reference"
+
+
+def test_every_model_config_has_the_protocol_properties():
+    """The registry's configs: the properties training and evaluation read, init/apply through
+    the registry, (de)serialisation, and the shared input check."""
+    from vin_jax.models.reactive_cnn import ReactiveCNNConfig
+
+    configs = [
+        vin.VINConfig(k=2, l_h=4, include_agent=False),
+        CNNConfig(k=2, channels=4, mlp_hidden=5),
+        ReactiveCNNConfig(filters=(4, 4), pool_after=(0,)),
+    ]
+    assert {type(c).__name__ for c in configs} == set(models.MODELS)
+    for i, c in enumerate(configs):
+        assert isinstance(c.include_agent, bool)
+        assert c.in_channels == (3 if c.include_agent else 2)
+        assert c.effective_kernel == 3
+        params = models.init(jax.random.key(i), c, (6, 6))
+        obs = jnp.zeros((2, 6, 6, c.in_channels), jnp.float32)
+        out = models.apply_fn(c)(params, obs, _pos(2))
+        chex.assert_shape(out.logits, (2, c.num_actions))
+        assert models.config_from_dict(models.config_to_dict(c)) == c
+        assert models.is_vin(c) == isinstance(c, vin.VINConfig)
+        with pytest.raises(ValueError, match="^obs: the 2x2 map is smaller"):
+            models.check_inputs(c, jnp.zeros((1, 2, 2, c.in_channels)), _pos(1))
+        with pytest.raises(ValueError, match=f"^obs: expected {c.in_channels} channels"):
+            models.check_inputs(c, jnp.zeros((1, 6, 6, 4)), _pos(1))
+    with pytest.raises(ValueError, match="^config:"):
+        models.init(jax.random.key(0), object(), (6, 6))

@@ -1,7 +1,9 @@
 """Dataset building, the train/test split, views, and the .npz format (vin_jax.data.datasets)."""
 
 import dataclasses
+import logging
 import os
+import time
 import zipfile
 
 import jax
@@ -225,7 +227,7 @@ def test_save_load_round_trip(splits, tmp_path):
         np.testing.assert_array_equal(a, b)
     meta = dataset_io.read_meta(path)
     assert meta["split"] == "train" and meta["dropped"] == splits.dropped_train
-    assert datasets.load_dataset is dataset_io.load_dataset  # the lazy re-export
+    assert not hasattr(datasets, "load_dataset")  # I/O lives in vin_jax.data.io only (no cycle)
 
 
 def _rewrite(path, **changes):
@@ -303,7 +305,21 @@ def test_load_rejects_not_a_zip(tmp_path):
     assert not zipfile.is_zipfile(path)
 
 
-def test_load_or_build_caches(tmp_path, monkeypatch, splits):
+def test_progress_goes_to_the_logger_not_stderr(caplog, capsys):
+    cfg = dataclasses.replace(CONFIG, num_maps=4)
+    with caplog.at_level(logging.INFO, logger="vin_jax.data.datasets"):
+        datasets.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=True)
+    messages = [r.getMessage() for r in caplog.records if r.name == "vin_jax.data.datasets"]
+    assert any(m.startswith("train: 4/4 maps") for m in messages), messages
+    assert any(m.startswith("test: 3/3 maps") for m in messages), messages
+    assert capsys.readouterr().err == ""
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="vin_jax.data.datasets"):
+        datasets.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=False)
+    assert not [r for r in caplog.records if r.name == "vin_jax.data.datasets"]
+
+
+def test_load_or_build_caches(tmp_path, monkeypatch, splits, caplog):
     cfg = dataclasses.replace(CONFIG, num_maps=6)
     kw = dict(num_test_maps=5, progress=False, chunk_maps=16)
     train, test = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
@@ -325,6 +341,49 @@ def test_load_or_build_caches(tmp_path, monkeypatch, splits):
     monkeypatch.undo()
     with open(test_path, "wb") as f:
         f.write(b"garbage")
-    _, test3 = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    with caplog.at_level(logging.WARNING, logger="vin_jax.data.io"):
+        _, test3 = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    assert any("cache unusable, rebuilding" in r.getMessage() for r in caplog.records)
     np.testing.assert_array_equal(test3.obstacles, test.obstacles)
     assert dataset_io.load_dataset(test_path).num_maps == 5
+
+
+def test_the_cache_location_comes_from_the_environment(tmp_path, monkeypatch):
+    cfg = dataclasses.replace(CONFIG, num_maps=6)
+    monkeypatch.setenv(dataset_io.CACHE_ENV, str(tmp_path / "env_cache"))
+    train_path, _ = dataset_io.cache_paths(cfg, 5)
+    assert train_path.startswith(str(tmp_path / "env_cache") + os.sep)
+    monkeypatch.delenv(dataset_io.CACHE_ENV)
+    assert dataset_io.cache_paths(cfg, 5)[0].startswith(dataset_io.DEFAULT_CACHE_DIR)
+    # An explicit folder wins over the environment.
+    monkeypatch.setenv(dataset_io.CACHE_ENV, str(tmp_path / "env_cache"))
+    assert dataset_io.cache_paths(cfg, 5, str(tmp_path / "flag"))[0].startswith(str(tmp_path / "flag"))
+
+
+def test_a_well_formed_resave_with_changed_labels_is_detected_and_rebuilt(tmp_path, caplog):
+    cfg = dataclasses.replace(CONFIG, num_maps=6)
+    kw = dict(num_test_maps=5, progress=False, chunk_maps=16)
+    train, _ = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    train_path, _ = dataset_io.cache_paths(cfg, 5, str(tmp_path))
+    meta = dataset_io.read_meta(train_path)
+    tampered = dataclasses.replace(train, label=(np.asarray(train.label) + 1) % 8)
+    dataset_io.save_dataset(train_path, tampered, cfg, meta["split"], meta["dropped"])
+    assert dataset_io.load_dataset(train_path, cfg).num_maps == 6  # well-formed on its own
+    with caplog.at_level(logging.WARNING, logger="vin_jax.data.io"):
+        again, _ = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    assert any("content differs from the digest" in r.getMessage() for r in caplog.records)
+    np.testing.assert_array_equal(again.label, train.label)
+
+
+def test_a_killed_write_leaves_no_temporary_file_behind(tmp_path):
+    cfg = dataclasses.replace(CONFIG, num_maps=6)
+    kw = dict(num_test_maps=5, progress=False, chunk_maps=16)
+    train_path, _ = dataset_io.cache_paths(cfg, 5, str(tmp_path))
+    os.makedirs(tmp_path, exist_ok=True)
+    orphan = os.path.join(tmp_path, f".{os.path.basename(train_path)}.abc123.tmp")
+    with open(orphan, "wb") as f:
+        f.write(b"half a file")
+    old = time.time() - 3600
+    os.utime(orphan, (old, old))
+    dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    assert not [n for n in os.listdir(tmp_path) if n.endswith(".tmp")]

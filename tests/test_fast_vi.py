@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from vin_jax.models import fast_vi, vin
+from vin_jax.models.common import conv_same
 
 
 def rel_err(a, b) -> float:
@@ -114,7 +115,7 @@ def test_reward_fold_equals_two_convolutions(r_kernel):
     r_k = jnp.asarray(rng.standard_normal((r_kernel, r_kernel, 16, 1)), jnp.float32)
 
     def two_convs(hk, hb, rk):
-        return vin._conv(vin._conv(obs, hk) + hb, rk)[..., 0]
+        return conv_same(conv_same(obs, hk) + hb, rk)[..., 0]
 
     def folded(hk, hb, rk):
         return fast_vi.reward_image(obs, hk, hb, rk)
@@ -135,9 +136,12 @@ def test_reward_fold_equals_two_convolutions(r_kernel):
         assert rel_err(g, g_ref) < 1e-4
 
 
-def test_supports():
+def test_auto_impl_is_fast_for_every_kernel():
     for kernel_size, dilation in ((3, 1), (5, 1), (3, 2), (20, 1)):
-        assert fast_vi.supports(vin.VINConfig(kernel_size=kernel_size, dilation=dilation))
+        for impl in ("auto", "fast"):
+            cfg = vin.VINConfig(kernel_size=kernel_size, dilation=dilation, impl=impl)
+            assert cfg.resolved_impl == "fast"
+        assert dataclasses.replace(cfg, impl="reference").resolved_impl == "reference"
 
 
 def test_offsets_match_the_reference_padding():
@@ -146,7 +150,7 @@ def test_offsets_match_the_reference_padding():
     for kh, dilation in ((3, 1), (4, 1), (3, 2)):
         for t, (dr, dc) in enumerate(fast_vi.offsets(kh, kh, dilation)):
             kernel = jnp.zeros((kh * kh, 1, 1)).at[t].set(1.0).reshape(kh, kh, 1, 1)
-            out = vin._conv(x[..., None], kernel, dilation)[..., 0]
+            out = conv_same(x[..., None], kernel, dilation)[..., 0]
             planes = jnp.transpose(x, (1, 2, 0))
             shifted = fast_vi._shifted(planes, [(dr, dc)])[0]
             np.testing.assert_array_equal(out, jnp.transpose(shifted, (2, 0, 1)))

@@ -174,7 +174,7 @@ def _dijkstra(edges, source, goal):
 
 def _edges(model, cell):
     out = []
-    for o in range(fo.NUM_OPTIONS):
+    for o in range(fo.NUM_FOUR_ROOMS_OPTIONS):
         if model.cost[o][cell] < U:
             out.append((o, tuple(model.end[o][cell]), int(model.cost[o][cell])))
     return out
@@ -204,7 +204,7 @@ def test_regions_targets_initiation(name, cc, request):
         m, mo = _unbatch(maps, i), _unbatch(model, i)
         rooms = _expected_regions(m)
         goal_room = m.room[tuple(m.goal)]
-        for o in range(fo.NUM_OPTIONS):
+        for o in range(fo.NUM_FOUR_ROOMS_OPTIONS):
             if o == fo.GOAL_OPTION:
                 region = rooms[goal_room - 1]
                 targets = np.zeros_like(region)
@@ -226,7 +226,7 @@ def test_sub_controllers_match_reference(name, cc, request):
     n = maps.obstacles.shape[0]
     for i in range(min(n, 12)):
         m, mo = _unbatch(maps, i), _unbatch(model, i)
-        for o in range(fo.NUM_OPTIONS):
+        for o in range(fo.NUM_FOUR_ROOMS_OPTIONS):
             region, targets = mo.regions[o], mo.targets[o]
             dist = _region_bfs(region, targets, cc)
             np.testing.assert_array_equal(mo.distance[o], dist)
@@ -302,7 +302,7 @@ def test_smdp_matches_dijkstra(name, cc, request):
             if u == goal or to_goal[u] == U:
                 continue
             q = [c + to_goal[e] if to_goal[e] < U else U for _, e, c in edges[u]]
-            expected_q = np.full(fo.NUM_OPTIONS, U)
+            expected_q = np.full(fo.NUM_FOUR_ROOMS_OPTIONS, U)
             expected_q[[o for o, _, _ in edges[u]]] = q
             np.testing.assert_array_equal(v.q[(slice(None), *u)], expected_q)
             best = [o for (o, _, _), x in zip(edges[u], q, strict=True) if x == to_goal[u]]

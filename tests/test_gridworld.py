@@ -1,5 +1,6 @@
 """The grid-world generator and observations (vin_jax.domains.gridworld)."""
 
+import dataclasses
 import functools
 
 import chex
@@ -8,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax.domains import bfs, gridworld
+from vin_jax.domains import bfs, gridworld, prng
 from vin_jax.domains.bfs import UNREACHABLE, numpy_bfs
 from vin_jax.domains.gridworld import GridWorldConfig
 
@@ -208,3 +209,28 @@ def test_public_functions_compile_once():
         single = batch_generate(cfg)(keys)
         np.testing.assert_array_equal(single.obstacles, m.obstacles)
         np.testing.assert_array_equal(single.start, m.start)
+
+
+def test_grid_map_is_a_frozen_pytree_dataclass():
+    m = gridworld.generate(jax.random.key(4), GridWorldConfig(height=6, width=6, max_obstacles=5))
+    assert len(jax.tree.leaves(m)) == 3
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.start = m.goal
+    moved = dataclasses.replace(m, start=m.goal)
+    np.testing.assert_array_equal(moved.start, m.goal)
+    np.testing.assert_array_equal(moved.obstacles, m.obstacles)
+    doubled = jax.tree.map(lambda x: x * 2, moved)
+    assert isinstance(doubled, gridworld.GridMap)
+
+
+def test_prng_helpers():
+    words = prng.random_words(jax.random.key(0), 5)
+    assert words.shape == (5,) and words.dtype == jnp.uint32
+    np.testing.assert_array_equal(words, prng.random_words(jax.random.key(0), 5))
+    assert len(set(np.asarray(words).tolist())) == 5
+    prng.check_key(jax.random.key(0))
+    prng.check_key(jax.random.PRNGKey(0))
+    with pytest.raises(ValueError, match="^key:"):
+        prng.check_key(np.zeros(2, np.uint32))
+    with pytest.raises(ValueError, match="^seed:"):
+        prng.check_key(jnp.zeros(3, jnp.uint32), name="seed")

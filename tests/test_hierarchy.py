@@ -103,7 +103,7 @@ def test_move_kernels_plan_shortest_paths():
     assert ok[dist > 0].all()
     params = hier.init_subcontrollers(jax.random.key(0), cfg, 9)
     np.testing.assert_array_equal(params["q_v"][3], hier.move_kernels(cfg))
-    assert params["h"]["kernel"].shape[0] == fo.NUM_OPTIONS
+    assert params["h"]["kernel"].shape[0] == fo.NUM_FOUR_ROOMS_OPTIONS
 
 
 def test_configs_are_validated():
@@ -269,7 +269,7 @@ def test_summary_says_where_the_excess_over_the_option_level_optimum_comes_from(
 def test_windows_show_the_region_and_targets_and_paste_inverts_crop():
     fmap = _take(_maps(seed=5), 1)
     model, win = jax.jit(lambda m: (fo.option_model(m), hw.option_windows(m)))(fmap)
-    for o in range(fo.NUM_OPTIONS):
+    for o in range(fo.NUM_FOUR_ROOMS_OPTIONS):
         back = hw.paste(~win.obstacles[o], win.origin[o], SIZE, False)
         np.testing.assert_array_equal(back, model.regions[o])
         np.testing.assert_array_equal(
@@ -452,6 +452,10 @@ def test_tiny_training_lowers_the_losses(data):
     assert res["expert"]["pairs_with_sub_detour"] == 0 and res["expert"]["option_accuracy"] == 1.0
     for v in res.values():
         assert sum(v["failure_breakdown"].values()) == v["failures"]
+    subs = he.subcontroller_success(sub.params, sub_cfg, data.test.sub, 8)
+    assert [r["option"] for r in subs] == list(fo.OPTION_NAMES)
+    for r, ds in zip(subs, data.test.sub.datasets, strict=True):
+        assert r["pairs"] == ds.num_pairs and 0 <= r["strict_success"] <= r["success"] <= 1
 
 
 def test_a_test_seed_draws_fresh_test_layouts_and_keeps_the_training_split(data):

@@ -133,7 +133,7 @@ def test_data_does_not_import_training():
 
 def test_no_private_name_is_imported_from_another_module():
     bad = []
-    for m, path in _library_modules().items():
+    for _m, path in _library_modules().items():
         for target, names, line in _imports(path):
             if not target.startswith("vin_jax"):
                 continue
@@ -185,7 +185,7 @@ def test_experiments_and_benchmarks_import_only_the_public_surface():
 def test_the_library_does_no_application_work():
     """No argparse, no matplotlib backend switch, no writes to stderr from library code."""
     bad = []
-    for m, path in _library_modules().items():
+    for _m, path in _library_modules().items():
         text = path.read_text()
         for needle in ("import argparse", "matplotlib.use(", "sys.stderr"):
             if needle in text:

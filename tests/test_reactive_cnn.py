@@ -114,12 +114,18 @@ def test_init_scale_and_zero_biases():
         ({"pool_after": (5,)}, "pool_after"),
         ({"pool_after": (1, 1)}, "pool_after"),
         ({"num_actions": 0}, "num_actions"),
-        ({"include_agent": False}, "include_agent"),
     ],
 )
 def test_config_validation_names_the_field(kwargs, field):
     with pytest.raises(ValueError, match=f"^{field}:"):
         ReactiveCNNConfig(**kwargs)
+
+
+def test_the_agent_is_always_an_input_channel():
+    cfg = ReactiveCNNConfig()
+    assert cfg.include_agent is True and cfg.in_channels == 3
+    with pytest.raises(TypeError):
+        ReactiveCNNConfig(include_agent=True)
 
 
 def test_apply_validation_names_the_argument(small_params):

@@ -1,4 +1,5 @@
-"""Data parallelism: 4 (forced host) devices train to the same parameters as 1 device."""
+"""Data parallelism: 4 (forced host) devices train to the same parameters as 1 device, for the
+flat VIN and for the four-rooms sub-controllers and metacontroller (the same loop shards them)."""
 
 import json
 import os
@@ -8,6 +9,7 @@ import textwrap
 
 import numpy as np
 
+TESTS = os.path.dirname(os.path.abspath(__file__))
 SCRIPT = textwrap.dedent(
     """
     import json, sys
@@ -27,18 +29,38 @@ SCRIPT = textwrap.dedent(
     except ValueError as e:
         print(json.dumps({"error": str(e)}))
         raise SystemExit(0)
-    leaves = [np.asarray(x).ravel().tolist() for x in jax.tree.leaves(res.params)]
-    print(json.dumps({"devices": jax.device_count(), "leaves": leaves}))
+    trees, split = [res.params], []
+    if sys.argv[2] == "hierarchy":  # the sub-controllers and metacontroller on synthetic data
+        sys.path.insert(0, sys.argv[3])
+        import test_training_loop as t
+        from vin_jax.hierarchy import train as ht
+        from vin_jax.training import loop
+        real = loop.shard_batch
+
+        def recording(batch, mesh, axis=0):  # is every batch leaf split over all devices?
+            out = real(batch, mesh, axis)
+            split.extend(x.addressable_shards[0].data.shape[axis] * jax.device_count()
+                         == x.shape[axis] for x in jax.tree.leaves(out) if x.ndim > axis)
+            return out
+
+        loop.shard_batch = recording
+        htc = training.TrainConfig(batch_size=4, epochs=1)
+        trees.append(ht.train_subcontrollers(t.SUB_CFG, htc, t.synthetic_sub_data(), "cells",
+                                             progress=False).params)
+        trees.append(ht.train_metacontroller(t.META_CFG, htc, t.synthetic_meta_data(),
+                                             progress=False).params)
+    leaves = [np.asarray(x).ravel().tolist() for x in jax.tree.leaves(trees)]
+    print(json.dumps({"devices": jax.device_count(), "leaves": leaves, "split": split}))
     """
 )
 
 
-def _run(devices: int, batch: int) -> dict:
+def _run(devices: int, batch: int, hierarchy: bool = False) -> dict:
     env = dict(os.environ)
     env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
     env["JAX_PLATFORMS"] = "cpu"
     out = subprocess.run(
-        [sys.executable, "-c", SCRIPT, str(batch)],
+        [sys.executable, "-c", SCRIPT, str(batch), "hierarchy" if hierarchy else "flat", TESTS],
         env=env,
         capture_output=True,
         text=True,
@@ -49,9 +71,10 @@ def _run(devices: int, batch: int) -> dict:
 
 
 def test_four_devices_match_one_device():
-    one = _run(1, 16)
-    four = _run(4, 16)
+    one = _run(1, 16, hierarchy=True)
+    four = _run(4, 16, hierarchy=True)
     assert one["devices"] == 1 and four["devices"] == 4
+    assert four["split"] and all(four["split"])  # the hierarchy's batches were sharded
     for a, b in zip(one["leaves"], four["leaves"], strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-4, atol=2e-6)
 

@@ -13,6 +13,7 @@ import pytest
 from vin_jax.domains import bfs, gridworld
 from vin_jax.domains.moves import MOVES
 from vin_jax.models import vin
+from vin_jax.models.common import conv_same
 
 IMPLS = ("reference", "fast")
 
@@ -185,12 +186,12 @@ def test_value_iteration_matches_numpy(impl, kernel_size, dilation, l_q, shape):
 
 def loop_forward(params, obs, position, config):
     """The VIN written out with a Python loop over the K iterations (no scan, no flax)."""
-    hidden = vin._conv(obs, params["h"]["kernel"]) + params["h"]["bias"]
-    reward = vin._conv(hidden, params["r"]["kernel"])[..., 0]
-    q_r = vin._conv(reward[..., None], params["q_r"], config.dilation)
+    hidden = conv_same(obs, params["h"]["kernel"]) + params["h"]["bias"]
+    reward = conv_same(hidden, params["r"]["kernel"])[..., 0]
+    q_r = conv_same(reward[..., None], params["q_r"], config.dilation)
     v = jnp.zeros_like(reward)
     for _ in range(config.resolved_k(*obs.shape[1:3])):
-        q = q_r + vin._conv(v[..., None], params["q_v"], config.dilation)
+        q = q_r + conv_same(v[..., None], params["q_v"], config.dilation)
         v = q.max(-1)
     logits = q @ params["head"]["kernel"]
     return logits[jnp.arange(obs.shape[0]), position[:, 0], position[:, 1]], q, v, reward
@@ -303,10 +304,11 @@ def test_apply_validation():
         vin.apply(params, obs, pos[:2], config)
     with pytest.raises(ValueError, match="position"):
         vin.apply(params, obs, pos.astype(jnp.float32), config)
-    with pytest.raises(ValueError, match="kernel_size"):
+    with pytest.raises(ValueError, match="^obs: the 4x4 map is smaller than the model's 5x5"):
         vin.init(jax.random.key(0), vin.VINConfig(kernel_size=5), (4, 4, 3))
-    with pytest.raises(ValueError, match="kernel_size"):
+    with pytest.raises(ValueError, match="^obs: .* 7x7 kernel"):
         vin.init(jax.random.key(0), vin.VINConfig(kernel_size=3, dilation=3), (6, 6, 3))
+    vin.init(jax.random.key(0), vin.VINConfig(k=2, l_h=4, kernel_size=3, dilation=3), (7, 7, 3))
     with pytest.raises(ValueError, match="obs"):
         vin.init(jax.random.key(0), config, (8, 8, 2))
 

@@ -9,10 +9,23 @@ The curated public API. The subpackages follow the paper's concepts:
 - :mod:`vin_jax.evaluation`: plan rollouts and the paper's success metrics;
 - :mod:`vin_jax.options`: the grid world's 16 two-step options and their data;
 - :mod:`vin_jax.hierarchy`: the four-rooms options, sub-controllers and metacontroller;
+- :mod:`vin_jax.runs`: one training run end to end (:func:`train_and_evaluate`) and a run folder
+  read back (:func:`restore_run`);
+- :mod:`vin_jax.planning`: one call to plan on your own maps (``plan``, ``expert_plan``);
+- :mod:`vin_jax.pretrained`: trained planners shipped in the package;
 - :mod:`vin_jax.plotting` (matplotlib; imported explicitly).
 """
 
-from vin_jax import data, domains, evaluation, hierarchy, models, options, training
+from vin_jax import (
+    data,
+    domains,
+    evaluation,
+    hierarchy,
+    models,
+    options,
+    pretrained,  # noqa: E402  (after planning, which it uses)
+    training,
+)
 from vin_jax.data.datasets import Dataset, DatasetConfig
 from vin_jax.domains.bfs import (
     UNREACHABLE,
@@ -27,6 +40,8 @@ from vin_jax.domains.gridworld import GridMap, GridWorldConfig, observation
 from vin_jax.domains.moves import MOVE_NAMES, MOVES, NUM_MOVES, legal_moves, step
 from vin_jax.evaluation import Rollout, rollout
 from vin_jax.models.vin import VINConfig, VINOutput
+from vin_jax.planning import Planner, PlanResult, expert_plan, plan
+from vin_jax.runs import RestoredRun, RunResult, restore_run, train_and_evaluate
 from vin_jax.training import TrainConfig
 
 __version__ = "0.2.0"
@@ -42,7 +57,11 @@ __all__ = [
     "FourRoomsMap",
     "GridMap",
     "GridWorldConfig",
+    "PlanResult",
+    "Planner",
+    "RestoredRun",
     "Rollout",
+    "RunResult",
     "TrainConfig",
     "VINConfig",
     "VINOutput",
@@ -51,6 +70,7 @@ __all__ = [
     "domains",
     "evaluation",
     "expert_labels",
+    "expert_plan",
     "hierarchy",
     "legal_moves",
     "models",
@@ -58,8 +78,13 @@ __all__ = [
     "observation",
     "optimal_actions",
     "options",
+    "plan",
+    "pretrained",
+    "restore_run",
     "rollout",
+    "runs",
     "shortest_path",
     "step",
+    "train_and_evaluate",
     "training",
 ]

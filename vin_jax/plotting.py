@@ -2,6 +2,8 @@
 
 Every function draws on an ``ax`` (a new figure if None) and returns the figure; ``save`` writes PNG.
 Images show real values with a colour bar (not only rescaled grey), obstacles hatched in black.
+The backend is the user's choice (e.g. ``MPLBACKEND=Agg`` on a machine without a display); this
+module does not set one.
 """
 
 from __future__ import annotations
@@ -9,13 +11,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from vin_jax.domains.moves import MOVE_NAMES  # noqa: E402
+from vin_jax.domains.moves import MOVE_NAMES
 
 
 def _ax(ax, size=(4.5, 4)):

@@ -22,14 +22,14 @@ not depend on the chunk size. Layouts within a dataset are unique, and the test 
 repeats a training layout (paper: "without overlap"): a duplicate candidate is dropped and
 generation goes on with the next index until ``num_maps`` are kept.
 
-Saving and loading (with the cache :func:`load_or_build`) are in :mod:`vin_jax.data.io`.
+Saving and loading (and the cache :func:`vin_jax.data.io.load_or_build`) are in :mod:`vin_jax.data.io`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-import sys
+import logging
 import time
 from collections.abc import Iterable
 from typing import NamedTuple
@@ -41,6 +41,10 @@ from flax import struct
 
 from vin_jax.domains import bfs, gridworld
 from vin_jax.domains.gridworld import GridWorldConfig
+from vin_jax.domains.prng import check_key
+from vin_jax.progress import status as progress_status
+
+log = logging.getLogger(__name__)
 
 FIELDS: tuple[str, ...] = (
     "obstacles",
@@ -167,12 +171,6 @@ def _phase2(start, dist, labels, optimal, max_len: int):
     return jax.vmap(jax.vmap(one_pair))(start, dist, labels, optimal)
 
 
-def _progress(enabled: bool, text: str, done: bool = False) -> None:
-    if enabled:
-        sys.stderr.write("\r" + text + ("\n" if done else ""))
-        sys.stderr.flush()
-
-
 def _extract(sel: np.ndarray, phase1_out) -> dict[str, np.ndarray]:
     """Flat NumPy rows of the selected maps of one chunk (see the module docstring)."""
     obs, start, goal, length, dist, labels, optimal = phase1_out
@@ -239,12 +237,12 @@ def _build(
         if len(sel):
             parts.append(_extract(sel, out))
             kept += len(sel)
-        _progress(
-            progress,
-            f"{name}: {kept}/{config.num_maps} maps, {candidates - kept} duplicates dropped, "
-            f"{time.perf_counter() - t0:.1f}s",
-        )
-    _progress(progress, "", done=True)
+        if progress:
+            log.info(
+                "%s: %s, %d duplicates dropped",
+                name, progress_status(kept, config.num_maps, time.perf_counter() - t0, "maps"),
+                candidates - kept,
+            )  # fmt: skip
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     num_pairs = config.num_maps * m
     cat["pair_map"] = np.repeat(np.arange(config.num_maps, dtype=np.int32), m)
@@ -276,13 +274,13 @@ def build_dataset(
         test split).
       unique: drop a candidate layout equal to an earlier one (or to one in ``exclude``).
       chunk_maps: maps per jitted call (memory/speed only; the data does not depend on it).
-      progress: a one-line progress display on stderr.
+      progress: log a progress line (``logging.INFO`` on this module's logger) per chunk.
     """
     return _build_checked(key, config, exclude, unique, chunk_maps, progress, "build").dataset
 
 
 def _build_checked(key, config, exclude, unique, chunk_maps, progress, name) -> _Built:
-    gridworld._check_key(key)
+    check_key(key)
     if not isinstance(config, DatasetConfig):
         raise ValueError(f"config: expected a DatasetConfig, got {type(config).__name__}")
     if not isinstance(chunk_maps, int) or chunk_maps < 1:
@@ -316,7 +314,9 @@ def build_train_test(
     chunk_maps: int = 500,
     progress: bool = False,
 ) -> Splits:
-    """Train and test splits from ``config.seed``; no test layout equals a training layout."""
+    """Train and test splits from ``config.seed``; no test layout equals a training layout.
+
+    ``progress``: log progress lines (``logging.INFO``), see :func:`build_dataset`."""
     if not isinstance(config, DatasetConfig):
         raise ValueError(f"config: expected a DatasetConfig, got {type(config).__name__}")
     root = jax.random.key(config.seed)
@@ -329,10 +329,10 @@ def build_train_test(
         jax.random.fold_in(root, 1), test_cfg, exclude, True, chunk_maps, progress, "test"
     )
     if progress:
-        sys.stderr.write(
-            f"dropped duplicate layouts: train {train.dropped}, test {test.dropped} "
-            "(within the split or equal to a training layout)\n"
-        )
+        log.info(
+            "dropped duplicate layouts: train %d, test %d (within the split or equal to a "
+            "training layout)", train.dropped, test.dropped,
+        )  # fmt: skip
     return Splits(train.dataset, test.dataset, train.dropped, test.dropped)
 
 
@@ -426,18 +426,6 @@ def summary(ds: Dataset) -> dict:
     }
 
 
-_IO_NAMES = ("load_dataset", "load_or_build", "save_dataset")
-
-
-def __getattr__(name: str):
-    # Lazy re-export of the I/O functions (vin_jax.data.io imports this module).
-    if name in _IO_NAMES:
-        from vin_jax.data import io as dataset_io
-
-        return getattr(dataset_io, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 __all__ = [
     "FIELDS",
     "Dataset",
@@ -446,10 +434,7 @@ __all__ = [
     "build_dataset",
     "build_train_test",
     "layout_key",
-    "load_dataset",  # noqa: F822 (lazy, see __getattr__)
-    "load_or_build",  # noqa: F822 (lazy, see __getattr__)
     "pair_paths",
-    "save_dataset",  # noqa: F822 (lazy, see __getattr__)
     "summary",
     "held_out_config",
     "to_jax",

@@ -12,16 +12,23 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
-import sys
 import tempfile
+import time
 import zipfile
 
 import numpy as np
 
 from vin_jax.data.datasets import FIELDS, Dataset, DatasetConfig, build_train_test, held_out_config
 
+log = logging.getLogger(__name__)
+
 FORMAT_VERSION: int = 1
+
+CACHE_ENV = "VIN_JAX_CACHE_DIR"  # the dataset cache's folder, when set
+DEFAULT_CACHE_DIR = ".cache/datasets"  # under the working directory otherwise
+_STALE_TMP_SECONDS = 600.0  # a temporary file this old was left by a killed write
 
 # field -> (dtype, shape with "N", "P", "S", "H", "W" or ints).
 _SPEC: dict[str, tuple[type, tuple]] = {
@@ -62,7 +69,7 @@ def save_dataset(
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(
@@ -179,18 +186,54 @@ def cache_key(config: DatasetConfig, num_test_maps: int | None = None) -> str:
     return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def default_cache_dir() -> str:
+    """The dataset cache's folder: ``$VIN_JAX_CACHE_DIR`` if set, else ``.cache/datasets``."""
+    return os.environ.get(CACHE_ENV) or DEFAULT_CACHE_DIR
+
+
 def cache_paths(
-    config: DatasetConfig, num_test_maps: int | None = None, cache_dir: str = ".cache/datasets"
+    config: DatasetConfig, num_test_maps: int | None = None, cache_dir: str | None = None
 ) -> tuple[str, str]:
     """``(train_path, test_path)`` of the cache entry for ``config``."""
     g = config.grid
+    cache_dir = default_cache_dir() if cache_dir is None else os.fspath(cache_dir)
     stem = os.path.join(cache_dir, f"grid{g.height}x{g.width}-{cache_key(config, num_test_maps)}")
     return stem + "-train.npz", stem + "-test.npz"
 
 
+def file_digest(path: str | os.PathLike) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _manifest_path(train_path: str) -> str:
+    return train_path[: -len("-train.npz")] + ".sha256.json"
+
+
+def _remove_stale_temporaries(paths: tuple[str, ...]) -> None:
+    """Delete temporary files that a killed :func:`save_dataset` of these paths left behind."""
+    now = time.time()
+    for path in paths:
+        folder, name = os.path.split(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            continue
+        for entry in os.listdir(folder):
+            if entry.startswith(f".{name}.") and entry.endswith(".tmp"):
+                tmp = os.path.join(folder, entry)
+                try:
+                    if now - os.path.getmtime(tmp) > _STALE_TMP_SECONDS:
+                        os.remove(tmp)
+                except OSError:
+                    pass
+
+
 def load_or_build(
     config: DatasetConfig,
-    cache_dir: str = ".cache/datasets",
+    cache_dir: str | os.PathLike | None = None,
     num_test_maps: int | None = None,
     *,
     progress: bool = True,
@@ -198,11 +241,18 @@ def load_or_build(
 ) -> tuple[Dataset, Dataset]:
     """``(train, test)`` for ``config`` from the cache, built (and cached) if absent or unusable.
 
-    ``num_test_maps`` defaults to ``config.num_maps``."""
+    ``cache_dir`` defaults to :func:`default_cache_dir` (``$VIN_JAX_CACHE_DIR`` or
+    ``.cache/datasets``). ``num_test_maps`` defaults to ``config.num_maps``; ``progress``: log the
+    build's progress (``logging.INFO``, see :func:`vin_jax.data.datasets.build_dataset`). The
+    entry's two files are checked against the SHA-256 digests written when it was built (a file
+    changed since, even a well-formed re-save, does not match); an unusable entry is logged as
+    a warning and rebuilt. Temporary files of killed writes are removed."""
     if not isinstance(config, DatasetConfig):
         raise ValueError(f"config: expected a DatasetConfig, got {type(config).__name__}")
     test_cfg = held_out_config(config, num_test_maps)
     train_path, test_path = cache_paths(config, num_test_maps, cache_dir)
+    manifest = _manifest_path(train_path)
+    _remove_stale_temporaries((train_path, test_path, manifest))
     try:
         (train, train_meta), (test, test_meta) = (
             _read(train_path, config),
@@ -210,11 +260,41 @@ def load_or_build(
         )
         if (train_meta["split"], test_meta["split"]) != ("train", "test"):
             raise ValueError(f"{train_path}, {test_path}: split names are not train, test")
+        _check_manifest(manifest, train_path, test_path)
         return train, test
     except ValueError as e:
         if os.path.exists(train_path) or os.path.exists(test_path):
-            sys.stderr.write(f"dataset cache unusable, rebuilding: {e}\n")
+            log.warning("dataset cache unusable, rebuilding: %s", e)
     splits = build_train_test(config, num_test_maps, chunk_maps=chunk_maps, progress=progress)
     save_dataset(train_path, splits.train, config, "train", splits.dropped_train)
     save_dataset(test_path, splits.test, test_cfg, "test", splits.dropped_test)
+    digests = {"train": file_digest(train_path), "test": file_digest(test_path)}
+    _write_text_atomic(manifest, json.dumps(digests, indent=2, sort_keys=True) + "\n")
     return splits.train, splits.test
+
+
+def _check_manifest(manifest: str, train_path: str, test_path: str) -> None:
+    try:
+        with open(manifest) as f:
+            digests = json.load(f)
+        want = {"train": digests["train"], "test": digests["test"]}
+    except FileNotFoundError:
+        raise ValueError(f"{manifest}: no digest file for the cache entry") from None
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise ValueError(f"{manifest}: damaged digest file ({e})") from None
+    for split, path in (("train", train_path), ("test", test_path)):
+        if file_digest(path) != want[split]:
+            raise ValueError(f"{path}: content differs from the digest written when it was built")
+
+
+def _write_text_atomic(path: str, text: str) -> None:
+    folder, name = os.path.split(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise

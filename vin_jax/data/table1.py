@@ -5,23 +5,20 @@ goal (:func:`group_by_goal`), a uniform subsample for the costly CNN (:func:`sub
 BFS supervision for generated maps (:func:`densify`), 28x28 maps tiled from the 16x16 ones
 (:func:`tiled_maps`) or made of blocks (:func:`block_map_set`), and the test files as Datasets
 (:func:`test_dataset`). Metrics: :func:`score` (the original test_network.m's success and
-trajectory difference, and our strict BFS success) and the rollouts behind it.
+trajectory difference, and our strict BFS success) of the rollouts of :func:`evaluate_test`.
 """
 
 from __future__ import annotations
 
-import functools
-
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from vin_jax import evaluation, models
 from vin_jax.data import original as od
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains import bfs, block_maps
-from vin_jax.domains.gridworld import observation
-from vin_jax.domains.moves import MOVES, step
+from vin_jax.domains.moves import MOVES
+from vin_jax.evaluation import engine
 
 # ---------------------------------------------------------------------------------------------
 # Data.
@@ -240,77 +237,36 @@ def score(steps, reached, demo_length, bfs_length) -> dict:
     }
 
 
-def rollouts_early_exit(
-    apply_fn, params, obstacles, start, goal, budget, chunk: int = 64
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Greedy rollouts of a model with the agent channel, stopped as soon as every rollout of a
-    chunk is over: ``(steps, reached, hit)``, arrays [N].
-
-    A rollout ends at the goal, at a blocked move, after ``budget[i]`` moves, or when it revisits
-    a cell: the policy is a deterministic function of (map, cell, goal), so a revisit is a cycle
-    that never reaches the goal (the same outcome as running out the budget, much sooner). This
-    is what makes the per-step CNN affordable; the VIN uses one plan per instance instead."""
-    n = len(start)
-    order = np.argsort(budget, kind="stable")  # similar lengths share a chunk
-    steps, reached, hit = np.zeros(n, np.int32), np.zeros(n, bool), np.zeros(n, bool)
-    run = _early_exit_fn(apply_fn)
-    for i in range(0, n, chunk):
-        idx = order[i : i + chunk]
-        pad = np.concatenate([idx, np.repeat(idx[-1:], chunk - len(idx))])
-        out = run(
-            params, jnp.asarray(obstacles[pad]), jnp.asarray(start[pad], jnp.int32),
-            jnp.asarray(goal[pad], jnp.int32), jnp.asarray(budget[pad], jnp.int32),
-        )  # fmt: skip
-        for arr, o in zip((steps, reached, hit), out, strict=True):
-            arr[idx] = np.asarray(o)[: len(idx)]
-    return steps, reached, hit
-
-
-@functools.lru_cache(maxsize=16)
-def _early_exit_fn(apply_fn):
-    @jax.jit
-    def run(params, obstacles, start, goal, budget):
-        b = jnp.arange(start.shape[0])
-        visited = jnp.zeros(obstacles.shape, bool).at[b, start[:, 0], start[:, 1]].set(True)
-        zeros = jnp.zeros(start.shape[0], jnp.int32)
-        at_goal = jnp.all(start == goal, -1)
-        carry = (start, at_goal, zeros, at_goal, at_goal & False, visited)
-
-        def body(c):
-            pos, done, steps, reached, hit, visited = c
-            obs = jax.vmap(lambda o, p, g: observation(o, p, g, True))(obstacles, pos, goal)
-            action = jnp.argmax(apply_fn(params, obs, pos).logits[:, :8], -1)
-            new, blocked = jax.vmap(lambda o, p, a: step(o, p, a, True))(obstacles, pos, action)
-            active = ~done
-            moved = active & ~blocked
-            pos = jnp.where(moved[:, None], new, pos)
-            steps = steps + active
-            hit = hit | (active & blocked)
-            reached = reached | (moved & jnp.all(pos == goal, -1))
-            cycle = moved & visited[b, pos[:, 0], pos[:, 1]]
-            visited = visited.at[b, pos[:, 0], pos[:, 1]].set(True)
-            done = done | hit | reached | cycle | (steps >= budget)
-            return pos, done, steps, reached, hit, visited
-
-        _, _, steps, reached, hit, _ = jax.lax.while_loop(lambda c: ~c[1].all(), body, carry)
-        return steps, reached, hit
-
-    return run
-
-
 def evaluate_test(apply_fn, params, include_agent: bool, test: od.TestSet, idx=None) -> dict:
     """Greedy rollouts of a model on the test instances ``idx`` (default all), scored by
     :func:`score`: one plan per instance without the agent channel (vin_jax.evaluation), else
-    per-step rollouts with early exit (:func:`rollouts_early_exit`)."""
+    per-step rollouts with early exit.
+
+    With the agent channel a rollout ends at the goal, at a blocked move, after ``2 * demo + 1``
+    moves, or when it revisits a cell (:attr:`vin_jax.evaluation.engine.Executor.early_exit`: the
+    policy is a deterministic function of (map, cell, goal), so a revisit is a cycle that never
+    reaches the goal, the outcome of running out the budget, found much sooner), and a chunk
+    stops once all its rollouts are over. This makes the per-step CNN affordable; the VIN uses
+    one plan per instance instead."""
     idx = np.arange(test.num_instances) if idx is None else np.asarray(idx)
     get = lambda x: np.asarray(x)[idx]  # noqa: E731
     demo, obstacles, start, goal = (
         get(x) for x in (test.demo_length, test.obstacles, test.start, test.goal)
     )
     if include_agent:
-        steps, reached, hit = rollouts_early_exit(
-            apply_fn, params, obstacles, start, goal, 2 * demo + 1
+        tr = engine.model_outcomes(
+            apply_fn,
+            params,
+            True,
+            obstacles,
+            start,
+            goal,
+            2 * demo + 1,
+            executor=engine.Executor(early_exit=True),
+            chunk=64,
+            per_pair_budget=True,
         )
+        steps, reached, hit = tr.steps, tr.reached, tr.hit
     else:
         # Budget >= 2 * (demo + 1) (evaluate_rollouts gives 2 x length): room for 2 * demo + 1 moves.
         m = evaluation.evaluate_rollouts(

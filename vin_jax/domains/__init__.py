@@ -1,5 +1,7 @@
 """The domains: moves, the random-obstacle grid world, four rooms, block maps and the BFS expert.
 
 Pure JAX (no Flax, nothing from models, training or evaluation): generators take the PRNG key
-first and return map pytrees; the BFS expert labels them.
+first (checked by :func:`vin_jax.domains.prng.check_key`) and return map pytrees (frozen
+dataclasses registered with ``jax.tree_util.register_dataclass``; ``dataclasses.replace`` makes
+modified copies); the BFS expert labels them.
 """

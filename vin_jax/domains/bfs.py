@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains.moves import MOVES, NUM_MOVES, _shift, check_obstacles, legal_moves
+from vin_jax.domains.moves import MOVES, NUM_MOVES, check_obstacles, legal_moves, shift
 
 UNREACHABLE: int = 2**30
 
@@ -33,19 +33,33 @@ def _is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
-def _check_cell(obstacles: jax.Array, cell, name: str) -> jax.Array:
+def check_cell(obstacles: jax.Array, cell, name: str = "cell") -> jax.Array:
+    """``cell`` as int32[..., 2], checked on the grid and off the obstacles when it is concrete
+    (not traced). Batched cells (int[B, 2] with obstacles bool[B, H, W] or [H, W]) are checked
+    row by row; the error names the first bad row."""
     cell = jnp.asarray(cell)
     if cell.shape[-1:] != (2,):
         raise ValueError(f"{name}: expected (row, col) with shape [..., 2], got {cell.shape}")
     if not jnp.issubdtype(cell.dtype, jnp.integer):
         raise ValueError(f"{name}: expected an integer dtype, got {cell.dtype}")
-    if _is_concrete(cell) and _is_concrete(obstacles) and cell.ndim == 1:
+    if _is_concrete(cell):
         h, w = obstacles.shape[-2:]
-        r, c = int(cell[0]), int(cell[1])
-        if not (0 <= r < h and 0 <= c < w):
-            raise ValueError(f"{name}: {(r, c)} is off the {h}x{w} grid")
-        if obstacles.ndim == 2 and bool(obstacles[r, c]):
-            raise ValueError(f"{name}: {(r, c)} is on an obstacle")
+        cells = np.asarray(cell).reshape(-1, 2)
+        off = ~((cells[:, 0] >= 0) & (cells[:, 0] < h) & (cells[:, 1] >= 0) & (cells[:, 1] < w))
+        where = (lambda i: "") if cell.ndim == 1 else (lambda i: f" (row {i})")
+        if off.any():
+            i = int(np.argmax(off))
+            raise ValueError(f"{name}: {tuple(cells[i].tolist())}{where(i)} is off the {h}x{w} grid")
+        if _is_concrete(obstacles):
+            obs = np.asarray(obstacles)
+            if obs.ndim == 2 or (obs.ndim == 3 and cell.ndim == 2 and obs.shape[0] == len(cells)):
+                maps = obs[None] if obs.ndim == 2 else obs
+                hit = maps[np.arange(len(cells)) % len(maps), cells[:, 0], cells[:, 1]]
+                if hit.any():
+                    i = int(np.argmax(hit))
+                    raise ValueError(
+                        f"{name}: {tuple(cells[i].tolist())}{where(i)} is on an obstacle"
+                    )
     return cell.astype(jnp.int32)
 
 
@@ -211,10 +225,12 @@ def distance_map(
     """BFS distance from every cell to ``goal`` (int32[2] (row, col)): int32[H, W].
 
     ``UNREACHABLE`` on obstacles and cells cut off from the goal. See
-    :func:`multi_source_distance` for ``num_iters``.
+    :func:`multi_source_distance` for ``num_iters``. A concrete goal off the grid or on an
+    obstacle is a ValueError; under ``jit``/``vmap`` (a traced goal) it cannot be checked and
+    gives ``UNREACHABLE`` at every cell, which callers can test for.
     """
     check_obstacles(obstacles, min_size=1)
-    goal = _check_cell(obstacles, goal, "goal")
+    goal = check_cell(obstacles, goal, "goal")
     h, w = obstacles.shape[-2:]
     targets = (jnp.arange(h)[:, None] == goal[0]) & (jnp.arange(w)[None, :] == goal[1])
     return multi_source_distance(obstacles, targets, corner_cutting, num_iters)
@@ -232,7 +248,7 @@ def optimal_actions(
     legal = legal_moves(obstacles, corner_cutting)
     out = []
     for a, (dr, dc) in enumerate(MOVES.tolist()):
-        nxt = _shift(dist, dr, dc, UNREACHABLE)
+        nxt = shift(dist, dr, dc, UNREACHABLE)
         out.append(legal[..., a] & (dist < UNREACHABLE) & (dist > 0) & (nxt == dist - 1))
     return jnp.stack(out, axis=-1)
 

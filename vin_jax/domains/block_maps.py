@@ -4,10 +4,10 @@ The original data (avivt/VIN ``obstacle_gen`` with ``script_make_data``, for 28x
 50``, ``maxObsSize = 2``) drew ``randi(maxObs)`` obstacles, each a filled rectangle (height and
 width uniform in 1..2, top-left corner uniform over the whole grid) or, with probability 1/2, a
 filled disc (radius uniform in 1..2, centre uniform over the grid), clipped at the edges, then
-drew the wall ring. Its 28x28 test maps (``runs/scratch/block_stats.py``) have an inner density
-of 20.7% (sd 11.3%, max 48.7%) and their 4-connected obstacle components are the shapes of that
+drew the wall ring. The 4-connected obstacle components of its maps are the shapes of that
 process: 1x1, 1x2 and 2x2 blocks, plus-shaped (radius 1) and 21-cell (radius 2) discs, and their
-unions. :class:`BlockMapConfig`'s defaults are that process.
+unions (:func:`obstacle_statistics` measures them). :class:`BlockMapConfig`'s defaults are that
+process.
 
 Differences from the original: it drew the goal first and dropped any obstacle that covered it;
 here the goal comes after the map, from :func:`vin_jax.domains.gridworld.sample_pair` (a free cell with a
@@ -28,9 +28,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.ndimage
-from flax import struct
 
-from vin_jax.domains.gridworld import GridMap, _check_key, _random_words, sample_pair
+from vin_jax.domains.gridworld import GridMap, sample_pair
+from vin_jax.domains.prng import check_key, random_words
 
 _WORDS_PER_BLOCK = 5  # kind, row, col, two sizes (height and width, or the radius)
 
@@ -119,7 +119,8 @@ class BlockMapConfig:
         return dataclasses.asdict(self)
 
 
-@struct.dataclass
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
 class Blocks:
     """The obstacles drawn for one map, ``B = max_blocks`` slots (arrays [B]).
 
@@ -171,10 +172,10 @@ def _check_config(config) -> None:
 
 def sample_blocks(key: jax.Array, config: BlockMapConfig = BlockMapConfig()) -> Blocks:
     """Draw one map's obstacles (see :class:`BlockMapConfig`); ``B = config.max_blocks`` slots."""
-    _check_key(key)
+    check_key(key)
     _check_config(config)
     b = config.max_blocks
-    words = _random_words(key, 1 + _WORDS_PER_BLOCK * b)
+    words = random_words(key, 1 + _WORDS_PER_BLOCK * b)
     count = _uniform_int(words[0], config.min_blocks, config.max_blocks)
     kind, row, col, s1, s2 = words[1:].reshape(_WORDS_PER_BLOCK, b)
     # 24 high bits as a uniform in [0, 1): exact in float32.
@@ -199,7 +200,7 @@ def sample_blocks(key: jax.Array, config: BlockMapConfig = BlockMapConfig()) -> 
     masks = _masks(blocks, config.height, config.width) & blocks.active[:, None, None]
     covered = jnp.cumsum(masks[:, 1:-1, 1:-1], axis=0, dtype=jnp.int32) > 0
     inner = covered.reshape(b, -1).sum(-1)
-    return blocks.replace(active=blocks.active & (inner <= config.max_inner_obstacles))
+    return dataclasses.replace(blocks, active=blocks.active & (inner <= config.max_inner_obstacles))
 
 
 def render_blocks(blocks: Blocks, height: int, width: int) -> jax.Array:
@@ -212,7 +213,7 @@ def generate_block_obstacles(
     key: jax.Array, config: BlockMapConfig = BlockMapConfig()
 ) -> jax.Array:
     """A random obstacle layout: bool[H, W], True where blocked; the border is a wall ring."""
-    _check_key(key)
+    check_key(key)
     return render_blocks(sample_blocks(key, config), config.height, config.width)
 
 
@@ -220,7 +221,7 @@ def generate_block_map(key: jax.Array, config: BlockMapConfig = BlockMapConfig()
     """A random block layout and a (start, goal) pair on it, reachable by construction
     (:func:`vin_jax.domains.gridworld.sample_pair`: the start is reachable from the goal). Should no free
     cell have a legal move (a nearly full grid), sample_pair clears a cell to make a pair."""
-    _check_key(key)
+    check_key(key)
     k_obs, k_pair = jax.random.split(key)
     obstacles = generate_block_obstacles(k_obs, config)
     obstacles, start, goal = sample_pair(k_pair, obstacles, config.corner_cutting)
@@ -237,7 +238,7 @@ def generate_block_maps(
 ) -> GridMap:
     """``num_maps`` maps, map ``i`` from ``fold_in(key, i)`` (so independent of ``chunk``), as a
     GridMap of NumPy arrays: obstacles bool[N, H, W], start and goal int32[N, 2]."""
-    _check_key(key)
+    check_key(key)
     _check_config(config)
     if isinstance(num_maps, bool) or not isinstance(num_maps, int) or num_maps < 1:
         raise ValueError(f"num_maps: expected an int >= 1, got {num_maps!r}")

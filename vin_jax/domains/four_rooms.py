@@ -38,9 +38,9 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
 from vin_jax.domains import bfs
+from vin_jax.domains.prng import check_key
 
 NUM_ROOMS: int = 4
 NUM_SEGMENTS: int = 4
@@ -86,7 +86,8 @@ class FourRoomsConfig:
         return (self.size - 3) // 2
 
 
-@struct.dataclass
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
 class FourRoomsMap:
     """One four-rooms instance (H = W = size, L = segment length).
 
@@ -142,14 +143,6 @@ def segment_cells(size: int) -> np.ndarray:
     return _layout(size)[2]
 
 
-def _check_key(key) -> None:
-    if not isinstance(key, jax.Array) or not (
-        jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
-        or (key.dtype == jnp.uint32 and key.shape[-1:] == (2,))
-    ):
-        raise ValueError(f"key: expected a jax PRNG key, got {type(key).__name__}")
-
-
 def _check_gaps(gaps) -> int:
     if not hasattr(gaps, "shape") or gaps.ndim != 2 or gaps.shape[0] != NUM_SEGMENTS:
         raise ValueError(f"gaps: expected bool[4, L], got shape {getattr(gaps, 'shape', None)}")
@@ -173,7 +166,7 @@ def check_map(fmap, name: str = "fmap") -> None:
 
 def sample_gaps(key: jax.Array, config: FourRoomsConfig) -> jax.Array:
     """bool[4, L]: which cells of each segment are gaps (uniform count, distinct positions)."""
-    _check_key(key)
+    check_key(key)
     seg = config.segment_length
     k_count, k_perm = jax.random.split(key)
     count = jax.random.randint(k_count, (NUM_SEGMENTS,), 0, config.max_gaps + 1)
@@ -216,7 +209,7 @@ def sample_pair(
 
     The goal is uniform over room cells (``room > 0``), the start uniform over the other room
     cells reachable from it (every room has at least 4 cells, so one always exists)."""
-    _check_key(key)
+    check_key(key)
     if obstacles.ndim != 2 or room.shape != obstacles.shape:
         raise ValueError(
             f"obstacles, room: expected equal [H, W] shapes, got {obstacles.shape}, {room.shape}"
@@ -249,7 +242,7 @@ def make_map(gaps: jax.Array, start: jax.Array, goal: jax.Array) -> FourRoomsMap
 
 def generate(key: jax.Array, config: FourRoomsConfig = FourRoomsConfig()) -> FourRoomsMap:
     """Sample one four-rooms map: gaps, then a connected (start, goal) pair of room cells."""
-    _check_key(key)
+    check_key(key)
     if not isinstance(config, FourRoomsConfig):
         raise ValueError(f"config: expected a FourRoomsConfig, got {type(config).__name__}")
     k_gaps, k_pair = jax.random.split(key)
@@ -262,7 +255,7 @@ def resample_pair(key: jax.Array, fmap: FourRoomsMap, corner_cutting: bool = Tru
     """The same walls with a new (start, goal) pair (the paper's several pairs per map)."""
     check_map(fmap)
     start, goal = sample_pair(key, fmap.obstacles, fmap.room, corner_cutting)
-    return fmap.replace(start=start, goal=goal)
+    return dataclasses.replace(fmap, start=start, goal=goal)
 
 
 def room_masks(fmap: FourRoomsMap) -> jax.Array:

@@ -9,10 +9,10 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
 from vin_jax.domains import bfs
 from vin_jax.domains.moves import check_obstacles
+from vin_jax.domains.prng import check_key, random_words
 
 # Channel order of the observation image (channels last).
 CHANNELS: tuple[str, ...] = ("agent", "goal", "obstacles")
@@ -62,7 +62,8 @@ class GridWorldConfig:
             raise ValueError(f"corner_cutting: expected a bool, got {self.corner_cutting!r}")
 
 
-@struct.dataclass
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
 class GridMap:
     """One grid-world instance.
 
@@ -77,33 +78,16 @@ class GridMap:
     goal: jax.Array
 
 
-def _check_key(key) -> None:
-    if not isinstance(key, jax.Array) or not (
-        jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
-        or (key.dtype == jnp.uint32 and key.shape[-1:] == (2,))
-    ):
-        raise ValueError(f"key: expected a jax PRNG key, got {type(key).__name__}")
-
-
-def _random_words(key: jax.Array, n: int) -> jax.Array:
-    """uint32[n] pseudo-random words from ``key``: the data of ``split(key, ceil(n / 2))``.
-
-    The same counter-mode threefry as ``jax.random.bits``, but ``split`` compiles several times
-    faster than ``bits`` on CPU (with partitionable threefry), and compile time dominates here."""
-    words = jax.random.key_data(jax.random.split(key, -(-n // 2)))
-    return words.reshape(-1)[:n].astype(jnp.uint32)
-
-
 def generate_obstacles(key: jax.Array, config: GridWorldConfig) -> jax.Array:
     """Sample an obstacle layout: bool[H, W] with a uniform count in [0, max_obstacles].
 
     The obstacle cells are the ``n`` cells of lowest random priority (a random permutation, no
     replacement). One draw of random words serves count and priorities: a single threefry call
     compiles much faster than randint + permutation."""
-    _check_key(key)
+    check_key(key)
     ring = config.wall_ring  # then the random cells are the inner ones, the border is padded on
     h, w = config.height - 2 * ring, config.width - 2 * ring
-    bits = _random_words(key, h * w + 1)
+    bits = random_words(key, h * w + 1)
     # Modulo bias below (max_obstacles + 1) / 2**32: negligible.
     n = (bits[0] % jnp.uint32(config.max_obstacles + 1)).astype(jnp.int32)
     order = jnp.argsort(bits[1:], stable=True)
@@ -137,7 +121,7 @@ def sample_pair(
     Returns:
       ``(obstacles bool[H, W], start int32[2], goal int32[2])``.
     """
-    _check_key(key)
+    check_key(key)
     check_obstacles(obstacles)
     if obstacles.ndim != 2:
         raise ValueError(f"obstacles: expected shape [H, W], got {obstacles.shape} (vmap to batch)")
@@ -150,12 +134,12 @@ def sample_pair_with_distance(
 ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """:func:`sample_pair` that also returns the BFS distance map to the goal (int32[H, W]),
     which it computes anyway (the dataset builder reuses it instead of a second BFS)."""
-    _check_key(key)
+    check_key(key)
     check_obstacles(obstacles)
     if obstacles.ndim != 2:
         raise ValueError(f"obstacles: expected shape [H, W], got {obstacles.shape} (vmap to batch)")
     h, w = obstacles.shape
-    bits = _random_words(key, 2)  # goal, start
+    bits = random_words(key, 2)  # goal, start
     movable = bfs.movable(obstacles, corner_cutting)
     has_pair = movable.any()
 
@@ -176,7 +160,9 @@ def sample_pair_with_distance(
 
 def generate(key: jax.Array, config: GridWorldConfig = GridWorldConfig()) -> GridMap:
     """Sample one grid world: obstacles, then a reachable (start, goal) pair."""
-    _check_key(key)
+    check_key(key)
+    if not isinstance(config, GridWorldConfig):
+        raise TypeError(f"config: expected a GridWorldConfig, got {type(config).__name__}")
     k_obs, k_pair = jax.random.split(key)
     obstacles = generate_obstacles(k_obs, config)
     obstacles, start, goal = sample_pair(k_pair, obstacles, config.corner_cutting)

@@ -43,23 +43,17 @@ def check_obstacles(obstacles: jax.Array, name: str = "obstacles", min_size: int
         )
 
 
-def _shift(x: jax.Array, dr: int, dc: int, fill) -> jax.Array:
-    """out[..., r, c] = x[..., r + dr, c + dc], ``fill`` where that cell is off the grid.
+def shift(x: jax.Array, dr: int, dc: int, fill) -> jax.Array:
+    """The edge-safe shift of [..., H, W] images: ``out[..., r, c] = x[..., r + dr, c + dc]``.
 
-    Never wraps around the edges (unlike ``jnp.roll``)."""
+    ``dr``, ``dc``: static, ``|dr|, |dc| <= 1``; cells whose source is off the grid get ``fill``
+    (it never wraps around the edges, unlike ``jnp.roll``)."""
+    if abs(dr) > 1 or abs(dc) > 1:
+        raise ValueError(f"shift: expected |dr|, |dc| <= 1, got ({dr}, {dc})")
     h, w = x.shape[-2:]
     pad = [(0, 0)] * (x.ndim - 2) + [(1, 1), (1, 1)]
     xp = jnp.pad(x, pad, constant_values=fill)
     return xp[..., 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
-
-
-def shift(x: jax.Array, dr: int, dc: int, fill) -> jax.Array:
-    """Public form of the edge-safe shift: ``out[..., r, c] = x[..., r + dr, c + dc]``.
-
-    ``|dr|, |dc| <= 1``; cells whose source is off the grid get ``fill``."""
-    if abs(dr) > 1 or abs(dc) > 1:
-        raise ValueError(f"shift: expected |dr|, |dc| <= 1, got ({dr}, {dc})")
-    return _shift(x, dr, dc, fill)
 
 
 def legal_moves(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Array:
@@ -73,9 +67,9 @@ def legal_moves(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Array:
     free = ~obstacles
     out = []
     for dr, dc in MOVES.tolist():
-        ok = free & _shift(free, dr, dc, False)
+        ok = free & shift(free, dr, dc, False)
         if not corner_cutting and dr != 0 and dc != 0:
-            ok = ok & _shift(free, dr, 0, False) & _shift(free, 0, dc, False)
+            ok = ok & shift(free, dr, 0, False) & shift(free, 0, dc, False)
         out.append(ok)
     return jnp.stack(out, axis=-1)
 

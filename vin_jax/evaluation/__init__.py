@@ -1,6 +1,9 @@
-"""Evaluation by full plan rollouts (paper section 2.8): the rollout engine, the paper's success
-metrics and a trained model scored on a dataset."""
+"""Evaluation by full plan rollouts (paper section 2.8): the rollout engine
+(:mod:`vin_jax.evaluation.engine`), the paper's success metrics and a trained model scored on a
+dataset."""
 
+from vin_jax.evaluation import engine
+from vin_jax.evaluation.engine import Executor, Trace, bucket_budget
 from vin_jax.evaluation.rollout import (
     Rollout,
     RolloutMetrics,
@@ -15,8 +18,12 @@ from vin_jax.evaluation.rollout import (
 )
 
 __all__ = [
+    "Executor",
     "Rollout",
     "RolloutMetrics",
+    "Trace",
+    "bucket_budget",
+    "engine",
     "evaluate",
     "evaluate_rollouts",
     "map_policy",

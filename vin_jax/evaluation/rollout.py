@@ -1,8 +1,8 @@
-"""Batched, jitted plan rollouts and the paper's success metrics (section 2.8).
+"""Flat plan rollouts (primitive moves only) and the paper's success metrics (section 2.8).
 
 A rollout starts at the start cell and takes the policy's move each step until the goal is reached, a move
-hits an obstacle or the grid's edge, or the step budget runs out. It is a fixed-length ``lax.scan`` with a
-done mask (no auto-reset, no while loop), vmapped over pairs.
+hits an obstacle or the grid's edge, or the step budget runs out: :mod:`vin_jax.evaluation.engine` with
+no options, a fixed-length ``lax.scan`` with a done mask, vmapped or batched over pairs.
 
 Metrics, per (start, goal) pair with BFS length L:
 - strict success (the paper's): reaches the goal in exactly L moves without hitting an obstacle;
@@ -23,11 +23,11 @@ import numpy as np
 from vin_jax import models
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains.gridworld import observation
-from vin_jax.domains.moves import step
-from vin_jax.models import fast_vi
+from vin_jax.domains.moves import NUM_MOVES
+from vin_jax.evaluation import engine
+from vin_jax.models import plan_jit
 
-# policy(obstacles bool[H, W], position int32[2], goal int32[2]) -> action int32[]
-Policy = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
+Policy = engine.Policy
 
 
 class Rollout(NamedTuple):
@@ -56,26 +56,16 @@ def rollout(
     max_steps: int,
     corner_cutting: bool = True,
 ) -> Rollout:
-    """Roll ``policy`` out from ``start`` for at most ``max_steps`` (static) moves."""
-    if not isinstance(max_steps, int) or max_steps < 1:
-        raise ValueError(f"max_steps: expected an int >= 1, got {max_steps!r}")
+    """Roll ``policy`` out from ``start`` for at most ``max_steps`` (static) moves.
 
-    def body(carry, _):
-        pos, done, steps, hit = carry
-        action = policy(obstacles, pos, goal).astype(jnp.int32)
-        new, blocked = step(obstacles, pos, action, corner_cutting)
-        active = ~done
-        hit = hit | (active & blocked)
-        pos = jnp.where(active & ~blocked, new, pos)
-        steps = steps + active.astype(jnp.int32)
-        done = done | (active & blocked) | jnp.all(pos == goal)
-        return (pos, done, steps, hit), (pos, jnp.where(active, action, -1))
-
-    start = jnp.asarray(start, jnp.int32)
-    init = (start, jnp.all(start == goal), jnp.int32(0), jnp.array(False))
-    (pos, _, steps, hit), (positions, actions) = jax.lax.scan(body, init, None, length=max_steps)
-    positions = jnp.concatenate([start[None], positions], axis=0)
-    return Rollout(positions, actions, steps, jnp.all(pos == goal) & ~hit, hit)
+    Args:
+      policy: see :data:`Policy`; an action outside [0, 8) is a hit.
+      obstacles: bool[H, W]. start, goal: int32[2].
+      max_steps: static. corner_cutting: static, the corner rule of :mod:`vin_jax.domains.moves`.
+    """
+    executor = engine.Executor(corner_cutting=corner_cutting)
+    tr = engine.rollout(policy, obstacles, start, goal, max_steps, executor)
+    return Rollout(tr.positions, tr.choices, tr.steps, tr.reached, tr.hit)
 
 
 def map_policy(action_map: jax.Array) -> Policy:
@@ -137,17 +127,8 @@ def summarize(m: RolloutMetrics, bins: tuple[int, ...] = (1, 4, 8, 12, 16)) -> d
 def model_policy(apply_fn: Callable, params, include_agent: bool) -> Policy:
     """A greedy policy from a model: ``apply_fn(params, obs[1,H,W,C], pos[1,2])`` -> output with
     ``.logits`` [1, A]. The first 8 logits are primitive moves (used as is for 8-action models)."""
-
-    def policy(obstacles, position, goal):
-        obs = observation(obstacles, position, goal, include_agent)[None]
-        logits = apply_fn(params, obs, position[None].astype(jnp.int32)).logits[0]
-        return jnp.argmax(logits[:8])
-
-    return policy
-
-
-def _bucket(n: int, multiple: int = 8) -> int:
-    return int(-(-n // multiple) * multiple)
+    greedy = engine.greedy_policy(apply_fn, params, include_agent, NUM_MOVES)
+    return lambda obstacles, position, goal: greedy(obstacles[None], position[None], goal[None])[0]
 
 
 def evaluate_rollouts(
@@ -164,63 +145,27 @@ def evaluate_rollouts(
 ) -> RolloutMetrics:
     """Full plan rollouts of a model's greedy policy on P pairs, budget 2 x BFS length.
 
-    Pairs are processed in chunks sorted by length (each chunk's budget is bucketed to a multiple of 8,
-    so few shapes compile). ``plan_once`` (default: when the model has no agent channel) runs one
-    forward pass per pair and follows the resulting action map, instead of one pass per step.
+    Pairs are processed in chunks sorted by length (each chunk's budget is
+    :func:`vin_jax.evaluation.engine.bucket_budget` of its longest, so few shapes compile).
+    ``plan_once`` (default: when the model has no agent channel) runs one forward pass per pair
+    and follows the resulting action map, instead of one pass per step.
     """
     plan_once = (not include_agent) if plan_once is None else plan_once
-    # Per-step models pay budget x chunk forwards per chunk: small chunks keep budgets tight.
-    chunk = chunk or (2048 if plan_once else 256)
-    if plan_once and include_agent:
-        raise ValueError("plan_once: needs a model without the agent channel (include_agent=False)")
-    order = np.argsort(length, kind="stable")
-    run = _rollout_fn(apply_fn, include_agent, corner_cutting, plan_once)
-    steps = np.zeros(len(length), np.int32)
-    reached = np.zeros(len(length), bool)
-    hit = np.zeros(len(length), bool)
-    for i in range(0, len(order), chunk):
-        idx = order[i : i + chunk]
-        pad = chunk - len(idx) if len(order) > chunk else 0
-        idx_p = np.concatenate([idx, np.repeat(idx[-1:], pad)])
-        budget = _bucket(2 * int(length[idx].max()))
-        ro = run(
-            params,
-            jnp.asarray(obstacles[idx_p]),
-            jnp.asarray(start[idx_p], jnp.int32),
-            jnp.asarray(goal[idx_p], jnp.int32),
-            jnp.zeros(budget),
-        )
-        n = len(idx)
-        steps[idx] = np.asarray(ro.steps)[:n]
-        reached[idx] = np.asarray(ro.reached)[:n]
-        hit[idx] = np.asarray(ro.hit)[:n]
-    ro = Rollout(None, None, steps, reached, hit)
-    return score_rollouts(ro, length)
-
-
-@functools.lru_cache(maxsize=32)
-def _rollout_fn(apply_fn: Callable, include_agent: bool, corner_cutting: bool, plan_once: bool):
-    """The jitted batched rollout (cached: one compile per model, budget and chunk shape)."""
-
-    @fast_vi.plan_jit
-    def run_agent(params, obs_b, start_b, goal_b, budget_arr):
-        budget = budget_arr.shape[0]
-        pol = model_policy(apply_fn, params, include_agent)
-        return jax.vmap(lambda o, s, g: rollout(pol, o, s, g, budget, corner_cutting))(
-            obs_b, start_b, goal_b
-        )
-
-    @fast_vi.plan_jit
-    def run_planned(params, obs_b, start_b, goal_b, budget_arr):
-        budget = budget_arr.shape[0]
-        x = jax.vmap(lambda o, g: observation(o, g, g, False))(obs_b, goal_b)
-        out = apply_fn(params, x, goal_b)
-        maps = jnp.argmax(out.policy_logits[..., :8], axis=-1)
-        return jax.vmap(lambda m, o, s, g: rollout(map_policy(m), o, s, g, budget, corner_cutting))(
-            maps, obs_b, start_b, goal_b
-        )
-
-    return run_planned if plan_once else run_agent
+    length = np.asarray(length)
+    tr = engine.model_outcomes(
+        apply_fn,
+        params,
+        include_agent,
+        obstacles,
+        start,
+        goal,
+        2 * length,
+        executor=engine.Executor(corner_cutting=corner_cutting),
+        plan_once=plan_once,
+        # Per-step models pay budget x chunk forwards per chunk: small chunks keep budgets tight.
+        chunk=chunk or (2048 if plan_once else 256),
+    )
+    return score_rollouts(tr, length)
 
 
 # --- a model on a dataset --------------------------------------------------------------------------
@@ -260,14 +205,19 @@ def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4
     goal = np.asarray(ds.goal)[pair]
     pos = np.asarray(ds.position)[sel]
 
-    greedy = _greedy_fn(apply, include_agent)
     label = np.asarray(ds.label)[sel].astype(np.int32)
     acts, nll = [], []
     for i in range(0, len(sel), chunk):
         idx = np.minimum(np.arange(i, i + chunk), len(sel) - 1)  # pad the last chunk
         n = min(chunk, len(sel) - i)
-        a, lp = greedy(
-            params, maps[idx], pos[idx].astype(np.int32), goal[idx].astype(np.int32), label[idx]
+        a, lp = _greedy(
+            params,
+            maps[idx],
+            pos[idx].astype(np.int32),
+            goal[idx].astype(np.int32),
+            label[idx],
+            apply_fn=apply,
+            include_agent=include_agent,
         )
         acts.append(np.asarray(a)[:n])
         nll.append(-np.asarray(lp)[:n])
@@ -280,15 +230,10 @@ def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4
     }
 
 
-@functools.lru_cache(maxsize=32)
-def _greedy_fn(apply: Callable, include_agent: bool) -> Callable:
-    """Greedy action over all of the model's actions, and the log-probability of the label."""
-
-    @fast_vi.plan_jit
-    def greedy(params, o, p, g, label):
-        obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(o, p, g)
-        logits = apply(params, obs, p).logits
-        logp = jax.nn.log_softmax(logits, axis=-1)
-        return jnp.argmax(logits, axis=-1), jnp.take_along_axis(logp, label[:, None], 1)[:, 0]
-
-    return greedy
+@functools.partial(plan_jit, static_argnames=("apply_fn", "include_agent"))
+def _greedy(params, o, p, g, label, *, apply_fn: Callable, include_agent: bool):
+    """Greedy actions int32[B] over all of the model's actions, and the label's log-probability."""
+    obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(o, p, g)
+    logits = apply_fn(params, obs, p).logits
+    logp = jax.nn.log_softmax(logits, axis=-1)
+    return jnp.argmax(logits, axis=-1), jnp.take_along_axis(logp, label[:, None], 1)[:, 0]

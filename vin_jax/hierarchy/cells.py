@@ -16,7 +16,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import options as fo
 
 
@@ -61,7 +60,7 @@ def meta_cell_data(
     ``label`` int8[P, H, W] and ``optimal`` / ``available`` uint16[P, H, W] bit masks over the 9
     options; with ``regret``, also ``regret`` uint8[P, H, W, 9], :func:`meta_cell_regret` in
     steps of 1/255. ``maps`` is a batched FourRoomsMap (one per pair)."""
-    bits = jnp.left_shift(jnp.uint16(1), jnp.arange(hier.NUM_OPTIONS, dtype=jnp.uint16))
+    bits = jnp.left_shift(jnp.uint16(1), jnp.arange(fo.NUM_FOUR_ROOMS_OPTIONS, dtype=jnp.uint16))
 
     @jax.jit
     def one_chunk(fmap):
@@ -91,5 +90,5 @@ def meta_cell_data(
 
 def unpack_options(bits: jax.Array) -> jax.Array:
     """uint16[...] bit masks -> bool[..., 9]."""
-    shifts = jnp.arange(hier.NUM_OPTIONS, dtype=jnp.uint16)
+    shifts = jnp.arange(fo.NUM_FOUR_ROOMS_OPTIONS, dtype=jnp.uint16)
     return (jnp.right_shift(bits[..., None], shifts) & 1) > 0

@@ -14,15 +14,16 @@
   observation (goal, obstacles): the SMDP expert's choice depends only on the cell, the walls and
   the goal, so one pass gives the choice at every decision state. Its parameters are
   ``vin.init``'s; :func:`meta_apply` equals ``vin.apply`` but runs large kernels' value iteration
-  with FFTs (:func:`vin_jax.models.fast_vi.fft_value_iteration`), ~20x faster than ``lax.conv`` on CPU.
+  with FFTs (:func:`vin_jax.models.fast_vi.fft_value_iteration`), much cheaper than ``lax.conv`` for kernels this large.
 - :func:`hierarchical_rollout`: the metacontroller picks an available option, its sub-controller
-  moves until it terminates, repeat. An option terminates on one of its target cells (the paper:
+  moves until it terminates, repeat (the executor of :mod:`vin_jax.evaluation.engine` with the
+  plan as the options' context, :func:`four_rooms_executor`). An option terminates on one of its target cells (the paper:
   "a state with maximal value", which for a trained sub-controller are its targets; here they are
   read from the map, so a bad value image cannot end an option early), at the goal, or after
   ``option_cap`` moves (counted).
   The rollout ends at the goal, on a hit (a blocked move), when the agent leaves the running
   option's region (``strayed``), when no option is available (``stuck``), or when the budget runs
-  out. A fixed-length ``lax.scan`` over primitive steps with done masks, vmappable.
+  out.
 
 A :class:`Plan` holds everything a rollout reads (the metacontroller's logits and the
 sub-controllers' moves at every cell); :func:`learned_plan` and :func:`expert_plan` build one, and
@@ -41,13 +42,14 @@ import numpy as np
 
 from vin_jax.domains import four_rooms as fr
 from vin_jax.domains.gridworld import observation
-from vin_jax.domains.moves import MOVES, step
+from vin_jax.domains.moves import MOVES
+from vin_jax.evaluation import engine
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
 from vin_jax.models import vin
 from vin_jax.models.fast_vi import fft_value_iteration  # noqa: F401  (part of this module's API)
+from vin_jax.options.grid_options import OptionSet
 
-NUM_OPTIONS = fo.NUM_OPTIONS
 NEG = -1e9  # the logit of a masked option (finite: no NaN when everything is masked)
 
 
@@ -70,8 +72,8 @@ def meta_config(kernel_size: int = 20, k: int = 10, l_h: int = 32) -> vin.VINCon
     return vin.VINConfig(
         k=k,
         l_h=l_h,
-        l_q=NUM_OPTIONS,
-        num_actions=NUM_OPTIONS,
+        l_q=fo.NUM_FOUR_ROOMS_OPTIONS,
+        num_actions=fo.NUM_FOUR_ROOMS_OPTIONS,
         kernel_size=kernel_size,
         include_agent=False,
         head="direct",
@@ -79,10 +81,12 @@ def meta_config(kernel_size: int = 20, k: int = 10, l_h: int = 32) -> vin.VINCon
     )
 
 
-def _check_meta(config: vin.VINConfig) -> None:
+def check_meta_config(config: vin.VINConfig) -> None:
+    """Raise ValueError unless ``config`` is a metacontroller VIN (:func:`meta_config`): 9 Q
+    channels read directly as the 9 options' logits, no agent channel, no dilation."""
     if not isinstance(config, vin.VINConfig):
         raise ValueError(f"config: expected a vin.VINConfig, got {type(config).__name__}")
-    if config.num_actions != NUM_OPTIONS or config.resolved_head != "direct":
+    if config.num_actions != fo.NUM_FOUR_ROOMS_OPTIONS or config.resolved_head != "direct":
         raise ValueError(
             f"config: the metacontroller reads 9 Q channels as its logits (l_q = num_actions = 9, "
             f"head 'direct'), got l_q={config.l_q}, num_actions={config.num_actions}, "
@@ -99,7 +103,7 @@ def _check_meta(config: vin.VINConfig) -> None:
 def meta_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOutput:
     """The metacontroller on float32[B, H, W, 2] observations: ``vin.apply`` with FFT value
     iteration for kernels over 7x7 (``logits`` are read at cell (0, 0): use ``policy_logits``)."""
-    _check_meta(config)
+    check_meta_config(config)
     # impl "fast": fast_vi's stencils up to 7x7, its FFT value iteration for larger kernels.
     fast = dataclasses.replace(config, impl="fast")
     return vin.apply(params, obs, jnp.zeros((obs.shape[0], 2), jnp.int32), fast)
@@ -129,7 +133,7 @@ def init_subcontrollers(
     if init == "moves" and (config.kernel_size != 3 or config.l_q != 8 or config.dilation != 1):
         raise ValueError("init: 'moves' needs 3x3 undilated kernels with l_q = 8 (one per move)")
     w = hw.window_size(size)
-    keys = jax.random.split(key, NUM_OPTIONS)
+    keys = jax.random.split(key, fo.NUM_FOUR_ROOMS_OPTIONS)
     params = [vin.init(k, config, (w, w, 2)) for k in keys]
     if init == "moves":
         params = [dict(p, q_v=move_kernels(config)) for p in params]
@@ -194,12 +198,52 @@ def expert_plan(fmap: fr.FourRoomsMap, corner_cutting: bool = True) -> Plan:
     """The exact plan: the SMDP expert's option (logit 1, others 0) and BFS sub-policies."""
     model = fo.option_model(fmap, corner_cutting)
     label = fo.smdp_values(fmap, corner_cutting, model).label
-    logits = jax.nn.one_hot(label, NUM_OPTIONS)  # label -1 (goal, walls): all zero
+    logits = jax.nn.one_hot(label, fo.NUM_FOUR_ROOMS_OPTIONS)  # label -1 (goal, walls): all zero
     return Plan(logits, model.labels, model.targets, model.available, model.regions)
 
 
 # ---------------------------------------------------------------------------------------------
-# The rollout.
+# The rollout: the engine's executor with the plan as the options' context.
+
+
+def _plan_initiation(plan: Plan, position):
+    return plan.available[:, position[0], position[1]]
+
+
+def _plan_policy(plan: Plan, option, position, t):
+    return plan.sub_actions[option, position[0], position[1]]
+
+
+def _plan_termination(plan: Plan, option, position, t):
+    return plan.targets[option, position[0], position[1]]
+
+
+def _plan_region(plan: Plan, option, position):
+    return plan.regions[option, position[0], position[1]]
+
+
+def four_rooms_executor(option_cap: int, corner_cutting: bool = True) -> engine.Executor:
+    """The executor of the hierarchy (context: a :class:`Plan`): 9 options and no primitive
+    moves; an option runs its sub-controller's moves until one of its targets, or ``option_cap``
+    moves (counted as capped); leaving its region ends the rollout (strayed)."""
+    if not isinstance(option_cap, int) or isinstance(option_cap, bool) or option_cap < 1:
+        raise ValueError(f"option_cap: expected an int >= 1, got {option_cap!r}")
+    options = OptionSet(
+        fo.NUM_FOUR_ROOMS_OPTIONS,
+        option_cap,
+        _plan_initiation,
+        _plan_policy,
+        _plan_termination,
+        fo.OPTION_NAMES,
+    )
+    return engine.Executor(options, 0, corner_cutting, region=_plan_region)
+
+
+def meta_choice(plan: Plan, position: jax.Array) -> jax.Array:
+    """int32[]: the metacontroller's greedy option at ``position`` among the available ones."""
+    r, c = position[0], position[1]
+    logits = jnp.where(plan.available[:, r, c], plan.meta_logits[r, c], NEG)
+    return jnp.argmax(logits).astype(jnp.int32)
 
 
 class HierarchyRollout(NamedTuple):
@@ -230,6 +274,13 @@ class HierarchyRollout(NamedTuple):
     num_decisions: jax.Array
 
 
+def _hierarchy_view(tr: engine.Trace) -> HierarchyRollout:
+    return HierarchyRollout(
+        tr.positions, tr.options, tr.choices >= 0, tr.steps, tr.reached, tr.hit, tr.strayed,
+        tr.stuck, tr.capped, tr.decisions,
+    )  # fmt: skip
+
+
 def hierarchical_rollout(
     plan: Plan,
     obstacles: jax.Array,
@@ -241,78 +292,14 @@ def hierarchical_rollout(
     corner_cutting: bool = True,
 ) -> HierarchyRollout:
     """Run the hierarchy for at most ``max_steps`` (static) primitive moves, or ``budget`` (traced,
-    <= max_steps) if given; options stop after ``option_cap`` (static) moves."""
-    for name, v in (("max_steps", max_steps), ("option_cap", option_cap)):
-        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
-    start = jnp.asarray(start, jnp.int32)
-    goal = jnp.asarray(goal, jnp.int32)
-    budget = jnp.int32(max_steps) if budget is None else jnp.asarray(budget, jnp.int32)
+    <= max_steps) if given; options stop after ``option_cap`` (static) moves.
 
-    def body(c, _):
-        pos, option, n_in, done = c["pos"], c["option"], c["n_in"], c["done"]
-        r, col = pos[0], pos[1]
-        choose = ~done & (option < 0)
-        avail = plan.available[:, r, col]
-        o_new = jnp.argmax(jnp.where(avail, plan.meta_logits[r, col], NEG)).astype(jnp.int32)
-        stuck = choose & ~avail.any()
-        option = jnp.where(choose, o_new, option)
-        n_in = jnp.where(choose, 0, n_in)
-        active = ~done & ~stuck
-        oc = jnp.maximum(option, 0)
-        new, blocked = step(obstacles, pos, plan.sub_actions[oc, r, col], corner_cutting)
-        hit = active & blocked
-        pos = jnp.where(active & ~blocked, new, pos)
-        at_goal = jnp.all(pos == goal)
-        strayed = active & ~hit & ~at_goal & ~plan.regions[oc, pos[0], pos[1]]
-        n_in = n_in + active.astype(jnp.int32)
-        steps = c["steps"] + active.astype(jnp.int32)
-        at_target = plan.targets[oc, pos[0], pos[1]]
-        capped = active & ~at_target & ~at_goal & (n_in >= option_cap)
-        ends = at_target | at_goal | capped
-        out = (pos, jnp.where(active, option, -1), choose & ~stuck)
-        new_c = dict(
-            pos=pos,
-            option=jnp.where(active & ends, -1, option),
-            n_in=n_in,
-            steps=steps,
-            done=done | stuck | hit | strayed | at_goal | (steps >= budget),
-            hit=c["hit"] | hit,
-            strayed=c["strayed"] | strayed,
-            stuck=c["stuck"] | stuck,
-            capped=c["capped"] + capped.astype(jnp.int32),
-            decisions=c["decisions"] + (choose & ~stuck).astype(jnp.int32),
-        )
-        return new_c, out
-
-    z = jnp.int32(0)
-    f = jnp.array(False)
-    init = dict(
-        pos=start,
-        option=jnp.int32(-1),
-        n_in=z,
-        steps=z,
-        done=jnp.all(start == goal) | (budget <= 0),
-        hit=f,
-        strayed=f,
-        stuck=f,
-        capped=z,
-        decisions=z,
-    )
-    c, (positions, options, decisions) = jax.lax.scan(body, init, None, length=max_steps)
-    reached = jnp.all(c["pos"] == goal) & ~c["hit"]
-    return HierarchyRollout(
-        jnp.concatenate([start[None], positions]),
-        options,
-        decisions,
-        c["steps"],
-        reached,
-        c["hit"],
-        c["strayed"],
-        c["stuck"],
-        c["capped"],
-        c["decisions"],
-    )
+    The metacontroller picks the available option of highest logit (:func:`meta_choice`), its
+    sub-controller moves until it terminates, repeat (:func:`four_rooms_executor`)."""
+    executor = four_rooms_executor(option_cap, corner_cutting)
+    policy = lambda obstacles, position, goal: meta_choice(plan, position)  # noqa: E731
+    tr = engine.rollout(policy, obstacles, start, goal, max_steps, executor, plan, budget)
+    return _hierarchy_view(tr)
 
 
 @functools.partial(jax.jit, static_argnames=("max_steps", "option_cap", "corner_cutting"))
@@ -324,9 +311,10 @@ def batched_rollout(
     option_cap: int,
     corner_cutting: bool = True,
 ) -> HierarchyRollout:
-    """:func:`hierarchical_rollout` vmapped over a batch of plans and maps (budget int32[B])."""
-    return jax.vmap(
-        lambda p, m, b: hierarchical_rollout(
-            p, m.obstacles, m.start, m.goal, max_steps, option_cap, b, corner_cutting
-        )
-    )(plan, maps, budget)
+    """:func:`hierarchical_rollout` of a batch of plans and maps (budget int32[B]), jitted."""
+    executor = four_rooms_executor(option_cap, corner_cutting)
+    policy = lambda obstacles, positions, goals: jax.vmap(meta_choice)(plan, positions)  # noqa: E731
+    tr = engine.batched_rollout(
+        policy, maps.obstacles, maps.start, maps.goal, max_steps, executor, plan, budget
+    )
+    return _hierarchy_view(tr)

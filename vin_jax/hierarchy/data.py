@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import sys
+import logging
 import time
 from typing import NamedTuple
 
@@ -38,8 +38,9 @@ from vin_jax.domains import bfs
 from vin_jax.domains import four_rooms as fr
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
+from vin_jax.progress import status as progress_status
 
-NUM_OPTIONS = fo.NUM_OPTIONS
+log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -184,7 +185,10 @@ def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_start
             )
             return dict(paths, **cells)
 
-        sub = jax.vmap(one_option)(jax.random.split(k_sub, NUM_OPTIONS), jnp.arange(NUM_OPTIONS))
+        sub = jax.vmap(one_option)(
+            jax.random.split(k_sub, fo.NUM_FOUR_ROOMS_OPTIONS),
+            jnp.arange(fo.NUM_FOUR_ROOMS_OPTIONS),
+        )
         sub = dict(sub, windows=win.obstacles, targets=win.targets, origin=win.origin)
         return dict(obstacles=obstacles, sub=sub, **out)
 
@@ -306,7 +310,7 @@ def _assemble(parts: list[dict]) -> Split:
 
     sub = cat("sub")
     per_option = []
-    for o in range(NUM_OPTIONS):
+    for o in range(fo.NUM_FOUR_ROOMS_OPTIONS):
         s = {k: v[:, o] for k, v in sub.items()}  # [N, starts, ...]
         origin = s["origin"][:, None, :]  # [N, 1, 2]: to window coordinates
         s["position"] = s["position"] - origin[:, :, None, :]
@@ -360,8 +364,7 @@ def _generate(key, config: DataConfig, num_maps: int, exclude: set | None, chunk
         keep = np.asarray(sel, int)
         parts.append(jax.tree.map(lambda x: x[keep], out))  # noqa: B023 (used at once)
         kept += len(sel)
-        sys.stderr.write(f"\r{name}: {kept}/{num_maps} maps ({time.perf_counter() - t0:.0f}s)")
-    sys.stderr.write("\n")
+        log.info("%s: %s", name, progress_status(kept, num_maps, time.perf_counter() - t0, "maps"))
     return _assemble(parts), seen
 
 
@@ -375,7 +378,8 @@ def build(config: DataConfig, chunk: int = 64, test_seed: int | None = None) -> 
 
     ``test_seed``: draw the test split from ``fold_in(key(test_seed), 1)`` instead of the config's
     seed (fresh held-out layouts and pairs for a model already trained on the config's training
-    split; still none equal to a training layout). None: the config's seed."""
+    split; still none equal to a training layout). None: the config's seed. Progress is logged
+    per chunk (``logging.INFO`` on this module's logger)."""
     if not isinstance(config, DataConfig):
         raise ValueError(f"config: expected a DataConfig, got {type(config).__name__}")
     if not isinstance(chunk, int) or chunk < 1:

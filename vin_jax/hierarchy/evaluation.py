@@ -15,20 +15,21 @@
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.domains.gridworld import observation
-from vin_jax.domains.moves import step
+from vin_jax.evaluation import engine
+from vin_jax.evaluation.engine import bucket_budget
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
 from vin_jax.hierarchy.train import padded_paths
 from vin_jax.models import vin
+from vin_jax.options.grid_options import TabularOptions, tabular_options
 
 # Failure causes, in the order a failed rollout is attributed to the first that applies: a blocked
 # move; leaving the option's region; no available option; an option stopped by the cap; a
@@ -37,45 +38,53 @@ FAILURES = ("hit", "strayed", "stuck", "step_cap", "sub_detour", "wrong_option",
 PLANS = ("learned", "expert_meta", "expert_sub", "expert")
 
 
-def _bucket(n: int, multiple: int = 16) -> int:
-    return int(-(-max(n, 1) // multiple) * multiple)
+@functools.partial(
+    jax.jit,
+    static_argnames=(
+        "sub_cfg", "meta_cfg", "max_steps", "option_cap", "corner_cutting", "kind_meta", "kind_sub"
+    ),
+)  # fmt: skip
+def _evaluate_chunk(
+    sub_params,
+    meta_params,
+    maps,
+    budget,
+    *,
+    sub_cfg: vin.VINConfig,
+    meta_cfg: vin.VINConfig,
+    max_steps: int,
+    option_cap: int,
+    corner_cutting: bool,
+    kind_meta: bool,
+    kind_sub: bool,
+):
+    """Jitted: the plans for a chunk of maps (learned or exact levels), their rollouts, and which
+    decisions were optimal, had a choice; whether a sub-controller took a detour."""
 
+    def one(m, b):
+        model = fo.option_model(m, corner_cutting)
+        values = fo.smdp_values(m, corner_cutting, model)
+        expert_logits = jax.nn.one_hot(values.label, fo.NUM_FOUR_ROOMS_OPTIONS)
+        meta = hier.meta_logits_image(meta_params, meta_cfg, m) if kind_meta else expert_logits
+        sub = hier.sub_action_maps(sub_params, sub_cfg, m) if kind_sub else model.labels
+        plan = hier.Plan(meta, sub, model.targets, model.available, model.regions)
+        ro = hier.hierarchical_rollout(
+            plan, m.obstacles, m.start, m.goal, max_steps, option_cap, b, corner_cutting
+        )
+        pos = ro.positions[:-1]
+        oc = jnp.maximum(ro.options, 0)
+        q = values.q[oc, pos[:, 0], pos[:, 1]]
+        optimal = q == values.value[pos[:, 0], pos[:, 1]]
+        choices = model.available[:, pos[:, 0], pos[:, 1]].sum(0) > 1
+        # Moves of the running option so far against its BFS distance from where it started.
+        t = jnp.arange(max_steps)
+        began = jax.lax.cummax(jnp.where(ro.decisions, t, 0))
+        from_cell = pos[began]
+        cost = model.cost[oc, from_cell[:, 0], from_cell[:, 1]]
+        detour = jnp.any((ro.options >= 0) & (t - began + 1 > cost))
+        return ro, ro.decisions & optimal, ro.decisions & choices, detour
 
-@functools.lru_cache(maxsize=8)
-def _eval_fn(
-    sub_cfg, meta_cfg, max_steps: int, option_cap: int, cc: bool, kind_meta: bool, kind_sub: bool
-) -> Callable:
-    """Jitted: the plans for a chunk of maps, rollouts, and which decisions were optimal."""
-    corner_cutting = cc
-
-    @jax.jit
-    def run(sub_params, meta_params, maps, budget):
-        def one(m, b):
-            model = fo.option_model(m, corner_cutting)
-            values = fo.smdp_values(m, corner_cutting, model)
-            expert_logits = jax.nn.one_hot(values.label, hier.NUM_OPTIONS)
-            meta = hier.meta_logits_image(meta_params, meta_cfg, m) if kind_meta else expert_logits
-            sub = hier.sub_action_maps(sub_params, sub_cfg, m) if kind_sub else model.labels
-            plan = hier.Plan(meta, sub, model.targets, model.available, model.regions)
-            ro = hier.hierarchical_rollout(
-                plan, m.obstacles, m.start, m.goal, max_steps, option_cap, b, corner_cutting
-            )
-            pos = ro.positions[:-1]
-            oc = jnp.maximum(ro.options, 0)
-            q = values.q[oc, pos[:, 0], pos[:, 1]]
-            optimal = q == values.value[pos[:, 0], pos[:, 1]]
-            choices = model.available[:, pos[:, 0], pos[:, 1]].sum(0) > 1
-            # Moves of the running option so far against its BFS distance from where it started.
-            t = jnp.arange(max_steps)
-            began = jax.lax.cummax(jnp.where(ro.decisions, t, 0))
-            from_cell = pos[began]
-            cost = model.cost[oc, from_cell[:, 0], from_cell[:, 1]]
-            detour = jnp.any((ro.options >= 0) & (t - began + 1 > cost))
-            return ro, ro.decisions & optimal, ro.decisions & choices, detour
-
-        return jax.vmap(one)(maps, budget)
-
-    return run
+    return jax.vmap(one)(maps, budget)
 
 
 def evaluate_hierarchy(
@@ -110,12 +119,21 @@ def evaluate_hierarchy(
             idx = order[i : i + chunk]
             idx_p = np.concatenate([idx, np.repeat(idx[-1:], chunk - len(idx))])
             budget = 2 * cost[idx_p]
-            max_steps = _bucket(int(budget.max()))
-            run = _eval_fn(sub_cfg, meta_cfg, max_steps, option_cap, corner_cutting, kind_meta,
-                           kind_sub)  # fmt: skip
             m = jax.tree.map(lambda x, j=idx_p: jnp.asarray(x[j]), maps)
             ro, opt, cho, detour = jax.device_get(
-                run(sub_params, meta_params, m, jnp.asarray(budget))
+                _evaluate_chunk(
+                    sub_params,
+                    meta_params,
+                    m,
+                    jnp.asarray(budget),
+                    sub_cfg=sub_cfg,
+                    meta_cfg=meta_cfg,
+                    max_steps=bucket_budget(int(budget.max())),
+                    option_cap=option_cap,
+                    corner_cutting=corner_cutting,
+                    kind_meta=kind_meta,
+                    kind_sub=kind_sub,
+                )
             )
             k = len(idx)
             for name in ("steps", "reached", "hit", "strayed", "stuck", "capped"):
@@ -203,6 +221,16 @@ def _standard_error(x: np.ndarray) -> float:
     return float(np.std(x, ddof=1) / np.sqrt(x.size)) if x.size > 1 else float("nan")
 
 
+@functools.partial(jax.jit, static_argnames=("config",))
+def _masked_greedy(params, obstacles, goal, positions, available, *, config: vin.VINConfig):
+    """int32[B, S]: the metacontroller's greedy available option at S cells of each of B maps."""
+    obs = jax.vmap(lambda o, g: observation(o, g, g, False))(obstacles, goal)
+    logits = hier.meta_apply(params, obs, config).policy_logits
+    b = jnp.arange(obstacles.shape[0])[:, None]
+    lg = jnp.where(available, logits[b, positions[..., 0], positions[..., 1]], hier.NEG)
+    return jnp.argmax(lg, -1)
+
+
 def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, chunk=512) -> dict:
     """Masked greedy option at the expert's decision states: == label, in the optimal set; the
     same over decision states with more than one available option, and split into the pairs'
@@ -210,20 +238,18 @@ def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, ch
     arrays, (avail,) = padded_paths(data.path, data.path_available)
     obstacles = np.asarray(data.path.obstacles)
 
-    @jax.jit
-    def greedy(o, g, pos, av):
-        obs = jax.vmap(lambda oo, gg: observation(oo, gg, gg, False))(o, g)
-        logits = hier.meta_apply(params, obs, config).policy_logits
-        b = jnp.arange(o.shape[0])[:, None]
-        lg = jnp.where(av, logits[b, pos[..., 0], pos[..., 1]], hier.NEG)
-        return jnp.argmax(lg, -1)
-
     n = len(arrays["map"])
     picks = []
     for i in range(0, n, chunk):
         idx = np.minimum(np.arange(i, i + chunk), n - 1)
-        a = greedy(obstacles[arrays["map"][idx]], arrays["goal"][idx], arrays["position"][idx],
-                   avail[idx])  # fmt: skip
+        a = _masked_greedy(
+            params,
+            obstacles[arrays["map"][idx]],
+            arrays["goal"][idx],
+            arrays["position"][idx],
+            avail[idx],
+            config=config,
+        )
         picks.append(np.asarray(a)[: min(chunk, n - i)])
     a = np.concatenate(picks)
     mask = arrays["mask"]
@@ -245,36 +271,34 @@ def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, ch
     }
 
 
-def _sub_rollout(actions, obstacles, targets, start, max_steps: int):
-    """One option alone: follow ``actions`` (int32[w, w]) until a target, a hit or max_steps."""
+# One option run alone: a table of its moves that ends on its targets and may start anywhere
+# else, so a rollout of it ends (stuck, nothing to start) on the first target it reaches.
+_ALONE = engine.Executor(tabular_options(1), num_primitives=0)
 
-    def body(c, _):
-        pos, done, steps, hit = c
-        new, blocked = step(obstacles, pos, actions[pos[0], pos[1]])
-        active = ~done
-        hit = hit | (active & blocked)
-        pos = jnp.where(active & ~blocked, new, pos)
-        steps = steps + active.astype(jnp.int32)
-        return (pos, done | blocked | targets[pos[0], pos[1]], steps, hit), None
 
-    init = (start, targets[start[0], start[1]], jnp.int32(0), jnp.array(False))
-    (pos, _, steps, hit), _ = jax.lax.scan(body, init, None, length=max_steps)
-    return steps, targets[pos[0], pos[1]] & ~hit
+@functools.partial(jax.jit, static_argnames=("config", "option_cap"))
+def _sub_rollouts(
+    params, obstacles, targets, start, maps, *, config: vin.VINConfig, option_cap: int
+):
+    """Jitted: one sub-controller's greedy moves on its windows (obstacles, targets bool[M, w, w]),
+    and its rollouts alone from ``start`` int32[P, 2] on windows ``maps`` int32[P]:
+    ``(steps int32[P], success bool[P])``, and its moves int32[M, w, w]."""
+    obs = hw.sub_observation(obstacles, targets)
+    out = vin.apply(params, obs, jnp.zeros((obs.shape[0], 2), jnp.int32), config)
+    act = jnp.argmax(out.policy_logits, -1).astype(jnp.int32)
+
+    def one(a, o, t, s):
+        ctx = TabularOptions(~t[None], a[None], t[None])
+        never = jnp.array([-1, -1], jnp.int32)  # no goal: the rollout ends on a target
+        tr = engine.rollout(lambda *_: jnp.int32(0), o, s, never, option_cap, _ALONE, ctx)
+        return tr.steps, t[tr.positions[-1, 0], tr.positions[-1, 1]] & ~tr.hit
+
+    return jax.vmap(one)(act[maps], obstacles[maps], targets[maps], start), act
 
 
 def subcontroller_success(params, config: vin.VINConfig, data: hd.SubData, option_cap: int) -> list:
     """Per option: success (a target within ``option_cap`` moves, no hit), strict success (in
     exactly the BFS distance) and state accuracy (greedy move optimal), on ``data``'s pairs."""
-
-    @functools.partial(jax.jit, static_argnums=(5,))
-    def run(p, obst, targ, start, maps, cap):
-        obs = hw.sub_observation(obst, targ)
-        out = vin.apply(p, obs, jnp.zeros((obs.shape[0], 2), jnp.int32), config)
-        act = jnp.argmax(out.policy_logits, -1)
-        return jax.vmap(lambda a, o, t, s: _sub_rollout(a, o, t, s, cap))(
-            act[maps], obst[maps], targ[maps], start
-        ), act
-
     res = []
     p_max = max(ds.num_pairs for ds in data.datasets)
     for o, ds in enumerate(data.datasets):
@@ -282,7 +306,9 @@ def subcontroller_success(params, config: vin.VINConfig, data: hd.SubData, optio
         obst, targ = jnp.asarray(data.obstacles[o]), jnp.asarray(data.targets[o])
         pad = np.resize(np.arange(ds.num_pairs), p_max)  # one shape for every option
         start, maps = np.asarray(ds.start)[pad], np.asarray(ds.pair_map)[pad]
-        (steps, ok), act = run(p, obst, targ, start, maps, option_cap)
+        (steps, ok), act = _sub_rollouts(
+            p, obst, targ, start, maps, config=config, option_cap=option_cap
+        )
         k = ds.num_pairs
         steps, ok, act = np.asarray(steps)[:k], np.asarray(ok)[:k], np.asarray(act)
         pair = np.asarray(ds.sample_pair)

@@ -65,7 +65,7 @@ from vin_jax.domains.four_rooms import (
 from vin_jax.domains.moves import MOVES, shift
 
 UNREACHABLE = bfs.UNREACHABLE
-NUM_OPTIONS: int = 9
+NUM_FOUR_ROOMS_OPTIONS: int = 9
 GOAL_OPTION: int = 8
 # int32[9]: the room each option starts in (0 for the goal option: the goal's room).
 OPTION_ROOM: np.ndarray = np.array([1, 1, 2, 2, 3, 3, 4, 4, 0], np.int32)

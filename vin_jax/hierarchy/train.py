@@ -5,43 +5,37 @@
   compile for all nine). A batch is a set of windows per option; one forward pass per window
   scores every state of the BFS paths of all its starts (or every cell of the room).
 - :func:`train_metacontroller`: path mode over (map, goal) pairs: one forward pass scores every
-  decision state of the SMDP expert's option path (or every decision state of the pair);
-  unavailable options are masked out of the softmax (``mask_unavailable``), so the loss asks for a
-  choice among the options that can be started.
+  decision state of the SMDP expert's option path (or every decision state of the pair, or every
+  cell); unavailable options are masked out of the softmax (``mask_unavailable``), so the loss
+  asks for a choice among the options that can be started.
 
-Both reuse :mod:`vin_jax.training`'s optimiser, losses, ``TrainConfig`` and ``TrainResult``
-(``epochs`` counts passes over the largest option's windows, or over the pairs; ``curriculum``
-and ``eval_pairs`` are not used), write ``metrics.jsonl`` and one orbax checkpoint per epoch under
-``run_dir``, and resume from it. ``training.train`` itself fits one parameter set on one-goal
-observations; these inputs (9 stacked models, multi-target goal channels, masked options) are not
-that.
+Both train through :func:`vin_jax.training.fit`, the loop of the flat planners, with their own
+loss and batch source: the same optimiser, ``TrainConfig`` and ``TrainResult``, the same
+``metrics.jsonl``, orbax checkpoints, resume, NaN stop and batch sharding (``epochs`` counts
+passes over the largest option's windows, or over the pairs; ``curriculum`` and ``eval_pairs``
+are not used; ``evaluate`` is a per-epoch closure as in ``fit``).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import functools
-import json
-import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
-from vin_jax import models, training
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains.gridworld import observation
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd
+from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
 from vin_jax.hierarchy.cells import meta_cell_data, unpack_options
 from vin_jax.models import vin
-from vin_jax.training import checkpoints, losses
-from vin_jax.training.loop import TrainConfig, TrainResult, TrainState
+from vin_jax.training import losses
+from vin_jax.training.config import TrainConfig
+from vin_jax.training.loop import TrainResult, TrainState, fit, make_optimizer, make_run_config
 
 
 def padded_paths(ds: Dataset, *extra: np.ndarray) -> tuple[dict, list[np.ndarray]]:
@@ -142,10 +136,12 @@ def meta_cells_loss_fn(
         b = logits.shape[0]
         flat = {
             "label": label.reshape(b, -1),
-            "optimal": unpack_options(cells["optimal"][p]).reshape(b, -1, hier.NUM_OPTIONS),
+            "optimal": unpack_options(cells["optimal"][p]).reshape(
+                b, -1, fo.NUM_FOUR_ROOMS_OPTIONS
+            ),
             "mask": (label >= 0).reshape(b, -1),
         }
-        logits = logits.reshape(b, -1, hier.NUM_OPTIONS)
+        logits = logits.reshape(b, -1, fo.NUM_FOUR_ROOMS_OPTIONS)
         value, acc = _masked_loss(logits, flat, kind)
         if regret_weight:
             rel = cells["regret"][p].reshape(logits.shape).astype(jnp.float32) / 255
@@ -154,91 +150,6 @@ def meta_cells_loss_fn(
         return value, acc
 
     return loss
-
-
-def _update_fn(loss_fn: Callable, optimizer) -> Callable:
-    def update(state: TrainState, *args):
-        (loss, acc), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, *args)
-        updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
-        params = optax.apply_updates(state.params, updates)
-        return TrainState(params, opt_state, state.step + 1), loss, acc
-
-    return update
-
-
-def _fit(
-    state: TrainState,
-    step_fn: Callable,
-    batch_fn: Callable,
-    steps_per_epoch: int,
-    config: TrainConfig,
-    run_dir: Path | None,
-    run_config: dict,
-    resume: bool,
-    progress: bool,
-    name: str,
-) -> TrainResult:
-    """The epoch loop: metrics.jsonl and a checkpoint per epoch; resume from the latest."""
-    metrics, start_epoch, manager = [], 0, None
-    if run_dir is not None:
-        run_dir = Path(run_dir)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        manager = checkpoints.Manager(run_dir / "checkpoints", run_config)
-        if manager.latest_epoch() is not None:
-            if not resume:
-                raise ValueError(
-                    f"run_dir: {run_dir} already holds checkpoints; pass resume=True to continue"
-                )
-            state, start_epoch = manager.restore(state)
-            lines = (run_dir / "metrics.jsonl").read_text().splitlines()
-            metrics = [json.loads(x) for x in lines if x.strip()][:start_epoch]
-        (run_dir / "config.json").write_text(json.dumps(run_config, indent=2))
-    for epoch in range(start_epoch, config.epochs):
-        t0 = time.perf_counter()
-        losses, accs = [], []
-        for i in range(steps_per_epoch):
-            state, loss, acc = step_fn(state, batch_fn(epoch, i))
-            losses.append(loss)
-            accs.append(acc)
-            if progress and (i % 20 == 0 or i == steps_per_epoch - 1):
-                sys.stderr.write(
-                    f"\r{name} epoch {epoch + 1}/{config.epochs} step {i + 1}/{steps_per_epoch} "
-                    f"loss {float(np.mean(loss)):.4f}"
-                )
-        losses = np.asarray(jax.device_get(losses))
-        if not np.all(np.isfinite(losses)):
-            raise FloatingPointError(f"{name}: non-finite loss in epoch {epoch + 1}")
-        elapsed = time.perf_counter() - t0
-        row = {
-            "epoch": epoch + 1,
-            "step": (epoch + 1) * steps_per_epoch,
-            "loss": float(losses.mean()),
-            "train_accuracy": float(np.mean(jax.device_get(accs))),
-            "epoch_seconds": elapsed,
-        }
-        if losses.ndim == 2:  # stacked models: one loss per model
-            row["loss_per_model"] = losses.mean(0).tolist()
-            row["train_accuracy_per_model"] = np.mean(jax.device_get(accs), 0).tolist()
-        metrics.append(row)
-        if manager is not None:
-            (run_dir / "metrics.jsonl").write_text("".join(json.dumps(m) + "\n" for m in metrics))
-            manager.save(epoch + 1, state)
-        if progress:
-            sys.stderr.write(
-                f"\r{name} epoch {epoch + 1}/{config.epochs} loss {row['loss']:.4f} "
-                f"train acc {row['train_accuracy']:.4f} ({elapsed:.1f}s)\n"
-            )
-    if manager is not None:
-        manager.close()
-    return TrainResult(jax.device_get(state.params), metrics, run_dir)
-
-
-def _run_config(model_config, train_config: TrainConfig, extra: dict | None) -> dict:
-    return {
-        "model": models.config_to_dict(model_config),
-        "train": dataclasses.asdict(train_config),
-        **(extra or {}),
-    }
 
 
 SUPERVISION = ("paths", "cells")
@@ -254,12 +165,16 @@ def train_subcontrollers(
     resume: bool = False,
     progress: bool = True,
     extra_config: dict | None = None,
+    evaluate: Callable[[dict, int], dict] | None = None,
 ) -> TrainResult:
     """Train the 9 sub-controllers on ``data`` (stacked params in the result, leading axis 9).
 
     A batch is ``batch_size`` windows per option, one forward pass each; ``supervision``:
     "paths" scores the states of the window's BFS paths (the paper's samples), "cells" every
-    cell where the option can start. ``init``: see :func:`vin_jax.hierarchy.controllers.init_subcontrollers`."""
+    cell where the option can start. ``init``: see
+    :func:`vin_jax.hierarchy.controllers.init_subcontrollers`. ``evaluate(params, epoch) ->
+    dict``: an optional per-epoch closure (stacked params), as in :func:`vin_jax.training.fit`.
+    Metrics rows also hold ``loss_per_model`` and ``train_accuracy_per_model`` (9 each)."""
     if not isinstance(data, hd.SubData):
         raise ValueError(f"data: expected a hierarchy_data.SubData, got {type(data).__name__}")
     if supervision not in SUPERVISION:
@@ -268,40 +183,50 @@ def train_subcontrollers(
         raise ValueError("config: sub-controllers take no agent channel (include_agent=False)")
     bs = train_config.batch_size
     mask = path_cells(data) if supervision == "paths" else data.initiation
-    eligible = [np.flatnonzero(mask[o].any((1, 2))) for o in range(hier.NUM_OPTIONS)]
+    eligible = [np.flatnonzero(mask[o].any((1, 2))) for o in range(fo.NUM_FOUR_ROOMS_OPTIONS)]
     if min(len(e) for e in eligible) == 0:
         raise ValueError("data: an option has no training window")
     steps_per_epoch = max(max(len(e) for e in eligible) // bs, 1)
-    optimizer = training.make_optimizer(train_config, steps_per_epoch * train_config.epochs)
+    optimizer = make_optimizer(train_config, steps_per_epoch * train_config.epochs)
     size = 2 * data.obstacles.shape[-1] - 5  # the window is size // 2 + 3 wide
     params = hier.init_subcontrollers(jax.random.key(train_config.seed), config, size, init)
-    steps0 = jnp.zeros(hier.NUM_OPTIONS, jnp.int32)
+    steps0 = jnp.zeros(fo.NUM_FOUR_ROOMS_OPTIONS, jnp.int32)
     state = TrainState(params, jax.vmap(optimizer.init)(params), steps0)
-    update = jax.jit(jax.vmap(_update_fn(sub_loss_fn(config, train_config.loss), optimizer)))
-    cells = jax.device_put(
-        {
+
+    def inputs() -> dict:
+        return {
             "obstacles": data.obstacles,
             "targets": data.targets,
             "label": data.labels,
             "optimal": data.optimal,
             "mask": mask,
         }
-    )
 
-    def batch_fn(epoch, i):
+    def batches(epoch: int, i: int) -> np.ndarray:
+        """int32[9, B]: the windows of each option at step ``i`` of ``epoch``."""
         rows = []
         for o, e in enumerate(eligible):
             perm = np.random.default_rng([train_config.seed, o, epoch]).permutation(e)
             rows.append(np.resize(perm, steps_per_epoch * bs)[i * bs : (i + 1) * bs])
         return np.stack(rows).astype(np.int32)
 
-    def step_fn(state, maps):
-        return update(state, cells, maps)
-
     extra = {"supervision": supervision, "init": init, **(extra_config or {})}
-    cfg = _run_config(config, train_config, extra)
-    return _fit(state, step_fn, batch_fn, steps_per_epoch, train_config, run_dir, cfg, resume,
-                progress, "sub-controllers")  # fmt: skip
+    return fit(
+        state,
+        sub_loss_fn(config, train_config.loss),
+        optimizer,
+        batches,
+        steps_per_epoch,
+        train_config,
+        inputs=inputs,
+        stacked=True,
+        evaluate=evaluate,
+        run_dir=run_dir,
+        run_config=make_run_config(config, train_config, extra),
+        resume=resume,
+        progress=progress,
+        name="sub-controllers",
+    )
 
 
 META_STATES = ("path", "all", "cells")
@@ -319,15 +244,18 @@ def train_metacontroller(
     extra_config: dict | None = None,
     corner_cutting: bool = True,
     regret_weight: float | None = None,
+    evaluate: Callable[[dict, int], dict] | None = None,
 ) -> TrainResult:
     """Train the metacontroller on the SMDP expert's choices: ``states`` "path" (the decision
     states on the expert's option path, the paper's samples), "all" (every decision state of each
     pair: its start and every open gap) or "cells" (every cell with an option path to the goal, as
-    if each were a start; the SMDP expert's labels computed once by
+    if each were a start; the SMDP expert's labels computed once, at the first step, by
     :func:`vin_jax.hierarchy.cells.meta_cell_data`; one forward pass per pair either way).
     ``corner_cutting`` must match the maps' generator (used by "cells"). ``regret_weight``
     (with "cells" only): the weight of the cost-sensitive term of :func:`meta_cells_loss_fn`;
-    None or 0: imitation only."""
+    None or 0: imitation only (and the every-cell regret array is not built).
+    ``evaluate(params, epoch) -> dict``: an optional per-epoch closure, as in
+    :func:`vin_jax.training.fit`."""
     if not isinstance(data, hd.MetaData):
         raise ValueError(f"data: expected a hierarchy_data.MetaData, got {type(data).__name__}")
     if states not in META_STATES:
@@ -340,56 +268,59 @@ def train_metacontroller(
         raise ValueError(f"regret_weight: expected a number >= 0 or None, got {regret_weight!r}")
     if regret_weight and states != "cells":
         raise ValueError(f"regret_weight: needs states='cells', got states={states!r}")
-    hier._check_meta(config)
+    hier.check_meta_config(config)
     bs = train_config.batch_size
     ds, avail = (
         (data.path, data.path_available)
         if states == "path"
         else (data.states, data.states_available)
     )
+    weight = float(regret_weight or 0.0)
     if states == "cells":
         arrays = {"pair": np.arange(data.smdp_cost.shape[0], dtype=np.int32)}
-        w = float(regret_weight or 0.0)
-        loss = meta_cells_loss_fn(config, train_config.loss, mask_unavailable, w)
+        loss = meta_cells_loss_fn(config, train_config.loss, mask_unavailable, weight)
 
-        def make_inputs():
-            return jax.device_put(meta_cell_data(data.maps, corner_cutting, regret=w > 0))
+        def inputs() -> dict:
+            return meta_cell_data(data.maps, corner_cutting, regret=weight > 0)
     else:
         arrays, (avail,) = padded_paths(ds, avail)
         arrays["available"] = avail
         loss = meta_loss_fn(config, train_config.loss, mask_unavailable)
 
-        def make_inputs():
-            return jnp.asarray(ds.obstacles)
+        def inputs() -> np.ndarray:
+            return np.asarray(ds.obstacles)
 
-    # Built at the first step: a finished run resumed to re-evaluate it never pays for the
-    # every-cell targets (minutes for tens of thousands of pairs).
-    inputs = functools.cache(make_inputs)
     n = len(next(iter(arrays.values())))
     steps_per_epoch = max(n // bs, 1)
-    optimizer = training.make_optimizer(train_config, steps_per_epoch * train_config.epochs)
-    h, w = ds.obstacles.shape[1:]
-    params = vin.init(jax.random.key(train_config.seed), config, (h, w, 2))
+    optimizer = make_optimizer(train_config, steps_per_epoch * train_config.epochs)
+    height, width = ds.obstacles.shape[1:]
+    params = vin.init(jax.random.key(train_config.seed), config, (height, width, 2))
     state = TrainState(params, optimizer.init(params), jnp.int32(0))
-    update = jax.jit(_update_fn(loss, optimizer))
 
-    def batch_fn(epoch, i):
+    def batches(epoch: int, i: int) -> dict:
+        """The rows of ``arrays`` (one per pair) at step ``i`` of ``epoch``."""
         perm = np.resize(np.random.default_rng([train_config.seed, epoch]).permutation(n), n + bs)
         idx = perm[i * bs : (i + 1) * bs]
         return {k: v[idx] for k, v in arrays.items()}
 
-    def step_fn(state, batch):
-        return update(state, inputs(), batch)
-
-    cfg = _run_config(
-        config,
+    extra = {
+        "mask_unavailable": mask_unavailable,
+        "states": states,
+        "regret_weight": regret_weight or None,
+        **(extra_config or {}),
+    }
+    return fit(
+        state,
+        loss,
+        optimizer,
+        batches,
+        steps_per_epoch,
         train_config,
-        {
-            "mask_unavailable": mask_unavailable,
-            "states": states,
-            "regret_weight": regret_weight or None,
-            **(extra_config or {}),
-        },
+        inputs=inputs,
+        evaluate=evaluate,
+        run_dir=run_dir,
+        run_config=make_run_config(config, train_config, extra),
+        resume=resume,
+        progress=progress,
+        name="metacontroller",
     )
-    return _fit(state, step_fn, batch_fn, steps_per_epoch, train_config, run_dir, cfg, resume,
-                progress, "metacontroller")  # fmt: skip

@@ -1,7 +1,13 @@
-"""The planners: the VIN (and its fast VI path), the tied-weight CNN baseline (and its fast path), the
-VIN paper's reactive CNN, and one registry that dispatches ``init``/``apply`` on a model config."""
+"""The planners: the VIN (and its fast VI path), the tied-weight CNN baseline (and its fast path),
+the VIN paper's reactive CNN, their shared helpers (:mod:`vin_jax.models.common`), and one registry
+that dispatches ``init``/``apply`` on a model config (:data:`ModelConfig`)."""
 
+from vin_jax.models.common import PlannerConfig, check_inputs, default_k, plan_jit
 from vin_jax.models.registry import (
+    MODELS,
+    ModelConfig,
+    ModelOutput,
+    Params,
     apply_fn,
     config_from_dict,
     config_to_dict,
@@ -9,4 +15,18 @@ from vin_jax.models.registry import (
     is_vin,
 )
 
-__all__ = ["apply_fn", "config_from_dict", "config_to_dict", "init", "is_vin"]
+__all__ = [
+    "MODELS",
+    "ModelConfig",
+    "ModelOutput",
+    "Params",
+    "PlannerConfig",
+    "apply_fn",
+    "check_inputs",
+    "config_from_dict",
+    "config_to_dict",
+    "default_k",
+    "init",
+    "is_vin",
+    "plan_jit",
+]

@@ -17,28 +17,27 @@ flattened final state image, as the paper says; ``concat_obs=True`` also feeds i
 observation (an option, not the paper's baseline).
 
 The CNN has no attention readout: it knows the agent only through the observation's agent
-channel, so ``include_agent=False`` is refused. ``position`` is accepted for API symmetry with
-:mod:`vin_jax.models.vin` and only validated.
+channel, so its input always has it (``CNNConfig.include_agent`` is True, 3 channels).
+``position`` is accepted for API symmetry with :mod:`vin_jax.models.vin` and only validated.
 
 Functional API: ``params = init(key, config, obs_shape)``; ``out = apply(params, obs, position,
 config)`` is pure and can be jitted, vmapped and differentiated. ``impl="fast"`` computes the same
-function with im2col matmuls and a hand-written backward (:mod:`vin_jax.models.cnn_fast`): on the 2-core
-CPU here its train step at 20x20, batch 128, K = 30 and 10 ran 70-125 times the reference's
-throughput (``python -m benchmarks.cnn_speed``; XLA:CPU's lax.conv gradients are slow).
-"auto" picks it on the CPU backend and the lax.conv reference elsewhere (not measured on GPUs).
+function with im2col matmuls and a hand-written backward (:mod:`vin_jax.models.cnn_fast`), written
+for XLA:CPU, whose lax.conv gradients are slow (``python -m benchmarks.cnn_speed`` compares them).
+"auto" picks it on the CPU backend and the lax.conv reference elsewhere.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import NamedTuple
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from vin_jax.models.vin import check_inputs, default_k
+from vin_jax.models import cnn_fast
+from vin_jax.models.common import check_inputs, conv3x3, conv_init, default_k
 
 IMPLS = ("reference", "fast", "auto")
 
@@ -48,14 +47,10 @@ class CNNConfig:
     """Static configuration of the recurrent CNN.
 
     Attributes:
-      k: number of recurrence steps; None -> ``vin.default_k`` of the input's grid size.
+      k: number of recurrence steps; None -> ``default_k`` of the input's grid size.
       channels: filters of the first 3x3 conv layer (paper: 250).
-      include_agent: must be True (3-channel input: agent, goal, obstacles); the field exists to
-        mirror :class:`vin_jax.models.vin.VINConfig`.
       num_actions: actions read out (8 primitive moves).
-      mlp_hidden: hidden width of the MLP head (the paper does not give it). 1024: on 12x12 maps
-        it beat 256 by 6.5 points of strict success for the same training (RESULTS.md), at a
-        negligible cost next to the recurrence.
+      mlp_hidden: hidden width of the MLP head (the paper does not give it).
       concat_obs: also feed the flattened observation to the MLP (not in the paper).
       impl: "reference" (lax.conv, autodiff), "fast" (im2col matmuls, custom backward), "auto"
         (fast on the CPU backend, reference elsewhere).
@@ -66,7 +61,6 @@ class CNNConfig:
 
     k: int | None = None
     channels: int = 250
-    include_agent: bool = True
     num_actions: int = 8
     mlp_hidden: int = 1024
     concat_obs: bool = False
@@ -81,12 +75,6 @@ class CNNConfig:
             v = getattr(self, name)
             if not _is_int(v) or v < 1:
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
-        if self.include_agent is not True:
-            raise ValueError(
-                "include_agent: the CNN has no attention readout and knows the agent only from "
-                f"the observation's agent channel, so it needs include_agent=True, got "
-                f"{self.include_agent!r}"
-            )
         for name in ("concat_obs", "remat"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -94,8 +82,13 @@ class CNNConfig:
             raise ValueError(f"impl: expected one of {IMPLS}, got {self.impl!r}")
 
     @property
+    def include_agent(self) -> bool:
+        """Always True: the CNN knows the agent only from the observation's agent channel."""
+        return True
+
+    @property
     def in_channels(self) -> int:
-        return 3 if self.include_agent else 2
+        return 3
 
     @property
     def effective_kernel(self) -> int:
@@ -125,17 +118,6 @@ class CNNOutput(NamedTuple):
 
     logits: jax.Array
     state: jax.Array
-
-
-def conv3x3(x: jax.Array, kernel: jax.Array) -> jax.Array:
-    """SAME zero-padded NHWC 3x3 cross-correlation (HWIO kernel), as ``vin._conv``."""
-    return jax.lax.conv_general_dilated(
-        x,
-        kernel,
-        window_strides=(1, 1),
-        padding=((1, 1), (1, 1)),
-        dimension_numbers=("NHWC", "HWIO", "NHWC"),
-    )
 
 
 def recurrence_reference(
@@ -173,18 +155,8 @@ def recurrence_reference(
 
 def _recurrence(config: CNNConfig, obs, kernel1, bias1, kernel2, bias2, k):
     if config.resolved_impl == "fast":
-        from vin_jax.models import cnn_fast
-
         return cnn_fast.recurrence(obs, kernel1, bias1, kernel2, bias2, k, config.chunk)
     return recurrence_reference(obs, kernel1, bias1, kernel2, bias2, k, config.remat)
-
-
-def conv_init(key: jax.Array, shape: tuple[int, ...], dtype=jnp.float32) -> jax.Array:
-    """Lecun normal for an HWIO kernel (fan in = H * W * I), as nn.Conv draws it, but drawn as a
-    [H * W * I, O] matrix (same distribution): XLA:CPU compiles rank-4 random draws very slowly
-    (about 10 s for a 3x3x4x7 one on this machine, against 1-2 s for rank 2)."""
-    fan_in = math.prod(shape[:-1])
-    return nn.initializers.lecun_normal()(key, (fan_in, shape[-1]), dtype).reshape(shape)
 
 
 class CNNModule(nn.Module):

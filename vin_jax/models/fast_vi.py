@@ -18,7 +18,9 @@ gradients. What makes it fast:
 
 Kernels with more than ``MAX_STENCIL_TAPS`` taps (20x20 options kernels) are not stencils worth
 unrolling: :func:`value_iteration` runs the reference recurrence with FFT convolutions for them
-(differentiated by autodiff; 15-30x faster than ``lax.conv`` on CPU for 20x20 on 33x33).
+(:func:`fft_value_iteration`, differentiated by autodiff).
+
+Planning code that calls this module is jitted with :func:`vin_jax.models.common.plan_jit`.
 """
 
 from __future__ import annotations
@@ -34,36 +36,14 @@ MAX_STENCIL_TAPS = 49
 _HI = jax.lax.Precision.HIGHEST
 
 
-def supports(config) -> bool:
-    """Whether ``impl="auto"`` uses this module for the config: every kernel (stencils up to
-    ``MAX_STENCIL_TAPS`` taps, FFT convolutions above), faster than the reference in each case
-    measured by benchmarks/vi_speed.py."""
-    return config.kernel_size >= 1
-
-
-def compiler_options() -> dict | None:
-    """XLA options for jitting planning (forward-only) code on the CPU backend, None elsewhere.
-
-    LLVM's default 256-bit vectors leave half of an AVX-512 core idle in the batch-innermost
-    stencil loops; asking for 512 bits made planning 1.2-1.5x faster on the 2-core AVX-512 CPU here
-    (``python -m benchmarks.vi_speed``) and did not change training steps, so only the library's
-    planning and evaluation jits use it. Where 512-bit vectors do not exist LLVM splits them.
-    """
-    return {"xla_cpu_prefer_vector_width": 512} if jax.default_backend() == "cpu" else None
-
-
-def plan_jit(fn, **kwargs):
-    """``jax.jit(fn, **kwargs)`` with :func:`compiler_options` (for forward-only functions)."""
-    return jax.jit(fn, compiler_options=compiler_options(), **kwargs)
-
-
 # --- planes, shifts, stencils --------------------------------------------------------------------
 
 
 def offsets(kh: int, kw: int, dilation: int = 1) -> tuple[tuple[int, int], ...]:
     """(d_row, d_col) of each tap of a SAME kernel, row-major: ``out[p] += k[t] * x[p + o_t]``.
 
-    Matches ``vin._conv``: the dilated kernel is padded ``(e - 1) // 2`` before, ``e // 2`` after.
+    Matches :func:`vin_jax.models.common.conv_same`: the dilated kernel is padded ``(e - 1) // 2``
+    before, ``e // 2`` after.
     """
     ph = (dilation * (kh - 1)) // 2
     pw = (dilation * (kw - 1)) // 2

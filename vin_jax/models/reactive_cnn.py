@@ -19,8 +19,7 @@ dense output layer with a bias. The filters and the layers followed by pooling a
 Functional API as the other planners: ``params = init(key, config, obs_shape)``; ``out =
 apply(params, obs, position, config)`` is pure, jittable, vmappable and differentiable; the
 agent is known only from the observation's agent channel (``position`` is only validated).
-Plain lax.conv is fast enough here (unlike the recurrent CNN's 250-channel K-step scan): an
-im2col formulation trained at the same speed on this CPU.
+It runs on plain lax.conv (five layers, no recurrence: no fast formulation of its own).
 """
 
 from __future__ import annotations
@@ -34,8 +33,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from vin_jax.models.cnn import conv3x3, conv_init
-from vin_jax.models.vin import check_inputs
+from vin_jax.models.common import check_inputs, conv3x3, conv_init
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,13 +44,11 @@ class ReactiveCNNConfig:
       filters: output channels of each 3x3 conv layer (the VIN paper: 50, 50, 100, 100, 100).
       pool_after: 0-based indices of the layers followed by 2x2 max pooling (paper: 1st, 3rd).
       num_actions: actions read out (8 primitive moves).
-      include_agent: must be True (the agent is an input channel); mirrors ``VINConfig``.
     """
 
     filters: tuple[int, ...] = (50, 50, 100, 100, 100)
     pool_after: tuple[int, ...] = (0, 2)
     num_actions: int = 8
-    include_agent: bool = True
 
     def __post_init__(self):
         for name in ("filters", "pool_after"):
@@ -73,14 +69,18 @@ class ReactiveCNNConfig:
             )
         if not _is_int(self.num_actions) or self.num_actions < 1:
             raise ValueError(f"num_actions: expected an int >= 1, got {self.num_actions!r}")
-        if self.include_agent is not True:
-            raise ValueError(
-                "include_agent: the reactive CNN knows the agent only from the observation's "
-                f"agent channel, so it needs include_agent=True, got {self.include_agent!r}"
-            )
+
+    @property
+    def include_agent(self) -> bool:
+        """Always True: the network knows the agent only from the observation's agent channel."""
+        return True
 
     @property
     def in_channels(self) -> int:
+        return 3
+
+    @property
+    def effective_kernel(self) -> int:
         return 3
 
     def feature_shape(self, height: int, width: int) -> tuple[int, int, int]:

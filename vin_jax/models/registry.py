@@ -1,6 +1,9 @@
 """One interface over the planners (VIN, the CNN baselines): init, apply and config (de)serialisation.
 
-Training, evaluation and checkpoints dispatch on the config's type, so they treat every model alike.
+Training, evaluation and checkpoints dispatch on the config's type (:data:`ModelConfig`), so they
+treat every model alike; each config has the properties of
+:class:`vin_jax.models.common.PlannerConfig` (``num_actions``, ``include_agent``, ``in_channels``,
+``effective_kernel``).
 """
 
 from __future__ import annotations
@@ -8,59 +11,75 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Callable
+from types import ModuleType
+from typing import Any, TypeAlias
 
 import jax
 
+from vin_jax.models import cnn, reactive_cnn, vin
+from vin_jax.models.cnn import CNNConfig, CNNOutput
+from vin_jax.models.reactive_cnn import ReactiveCNNConfig, ReactiveCNNOutput
+from vin_jax.models.vin import VINConfig, VINOutput
 
-def _registry() -> dict[str, tuple[type, object]]:
-    """Config class name -> (config class, module with ``init`` and ``apply``), every planner."""
-    from vin_jax.models import cnn, reactive_cnn, vin
+ModelConfig: TypeAlias = VINConfig | CNNConfig | ReactiveCNNConfig
+ModelOutput: TypeAlias = VINOutput | CNNOutput | ReactiveCNNOutput
+Params: TypeAlias = dict[str, Any]
 
-    return {
-        "VINConfig": (vin.VINConfig, vin),
-        "CNNConfig": (cnn.CNNConfig, cnn),
-        "ReactiveCNNConfig": (reactive_cnn.ReactiveCNNConfig, reactive_cnn),
-    }
+# Config class name (the "type" of a serialised config) -> (config class, module with init, apply).
+MODELS: dict[str, tuple[type, ModuleType]] = {
+    "VINConfig": (VINConfig, vin),
+    "CNNConfig": (CNNConfig, cnn),
+    "ReactiveCNNConfig": (ReactiveCNNConfig, reactive_cnn),
+}
 
 
-def _module(config):
-    for cls, module in _registry().values():
+def _module(config: ModelConfig) -> ModuleType:
+    for cls, module in MODELS.values():
         if isinstance(config, cls):
             return module
-    raise ValueError(f"config: expected one of {list(_registry())}, got {type(config).__name__}")
+    raise ValueError(f"config: expected one of {list(MODELS)}, got {type(config).__name__}")
 
 
-def is_vin(config) -> bool:
-    from vin_jax.models import vin
+def is_vin(config: ModelConfig) -> bool:
+    """Whether ``config`` is a VIN's (the models with a Q image and attention readout)."""
+    return isinstance(config, VINConfig)
 
-    return isinstance(config, vin.VINConfig)
 
-
-def init(key: jax.Array, config, grid_shape: tuple[int, int]):
-    """Parameters of ``config``'s model for H x W grids."""
+def init(key: jax.Array, config: ModelConfig, grid_shape: tuple[int, int]) -> Params:
+    """Parameters of ``config``'s model for H x W grids (observations of ``config.in_channels``)."""
     h, w = grid_shape
     return _module(config).init(key, config, (h, w, config.in_channels))
 
 
 @functools.lru_cache(maxsize=64)
-def apply_fn(config) -> Callable:
-    """``f(params, obs [B, H, W, C], position [B, 2]) -> output`` (with ``.logits``), pure."""
+def apply_fn(config: ModelConfig) -> Callable[[Params, jax.Array, jax.Array], ModelOutput]:
+    """``f(params, obs float32[B, H, W, C], position int32[B, 2]) -> output`` (with ``.logits``
+    float32[B, num_actions]), pure; the same function object for equal configs."""
     module = _module(config)
 
-    def f(params, obs, position):
+    def f(params: Params, obs: jax.Array, position: jax.Array) -> ModelOutput:
         return module.apply(params, obs, position, config)
 
     return f
 
 
-def config_to_dict(config) -> dict:
+def config_to_dict(config: ModelConfig) -> dict:
+    """JSON-serialisable: the config's fields and its ``type`` (class name)."""
+    _module(config)
     return {"type": type(config).__name__, **dataclasses.asdict(config)}
 
 
-def config_from_dict(d: dict):
+def config_from_dict(d: dict) -> ModelConfig:
+    """Inverse of :func:`config_to_dict`; ValueError on an unknown type.
+
+    Dicts written when the CNN configs had an ``include_agent`` field (always True) still load."""
     d = dict(d)
     kind = d.pop("type", None)
-    types = _registry()
-    if kind not in types:
-        raise ValueError(f"config: unknown model type {kind!r}; expected one of {list(types)}")
-    return types[kind][0](**d)
+    if kind not in MODELS:
+        raise ValueError(f"config: unknown model type {kind!r}; expected one of {list(MODELS)}")
+    cls = MODELS[kind][0]
+    fields = {f.name for f in dataclasses.fields(cls)}
+    if "include_agent" in d and "include_agent" not in fields:
+        if d.pop("include_agent") is not True:
+            raise ValueError(f"include_agent: a {kind} always reads the agent channel")
+    return cls(**d)

@@ -16,28 +16,25 @@ is pure and can be jitted, vmapped and differentiated from other JAX code.
 
 ``VINConfig.impl``: "reference" computes the equations above literally (lax.conv, autodiff);
 "auto" (the default) and "fast" compute the same function with :mod:`vin_jax.models.fast_vi` (h and r
-folded, value iteration as stencils with a hand-written VJP, FFTs for large kernels), same
-parameters, many times faster on CPU (benchmarks/vi_speed.py).
+folded, value iteration as stencils with a hand-written VJP, FFTs for large kernels), with the same
+parameters.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import NamedTuple
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from vin_jax.models import fast_vi
+from vin_jax.models.common import check_inputs, conv_same, default_k
+
 HEADS = ("direct", "linear", "mlp")
 IMPLS = ("reference", "fast", "auto")
-
-
-def default_k(height: int, width: int) -> int:
-    """The paper's rule: one more than the floor of the grid's diagonal (20x20 -> 29)."""
-    return int(math.floor(math.hypot(height, width))) + 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,13 +53,13 @@ class VINConfig:
         obstacles), where one forward pass gives the policy at every cell.
       head: "direct" | "linear" | "mlp"; None -> "direct" if l_q == num_actions else "linear".
       mlp_hidden: hidden width of the "mlp" head.
-      impl: "auto" (default): vin_jax.models.fast_vi where ``fast_vi.supports`` the config (folded
-        reward layers; stencil value iteration with a hand-written VJP up to 7x7 kernels, FFT
-        convolutions above), else the reference value iteration; "fast": always fast_vi;
-        "reference": lax.conv and autodiff, as written.
-        All three give the same values and gradients (up to float rounding; at exact ties of
-        the max over Q channels the fast VJP gives the cotangent to the lowest channel,
-        ``jnp.max`` splits it) and the same parameters from ``init``.
+      impl: "fast": :mod:`vin_jax.models.fast_vi` (folded reward layers; stencil value iteration
+        with a hand-written VJP up to 7x7 kernels, FFT convolutions above), for every kernel
+        size and dilation; "reference": lax.conv and autodiff, as written; "auto" (default):
+        the library's choice, which is "fast" for every config (see :attr:`resolved_impl`).
+        All give the same values and gradients (up to float rounding; at exact ties of the max
+        over Q channels the fast VJP gives the cotangent to the lowest channel, ``jnp.max``
+        splits it) and the same parameters from ``init``.
       remat: keep fewer iterations' values for the backward pass and recompute the rest (less
         memory on large maps and K, a little more time).
     """
@@ -115,11 +112,17 @@ class VINConfig:
         return "direct" if self.l_q == self.num_actions else "linear"
 
     @property
+    def resolved_impl(self) -> str:
+        """What ``impl`` runs: "fast" or "reference" ("auto" is "fast")."""
+        return "reference" if self.impl == "reference" else "fast"
+
+    @property
     def in_channels(self) -> int:
         return 3 if self.include_agent else 2
 
     @property
     def effective_kernel(self) -> int:
+        """The dilated transition kernel's size in cells: ``dilation * (kernel_size - 1) + 1``."""
         return self.dilation * (self.kernel_size - 1) + 1
 
     def resolved_k(self, height: int, width: int) -> int:
@@ -145,21 +148,6 @@ class VINOutput(NamedTuple):
     reward: jax.Array
 
 
-def _conv(x: jax.Array, kernel: jax.Array, dilation: int = 1) -> jax.Array:
-    """SAME-padded NHWC convolution (zero padding: off-grid cells contribute nothing)."""
-    kh, kw = kernel.shape[:2]
-    eh, ew = dilation * (kh - 1) + 1, dilation * (kw - 1) + 1
-    padding = (((eh - 1) // 2, eh // 2), ((ew - 1) // 2, ew // 2))
-    return jax.lax.conv_general_dilated(
-        x,
-        kernel,
-        window_strides=(1, 1),
-        padding=padding,
-        rhs_dilation=(dilation, dilation),
-        dimension_numbers=("NHWC", "HWIO", "NHWC"),
-    )
-
-
 def value_iteration_reference(
     reward: jax.Array,
     kernel_r: jax.Array,
@@ -178,28 +166,23 @@ def value_iteration_reference(
     Returns:
       ``(q float32[B, H, W, l_q], v float32[B, H, W])`` after K iterations.
     """
-    q_r = _conv(reward[..., None], kernel_r, dilation)
+    q_r = conv_same(reward[..., None], kernel_r, dilation)
 
     def body(v, _):
-        q = q_r + _conv(v[..., None], kernel_v, dilation)
+        q = q_r + conv_same(v[..., None], kernel_v, dilation)
         return jnp.max(q, axis=-1), None
 
     if remat:
         body = jax.checkpoint(body)
     v = jnp.zeros(reward.shape, reward.dtype)
     v, _ = jax.lax.scan(body, v, None, length=k - 1)
-    q = q_r + _conv(v[..., None], kernel_v, dilation)
+    q = q_r + conv_same(v[..., None], kernel_v, dilation)
     return q, jnp.max(q, axis=-1)
 
 
 def _value_iteration(config: VINConfig, reward, kernel_r, kernel_v, k):
-    if config.impl != "reference":
-        from vin_jax.models import fast_vi
-
-        if config.impl == "fast" or fast_vi.supports(config):
-            return fast_vi.value_iteration(
-                reward, kernel_r, kernel_v, k, config.dilation, config.remat
-            )
+    if config.resolved_impl == "fast":
+        return fast_vi.value_iteration(reward, kernel_r, kernel_v, k, config.dilation, config.remat)
     return value_iteration_reference(reward, kernel_r, kernel_v, k, config.dilation, config.remat)
 
 
@@ -223,7 +206,7 @@ class _ConvParams(nn.Module):
 
 def _fold_reward(config: VINConfig) -> bool:
     # h and r are both linear (no nonlinearity between them): fold them (see fast_vi.reward_image).
-    return config.impl != "reference"
+    return config.resolved_impl == "fast"
 
 
 class VINModule(nn.Module):
@@ -237,8 +220,6 @@ class VINModule(nn.Module):
         _, h, w, c = obs.shape
         k = cfg.resolved_k(h, w)
         if _fold_reward(cfg):
-            from vin_jax.models import fast_vi
-
             h_kernel, h_bias = _ConvParams(cfg.l_h, 3, name="h")(c)
             r_kernel, _ = _ConvParams(1, cfg.r_kernel, use_bias=False, name="r")(cfg.l_h)
             reward = fast_vi.reward_image(obs, h_kernel, h_bias, r_kernel)
@@ -281,33 +262,6 @@ def read_at(image: jax.Array, position: jax.Array) -> jax.Array:
     """Attention: ``image[b, position[b, 0], position[b, 1]]`` -> [B, C] (image: [B, H, W, C])."""
     b = jnp.arange(image.shape[0])
     return image[b, position[:, 0], position[:, 1]]
-
-
-def check_inputs(config, obs: jax.Array, position: jax.Array) -> None:
-    """ValueError unless obs is float[B, H, W, C] matching the config and position int[B, 2]."""
-    if getattr(obs, "ndim", None) != 4:
-        raise ValueError(f"obs: expected shape [B, H, W, C], got {getattr(obs, 'shape', obs)}")
-    if not jnp.issubdtype(obs.dtype, jnp.floating):
-        raise ValueError(f"obs: expected a float dtype, got {obs.dtype}")
-    b, h, w, c = obs.shape
-    if c != config.in_channels:
-        raise ValueError(
-            f"obs: expected {config.in_channels} channels (include_agent={config.include_agent}), "
-            f"got {c}"
-        )
-    if getattr(position, "shape", None) != (b, 2) or not jnp.issubdtype(
-        position.dtype, jnp.integer
-    ):
-        raise ValueError(
-            f"position: expected int[{b}, 2] (row, col), got "
-            f"{getattr(position, 'dtype', '?')}{getattr(position, 'shape', '?')}"
-        )
-    eff = getattr(config, "effective_kernel", 1)
-    if eff > max(h, w):
-        raise ValueError(
-            f"kernel_size: the effective transition kernel ({eff}x{eff}) is larger than the "
-            f"{h}x{w} map"
-        )
 
 
 def init(key: jax.Array, config: VINConfig, obs_shape: tuple[int, int, int]) -> dict:

@@ -44,8 +44,8 @@ from vin_jax.domains.moves import MOVE_NAMES, MOVES, NUM_MOVES, check_obstacles,
 from vin_jax.models import vin
 
 NUM_PRIMITIVES: int = NUM_MOVES
-NUM_OPTIONS: int = 16
-NUM_ACTIONS: int = NUM_PRIMITIVES + NUM_OPTIONS
+NUM_GRID_OPTIONS: int = 16
+NUM_ACTIONS: int = NUM_PRIMITIVES + NUM_GRID_OPTIONS
 
 
 def _ring_offsets() -> np.ndarray:
@@ -71,7 +71,7 @@ OPTION_NAMES: tuple[str, ...] = tuple(f"{MOVE_NAMES[a]}+{MOVE_NAMES[b]}" for a, 
 ACTION_NAMES: tuple[str, ...] = MOVE_NAMES + OPTION_NAMES
 # int32[24, 2]: where each action ends (from a cell where it is feasible); int32[24]: its steps.
 ACTION_OFFSETS: np.ndarray = np.concatenate([MOVES, OPTION_OFFSETS]).astype(np.int32)
-ACTION_COST: np.ndarray = np.array([1] * NUM_PRIMITIVES + [2] * NUM_OPTIONS, np.int32)
+ACTION_COST: np.ndarray = np.array([1] * NUM_PRIMITIVES + [2] * NUM_GRID_OPTIONS, np.int32)
 for _a in (OPTION_OFFSETS, OPTION_MOVES, ACTION_OFFSETS, ACTION_COST):
     _a.setflags(write=False)
 
@@ -123,7 +123,7 @@ class OptionSet:
 
 def _two_step_initiation(ctx, position):
     # Like a primitive move, an option may be chosen anywhere; a blocked move is a hit.
-    return jnp.ones(NUM_OPTIONS, bool)
+    return jnp.ones(NUM_GRID_OPTIONS, bool)
 
 
 def _two_step_policy(ctx, option, position, t):
@@ -136,7 +136,7 @@ def _two_step_termination(ctx, option, position, t):
 
 # The 16 grid options (ctx: None). Index o here is metacontroller action 8 + o.
 GRID_OPTIONS = OptionSet(
-    NUM_OPTIONS, 2, _two_step_initiation, _two_step_policy, _two_step_termination, OPTION_NAMES
+    NUM_GRID_OPTIONS, 2, _two_step_initiation, _two_step_policy, _two_step_termination, OPTION_NAMES
 )
 
 
@@ -318,7 +318,7 @@ __all__ = [
     "GRID_OPTIONS",
     "KERNEL_VARIANTS",
     "NUM_ACTIONS",
-    "NUM_OPTIONS",
+    "NUM_GRID_OPTIONS",
     "NUM_PRIMITIVES",
     "OPTION_MOVES",
     "OPTION_NAMES",

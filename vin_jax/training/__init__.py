@@ -2,6 +2,25 @@
 one training loop every planner trains through."""
 
 from vin_jax.training.config import TrainConfig
-from vin_jax.training.loop import TrainResult, TrainState, make_optimizer, make_train_step, train
+from vin_jax.training.loop import (
+    TrainResult,
+    TrainState,
+    fit,
+    make_optimizer,
+    make_run_config,
+    make_train_step,
+    make_update,
+    train,
+)
 
-__all__ = ["TrainConfig", "TrainResult", "TrainState", "make_optimizer", "make_train_step", "train"]
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "TrainState",
+    "fit",
+    "make_optimizer",
+    "make_run_config",
+    "make_train_step",
+    "make_update",
+    "train",
+]

@@ -1,19 +1,24 @@
-"""Supervised imitation of the BFS expert (paper section 2.8): the config, the jitted train step,
-the loop.
+"""The one training loop every planner trains through, and the flat planners' trainer on top of it.
 
-The losses (sample and path mode) are in :mod:`vin_jax.training.losses`, the batches and the curriculum in
-:mod:`vin_jax.training.batching`, the per-epoch evaluation in :func:`vin_jax.evaluation.evaluate`.
+:func:`fit` runs epochs of optimiser steps on a pluggable loss and batch source: it shards each
+batch over all devices, writes ``config.json``, ``metrics.jsonl`` (one row per epoch, replaced
+atomically) and an orbax checkpoint per epoch under the run folder, resumes from the latest
+checkpoint (ending bit-exactly where an uninterrupted run would: all randomness comes from the
+seed, the epoch and the step), calls an evaluation closure after each epoch, and stops at a
+non-finite loss with an error that names the step, the epoch and the newest good checkpoint.
 
-The loop writes ``config.json``, ``metrics.jsonl`` (one line per epoch) and an orbax checkpoint per
-epoch under the run folder; ``resume=True`` restarts from the latest checkpoint and ends exactly where
-an uninterrupted run would (all randomness is derived from the seed, the epoch and the step).
+:func:`train` fits the flat planners (the VINs and the CNNs of :mod:`vin_jax.models`) on an
+imitation dataset through it; :mod:`vin_jax.hierarchy.train` fits the four-rooms sub-controllers
+and metacontroller through it. The losses are in :mod:`vin_jax.training.losses`, the batches and
+the curriculum in :mod:`vin_jax.training.batching`, the per-epoch evaluation of the flat planners
+in :func:`vin_jax.evaluation.evaluate`. Progress goes to the ``logging`` logger of this module.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import sys
+import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -26,10 +31,18 @@ import optax
 
 from vin_jax import evaluation, models
 from vin_jax.data.datasets import Dataset
+from vin_jax.progress import status as progress_status
 from vin_jax.training import checkpoints
 from vin_jax.training.batching import Batcher
 from vin_jax.training.config import TrainConfig
+from vin_jax.training.integrity import write_atomic
 from vin_jax.training.losses import make_loss_fn, uses_path_mode
+
+log = logging.getLogger(__name__)
+
+PROGRESS_SECONDS = 30.0  # the least time between two in-epoch progress messages
+CHECK_EVERY = 8  # steps between two divergence checks (each check waits for the device)
+DIVERGENCE_FACTOR = 1e3  # a loss this many times its running level (EMA, at least 1) diverged
 
 
 class TrainState(NamedTuple):
@@ -38,6 +51,15 @@ class TrainState(NamedTuple):
     params: Any
     opt_state: Any
     step: jax.Array
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """The final parameters (on the host), the per-epoch metrics rows and the run folder."""
+
+    params: Any
+    metrics: list[dict]
+    run_dir: Path | None
 
 
 def make_optimizer(config: TrainConfig, total_steps: int) -> optax.GradientTransformation:
@@ -52,62 +74,296 @@ def make_optimizer(config: TrainConfig, total_steps: int) -> optax.GradientTrans
     return opt
 
 
-def make_train_step(model_config, train_config: TrainConfig, optimizer) -> Callable:
-    """``train_step(state, obstacles, batch, max_distance) -> (state, loss, accuracy)``, jitted."""
-    loss_fn = make_loss_fn(model_config, train_config)
+def make_update(loss_fn: Callable, optimizer: optax.GradientTransformation) -> Callable:
+    """``update(state, *args) -> (state, loss, accuracy)``: one optimiser step on
+    ``loss_fn(params, *args) -> (loss, accuracy)``. Pure and not jitted (jit or vmap it)."""
 
-    @jax.jit
-    def train_step(state: TrainState, obstacles, batch, max_distance):
-        (loss, acc), grads = jax.value_and_grad(loss_fn, has_aux=True)(
-            state.params, obstacles, batch, max_distance
-        )
+    def update(state: TrainState, *args):
+        (loss, acc), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, *args)
         updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
         return TrainState(params, opt_state, state.step + 1), loss, acc
 
-    return train_step
+    return update
+
+
+def make_train_step(
+    model_config, train_config: TrainConfig, optimizer: optax.GradientTransformation
+) -> Callable:
+    """``train_step(state, obstacles, batch, max_distance) -> (state, loss, accuracy)``, jitted:
+    :func:`make_update` on :func:`vin_jax.training.losses.make_loss_fn`."""
+    return jax.jit(make_update(make_loss_fn(model_config, train_config), optimizer))
+
+
+def make_run_config(model_config, train_config: TrainConfig, extra: dict | None = None) -> dict:
+    """The run's full config as JSON-able dicts: ``model``, ``train`` and the ``extra`` keys."""
+    return {
+        "model": models.config_to_dict(model_config),
+        "train": dataclasses.asdict(train_config),
+        **(extra or {}),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Devices.
+
+
+def _mesh() -> jax.sharding.Mesh:
+    return jax.sharding.Mesh(np.array(jax.devices()), ("data",))
+
+
+def _replicated(mesh: jax.sharding.Mesh) -> jax.sharding.NamedSharding:
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+
+
+def shard_batch(batch: Any, mesh: jax.sharding.Mesh, axis: int = 0) -> Any:
+    """Place a host batch (a pytree of arrays) on the devices of ``mesh``: each leaf with an axis
+    ``axis`` is split along it over the ``data`` mesh axis, the others (e.g. 0-d scalars of the
+    step) are replicated.
+
+    Every process computes the same global batch (batching is deterministic) and contributes the
+    block of rows that belongs to its own devices, so the code is the same on 1 device, on many,
+    and on many hosts."""
+    P = jax.sharding.PartitionSpec
+    n_proc, i = jax.process_count(), jax.process_index()
+
+    def put(x):
+        x = np.asarray(x)
+        if x.ndim <= axis:
+            sharding = _replicated(mesh)
+            local = x
+        else:
+            sharding = jax.sharding.NamedSharding(mesh, P(*([None] * axis), "data"))
+            rows = x.shape[axis] // n_proc
+            local = x if n_proc == 1 else np.take(x, np.arange(i * rows, (i + 1) * rows), axis)
+        if n_proc == 1:
+            return jax.device_put(x, sharding)
+        return jax.make_array_from_process_local_data(sharding, local, x.shape)
+
+    return jax.tree.map(put, batch)
 
 
 # ---------------------------------------------------------------------------------------------
 # The loop.
 
 
-@dataclasses.dataclass
-class TrainResult:
-    params: Any
-    metrics: list[dict]
-    run_dir: Path | None
+def fit(
+    state: TrainState,
+    loss_fn: Callable,
+    optimizer: optax.GradientTransformation,
+    batches: Callable[[int, int], Any],
+    steps_per_epoch: int,
+    config: TrainConfig,
+    *,
+    inputs: Callable[[], Any] | None = None,
+    stacked: bool = False,
+    evaluate: Callable[[Any, int], dict] | None = None,
+    run_dir: str | Path | None = None,
+    run_config: dict | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    name: str = "train",
+) -> TrainResult:
+    """Train ``state`` for ``config.epochs`` epochs of ``steps_per_epoch`` optimiser steps.
+
+    Args:
+      state: the initial state (also the template a checkpoint is restored into).
+      loss_fn: ``loss_fn(params, inputs, batch) -> (loss, accuracy)``, pure, scalars.
+      optimizer: the optax optimiser ``state.opt_state`` belongs to.
+      batches: ``batches(epoch, i) -> batch``, the host batch (a pytree of NumPy arrays) of step
+        ``i`` of ``epoch`` (both 0-based), deterministic in its arguments (resume relies on it).
+        Leaves with a batch axis are split over the devices (``config.batch_size`` rows must
+        divide by the device count); 0-d leaves are replicated.
+      steps_per_epoch: optimiser steps per epoch.
+      config: the run's TrainConfig (``epochs``, ``batch_size``).
+      inputs: ``inputs() -> pytree``, arrays every step reads (e.g. the training maps), called
+        once at the first step of the run (a finished run resumed never builds them) and
+        replicated on the devices; None: the loss gets None.
+      stacked: ``state`` holds M models stacked on a leading axis, trained at once with one
+        vmapped step: ``inputs`` and ``batch`` leaves also have the leading axis M, and the batch
+        axis, split over the devices, is axis 1. Rows then also hold ``loss_per_model`` and
+        ``train_accuracy_per_model``.
+      evaluate: ``evaluate(params, epoch) -> dict``, a closure called after each epoch (``epoch``
+        1-based) whose keys are added to that epoch's metrics row.
+      run_dir: the run folder (None: nothing written, no resume).
+      run_config: the run's full config, written as ``config.json`` and checked against a
+        checkpoint's before resuming it (None: ``{"train": config}``).
+      resume: continue from the latest checkpoint in ``run_dir``; without it a run folder that
+        holds checkpoints is refused.
+      progress: log progress at INFO level; ``name`` prefixes the messages and errors.
+
+    Returns the final parameters and the metrics rows: ``epoch``, ``step``, ``loss``,
+    ``train_accuracy`` (the epoch's means), ``epoch_seconds`` (training only),
+    ``samples_per_second`` (batch rows), plus ``evaluate``'s keys.
+    """
+    n_dev = jax.device_count()
+    if config.batch_size % n_dev:
+        raise ValueError(f"batch_size: {config.batch_size} is not divisible by the {n_dev} devices")
+    if not isinstance(steps_per_epoch, int) or steps_per_epoch < 1:
+        raise ValueError(f"steps_per_epoch: expected an int >= 1, got {steps_per_epoch!r}")
+    mesh = _mesh()
+    replicated = _replicated(mesh)
+    update = make_update(loss_fn, optimizer)
+    step_fn = jax.jit(jax.vmap(update) if stacked else update)
+    run_config = {"train": dataclasses.asdict(config)} if run_config is None else run_config
+    writer = jax.process_index() == 0  # the process that writes config.json and metrics.jsonl
+    metrics: list[dict] = []
+    start_epoch = 0
+    manager = None
+    if run_dir is not None:
+        run_dir = Path(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        manager = checkpoints.Manager(run_dir / "checkpoints", run_config)
+
+    try:
+        if manager is not None:
+            if manager.latest_epoch() is not None:
+                if not resume:
+                    raise ValueError(
+                        f"run_dir: {run_dir} already holds checkpoints; pass resume=True "
+                        f"(--resume) to continue it, or choose another folder"
+                    )
+                state, start_epoch = manager.restore(state)
+                metrics = read_metrics(run_dir / "metrics.jsonl", start_epoch)
+                if progress:
+                    log.info("%s: resumed from epoch %d (%s)", name, start_epoch, run_dir)
+            if writer:
+                write_atomic(run_dir / "config.json", json.dumps(run_config, indent=2))
+                write_metrics(run_dir / "metrics.jsonl", metrics)
+        state = jax.device_put(state, replicated)
+        consts = None
+        guard = _DivergenceGuard(metrics[-1]["loss"] if metrics else None)
+        run_t0 = time.perf_counter()
+        for epoch in range(start_epoch, config.epochs):
+            if consts is None and inputs is not None:
+                consts = jax.device_put(inputs(), replicated)
+            t0 = last_log = time.perf_counter()
+            losses, accs = [], []
+            guard.checked = 0
+            for i in range(steps_per_epoch):
+                batch = shard_batch(batches(epoch, i), mesh, 1 if stacked else 0)
+                state, loss, acc = step_fn(state, consts, batch)
+                losses.append(loss)
+                accs.append(acc)
+                if (i + 1) % CHECK_EVERY == 0 or i + 1 == steps_per_epoch:
+                    guard.check(losses, epoch, steps_per_epoch, manager, name)
+                now = time.perf_counter()
+                if progress and now - last_log >= PROGRESS_SECONDS:
+                    last_log = now
+                    log.info(
+                        "%s epoch %d/%d: step %s, loss %.4f", name, epoch + 1, config.epochs,
+                        progress_status(i + 1, steps_per_epoch, now - t0, "steps"),
+                        float(np.mean(loss)),
+                    )  # fmt: skip
+            losses = np.asarray(jax.device_get(losses))
+            elapsed = time.perf_counter() - t0
+            accs = np.asarray(jax.device_get(accs))
+            row = {
+                "epoch": epoch + 1,
+                "step": (epoch + 1) * steps_per_epoch,
+                "loss": float(losses.mean()),
+                "train_accuracy": float(accs.mean()),
+                "epoch_seconds": elapsed,
+                "samples_per_second": steps_per_epoch * config.batch_size / elapsed,
+            }
+            if stacked:
+                row["loss_per_model"] = losses.mean(0).tolist()
+                row["train_accuracy_per_model"] = accs.mean(0).tolist()
+            if evaluate is not None:
+                row.update(evaluate(state.params, epoch + 1))
+            metrics.append(row)
+            if manager is not None:
+                # Metrics first: a kill between the two leaves a metrics row that resume drops.
+                if writer:
+                    write_metrics(run_dir / "metrics.jsonl", metrics)
+                manager.save(epoch + 1, state)
+            if progress:
+                extra = ""
+                if "strict_success" in row:
+                    extra = f" test strict {row['strict_success']:.3f}"
+                log.info(
+                    "%s epoch %s: loss %.4f train acc %.4f%s (%.1fs)", name,
+                    progress_status(epoch + 1 - start_epoch, config.epochs - start_epoch,
+                                    time.perf_counter() - run_t0, "epochs"),
+                    row["loss"], row["train_accuracy"], extra, elapsed,
+                )  # fmt: skip
+    finally:
+        if manager is not None:
+            manager.close()
+    return TrainResult(jax.device_get(state.params), metrics, run_dir)
 
 
-def _put_batch(batch: dict, sharding) -> dict:
-    """Place a host batch on the devices, split along the batch axis.
+class _DivergenceGuard:
+    """Stops a run within ``CHECK_EVERY`` steps of a non-finite loss or of a loss
+    ``DIVERGENCE_FACTOR`` times its running level (an exponential moving average of the step
+    losses, seeded by the last finished epoch's mean on resume), naming the step and the newest
+    good checkpoint."""
 
-    Every process computes the same global batch (batching is deterministic), and contributes the
-    block of rows that belongs to its own devices, so the code is the same on 1 device, on many,
-    and on many hosts."""
-    n_proc = jax.process_count()
-    if n_proc == 1:
-        return jax.device_put(batch, sharding)
-    i = jax.process_index()
+    def __init__(self, level: float | None):
+        self.level = level
+        self.checked = 0  # losses of the current epoch already checked
 
-    def local(x):
-        rows = x.shape[0] // n_proc
-        return x[i * rows : (i + 1) * rows]
+    def check(self, losses: list, epoch: int, steps_per_epoch: int, manager, name: str) -> None:
+        new = np.asarray(jax.device_get(losses[self.checked :]), np.float64)
+        new = new.reshape(len(new), -1)
+        for j, row in enumerate(new):
+            step = epoch * steps_per_epoch + self.checked + j + 1
+            if not np.isfinite(row).all():
+                _stop(f"non-finite loss at step {step}", epoch, manager, name)
+            value = float(row.max())
+            if self.level is not None and value > DIVERGENCE_FACTOR * max(self.level, 1.0):
+                _stop(
+                    f"diverged at step {step}: loss {value:.3g} is over {DIVERGENCE_FACTOR:g} "
+                    f"times its running level {self.level:.3g} (lower the learning rate)",
+                    epoch,
+                    manager,
+                    name,
+                )
+            self.level = value if self.level is None else 0.9 * self.level + 0.1 * value
+        self.checked = len(losses)
 
-    return {
-        k: jax.make_array_from_process_local_data(sharding, local(v), v.shape)
-        for k, v in batch.items()
-    }
+
+def _stop(what: str, epoch: int, manager, name: str):
+    """Raise FloatingPointError saying what happened and where the newest good checkpoint is."""
+    if manager is None:
+        where = "none (no run_dir)"
+    elif manager.latest_epoch() is None:
+        where = f"none yet in {manager.directory}"
+    else:
+        last = manager.latest_epoch()
+        where = f"epoch {last} ({manager.directory / str(last)}); resume=True restarts from it"
+    raise FloatingPointError(f"{name}: {what} (epoch {epoch + 1}); last good checkpoint: {where}")
 
 
-def _data_sharding():
-    """Batch-sharded and replicated shardings over all devices (a 1-D 'data' mesh)."""
-    mesh = jax.sharding.Mesh(np.array(jax.devices()), ("data",))
-    P = jax.sharding.PartitionSpec
-    return (
-        jax.sharding.NamedSharding(mesh, P("data")),
-        jax.sharding.NamedSharding(mesh, P()),
-    )
+def write_metrics(path: Path, metrics: list[dict]) -> None:
+    """Write the metrics rows as JSON lines, atomically (a temporary file, then a rename)."""
+    write_atomic(path, "".join(json.dumps(m) + "\n" for m in metrics))
+
+
+def read_metrics(path: Path, upto_epoch: int) -> list[dict]:
+    """The metrics rows of ``path`` up to epoch ``upto_epoch`` (none if the file is missing).
+
+    A damaged file is a ValueError naming the file and the line."""
+    if not path.exists():
+        return []
+    rows = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+            int(row["epoch"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+            raise ValueError(
+                f"metrics: {path} line {n} is damaged ({e}); delete the damaged lines (the "
+                f"checkpoints are intact) or start the run again in a new folder"
+            ) from None
+        rows.append(row)
+    return [r for r in rows if r["epoch"] <= upto_epoch]
+
+
+# ---------------------------------------------------------------------------------------------
+# The flat planners.
 
 
 def train(
@@ -122,136 +378,73 @@ def train(
     extra_config: dict | None = None,
     evaluate_fn: Callable | None = None,
 ) -> TrainResult:
-    """Train ``model_config``'s model on ``train_ds``; evaluate on ``test_ds`` after each epoch.
+    """Train ``model_config``'s model on ``train_ds`` through :func:`fit`; evaluate on
+    ``test_ds`` after each epoch.
 
-    ``evaluate_fn``: the per-epoch evaluation, with the signature of :func:`evaluate` (the
-    default), e.g. ``vin_jax.options.rollout.evaluate`` for option-aware rollouts.
-    Returns the final parameters and the per-epoch metrics (also written under ``run_dir``)."""
-    n_dev = jax.device_count()
-    if train_config.batch_size % n_dev:
-        raise ValueError(
-            f"batch_size: {train_config.batch_size} is not divisible by the {n_dev} devices"
-        )
-    path_mode = uses_path_mode(model_config)
-    batcher = Batcher(train_ds, path_mode, train_config)
+    Path mode (a VIN without the agent channel) or sample mode, with the curriculum
+    (``train_config.curriculum``; the row's ``curriculum_stage`` is the largest distance allowed
+    at the epoch's last step). ``evaluate_fn``: the per-epoch evaluation on
+    ``train_config.eval_pairs`` test pairs, with the signature of
+    :func:`vin_jax.evaluation.evaluate` (the default), e.g. ``vin_jax.options.rollout.evaluate``
+    for option-aware rollouts. Returns the final parameters and the per-epoch metrics (also
+    written under ``run_dir``)."""
+    batcher = Batcher(train_ds, uses_path_mode(model_config), train_config)
     steps_per_epoch = batcher.steps_per_epoch()
     total_steps = steps_per_epoch * train_config.epochs
     optimizer = make_optimizer(train_config, total_steps)
-    train_step = make_train_step(model_config, train_config, optimizer)
-    shard_batch, replicated = _data_sharding()
+    loss_fn = make_loss_fn(model_config, train_config)
 
     h, w = train_ds.obstacles.shape[1:]
     params = models.init(jax.random.key(train_config.seed), model_config, (h, w))
     state = TrainState(params, optimizer.init(params), jnp.int32(0))
-    metrics: list[dict] = []
-    start_epoch = 0
-    manager = None
-    if run_dir is not None:
-        run_dir = Path(run_dir)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        full_config = {
-            "model": models.config_to_dict(model_config),
-            "train": dataclasses.asdict(train_config),
-            **(extra_config or {}),
-        }
-        manager = checkpoints.Manager(run_dir / "checkpoints", full_config)
-        if resume and manager.latest_epoch() is not None:
-            state, start_epoch = manager.restore(state)
-            metrics = _read_metrics(run_dir / "metrics.jsonl", start_epoch)
-            if progress:
-                print(f"resumed from epoch {start_epoch} ({run_dir})", file=sys.stderr)
-        elif manager.latest_epoch() is not None:
-            raise ValueError(
-                f"run_dir: {run_dir} already holds checkpoints; pass resume=True (--resume) to "
-                f"continue it, or choose another folder"
-            )
-        (run_dir / "config.json").write_text(json.dumps(full_config, indent=2))
-        _write_metrics(run_dir / "metrics.jsonl", metrics)
 
-    obstacles = jax.device_put(jnp.asarray(train_ds.obstacles), replicated)
-    state = jax.device_put(state, replicated)
+    def loss(params, obstacles, batch):
+        return loss_fn(params, obstacles, batch, batch["max_distance"])
+
+    def batches(epoch: int, i: int) -> dict:
+        batch, stage = batcher.batch(epoch, i, epoch * steps_per_epoch + i, total_steps)
+        return {**batch, "max_distance": np.int32(stage)}
+
     eval_idx = None
     if test_ds is not None and train_config.eval_pairs:
         rng = np.random.default_rng([train_config.seed, 2])
         eval_idx = np.sort(rng.permutation(test_ds.num_pairs)[: train_config.eval_pairs])
+    evaluate_fn = evaluate_fn or evaluation.evaluate
 
-    for epoch in range(start_epoch, train_config.epochs):
-        t0 = time.perf_counter()
-        losses, accs = [], []
-        for i in range(steps_per_epoch):
-            step = epoch * steps_per_epoch + i
-            batch, stage = batcher.batch(epoch, i, step, total_steps)
-            batch = _put_batch(batch, shard_batch)
-            state, loss, acc = train_step(state, obstacles, batch, jnp.int32(stage))
-            losses.append(loss)
-            accs.append(acc)
-            if progress and (i % 20 == 0 or i == steps_per_epoch - 1):
-                rate = (i + 1) * train_config.batch_size / (time.perf_counter() - t0)
-                print(
-                    f"\repoch {epoch + 1}/{train_config.epochs} step {i + 1}/{steps_per_epoch} "
-                    f"loss {float(loss):.4f} stage {stage} {rate:,.0f} {'pairs' if path_mode else 'samples'}/s",
-                    end="",
-                    file=sys.stderr,
-                )
-        losses = np.asarray(jax.device_get(losses))
-        if not np.all(np.isfinite(losses)):
-            bad = int(np.argmax(~np.isfinite(losses)))
-            last = manager.latest_epoch() if manager else None
-            raise FloatingPointError(
-                f"non-finite loss at step {epoch * steps_per_epoch + bad} (epoch {epoch + 1}); "
-                f"last good checkpoint: epoch {last}"
-            )
-        elapsed = time.perf_counter() - t0
-        row = {
-            "epoch": epoch + 1,
-            "step": (epoch + 1) * steps_per_epoch,
-            "loss": float(losses.mean()),
-            "train_accuracy": float(np.mean(jax.device_get(accs))),
-            "curriculum_stage": stage,
-            "epoch_seconds": elapsed,
-            "samples_per_second": steps_per_epoch * train_config.batch_size / elapsed,
-        }
+    def on_epoch(params, epoch: int) -> dict:
+        row = {"curriculum_stage": batcher.stage(epoch * steps_per_epoch - 1, total_steps)}
         if eval_idx is not None:
-            row.update(
-                (evaluate_fn or evaluation.evaluate)(
-                    state.params, model_config, test_ds, corner_cutting, eval_idx
-                )
-            )
-        metrics.append(row)
-        if manager is not None:
-            # Metrics first: a kill between the two leaves a metrics row that resume drops.
-            _write_metrics(run_dir / "metrics.jsonl", metrics)
-            manager.save(epoch + 1, state)
-        if progress:
-            extra = f" test strict {row['strict_success']:.3f}" if "strict_success" in row else ""
-            print(
-                f"\repoch {epoch + 1}/{train_config.epochs} loss {row['loss']:.4f} "
-                f"train acc {row['train_accuracy']:.3f}{extra} ({elapsed:.1f}s)",
-                file=sys.stderr,
-            )
-    if manager is not None:
-        manager.close()
-    return TrainResult(jax.device_get(state.params), metrics, run_dir)
+            row.update(evaluate_fn(params, model_config, test_ds, corner_cutting, eval_idx))
+        return row
 
-
-def _write_metrics(path: Path, metrics: list[dict]) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("".join(json.dumps(m) + "\n" for m in metrics))
-    tmp.replace(path)
-
-
-def _read_metrics(path: Path, upto_epoch: int) -> list[dict]:
-    if not path.exists():
-        return []
-    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return [r for r in rows if r["epoch"] <= upto_epoch]
+    return fit(
+        state,
+        loss,
+        optimizer,
+        batches,
+        steps_per_epoch,
+        train_config,
+        inputs=lambda: np.asarray(train_ds.obstacles),
+        evaluate=on_epoch,
+        run_dir=run_dir,
+        run_config=make_run_config(model_config, train_config, extra_config),
+        resume=resume,
+        progress=progress,
+        name=Path(run_dir).name if run_dir is not None else "train",
+    )
 
 
 __all__ = [
     "TrainConfig",
     "TrainResult",
     "TrainState",
+    "fit",
     "make_optimizer",
+    "make_run_config",
     "make_train_step",
+    "make_update",
+    "read_metrics",
+    "shard_batch",
     "train",
+    "write_metrics",
 ]

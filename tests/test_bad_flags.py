@@ -1,0 +1,318 @@
+"""Every bad flag of every entry point is a usage error (exit 2, the flag named) before any work.
+
+Parsing only: the data builders, the training and the entry points' ``run`` are replaced by
+stubs that fail the test if called, and the ``--out`` folder must not be created.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+from pathlib import Path
+
+import pytest
+
+import vin_jax
+from experiments import evaluate_run, gridworld_figure5
+from vin_jax import plotting
+from vin_jax.data import io as data_io
+from vin_jax.hierarchy import data as hierarchy_data
+
+CONFIG_ENTRY_POINTS = ("gridworld", "gridworld_options", "four_rooms", "vin_table1")
+
+# (entry point, argv, the flag the error must name); each on the entry point's quick preset.
+BAD = [
+    # gridworld: the issue's cases, then ours
+    ("gridworld", ["--vin-input", "foo"], "--vin-input"),
+    ("gridworld", ["--head-large", "foo"], "--head-large"),
+    ("gridworld", ["--variants"], "--variants"),
+    ("gridworld", ["--generalise", "1"], "--generalise"),
+    ("gridworld", ["--generalise", "2"], "--generalise"),  # smaller than the 3x3 kernels
+    ("gridworld", ["--generalise-maps", "0"], "--generalise-maps"),
+    ("gridworld", ["--size", "1"], "--size"),
+    ("gridworld", ["--size", "twelve"], "--size"),
+    ("gridworld", ["--variants", "vin9"], "--variants"),
+    ("gridworld", ["--variants", "vin8", "vin8"], "--variants"),
+    ("gridworld", ["--maps", "-5"], "--maps"),
+    ("gridworld", ["--epochs", "0"], "--epochs"),
+    ("gridworld", ["--cnn-epochs", "0"], "--cnn-epochs"),
+    ("gridworld", ["--batch-size", "0"], "--batch-size"),
+    ("gridworld", ["--loss", "mse"], "--loss"),
+    ("gridworld", ["--optimizer", "sgd"], "--optimizer"),
+    ("gridworld", ["--impl", "gpu"], "--impl"),
+    ("gridworld", ["--learning-rate", "0"], "--learning-rate"),
+    ("gridworld", ["--learning-rate", "nan"], "--learning-rate"),
+    ("gridworld", ["--cnn-learning-rate", "-1e-3"], "--cnn-learning-rate"),
+    ("gridworld", ["--max-obstacles", "1000"], "--max-obstacles"),
+    ("gridworld", ["--k", "0"], "--k"),
+    ("gridworld", ["--cnn-k", "-1"], "--cnn-k"),
+    ("gridworld", ["--head-large", "direct"], "--head-large"),  # needs l_q_large = 8
+    ("gridworld", ["--cnn-max-samples", "-1"], "--cnn-max-samples"),
+    ("gridworld", ["--eval-pairs", "-1"], "--eval-pairs"),
+    ("gridworld", ["--pictures", "maybe"], "--pictures"),
+    ("gridworld", ["--seed", "-1"], "--seed"),
+    ("gridworld", ["--varia", "vin8"], "--varia"),  # no abbreviations
+    # 14 obstacles on 4x4 maps scale to 8 on the 3x3 generalisation maps, which hold at most 7
+    ("gridworld", ["--size", "4", "--max-obstacles", "14", "--generalise", "3"], "generalise"),
+    # gridworld_options
+    ("gridworld_options", ["--kernels"], "--kernels"),
+    ("gridworld_options", ["--kernels", "7x7"], "--kernels"),
+    ("gridworld_options", ["--kernels", "5x5", "5x5"], "--kernels"),
+    ("gridworld_options", ["--sweep-kernel", "7x7"], "--sweep-kernel"),
+    ("gridworld_options", ["--vin-input", "foo"], "--vin-input"),
+    ("gridworld_options", ["--l-q", "8"], "--l-q"),
+    ("gridworld_options", ["--sweep-k", "0"], "--sweep-k"),
+    ("gridworld_options", ["--sweep-epochs", "0"], "--sweep-epochs"),
+    ("gridworld_options", ["--epochs", "0"], "--epochs"),
+    ("gridworld_options", ["--final-pairs", "-1"], "--final-pairs"),
+    ("gridworld_options", ["--loss", "mse"], "--loss"),
+    ("gridworld_options", ["--size", "x"], "--size"),
+    # the 5x5 kernel does not fit a 4x4 map
+    ("gridworld_options", ["--kernels", "5x5", "--size", "4", "--max-obstacles", "2"], "kernels"),
+    # four_rooms: the issue's cases, then ours
+    ("four_rooms", ["--sub-epochs", "0"], "--sub-epochs"),
+    ("four_rooms", ["--meta-states", "foo"], "--meta-states"),
+    ("four_rooms", ["--sub-supervision", "foo"], "--sub-supervision"),
+    ("four_rooms", ["--meta-kernel", "99"], "--meta-kernel"),
+    ("four_rooms", ["--meta-kernel", "0"], "--meta-kernel"),
+    ("four_rooms", ["--size", "8"], "--size"),
+    ("four_rooms", ["--size", "1"], "--size"),
+    ("four_rooms", ["--max-gaps", "99"], "--max-gaps"),
+    ("four_rooms", ["--sub-init", "zeros"], "--sub-init"),
+    ("four_rooms", ["--meta-regret-weight", "1", "--meta-states", "path"], "meta-regret-weight"),
+    ("four_rooms", ["--meta-regret-weight", "-1"], "--meta-regret-weight"),
+    ("four_rooms", ["--option-cap", "0"], "--option-cap"),
+    ("four_rooms", ["--test-seed", "-2"], "--test-seed"),
+    ("four_rooms", ["--flat-lr", "0"], "--flat-lr"),
+    ("four_rooms", ["--meta-batch-size", "-4"], "--meta-batch-size"),
+    ("four_rooms", ["--loss", "mse"], "--loss"),
+    ("four_rooms", ["--impl", "gpu"], "--impl"),
+    ("four_rooms", ["--flat", "perhaps"], "--flat"),
+    # vin_table1
+    ("vin_table1", ["--sizes"], "--sizes"),
+    ("vin_table1", ["--sizes", "12"], "--sizes"),
+    ("vin_table1", ["--models"], "--models"),
+    ("vin_table1", ["--models", "mlp"], "--models"),
+    ("vin_table1", ["--models", "vin", "vin"], "--models"),
+    ("vin_table1", ["--k", "10", "20"], "--k"),
+    ("vin_table1", ["--vin-epochs", "0", "1", "1"], "--vin-epochs"),
+    ("vin_table1", ["--cnn-max-samples", "-1", "0", "0"], "--cnn-max-samples"),
+    ("vin_table1", ["--head", "direct"], "--head"),  # needs l_q = 8
+    ("vin_table1", ["--head", "conv"], "--head"),
+    ("vin_table1", ["--source-28", "web"], "--source-28"),
+    ("vin_table1", ["--supervision-28", "sparse"], "--supervision-28"),
+    ("vin_table1", ["--r-kernel", "9", "--sizes", "8"], "r-kernel"),
+    ("vin_table1", ["--final-instances", "-1"], "--final-instances"),
+    ("vin_table1", ["--cnn-state-instances", "0"], "--cnn-state-instances"),
+    ("vin_table1", ["--gen-max-obstacles", "700"], "--gen-max-obstacles"),
+    ("vin_table1", ["--learning-rate", "inf"], "--learning-rate"),
+]
+
+
+def _flag_named(err: str, flag: str) -> bool:
+    """Whether the error line of ``err`` names ``flag`` (as the flag or as the field)."""
+    line = next((ln for ln in err.splitlines() if ": error:" in ln), "")
+    bare = flag.removeprefix("--")
+    return bare in line or bare.replace("-", "_") in line
+
+
+@pytest.fixture
+def no_work(monkeypatch, tmp_path):
+    """Fail the test if any data is built or anything trained; work in ``tmp_path``."""
+    monkeypatch.chdir(tmp_path)
+
+    def forbidden(*args, **kwargs):
+        pytest.fail("work started although the command line was bad")
+
+    monkeypatch.setattr(data_io, "load_or_build", forbidden)
+    monkeypatch.setattr(hierarchy_data, "build", forbidden)
+    monkeypatch.setattr(vin_jax, "train_and_evaluate", forbidden)
+    monkeypatch.setattr(plotting, "save", forbidden)
+    monkeypatch.setattr(evaluate_run, "evaluate_run", forbidden)
+    for name in CONFIG_ENTRY_POINTS:
+        monkeypatch.setattr(importlib.import_module(f"experiments.{name}"), "run", forbidden)
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    ("module", "argv", "flag"), BAD, ids=[f"{m}:{' '.join(a)}" for m, a, _ in BAD]
+)
+def test_a_bad_flag_is_a_usage_error_before_any_work(module, argv, flag, no_work, capsys):
+    out = no_work / "out"
+    mod = importlib.import_module(f"experiments.{module}")
+    with pytest.raises(SystemExit) as e:
+        mod.main([*argv, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert e.value.code == 2, err
+    assert _flag_named(err, flag), err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
+# (config, field, a bad value): the configs refuse it in code too, the message naming the field.
+BAD_VALUES = [
+    ("gridworld", "variants", "cnn"),  # a string, not a tuple
+    ("gridworld", "variants", ()),
+    ("gridworld", "size", "12"),
+    ("gridworld", "size", 2.5),
+    ("gridworld", "pictures", 1),
+    ("gridworld", "generalise", (16, 16)),
+    ("gridworld", "cnn_batch_size", True),
+    ("gridworld_options", "sweep_k", (4, 4)),
+    ("gridworld_options", "curriculum", "yes"),
+    ("gridworld_options", "impl", None),
+    ("four_rooms", "meta_lr", float("nan")),
+    ("four_rooms", "sub_k", 0),
+    ("four_rooms", "meta_mask_loss", None),
+    ("vin_table1", "k", (10, 20, 36, 40)),
+    ("vin_table1", "sizes", (8, 8)),
+    ("vin_table1", "group_by_goal", 0),
+    ("vin_table1", "reactive_max_samples", (0, 0, -1)),
+]
+
+
+@pytest.mark.parametrize(("module", "field", "value"), BAD_VALUES)
+def test_a_bad_value_in_code_is_a_value_error_naming_the_field(module, field, value):
+    mod = importlib.import_module(f"experiments.{module}")
+    with pytest.raises(ValueError) as e:
+        dataclasses.replace(mod.PRESETS["quick"], **{field: value})
+    assert str(e.value).startswith(f"{field}:"), str(e.value)
+
+
+# --- good command lines -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("module", CONFIG_ENTRY_POINTS)
+def test_every_preset_still_parses(module, no_work):
+    mod = importlib.import_module(f"experiments.{module}")
+    for preset in mod.PRESETS:
+        exp, _, _ = mod.parse_args(["--preset", preset])
+        assert exp == mod.PRESETS[preset]
+    assert not (no_work / "runs").exists()
+
+
+@pytest.mark.parametrize(
+    ("module", "argv", "field"),
+    [
+        ("gridworld", ["--cnn-max-samples", "0"], "cnn_max_samples"),
+        ("gridworld", ["--cnn-epoch-samples", "0"], "cnn_epoch_samples"),
+        ("gridworld", ["--cnn-final-eval-pairs", "0"], "cnn_final_eval_pairs"),
+        ("gridworld", ["--cnn-max-samples", "none"], "cnn_max_samples"),
+        ("gridworld_options", ["--final-pairs", "0"], "final_pairs"),
+        ("four_rooms", ["--meta-regret-weight", "0"], "meta_regret_weight"),
+        ("vin_table1", ["--final-instances", "0"], "final_instances"),
+    ],
+)
+def test_zero_means_none_for_the_all_or_off_fields(module, argv, field, no_work):
+    mod = importlib.import_module(f"experiments.{module}")
+    exp, _, _ = mod.parse_args(argv)
+    assert getattr(exp, field) is None
+
+
+def test_good_command_lines_parse(no_work):
+    from experiments import four_rooms, gridworld, gridworld_options, vin_table1
+
+    exp = gridworld.parse_args(["--variants", "vin8", "vin_large", "--generalise"])[0]
+    assert exp.variants == ("vin8", "vin_large") and exp.generalise == ()
+    exp = gridworld.parse_args(["--head-large", "direct", "--l-q-large", "8"])[0]
+    assert exp.head_large == "direct"
+    exp = gridworld_options.parse_args(["--sweep-k", "--kernels", "3x3_dilated"])[0]
+    assert exp.sweep_k == () and exp.kernels == ("3x3_dilated",)
+    exp = four_rooms.parse_args(["--meta-kernel", "33", "--meta-regret-weight", "0.5"])[0]
+    assert exp.meta_kernel == 33 and exp.meta_regret_weight == 0.5
+    exp = vin_table1.parse_args(["--sizes", "28", "--models", "vin", "--source-28", "blocks"])[0]
+    assert exp.sizes == (28,) and exp.source_28 == "blocks"
+
+
+@pytest.mark.parametrize(
+    ("module", "shown"),
+    [
+        ("gridworld", ["{no_agent,agent}", "{direct,linear,mlp}", "{label,optimal_set}"]),
+        ("gridworld_options", ["{3x3,5x5,3x3_dilated}", "{reference,fast,auto}"]),
+        ("four_rooms", ["{path,all,cells}", "{paths,cells}", "{moves,random}"]),
+        ("vin_table1", ["{vin,cnn,reactive_cnn}", "{tiles,generator,blocks}", "{paths,dense}"]),
+    ],
+)
+def test_help_lists_the_choices(module, shown, capsys):
+    mod = importlib.import_module(f"experiments.{module}")
+    with pytest.raises(SystemExit) as e:
+        mod.parse_args(["--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    for choice in shown:
+        assert choice in text, choice
+
+
+# --- evaluate_run and gridworld_figure5: their own parsers -------------------------------------
+
+
+def _variant(folder: Path, config: dict, checkpoints: bool = False, metrics: bool = False) -> Path:
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps(config))
+    if checkpoints:
+        (folder / "checkpoints").mkdir()
+    if metrics:
+        rows = [{"epoch": 1, "strict_success": 0.5, "pairs": 10}]
+        (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return folder
+
+
+def _usage_error(main, argv, capsys) -> str:
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2, err
+    assert "Traceback" not in err
+    return next(ln for ln in err.splitlines() if ": error:" in ln)
+
+
+def test_evaluate_run_refuses_bad_flags_and_folders_before_any_work(no_work, capsys):
+    run = _variant(no_work / "exp" / "vin8", {"data": {}}, checkpoints=True)
+    _variant(no_work / "exp" / "cnn", {"data": {}}, checkpoints=True)
+    for argv, named in [
+        ([str(run), "--pairs", "-1"], "--pairs"),
+        ([str(run), "--pairs", "0"], "--pairs"),
+        ([str(run), "--pairs", "many"], "--pairs"),
+        ([str(run), "--test-maps", "0"], "--test-maps"),
+        ([str(run), "--pair", "3"], "--pair"),  # no abbreviations
+        ([str(no_work / "nowhere")], "does not exist"),
+        ([str(no_work)], "no config.json"),
+    ]:
+        assert named in _usage_error(evaluate_run.main, argv, capsys), argv
+    line = _usage_error(evaluate_run.main, [str(no_work / "exp")], capsys)
+    assert "experiment folder" in line
+    assert str(no_work / "exp" / "cnn") in line and str(run) in line
+    no_data = _variant(no_work / "other", {"model": {}}, checkpoints=True)
+    assert "no data config" in _usage_error(evaluate_run.main, [str(no_data)], capsys)
+    no_ckpt = _variant(no_work / "fresh", {"data": {}})
+    assert "no checkpoints" in _usage_error(evaluate_run.main, [str(no_ckpt)], capsys)
+    assert not list(no_work.rglob("eval.json"))
+
+
+def test_evaluate_run_refuses_a_bad_pair_count_in_code(tmp_path):
+    with pytest.raises(ValueError, match="^pairs: expected an int >= 1"):
+        evaluate_run.evaluate_run(tmp_path, pairs=0)
+
+
+def test_gridworld_figure5_refuses_bad_flags_and_folders_before_drawing(no_work, capsys):
+    cfg = {"model": {"type": "VINConfig", "l_q": 8, "head": "direct"}, "train": {}}
+    run = _variant(no_work / "exp" / "vin8", {**cfg, "train_samples": 10}, metrics=True)
+    _variant(no_work / "exp" / "cnn", {**cfg, "train_samples": 10}, metrics=True)
+    png = no_work / "fig.png"
+    main = gridworld_figure5.main
+    for argv, named in [
+        ([str(run), "--out", str(no_work / "fig.foo")], "--out"),
+        ([str(run), "--out", str(no_work)], "--out"),
+        ([str(run), "--ou", str(png)], "--ou"),  # no abbreviations
+        ([str(no_work / "nowhere"), "--out", str(png)], "does not exist"),
+        ([str(run), str(no_work), "--out", str(png)], "no config.json"),
+    ]:
+        assert named in _usage_error(main, argv, capsys), argv
+    line = _usage_error(main, [str(no_work / "exp"), "--out", str(png)], capsys)
+    assert "experiment folder" in line and str(run) in line
+    no_metrics = _variant(no_work / "m", {**cfg, "train_samples": 10})
+    assert "no metrics.jsonl" in _usage_error(main, [str(no_metrics), "--out", str(png)], capsys)
+    no_samples = _variant(no_work / "s", cfg, metrics=True)
+    assert "train_samples" in _usage_error(main, [str(no_samples), "--out", str(png)], capsys)
+    assert not png.exists()

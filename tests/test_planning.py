@@ -1,0 +1,109 @@
+"""One call to plan: ``vin_jax.plan`` and ``vin_jax.expert_plan`` on maps of one's own."""
+
+import jax
+import numpy as np
+import pytest
+
+import vin_jax
+from vin_jax.domains import gridworld, moves
+from vin_jax.models import vin
+
+GRID = gridworld.GridWorldConfig(height=8, width=8, max_obstacles=10)
+
+
+@pytest.fixture(scope="module")
+def maps():
+    m = jax.vmap(lambda k: gridworld.generate(k, GRID))(jax.random.split(jax.random.key(3), 24))
+    return np.asarray(m.obstacles), np.asarray(m.goal), np.asarray(m.start)
+
+
+def _planner(include_agent=False, options=False):
+    a = 24 if options else 8
+    cfg = vin.VINConfig(k=12, l_h=8, l_q=a, num_actions=a, include_agent=include_agent)
+    params = vin.init(jax.random.key(1), cfg, (8, 8, cfg.in_channels))
+    return vin_jax.Planner(cfg, params, options)
+
+
+def _legal_path(path, steps, obstacles):
+    for t in range(int(steps)):
+        d = tuple((path[t + 1] - path[t]).tolist())
+        assert d in {tuple(m) for m in moves.MOVES.tolist()}
+        assert not obstacles[tuple(path[t + 1])]
+    assert (path[int(steps) :] == path[int(steps)]).all()  # frozen after the end
+
+
+def test_expert_plan_takes_shortest_legal_paths(maps):
+    obstacles, goal, start = maps
+    r = vin_jax.expert_plan(obstacles, goal, start)
+    assert r.reached.all() and (r.steps == r.length).all() and (r.decisions == r.steps).all()
+    for i in range(len(start)):
+        _legal_path(r.path[i], r.steps[i], obstacles[i])
+        assert tuple(r.path[i, r.steps[i]]) == tuple(goal[i])
+        assert tuple(r.path[i, 0]) == tuple(start[i])
+    assert (r.value[np.arange(len(goal)), goal[:, 0], goal[:, 1]] == 0).all()
+
+
+@pytest.mark.parametrize("include_agent", [False, True])
+def test_plan_of_a_batch_equals_planning_each_row_alone(maps, include_agent):
+    obstacles, goal, start = maps
+    planner = _planner(include_agent)
+    r = vin_jax.plan(planner, obstacles, goal, start)
+    assert r.reached.dtype == bool and r.steps.dtype == np.int32 and r.path.shape[:2][0] == 24
+    assert (r.decisions == r.steps).all()  # a flat planner decides every move
+    assert (r.value is None) == include_agent
+    for i in (0, 5, 17):
+        one = vin_jax.plan(planner, obstacles[i], goal[i], start[i], budget=2 * int(r.length.max()))
+        assert one.steps[0] == r.steps[i] and one.reached[0] == r.reached[i]
+        np.testing.assert_array_equal(one.path[0, : r.steps[i] + 1], r.path[i, : r.steps[i] + 1])
+    for i in range(len(start)):
+        if not r.hit[i]:
+            _legal_path(r.path[i], r.steps[i], obstacles[i])
+
+
+def test_many_starts_share_one_plan_per_map_and_goal(maps):
+    obstacles, goal, start = maps
+    planner = _planner()
+    starts = np.asarray([s for s in zip(*np.nonzero(~obstacles[0]), strict=True)], np.int32)
+    r = vin_jax.plan(planner, obstacles[0], goal[0], starts)
+    assert len(r.steps) == len(starts)
+    assert (r.value == r.value[0]).all()  # one value image: one (map, goal)
+    at_goal = (starts == goal[0]).all(1)
+    assert r.reached[at_goal].all() and (r.steps[at_goal] == 0).all()
+
+
+def test_an_options_planner_counts_decisions_and_primitive_steps(maps):
+    obstacles, goal, start = maps
+    r = vin_jax.plan(_planner(options=True), obstacles, goal, start)
+    assert (r.decisions <= r.steps).all() and (r.decisions < r.steps).any()
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda o, g, s: (o, g, _set(s, 3, (8, 0))), r"start: \(8, 0\) \(row 3\) is off the 8x8 grid"),
+        (lambda o, g, s: (o, _set(g, 2, (0, -1)), s), r"goal: \(0, -1\) \(row 2\) is off"),
+        (lambda o, g, s: (o.astype(np.int32), g, s), r"obstacles: expected bool\[B, H, W\]"),
+        (lambda o, g, s: (o, g[:5], s), r"goal: batch of 5, expected 1 or 24"),
+        (lambda o, g, s: (o, g.astype(np.float32), s), r"goal: expected int\[24, 2\]"),
+    ],
+)
+def test_bad_inputs_are_clear_errors(maps, change, message):
+    with pytest.raises(ValueError, match=message):
+        vin_jax.plan(_planner(), *change(*maps))
+
+
+def _set(a, i, v):
+    a = a.copy()
+    a[i] = v
+    return a
+
+
+def test_a_start_on_an_obstacle_or_cut_off_is_refused():
+    obstacles = np.zeros((1, 6, 6), bool)
+    obstacles[0, :, 3] = True  # a wall cuts the map in two
+    with pytest.raises(ValueError, match=r"start: \(0, 3\) \(row 0\) is on an obstacle"):
+        vin_jax.expert_plan(obstacles, [[0, 0]], [[0, 3]])
+    with pytest.raises(ValueError, match=r"start: row 0 \(0, 5\) cannot reach its goal"):
+        vin_jax.plan(_planner(), obstacles, [[0, 0]], [[0, 5]])
+    with pytest.raises(ValueError, match="planner: expected a Planner"):
+        vin_jax.plan("vin", obstacles, [[0, 0]], [[1, 0]])

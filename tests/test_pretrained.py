@@ -1,0 +1,65 @@
+"""Shipped planners: the file format round-trips, damage is refused, and every shipped planner
+meets its stated held-out figure on fresh pairs it was not measured on."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import vin_jax
+from experiments import export_pretrained
+from vin_jax import pretrained
+from vin_jax.models import vin
+
+
+def _tiny():
+    cfg = vin.VINConfig(k=4, l_h=4, l_q=8, include_agent=False)
+    return vin_jax.Planner(cfg, vin.init(jax.random.key(0), cfg, (6, 6, cfg.in_channels)))
+
+
+def test_save_and_load_round_trip(tmp_path):
+    p = _tiny()
+    pretrained.save(p, "tiny", (6, 6), {"trained_by": "a test", "heldout": {}}, tmp_path)
+    q = pretrained.load("tiny", tmp_path)
+    assert q.model_config == p.model_config and q.options is False
+    assert q.metadata["trained_by"] == "a test" and q.metadata["grid_shape"] == (6, 6)
+    for a, b in zip(jax.tree.leaves(p.params), jax.tree.leaves(q.params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), b)
+    assert jax.tree.structure(p.params) == jax.tree.structure(q.params)
+
+
+def test_a_changed_file_or_an_unknown_name_is_refused(tmp_path):
+    pretrained.save(_tiny(), "tiny", (6, 6), {}, tmp_path)
+    with pytest.raises(ValueError, match="no pretrained planner 'nope'"):
+        pretrained.load("nope", tmp_path)
+    npz = tmp_path / "tiny.npz"
+    npz.write_bytes(npz.read_bytes()[:-8] + b"\0" * 8)
+    with pytest.raises(ValueError, match="missing or changed"):
+        pretrained.load("tiny", tmp_path)
+
+
+def test_a_config_that_does_not_fit_the_parameters_is_refused(tmp_path):
+    pretrained.save(_tiny(), "tiny", (6, 6), {}, tmp_path)
+    spec = json.loads((tmp_path / "tiny.json").read_text())
+    spec["model"]["l_h"] = 5
+    (tmp_path / "tiny.json").write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match=r"tiny\.npz: .* is float32\(.*\), expected"):
+        pretrained.load("tiny", tmp_path)
+
+
+def test_the_package_ships_planners():
+    assert pretrained.names(), "no planner is shipped in vin_jax/pretrained"
+
+
+@pytest.mark.parametrize("name", pretrained.names())
+def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
+    planner = pretrained.load(name)
+    meta = planner.metadata
+    for key in ("trained_by", "date", "heldout", "train_data"):
+        assert key in meta, key
+    stated = meta["heldout"]["strict_success"]
+    data, seed = meta["train_data"], meta["heldout"]["seed"] + 1  # other layouts than measured on
+    obstacles, goal, start = export_pretrained.heldout_pairs(data, 500, seed)
+    figure = export_pretrained.measure(planner, obstacles, goal, start)
+    assert figure["strict_success"] >= stated - 0.015, (name, figure, stated)

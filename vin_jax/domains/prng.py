@@ -1,0 +1,28 @@
+"""PRNG helpers shared by the domain generators (and the dataset builders): a key check and a
+fast draw of uniform random words."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def check_key(key: jax.Array, name: str = "key") -> None:
+    """ValueError unless ``key`` is a JAX PRNG key: a typed key (``jax.random.key``) or a raw
+    uint32[..., 2] one (``jax.random.PRNGKey``)."""
+    if not isinstance(key, jax.Array) or not (
+        jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
+        or (key.dtype == jnp.uint32 and key.shape[-1:] == (2,))
+    ):
+        raise ValueError(f"{name}: expected a jax PRNG key, got {type(key).__name__}")
+
+
+def random_words(key: jax.Array, n: int) -> jax.Array:
+    """uint32[n] uniform pseudo-random words from ``key`` (static ``n``): the key data of
+    ``jax.random.split(key, ceil(n / 2))``, flattened and cut to ``n``.
+
+    The same counter-mode threefry as ``jax.random.bits``, but ``split`` compiles several times
+    faster than ``bits`` on CPU (with partitionable threefry), and the generators are
+    compile-bound."""
+    words = jax.random.key_data(jax.random.split(key, -(-n // 2)))
+    return words.reshape(-1)[:n].astype(jnp.uint32)

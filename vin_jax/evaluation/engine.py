@@ -1,0 +1,520 @@
+"""The rollout engine: one executor for primitive moves, the grid world's options and the hierarchy.
+
+A rollout is a fixed-length ``lax.scan`` over a static budget of primitive steps with a done mask (no
+auto-reset, no while loop). At a *decision* step (no option running) the policy picks an action:
+actions ``[0, num_primitives)`` are primitive moves (one-step options), the next O are the options
+of an :class:`vin_jax.options.grid_options.OptionSet`. A chosen option runs its policy one primitive
+step at a time until its termination rule, or its ``max_steps`` cap, ends it; then the policy
+decides again. So flat moves (no option set), the grid world's two-step options (a fixed sequence
+of two moves) and the four-rooms hierarchy (options that run a sub-controller's action map until
+its targets) are option sets of this one executor. Every move is made with
+:func:`vin_jax.domains.moves.step`.
+
+A rollout ends
+- at the goal (also in the middle of an option: the goal is absorbing): ``reached``;
+- at a blocked move (an obstacle, the edge, the corner rule, an invalid action, an option chosen
+  outside its initiation set): ``hit``; the step counts;
+- when a running option leaves its region (:attr:`Executor.region`): ``strayed``; the step counts;
+- at a decision where no action is available (an options-only policy where no option is
+  initiable): ``stuck``; no step is taken;
+- with :attr:`Executor.early_exit`, on arriving at a decision cell where it decided before:
+  ``cycled`` (a policy that is a function of (map, cell, goal) would loop there forever, the same
+  outcome as running out the budget, found sooner);
+- when its budget runs out: ``max_steps`` (static), or a traced per-rollout ``budget``.
+
+Entry points: :func:`rollout` (one rollout; vmap it), :func:`batched_rollout` (a batch with a
+batch-level policy; with early exit it skips the remaining steps once every rollout is over),
+:func:`model_rollouts` (a model's greedy policy, jitted with its static arguments named) and
+:func:`model_outcomes` (many pairs in chunks sorted by budget). Budgets are rounded with
+:func:`bucket_budget` everywhere, so few static budgets compile.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.domains.gridworld import observation
+from vin_jax.domains.moves import NUM_MOVES, step
+from vin_jax.models import plan_jit
+from vin_jax.options.grid_options import OptionSet
+
+# policy(obstacles bool[H, W], position int32[2], goal int32[2]) -> action int32[]
+Policy = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
+# batch_policy(obstacles bool[B, H, W], positions int32[B, 2], goals int32[B, 2]) -> int32[B]
+BatchPolicy = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
+
+
+def bucket_budget(n: int, multiple: int = 8) -> int:
+    """The static step budget for ``n`` steps: ``n`` (at least 1) rounded up to a multiple of
+    ``multiple``, so that rollouts of similar lengths share one compiled scan."""
+    if not isinstance(multiple, int) or multiple < 1:
+        raise ValueError(f"multiple: expected an int >= 1, got {multiple!r}")
+    return int(-(-max(int(n), 1) // multiple) * multiple)
+
+
+@dataclasses.dataclass(frozen=True)
+class Executor:
+    """What a rollout executes and when it ends (static: hashable, a jit static argument).
+
+    Attributes:
+      option_set: the options after the primitive moves; None: primitive moves only.
+      num_primitives: 8 (actions 0..7 are moves), or 0 for a policy that only chooses options.
+      corner_cutting: the corner rule of :mod:`vin_jax.domains.moves`.
+      region: ``(ctx, option int32[], position int32[2]) -> bool[]``: where a running option may
+        be; a move that leaves it ends the rollout (``strayed``). None: options go anywhere.
+      early_exit: end a rollout that arrives at a decision cell it decided at before, and skip
+        the remaining steps of a batch once all its rollouts are over.
+    """
+
+    option_set: OptionSet | None = None
+    num_primitives: int = NUM_MOVES
+    corner_cutting: bool = True
+    region: Callable[[Any, jax.Array, jax.Array], jax.Array] | None = None
+    early_exit: bool = False
+
+    def __post_init__(self):
+        if self.num_primitives not in (0, NUM_MOVES):
+            raise ValueError(
+                f"num_primitives: expected 0 or {NUM_MOVES}, got {self.num_primitives!r}"
+            )
+        if self.option_set is not None and not isinstance(self.option_set, OptionSet):
+            raise ValueError(
+                f"option_set: expected an OptionSet or None, got {type(self.option_set).__name__}"
+            )
+        if self.option_set is None and (self.num_primitives == 0 or self.region is not None):
+            raise ValueError("option_set: needed for num_primitives=0 and for a region")
+        if self.region is not None and not callable(self.region):
+            raise ValueError(f"region: expected a callable or None, got {self.region!r}")
+
+    @property
+    def num_options(self) -> int:
+        return 0 if self.option_set is None else self.option_set.num_options
+
+    @property
+    def num_actions(self) -> int:
+        """The policy's actions: the primitive moves, then the options."""
+        return self.num_primitives + self.num_options
+
+
+MOVES_ONLY = Executor()  # the 8 primitive moves, corner cutting allowed
+
+
+class Trace(NamedTuple):
+    """One rollout over a budget of T primitive steps (a leading batch axis when batched).
+
+    Attributes:
+      positions: int32[T + 1, 2], the cell after each step; frozen after the end.
+      moves: int32[T], the primitive move attempted at each step; -1 after the end.
+      choices: int32[T], the policy's action where a step starts a decision, else -1.
+      options: int32[T], the option running at each step (an index into the option set); -1 for
+        a primitive move and after the end.
+      steps: int32[], primitive steps taken.
+      decisions: int32[], the policy's choices.
+      option_choices: int32[], how many of them were options.
+      capped: int32[], options ended by their ``max_steps`` cap (not by termination, not at the
+        goal).
+      reached: bool[], the goal was reached (without a hit).
+      hit, strayed, stuck, cycled: bool[], how the rollout ended (see the module docstring).
+    """
+
+    positions: jax.Array
+    moves: jax.Array
+    choices: jax.Array
+    options: jax.Array
+    steps: jax.Array
+    decisions: jax.Array
+    option_choices: jax.Array
+    capped: jax.Array
+    reached: jax.Array
+    hit: jax.Array
+    strayed: jax.Array
+    stuck: jax.Array
+    cycled: jax.Array
+
+
+class _Carry(NamedTuple):
+    pos: jax.Array
+    done: jax.Array
+    steps: jax.Array
+    option: jax.Array  # the running option, -1 at a decision
+    t: jax.Array  # primitive steps of the running option so far
+    decisions: jax.Array
+    option_choices: jax.Array
+    capped: jax.Array
+    hit: jax.Array
+    strayed: jax.Array
+    stuck: jax.Array
+    cycled: jax.Array
+    visited: jax.Array | None  # bool[H, W], the decision cells so far (early exit only)
+
+
+def _init(ex: Executor, obstacles, start, goal, budget) -> _Carry:
+    z, f = jnp.int32(0), jnp.array(False)
+    visited = None
+    if ex.early_exit:
+        visited = jnp.zeros(obstacles.shape, bool).at[start[0], start[1]].set(True)
+    done = jnp.all(start == goal) | (budget <= 0)
+    return _Carry(start, done, z, jnp.int32(-1), z, z, z, z, f, f, f, f, visited)
+
+
+def _step(ex: Executor, action, obstacles, goal, ctx, budget, c: _Carry):
+    """One primitive step of one rollout, given the policy's ``action`` at ``c.pos``."""
+    opts = ex.option_set
+    deciding = c.option < 0
+    action = action.astype(jnp.int32)
+    valid = (action >= 0) & (action < ex.num_actions)
+    f = jnp.array(False)
+    if opts is None:
+        o, o_safe, t, starts, stuck = jnp.int32(-1), jnp.int32(0), c.t, f, f
+        refused = ~valid
+        move = action
+    else:
+        initiable = opts.initiation(ctx, c.pos)
+        starts = deciding & (action >= ex.num_primitives)
+        o = jnp.where(deciding, jnp.where(starts, action - ex.num_primitives, -1), c.option)
+        o_safe = jnp.clip(o, 0, opts.num_options - 1)
+        t = jnp.where(deciding, 0, c.t)
+        refused = deciding & (~valid | (starts & ~initiable[o_safe]))
+        stuck = (~c.done & deciding & ~initiable.any()) if ex.num_primitives == 0 else f
+        move = jnp.where(o >= 0, opts.policy(ctx, o_safe, c.pos, t), action)
+    move = jnp.where(refused, -1, move).astype(jnp.int32)
+    active = ~c.done & ~stuck
+    new, blocked = step(obstacles, c.pos, move, ex.corner_cutting)
+    hit = active & blocked
+    pos = jnp.where(active & ~blocked, new, c.pos)
+    at_goal = jnp.all(pos == goal)
+    steps = c.steps + active.astype(jnp.int32)
+    running = o >= 0
+    capped, strayed, nxt = f, f, jnp.int32(-1)
+    if opts is not None:
+        ends = opts.termination(ctx, o_safe, pos, t + 1)
+        if opts.max_steps is not None:
+            cap = t + 1 >= opts.max_steps
+            capped = active & running & cap & ~ends & ~at_goal
+            ends = ends | cap
+        nxt = jnp.where(running & ~ends, o, -1)
+        if ex.region is not None:
+            strayed = active & running & ~blocked & ~at_goal & ~ex.region(ctx, o_safe, pos)
+    cycled, visited = f, c.visited
+    if ex.early_exit:
+        arrives = active & ~blocked & (nxt < 0)  # the next step is a decision at pos
+        cycled = arrives & c.visited[pos[0], pos[1]]
+        visited = visited.at[pos[0], pos[1]].set(visited[pos[0], pos[1]] | arrives)
+    decides = active & deciding
+    new_c = _Carry(
+        pos=pos,
+        done=c.done | stuck | hit | strayed | at_goal | cycled | (steps >= budget),
+        steps=steps,
+        option=jnp.where(active, nxt, c.option),
+        t=t + 1,
+        decisions=c.decisions + decides.astype(jnp.int32),
+        option_choices=c.option_choices + (active & starts & valid).astype(jnp.int32),
+        capped=c.capped + capped.astype(jnp.int32),
+        hit=c.hit | hit,
+        strayed=c.strayed | strayed,
+        stuck=c.stuck | stuck,
+        cycled=c.cycled | cycled,
+        visited=visited,
+    )
+    record = (
+        pos,
+        jnp.where(active, move, -1),
+        jnp.where(decides, action, -1),
+        jnp.where(active, o, -1),
+    )
+    return new_c, record
+
+
+def _check_max_steps(max_steps) -> None:
+    if not isinstance(max_steps, int) or isinstance(max_steps, bool) or max_steps < 1:
+        raise ValueError(f"max_steps: expected an int >= 1, got {max_steps!r}")
+
+
+def batched_rollout(
+    policy: BatchPolicy,
+    obstacles: jax.Array,
+    start: jax.Array,
+    goal: jax.Array,
+    max_steps: int,
+    executor: Executor = MOVES_ONLY,
+    ctx: Any = None,
+    budget: jax.Array | None = None,
+) -> Trace:
+    """B rollouts of at most ``max_steps`` (static) primitive steps, each at most ``budget[b]``.
+
+    Args:
+      policy: a :data:`BatchPolicy` (``jax.vmap`` of a :data:`Policy` is one), called every step
+        on all B rollouts (its action is read at decision steps only).
+      obstacles: bool[B, H, W]. start, goal: int32[B, 2].
+      max_steps: static; the scan's length.
+      executor: static; see :class:`Executor`.
+      ctx: the option set's per-map context, a pytree with leading axis B (None for none).
+      budget: int32[B], traced, each <= ``max_steps``; None: ``max_steps`` for all.
+
+    Returns:
+      A :class:`Trace` with leading axis B.
+    """
+    _check_max_steps(max_steps)
+    if not isinstance(executor, Executor):
+        raise ValueError(f"executor: expected an Executor, got {type(executor).__name__}")
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    n = start.shape[0]
+    budget = jnp.full(n, max_steps, jnp.int32) if budget is None else jnp.asarray(budget, jnp.int32)
+    init = jax.vmap(functools.partial(_init, executor))(obstacles, start, goal, budget)
+    step_all = jax.vmap(functools.partial(_step, executor))
+
+    def advance(c):
+        return step_all(policy(obstacles, c.pos, goal), obstacles, goal, ctx, budget, c)
+
+    def idle(c):  # every rollout is over: what a step of finished rollouts records
+        none = jnp.full(n, -1, jnp.int32)
+        return c, (c.pos, none, none, none)
+
+    def body(c, _):
+        if executor.early_exit:
+            return jax.lax.cond(jnp.all(c.done), idle, advance, c)
+        return advance(c)
+
+    c, (positions, moves, choices, options) = jax.lax.scan(body, init, None, length=max_steps)
+    tb = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [T, B, ...] -> [B, T, ...]
+    return Trace(
+        positions=jnp.concatenate([start[:, None], tb(positions)], axis=1),
+        moves=tb(moves),
+        choices=tb(choices),
+        options=tb(options),
+        steps=c.steps,
+        decisions=c.decisions,
+        option_choices=c.option_choices,
+        capped=c.capped,
+        reached=jnp.all(c.pos == goal, -1) & ~c.hit,
+        hit=c.hit,
+        strayed=c.strayed,
+        stuck=c.stuck,
+        cycled=c.cycled,
+    )
+
+
+def rollout(
+    policy: Policy,
+    obstacles: jax.Array,
+    start: jax.Array,
+    goal: jax.Array,
+    max_steps: int,
+    executor: Executor = MOVES_ONLY,
+    ctx: Any = None,
+    budget: jax.Array | None = None,
+) -> Trace:
+    """One rollout (vmap to batch): :func:`batched_rollout` of a batch of one.
+
+    ``policy``: a :data:`Policy`; obstacles bool[H, W]; start, goal int32[2]; ``ctx`` without a
+    batch axis; ``budget`` int32[] or None."""
+    one = lambda x: jnp.asarray(x)[None]  # noqa: E731
+    out = batched_rollout(
+        jax.vmap(policy),
+        one(obstacles),
+        one(start),
+        one(goal),
+        max_steps,
+        executor,
+        jax.tree.map(one, ctx),
+        None if budget is None else one(budget),
+    )
+    return jax.tree.map(lambda x: x[0], out)
+
+
+# --- a model's greedy policy -----------------------------------------------------------------------
+
+
+def greedy_policy(apply_fn: Callable, params, include_agent: bool, num_actions: int) -> BatchPolicy:
+    """The greedy policy of a model over its first ``num_actions`` logits, a whole batch per call.
+
+    ``apply_fn(params, obs float32[B, H, W, C], position int32[B, 2])`` returns an output with
+    ``.logits`` float32[B, A]."""
+
+    def policy(obstacles, positions, goals):
+        obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(
+            obstacles, positions, goals
+        )
+        logits = apply_fn(params, obs, positions.astype(jnp.int32)).logits
+        return jnp.argmax(logits[..., :num_actions], axis=-1)
+
+    return policy
+
+
+def _plan_policy(action_maps: jax.Array) -> BatchPolicy:
+    """The policy that reads each rollout's int32[H, W] action map (``action_maps`` [B, H, W])."""
+
+    def policy(obstacles, positions, goals):
+        b = jnp.arange(action_maps.shape[0])
+        return action_maps[b, positions[:, 0], positions[:, 1]]
+
+    return policy
+
+
+@functools.partial(
+    plan_jit,
+    static_argnames=("apply_fn", "include_agent", "plan_once", "executor", "max_steps"),
+)
+def model_rollouts(
+    params,
+    obstacles: jax.Array,
+    start: jax.Array,
+    goal: jax.Array,
+    budget: jax.Array | None = None,
+    *,
+    apply_fn: Callable,
+    include_agent: bool,
+    plan_once: bool,
+    executor: Executor,
+    max_steps: int,
+) -> Trace:
+    """Jitted: B greedy rollouts of a model (it compiles once per static argument and shape).
+
+    Args:
+      params: the model's parameters. obstacles: bool[B, H, W]. start, goal: int32[B, 2].
+      budget: int32[B] or None (see :func:`batched_rollout`).
+      apply_fn: static, see :func:`greedy_policy`.
+      include_agent: static; whether the model's observation has the agent channel.
+      plan_once: static; one forward pass per rollout, then follow its action map (needs
+        ``include_agent=False``; reads ``.policy_logits`` [B, H, W, A]); else one pass per step.
+      executor: static; the policy's actions are the executor's first ``num_actions`` logits.
+      max_steps: static; the scan's length.
+    """
+    if plan_once:
+        if include_agent:
+            raise ValueError("plan_once: needs a model without the agent channel")
+        x = jax.vmap(lambda o, g: observation(o, g, g, False))(obstacles, goal)
+        logits = apply_fn(params, x, goal).policy_logits[..., : executor.num_actions]
+        policy = _plan_policy(jnp.argmax(logits, axis=-1))
+    else:
+        policy = greedy_policy(apply_fn, params, include_agent, executor.num_actions)
+    return batched_rollout(policy, obstacles, start, goal, max_steps, executor, None, budget)
+
+
+_SCALARS = {
+    "steps": np.int32,
+    "decisions": np.int32,
+    "option_choices": np.int32,
+    "capped": np.int32,
+    "reached": np.bool_,
+    "hit": np.bool_,
+    "strayed": np.bool_,
+    "stuck": np.bool_,
+    "cycled": np.bool_,
+}
+
+
+def check_pairs(
+    obstacles: np.ndarray, start: np.ndarray, goal: np.ndarray, steps: np.ndarray, name: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Validate N (map, start, goal, step count) rows for evaluation: obstacles bool[N, H, W],
+    start and goal int[N, 2] on the grid and off the obstacles, ``steps`` int[N] in
+    [1, 2 * H * W] (a BFS length is below H * W; an unreachable pair's sentinel is refused
+    before it becomes a step budget). Returns them as NumPy arrays; a ValueError names the
+    argument and the first bad row."""
+    obstacles, start, goal, steps = (np.asarray(x) for x in (obstacles, start, goal, steps))
+    if obstacles.ndim != 3 or obstacles.dtype != np.bool_:
+        raise ValueError(f"obstacles: expected bool[N, H, W], got {obstacles.dtype}{obstacles.shape}")
+    n, h, w = obstacles.shape
+    for arg, a in (("start", start), ("goal", goal)):
+        if a.shape != (n, 2) or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"{arg}: expected int[{n}, 2], got {a.dtype}{a.shape}")
+        off = ~((a[:, 0] >= 0) & (a[:, 0] < h) & (a[:, 1] >= 0) & (a[:, 1] < w))
+        if off.any():
+            i = int(np.argmax(off))
+            raise ValueError(f"{arg}: row {i} is {tuple(a[i].tolist())}, off the {h}x{w} grid")
+        on = obstacles[np.arange(n), a[:, 0], a[:, 1]]
+        if on.any():
+            i = int(np.argmax(on))
+            raise ValueError(f"{arg}: row {i} is {tuple(a[i].tolist())}, on an obstacle")
+    if steps.shape != (n,) or not np.issubdtype(steps.dtype, np.integer):
+        raise ValueError(f"{name}: expected int[{n}], got {steps.dtype}{steps.shape}")
+    bad = (steps < 1) | (steps > 2 * h * w)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"{name}: row {i} is {int(steps[i])}; expected 1 to {2 * h * w} (an unreachable pair, "
+            f"or a start at its goal, cannot be evaluated)"
+        )
+    return obstacles, start, goal, steps
+
+
+def model_outcomes(
+    apply_fn: Callable,
+    params,
+    include_agent: bool,
+    obstacles: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    budget: np.ndarray,
+    *,
+    executor: Executor = MOVES_ONLY,
+    plan_once: bool | None = None,
+    chunk: int = 2048,
+    per_pair_budget: bool = False,
+) -> Trace:
+    """A model's greedy rollouts on N pairs, in chunks of pairs sorted by ``budget``.
+
+    Each chunk runs :func:`model_rollouts` with the static budget ``bucket_budget(max budget in
+    the chunk)`` (few compiled shapes; a chunk of more than ``chunk`` pairs is padded to
+    ``chunk``). ``per_pair_budget``: also stop each rollout after its own ``budget[i]`` steps
+    (else every pair of a chunk gets the chunk's static budget); with it and
+    ``executor.early_exit`` every chunk gets the static budget of the longest pair (one compile).
+    ``plan_once`` default: when the model has no agent channel.
+
+    Returns:
+      A :class:`Trace` of numpy arrays [N], its per-step fields None.
+    """
+    plan_once = (not include_agent) if plan_once is None else plan_once
+    if plan_once and include_agent:
+        raise ValueError("plan_once: needs a model without the agent channel (include_agent=False)")
+    obstacles, start, goal, budget = check_pairs(obstacles, start, goal, budget, "budget")
+    n = len(budget)
+    order = np.argsort(budget, kind="stable")
+    out = {k: np.zeros(n, d) for k, d in _SCALARS.items()}
+    # Per-pair budgets end the rollouts and early exit skips a chunk's steps once they are over,
+    # so then one static budget (one compile) serves every chunk at little cost.
+    one_budget = per_pair_budget and executor.early_exit
+    for i in range(0, n, chunk):
+        idx = order[i : i + chunk]
+        pad = chunk - len(idx) if n > chunk else 0
+        idx_p = np.concatenate([idx, np.repeat(idx[-1:], pad)])
+        tr = model_rollouts(
+            params,
+            jnp.asarray(obstacles[idx_p]),
+            jnp.asarray(start[idx_p], jnp.int32),
+            jnp.asarray(goal[idx_p], jnp.int32),
+            jnp.asarray(budget[idx_p], jnp.int32) if per_pair_budget else None,
+            apply_fn=apply_fn,
+            include_agent=include_agent,
+            plan_once=plan_once,
+            executor=executor,
+            max_steps=bucket_budget(int(budget[order[-1]] if one_budget else budget[idx].max())),
+        )
+        for k in out:
+            out[k][idx] = np.asarray(getattr(tr, k))[: len(idx)]
+    return Trace(None, None, None, None, **out)
+
+
+__all__ = [
+    "MOVES_ONLY",
+    "check_pairs",
+    "BatchPolicy",
+    "Executor",
+    "Policy",
+    "Trace",
+    "batched_rollout",
+    "bucket_budget",
+    "greedy_policy",
+    "model_outcomes",
+    "model_rollouts",
+    "rollout",
+]

@@ -1,0 +1,174 @@
+"""One training run, end to end: train a planner, score it, and read a finished run folder back.
+
+:func:`train_and_evaluate` trains a model with :func:`vin_jax.training.train` (per-epoch evaluation
+on a test subset), then scores the final parameters on the test set; every experiment's "train one
+variant and score it" is this call. :func:`restore_run` reads a run folder that the training loop
+wrote (``config.json`` and the orbax checkpoints) back into parameters and configs, without building
+an optimizer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from vin_jax import evaluation, models, training
+from vin_jax.data.datasets import Dataset
+from vin_jax.training import checkpoints
+from vin_jax.training.integrity import read_json
+
+log = logging.getLogger(__name__)
+
+# evaluate_fn(params, model_config, ds, corner_cutting, pairs) -> flat dict of metrics
+EvaluateFn = Callable[[Any, Any, Dataset, bool, Any], dict]
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """What :func:`train_and_evaluate` returns.
+
+    Attributes:
+      params: the final parameters (host arrays).
+      metrics: one dict per epoch (loss, accuracy, the per-epoch evaluation), as in ``metrics.jsonl``.
+      final: the final evaluation's metrics on the test set (or its ``final_pairs`` subset).
+      train_seconds: wall-clock seconds of training (the per-epoch evaluations included).
+      eval_seconds: wall-clock seconds of the final evaluation.
+      run_dir: the run folder, or None.
+    """
+
+    params: Any
+    metrics: list[dict]
+    final: dict
+    train_seconds: float
+    eval_seconds: float
+    run_dir: Path | None
+
+
+def pair_subset(num_pairs: int, n: int | None, seed: int) -> np.ndarray | None:
+    """A fixed random subset of ``n`` of ``num_pairs`` pair indices, sorted; None (all) when
+    ``n`` is None or covers every pair. The same for the same ``(num_pairs, n, seed)``."""
+    if n is None or n >= num_pairs:
+        return None
+    if n < 1:
+        raise ValueError(f"n: expected >= 1 or None, got {n}")
+    return np.sort(np.random.default_rng([seed, 4]).permutation(num_pairs)[:n])
+
+
+def train_and_evaluate(
+    model_config: Any,
+    train_config: training.TrainConfig,
+    train_ds: Dataset,
+    test_ds: Dataset,
+    *,
+    run_dir: str | Path | None = None,
+    resume: bool = False,
+    corner_cutting: bool = True,
+    evaluate_fn: EvaluateFn | None = None,
+    final_evaluate_fn: EvaluateFn | None = None,
+    final_pairs: np.ndarray | None = None,
+    extra_config: dict | None = None,
+    progress: bool = True,
+) -> RunResult:
+    """Train ``model_config``'s planner on ``train_ds``, then score it on ``test_ds``.
+
+    ``evaluate_fn`` (default :func:`vin_jax.evaluation.evaluate`; e.g.
+    :func:`vin_jax.options.rollout.evaluate` for option-aware rollouts) scores the model after each
+    epoch on ``train_config.eval_pairs`` test pairs; ``final_evaluate_fn`` (default: the same)
+    scores the final parameters on ``final_pairs`` (default: every test pair). Both take
+    ``(params, model_config, test_ds, corner_cutting, pairs)``. With ``run_dir`` the training loop
+    writes its config, metrics and checkpoints there (``resume`` continues from the latest)."""
+    evaluate_fn = evaluate_fn or evaluation.evaluate
+    final_evaluate_fn = final_evaluate_fn or evaluate_fn
+    t0 = time.perf_counter()
+    res = training.train(
+        model_config,
+        train_config,
+        train_ds,
+        test_ds,
+        run_dir=run_dir,
+        resume=resume,
+        corner_cutting=corner_cutting,
+        progress=progress,
+        extra_config=extra_config,
+        evaluate_fn=evaluate_fn,
+    )
+    train_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    final = final_evaluate_fn(res.params, model_config, test_ds, corner_cutting, final_pairs)
+    eval_s = time.perf_counter() - t1
+    scores = ", ".join(
+        f"{key} {final[key]:.4f}"
+        for key in ("success", "strict_success", "loose_success")
+        if isinstance(final.get(key), float)
+    )
+    log.info(
+        "%s: %s (train %.0fs, final evaluation %.0fs)",
+        run_dir or type(model_config).__name__,
+        scores,
+        train_s,
+        eval_s,
+    )
+    return RunResult(res.params, res.metrics, final, train_s, eval_s, res.run_dir)
+
+
+@dataclasses.dataclass(frozen=True)
+class RestoredRun:
+    """What :func:`restore_run` returns.
+
+    Attributes:
+      params: the model parameters of the checkpoint (host arrays).
+      model_config: the model's config (a VIN, CNN or reactive CNN config).
+      train_config: the run's :class:`~vin_jax.training.TrainConfig`.
+      config: the whole ``config.json`` (model, train and the run's extra entries, e.g. ``data``).
+      epoch: the epoch of the checkpoint.
+    """
+
+    params: Any
+    model_config: Any
+    train_config: training.TrainConfig
+    config: dict
+    epoch: int
+
+
+def _grid_shape(config: dict) -> tuple[int, int]:
+    grid = (config.get("data") or {}).get("grid") if isinstance(config.get("data"), dict) else None
+    if isinstance(grid, dict) and "height" in grid and "width" in grid:
+        return int(grid["height"]), int(grid["width"])
+    return 16, 16  # any size: only the parameters' tree structure is taken from it
+
+
+def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
+    """The parameters and configs of a run folder written by :func:`vin_jax.training.train`.
+
+    Reads ``config.json`` and the checkpoint of ``epoch`` (default: the latest) under
+    ``run_dir/checkpoints``. The checkpoint holds the training state's leaves in order
+    (parameters first); the parameters' tree structure comes from initialising the model config,
+    their values and shapes from the checkpoint. Raises FileNotFoundError for a folder that is
+    not a run and ValueError for a run without a checkpoint. Reads only; the checkpoint is
+    verified by its checksum (a corrupt latest one falls back to the newest good one)."""
+    run_dir = Path(run_dir)
+    cfg_path, ckpt_dir = run_dir / "config.json", run_dir / "checkpoints"
+    if not cfg_path.is_file():
+        raise FileNotFoundError(f"run_dir: {run_dir} has no config.json; expected a training run")
+    config = read_json(cfg_path, "run config")
+    model_config = models.config_from_dict(config["model"])
+    train_config = training.TrainConfig(**config["train"])
+    structure = jax.tree.structure(
+        jax.eval_shape(lambda: models.init(jax.random.key(0), model_config, _grid_shape(config)))
+    )
+    if not ckpt_dir.is_dir():
+        raise ValueError(f"run_dir: {run_dir} has no checkpoints folder")
+    tree, epoch = checkpoints.restore_verified(ckpt_dir, epoch=epoch)
+    leaves = [np.asarray(tree[k]) for k in sorted(tree)]
+    params = jax.tree.unflatten(structure, leaves[: structure.num_leaves])
+    return RestoredRun(params, model_config, train_config, config, int(epoch))
+
+
+__all__ = ["RestoredRun", "RunResult", "pair_subset", "restore_run", "train_and_evaluate"]

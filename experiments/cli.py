@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 import functools
 import inspect
+import json
 import logging
 import os
 import platform
@@ -246,6 +247,21 @@ def check_out_folder(parser: argparse.ArgumentParser, out: Path) -> None:
         parser.error(f"--out: {out} cannot be created: {parent} is not writable")
 
 
+def check_resume_seed(parser: argparse.ArgumentParser, out: Path, seed: int) -> None:
+    """With --resume, a usage error (before any data is built) when a run folder under ``out``
+    was trained with another seed."""
+    for cfg in sorted(Path(out).glob("*/config.json")):
+        try:
+            saved = json.loads(cfg.read_text()).get("train", {}).get("seed")
+        except (OSError, ValueError, AttributeError):
+            continue  # a damaged file is reported where the run reads it
+        if saved is not None and saved != seed:
+            parser.error(
+                f"--seed: {seed}, but {cfg.parent} was trained with seed {saved}; resume with "
+                f"--seed {saved}, or choose another --out"
+            )
+
+
 def entry_point(main: Callable[[Sequence[str] | None], Any]) -> Callable:
     """Wrap an experiment's ``main(argv)``: a runtime failure prints one line (what failed, and
     what to do) and exits 1; ``--debug`` shows the traceback instead; Ctrl-C exits 130. Usage
@@ -380,8 +396,11 @@ def parse_experiment(
     apply_quiet(args)
     if args.out is not None:
         check_out_folder(parser, args.out)
+    out = args.out or Path("runs") / name / args.preset
+    if args.resume and hasattr(exp, "seed"):
+        check_resume_seed(parser, out, exp.seed)
     try:
         initialize_distributed(args)
     except ValueError as e:
         parser.error(str(e))
-    return exp, args.out or Path("runs") / name / args.preset, args.resume
+    return exp, out, args.resume

@@ -110,6 +110,11 @@ class GridworldExperiment:
         checks.number(self, "cnn_learning_rate")
         checks.boolean(self, "pictures")
         checks.integers(self, "generalise", lo=3, empty_ok=True, distinct=True)
+        if self.vin_input == "no_agent" and self.batch_size > self.maps * self.pairs:
+            raise ValueError(
+                f"batch_size: {self.batch_size} is more than the {self.maps * self.pairs} training "
+                "pairs (maps x pairs) that a no_agent VIN batches"
+            )
         if self.head_large == "direct" and self.l_q_large != 8:
             raise ValueError(
                 f"head_large: 'direct' reads the 8 moves from Q and needs l_q_large = 8, "

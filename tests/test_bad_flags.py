@@ -316,3 +316,12 @@ def test_gridworld_figure5_refuses_bad_flags_and_folders_before_drawing(no_work,
     no_samples = _variant(no_work / "s", cfg, metrics=True)
     assert "train_samples" in _usage_error(main, [str(no_samples), "--out", str(png)], capsys)
     assert not png.exists()
+
+
+def test_a_batch_larger_than_the_training_pairs_is_refused(capsys):
+    from experiments import gridworld
+
+    with pytest.raises(SystemExit) as e:
+        gridworld.parse_args(["--batch-size", "100000"])
+    assert e.value.code == 2
+    assert "--batch-size: 100000 is more than the 5000 training pairs" in capsys.readouterr().err

@@ -163,3 +163,23 @@ def test_quiet_silences_progress_but_not_warnings():
     assert not log.isEnabledFor(logging.INFO) and log.isEnabledFor(logging.WARNING)
     cli.setup_logging()
     assert log.isEnabledFor(logging.INFO)
+
+
+@dataclasses.dataclass(frozen=True)
+class Seeded:
+    seed: int = 0
+
+
+def test_resume_with_another_seed_is_refused_before_any_work(tmp_path, capsys):
+    import json
+
+    (tmp_path / "run" / "vin8").mkdir(parents=True)
+    (tmp_path / "run" / "vin8" / "config.json").write_text(json.dumps({"train": {"seed": 0}}))
+    presets = {"quick": Seeded()}
+    argv = ["--out", str(tmp_path / "run"), "--resume"]
+    with pytest.raises(SystemExit) as e:
+        cli.parse_experiment(Seeded, presets, [*argv, "--seed", "3"], name="x", description=None)
+    assert e.value.code == 2
+    assert "--seed: 3, but" in capsys.readouterr().err
+    cfg, _, resume = cli.parse_experiment(Seeded, presets, argv, name="x", description=None)
+    assert resume and cfg.seed == 0

@@ -310,8 +310,8 @@ def test_progress_goes_to_the_logger_not_stderr(caplog, capsys):
     with caplog.at_level(logging.INFO, logger="vin_jax.data.datasets"):
         datasets.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=True)
     messages = [r.getMessage() for r in caplog.records if r.name == "vin_jax.data.datasets"]
-    assert any(m.startswith("train: 4/4 maps") for m in messages), messages
-    assert any(m.startswith("test: 3/3 maps") for m in messages), messages
+    assert any(m.startswith("train: 4/4 (100%), ") and "maps/s" in m for m in messages), messages
+    assert any(m.startswith("test: 3/3 (100%), ") for m in messages), messages
     assert capsys.readouterr().err == ""
     caplog.clear()
     with caplog.at_level(logging.INFO, logger="vin_jax.data.datasets"):

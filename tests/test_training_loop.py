@@ -178,8 +178,8 @@ def test_hierarchy_trainers_write_metrics_and_log_through_the_loop(
     assert not list((tmp_path / "r").glob("*.tmp"))  # written through a renamed temporary file
     name = "sub-controllers" if kind == "sub" else "metacontroller"
     messages = [r.getMessage() for r in caplog.records]
-    assert any(m.startswith(f"{name} epoch 2/2 loss") for m in messages)
-    assert any(m.startswith(f"{name} epoch 1/2 step 1/") for m in messages)
+    assert any(m.startswith(f"{name} epoch 2/2 (100%)") and ": loss" in m for m in messages)
+    assert any(m.startswith(f"{name} epoch 1/2: step 1/") and "ETA" in m for m in messages)
     assert "epoch" not in capsys.readouterr().err  # progress goes to logging, not stderr
     if kind == "sub":
         assert jax.tree.leaves(res.params)[0].shape[0] == NUM_OPTIONS

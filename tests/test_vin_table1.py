@@ -305,7 +305,7 @@ def test_presets_and_flags_parse():
 
 def test_bad_flags_are_usage_errors(capsys):
     for argv, message in (
-        (["--k", "10", "20"], "k: expected one value per size"),
+        (["--k", "10", "20"], "--k: expected 3 ints >= 1 (one per size"),
         (["--sizes", "12"], "sizes"),
     ):
         with pytest.raises(SystemExit):

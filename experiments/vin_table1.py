@@ -42,7 +42,7 @@ import numpy as np
 
 import vin_jax
 from experiments import checks, cli
-from vin_jax import training
+from vin_jax import integrity, training
 from vin_jax.data import datasets
 from vin_jax.data import io as data_io
 from vin_jax.data import original as od
@@ -361,9 +361,7 @@ def _merge(path: Path, name: str, row: dict, exp: Table1Experiment) -> dict:
     results = json.loads(path.read_text()) if path.exists() else {"runs": {}}
     results["runs"][name] = {**row, "experiment": dataclasses.asdict(exp)}
     results["jax"] = jax.__version__
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(results, indent=2, default=float))
-    tmp.replace(path)
+    integrity.write_atomic(path, json.dumps(results, indent=2, default=float))
     return results
 
 

@@ -18,8 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax import training
-from vin_jax.training import checkpoints, integrity
+from vin_jax import integrity, training
+from vin_jax.training import checkpoints
 from vin_jax.training import loop as training_loop
 
 TC = training.TrainConfig(batch_size=8, epochs=3, learning_rate=1e-1, schedule="constant")

@@ -21,8 +21,8 @@ import numpy as np
 
 from vin_jax import evaluation, models, training
 from vin_jax.data.datasets import Dataset
+from vin_jax.integrity import read_json
 from vin_jax.training import checkpoints
-from vin_jax.training.integrity import read_json
 
 log = logging.getLogger(__name__)
 

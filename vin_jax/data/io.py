@@ -14,13 +14,12 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
-import time
 import zipfile
 
 import numpy as np
 
 from vin_jax.data.datasets import FIELDS, Dataset, DatasetConfig, build_train_test, held_out_config
+from vin_jax.integrity import atomic_open, remove_stale_temporaries, write_json_atomic
 
 log = logging.getLogger(__name__)
 
@@ -69,20 +68,13 @@ def save_dataset(
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                format_version=np.int64(FORMAT_VERSION),
-                meta=np.array(json.dumps(meta, sort_keys=True)),
-                **arrays,
-            )
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    with atomic_open(path, "wb") as f:
+        np.savez(
+            f,
+            format_version=np.int64(FORMAT_VERSION),
+            meta=np.array(json.dumps(meta, sort_keys=True)),
+            **arrays,
+        )
 
 
 def read_meta(path: str | os.PathLike) -> dict:
@@ -214,23 +206,6 @@ def _manifest_path(train_path: str) -> str:
     return train_path[: -len("-train.npz")] + ".sha256.json"
 
 
-def _remove_stale_temporaries(paths: tuple[str, ...]) -> None:
-    """Delete temporary files that a killed :func:`save_dataset` of these paths left behind."""
-    now = time.time()
-    for path in paths:
-        folder, name = os.path.split(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            continue
-        for entry in os.listdir(folder):
-            if entry.startswith(f".{name}.") and entry.endswith(".tmp"):
-                tmp = os.path.join(folder, entry)
-                try:
-                    if now - os.path.getmtime(tmp) > _STALE_TMP_SECONDS:
-                        os.remove(tmp)
-                except OSError:
-                    pass
-
-
 def load_or_build(
     config: DatasetConfig,
     cache_dir: str | os.PathLike | None = None,
@@ -252,7 +227,8 @@ def load_or_build(
     test_cfg = held_out_config(config, num_test_maps)
     train_path, test_path = cache_paths(config, num_test_maps, cache_dir)
     manifest = _manifest_path(train_path)
-    _remove_stale_temporaries((train_path, test_path, manifest))
+    for path in (train_path, test_path, manifest):
+        remove_stale_temporaries(path, _STALE_TMP_SECONDS)
     try:
         (train, train_meta), (test, test_meta) = (
             _read(train_path, config),
@@ -269,7 +245,7 @@ def load_or_build(
     save_dataset(train_path, splits.train, config, "train", splits.dropped_train)
     save_dataset(test_path, splits.test, test_cfg, "test", splits.dropped_test)
     digests = {"train": file_digest(train_path), "test": file_digest(test_path)}
-    _write_text_atomic(manifest, json.dumps(digests, indent=2, sort_keys=True) + "\n")
+    write_json_atomic(manifest, digests)
     return splits.train, splits.test
 
 
@@ -285,16 +261,3 @@ def _check_manifest(manifest: str, train_path: str, test_path: str) -> None:
     for split, path in (("train", train_path), ("test", test_path)):
         if file_digest(path) != want[split]:
             raise ValueError(f"{path}: content differs from the digest written when it was built")
-
-
-def _write_text_atomic(path: str, text: str) -> None:
-    folder, name = os.path.split(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise

@@ -37,13 +37,13 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax.models import cnn_fast
-from vin_jax.models.common import check_inputs, conv3x3, conv_init, default_k
+from vin_jax.models.common import AgentChannelInput, check_inputs, conv3x3, conv_init, default_k
 
 IMPLS = ("reference", "fast", "auto")
 
 
 @dataclasses.dataclass(frozen=True)
-class CNNConfig:
+class CNNConfig(AgentChannelInput):
     """Static configuration of the recurrent CNN.
 
     Attributes:
@@ -80,19 +80,6 @@ class CNNConfig:
                 raise ValueError(f"{name}: expected a bool, got {getattr(self, name)!r}")
         if self.impl not in IMPLS:
             raise ValueError(f"impl: expected one of {IMPLS}, got {self.impl!r}")
-
-    @property
-    def include_agent(self) -> bool:
-        """Always True: the CNN knows the agent only from the observation's agent channel."""
-        return True
-
-    @property
-    def in_channels(self) -> int:
-        return 3
-
-    @property
-    def effective_kernel(self) -> int:
-        return 3
 
     def resolved_k(self, height: int, width: int) -> int:
         return self.k if self.k is not None else default_k(height, width)

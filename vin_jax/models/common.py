@@ -49,6 +49,23 @@ def default_k(height: int, width: int) -> int:
     return int(math.floor(math.hypot(height, width))) + 1
 
 
+class AgentChannelInput:
+    """The protocol's properties of a planner that knows the agent only from the observation's
+    agent channel: 3 input channels (agent, goal, obstacles), 3x3 kernels."""
+
+    @property
+    def include_agent(self) -> bool:
+        return True
+
+    @property
+    def in_channels(self) -> int:
+        return 3
+
+    @property
+    def effective_kernel(self) -> int:
+        return 3
+
+
 def check_inputs(config: PlannerConfig, obs: jax.Array, position: jax.Array) -> None:
     """ValueError unless ``obs`` is float[B, H, W, config.in_channels], ``position`` int[B, 2]
     on the map (checked when concrete; under jit a traced position is clamped to the map's edge

@@ -33,11 +33,11 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from vin_jax.models.common import check_inputs, conv3x3, conv_init
+from vin_jax.models.common import AgentChannelInput, check_inputs, conv3x3, conv_init
 
 
 @dataclasses.dataclass(frozen=True)
-class ReactiveCNNConfig:
+class ReactiveCNNConfig(AgentChannelInput):
     """Static configuration of the reactive CNN.
 
     Attributes:
@@ -69,19 +69,6 @@ class ReactiveCNNConfig:
             )
         if not _is_int(self.num_actions) or self.num_actions < 1:
             raise ValueError(f"num_actions: expected an int >= 1, got {self.num_actions!r}")
-
-    @property
-    def include_agent(self) -> bool:
-        """Always True: the network knows the agent only from the observation's agent channel."""
-        return True
-
-    @property
-    def in_channels(self) -> int:
-        return 3
-
-    @property
-    def effective_kernel(self) -> int:
-        return 3
 
     def feature_shape(self, height: int, width: int) -> tuple[int, int, int]:
         """(h, w, c) of the last conv layer's output for H x W inputs (what the dense layer reads)."""

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +24,7 @@ import jax
 import numpy as np
 
 from vin_jax import models
+from vin_jax.integrity import atomic_open, write_json_atomic
 from vin_jax.planning import Planner
 
 FOLDER = Path(__file__).resolve().parent
@@ -56,10 +56,8 @@ def save(
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     npz = folder / f"{name}.npz"
-    tmp = folder / f".{name}.npz.tmp"
-    with open(tmp, "wb") as f:
+    with atomic_open(npz, "wb") as f:
         np.savez_compressed(f, **_flat(planner.params))
-    os.replace(tmp, npz)
     spec = {
         "format": FORMAT,
         "model": models.config_to_dict(planner.model_config),
@@ -69,7 +67,7 @@ def save(
         "metadata": metadata,
     }
     out = folder / f"{name}.json"
-    out.write_text(json.dumps(spec, indent=2, sort_keys=True) + "\n")
+    write_json_atomic(out, spec)
     return out
 
 

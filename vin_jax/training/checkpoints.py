@@ -1,7 +1,7 @@
 """Orbax checkpoints of a training run, one per epoch, tied to the run's full config and verified
 by a content checksum.
 
-Every saved step gets a SHA-256 of its arrays (:func:`vin_jax.training.integrity.tree_digest`)
+Every saved step gets a SHA-256 of its arrays (:func:`vin_jax.integrity.tree_digest`)
 written beside it. A restore checks it: a step that cannot be read or whose arrays changed is
 reported (logged with its path) and skipped, and the newest step that verifies is used, so a
 corrupt or half-written latest checkpoint falls back to the previous good one.
@@ -18,7 +18,7 @@ from typing import Any
 import jax
 import orbax.checkpoint as ocp
 
-from vin_jax.training.integrity import read_json, tree_digest, write_json_atomic
+from vin_jax.integrity import read_json, tree_digest, write_json_atomic
 
 log = logging.getLogger(__name__)
 

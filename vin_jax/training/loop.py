@@ -31,11 +31,11 @@ import optax
 
 from vin_jax import evaluation, models
 from vin_jax.data.datasets import Dataset
+from vin_jax.integrity import write_atomic
 from vin_jax.progress import status as progress_status
 from vin_jax.training import checkpoints
 from vin_jax.training.batching import Batcher
 from vin_jax.training.config import TrainConfig
-from vin_jax.training.integrity import write_atomic
 from vin_jax.training.losses import make_loss_fn, uses_path_mode
 
 log = logging.getLogger(__name__)

@@ -59,6 +59,17 @@ def boolean(obj: Any, name: str) -> None:
         raise ValueError(f"{name}: expected true or false, got {v!r}")
 
 
+def folder(obj: Any, name: str, none: str = "") -> None:
+    """``obj.name`` is a non-empty path string (a folder, not checked on disk); ``none``: None is
+    allowed and means this."""
+    v = getattr(obj, name)
+    if none and v is None:
+        return
+    if not isinstance(v, str) or not v.strip():
+        want = "a folder path" + (f" or none ({none})" if none else "")
+        raise ValueError(f"{name}: expected {want}, got {v!r}")
+
+
 def one_of(obj: Any, name: str, allowed: Collection) -> None:
     """``obj.name`` is one of ``allowed``."""
     v = getattr(obj, name)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
 import functools
 import inspect
 import json
@@ -66,12 +67,22 @@ def field_help(cls: type) -> dict[str, str]:
         source = ""
     names = {f.name for f in dataclasses.fields(cls)}
     current = None
+    wrapped = None  # a field whose default a formatter wrapped in "( ... )" over several lines
     for line in source.splitlines():
+        if wrapped is not None:
+            w = re.match(r"[^#]*#\s*(.*)$", line)  # "    500  # help" inside the parentheses
+            if w and wrapped not in out:
+                out[wrapped] = w.group(1).strip()
+            if line.strip().startswith(")"):
+                wrapped = None
+            continue
         m = re.match(r"\s+(\w+)\s*:\s*[^=#]+(?:=[^#]*)?(?:#\s*(.*))?$", line)
         if m and m.group(1) in names:
             current = m.group(1)
             if m.group(2):
                 out[current] = m.group(2).strip()
+            elif line.rstrip().endswith("("):
+                wrapped = current
             continue
         c = re.match(r"\s+#\s*(.*)$", line)  # a comment line continuing the previous field's
         if c and current in out:
@@ -262,32 +273,119 @@ def check_resume_seed(parser: argparse.ArgumentParser, out: Path, seed: int) -> 
             )
 
 
-def entry_point(main: Callable[[Sequence[str] | None], Any]) -> Callable:
+def entry_point(main: Callable[[Sequence[str] | None], Any], resumable: bool = True) -> Callable:
     """Wrap an experiment's ``main(argv)``: a runtime failure prints one line (what failed, and
-    what to do) and exits 1; ``--debug`` shows the traceback instead; Ctrl-C exits 130. Usage
-    errors (argparse, exit 2) pass through. A folder the failed run created and left empty is
-    removed."""
+    what to do) and exits 1; ``--debug`` shows the traceback instead; Ctrl-C exits 130. A full
+    disk (``OSError`` ENOSPC or EDQUOT, also as the cause of another error) is one line naming
+    the file and saying to free space and rerun (with ``--resume`` when ``resumable``). Usage
+    errors (argparse, exit 2) pass through. The output folders the failed run created (``--out``,
+    or the default one :func:`parse_experiment` chose, and the missing folders above it) are
+    removed if they are still empty; anything written stays, and so does every folder that
+    existed before."""
 
     @functools.wraps(main)
     def wrapped(argv: Sequence[str] | None = None):
         args = sys.argv[1:] if argv is None else list(argv)
         debug = "--debug" in args
-        before = _existing_out(args)
+        _TRACKED.clear()
+        out = _out_arg(args)
+        if out is not None:
+            track_new_folders(out)
         try:
             return main(argv)
         except KeyboardInterrupt:
+            remove_new_empty_folders()
             print("interrupted; --resume continues from the last checkpoint", file=sys.stderr)
             return 130
         except Exception as e:
+            remove_new_empty_folders()
             if debug:
                 raise
-            _remove_if_new_and_empty(args, before)
+            full = disk_full(e)
+            if full is not None:
+                print(disk_full_message(full, resumable), file=sys.stderr)
+                return 1
             text = " ".join(str(e).split()) or type(e).__name__
             print(f"error: {text}", file=sys.stderr)
             print("(run again with --debug to see the traceback)", file=sys.stderr)
             return 1
+        finally:
+            _TRACKED.clear()
 
     return wrapped
+
+
+_DISK_FULL = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)}
+
+
+def disk_full(e: BaseException) -> OSError | None:
+    """The ``OSError`` ENOSPC / EDQUOT (device full, quota exceeded) that ``e`` is or was raised
+    from (its ``__cause__`` / ``__context__`` chain), preferring one that names its file; None
+    if there is none."""
+    found, seen = [], set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in _DISK_FULL:
+            found.append(e)
+        e = e.__cause__ or e.__context__
+    named = [x for x in found if x.filename]
+    return (named or found or [None])[0]
+
+
+def disk_full_message(e: OSError, resumable: bool = True) -> str:
+    """One line: which write failed for lack of space, and what to do."""
+    what = "disk quota exceeded" if e.errno != errno.ENOSPC else "no space left on the device"
+    where = f" writing {e.filename}" if e.filename else ""
+    again = "rerun the same command with --resume" if resumable else "run the same command again"
+    return (
+        f"error: {what}{where}: free some space there (or choose another --out or --cache-dir), "
+        f"then {again}"
+    )
+
+
+# Output folders of the current entry_point call: (the folder, the topmost folder of its path
+# that did not exist when it was tracked, the folders that existed below that one then).
+_TRACKED: list[tuple[Path, Path, frozenset[Path]]] = []
+
+
+def track_new_folders(out: Path) -> None:
+    """Remember, before anything is written, which folders on the way to ``out`` and below it
+    exist now, so that :func:`remove_new_empty_folders` removes only the ones this run creates."""
+    p = Path(out).absolute()
+    if any(t[0] == p for t in _TRACKED):
+        return
+    top = p
+    while not top.parent.exists() and top.parent != top:
+        top = top.parent
+    if top.exists() and not top.is_dir():
+        return
+    existing = frozenset(_folders(top)) if top.exists() else frozenset()
+    _TRACKED.append((p, top, existing))
+
+
+def _folders(root: Path) -> list[Path]:
+    out = [root]
+    for dirpath, dirnames, _ in os.walk(root):
+        out += [Path(dirpath) / d for d in dirnames]
+    return out
+
+
+def remove_new_empty_folders() -> list[Path]:
+    """Remove (deepest first) every tracked folder that this run created and left empty; returns
+    them. A folder that existed before, or holds a file, stays."""
+    removed = []
+    for _, top, existing in _TRACKED:
+        if not top.is_dir():
+            continue
+        for folder in sorted(_folders(top), key=lambda f: len(f.parts), reverse=True):
+            if folder in existing:
+                continue
+            try:
+                folder.rmdir()  # only an empty folder
+                removed.append(folder)
+            except OSError:
+                pass
+    return removed
 
 
 def _out_arg(args: list[str]) -> Path | None:
@@ -297,22 +395,6 @@ def _out_arg(args: list[str]) -> Path | None:
         if a.startswith("--out="):
             return Path(a.split("=", 1)[1])
     return None
-
-
-def _existing_out(args: list[str]) -> bool | None:
-    out = _out_arg(args)
-    return None if out is None else out.exists()
-
-
-def _remove_if_new_and_empty(args: list[str], existed: bool | None) -> None:
-    out = _out_arg(args)
-    if out is None or existed or not out.is_dir():
-        return
-    for folder in sorted((p for p in [out, *out.rglob("*")] if p.is_dir()), reverse=True):
-        try:
-            folder.rmdir()  # only empty folders; anything written stays
-        except OSError:
-            pass
 
 
 # ---------------------------------------------------------------------------------------------
@@ -397,6 +479,7 @@ def parse_experiment(
     if args.out is not None:
         check_out_folder(parser, args.out)
     out = args.out or Path("runs") / name / args.preset
+    track_new_folders(out)  # entry_point removes it on a failure if the run leaves it empty
     if args.resume and hasattr(exp, "seed"):
         check_resume_seed(parser, out, exp.seed)
     try:

@@ -1,6 +1,6 @@
 """Evaluate a saved grid-world training run from its latest checkpoint.
 
-    python -m experiments.evaluate_run runs/gridworld/paper/vin8 [--test-maps 5000] [--pairs N]
+    python -m experiments.evaluate_run runs/gridworld/paper/vin8 [--test-maps 5000] [--pairs N] [--cache-dir DIR]
 
 Reads the run folder back (:func:`vin_jax.restore_run`: the model, training and data configs and the
 latest checkpoint's parameters), rebuilds (or loads from the cache) the same held-out test set, and
@@ -25,12 +25,17 @@ from vin_jax.data import io as data_io
 
 
 def evaluate_run(
-    run_dir: Path, test_maps: int | None = None, pairs: int | None = None, seed: int = 0
+    run_dir: Path,
+    test_maps: int | None = None,
+    pairs: int | None = None,
+    seed: int = 0,
+    cache_dir: str | None = None,
 ) -> dict:
     """Score the latest checkpoint of ``run_dir`` on its held-out test set; writes ``eval.json``.
 
     ``test_maps``: held-out maps (default: as the training split); ``pairs``: a random subset of
-    that many test pairs (default: all)."""
+    that many test pairs (default: all); ``cache_dir``: the dataset cache (default
+    ``$VIN_JAX_CACHE_DIR`` or ``.cache/datasets``)."""
     for name, v in (("test_maps", test_maps), ("pairs", pairs)):
         if v is not None and (not checks.is_int(v) or v < 1):
             raise ValueError(f"{name}: expected an int >= 1 or None (all), got {v!r}")
@@ -40,7 +45,7 @@ def evaluate_run(
             f"run_dir: {run_dir}/config.json has no data config (not a grid-world run)"
         )
     data_cfg = datasets.DatasetConfig.from_dict(run.config["data"])
-    _, test = data_io.load_or_build(data_cfg, num_test_maps=test_maps, progress=True)
+    _, test = data_io.load_or_build(data_cfg, cache_dir, num_test_maps=test_maps, progress=True)
     subset = None
     if pairs is not None:
         subset = np.sort(np.random.default_rng(seed).permutation(test.num_pairs)[:pairs])
@@ -73,7 +78,7 @@ def check_run_dir(run_dir: Path) -> str | None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line: the run folder, ``--test-maps`` and ``--pairs``."""
+    """The command line: the run folder, ``--test-maps``, ``--pairs`` and ``--cache-dir``."""
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
         allow_abbrev=False,
@@ -87,6 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--pairs", type=checks.count, default=None, help="evaluate a random subset of pairs (>= 1)"
     )
+    parser.add_argument(
+        "--cache-dir",
+        default=None,
+        help="dataset cache folder (default: $VIN_JAX_CACHE_DIR or .cache/datasets)",
+    )
     return parser
 
 
@@ -99,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     if err:
         parser.error(err)
     try:
-        out = evaluate_run(args.run_dir, args.test_maps, args.pairs)
+        out = evaluate_run(args.run_dir, args.test_maps, args.pairs, cache_dir=args.cache_dir)
     except (FileNotFoundError, ValueError) as e:
         parser.error(str(e))
     print(json.dumps(out, indent=2))
@@ -107,4 +117,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.entry_point(main, resumable=False)())

@@ -49,6 +49,8 @@ def measure(planner, obstacles, goal, start) -> dict:
         "strict_success_16plus": float(strict[long].mean()) if long.any() else None,
         "pairs_16plus": int(long.sum()),
         "decisions_per_step": float(r.decisions.sum() / max(int(r.steps.sum()), 1)),
+        # Two-step options: each is one decision for two steps, so steps - decisions of them.
+        "option_fraction": float((r.steps - r.decisions).sum() / max(int(r.decisions.sum()), 1)),
     }
 
 

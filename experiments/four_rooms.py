@@ -7,7 +7,9 @@
 
 Builds the data (:mod:`vin_jax.hierarchy.data`), trains the 9 sub-controllers (stacked, vmapped),
 then the metacontroller (large kernels, options only), then a flat 8-move VIN on the same pairs
-(``training.train``), and evaluates hierarchical rollouts on the held-out pairs: with both levels
+(``training.train``), with per-epoch learning curves on a validation split (held-out layouts and
+pairs drawn by the same code, none equal to a training or test layout, ``--val-maps``), and
+evaluates hierarchical rollouts once on the held-out test pairs: with both levels
 learned, and with one or both levels replaced by the exact experts (to see where failures come
 from). Writes under ``runs/four_rooms/<preset>/``: one folder per model (config, metrics,
 checkpoints), ``results.json``, ``summary.md`` and the pictures (observation, the
@@ -53,6 +55,7 @@ class FourRoomsExperiment:
     max_gaps: int = 5  # gaps per wall segment uniform in [0, max]
     maps: int = 5000  # training wall layouts
     test_maps: int = 1000  # held-out layouts (never equal to a training layout)
+    val_maps: int | None = 200  # validation layouts for the curves, not train or test (0: on test)
     pairs: int = 10  # (start, goal) pairs per layout (metacontroller, flat VIN, evaluation)
     sub_starts: int = 10  # starts per (layout, option) for the sub-controllers
     sub_k: int | None = None  # sub-controller VI iterations (None: room side + 4)
@@ -90,7 +93,7 @@ class FourRoomsExperiment:
 
     def __post_init__(self) -> None:
         """Check every field (a ValueError naming it); ``meta_regret_weight`` 0 means None (off)."""
-        checks.zero_is_none(self, "meta_regret_weight")
+        checks.zero_is_none(self, "meta_regret_weight", "val_maps")
         for name in ("size", "max_gaps"):
             checks.integer(self, name, lo=0)
         # odd size >= 7, max_gaps at most the segment length
@@ -118,6 +121,7 @@ class FourRoomsExperiment:
         checks.integer(self, "flat_k", none="the paper's rule")
         checks.integer(self, "seed", lo=0)
         checks.integer(self, "test_seed", lo=0, none="the train seed")
+        checks.integer(self, "val_maps", none="curves on the test split")
         for name in ("sub_lr", "meta_lr", "flat_lr"):
             checks.number(self, name)
         checks.number(self, "meta_regret_weight", none="imitation only")
@@ -148,6 +152,7 @@ PRESETS = {
     "quick": FourRoomsExperiment(
         maps=200,
         test_maps=50,
+        val_maps=50,
         sub_l_h=32,
         sub_epochs=8,
         meta_l_h=32,
@@ -161,7 +166,8 @@ PRESETS = {
         size=9,
         max_gaps=2,
         maps=6,
-        test_maps=6,  # as maps: the two splits share one compiled data generator
+        test_maps=6,  # as maps: the splits share one compiled data generator
+        val_maps=3,
         pairs=2,
         sub_starts=2,
         sub_l_h=8,
@@ -276,25 +282,46 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False, command: 
     rooms = fr.FourRoomsConfig(size=exp.size, max_gaps=exp.max_gaps)
     data_cfg = hd.DataConfig(rooms, exp.maps, exp.test_maps, exp.pairs, exp.sub_starts, exp.seed)
     t0 = time.perf_counter()
-    data = hd.build(data_cfg, test_seed=exp.test_seed)
+    data = hd.build(data_cfg, test_seed=exp.test_seed, val_maps=exp.val_maps)
     data_s = time.perf_counter() - t0
-    train, test = data.train, data.test
+    train, test, val = data.train, data.test, data.validation
     log.info(
-        "data: %d train pairs, %d test pairs, sub-controller pairs per option %s (%.0fs)",
+        "data: %d train pairs, %s validation pairs, %d test pairs, sub-controller pairs per "
+        "option %s (%.0fs)",
         train.meta.path.num_pairs,
+        "no" if val is None else val.meta.path.num_pairs,
         test.meta.path.num_pairs,
         [d.num_pairs for d in train.sub.datasets],
         data_s,
     )
     (sub_cfg, sub_tc), (meta_cfg, meta_tc), (flat_cfg, flat_tc) = configs(exp)
     cap = option_cap(exp)
-    extra = {"data": dataclasses.asdict(data_cfg)}
+    curves_split = "test" if val is None else "validation"
+    extra = {"data": dataclasses.asdict(data_cfg), "val_maps": exp.val_maps}
     results = {
         **cli.run_metadata(command),
         "experiment": dataclasses.asdict(exp),
         "data_seconds": data_s,
         "option_cap": cap,
+        "curves_split": curves_split,
+        "data": {
+            "train_pairs": train.meta.path.num_pairs,
+            "validation_pairs": None if val is None else val.meta.path.num_pairs,
+            "test_pairs": test.meta.path.num_pairs,
+        },
     }
+
+    def sub_curve(params, _epoch):  # the 9 sub-controllers' mean success on the validation split
+        rows = he.subcontroller_success(params, sub_cfg, val.sub, cap)
+        return {k: float(np.mean([r[k] for r in rows])) for k in ("success", "state_accuracy")}
+
+    def meta_curve(params, _epoch):  # the metacontroller at the validation decision states
+        m = he.metacontroller_accuracy(params, meta_cfg, val.meta)
+        return {k: m[k] for k in ("label_accuracy", "optimal_accuracy")}
+
+    # Without a validation split the two levels get no per-epoch curve (the test split is read
+    # once, by the final evaluation); the flat VIN's curve is then on the test split.
+    level_extra = {**extra, "curves_split": None if val is None else "validation"}
 
     t = time.perf_counter()
     sub = ht.train_subcontrollers(
@@ -305,14 +332,15 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False, command: 
         exp.sub_init,
         out_dir / "sub",
         resume,
-        extra_config=extra,
+        extra_config=level_extra,
+        evaluate=None if val is None else sub_curve,
     )
     sub_s = time.perf_counter() - t
     t = time.perf_counter()
     meta = ht.train_metacontroller(
         meta_cfg, meta_tc, train.meta, exp.meta_mask_loss, exp.meta_states, out_dir / "meta",
-        resume, extra_config=extra, corner_cutting=rooms.corner_cutting,
-        regret_weight=exp.meta_regret_weight,
+        resume, extra_config=level_extra, corner_cutting=rooms.corner_cutting,
+        regret_weight=exp.meta_regret_weight, evaluate=None if val is None else meta_curve,
     )  # fmt: skip
     meta_s = time.perf_counter() - t
     results["train_seconds"] = {"sub": sub_s, "meta": meta_s}
@@ -325,15 +353,22 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False, command: 
     results["eval_seconds"] = time.perf_counter() - t
     results["curves"] = {"sub_loss": [m["loss"] for m in sub.metrics],
                          "meta_loss": [m["loss"] for m in meta.metrics]}  # fmt: skip
+    if val is not None:
+        results["curves"]["sub_success"] = [m.get("success") for m in sub.metrics]
+        results["curves"]["meta_optimal_accuracy"] = [
+            m.get("optimal_accuracy") for m in meta.metrics
+        ]
 
     if exp.flat:
         flat = vin_jax.train_and_evaluate(
             flat_cfg, flat_tc, train.flat, test.flat, run_dir=out_dir / "flat", resume=resume,
             corner_cutting=rooms.corner_cutting, extra_config=extra,
+            validation_ds=None if val is None else val.flat,
         )  # fmt: skip
         results["train_seconds"]["flat"] = flat.train_seconds
         results["flat"] = {**flat.final, "k": flat_cfg.resolved_k(exp.size, exp.size)}
         results["curves"]["flat_loss"] = [m["loss"] for m in flat.metrics]
+        results["curves"]["flat_strict_success"] = [m.get("strict_success") for m in flat.metrics]
 
     if exp.pictures:
         pictures(sub.params, sub_cfg, meta.params, meta_cfg, test.meta, cap, out_dir, results)
@@ -345,6 +380,19 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False, command: 
 
 def _pct(x) -> str:
     return f"{100 * x:.2f}%"
+
+
+def _validation_line(r: dict) -> list[str]:
+    """The summary's note on the validation split (none for a run without one)."""
+    pairs = r.get("data", {}).get("validation_pairs")
+    if not pairs:
+        return []
+    return [
+        f"Learning curves on a validation split ({r['experiment']['val_maps']} layouts, {pairs} "
+        "pairs, none equal to a training or test layout); the held-out test pairs below are read "
+        "once, by the final evaluation.",
+        "",
+    ]
 
 
 def summary_markdown(r: dict) -> str:
@@ -360,6 +408,7 @@ def summary_markdown(r: dict) -> str:
         f"l_h={exp['meta_l_h']}; sub-controllers: 3x3, K={exp['sub_k'] or exp['size'] // 2 + 4}, "
         f"l_h={exp['sub_l_h']}; option cap {r['option_cap']} moves; budget 2 x the option-level optimum.",
         "",
+        *_validation_line(r),
         "## Targets",
         "",
         f"- success >= 99% on held-out pairs: **{_pct(learned['success'])}** "
@@ -461,4 +510,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.entry_point(main)())

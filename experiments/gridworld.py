@@ -6,8 +6,9 @@
     python -m experiments.gridworld --variants vin8 --k 30 --epochs 20 --resume
 
 Trains the paper's comparison (CNN baseline; VIN with A_bar = 8; VIN with a larger A_bar; each with and
-without the curriculum), evaluates full plan rollouts on the held-out test set, evaluates VIN on larger
-generated maps, and writes under ``runs/gridworld/<preset>/``: one folder per variant (config, metrics,
+without the curriculum), measures the per-epoch learning curves on a validation split (held-out layouts
+distinct from the training and test layouts, ``--val-maps``), evaluates full plan rollouts of each final
+model once on the held-out test set, evaluates VIN on larger generated maps, and writes under ``runs/gridworld/<preset>/``: one folder per variant (config, metrics,
 checkpoints), ``results.json``, ``summary.md``, and the pictures (curves, observation, reward, value,
 plan, kernels).
 """
@@ -47,6 +48,7 @@ class GridworldExperiment:
     max_obstacles: int = 50  # obstacles per map uniform in [0, max]
     maps: int = 5000  # training obstacle layouts
     test_maps: int = 5000  # held-out layouts (never equal to a training layout)
+    val_maps: int | None = 500  # validation layouts for the curves, not train or test (0: on test)
     pairs: int = 10  # (start, goal) pairs per layout
     k: int | None = None  # VI iterations (None: the paper's rule, floor(diagonal) + 1)
     l_h: int = 150  # VIN hidden channels
@@ -81,10 +83,13 @@ class GridworldExperiment:
     generalise_maps: int = 500  # maps per larger size for the generalisation test
     pictures: bool = True  # draw the value, reward and plan pictures
     impl: str = "auto"  # VIN/CNN implementation ("reference", "fast", "auto")
+    cache_dir: str | None = None  # dataset cache (none: $VIN_JAX_CACHE_DIR or .cache/datasets)
 
     def __post_init__(self) -> None:
         """Check every field (a ValueError naming it); 0 means None for the "all" fields."""
-        checks.zero_is_none(self, "cnn_max_samples", "cnn_epoch_samples", "cnn_final_eval_pairs")
+        checks.zero_is_none(
+            self, "cnn_max_samples", "cnn_epoch_samples", "cnn_final_eval_pairs", "val_maps"
+        )
         checks.subset(self, "variants", VARIANTS)
         checks.one_of(self, "vin_input", VIN_INPUTS)
         checks.one_of(self, "head_large", vin.HEADS)
@@ -104,6 +109,8 @@ class GridworldExperiment:
         checks.integer(self, "cnn_max_samples", none="all")
         checks.integer(self, "cnn_epoch_samples", none="one pass an epoch")
         checks.integer(self, "cnn_final_eval_pairs", none="all")
+        checks.integer(self, "val_maps", none="curves on the test split")
+        checks.folder(self, "cache_dir", none="$VIN_JAX_CACHE_DIR or .cache/datasets")
         for name in ("cnn_eval_pairs", "eval_pairs", "seed"):
             checks.integer(self, name, lo=0)
         checks.number(self, "learning_rate")
@@ -205,6 +212,7 @@ PRESETS = {
         max_obstacles=20,
         maps=1000,
         test_maps=300,
+        val_maps=100,
         pairs=5,
         l_h=64,
         epochs=12,
@@ -227,6 +235,7 @@ PRESETS = {
         max_obstacles=4,
         maps=16,
         test_maps=4,
+        val_maps=4,
         pairs=2,
         l_h=8,
         epochs=2,
@@ -315,19 +324,33 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False, command: 
         grid=grid, num_maps=exp.maps, pairs_per_map=exp.pairs, seed=exp.seed
     )
     t0 = time.perf_counter()
-    train_ds, test_ds = data_io.load_or_build(data_cfg, num_test_maps=exp.test_maps, progress=True)
+    train_ds, test_ds = data_io.load_or_build(
+        data_cfg, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
+    )
+    val_ds = None
+    if exp.val_maps:
+        val_ds = data_io.load_or_build_validation(
+            data_cfg, exp.val_maps, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
+        )
     data_s = time.perf_counter() - t0
     log.info(
-        "data: %d train samples, %d test pairs (%.1fs)",
+        "data: %d train samples, %s validation pairs, %d test pairs (%.1fs)",
         train_ds.num_samples,
+        "no" if val_ds is None else val_ds.num_pairs,
         test_ds.num_pairs,
         data_s,
     )
+    curves_split = "test" if val_ds is None else "validation"
 
     results = {
         **cli.run_metadata(command),
         "experiment": dataclasses.asdict(exp),
-        "data": {"train": datasets.summary(train_ds), "test": datasets.summary(test_ds)},
+        "data": {
+            "train": datasets.summary(train_ds),
+            "test": datasets.summary(test_ds),
+            "validation": None if val_ds is None else datasets.summary(val_ds),
+        },
+        "curves_split": curves_split,
         "variants": {},
     }
     curves, trained = {}, {}
@@ -351,6 +374,7 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False, command: 
             corner_cutting=grid.corner_cutting,
             final_pairs=final_pairs,
             extra_config={"data": data_cfg.to_dict(), "train_samples": ds.num_samples},
+            validation_ds=val_ds,
         )
         results["variants"][variant] = variant_row(res, train_cfg, ds, model_cfg)
         curves[variant] = [m.get("strict_success", np.nan) for m in res.metrics]
@@ -363,7 +387,9 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False, command: 
     if exp.pictures and curves:
         plotting.save(
             plotting.plot_curves(
-                curves, "test strict success", title=f"{exp.size}x{exp.size} test set"
+                curves,
+                f"{curves_split} strict success",
+                title=f"{exp.size}x{exp.size} {curves_split} set",
             ),
             out_dir / "curves.png",
         )
@@ -408,6 +434,14 @@ def summary_markdown(results: dict) -> str:
         "optimal-action acc. | epochs | train time | states/s |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
+    val = results["data"].get("validation")
+    if val:
+        lines[1:1] = [
+            "",
+            f"Learning curves and choices on a validation split ({val['pairs']} pairs on "
+            f"{val['maps']} held-out layouts, distinct from the training and test layouts); the "
+            "test split is read once per final model.",
+        ]
     for name, v in results["variants"].items():
         f = v["final"]
         long = f["strict_by_length"].get("16+", {})
@@ -453,4 +487,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.entry_point(main)())

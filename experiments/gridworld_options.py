@@ -51,6 +51,8 @@ class OptionsExperiment:
     max_obstacles: int = 50  # obstacles per map uniform in [0, max]
     maps: int = 5000  # training obstacle layouts
     test_maps: int = 5000  # held-out layouts (never equal to a training layout)
+    val_maps: int | None = 500  # validation layouts: curves and choices (none: on the test split)
+    cache_dir: str | None = None  # dataset cache (none: $VIN_JAX_CACHE_DIR or .cache/datasets)
     pairs: int = 10  # (start, goal) pairs per layout
     kernels: tuple[str, ...] = ("3x3", "5x5", "3x3_dilated")  # transition kernel variants
     k: int | None = None  # VI iterations (None: the paper's rule, floor(diagonal) + 1)
@@ -61,7 +63,8 @@ class OptionsExperiment:
     batch_size: int = 128  # pairs per step ("no_agent") or samples per step ("agent")
     learning_rate: float = 3e-3  # peak learning rate (cosine decay)
     optimizer: str = "adam"  # adam or rmsprop
-    loss: str = "label"  # "label" or "optimal_set"
+    loss: str = "label"  # "label", "optimal_set" or "prefer_options" (an optimal option if any)
+    option_states: str = "decisions"  # train on the expert's "decisions" or every "path" state
     curriculum: bool = False  # grow the training states' distance to the goal over the run
     seed: int = 0  # the only source of randomness (data, init, shuffling)
     eval_pairs: int = 1000  # test pairs scored after each epoch (the learning curves)
@@ -75,6 +78,9 @@ class OptionsExperiment:
     def __post_init__(self) -> None:
         """Check every field (a ValueError naming it); ``final_pairs`` 0 means None (all)."""
         checks.zero_is_none(self, "final_pairs")
+        checks.zero_is_none(self, "val_maps")
+        checks.folder(self, "cache_dir", none="$VIN_JAX_CACHE_DIR or .cache/datasets")
+        checks.one_of(self, "option_states", option_data.STATES)
         known = tuple(options.KERNEL_VARIANTS)
         checks.subset(self, "kernels", known)
         checks.one_of(self, "sweep_kernel", known)
@@ -89,6 +95,7 @@ class OptionsExperiment:
         checks.integer(self, "l_q", lo=options.NUM_ACTIONS)
         checks.integer(self, "k", none="the paper's rule")
         checks.integer(self, "final_pairs", none="all")
+        checks.integer(self, "val_maps", none="curves on the test split")
         checks.integer(self, "sweep_epochs", none="as epochs")
         checks.integer(self, "eval_pairs", lo=0)
         checks.integer(self, "seed", lo=0)
@@ -152,6 +159,7 @@ PRESETS = {
         max_obstacles=20,
         maps=500,
         test_maps=200,
+        val_maps=100,
         pairs=5,
         l_h=64,
         epochs=6,
@@ -167,6 +175,7 @@ PRESETS = {
         max_obstacles=4,
         maps=12,
         test_maps=6,
+        val_maps=4,
         pairs=2,
         kernels=("3x3", "5x5"),
         l_h=8,
@@ -192,7 +201,7 @@ def train_one(
     name: str,
     model_cfg: vin.VINConfig,
     tc: training.TrainConfig,
-    data: tuple[datasets.Dataset, datasets.Dataset],
+    data: tuple[datasets.Dataset, datasets.Dataset, datasets.Dataset | None],
     kind: str,
     out_dir: Path,
     resume: bool,
@@ -201,7 +210,7 @@ def train_one(
     """Train and score one model: ``kind`` "options" (the option datasets, the option-aware
     evaluation) or "flat" (the flat datasets, :func:`vin_jax.evaluation.evaluate`).
     Returns its ``results.json`` row and its parameters."""
-    train_ds, test_ds = data
+    train_ds, test_ds, val_ds = data
     evaluate_fn = option_rollout.evaluate if kind == "options" else evaluation.evaluate
     k = model_cfg.resolved_k(exp.size, exp.size)
     log.info("== %s: k=%d %d samples", name, k, train_ds.num_samples)
@@ -215,6 +224,7 @@ def train_one(
         evaluate_fn=evaluate_fn,
         final_pairs=vin_jax.runs.pair_subset(test_ds.num_pairs, exp.final_pairs, exp.seed),
         extra_config={**extra, "actions": kind},
+        validation_ds=val_ds,
     )
     keys = ("train_accuracy", "loss", "test_loss", "optimal_accuracy", "strict_success")
     row = {
@@ -239,10 +249,18 @@ def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: st
     )
     t0 = time.perf_counter()
     flat_train, flat_test = data_io.load_or_build(
-        data_cfg, num_test_maps=exp.test_maps, progress=True
+        data_cfg, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
     )
-    opt_train = option_data.option_dataset(flat_train, grid.corner_cutting)
+    flat_val = None
+    if exp.val_maps:
+        flat_val = data_io.load_or_build_validation(
+            data_cfg, exp.val_maps, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
+        )
+    opt_train = option_data.option_dataset(
+        flat_train, grid.corner_cutting, states=exp.option_states
+    )
     opt_test = option_data.option_dataset(flat_test, grid.corner_cutting)
+    opt_val = flat_val and option_data.option_dataset(flat_val, grid.corner_cutting)
     data_s = time.perf_counter() - t0
     log.info(
         "data: %d flat / %d option train samples, %d test pairs (%.1fs)",
@@ -257,13 +275,14 @@ def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: st
         "data": {
             "train": datasets.summary(flat_train),
             "test": datasets.summary(flat_test),
+            "validation": flat_val and datasets.summary(flat_val),
             "train_options": option_data.option_summary(opt_train),
             "test_options": option_data.option_summary(opt_test),
         },
         "variants": {},
         "sweep": {"flat": {}, "options": {}},
     }
-    data = {"options": (opt_train, opt_test), "flat": (flat_train, flat_test)}
+    data = {"options": (opt_train, opt_test, opt_val), "flat": (flat_train, flat_test, flat_val)}
     extra = {"data": data_cfg.to_dict()}
 
     def one(name, cfg, tc, kind):
@@ -290,15 +309,20 @@ def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: st
 
     if exp.pictures and results["variants"]:
         report.figures(results, out_dir)
-        best = max(
-            trained, key=lambda k: results["variants"][f"options_{k}"]["final"]["strict_success"]
-        )
+        best = max(trained, key=lambda k: _selection_score(results["variants"][f"options_{k}"]))
         report.plan_pictures(trained[best], metacontroller(exp, best), opt_test, out_dir, best)
 
     (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
     (out_dir / "summary.md").write_text(report.summary_markdown(results))
     print(report.summary_markdown(results))
     return results
+
+
+def _selection_score(row: dict) -> float:
+    """The last learning-curve point (validation, or test without a validation split), else
+    the final test figure: how the plan pictures pick their kernel."""
+    curve = [x for x in row["curves"]["strict_success"] if x is not None]
+    return curve[-1] if curve else row["final"]["strict_success"]
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[OptionsExperiment, Path, bool]:
@@ -314,6 +338,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[OptionsExperiment, Path, 
             "vin_input": VIN_INPUTS,
             "optimizer": training_config.OPTIMIZERS,
             "loss": training_config.LOSSES,
+            "option_states": option_data.STATES,
             "impl": vin.IMPLS,
         },
     )
@@ -327,4 +352,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.entry_point(main)())

@@ -118,12 +118,12 @@ def summary_markdown(results: dict) -> str:
         f"{results['date']}, {results['machine']}, jax {results['jax']}. Command: "
         f"`{results['command']}`",
         "",
-        f"Expert: {d['train_options']['decisions_per_step']:.2f} decisions per primitive step, "
-        f"{d['train_options']['option_label_fraction']:.1%} of the labels are options.",
+        f"Expert (test pairs): {d['test_options']['decisions_per_step']:.2f} decisions per primitive step, "
+        f"{d['test_options']['option_label_fraction']:.1%} of the labels are options.",
         "",
-        "| variant | K | strict success | loose success | strict, paths 16+ | options chosen | "
+        "| variant | K | strict success | loose success | strict, paths 16+ | options chosen | decisions / step | "
         "optimal-action acc. | test loss | final train acc. | epochs | train time |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, v in results["variants"].items():
         lines.append(_row(name, v))
@@ -133,9 +133,9 @@ def summary_markdown(results: dict) -> str:
             "",
             f"K sweep (flat VIN: 8 moves, 3x3; metacontroller: {exp['sweep_kernel']}), same test set:",
             "",
-            "| model | K | strict success | loose success | strict, paths 16+ | options chosen | "
+            "| model | K | strict success | loose success | strict, paths 16+ | options chosen | decisions / step | "
             "optimal-action acc. | test loss | final train acc. | epochs | train time |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for kind in ("flat", "options"):
             for k in sorted(sweep[kind]):
@@ -148,9 +148,10 @@ def _row(name: str, v: dict) -> str:
     long = f["strict_by_length"].get("16+", {})
     long_s = f"{long['strict_success']:.2%} ({long['pairs']})" if long.get("pairs") else "-"
     opt = f"{f['option_fraction']:.1%}" if "option_fraction" in f else "-"
+    dps = f"{f['decisions_per_step']:.3f}" if "decisions_per_step" in f else "-"
     acc = v["curves"]["train_accuracy"][-1] if v["curves"]["train_accuracy"] else float("nan")
     return (
         f"| {name} | {v['k']} | {f['strict_success']:.2%} | {f['loose_success']:.2%} | {long_s} | "
-        f"{opt} | {f['optimal_accuracy']:.2%} | {f['test_loss']:.3f} | {acc:.2%} | {v['epochs']} | "
+        f"{opt} | {dps} | {f['optimal_accuracy']:.2%} | {f['test_loss']:.3f} | {acc:.2%} | {v['epochs']} | "
         f"{v['train_seconds'] / 60:.1f} min |"
     )

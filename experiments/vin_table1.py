@@ -17,7 +17,10 @@ or (``tiles``, the default) tiled from crops of the original 16x16 training maps
 (:func:`vin_jax.data.table1.tiled_maps`), or (``blocks``) from
 :mod:`vin_jax.domains.block_maps`, which draws rectangles and discs as the original generator did (the
 test maps' density and component sizes, see :func:`blocks_config`). Test data: the three original
-test files.
+test files, read once per final model. Validation data (the learning curves): ``--val-maps`` whole
+layouts carved out of the training maps (drawn from the seed, none a test layout; held out of
+training), their demonstrated paths (8, 16) or BFS paths (28, ``gen_starts`` per goal) scored as the
+test instances are (:func:`vin_jax.data.table1.carve_validation`).
 
 Metrics (as the original ``test_network.m`` computes them): a greedy rollout from the path's first
 cell; success = reaching the goal within ``2 * (demo_length + 1) - 1`` moves (a move into an
@@ -106,10 +109,13 @@ class Table1Experiment:
     seed: int = 0  # the only source of randomness (data, init, shuffling)
     eval_pairs: int = 300  # test instances rolled out after each epoch (the curve)
     final_instances: int | None = None  # test instances of the final row (None: all 1000)
+    val_maps: int | None = 200  # training layouts held out for the curves (0: curves on test)
+    cache_dir: str | None = None  # dataset cache (none: $VIN_JAX_CACHE_DIR or .cache/datasets)
 
     def __post_init__(self) -> None:
-        """Check every field (a ValueError naming it); ``final_instances`` 0 means None (all)."""
-        checks.zero_is_none(self, "final_instances")
+        """Check every field (a ValueError naming it); ``final_instances`` and ``val_maps`` 0
+        mean None (all, none)."""
+        checks.zero_is_none(self, "final_instances", "val_maps")
         checks.subset(self, "sizes", SIZES)
         checks.subset(self, "models", MODELS)
         checks.one_of(self, "head", vin.HEADS)
@@ -132,6 +138,8 @@ class Table1Experiment:
         for name in ("seed", "eval_pairs", "cnn_eval_pairs"):
             checks.integer(self, name, lo=0)
         checks.integer(self, "final_instances", none="all")
+        checks.integer(self, "val_maps", none="curves on the test files")
+        checks.folder(self, "cache_dir", none="$VIN_JAX_CACHE_DIR or .cache/datasets")
         for name in ("learning_rate", "cnn_learning_rate", "reactive_learning_rate"):
             checks.number(self, name)
         checks.boolean(self, "group_by_goal")
@@ -206,6 +214,7 @@ PRESETS = {
         reactive_max_samples=(3000, 1500, 500),
         gen_maps=200,
         eval_pairs=100,
+        val_maps=40,
     ),
     "paper": Table1Experiment(),
     # Seconds on a CPU: the three models on the 8x8 files, every step of run() (the tests run it).
@@ -225,6 +234,7 @@ PRESETS = {
         gen_maps=4,
         eval_pairs=100,
         final_instances=100,
+        val_maps=16,  # about 115 demonstrated paths: eval_pairs of them per epoch
     ),
 }
 
@@ -254,38 +264,79 @@ def blocks_config(size: int = 28) -> block_maps.BlockMapConfig:
     return block_maps.BlockMapConfig(height=size, width=size, corner_cutting=True)
 
 
-def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[datasets.Dataset, dict]:
-    """The training set of one run and a description of it."""
+def _training_source(exp: Table1Experiment, size: int) -> tuple[datasets.Dataset, dict]:
+    """The training maps of a size, before any supervision: the file's pairs (8, 16), or the
+    28x28 maps with their goals."""
     if size in (8, 16):
         ds = od.load_train(size)
-        info = {"source": str(od.file_path(size)), "pairs": ds.num_pairs}
+        return ds, {"source": str(od.file_path(size)), "pairs": ds.num_pairs}
+    # no 28x28 training file: tiles of the original 16x16 maps, or our generators
+    if exp.source_28 == "tiles":
+        sources = np.asarray(od.load_train(16).obstacles)
+        maps = t1.tiled_maps(sources, exp.gen_maps, size, exp.seed)
+        info = {"source": "tiles", "of": str(od.file_path(16)), "maps": exp.gen_maps}
+    elif exp.source_28 == "blocks":
+        cfg = blocks_config(size)
+        maps = t1.block_map_set(cfg, exp.gen_maps, exp.seed)
+        info = {"source": "blocks", "config": cfg.to_dict(), "maps": exp.gen_maps}
+    else:
+        cfg = generated_config(exp)
+        maps, _ = data_io.load_or_build(  # its test split is not used
+            cfg, exp.cache_dir, num_test_maps=100, progress=True
+        )
+        info = {"source": "generated", "config": cfg.to_dict(), "maps": maps.num_maps}
+    inner = np.asarray(maps.obstacles)[:, 1:-1, 1:-1]
+    info["inner_density"] = round(float(inner.mean()), 4)
+    return maps, info
+
+
+def _supervised(
+    exp: Table1Experiment, model: str, size: int, ds: datasets.Dataset, info: dict
+) -> tuple[datasets.Dataset, dict]:
+    """The training set of one run from its training maps (:func:`_training_source`)."""
+    info = dict(info)
+    if size in (8, 16):
         if model == "vin" and exp.group_by_goal:
             ds = t1.group_by_goal(ds)
             info["grouped_by_goal"] = ds.num_pairs
-    else:  # no 28x28 training file: tiles of the original 16x16 maps, or our generators
-        if exp.source_28 == "tiles":
-            sources = np.asarray(od.load_train(16).obstacles)
-            maps = t1.tiled_maps(sources, exp.gen_maps, size, exp.seed)
-            info = {"source": "tiles", "of": str(od.file_path(16)), "maps": exp.gen_maps}
-        elif exp.source_28 == "blocks":
-            cfg = blocks_config(size)
-            maps = t1.block_map_set(cfg, exp.gen_maps, exp.seed)
-            info = {"source": "blocks", "config": cfg.to_dict(), "maps": exp.gen_maps}
-        else:
-            cfg = generated_config(exp)
-            maps, _ = data_io.load_or_build(cfg, num_test_maps=100, progress=True)  # test unused
-            info = {"source": "generated", "config": cfg.to_dict(), "maps": maps.num_maps}
-        inner = np.asarray(maps.obstacles)[:, 1:-1, 1:-1]
-        info["inner_density"] = round(float(inner.mean()), 4)
+    else:
         dense = model == "vin" and exp.supervision_28 == "dense"
         # dense: every reachable cell (learns far slower, see the report); else paths per goal
-        ds = t1.densify(maps) if dense else t1.goal_paths(maps, exp.gen_starts, exp.seed)
+        ds = t1.densify(ds) if dense else t1.goal_paths(ds, exp.gen_starts, exp.seed)
         info["supervision"] = "dense" if dense else f"{exp.gen_starts} paths per goal"
     if model in ("cnn", "reactive_cnn"):
         prefix = "cnn" if model == "cnn" else "reactive"
         ds = t1.subsample(ds, exp.per_size(f"{prefix}_max_samples", size), exp.seed)
     info["samples"] = ds.num_samples
     return ds, info
+
+
+def training_data(exp: Table1Experiment, model: str, size: int) -> tuple[datasets.Dataset, dict]:
+    """The training set of one run from all the training maps (no validation maps held out: see
+    :func:`splits`) and a description of it."""
+    return _supervised(exp, model, size, *_training_source(exp, size))
+
+
+def splits(
+    exp: Table1Experiment, model: str, size: int, test: od.TestSet | None = None
+) -> tuple[datasets.Dataset, dict, datasets.Dataset | None]:
+    """``(training set, its description, validation set)`` of one run: with ``val_maps``, that
+    many whole layouts carved out of the training maps (none a layout of ``test``, the size's test
+    file), their paths one pair each (the files' demonstrations for 8 and 16, ``gen_starts`` BFS
+    paths to each goal for 28), and the training set made of the other maps; else
+    (:func:`training_data`, None)."""
+    src, info = _training_source(exp, size)
+    if not exp.val_maps:
+        return (*_supervised(exp, model, size, src, info), None)
+    exclude = () if test is None else {datasets.layout_key(o) for o in np.asarray(test.obstacles)}
+    train_src, val_src = t1.carve_validation(src, exp.val_maps, exp.seed, exclude)
+    if size not in (8, 16):  # maps and goals only: the expert's paths, as the training set's
+        val_src = t1.goal_paths(val_src, exp.gen_starts, exp.seed + 1)
+    val = t1.split_paths(val_src)
+    ds, info = _supervised(exp, model, size, train_src, info)
+    info["train_maps"] = train_src.num_maps
+    info["validation"] = {"maps": val.num_maps, "instances": val.num_pairs}
+    return ds, info, val
 
 
 def run_one(
@@ -295,12 +346,14 @@ def run_one(
     model_cfg, train_cfg = model_configs(exp, model, size)
     test = od.load_test(size)
     test_ds = t1.test_dataset(test)
-    train_ds, info = training_data(exp, model, size)
-    log.info("== %s %dx%d: %d training states, K=%s", model, size, size, info["samples"],
-             _k(model_cfg))  # fmt: skip
+    train_ds, info, val_ds = splits(exp, model, size, test)
+    log.info("== %s %dx%d: %d training states, %s validation instances, K=%s", model, size, size,
+             info["samples"], "no" if val_ds is None else val_ds.num_pairs, _k(model_cfg))  # fmt: skip
+    curve_set = test if val_ds is None else t1.instances(val_ds)
 
-    def per_epoch(params, cfg, _ds, _cc, idx):  # the curve: Table 1's metrics on a test subset
-        return t1.evaluate(params, cfg, test, test_ds if model != "cnn" else None, idx)
+    def per_epoch(params, cfg, ds, _cc, idx):  # the curve: Table 1's metrics on a subset of
+        # the validation instances (the test instances without a validation split)
+        return t1.evaluate(params, cfg, curve_set, ds if model != "cnn" else None, idx)
 
     state_idx = None  # the CNN's per-state pass is costly: its state metrics use a subset
     if model == "cnn":
@@ -314,7 +367,7 @@ def run_one(
     res = vin_jax.train_and_evaluate(
         model_cfg, train_cfg, train_ds, test_ds, run_dir=out_dir / f"{model}{size}",
         resume=resume, corner_cutting=True, evaluate_fn=per_epoch, final_evaluate_fn=final,
-        extra_config={"data": info},
+        extra_config={"data": info}, validation_ds=val_ds,
     )  # fmt: skip
     row = {
         "model": model,
@@ -326,6 +379,7 @@ def run_one(
         "epochs": train_cfg.epochs,
         "train_seconds": res.train_seconds,
         "eval_seconds": res.eval_seconds,
+        "curves_split": "test" if val_ds is None else "validation",
         "curve": [
             {k: m.get(k) for k in ("epoch", "loss", "success", "strict_success", "test_loss")}
             for m in res.metrics
@@ -402,14 +456,16 @@ def summary_markdown(results: dict) -> str:
         )
     lines += [
         "",
-        "Learning curves (success on the per-epoch test subset; at most 10 epochs shown):",
+        "Learning curves (success on the per-epoch subset of the validation instances, held-out "
+        "training layouts, or of the test instances for runs without a validation split; at most "
+        "10 epochs shown):",
         "",
     ]
     for name, r in runs:
         curve = [c for c in r["curve"] if c.get("success") is not None]
         step = max(1, -(-len(curve) // 10))
         pts = ", ".join(f"{c['epoch']}: {c['success']:.3f}" for c in curve[step - 1 :: step])
-        lines.append(f"- {name}: {pts}")
+        lines.append(f"- {name} ({r.get('curves_split', 'test')}): {pts}")
     lines += ["", "Training data:", ""]
     for name, r in runs:
         info = {k: v for k, v in r["train_data"].items() if k != "config"}
@@ -447,4 +503,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.entry_point(main)())

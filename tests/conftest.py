@@ -1,3 +1,44 @@
+"""Shared test set-up: a headless matplotlib, and an original-format VIN training file built from
+the test demonstrations shipped with the package (so no test needs external data)."""
+
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+from pathlib import Path  # noqa: E402
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from vin_jax.data import original as od  # noqa: E402
+
+
+@pytest.fixture
+def train8(tmp_path_factory, monkeypatch) -> Path:
+    """A ``gridworld_8.mat`` in the original training format, found through
+    ``$VIN_JAX_TAMAR_DATA``: the shipped 8x8 test demonstrations (the odd ones transposed, so
+    that most of their layouts are not test maps), each followed by its path from the second
+    cell (several paths to a goal, as in the original training files)."""
+    folder = tmp_path_factory.mktemp("train8")
+    test = od.load_test(8)  # the copy shipped with the package
+    maps, paths = [], []
+    for i, (m, p, n) in enumerate(
+        zip(np.asarray(test.obstacles), np.asarray(test.demo_path), test.demo_length, strict=True)
+    ):
+        m, p = (m, p[: int(n) + 1]) if i % 2 == 0 else (m.T, p[: int(n) + 1, ::-1])
+        for q in (p, p[1:]) if n > 1 else (p,):
+            maps.append(m)
+            paths.append(q)
+    monkeypatch.setenv(od.ENV_VAR, str(folder))
+    return od.write_train(folder / "gridworld_8.mat", np.stack(maps), paths)
+
+
+@pytest.fixture(scope="module")
+def fast_compiles():
+    """XLA without most optimisations, for modules whose runs are compile-bound (seconds, not
+    minutes): ``pytestmark = pytest.mark.usefixtures("fast_compiles")``."""
+    before = jax.config.read("jax_disable_most_optimizations")
+    jax.config.update("jax_disable_most_optimizations", True)
+    yield
+    jax.config.update("jax_disable_most_optimizations", before)

@@ -52,6 +52,9 @@ BAD = [
     ("gridworld", ["--eval-pairs", "-1"], "--eval-pairs"),
     ("gridworld", ["--pictures", "maybe"], "--pictures"),
     ("gridworld", ["--seed", "-1"], "--seed"),
+    ("gridworld", ["--val-maps", "-1"], "--val-maps"),
+    ("gridworld", ["--val-maps", "many"], "--val-maps"),
+    ("gridworld", ["--cache-dir", " "], "--cache-dir"),
     ("gridworld", ["--varia", "vin8"], "--varia"),  # no abbreviations
     # 14 obstacles on 4x4 maps scale to 8 on the 3x3 generalisation maps, which hold at most 7
     ("gridworld", ["--size", "4", "--max-obstacles", "14", "--generalise", "3"], "generalise"),
@@ -89,6 +92,7 @@ BAD = [
     ("four_rooms", ["--loss", "mse"], "--loss"),
     ("four_rooms", ["--impl", "gpu"], "--impl"),
     ("four_rooms", ["--flat", "perhaps"], "--flat"),
+    ("four_rooms", ["--val-maps", "-3"], "--val-maps"),
     # vin_table1
     ("vin_table1", ["--sizes"], "--sizes"),
     ("vin_table1", ["--sizes", "12"], "--sizes"),
@@ -107,6 +111,8 @@ BAD = [
     ("vin_table1", ["--cnn-state-instances", "0"], "--cnn-state-instances"),
     ("vin_table1", ["--gen-max-obstacles", "700"], "--gen-max-obstacles"),
     ("vin_table1", ["--learning-rate", "inf"], "--learning-rate"),
+    ("vin_table1", ["--val-maps", "-1"], "--val-maps"),
+    ("vin_table1", ["--cache-dir", ""], "--cache-dir"),
 ]
 
 
@@ -126,7 +132,9 @@ def no_work(monkeypatch, tmp_path):
         pytest.fail("work started although the command line was bad")
 
     monkeypatch.setattr(data_io, "load_or_build", forbidden)
+    monkeypatch.setattr(data_io, "load_or_build_validation", forbidden)
     monkeypatch.setattr(hierarchy_data, "build", forbidden)
+    monkeypatch.setattr(hierarchy_data, "build_validation", forbidden)
     monkeypatch.setattr(vin_jax, "train_and_evaluate", forbidden)
     monkeypatch.setattr(plotting, "save", forbidden)
     monkeypatch.setattr(evaluate_run, "evaluate_run", forbidden)
@@ -202,6 +210,12 @@ def test_every_preset_still_parses(module, no_work):
         ("gridworld_options", ["--final-pairs", "0"], "final_pairs"),
         ("four_rooms", ["--meta-regret-weight", "0"], "meta_regret_weight"),
         ("vin_table1", ["--final-instances", "0"], "final_instances"),
+        ("gridworld", ["--val-maps", "0"], "val_maps"),
+        ("gridworld", ["--val-maps", "none"], "val_maps"),
+        ("four_rooms", ["--val-maps", "0"], "val_maps"),
+        ("vin_table1", ["--val-maps", "0"], "val_maps"),
+        ("gridworld_options", ["--val-maps", "0"], "val_maps"),
+        ("gridworld", ["--cache-dir", "none"], "cache_dir"),
     ],
 )
 def test_zero_means_none_for_the_all_or_off_fields(module, argv, field, no_work):
@@ -228,7 +242,7 @@ def test_good_command_lines_parse(no_work):
 @pytest.mark.parametrize(
     ("module", "shown"),
     [
-        ("gridworld", ["{no_agent,agent}", "{direct,linear,mlp}", "{label,optimal_set}"]),
+        ("gridworld", ["{no_agent,agent}", "{direct,linear,mlp}", "{label,optimal_set,"]),
         ("gridworld_options", ["{3x3,5x5,3x3_dilated}", "{reference,fast,auto}"]),
         ("four_rooms", ["{path,all,cells}", "{paths,cells}", "{moves,random}"]),
         ("vin_table1", ["{vin,cnn,reactive_cnn}", "{tiles,generator,blocks}", "{paths,dense}"]),

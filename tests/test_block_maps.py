@@ -211,12 +211,6 @@ def test_statistics_of_a_known_map():
 
 
 def test_defaults_match_the_original_28x28_test_maps():
-    path = od.file_path(28, "test")
-    if not path.is_file():
-        pytest.skip(
-            f"{path} is absent: the original VIN data (avivt/VIN data/) is not in the shared "
-            f"folder; set {od.ENV_VAR} to the folder holding gridworld_28_test.mat"
-        )
     ref = bm.obstacle_statistics(np.asarray(od.load_test(28).obstacles))
     gen = bm.obstacle_statistics(bm.generate_block_maps(jax.random.key(5), CFG, 500).obstacles)
     assert ref["ring_blocked"] and gen["ring_blocked"]

@@ -183,3 +183,120 @@ def test_resume_with_another_seed_is_refused_before_any_work(tmp_path, capsys):
     assert "--seed: 3, but" in capsys.readouterr().err
     cfg, _, resume = cli.parse_experiment(Seeded, presets, argv, name="x", description=None)
     assert resume and cfg.seed == 0
+
+
+# --- no empty folder left behind, a full disk (issue #19) ---------------------------------------
+
+
+def test_a_failed_run_removes_the_default_folder_it_created(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+
+    def main(argv=None):
+        _, out, _ = cli.parse_experiment(Toy, PRESETS, argv, name="toy", description=None)
+        (out / "variant" / "checkpoints").mkdir(parents=True)
+        raise ValueError("boom")
+
+    assert cli.entry_point(main)([]) == 1
+    assert "error: boom" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()  # runs/toy/quick and the folders above it
+
+
+def test_a_failed_run_keeps_the_folders_that_existed_before(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs" / "toy" / "quick" / "old").mkdir(parents=True)  # an earlier run's
+    (tmp_path / "runs" / "toy" / "quick" / "old" / "metrics.jsonl").write_text("{}\n")
+    (tmp_path / "runs" / "toy" / "quick" / "empty_before").mkdir()
+
+    def main(argv=None):
+        _, out, _ = cli.parse_experiment(Toy, PRESETS, argv, name="toy", description=None)
+        (out / "new" / "checkpoints").mkdir(parents=True)  # this run's, left empty
+        (out / "written").mkdir()
+        (out / "written" / "config.json").write_text("{}")
+        raise ValueError("boom")
+
+    assert cli.entry_point(main)(["--resume"]) == 1
+    quick = tmp_path / "runs" / "toy" / "quick"
+    assert (quick / "old" / "metrics.jsonl").is_file() and (quick / "empty_before").is_dir()
+    assert (quick / "written" / "config.json").is_file()
+    assert not (quick / "new").exists()
+
+
+def test_a_successful_run_keeps_its_empty_folders(tmp_path):
+    out = tmp_path / "run"
+
+    def main(argv=None):
+        (out / "v").mkdir(parents=True)
+        return 0
+
+    assert cli.entry_point(main)(["--out", str(out)]) == 0
+    assert (out / "v").is_dir()
+
+
+def _disk_full(path):
+    import errno
+    import os
+
+    return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+
+def test_a_full_disk_is_one_line_naming_the_file_and_what_to_do(tmp_path, capsys):
+    target = tmp_path / "run" / "v" / "metrics.jsonl"
+    main = _failing_main(_disk_full(target), tmp_path / "run" / "v")
+    assert main(["--out", str(tmp_path / "run")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0], err
+    assert err[0].startswith("error: no space left on the device writing ")
+    assert str(target) in err[0] and "free some space" in err[0] and "--resume" in err[0]
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_full_disk_behind_another_error_is_found(tmp_path, capsys):
+    def main(argv=None):
+        try:
+            raise _disk_full(tmp_path / "ckpt" / "1")
+        except OSError as e:
+            raise RuntimeError("checkpoint save failed") from e
+
+    assert cli.entry_point(main)([]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert str(tmp_path / "ckpt" / "1") in line and "--resume" in line
+    assert cli.entry_point(main, resumable=False)([]) == 1  # e.g. evaluate_run: no --resume
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "--resume" not in line and "run the same command again" in line
+
+
+def test_a_full_disk_with_debug_shows_the_traceback(tmp_path):
+    main = _failing_main(_disk_full(tmp_path / "x"))
+    with pytest.raises(OSError, match="No space left"):
+        main(["--debug"])
+
+
+def test_an_experiment_that_runs_out_of_space_writing_its_cache(tmp_path, monkeypatch, capsys):
+    """The real entry point: the dataset cache's write fails (ENOSPC) after the run created its
+    default output folder: one line naming the cache file, and no empty folder left."""
+    import logging
+
+    from experiments import gridworld
+    from vin_jax.data import io as data_io
+
+    loggers = [logging.getLogger(), *map(logging.getLogger, cli.LOGGERS)]
+    saved = [(lg, lg.handlers[:], lg.level) for lg in loggers]  # main configures logging
+    monkeypatch.chdir(tmp_path)
+    written = []
+
+    def full(path, *args, **kwargs):
+        written.append(path)
+        raise _disk_full(path)
+
+    monkeypatch.setattr(data_io, "save_dataset", full)
+    argv = ["--preset", "tiny", "--cache-dir", str(tmp_path / "cache"), "--quiet"]
+    try:
+        assert cli.entry_point(gridworld.main)(argv) == 1
+    finally:
+        for lg, handlers, level in saved:
+            lg.handlers[:] = handlers
+            lg.setLevel(level)
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert written and str(written[0]) in line and str(tmp_path / "cache") in line
+    assert "free some space" in line and "--resume" in line
+    assert not (tmp_path / "runs").exists()  # runs/gridworld/tiny, created by run(), is gone

@@ -9,13 +9,12 @@ import zipfile
 import jax
 import numpy as np
 import pytest
+from dataset_helpers import check_dataset
 
 from vin_jax.data import datasets
 from vin_jax.data import io as dataset_io
 from vin_jax.data.datasets import DatasetConfig
-from vin_jax.domains.bfs import UNREACHABLE, numpy_bfs
 from vin_jax.domains.gridworld import GridWorldConfig
-from vin_jax.domains.moves import MOVES
 
 GRID = GridWorldConfig(height=7, width=9, max_obstacles=20, corner_cutting=False)
 CONFIG = DatasetConfig(grid=GRID, num_maps=30, pairs_per_map=4, seed=3)
@@ -26,52 +25,9 @@ def splits():
     return datasets.build_train_test(CONFIG, num_test_maps=20, chunk_maps=16)
 
 
-def _free(obstacles, r, c):
-    h, w = obstacles.shape
-    return 0 <= r < h and 0 <= c < w and not obstacles[r, c]
-
-
-def _brute_optimal(obstacles, dist, r, c, corner_cutting):
-    """The optimal move set at (r, c) from first principles (independent of vin_jax.domains.moves)."""
-    out = np.zeros(8, bool)
-    for a, (dr, dc) in enumerate(MOVES.tolist()):
-        nr, nc = r + dr, c + dc
-        if not (_free(obstacles, r, c) and _free(obstacles, nr, nc)):
-            continue
-        if not corner_cutting and dr and dc:
-            if not (_free(obstacles, r + dr, c) and _free(obstacles, r, c + dc)):
-                continue
-        out[a] = dist[nr, nc] == dist[r, c] - 1
-    return out
-
-
 def _check_dataset(ds, config):
-    n, m = config.num_maps, config.pairs_per_map
-    assert ds.obstacles.shape == (n, config.grid.height, config.grid.width)
-    assert ds.num_pairs == n * m
-    np.testing.assert_array_equal(ds.pair_map, np.repeat(np.arange(n), m))
-    assert ds.num_samples == int(ds.length.sum())
-    offsets = np.concatenate([[0], np.cumsum(ds.length)])
-    for p in range(ds.num_pairs):
-        obstacles = ds.obstacles[ds.pair_map[p]]
-        start, goal = tuple(ds.start[p]), tuple(ds.goal[p])
-        assert start != goal and not obstacles[start] and not obstacles[goal]
-        dist = numpy_bfs(obstacles, goal, config.grid.corner_cutting)
-        assert ds.length[p] == dist[start] < UNREACHABLE
-        rows = slice(offsets[p], offsets[p + 1])
-        assert np.all(ds.sample_pair[rows] == p)
-        pos = ds.position[rows]
-        assert tuple(pos[0]) == start
-        np.testing.assert_array_equal(ds.distance[rows], dist[pos[:, 0], pos[:, 1]])
-        np.testing.assert_array_equal(ds.distance[rows], ds.length[p] - np.arange(len(pos)))
-        for t, (r, c) in enumerate(pos.tolist()):
-            opt = _brute_optimal(obstacles, dist, r, c, config.grid.corner_cutting)
-            np.testing.assert_array_equal(ds.optimal[offsets[p] + t], opt)
-            label = ds.label[offsets[p] + t]
-            assert label == np.flatnonzero(opt)[0]
-            nxt = (r + MOVES[label][0], c + MOVES[label][1])
-            expect = goal if t == len(pos) - 1 else tuple(pos[t + 1])
-            assert nxt == expect
+    shape = (config.grid.height, config.grid.width)
+    check_dataset(ds, config.num_maps, config.pairs_per_map, shape, config.grid.corner_cutting)
 
 
 def test_every_sample_is_on_an_optimal_path(splits):

@@ -20,6 +20,7 @@ import pytest
 
 import vin_jax
 from experiments import (
+    beyond_horizon,
     cli,
     evaluate_run,
     four_rooms,
@@ -29,16 +30,8 @@ from experiments import (
     vin_table1,
 )
 from vin_jax import models
-from vin_jax.data import original as od
 
-
-@pytest.fixture(scope="module", autouse=True)
-def _fast_compiles():
-    """XLA without most optimisations: these runs are compile-bound (seconds, not minutes)."""
-    before = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    yield
-    jax.config.update("jax_disable_most_optimizations", before)
+pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 
 @pytest.fixture(autouse=True)
@@ -104,9 +97,12 @@ def test_gridworld_writes_results_summary_and_pictures(gridworld_run):
     _metadata(results, "gridworld")
     assert results["experiment"] == json.loads(json.dumps(dataclasses.asdict(exp)))
     assert results["data"]["test"]["pairs"] == exp.test_maps * exp.pairs
+    assert results["data"]["validation"]["maps"] == exp.val_maps  # the curves' split
+    assert results["curves_split"] == "validation"
     assert set(results["variants"]) == set(exp.variants) == {"cnn", "vin8"}
     for name, v in results["variants"].items():
         _check_final(v["final"])
+        assert json.loads((out / name / "config.json").read_text())["curves_split"] == "validation"
         epochs = exp.cnn_epochs if name == "cnn" else exp.epochs
         assert v["epochs"] == epochs and len(v["curve_strict"]) == epochs
         assert all(_unit(x) for x in v["curve_strict"])
@@ -242,6 +238,32 @@ def test_gridworld_options_trains_the_variants_and_the_k_sweep(tmp_path, monkeyp
 # --- experiments.four_rooms --------------------------------------------------------------------
 
 
+def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert beyond_horizon.main(["--preset", "tiny", "--out", "out"]) == 0
+    out = tmp_path / "out"
+    exp = beyond_horizon.PRESETS["tiny"]
+    results = json.loads((out / "results.json").read_text())
+    _metadata(results, "beyond_horizon")
+    assert set(results["planners"]) == set(exp.planners)
+    names = {f"random_{s}" for s in exp.test_sizes}
+    names |= {f"{f}_{exp.family_test_size}" for f in exp.test_families}
+    assert set(results["data"]["tests"]) == names
+    for name, row in results["planners"].items():
+        assert set(row["tests"]) == names
+        for t in row["tests"].values():
+            assert t["pairs"] == exp.test_maps and _unit(t["strict_success"])
+            assert sum(b["pairs"] for b in t["strict_by_length"].values()) == t["pairs"]
+        assert len(row["curves"]["strict_success"]) == exp.epochs
+        assert "| BFS distance |" in row["horizon"]["table"]
+        _run_folder(out / name, exp.epochs)
+        assert json.loads((out / name / "config.json").read_text())["curves_split"] == (
+            "validation"
+        )
+        assert mpimg.imread(out / f"horizon_{name}.png").ndim == 3
+    assert "| mvprop | random_12 |" in (out / "summary.md").read_text()
+
+
 def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert four_rooms.main(["--preset", "tiny", "--out", "out"]) == 0
@@ -263,6 +285,17 @@ def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
     assert results["flat"]["k"] == vin_jax.models.vin.default_k(exp.size, exp.size)
     assert set(results["train_seconds"]) == {"sub", "meta", "flat"}
     assert len(results["curves"]["flat_loss"]) == exp.flat_epochs
+    # The per-epoch curves of the three models: on the validation layouts, not the test pairs.
+    assert results["curves_split"] == "validation"
+    assert results["data"]["validation_pairs"] == exp.val_maps * exp.pairs
+    assert len(results["curves"]["flat_strict_success"]) == exp.flat_epochs
+    assert len(results["curves"]["sub_success"]) == exp.sub_epochs
+    assert len(results["curves"]["meta_optimal_accuracy"]) == exp.meta_epochs
+    for key in ("flat_strict_success", "sub_success", "meta_optimal_accuracy"):
+        assert all(_unit(x) for x in results["curves"][key]), key
+    for name in ("sub", "meta", "flat"):
+        config = json.loads((out / name / "config.json").read_text())
+        assert config["curves_split"] == "validation", name
     for name, epochs in (
         ("sub", exp.sub_epochs),
         ("meta", exp.meta_epochs),
@@ -278,10 +311,10 @@ def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
 # --- experiments.vin_table1 --------------------------------------------------------------------
 
 
-def test_vin_table1_scores_the_three_models_on_the_original_8x8_data(tmp_path, monkeypatch):
-    for name in ("gridworld_8.mat", "gridworld_8_test.mat"):
-        if not od.file_path(8, "train" if name == "gridworld_8.mat" else "test").is_file():
-            pytest.skip(f"the original VIN data ({name}) is absent; set {od.ENV_VAR}")
+def test_vin_table1_scores_the_three_models_on_the_original_8x8_data(
+    tmp_path, monkeypatch, train8
+):
+    # train8: a training file in the original format (conftest), so no external data is needed.
     monkeypatch.chdir(tmp_path)
     assert vin_table1.main(["--preset", "tiny", "--out", "out"]) == 0
     out = tmp_path / "out"
@@ -297,6 +330,9 @@ def test_vin_table1_scores_the_three_models_on_the_original_8x8_data(tmp_path, m
             vin_table1.PAPER_SUCCESS[row["model"]][0] / 100
         )
         assert len(row["curve"]) == 1 and _unit(row["curve"][0]["success"])
+        assert row["curves_split"] == "validation"  # held-out training layouts
+        assert row["train_data"]["validation"]["maps"] == vin_table1.PRESETS["tiny"].val_maps
+        assert json.loads((out / name / "config.json").read_text())["curves_split"] == "validation"
         _run_folder(out / name, 1)
     assert results["runs"]["vin8"]["k"] == 10 and results["runs"]["reactive_cnn8"]["k"] is None
     assert results["runs"]["cnn8"]["final"]["state_instances"] == 20  # the CNN's state subset

@@ -19,35 +19,72 @@ from vin_jax.data.datasets import FIELDS, Dataset
 from vin_jax.domains import bfs
 from vin_jax.domains.moves import MOVES, step
 
-DATA = od.resolve_data_dir()
 SQRT2_COST = np.where(np.abs(MOVES).sum(1) == 2, np.sqrt(2), 1.0)
 
 
 @functools.cache
-def _train(n: int) -> Dataset:
-    _need_data(f"gridworld_{n}.mat")
-    return od.load_train(n)
-
-
-@functools.cache
 def _test(n: int) -> od.TestSet:
-    _need_data(f"gridworld_{n}_test.mat")
-    return od.load_test(n)
+    return od.load_test(n, data_dir=od.PACKAGE_DATA_DIR)  # the copies shipped with the package
 
 
 _step = jax.jit(jax.vmap(step))
 
 
-def _need_data(name: str) -> Path:
-    path = DATA / name
-    if not path.is_file():
-        pytest.skip(f"{path} absent: set {od.ENV_VAR} to the folder of the original VIN .mat files")
-    return path
+def _demos(ts: od.TestSet) -> list[np.ndarray]:
+    """The demonstrated paths of a test set: int[L + 1, 2] 0-based cells each, the goal last."""
+    path, length = np.asarray(ts.demo_path), np.asarray(ts.demo_length)
+    return [path[i, : length[i] + 1] for i in range(len(length))]
+
+
+def _derived_train_file(path: Path, ts: od.TestSet) -> Path:
+    """A training file in the original format made of the shipped test demonstrations (the
+    original expert's paths: the same conventions and label statistics as the training files).
+
+    Instance ``i`` gives, by ``i % 7``: 0: its map and path, then the path from its second cell
+    (the test problem itself); 1: its map and the path reversed, then that from its second cell
+    (the map, another goal); 2: its map and the path from its second cell (map and goal, another
+    start; a one-move path is reversed instead); 3-6: the transposed map and path, then that from
+    its second cell (mostly not test maps). The first two pairs recur at the end (a map recurring
+    after others), as maps recur in the original files."""
+    maps, paths = [], []
+
+    def add(m, p, suffix=True):
+        maps.append(m)
+        paths.append(p)
+        if suffix and len(p) > 2:
+            maps.append(m)
+            paths.append(p[1:])
+
+    for i, (m, p) in enumerate(zip(np.asarray(ts.obstacles), _demos(ts), strict=True)):
+        k = i % 7
+        if k == 0:
+            add(m, p)
+        elif k == 1:
+            add(m, p[::-1])
+        elif k == 2:
+            add(m, p[1:] if len(p) > 2 else p[::-1], suffix=False)
+        else:
+            add(m.T, p[:, ::-1])
+    return od.write_train(path, np.stack(maps + maps[:2]), paths + paths[:2])
+
+
+@pytest.fixture(scope="module")
+def train_dir(tmp_path_factory) -> Path:
+    """A folder holding ``gridworld_{8,16}.mat`` built by :func:`_derived_train_file`."""
+    folder = tmp_path_factory.mktemp("vin_original_train")
+    for n in (8, 16):
+        _derived_train_file(folder / f"gridworld_{n}.mat", _test(n))
+    return folder
+
+
+@functools.cache
+def _train(folder: Path, n: int) -> Dataset:
+    return od.load_train(n, data_dir=folder)
 
 
 @pytest.fixture(scope="module", params=[8, 16])
-def train(request):
-    return request.param, _train(request.param)
+def train(request, train_dir):
+    return request.param, _train(train_dir, request.param)
 
 
 @pytest.fixture(scope="module", params=[8, 16, 28])
@@ -176,6 +213,37 @@ def test_hand_built_test_file_is_fortran_order_and_one_based(tmp_path):
     np.testing.assert_array_equal(ts.bfs_length, [2, 1])
 
 
+def test_write_train_is_what_load_train_reads(tmp_path):
+    """write_train gives the hand-built file's dataset (file order, labels from the moves)."""
+    cells = [
+        (FREE, [(1, 1), (2, 2), (3, 3)]),
+        (FREE_B, [(3, 1), (3, 2), (3, 3)]),
+        (FREE, [(1, 1), (1, 2), (2, 3), (3, 3)]),
+    ]
+
+    def rows(p):  # ((row, col), label) of each state: the label is the move to the next cell
+        moves = MOVES.tolist()
+        return [
+            (c, moves.index([d[0] - c[0], d[1] - c[1]])) for c, d in zip(p[:-1], p[1:], strict=True)
+        ]
+
+    _write_train(tmp_path / "a.mat", [(free, p[-1], rows(p)) for free, p in cells])
+    od.write_train(tmp_path / "b.mat", np.stack([f == 0 for f, _ in cells]), [p for _, p in cells])
+    a, b = od.load_train(tmp_path / "a.mat"), od.load_train(tmp_path / "b.mat")
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert not list(tmp_path.glob(".*.tmp"))  # written atomically
+    with pytest.raises(ValueError, match=r"paths\[0\]: a step is not one of the 8 moves"):
+        od.write_train(tmp_path / "c.mat", (FREE == 0)[None], [[(1, 1), (3, 3)]])
+    with pytest.raises(ValueError, match=r"paths\[0\]: .* a cell is blocked"):
+        od.write_train(tmp_path / "c.mat", (FREE == 0)[None], [[(1, 2), (1, 3)]])
+    with pytest.raises(ValueError, match=r"paths\[0\]: expected \[L \+ 1 >= 2, 2\]"):
+        od.write_train(tmp_path / "c.mat", (FREE == 0)[None], [[(1, 1)]])
+    with pytest.raises(ValueError, match="one per map"):
+        od.write_train(tmp_path / "c.mat", (FREE == 0)[None], [[(1, 1), (2, 2)]] * 2)
+    assert not (tmp_path / "c.mat").exists()
+
+
 def test_bfs_compiles_once_per_grid_size(tmp_path):
     _write_test(tmp_path / "a.mat", [[(2, 2), (3, 3)]])
     _write_test(tmp_path / "b.mat", [[(2, 2), (3, 3)], [(4, 4), (3, 3)], [(4, 2), (3, 3)]])
@@ -193,7 +261,7 @@ def test_non_optimal_labels_counts_labels_outside_optimal():
     assert od.non_optimal_labels(ds) == 1
 
 
-# ---------------------------------------------------------------- the shipped training files
+# ------------------------------------------- training files (of the shipped test demonstrations)
 
 
 def test_train_shapes_and_dtypes(train):
@@ -215,8 +283,8 @@ def test_train_shapes_and_dtypes(train):
     assert (od.bfs_length(ds) <= np.asarray(ds.length)).all()
 
 
-def test_train_passes_the_dataset_io_checks(tmp_path):
-    ds = _train(8)
+def test_train_passes_the_dataset_io_checks(tmp_path, train_dir):
+    ds = _train(train_dir, 8)
     dataset_io.save_dataset(tmp_path / "d.npz", ds)
     back = dataset_io.load_dataset(tmp_path / "d.npz")
     for name in FIELDS:
@@ -230,11 +298,11 @@ def _pack(rows01: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(bits).view(np.uint64).T
 
 
-def test_train_matches_the_raw_file(train):
+def test_train_matches_the_raw_file(train, train_dir):
     """The loader against a direct read (C order, 0-based, 1 = free, goal = the 10 in value_data):
     the same multiset of (map, goal, state, label) rows (the loader sorts pairs by map)."""
     n, ds = train
-    raw = scipy.io.loadmat(DATA / f"gridworld_{n}.mat")
+    raw = scipy.io.loadmat(train_dir / f"gridworld_{n}.mat")
     raw_rows = np.stack(
         [
             *_pack(raw["im_data"]),
@@ -364,7 +432,7 @@ def test_demonstrations_are_legal_paths_to_the_goal(test_set):
 def test_test_set_matches_the_raw_file_and_bfs(test_set):
     """Against a direct read (Fortran order, 1-based) and the deque BFS on a subsample."""
     n, ts = test_set
-    raw = scipy.io.loadmat(DATA / f"gridworld_{n}_test.mat")
+    raw = scipy.io.loadmat(od.PACKAGE_DATA_DIR / f"gridworld_{n}_test.mat")
     for i in _rows(1000, 20, seed=3):
         im = raw["all_im_data"][i].reshape(n, n, order="F")
         np.testing.assert_array_equal(ts.obstacles[i], im == 0)
@@ -384,11 +452,11 @@ def test_first_8x8_instance_regression():
     assert int(ts.demo_length[0]) == 5
 
 
-def test_overlap_8x8_against_raw_files():
-    ds, ts = _train(8), _test(8)
+def test_overlap_8x8_against_raw_files(train_dir):
+    ds, ts = _train(train_dir, 8), _test(8)
     got = od.overlap(ds, ts)
-    tr = scipy.io.loadmat(DATA / "gridworld_8.mat")
-    te = scipy.io.loadmat(DATA / "gridworld_8_test.mat")
+    tr = scipy.io.loadmat(train_dir / "gridworld_8.mat")
+    te = scipy.io.loadmat(od.PACKAGE_DATA_DIR / "gridworld_8_test.mat")
     test_maps = [m.reshape(8, 8, order="F").reshape(-1) for m in te["all_im_data"]]
     train_maps = {m.tobytes() for m in tr["im_data"]}
     train_map_goal = {
@@ -403,7 +471,12 @@ def test_overlap_8x8_against_raw_files():
         m.tobytes() + g.tobytes() in train_map_goal
         for m, g in zip(test_maps, test_goal, strict=True)
     )
-    assert 250 <= got.maps <= 310  # README: about 28%
+    # By construction (_derived_train_file): instances 0, 1, 2 mod 7 keep their map, 0 and 2 (of
+    # more than one move) their goal, 0 its start too (and test maps recur: 813 distinct of 1000).
+    k, multi = np.arange(1000) % 7, np.asarray(ts.demo_length) > 1
+    assert got.maps >= (k < 3).sum()
+    assert got.map_goal >= ((k == 0) | ((k == 2) & multi)).sum()
+    assert got.map_start_goal >= (k == 0).sum()
     # The same problem: some training pair has this map, start and goal.
     starts, goals, pmaps = (np.asarray(x) for x in (ds.start, ds.goal, ds.pair_map))
     map_index = {m.tobytes(): k for k, m in enumerate(np.asarray(ds.obstacles))}
@@ -415,7 +488,7 @@ def test_overlap_8x8_against_raw_files():
         hit &= (starts == np.asarray(ts.start[i])).all(1) & (goals == np.asarray(ts.goal[i])).all(1)
         same += bool(hit.any())
     assert got.map_start_goal == same
-    assert 0 < got.map_start_goal <= got.map_goal <= got.maps
+    assert 0 < got.map_start_goal < got.map_goal < got.maps
 
 
 # ---------------------------------------------------------------- bad input
@@ -423,17 +496,33 @@ def test_overlap_8x8_against_raw_files():
 
 def test_data_dir_resolution(monkeypatch, tmp_path):
     repo = Path(od.__file__).resolve().parents[2]
-    assert od.DEFAULT_DATA_DIR == repo.parent / "shared" / "data" / "vin_tamar"
+    assert (
+        od.SHARED_DATA_DIR == od.DEFAULT_DATA_DIR == repo.parent / "shared" / "data" / "vin_tamar"
+    )
+    assert od.PACKAGE_DATA_DIR == repo / "vin_jax" / "data" / "vin_original"
     monkeypatch.delenv(od.ENV_VAR, raising=False)
-    assert od.resolve_data_dir() == od.DEFAULT_DATA_DIR
+    assert od.resolve_data_dir() == od.SHARED_DATA_DIR
     monkeypatch.setenv(od.ENV_VAR, str(tmp_path))
     assert od.resolve_data_dir() == tmp_path
-    assert od.file_path(8, "test") == tmp_path / "gridworld_8_test.mat"
     assert od.resolve_data_dir("/x") == Path("/x")
-    with pytest.raises(FileNotFoundError, match=rf"gridworld_8\.mat.*{od.ENV_VAR}"):
-        od.load_train(8)
-    with pytest.raises(FileNotFoundError, match="looked there"):
+    # Test files: the env folder if it holds the file, else the shipped copy.
+    assert od.file_path(8, "test") == od.PACKAGE_DATA_DIR / "gridworld_8_test.mat"
+    assert od.load_test(8).num_instances == 1000
+    _write_test(tmp_path / "gridworld_8_test.mat", [[(2, 2), (3, 3)]])
+    assert od.file_path(8, "test") == tmp_path / "gridworld_8_test.mat"
+    with pytest.raises(ValueError, match="expected 8x8"):  # it is the one read
+        od.load_test(8)
+    # An explicit data_dir is the only folder looked in, and nothing is downloaded.
+    empty = tmp_path / "empty"
+    with pytest.raises(
+        FileNotFoundError, match=r"gridworld_8\.mat: not found in .*empty \(data_dir was given"
+    ):
+        od.load_train(8, data_dir=empty)
+    assert od.file_path(16, "train", empty) == empty / "gridworld_16.mat"
+    with pytest.raises(FileNotFoundError, match="no such file"):
         od.load_test(tmp_path / "nope.mat")
+    with pytest.raises(ValueError, match="split"):
+        od.file_path(8, "valid")
 
 
 @pytest.mark.parametrize("arg", [8.0, True, None, [8]])
@@ -444,7 +533,7 @@ def test_bad_path_or_size(arg):
 
 @pytest.mark.parametrize("fraction", [0.0, 0.05, 0.5, 0.99])
 def test_truncated_file(tmp_path, fraction):
-    src = _need_data("gridworld_8_test.mat").read_bytes()
+    src = (od.PACKAGE_DATA_DIR / "gridworld_8_test.mat").read_bytes()
     bad = tmp_path / "cut.mat"
     bad.write_bytes(src[: int(len(src) * fraction)])
     with pytest.raises(ValueError, match="truncated"):

@@ -63,3 +63,8 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
     obstacles, goal, start = export_pretrained.heldout_pairs(data, 500, seed)
     figure = export_pretrained.measure(planner, obstacles, goal, start)
     assert figure["strict_success"] >= stated - 0.015, (name, figure, stated)
+    if planner.options:  # it plans with its options as it did when measured
+        want = meta["heldout"]["decisions_per_step"]
+        assert abs(figure["decisions_per_step"] - want) <= 0.1 * want, (name, figure, want)
+    else:
+        assert figure["decisions_per_step"] == 1.0

@@ -20,21 +20,10 @@ from vin_jax.domains import bfs, gridworld
 from vin_jax.domains.gridworld import GridWorldConfig
 from vin_jax.domains.moves import MOVES
 
-DATA = od.resolve_data_dir()
-
-
-def _need(name: str) -> None:
-    if not (DATA / name).is_file():
-        pytest.skip(
-            f"{DATA / name} is absent: the original VIN data (avivt/VIN data/) is not in the shared "
-            f"folder; set {od.ENV_VAR} to the folder holding gridworld_*.mat"
-        )
-
 
 @functools.cache
 def _test(n: int) -> od.TestSet:
-    _need(f"gridworld_{n}_test.mat")
-    return od.load_test(n)
+    return od.load_test(n)  # the copies shipped with the package
 
 
 class _Out:
@@ -263,9 +252,9 @@ def test_tiled_maps_are_crops_of_the_sources():
         lib.tiled_maps(sources, 2, 40, seed=0)
 
 
-def test_group_by_goal_keeps_the_samples():
-    _need("gridworld_8.mat")
+def test_group_by_goal_keeps_the_samples(train8):
     ds = od.load_train(8)
+    assert od.file_path(8) == train8
     g = lib.group_by_goal(ds)
     key = lambda d: np.sort(  # noqa: E731
         np.c_[
@@ -313,12 +302,10 @@ def test_bad_flags_are_usage_errors(capsys):
         assert message in capsys.readouterr().err
 
 
-def test_reactive_cnn_row_end_to_end(tmp_path):
-    """The VIN paper's CNN trains on the 8x8 file and gets a row: its metrics are the rollouts'
-    (a perfect score is impossible after 1 epoch of 400 states, a zero one unlikely), its
-    summary line has no K and compares with the paper's CNN column."""
-    _need("gridworld_8.mat")
-    _test(8)
+def test_reactive_cnn_row_end_to_end(tmp_path, train8):
+    """The VIN paper's CNN trains on an 8x8 training file and gets a row: its metrics are the
+    rollouts' (a perfect score is impossible after 1 epoch of 400 states, a zero one unlikely),
+    its summary line has no K and compares with the paper's CNN column."""
     exp = dataclasses.replace(
         t1.PRESETS["quick"], sizes=(8,), models=("reactive_cnn",), reactive_epochs=(1, 1, 1),
         reactive_max_samples=(400, 400, 400), eval_pairs=20,

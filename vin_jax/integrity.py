@@ -36,10 +36,12 @@ def tree_digest(tree: Any) -> str:
 def atomic_open(path: str | os.PathLike, mode: str = "w") -> Iterator[IO]:
     """Open a temporary file beside ``path`` (``.NAME.*.tmp``) for writing; on a clean exit it
     is flushed, synced and renamed onto ``path``, so a reader never sees half a file. An
-    exception removes it; a killed process leaves it for :func:`remove_stale_temporaries`."""
+    exception removes it; a killed process leaves it for :func:`remove_stale_temporaries`.
+    The file gets the permissions of a plain ``open`` (0666 less the umask), not mkstemp's 0600."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, mode) as f:
             yield f
             f.flush()
@@ -48,6 +50,12 @@ def atomic_open(path: str | os.PathLike, mode: str = "w") -> Iterator[IO]:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def remove_stale_temporaries(path: str | os.PathLike, older_than: float = 600.0) -> None:

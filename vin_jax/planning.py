@@ -45,7 +45,7 @@ class Planner:
     metadata: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
-        if not isinstance(self.model_config, tuple(models.MODELS.values())):
+        if not isinstance(self.model_config, tuple(cls for cls, _ in models.MODELS.values())):
             raise ValueError(
                 f"model_config: expected one of {sorted(models.MODELS)}, "
                 f"got {type(self.model_config).__name__}"

@@ -75,6 +75,7 @@ def train_and_evaluate(
     final_pairs: np.ndarray | None = None,
     extra_config: dict | None = None,
     progress: bool = True,
+    validation_ds: Dataset | None = None,
 ) -> RunResult:
     """Train ``model_config``'s planner on ``train_ds``, then score it on ``test_ds``.
 
@@ -83,20 +84,23 @@ def train_and_evaluate(
     epoch on ``train_config.eval_pairs`` test pairs; ``final_evaluate_fn`` (default: the same)
     scores the final parameters on ``final_pairs`` (default: every test pair). Both take
     ``(params, model_config, test_ds, corner_cutting, pairs)``. With ``run_dir`` the training loop
-    writes its config, metrics and checkpoints there (``resume`` continues from the latest)."""
+    writes its config, metrics and checkpoints there (``resume`` continues from the latest).
+    With ``validation_ds`` the per-epoch curves are measured on it instead (config.json records
+    ``"curves_split"``), so the test split is read once, by the final evaluation."""
     evaluate_fn = evaluate_fn or evaluation.evaluate
     final_evaluate_fn = final_evaluate_fn or evaluate_fn
     t0 = time.perf_counter()
+    curves_split = "test" if validation_ds is None else "validation"
     res = training.train(
         model_config,
         train_config,
         train_ds,
-        test_ds,
+        test_ds if validation_ds is None else validation_ds,
         run_dir=run_dir,
         resume=resume,
         corner_cutting=corner_cutting,
         progress=progress,
-        extra_config=extra_config,
+        extra_config={**(extra_config or {}), "curves_split": curves_split},
         evaluate_fn=evaluate_fn,
     )
     train_s = time.perf_counter() - t0
@@ -148,11 +152,13 @@ def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
     """The parameters and configs of a run folder written by :func:`vin_jax.training.train`.
 
     Reads ``config.json`` and the checkpoint of ``epoch`` (default: the latest) under
-    ``run_dir/checkpoints``. The checkpoint holds the training state's leaves in order
-    (parameters first); the parameters' tree structure comes from initialising the model config,
-    their values and shapes from the checkpoint. Raises FileNotFoundError for a folder that is
-    not a run and ValueError for a run without a checkpoint. Reads only; the checkpoint is
-    verified by its checksum (a corrupt latest one falls back to the newest good one)."""
+    ``run_dir/checkpoints``: the checkpoint's ``params`` arrays, by name, in the tree structure of
+    the model config's parameters (no optimizer is built). A checkpoint written by an older
+    vin_jax (positional keys) is read by the order of its arrays (parameters first), with a
+    warning. Raises FileNotFoundError for a folder that is not a run and ValueError for a run
+    without a usable checkpoint or whose parameters are not the model config's. Reads only:
+    nothing under ``run_dir`` is written or changed; the checkpoint is verified by its checksum
+    (a corrupt latest one falls back to the newest good one)."""
     run_dir = Path(run_dir)
     cfg_path, ckpt_dir = run_dir / "config.json", run_dir / "checkpoints"
     if not cfg_path.is_file():
@@ -160,15 +166,38 @@ def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
     config = read_json(cfg_path, "run config")
     model_config = models.config_from_dict(config["model"])
     train_config = training.TrainConfig(**config["train"])
-    structure = jax.tree.structure(
-        jax.eval_shape(lambda: models.init(jax.random.key(0), model_config, _grid_shape(config)))
-    )
+    abstract = jax.eval_shape(
+        lambda: models.init(jax.random.key(0), model_config, _grid_shape(config))
+    )  # only the tree structure is used: the shapes come from the checkpoint
     if not ckpt_dir.is_dir():
         raise ValueError(f"run_dir: {run_dir} has no checkpoints folder")
-    tree, epoch = checkpoints.restore_verified(ckpt_dir, epoch=epoch)
-    leaves = [np.asarray(tree[k]) for k in sorted(tree)]
-    params = jax.tree.unflatten(structure, leaves[: structure.num_leaves])
-    return RestoredRun(params, model_config, train_config, config, int(epoch))
+    saved = checkpoints.restore_verified(ckpt_dir, epoch=epoch)
+    where = ckpt_dir.absolute() / str(saved.epoch)
+    if saved.format == checkpoints.LEGACY:
+        log.warning(
+            "checkpoint %s: written by an older vin_jax with positional keys; its parameters "
+            "are read by the order of its arrays",
+            where,
+        )
+        structure = jax.tree.structure(abstract)
+        leaves = [np.asarray(saved.tree[k]) for k in sorted(saved.tree)]
+        if len(leaves) < structure.num_leaves:
+            raise checkpoints.CheckpointError(
+                f"checkpoint: {where} was written by an older vin_jax with positional keys and "
+                f"holds {len(leaves)} arrays, fewer than the model's {structure.num_leaves} "
+                f"parameters; read it with the vin_jax version that wrote it, or train again"
+            )
+        params = jax.tree.unflatten(structure, leaves[: structure.num_leaves])
+    else:
+        try:
+            params = checkpoints.from_named_tree(abstract, saved.tree.get("params", {}))
+        except checkpoints.CheckpointError as e:
+            raise checkpoints.CheckpointError(
+                f"checkpoint: {where}: its parameters do not fit the run's model config "
+                f"({str(e).removeprefix('checkpoint: ')})"
+            ) from None
+        params = jax.tree.map(np.asarray, params)
+    return RestoredRun(params, model_config, train_config, config, int(saved.epoch))
 
 
 __all__ = ["RestoredRun", "RunResult", "pair_subset", "restore_run", "train_and_evaluate"]

@@ -31,7 +31,7 @@ import dataclasses
 import functools
 import logging
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import NamedTuple
 
 import jax
@@ -336,6 +336,28 @@ def build_train_test(
     return Splits(train.dataset, test.dataset, train.dropped, test.dropped)
 
 
+def build_validation(
+    config: DatasetConfig,
+    num_maps: int,
+    exclude: Iterable[bytes],
+    *,
+    chunk_maps: int = 500,
+    progress: bool = False,
+) -> Dataset:
+    """The validation split of ``config``: ``num_maps`` layouts drawn like the others (from
+    ``config.seed``, a stream of its own), none equal to a layout in ``exclude`` (the training and
+    test layouts' :func:`layout_key`), used to choose settings and epochs so that the test split
+    is read once per final model."""
+    if not isinstance(config, DatasetConfig):
+        raise ValueError(f"config: expected a DatasetConfig, got {type(config).__name__}")
+    val_cfg = held_out_config(config, num_maps)
+    key = jax.random.fold_in(jax.random.key(config.seed), 2)
+    built = _build_checked(key, val_cfg, exclude, True, chunk_maps, progress, "validation")
+    if progress:
+        log.info("validation: dropped %d duplicate layouts", built.dropped)
+    return built.dataset
+
+
 # ---------------------------------------------------------------------------------------------
 # Views.
 
@@ -396,6 +418,35 @@ def subsample_pairs(ds: Dataset, n: int | None, seed: int) -> Dataset:
     return select_pairs(ds, keep)
 
 
+def concatenate(parts: Sequence[Dataset]) -> Dataset:
+    """One dataset of the maps and pairs of ``parts`` in order (same grid size; NumPy arrays)."""
+    parts = list(parts)
+    if not parts or not all(isinstance(p, Dataset) for p in parts):
+        raise ValueError("parts: expected one or more vin_jax.data.datasets.Dataset")
+    shapes = {tuple(np.asarray(p.obstacles).shape[1:]) for p in parts}
+    if len(shapes) != 1:
+        raise ValueError(f"parts: expected maps of one size, got {sorted(shapes)}")
+    map_offset = np.cumsum([0] + [p.num_maps for p in parts[:-1]])
+    pair_offset = np.cumsum([0] + [p.num_pairs for p in parts[:-1]])
+    cat = lambda name: np.concatenate([np.asarray(getattr(p, name)) for p in parts])  # noqa: E731
+    return Dataset(
+        obstacles=cat("obstacles"),
+        pair_map=np.concatenate(
+            [np.asarray(p.pair_map) + o for p, o in zip(parts, map_offset, strict=True)]
+        ).astype(np.int32),
+        start=cat("start"),
+        goal=cat("goal"),
+        length=cat("length"),
+        sample_pair=np.concatenate(
+            [np.asarray(p.sample_pair) + o for p, o in zip(parts, pair_offset, strict=True)]
+        ).astype(np.int32),
+        position=cat("position"),
+        label=cat("label"),
+        optimal=cat("optimal"),
+        distance=cat("distance"),
+    )
+
+
 def to_jax(ds: Dataset) -> Dataset:
     """The same dataset with every field a jax.Array (on the default device)."""
     return jax.tree.map(jnp.asarray, ds)
@@ -433,6 +484,8 @@ __all__ = [
     "Splits",
     "build_dataset",
     "build_train_test",
+    "build_validation",
+    "concatenate",
     "layout_key",
     "pair_paths",
     "summary",

@@ -18,7 +18,15 @@ import zipfile
 
 import numpy as np
 
-from vin_jax.data.datasets import FIELDS, Dataset, DatasetConfig, build_train_test, held_out_config
+from vin_jax.data.datasets import (
+    FIELDS,
+    Dataset,
+    DatasetConfig,
+    build_train_test,
+    build_validation,
+    held_out_config,
+    layout_key,
+)
 from vin_jax.integrity import atomic_open, remove_stale_temporaries, write_json_atomic
 
 log = logging.getLogger(__name__)
@@ -249,15 +257,56 @@ def load_or_build(
     return splits.train, splits.test
 
 
+def load_or_build_validation(
+    config: DatasetConfig,
+    num_maps: int,
+    cache_dir: str | os.PathLike | None = None,
+    num_test_maps: int | None = None,
+    *,
+    progress: bool = True,
+    chunk_maps: int = 500,
+) -> Dataset:
+    """The validation split (:func:`vin_jax.data.datasets.build_validation`) of the cache entry
+    :func:`load_or_build` makes for ``(config, num_test_maps)``, with ``num_maps`` layouts distinct
+    from its training and test layouts; cached beside it and checked the same way."""
+    val_cfg = held_out_config(config, num_maps)
+    train_path, _ = cache_paths(config, num_test_maps, cache_dir)
+    stem = train_path[: -len("-train.npz")]
+    path, manifest = f"{stem}-val{num_maps}.npz", f"{stem}-val{num_maps}.sha256.json"
+    for p in (path, manifest):
+        remove_stale_temporaries(p, _STALE_TMP_SECONDS)
+    try:
+        val, meta = _read(path, val_cfg)
+        if meta["split"] != "validation":
+            raise ValueError(f"{path}: split name is not validation")
+        _check_digests(manifest, {"validation": path})
+        return val
+    except ValueError as e:
+        if os.path.exists(path):
+            log.warning("dataset cache unusable, rebuilding: %s", e)
+    train, test = load_or_build(
+        config, cache_dir, num_test_maps, progress=progress, chunk_maps=chunk_maps
+    )
+    exclude = {layout_key(o) for o in (*train.obstacles, *test.obstacles)}
+    val = build_validation(config, num_maps, exclude, chunk_maps=chunk_maps, progress=progress)
+    save_dataset(path, val, val_cfg, "validation")
+    write_json_atomic(manifest, {"validation": file_digest(path)})
+    return val
+
+
 def _check_manifest(manifest: str, train_path: str, test_path: str) -> None:
+    _check_digests(manifest, {"train": train_path, "test": test_path})
+
+
+def _check_digests(manifest: str, paths: dict[str, str]) -> None:
     try:
         with open(manifest) as f:
             digests = json.load(f)
-        want = {"train": digests["train"], "test": digests["test"]}
+        want = {split: digests[split] for split in paths}
     except FileNotFoundError:
         raise ValueError(f"{manifest}: no digest file for the cache entry") from None
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise ValueError(f"{manifest}: damaged digest file ({e})") from None
-    for split, path in (("train", train_path), ("test", test_path)):
+    for split, path in paths.items():
         if file_digest(path) != want[split]:
             raise ValueError(f"{path}: content differs from the digest written when it was built")

@@ -13,14 +13,26 @@ The original expert was Dijkstra with diagonal steps costing sqrt(2), so a few o
 optimal under our unit-cost BFS. We keep its labels and add our own BFS ``optimal`` and ``distance``
 (``corner_cutting=True``: the data allows diagonal moves past a blocked corner).
 
-Where the files are: the ``data_dir`` argument, else ``$VIN_JAX_TAMAR_DATA``, else
-``<repo root>/../shared/data/vin_tamar``. Nothing is copied.
+Where the files are (:func:`locate`; all from avivt/VIN ``data/`` at commit :data:`ORIGINAL_COMMIT`):
+
+- the three test files ship with the package (``vin_jax/data/vin_original/``, with the original
+  license), so they are always found;
+- a training file is looked for in ``$VIN_JAX_TAMAR_DATA``, then the shared data folder
+  ``<repo root>/../shared/data/vin_tamar``, then the user cache ``$VIN_JAX_DATA_DIR`` (default
+  ``~/.cache/vin_jax/vin_original``); found nowhere, it is downloaded once into the cache from
+  ``$VIN_JAX_DATA_URL`` (default: the original repository's raw URLs), checked against the size
+  and sha256 in :data:`FILES`, and written atomically;
+- an explicit ``data_dir`` argument is the only folder looked in (no download).
 """
 
 from __future__ import annotations
 
+import hashlib
+import http.client
 import math
 import os
+import urllib.error
+import urllib.request
 from pathlib import Path
 from typing import NamedTuple
 
@@ -33,12 +45,53 @@ from flax import struct
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains import bfs
 from vin_jax.domains.moves import MOVES, NUM_MOVES
+from vin_jax.integrity import atomic_open, remove_stale_temporaries
 
-ENV_VAR: str = "VIN_JAX_TAMAR_DATA"
-DEFAULT_DATA_DIR: Path = (
-    Path(__file__).resolve().parents[2].parent / "shared" / "data" / "vin_tamar"
+ENV_VAR: str = "VIN_JAX_TAMAR_DATA"  # a folder of the files, looked in first
+CACHE_ENV_VAR: str = "VIN_JAX_DATA_DIR"  # the download cache
+URL_ENV_VAR: str = "VIN_JAX_DATA_URL"  # the base URL of the downloads
+SHARED_DATA_DIR: Path = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "vin_tamar"
+DEFAULT_DATA_DIR: Path = SHARED_DATA_DIR  # its former name
+PACKAGE_DATA_DIR: Path = Path(__file__).resolve().parent / "vin_original"
+DEFAULT_CACHE_DIR: str = "~/.cache/vin_jax/vin_original"
+ORIGINAL_REPOSITORY: str = "avivt/VIN"
+ORIGINAL_COMMIT: str = "fe11bb1ae8ad9bcb3a02e2cc5e21b9499ccf0db4"
+DEFAULT_BASE_URL: str = (
+    f"https://raw.githubusercontent.com/{ORIGINAL_REPOSITORY}/{ORIGINAL_COMMIT}/data"
 )
+DOWNLOAD_TIMEOUT_S: float = 60.0
 GOAL_VALUE: int = 10
+
+
+class FileSpec(NamedTuple):
+    """The published copy of one file: its size in bytes and sha256 (hex)."""
+
+    size: int
+    sha256: str
+
+
+FILES: dict[str, FileSpec] = {
+    "gridworld_8.mat": FileSpec(
+        405779, "6736edfa439dd8b0b407bda6989569174df1f0763055edd7dbfafa470fd15019"
+    ),
+    "gridworld_16.mat": FileSpec(
+        2188597, "a87a7f334aa96f90ccae94c8f2b638cc8c91971739d5b27a40505c9e5df2fb06"
+    ),
+    "gridworld_8_test.mat": FileSpec(
+        13097, "bba694c00d7ae57c8402c2218b96498df2882c61ce1e71a2917dc4aaffb22160"
+    ),
+    "gridworld_16_test.mat": FileSpec(
+        43073, "f7ca49bdce3dbdaf8cae9e316bb8822fdbd273ad34b8f64eb63039c6ddadc074"
+    ),
+    "gridworld_28_test.mat": FileSpec(
+        117515, "19bfde1204ce8651ebad0a4b39e871ad1707adf597a4c599c31bc78db68c5643"
+    ),
+}
+SHIPPED_FILES: tuple[str, ...] = (
+    "gridworld_8_test.mat",
+    "gridworld_16_test.mat",
+    "gridworld_28_test.mat",
+)
 
 TRAIN_KEYS: tuple[str, ...] = ("im_data", "value_data", "state_xy_data", "label_data")
 TEST_KEYS: tuple[str, ...] = ("all_im_data", "all_value_data", "all_states_xy")
@@ -81,19 +134,140 @@ class Overlap(NamedTuple):
 
 
 def resolve_data_dir(data_dir: str | os.PathLike | None = None) -> Path:
-    """The folder of the files: ``data_dir``, else ``$VIN_JAX_TAMAR_DATA``, else the default."""
+    """The first folder looked in: ``data_dir``, else ``$VIN_JAX_TAMAR_DATA``, else the shared
+    data folder (:data:`SHARED_DATA_DIR`); see :func:`search_path` for all of them."""
     if data_dir is not None:
         return Path(data_dir)
     env = os.environ.get(ENV_VAR)
-    return Path(env) if env else DEFAULT_DATA_DIR
+    return Path(env) if env else SHARED_DATA_DIR
 
 
-def file_path(size: int, split: str = "train", data_dir: str | os.PathLike | None = None) -> Path:
-    """``<data dir>/gridworld_{size}.mat`` (split "train") or ``gridworld_{size}_test.mat``."""
+def cache_dir() -> Path:
+    """The download cache: ``$VIN_JAX_DATA_DIR``, else ``~/.cache/vin_jax/vin_original``."""
+    return Path(os.environ.get(CACHE_ENV_VAR) or DEFAULT_CACHE_DIR).expanduser()
+
+
+def base_url(url: str | None = None) -> str:
+    """The folder URL the files are downloaded from: ``url``, else ``$VIN_JAX_DATA_URL``, else
+    :data:`DEFAULT_BASE_URL` (no trailing slash)."""
+    return (url or os.environ.get(URL_ENV_VAR) or DEFAULT_BASE_URL).rstrip("/")
+
+
+def file_name(size: int, split: str = "train") -> str:
+    """``gridworld_{size}.mat`` (split "train") or ``gridworld_{size}_test.mat`` (split "test")."""
     if split not in ("train", "test"):
         raise ValueError(f"split: expected 'train' or 'test', got {split!r}")
     suffix = "" if split == "train" else "_test"
-    return resolve_data_dir(data_dir) / f"gridworld_{_check_size(size)}{suffix}.mat"
+    return f"gridworld_{_check_size(size)}{suffix}.mat"
+
+
+def search_path(split: str = "train", data_dir: str | os.PathLike | None = None) -> list[Path]:
+    """The folders looked in, in order: ``[data_dir]`` alone if given; else ``$VIN_JAX_TAMAR_DATA``
+    (if set), then the package data (split "test") or the shared folder ("train"), then the
+    cache."""
+    if split not in ("train", "test"):
+        raise ValueError(f"split: expected 'train' or 'test', got {split!r}")
+    if data_dir is not None:
+        return [Path(data_dir)]
+    env = os.environ.get(ENV_VAR)
+    folders = [Path(env)] if env else []
+    return [*folders, PACKAGE_DATA_DIR if split == "test" else SHARED_DATA_DIR, cache_dir()]
+
+
+def file_path(size: int, split: str = "train", data_dir: str | os.PathLike | None = None) -> Path:
+    """Where ``gridworld_{size}[_test].mat`` is: the first folder of :func:`search_path` holding
+    it, else where :func:`locate` would put it (``data_dir``, or the cache). Never downloads."""
+    name, folders = file_name(size, split), search_path(split, data_dir)
+    for folder in folders:
+        if (folder / name).is_file():
+            return folder / name
+    return (folders[0] if data_dir is not None else cache_dir()) / name
+
+
+def locate(
+    size: int,
+    split: str = "train",
+    data_dir: str | os.PathLike | None = None,
+    *,
+    url: str | None = None,
+    download: bool = True,
+) -> Path:
+    """The path of ``gridworld_{size}[_test].mat``: :func:`file_path` if the file is there, else
+    (no ``data_dir``, ``download`` True, a file of :data:`FILES`) :func:`download_file` it into
+    the cache. Raises FileNotFoundError, in one line, naming the folders looked in and what to do."""
+    path = file_path(size, split, data_dir)
+    if path.is_file():
+        return path
+    name, folders = path.name, search_path(split, data_dir)
+    looked = ", ".join(str(f) for f in folders)
+    if data_dir is None and download and name in FILES:
+        return download_file(name, url=url, looked=looked)
+    if data_dir is not None:
+        raise FileNotFoundError(
+            f"{name}: not found in {looked} (data_dir was given, so nothing else is tried): put "
+            "the file there, or leave data_dir out to search the default folders and download."
+        )
+    why = "downloads are off" if name in FILES else f"{ORIGINAL_REPOSITORY} has no checksummed copy"
+    raise FileNotFoundError(
+        f"{name}: not found in {looked} ({why}). Put the file (the original VIN data, "
+        f"{ORIGINAL_REPOSITORY} data/) in one of these folders, or set {ENV_VAR} to a folder "
+        "holding it."
+    )
+
+
+def download_file(
+    name: str,
+    folder: str | os.PathLike | None = None,
+    *,
+    url: str | None = None,
+    timeout: float = DOWNLOAD_TIMEOUT_S,
+    looked: str | None = None,
+) -> Path:
+    """Download ``name`` (a key of :data:`FILES`) from :func:`base_url` into ``folder`` (default
+    :func:`cache_dir`) and return its path. The bytes must match the size and sha256 in
+    :data:`FILES` (else ValueError, and nothing is kept); the file is written atomically.
+    A failed download raises FileNotFoundError saying what to do; ``looked`` (the folders already
+    searched) goes into that message."""
+    spec = FILES.get(name)
+    if spec is None:
+        raise ValueError(f"{name}: no published copy is known; expected one of {sorted(FILES)}")
+    folder = Path(folder) if folder is not None else cache_dir()
+    source, target = f"{base_url(url)}/{name}", folder / name
+    h, count = hashlib.sha256(), 0
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(target)
+        with (
+            atomic_open(target, "wb") as out,
+            urllib.request.urlopen(source, timeout=timeout) as response,
+        ):
+            while count <= spec.size and (chunk := response.read(1 << 16)):
+                count += len(chunk)
+                h.update(chunk)
+                out.write(chunk)
+            if count != spec.size or h.hexdigest() != spec.sha256:
+                got = (
+                    f"{count} bytes, sha256 {h.hexdigest()}"
+                    if count <= spec.size
+                    else f"over {spec.size} bytes; its first {count}: sha256 {h.hexdigest()}"
+                )
+                raise ValueError(
+                    f"{name}: the download from {source} is not the published file ({got}; "
+                    f"expected {spec.size} bytes, sha256 {spec.sha256}); it was not kept. "
+                    f"Check {URL_ENV_VAR}, or put the right file in {folder}."
+                )
+    except (OSError, http.client.HTTPException) as e:  # URLError and HTTPError are OSErrors
+        if isinstance(e, urllib.error.HTTPError):
+            reason = f"HTTP {e.code} {e.reason}"
+        else:
+            reason = str(getattr(e, "reason", "") or e) or type(e).__name__
+        where = f"not found in {looked}, and " if looked else ""
+        raise FileNotFoundError(
+            f"{name}: {where}downloading {source} into {folder} failed ({reason}). Offline? Set "
+            f"{ENV_VAR} to a folder holding {name}, or put it in {folder} (sha256 {spec.sha256}); "
+            f"{URL_ENV_VAR} sets another download URL."
+        ) from e
+    return target
 
 
 def _check_size(size) -> int:
@@ -102,22 +276,20 @@ def _check_size(size) -> int:
     return size
 
 
-def _resolve(path_or_size, data_dir, split: str) -> tuple[Path, int | None]:
+def _resolve(path_or_size, data_dir, split: str, url: str | None) -> tuple[Path, int | None]:
     if isinstance(path_or_size, int) and not isinstance(path_or_size, bool):
-        path, size = file_path(path_or_size, split, data_dir), path_or_size
-    elif isinstance(path_or_size, str | os.PathLike):
-        path, size = Path(path_or_size), None
-    else:
-        raise ValueError(
-            f"path_or_size: expected a grid size (int) or a .mat file path, got {path_or_size!r}"
-        )
-    if not path.is_file():
-        where = f"in {path.parent} (data_dir, ${ENV_VAR} or the default)" if size else "there"
-        raise FileNotFoundError(
-            f"{path}: no such file; looked {where}. Pass data_dir=... or set {ENV_VAR} to the "
-            "folder holding gridworld_*.mat (the original VIN data, avivt/VIN data/)."
-        )
-    return path, size
+        return locate(path_or_size, split, data_dir, url=url), path_or_size
+    if isinstance(path_or_size, str | os.PathLike):
+        path = Path(path_or_size)
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"{path}: no such file. Pass a grid size to use the original VIN data "
+                f"({ORIGINAL_REPOSITORY} data/), found or downloaded as {__name__}.locate does."
+            )
+        return path, None
+    raise ValueError(
+        f"path_or_size: expected a grid size (int) or a .mat file path, got {path_or_size!r}"
+    )
 
 
 def _read_mat(path: Path, keys: tuple[str, ...], other_keys: tuple[str, ...], other: str) -> dict:
@@ -198,7 +370,10 @@ def _distinct_maps(im: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_train(
-    path_or_size: int | str | os.PathLike, data_dir: str | os.PathLike | None = None
+    path_or_size: int | str | os.PathLike,
+    data_dir: str | os.PathLike | None = None,
+    *,
+    url: str | None = None,
 ) -> Dataset:
     """Read a training file as a :class:`vin_jax.data.datasets.Dataset`.
 
@@ -222,10 +397,12 @@ def load_train(
       distance   int32[S]       our BFS distance from the state to the goal (>= 1)
 
     Args:
-      path_or_size: a grid size (8 or 16: ``gridworld_{n}.mat`` in the data folder) or a path.
-      data_dir: the data folder; see :func:`resolve_data_dir`.
+      path_or_size: a grid size (8 or 16: ``gridworld_{n}.mat``) or a path.
+      data_dir: the only folder to look in; by default :func:`locate` finds the file (and
+        downloads it into the cache if it is nowhere).
+      url: the base URL of that download; see :func:`base_url`.
     """
-    path, size = _resolve(path_or_size, data_dir, "train")
+    path, size = _resolve(path_or_size, data_dir, "train", url)
     raw = _read_mat(path, TRAIN_KEYS, TEST_KEYS, "test")
     im, n = _image(path, "im_data", raw["im_data"], size)
     num, cells = im.shape
@@ -286,15 +463,20 @@ def load_train(
 
 
 def load_test(
-    path_or_size: int | str | os.PathLike, data_dir: str | os.PathLike | None = None
+    path_or_size: int | str | os.PathLike,
+    data_dir: str | os.PathLike | None = None,
+    *,
+    url: str | None = None,
 ) -> TestSet:
     """Read a test file (Fortran-order maps, 1-based paths) as a :class:`TestSet`.
 
     Args:
       path_or_size: a grid size (8, 16 or 28: ``gridworld_{n}_test.mat``) or a path.
-      data_dir: the data folder; see :func:`resolve_data_dir`.
+      data_dir: the only folder to look in; by default ``$VIN_JAX_TAMAR_DATA`` if it holds the
+        file, else the copy shipped with the package.
+      url: unused unless the shipped copy is missing; see :func:`base_url`.
     """
-    path, size = _resolve(path_or_size, data_dir, "test")
+    path, size = _resolve(path_or_size, data_dir, "test", url)
     raw = _read_mat(path, TEST_KEYS, TRAIN_KEYS, "train")
     im, n = _image(path, "all_im_data", raw["all_im_data"], size)
     num, cells = im.shape
@@ -346,6 +528,58 @@ def load_test(
         demo_path=jnp.asarray(demo_path, jnp.int32),
         bfs_length=jnp.asarray(np.where(d < bfs.UNREACHABLE, d, -1), jnp.int32),
     )
+
+
+def write_train(
+    path: str | os.PathLike, obstacles: np.ndarray | jax.Array, paths: list[np.ndarray]
+) -> Path:
+    """Write demonstrations as an original training file (what :func:`load_train` reads).
+
+    The file holds ``im_data``, ``value_data``, ``state_xy_data`` and ``label_data`` (uint8, maps
+    in C order, 0-based cells; see the module docstring), one row a state of each path but its
+    last cell (the goal), in the given order; it is compressed and written atomically.
+
+    Args:
+      path: the ``.mat`` file to write.
+      obstacles: bool[P, n, n], the map of each path (a map used by several paths is repeated).
+      paths: P int arrays [L + 1, 2], L >= 1: a path's ``(row, col)`` cells, free, each one move
+        (of the 8) from the previous; the last is the goal.
+    """
+    obstacles = np.asarray(obstacles, bool)
+    if obstacles.ndim != 3 or obstacles.shape[1] != obstacles.shape[2] or len(paths) < 1:
+        raise ValueError(
+            f"obstacles: expected bool[P >= 1, n, n], got {obstacles.shape}; "
+            f"paths: expected P arrays, got {len(paths)}"
+        )
+    if len(paths) != len(obstacles):
+        raise ValueError(f"paths: expected {len(obstacles)} (one per map), got {len(paths)}")
+    n = obstacles.shape[1]
+    if n > 256:
+        raise ValueError(f"obstacles: {n}x{n} maps do not fit the file's uint8 cells (n <= 256)")
+    im, value, xy, label = [], [], [], []
+    for i, (free, p) in enumerate(zip(~obstacles, paths, strict=True)):
+        p = np.asarray(p, np.int64)
+        if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2 or not ((p >= 0) & (p < n)).all():
+            raise ValueError(f"paths[{i}]: expected [L + 1 >= 2, 2] cells in [0, {n}), got {p}")
+        match = (np.diff(p, axis=0)[:, None, :] == MOVES[None]).all(-1)
+        if not match.any(1).all() or not free[p[:, 0], p[:, 1]].all():
+            raise ValueError(f"paths[{i}]: a step is not one of the 8 moves, or a cell is blocked")
+        goal = np.zeros((n, n), np.uint8)
+        goal[p[-1, 0], p[-1, 1]] = GOAL_VALUE
+        im.append(np.repeat(free.reshape(1, -1), len(p) - 1, 0))
+        value.append(np.repeat(goal.reshape(1, -1), len(p) - 1, 0))
+        xy.append(p[:-1])
+        label.append(match.argmax(1))
+    data = {
+        "im_data": np.concatenate(im).astype(np.uint8),
+        "value_data": np.concatenate(value),
+        "state_xy_data": np.concatenate(xy).astype(np.uint8),
+        "label_data": np.concatenate(label).astype(np.uint8)[:, None],
+    }
+    path = Path(path)
+    with atomic_open(path, "wb") as f:
+        scipy.io.savemat(f, data, do_compression=True)  # as the original files are
+    return path
 
 
 def bfs_length(dataset: Dataset) -> np.ndarray:

@@ -3,8 +3,10 @@
 Data: the original training files regrouped so that one VIN pass serves every path to the same
 goal (:func:`group_by_goal`), a uniform subsample for the costly CNN (:func:`subsample`), dense
 BFS supervision for generated maps (:func:`densify`), 28x28 maps tiled from the 16x16 ones
-(:func:`tiled_maps`) or made of blocks (:func:`block_map_set`), and the test files as Datasets
-(:func:`test_dataset`). Metrics: :func:`score` (the original test_network.m's success and
+(:func:`tiled_maps`) or made of blocks (:func:`block_map_set`), the test files as Datasets
+(:func:`test_dataset`), and a validation split carved out of the training maps
+(:func:`carve_validation`: whole layouts held out, none a test layout; :func:`split_paths` and
+:func:`instances` make test-file-like instances of them, for the learning curves). Metrics: :func:`score` (the original test_network.m's success and
 trajectory difference, and our strict BFS success) of the rollouts of :func:`evaluate_test`.
 """
 
@@ -15,7 +17,7 @@ import numpy as np
 
 from vin_jax import evaluation, models
 from vin_jax.data import original as od
-from vin_jax.data.datasets import Dataset
+from vin_jax.data.datasets import Dataset, layout_key
 from vin_jax.domains import bfs, block_maps
 from vin_jax.domains.moves import MOVES
 from vin_jax.evaluation import engine
@@ -45,6 +47,112 @@ def select_samples(ds: Dataset, sel: np.ndarray, pair_of: np.ndarray | None = No
         label=take(ds.label, sel),
         optimal=take(ds.optimal, sel),
         distance=take(ds.distance, sel),
+    )
+
+
+def select_pairs(ds: Dataset, keep: np.ndarray) -> Dataset:
+    """The pairs ``keep`` (bool[P]) of ``ds`` with their samples, and only the maps they use
+    (renumbered in order)."""
+    keep = np.asarray(keep, bool)
+    pair_map = np.asarray(ds.pair_map)[keep]
+    maps, new_map = np.unique(pair_map, return_inverse=True)
+    pair_id = np.cumsum(keep) - 1
+    sample_pair = np.asarray(ds.sample_pair)
+    on = keep[sample_pair]
+    take = lambda x: np.asarray(x)[on]  # noqa: E731
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles)[maps],
+        pair_map=new_map.reshape(-1).astype(np.int32),
+        start=np.asarray(ds.start)[keep],
+        goal=np.asarray(ds.goal)[keep],
+        length=np.asarray(ds.length)[keep],
+        sample_pair=pair_id[sample_pair[on]].astype(np.int32),
+        position=take(ds.position),
+        label=take(ds.label),
+        optimal=take(ds.optimal),
+        distance=take(ds.distance),
+    )
+
+
+def carve_validation(ds: Dataset, num_maps: int, seed: int, exclude=()) -> tuple[Dataset, Dataset]:
+    """Hold ``num_maps`` whole layouts of ``ds`` out of training: ``(the pairs on every other
+    layout, the pairs on the held-out ones)``, each with only its own maps.
+
+    The layouts are drawn uniformly (NumPy, ``[seed, 8]``) among the distinct layouts of ``ds``
+    that are not in ``exclude`` (:func:`vin_jax.data.datasets.layout_key` of, e.g., the test
+    files' maps, some of which recur in the 8x8 training file); every map of a drawn layout is
+    held out, so no validation layout is a training or excluded one. Raises ValueError (naming
+    ``val_maps``) unless at least one training layout would be left."""
+    if isinstance(num_maps, bool) or not isinstance(num_maps, int) or num_maps < 1:
+        raise ValueError(f"val_maps: expected an int >= 1, got {num_maps!r}")
+    obstacles = np.asarray(ds.obstacles)
+    keys = [layout_key(o) for o in obstacles]
+    used = np.zeros(len(keys), bool)
+    used[np.asarray(ds.pair_map)] = True
+    excluded = set(exclude)
+    first: dict[bytes, int] = {}
+    for i, k in enumerate(keys):
+        if used[i]:
+            first.setdefault(k, i)
+    eligible = [k for k in first if k not in excluded]  # in order of first appearance
+    if num_maps >= len(first) or num_maps > len(eligible):
+        raise ValueError(
+            f"val_maps: {num_maps} held-out layouts, but the training maps have {len(first)} "
+            f"distinct layouts ({len(eligible)} not among the test maps): expected fewer, so "
+            "that some are left to train on"
+        )
+    pick = np.random.default_rng([seed, 8]).choice(len(eligible), num_maps, replace=False)
+    held = {eligible[i] for i in pick}
+    held_map = np.array([k in held for k in keys], bool)
+    on_held = held_map[np.asarray(ds.pair_map)]
+    return select_pairs(ds, ~on_held), select_pairs(ds, on_held)
+
+
+def split_paths(ds: Dataset) -> Dataset:
+    """One pair per demonstrated path of ``ds``: a path ends at the sample whose labelled move
+    reaches the goal (as in the original training files and :func:`goal_paths`, whose pairs hold
+    several paths to one goal). ``start`` is each path's first state, ``length`` its moves."""
+    pos, label = np.asarray(ds.position), np.asarray(ds.label)
+    sp = np.asarray(ds.sample_pair)
+    goal = np.asarray(ds.goal)[sp]
+    ends = ((pos + MOVES[label]) == goal).all(1)
+    if len(ends) and not ends[-1]:
+        raise ValueError("ds: its last sample's move does not reach the goal (not paths?)")
+    path = np.r_[0, np.cumsum(ends)[:-1]].astype(np.int32) if len(ends) else sp
+    first = np.r_[0, np.flatnonzero(ends)[:-1] + 1].astype(int) if len(ends) else sp
+    return Dataset(
+        obstacles=np.asarray(ds.obstacles),
+        pair_map=np.asarray(ds.pair_map)[sp[first]].astype(np.int32),
+        start=pos[first].astype(np.int32),
+        goal=goal[first].astype(np.int32),
+        length=np.bincount(path, minlength=len(first)).astype(np.int32),
+        sample_pair=path,
+        position=pos.astype(np.int32),
+        label=label.astype(np.int32),
+        optimal=np.asarray(ds.optimal),
+        distance=np.asarray(ds.distance).astype(np.int32),
+    )
+
+
+def instances(ds: Dataset) -> od.TestSet:
+    """The pairs of ``ds`` (one demonstrated path each: see :func:`split_paths`) as a
+    :class:`vin_jax.data.original.TestSet`, so that :func:`evaluate` scores them as the test
+    files' instances: the demonstration is the pair's samples, then the goal."""
+    sp, pos = np.asarray(ds.sample_pair), np.asarray(ds.position)
+    n, goal = np.asarray(ds.length), np.asarray(ds.goal)
+    if not len(n) or (n < 1).any() or (np.diff(sp) < 0).any():
+        raise ValueError("ds: expected pairs of at least one move each, samples in pair order")
+    offset = np.r_[0, np.cumsum(n)[:-1]]
+    demo_path = np.repeat(goal[:, None, :], int(n.max()) + 1, axis=1)
+    demo_path[sp, np.arange(len(sp)) - offset[sp]] = pos
+    dist = np.asarray(ds.distance)[offset]
+    return od.TestSet(
+        obstacles=np.asarray(ds.obstacles)[np.asarray(ds.pair_map)],
+        start=pos[offset].astype(np.int32),
+        goal=goal.astype(np.int32),
+        demo_length=n.astype(np.int32),
+        demo_path=demo_path.astype(np.int32),
+        bfs_length=np.where(dist < bfs.UNREACHABLE, dist, -1).astype(np.int32),
     )
 
 

@@ -17,7 +17,8 @@ every open gap), not only those on the path.
 Flat: the same pairs with the primitive BFS expert, for a flat 8-move VIN.
 
 Map ``i`` of a split uses ``fold_in(key, i)``; the test split skips layouts of the training split
-(paper: "without overlap").
+(paper: "without overlap"); the optional validation split (:func:`build_validation`, for the learning
+curves and every choice of settings) skips those of both.
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ class DataConfig:
       test_maps: layouts in the test split (never equal to a training layout).
       pairs_per_map: (start, goal) pairs per layout for the metacontroller and the flat VIN (paper: 10).
       sub_starts: starts per (layout, option) for the sub-controllers.
-      seed: train uses ``fold_in(key(seed), 0)``, test ``fold_in(key(seed), 1)``.
+      seed: train uses ``fold_in(key(seed), 0)``, test ``fold_in(key(seed), 1)``, validation
+        ``fold_in(key(seed), 2)``.
     """
 
     rooms: fr.FourRoomsConfig = fr.FourRoomsConfig()
@@ -371,21 +373,59 @@ def _generate(key, config: DataConfig, num_maps: int, exclude: set | None, chunk
 class HierarchyData(NamedTuple):
     train: Split
     test: Split
+    validation: Split | None = None  # with ``val_maps`` (see :func:`build`)
 
 
-def build(config: DataConfig, chunk: int = 64, test_seed: int | None = None) -> HierarchyData:
+def layouts(split: Split) -> set[bytes]:
+    """The :func:`vin_jax.data.datasets.layout_key` of every wall layout of ``split``."""
+    return {datasets.layout_key(o) for o in np.asarray(split.meta.path.obstacles)}
+
+
+def build_validation(
+    config: DataConfig, num_maps: int, exclude: set[bytes], chunk: int = 64
+) -> Split:
+    """The validation split: ``num_maps`` layouts drawn by the same code as the others, from
+    ``fold_in(key(config.seed), 2)`` (a stream of its own), none equal to a layout in ``exclude``
+    (the training and test layouts' :func:`layouts`), with their pairs and sub-controller starts.
+    It serves the learning curves and every choice of settings, so the test split is read once per
+    final model. The chunk is the training split's (``min(chunk, config.num_maps)``): one compiled
+    generator for both."""
+    if not isinstance(config, DataConfig):
+        raise ValueError(f"config: expected a DataConfig, got {type(config).__name__}")
+    if not isinstance(num_maps, int) or isinstance(num_maps, bool) or num_maps < 1:
+        raise ValueError(f"num_maps: expected an int >= 1, got {num_maps!r}")
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ValueError(f"chunk: expected an int >= 1, got {chunk!r}")
+    key = jax.random.fold_in(jax.random.key(config.seed), 2)
+    chunk_val = min(chunk, config.num_maps)
+    val, _ = _generate(key, config, num_maps, set(exclude), chunk_val, "validation")
+    return val
+
+
+def build(
+    config: DataConfig,
+    chunk: int = 64,
+    test_seed: int | None = None,
+    val_maps: int | None = None,
+) -> HierarchyData:
     """Train and test splits (NumPy); no test layout equals a training layout.
 
     ``test_seed``: draw the test split from ``fold_in(key(test_seed), 1)`` instead of the config's
     seed (fresh held-out layouts and pairs for a model already trained on the config's training
-    split; still none equal to a training layout). None: the config's seed. Progress is logged
-    per chunk (``logging.INFO`` on this module's logger)."""
+    split; still none equal to a training layout). None: the config's seed. ``val_maps``: also a
+    validation split of that many layouts (:func:`build_validation`: none equal to a training or
+    test layout); None: none. Progress is logged per chunk (``logging.INFO`` on this module's
+    logger)."""
     if not isinstance(config, DataConfig):
         raise ValueError(f"config: expected a DataConfig, got {type(config).__name__}")
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"chunk: expected an int >= 1, got {chunk!r}")
     if test_seed is not None and (not isinstance(test_seed, int) or test_seed < 0):
         raise ValueError(f"test_seed: expected an int >= 0 or None, got {test_seed!r}")
+    if val_maps is not None and (
+        not isinstance(val_maps, int) or isinstance(val_maps, bool) or val_maps < 1
+    ):
+        raise ValueError(f"val_maps: expected an int >= 1 or None, got {val_maps!r}")
     root = jax.random.key(config.seed)
     chunk_train = min(chunk, config.num_maps)
     train, seen = _generate(
@@ -393,7 +433,10 @@ def build(config: DataConfig, chunk: int = 64, test_seed: int | None = None) -> 
     )
     chunk_test = min(chunk, config.test_maps)
     test_root = root if test_seed is None else jax.random.key(test_seed)
-    test, _ = _generate(
+    test, test_seen = _generate(
         jax.random.fold_in(test_root, 1), config, config.test_maps, seen, chunk_test, "test"
     )
-    return HierarchyData(train, test)
+    val = None
+    if val_maps is not None:
+        val = build_validation(config, val_maps, seen | test_seen, chunk)
+    return HierarchyData(train, test, val)

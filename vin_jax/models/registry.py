@@ -16,12 +16,13 @@ from typing import Any, TypeAlias
 
 import jax
 
-from vin_jax.models import cnn, reactive_cnn, vin
+from vin_jax.models import cnn, mvprop, reactive_cnn, vin
 from vin_jax.models.cnn import CNNConfig, CNNOutput
+from vin_jax.models.mvprop import MVPropConfig
 from vin_jax.models.reactive_cnn import ReactiveCNNConfig, ReactiveCNNOutput
 from vin_jax.models.vin import VINConfig, VINOutput
 
-ModelConfig: TypeAlias = VINConfig | CNNConfig | ReactiveCNNConfig
+ModelConfig: TypeAlias = VINConfig | CNNConfig | ReactiveCNNConfig | MVPropConfig
 ModelOutput: TypeAlias = VINOutput | CNNOutput | ReactiveCNNOutput
 Params: TypeAlias = dict[str, Any]
 
@@ -30,6 +31,7 @@ MODELS: dict[str, tuple[type, ModuleType]] = {
     "VINConfig": (VINConfig, vin),
     "CNNConfig": (CNNConfig, cnn),
     "ReactiveCNNConfig": (ReactiveCNNConfig, reactive_cnn),
+    "MVPropConfig": (MVPropConfig, mvprop),
 }
 
 
@@ -41,8 +43,9 @@ def _module(config: ModelConfig) -> ModuleType:
 
 
 def is_vin(config: ModelConfig) -> bool:
-    """Whether ``config`` is a VIN's (the models with a Q image and attention readout)."""
-    return isinstance(config, VINConfig)
+    """Whether ``config`` is a VIN-like planner's (a Q image at every cell, read out at the agent's
+    cell: the VIN and the max-propagation planner)."""
+    return isinstance(config, (VINConfig, MVPropConfig))
 
 
 def init(key: jax.Array, config: ModelConfig, grid_shape: tuple[int, int]) -> Params:

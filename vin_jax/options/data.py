@@ -11,7 +11,10 @@ decision states of the option-aware expert's trajectory (:mod:`vin_jax.options.g
 
 ``obstacles``, ``pair_map``, ``start``, ``goal`` and ``length`` (the BFS length, the rollout
 budget) are the flat dataset's. A pair has as many samples as decisions (between length / 2 and
-length), contiguous and in path order. The BFS is recomputed per pair (jitted, vmapped, in
+length), contiguous and in path order. With ``states="path"`` the samples are instead every state
+of the flat dataset's shortest path (``length`` per pair, the flat positions and distances) with
+the 24-action labels and optimal sets there: about twice the supervision, and the cells a planner
+lands on when it takes another optimal option than the expert's are covered too. The BFS is recomputed per pair (jitted, vmapped, in
 chunks), so ``vin_jax.training.train`` trains a 24-action VIN on it unchanged. Not for
 :func:`vin_jax.data.io.save_dataset`, whose layout has 8 actions: rebuild it (seconds).
 """
@@ -24,9 +27,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.data.datasets import Dataset
+from vin_jax.data.datasets import Dataset, pair_paths
 from vin_jax.domains import bfs
 from vin_jax.options import grid_options as options
+
+STATES = ("decisions", "path")
 
 
 @functools.partial(jax.jit, static_argnames=("max_decisions", "corner_cutting"))
@@ -51,8 +56,58 @@ def _decisions(obstacles, start, goal, max_decisions: int, corner_cutting: bool)
     return jax.vmap(one)(obstacles, start, goal)
 
 
-def option_dataset(ds: Dataset, corner_cutting: bool = True, chunk: int = 1024) -> Dataset:
-    """The option-aware expert's decision states on the pairs of ``ds`` (NumPy arrays).
+@functools.partial(jax.jit, static_argnames=("corner_cutting",))
+def _path_labels(obstacles, goal, position, corner_cutting: bool):
+    """Per pair: the 24-action labels and optimal sets at padded path cells ([C, L, 2])."""
+
+    def one(o, g, pos):
+        dist = bfs.distance_map(o, g, corner_cutting)
+        optimal = options.optimal_actions(o, dist, corner_cutting)
+        opt = optimal[pos[:, 0], pos[:, 1]]
+        return options.expert_labels(opt), opt
+
+    return jax.vmap(one)(obstacles, goal, position)
+
+
+def _path_option_dataset(ds: Dataset, corner_cutting: bool, chunk: int) -> Dataset:
+    obstacles = np.asarray(ds.obstacles)
+    pair_map, goal = np.asarray(ds.pair_map), np.asarray(ds.goal)
+    position, _, _, mask = pair_paths(ds)
+    p = len(pair_map)
+    label = np.zeros(ds.num_samples, np.int32)
+    optimal = np.zeros((ds.num_samples, options.NUM_ACTIONS), np.bool_)
+    offset = 0
+    for i in range(0, p, chunk):
+        idx = np.minimum(np.arange(i, i + chunk), p - 1)  # pad the last chunk: one shape
+        n = min(chunk, p - i)
+        lab, opt = (
+            np.asarray(x)[:n]
+            for x in _path_labels(
+                jnp.asarray(obstacles[pair_map[idx]]),
+                jnp.asarray(goal[idx], jnp.int32),
+                jnp.asarray(position[idx]),
+                corner_cutting,
+            )
+        )
+        m = mask[i : i + n]
+        count = int(m.sum())
+        label[offset : offset + count] = lab[m]
+        optimal[offset : offset + count] = opt[m]
+        offset += count
+    if p and (label < 0).any():
+        j = int(np.asarray(ds.sample_pair)[np.flatnonzero(label < 0)[0]])
+        raise ValueError(
+            f"ds: pair {j} has a path state with no optimal action under corner_cutting="
+            f"{corner_cutting} (generated with another corner rule?)"
+        )
+    return ds.replace(label=label, optimal=optimal)
+
+
+def option_dataset(
+    ds: Dataset, corner_cutting: bool = True, chunk: int = 1024, states: str = "decisions"
+) -> Dataset:
+    """The option-aware expert's labels on the pairs of ``ds`` (NumPy arrays), at its decision
+    states (``states="decisions"``) or at every state of the shortest path (``"path"``).
 
     Raises ValueError if a pair's BFS length differs from ``ds.length`` (e.g. another corner
     rule than the one ``ds`` was generated with)."""
@@ -60,6 +115,10 @@ def option_dataset(ds: Dataset, corner_cutting: bool = True, chunk: int = 1024) 
         raise ValueError(f"ds: expected a vin_jax.data.datasets.Dataset, got {type(ds).__name__}")
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"chunk: expected an int >= 1, got {chunk!r}")
+    if states not in STATES:
+        raise ValueError(f"states: expected one of {STATES}, got {states!r}")
+    if states == "path":
+        return _path_option_dataset(ds, corner_cutting, min(chunk, max(ds.num_pairs, 1)))
     obstacles = np.asarray(ds.obstacles)
     pair_map, start, goal = (np.asarray(x) for x in (ds.pair_map, ds.start, ds.goal))
     length = np.asarray(ds.length)
@@ -108,7 +167,8 @@ def option_dataset(ds: Dataset, corner_cutting: bool = True, chunk: int = 1024) 
 
 
 def option_summary(ds: Dataset) -> dict:
-    """Plain-Python statistics of an option dataset: samples, decisions per pair, label mix."""
+    """Plain-Python statistics of an option dataset: samples, decisions per pair, label mix
+    (decisions: samples, so for ``states="path"`` they count every path state)."""
     label = np.asarray(ds.label)
     counts = np.bincount(np.asarray(ds.sample_pair), minlength=ds.num_pairs)
     length = np.asarray(ds.length)
@@ -124,4 +184,4 @@ def option_summary(ds: Dataset) -> dict:
     }
 
 
-__all__ = ["option_dataset", "option_summary"]
+__all__ = ["STATES", "option_dataset", "option_summary"]

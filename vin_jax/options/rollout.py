@@ -118,11 +118,14 @@ def evaluate_option_rollouts(
 
 def summarize(m: OptionMetrics) -> dict:
     """:func:`vin_jax.evaluation.summarize` plus the option fractions of the choices (over all
-    pairs, and over strictly successful ones) and the mean number of decisions."""
+    pairs, and over strictly successful ones), the mean number of decisions, and the decisions
+    per primitive step of the strictly successful rollouts (the option-aware expert: about 0.53
+    on 20x20 maps; a planner that never takes an option: 1)."""
     out = evaluation.summarize(m.rollouts)
     dec, opt, ok = m.decisions, m.option_choices, m.rollouts.strict
     out["option_fraction"] = float(opt.sum() / max(dec.sum(), 1))
     out["option_fraction_strict"] = float(opt[ok].sum() / max(dec[ok].sum(), 1))
+    out["decisions_per_step"] = float(dec[ok].sum() / max(m.rollouts.length[ok].sum(), 1))
     out["decisions_mean"] = float(dec.mean()) if len(dec) else float("nan")
     return out
 

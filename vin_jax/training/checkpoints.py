@@ -1,19 +1,28 @@
 """Orbax checkpoints of a training run, one per epoch, tied to the run's full config and verified
 by a content checksum.
 
-Every saved step gets a SHA-256 of its arrays (:func:`vin_jax.integrity.tree_digest`)
-written beside it. A restore checks it: a step that cannot be read or whose arrays changed is
-reported (logged with its path) and skipped, and the newest step that verifies is used, so a
-corrupt or half-written latest checkpoint falls back to the previous good one.
+A step holds the training state as a nested dict named by the state's pytree paths
+(:func:`named_tree`), e.g. ``{"params": {"h": {"kernel": ...}, ...}, "opt_state": {"1": {"0":
+{"count": ..., "mu": {...}, "nu": {...}}}}, "step": ...}``, so plain orbax reads it by name
+without a template. Beside it, ``DIGEST_FILE`` records the layout's version (``"format"``) and a
+SHA-256 of its arrays (:func:`vin_jax.integrity.tree_digest`). A restore checks the checksum: a
+step that cannot be read or whose arrays changed is reported (logged with its path) and skipped,
+and the newest step that verifies is used, so a corrupt or half-written latest checkpoint falls
+back to the previous good one.
+
+Format 1 (vin_jax before named checkpoints) stored the state's leaves under positional keys
+``"00000"``, ``"00001"``, ...; such steps are still read (by the order of their arrays, with a
+warning), a step in a format newer than :data:`FORMAT` is refused.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import re
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import orbax.checkpoint as ocp
@@ -23,6 +32,9 @@ from vin_jax.integrity import read_json, tree_digest, write_json_atomic
 log = logging.getLogger(__name__)
 
 DIGEST_FILE = "vin_jax_digest.json"  # inside each step's folder, beside orbax's files
+FORMAT = 2  # the layout this version writes: 2 named trees; 1 positional keys "00000", ...
+LEGACY = 1
+_POSITIONAL = re.compile(r"\d{5}")
 
 
 class CheckpointError(ValueError):
@@ -61,12 +73,17 @@ class Manager:
         return self._mngr.latest_step()
 
     def save(self, epoch: int, state: Any) -> None:
-        """Save ``state`` as step ``epoch`` and its content checksum beside it."""
-        tree = _to_tree(state)
+        """Save ``state`` as step ``epoch`` (a :func:`named_tree`) and its format and content
+        checksum beside it."""
+        tree = named_tree(state)
         self._mngr.save(epoch, args=ocp.args.StandardSave(tree))
         self._mngr.wait_until_finished()
         if jax.process_index() == 0:
-            digest = {"sha256": tree_digest(tree), "leaves": len(tree)}
+            digest = {
+                "format": FORMAT,
+                "sha256": tree_digest(tree),
+                "leaves": len(jax.tree.leaves(tree)),
+            }
             write_json_atomic(self.directory / str(epoch) / DIGEST_FILE, digest)
 
     def restore(self, template: Any, epoch: int | None = None) -> tuple[Any, int]:
@@ -74,19 +91,38 @@ class Manager:
 
         ``epoch`` None: the newest step that reads and verifies; steps after it (corrupt ones)
         are deleted so the run continues from the good one. Raises :class:`CheckpointError`
-        when none does (each step's problem named)."""
-        abstract = jax.eval_shape(lambda: _to_tree(template))
-        tree, found = restore_verified(self.directory, abstract, epoch)
-        for bad in [s for s in saved_steps(self.directory) if s > found]:
+        when none does (each step's problem named). A format-1 step (positional keys) is read
+        by the order of its arrays; the run's next steps are saved named."""
+        saved = restore_verified(self.directory, jax.eval_shape(lambda: template), epoch)
+        for bad in [s for s in saved_steps(self.directory) if s > saved.epoch]:
             try:
                 self._mngr.delete(bad)
             except Exception:  # a step orbax does not list (e.g. an emptied folder)
                 shutil.rmtree(self.directory / str(bad), ignore_errors=True)
         self._mngr.reload()
-        return _from_tree(template, tree), found
+        if saved.format == LEGACY:
+            log.warning(
+                "checkpoint %s: written by an older vin_jax with positional keys; read by the "
+                "order of its arrays (the run's next checkpoints are saved with names)",
+                self.directory / str(saved.epoch),
+            )
+            return from_positional_tree(template, saved.tree), saved.epoch
+        return from_named_tree(template, saved.tree), saved.epoch
 
     def close(self) -> None:
         self._mngr.close()
+
+
+class Saved(NamedTuple):
+    """A verified step: its tree as saved, its epoch and its :data:`FORMAT` version."""
+
+    tree: dict
+    epoch: int
+    format: int
+
+
+class _Skip(Exception):
+    """A step that cannot be used (the message names it and why)."""
 
 
 def saved_steps(directory: str | Path) -> list[int]:
@@ -99,11 +135,13 @@ def saved_steps(directory: str | Path) -> list[int]:
 
 def restore_verified(
     directory: str | Path, abstract: Any = None, epoch: int | None = None
-) -> tuple[dict, int]:
-    """``(tree, epoch)``: the newest step under ``directory`` (or step ``epoch``) whose arrays
-    read and match their saved checksum; ``abstract`` gives shapes and dtypes (None: as saved).
-    Reads only (nothing is written). A folder written before checksums existed (no step has
-    one) is read unverified, with a warning."""
+) -> Saved:
+    """The newest step under ``directory`` (or step ``epoch``) whose arrays read and match their
+    saved checksum, as saved: a :func:`named_tree` (format 2) or a dict of positional keys
+    (format 1). ``abstract``: the live state's structure with shapes and dtypes (e.g. from
+    ``jax.eval_shape``), or None (read as saved). Reads only (nothing is written). A folder
+    written before checksums existed (no step has one) is read unverified, with a warning.
+    Raises :class:`CheckpointError` when no step is usable or one is in a newer format."""
     directory = Path(directory).absolute()
     steps = saved_steps(directory) if epoch is None else [epoch]
     if not steps:
@@ -113,32 +151,15 @@ def restore_verified(
     for s in steps:
         where = directory / str(s)
         try:
-            with ocp.StandardCheckpointer() as reader:
-                tree = reader.restore(where / "default", abstract)
-        except Exception as e:  # orbax/tensorstore raise many types for a damaged step
-            first = str(e).strip().splitlines()[0][:200] if str(e).strip() else ""
-            failures.append(f"{where}: unreadable ({type(e).__name__}: {first})")
+            tree, fmt = _read_step(where, abstract, any_digest)
+        except _Skip as e:
+            failures.append(str(e))
             continue
-        digest_file = where / DIGEST_FILE
-        if digest_file.exists():
-            try:
-                saved = read_json(digest_file, "checkpoint checksum")["sha256"]
-            except (ValueError, KeyError, TypeError) as e:
-                failures.append(f"{where}: damaged checksum file ({e})")
-                continue
-            if tree_digest(tree) != saved:
-                failures.append(f"{where}: content checksum mismatch (the arrays changed on disk)")
-                continue
-        elif any_digest:
-            failures.append(f"{where}: no checksum file (an interrupted save)")
-            continue
-        else:
-            log.warning("checkpoint %s: written without a checksum; read unverified", where)
         for f in failures:
             log.warning("checkpoint skipped: %s", f)
         if failures:
             log.warning("checkpoint: using epoch %d, the newest that verifies (%s)", s, where)
-        return tree, s
+        return Saved(tree, s, fmt)
     raise CheckpointError(
         f"checkpoint: no usable checkpoint in {directory}: "
         + "; ".join(failures)
@@ -146,12 +167,152 @@ def restore_verified(
     )
 
 
-def _to_tree(state):
-    leaves, _ = jax.tree.flatten(state)
-    return {f"{i:05d}": leaf for i, leaf in enumerate(leaves)}
+def _read_step(where: Path, abstract: Any, any_digest: bool) -> tuple[dict, int]:
+    """``(tree, format)`` of the step folder ``where``, verified; raises :class:`_Skip`."""
+    digest = None
+    digest_file = where / DIGEST_FILE
+    if digest_file.exists():
+        try:
+            digest = read_json(digest_file, "checkpoint checksum")
+            recorded = int(digest.get("format", LEGACY))  # written before formats: 1
+            if not isinstance(digest["sha256"], str):
+                raise TypeError(f"sha256 is {digest['sha256']!r}")
+        except (ValueError, KeyError, TypeError, AttributeError) as e:
+            raise _Skip(f"{where}: damaged checksum file ({e})") from None
+    elif any_digest:
+        raise _Skip(f"{where}: no checksum file (an interrupted save)")
+    else:
+        recorded = FORMAT
+    try:
+        names = _saved_names(where / "default")
+    except Exception as e:  # orbax/tensorstore raise many types for a damaged step
+        raise _Skip(f"{where}: unreadable ({_first_line(e)})") from None
+    fmt = LEGACY if names and all(_POSITIONAL.fullmatch(n) for n in names) else recorded
+    if fmt > FORMAT:
+        raise CheckpointError(
+            f"checkpoint: {where} was written by a newer vin_jax (checkpoint format {fmt}; this "
+            f"one reads formats up to {FORMAT}); read it with that version"
+        )
+    target = None
+    if abstract is not None:
+        target = positional_tree(abstract) if fmt == LEGACY else named_tree(abstract)
+        _check_names(where, fmt, names, _flat_names(target))
+    try:
+        with ocp.StandardCheckpointer() as reader:
+            tree = reader.restore(where / "default", target)
+    except Exception as e:  # orbax/tensorstore raise many types for a damaged step
+        raise _Skip(f"{where}: unreadable ({_first_line(e)})") from None
+    if digest is not None:
+        if tree_digest(tree) != digest["sha256"]:
+            raise _Skip(f"{where}: content checksum mismatch (the arrays changed on disk)")
+    else:
+        log.warning("checkpoint %s: written without a checksum; read unverified", where)
+    return tree, fmt
 
 
-def _from_tree(template, tree):
+def _saved_names(item_dir: Path) -> list[str]:
+    """The ``/``-joined names of the arrays saved in an orbax item folder (its metadata only)."""
+    handler = ocp.StandardCheckpointHandler()
+    try:
+        meta = handler.metadata(item_dir)
+    finally:
+        handler.close()
+    return _flat_names(getattr(meta, "tree", meta))
+
+
+def _flat_names(tree: Any) -> list[str]:
+    return ["/".join(_key_name(k) for k in path) for path, _ in _flatten(tree)]
+
+
+def _check_names(where: Path, fmt: int, saved: list[str], wanted: list[str]) -> None:
+    """Raise :class:`_Skip` saying how the step's arrays differ from the live state's."""
+    if sorted(saved) == sorted(wanted):
+        return
+    if fmt == LEGACY:
+        raise _Skip(
+            f'{where}: written by an older vin_jax with positional keys ("00000", ...) and its '
+            f"{len(saved)} arrays do not fit this state's {len(wanted)}; train the run again in a "
+            f"new folder, or resume it with the vin_jax version that wrote it"
+        )
+    missing, extra = sorted(set(wanted) - set(saved)), sorted(set(saved) - set(wanted))
+    raise _Skip(
+        f"{where}: holds other arrays than this state (missing {missing[:3]}, "
+        f"unexpected {extra[:3]})"
+    )
+
+
+def _first_line(e: Exception) -> str:
+    first = str(e).strip().splitlines()[0][:200] if str(e).strip() else ""
+    return f"{type(e).__name__}: {first}"
+
+
+def _flatten(tree: Any) -> list:
+    return jax.tree_util.tree_flatten_with_path(tree)[0]
+
+
+def _key_name(key: Any) -> str:
+    """One step of a pytree path as a name: a dict key, an attribute or a sequence index."""
+    if isinstance(key, jax.tree_util.DictKey):
+        return str(key.key)
+    if isinstance(key, jax.tree_util.GetAttrKey):
+        return key.name
+    if isinstance(key, jax.tree_util.SequenceKey):
+        return str(key.idx)
+    if isinstance(key, jax.tree_util.FlattenedIndexKey):
+        return str(key.key)
+    return str(key)
+
+
+def named_tree(state: Any) -> dict:
+    """``state`` as a nested dict whose keys are its pytree path names (dict keys, NamedTuple
+    and dataclass fields, sequence indices as strings); subtrees without leaves are left out.
+    Raises ValueError for a leaf at the root, an empty, ``.`` or ``/`` name, or two paths with
+    the same names."""
+    out: dict = {}
+    for path, leaf in _flatten(state):
+        names = [_key_name(k) for k in path]
+        if not names or any(not n or "." in n or "/" in n for n in names):
+            raise ValueError(f"checkpoint: cannot name the state's leaf at {names or 'the root'}")
+        node = out
+        for n in names[:-1]:
+            node = node.setdefault(n, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"checkpoint: two leaves of the state are named {names}")
+        if names[-1] in node:
+            raise ValueError(f"checkpoint: two leaves of the state are named {names}")
+        node[names[-1]] = leaf
+    return out
+
+
+def from_named_tree(template: Any, tree: dict) -> Any:
+    """The leaves of a :func:`named_tree` put back into the structure of ``template``.
+    Raises :class:`CheckpointError` when ``tree`` lacks an array of ``template`` or holds one
+    that ``template`` has not (naming the first few)."""
+    paths, treedef = jax.tree_util.tree_flatten_with_path(template)
+    wanted = ["/".join(_key_name(k) for k in path) for path, _ in paths]
+    saved = _flat_names(tree)
+    missing, extra = sorted(set(wanted) - set(saved)), sorted(set(saved) - set(wanted))
+    if missing or extra:
+        raise CheckpointError(
+            f"checkpoint: the saved arrays are not the state's (missing {missing[:3]}, "
+            f"unexpected {extra[:3]})"
+        )
+    leaves = []
+    for path, _ in paths:
+        node: Any = tree
+        for k in path:
+            node = node[_key_name(k)]
+        leaves.append(node)
+    return jax.tree.unflatten(treedef, leaves)
+
+
+def positional_tree(state: Any) -> dict:
+    """Format 1: ``state``'s leaves under the keys ``"00000"``, ``"00001"``, ... in order."""
+    return {f"{i:05d}": leaf for i, leaf in enumerate(jax.tree.leaves(state))}
+
+
+def from_positional_tree(template: Any, tree: dict) -> Any:
+    """A format-1 tree put back into the structure of ``template`` (its leaves in key order)."""
     treedef = jax.tree.structure(template)
     return jax.tree.unflatten(treedef, [tree[k] for k in sorted(tree)])
 

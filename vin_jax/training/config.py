@@ -6,7 +6,7 @@ import dataclasses
 
 OPTIMIZERS = ("adam", "rmsprop")
 SCHEDULES = ("constant", "cosine")
-LOSSES = ("label", "optimal_set")
+LOSSES = ("label", "optimal_set", "prefer_options")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -20,7 +20,8 @@ class TrainConfig:
       batch_size: samples per step (pairs per step in path mode); divisible by the device count.
       epochs: passes over the training set.
       loss: "label" (cross-entropy to the expert's label) or "optimal_set" (minus the log of the
-        probability mass on the whole optimal-action set).
+        probability mass on the whole optimal-action set) or "prefer_options" (the same on the
+        optimal options where one exists: an options planner that uses its options).
       curriculum: grow the distance-to-goal of the training states over the run (section 2.8).
       seed: the only source of randomness (init, shuffling).
       eval_pairs: test pairs rolled out after each epoch for the learning curve (0: none).

@@ -280,7 +280,7 @@ def fit(
             if progress:
                 extra = ""
                 if "strict_success" in row:
-                    extra = f" test strict {row['strict_success']:.3f}"
+                    extra = f" held-out strict {row['strict_success']:.3f}"
                 log.info(
                     "%s epoch %s: loss %.4f train acc %.4f%s (%.1fs)", name,
                     progress_status(epoch + 1 - start_epoch, config.epochs - start_epoch,

@@ -17,15 +17,29 @@ import jax.numpy as jnp
 
 from vin_jax import models
 from vin_jax.domains.gridworld import observation
+from vin_jax.domains.moves import NUM_MOVES
 from vin_jax.training.config import TrainConfig
 
 
+def preferred_set(optimal: jax.Array) -> jax.Array:
+    """bool[..., A]: the optimal options (actions from index 8 on) where any is optimal, else
+    every optimal action; for 8 actions, ``optimal`` itself."""
+    is_option = jnp.arange(optimal.shape[-1]) >= NUM_MOVES
+    options = optimal & is_option
+    return jnp.where(options.any(-1, keepdims=True), options, optimal)
+
+
 def action_loss(logits: jax.Array, label: jax.Array, optimal: jax.Array, kind: str) -> jax.Array:
-    """Per-sample loss: float32[...] from logits [..., A], label int32[...], optimal bool[..., A]."""
+    """Per-sample loss: float32[...] from logits [..., A], label int32[...], optimal bool[..., A].
+
+    ``kind``: "label" (cross-entropy to ``label``), "optimal_set" (minus the log of the mass on
+    the optimal set) or "prefer_options" (the same on :func:`preferred_set`: an option-aware
+    planner is taught to take an optimal option wherever one exists, but not which one)."""
     logp = jax.nn.log_softmax(logits, axis=-1)
     if kind == "label":
         return -jnp.take_along_axis(logp, jnp.maximum(label, 0)[..., None], axis=-1)[..., 0]
-    return -jax.nn.logsumexp(jnp.where(optimal, logp, -jnp.inf), axis=-1)
+    target = preferred_set(optimal) if kind == "prefer_options" else optimal
+    return -jax.nn.logsumexp(jnp.where(target, logp, -jnp.inf), axis=-1)
 
 
 def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
@@ -95,5 +109,6 @@ __all__ = [
     "make_loss_fn",
     "masked_loss",
     "masked_mean",
+    "preferred_set",
     "uses_path_mode",
 ]

@@ -1,0 +1,376 @@
+"""Train small, test large: planners trained on maps of at most ``train_size`` cells a side, tested
+on larger random-obstacle maps and on structured map families (issue: planning beyond the
+training horizon).
+
+    python -m experiments.beyond_horizon                        # quick preset (minutes on a CPU)
+    python -m experiments.beyond_horizon --preset paper         # 32x32 training, tests to 100x100
+    python -m experiments.beyond_horizon --preset tiny          # seconds: every step on 8x8 maps
+    python -m experiments.beyond_horizon --planners mvprop --epochs 3 --test-sizes 32 64 100
+
+Each planner (``mvprop``: :mod:`vin_jax.models.mvprop`, run to its fixed point; ``vin``: the
+report's VIN with K by the paper's rule at each map size) imitates the BFS expert on a mix of
+random-obstacle maps and the map families (mazes, bug traps, forests, walls with gaps) at
+``train_size``; the learning curves are measured on a validation split of the same sources. Each
+final model is then scored once by full rollouts (``vin_jax.plan``) on held-out random-obstacle
+maps of every ``test_sizes`` (obstacles scaled with the area) and on every family at
+``family_test_size`` (layouts distinct from the training ones), with strict success overall and
+by path length, and by the horizon diagnostic (:mod:`vin_jax.evaluation.horizon`) on
+``horizon_size`` maps. Writes under ``runs/beyond_horizon/<preset>/``: a run folder per planner,
+``results.json``, ``summary.md`` and a horizon PNG per planner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import vin_jax
+from experiments import checks, cli
+from vin_jax import training
+from vin_jax.data import datasets
+from vin_jax.data import families as family_data
+from vin_jax.domains import families, gridworld
+from vin_jax.evaluation import horizon
+from vin_jax.models import mvprop, vin
+from vin_jax.training import config as training_config
+
+log = logging.getLogger(__name__)
+
+PLANNERS = ("mvprop", "vin")
+SOURCES = ("random", "mixture")
+FAMILY_NAMES = ("maze", "bug_trap", "forest", "walls")
+LENGTH_BINS = (1, 16, 40, 100)
+
+
+@dataclasses.dataclass(frozen=True)
+class BeyondHorizonExperiment:
+    """One run. Every field is a flag (``--field-name``)."""
+
+    planners: tuple[str, ...] = ("mvprop", "vin")  # planners to train and test
+    train_size: int = 32  # training maps are train_size x train_size
+    train_sources: tuple[str, ...] = ("random", "mixture")  # random obstacles; the families' mix
+    maps: int = 2000  # training layouts per source
+    val_maps: int = 100  # validation layouts per source (curves; not train or test)
+    pairs: int = 10  # (start, goal) pairs per layout
+    density: float = 0.125  # random maps: at most density * H * W obstacles (paper: 50 / 400)
+    test_sizes: tuple[int, ...] = (20, 32, 64, 100)  # random-obstacle test map sizes
+    test_maps: int = 200  # held-out layouts per test set (one pair each)
+    test_families: tuple[str, ...] = FAMILY_NAMES  # family test sets
+    family_test_size: int = 32  # their map size
+    horizon_size: int = 64  # the horizon diagnostic's map size (random obstacles)
+    horizon_maps: int = 32  # its (map, goal) rows
+    epochs: int = 4  # epochs of each planner
+    batch_size: int = 64  # pairs per step
+    learning_rate: float = 1e-2  # peak learning rate (Adam, cosine decay)
+    loss: str = "optimal_set"  # "label" or "optimal_set"
+    mvprop_l_h: int = 16  # hidden channels of the max-propagation planner's cost network
+    vin_l_h: int = 150  # the VIN's hidden channels
+    vin_learning_rate: float = 3e-3  # the VIN's peak learning rate (its paper setting)
+    seed: int = 0  # the only source of randomness
+    eval_pairs: int = 300  # validation pairs rolled out after each epoch
+    pictures: bool = True  # the horizon PNGs
+
+    def __post_init__(self) -> None:
+        """Check every field (a ValueError naming it)."""
+        checks.subset(self, "planners", PLANNERS)
+        checks.subset(self, "train_sources", SOURCES)
+        checks.subset(self, "test_families", FAMILY_NAMES, empty_ok=True)
+        checks.one_of(self, "loss", training_config.LOSSES)
+        checks.integer(self, "train_size", lo=8)
+        checks.integer(self, "family_test_size", lo=8)
+        checks.integer(self, "horizon_size", lo=3)
+        for name in ("maps", "val_maps", "pairs", "test_maps", "horizon_maps", "epochs"):
+            checks.integer(self, name)
+        for name in ("batch_size", "mvprop_l_h", "vin_l_h", "eval_pairs"):
+            checks.integer(self, name)
+        checks.integer(self, "seed", lo=0)
+        checks.integers(self, "test_sizes", lo=3, distinct=True)
+        checks.number(self, "learning_rate")
+        checks.number(self, "vin_learning_rate")
+        checks.boolean(self, "pictures")
+        if not (isinstance(self.density, float | int) and 0 <= self.density < 1):
+            raise ValueError(f"density: expected a number in [0, 1), got {self.density!r}")
+
+
+PRESETS = {
+    # About 10 minutes on 2 CPU cores: 16x16 training, tests up to 48x48.
+    "quick": BeyondHorizonExperiment(
+        planners=("mvprop",),
+        train_size=16,
+        maps=400,
+        val_maps=40,
+        pairs=5,
+        test_sizes=(16, 32, 48),
+        test_maps=100,
+        family_test_size=16,
+        horizon_size=48,
+        horizon_maps=16,
+        epochs=3,
+        eval_pairs=100,
+    ),
+    "paper": BeyondHorizonExperiment(),
+    # Seconds: every step of run() on 8x8 training maps.
+    "tiny": BeyondHorizonExperiment(
+        train_size=8,
+        maps=6,
+        val_maps=3,
+        pairs=2,
+        test_sizes=(8, 12),
+        test_maps=4,
+        test_families=("maze",),
+        family_test_size=8,
+        horizon_size=12,
+        horizon_maps=2,
+        epochs=1,
+        batch_size=4,
+        mvprop_l_h=4,
+        vin_l_h=4,
+        eval_pairs=3,
+    ),
+}
+
+
+def random_config(exp: BeyondHorizonExperiment, size: int) -> gridworld.GridWorldConfig:
+    """Random-obstacle maps of ``size``: obstacles scaled with the area."""
+    return gridworld.GridWorldConfig(size, size, int(exp.density * size * size))
+
+
+def _random_set(key, exp, size: int, maps: int, pairs: int, exclude) -> datasets.Dataset:
+    cfg = datasets.DatasetConfig(random_config(exp, size), maps, pairs, seed=exp.seed)
+    return datasets.build_dataset(key, cfg, exclude=exclude)
+
+
+def _family_config(name: str, size: int):
+    return (
+        families.MixtureConfig.of_size(size, size)
+        if name == "mixture"
+        else (families.FAMILIES[name](height=size, width=size))
+    )
+
+
+def _layouts(ds: datasets.Dataset) -> set[bytes]:
+    return {datasets.layout_key(o) for o in np.asarray(ds.obstacles)}
+
+
+def build_training(exp: BeyondHorizonExperiment) -> tuple[datasets.Dataset, datasets.Dataset]:
+    """``(train, validation)``: every source at ``train_size``, validation layouts distinct."""
+    root = jax.random.key(exp.seed)
+    train, val = [], []
+    for i, source in enumerate(exp.train_sources):
+        k_train, k_val = jax.random.fold_in(root, 2 * i), jax.random.fold_in(root, 2 * i + 1)
+        if source == "random":
+            tr = _random_set(k_train, exp, exp.train_size, exp.maps, exp.pairs, None)
+            va = _random_set(k_val, exp, exp.train_size, exp.val_maps, exp.pairs, _layouts(tr))
+        else:
+            cfg = _family_config(source, exp.train_size)
+            tr = family_data.build_family_dataset(k_train, cfg, exp.maps, exp.pairs)
+            va = family_data.build_family_dataset(
+                k_val, cfg, exp.val_maps, exp.pairs, exclude=_layouts(tr)
+            )
+        train.append(tr)
+        val.append(va)
+    return datasets.concatenate(train), datasets.concatenate(val)
+
+
+def build_tests(exp: BeyondHorizonExperiment, exclude: set[bytes]) -> dict[str, datasets.Dataset]:
+    """The held-out test sets: ``random_<size>`` and ``<family>_<size>``, one pair per layout."""
+    root = jax.random.fold_in(jax.random.key(exp.seed), 1000)
+    tests = {}
+    for j, size in enumerate(exp.test_sizes):
+        key = jax.random.fold_in(root, j)
+        tests[f"random_{size}"] = _random_set(key, exp, size, exp.test_maps, 1, exclude)
+    for j, name in enumerate(exp.test_families):
+        key = jax.random.fold_in(root, 100 + j)
+        cfg = _family_config(name, exp.family_test_size)
+        tests[f"{name}_{exp.family_test_size}"] = family_data.build_family_dataset(
+            key, cfg, exp.test_maps, 1, exclude=exclude
+        )
+    return tests
+
+
+def model_config(exp: BeyondHorizonExperiment, planner: str):
+    """The planner's model config (the VIN's K: the paper's rule at each map size)."""
+    if planner == "mvprop":
+        return mvprop.MVPropConfig(l_h=exp.mvprop_l_h)
+    return vin.VINConfig(k=None, l_h=exp.vin_l_h, l_q=8, include_agent=False)
+
+
+def score(planner: vin_jax.Planner, ds: datasets.Dataset) -> dict:
+    """Strict success of full rollouts on every pair of ``ds``, overall and by BFS length."""
+    obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
+    r = vin_jax.plan(planner, obstacles, np.asarray(ds.goal), np.asarray(ds.start))
+    strict = r.reached & (r.steps == r.length)
+    edges = [*LENGTH_BINS, np.inf]
+    by_length = {}
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = (r.length >= lo) & (r.length < hi)
+        name = f"{lo}+" if hi == np.inf else f"{lo}-{int(hi) - 1}"
+        by_length[name] = {
+            "pairs": int(sel.sum()),
+            "strict_success": float(strict[sel].mean()) if sel.any() else None,
+        }
+    return {
+        "pairs": int(len(strict)),
+        "strict_success": float(strict.mean()),
+        "hit_rate": float(r.hit.mean()) if hasattr(r, "hit") else None,
+        "mean_length": float(r.length.mean()),
+        "max_length": int(r.length.max()),
+        "strict_by_length": by_length,
+    }
+
+
+def run(
+    exp: BeyondHorizonExperiment, out_dir: Path, resume: bool = False, command: str = ""
+) -> dict:
+    """Build the data, train every planner, score it on every test set, write the reports."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    train, val = build_training(exp)
+    tests = build_tests(exp, _layouts(train) | _layouts(val))
+    log.info(
+        "data: %d train pairs, %d validation pairs, %d test sets (%.0fs)",
+        train.num_pairs, val.num_pairs, len(tests), time.perf_counter() - t0,
+    )  # fmt: skip
+    h_cfg = random_config(exp, exp.horizon_size)
+    h_maps = [
+        gridworld.generate(k, h_cfg) for k in jax.random.split(jax.random.key(7), exp.horizon_maps)
+    ]
+    h_obstacles = np.stack([np.asarray(m.obstacles) for m in h_maps])
+    h_goals = np.stack([np.asarray(m.goal) for m in h_maps])
+    results = {
+        **cli.run_metadata(command),
+        "experiment": dataclasses.asdict(exp),
+        "data": {
+            "train": datasets.summary(train),
+            "validation": datasets.summary(val),
+            "tests": {name: datasets.summary(ds) for name, ds in tests.items()},
+        },
+        "planners": {},
+    }
+    for name in exp.planners:
+        cfg = model_config(exp, name)
+        lr = exp.learning_rate if name == "mvprop" else exp.vin_learning_rate
+        tc = training.TrainConfig(
+            learning_rate=lr, batch_size=exp.batch_size, epochs=exp.epochs, loss=exp.loss,
+            seed=exp.seed, eval_pairs=exp.eval_pairs,
+        )  # fmt: skip
+        log.info("== %s", name)
+        t1 = time.perf_counter()
+        res = training.train(
+            cfg, tc, train, val, run_dir=out_dir / name, resume=resume,
+            extra_config={"curves_split": "validation", "train_size": exp.train_size},
+        )  # fmt: skip
+        train_s = time.perf_counter() - t1
+        planner = vin_jax.Planner(cfg, res.params)
+        row = {
+            "train_seconds": train_s,
+            "curves": {
+                key: [m.get(key) for m in res.metrics]
+                for key in ("loss", "train_accuracy", "strict_success")
+            },
+            "tests": {},
+        }
+        for test_name, ds in tests.items():
+            t2 = time.perf_counter()
+            row["tests"][test_name] = score(planner, ds)
+            log.info(
+                "%s on %s: strict %.4f (%.0fs)",
+                name, test_name, row["tests"][test_name]["strict_success"],
+                time.perf_counter() - t2,
+            )  # fmt: skip
+        diag = horizon.diagnose_planner(planner, h_obstacles, h_goals)
+        row["horizon"] = {
+            "size": exp.horizon_size,
+            "maps": exp.horizon_maps,
+            "horizon": int(diag.horizon),
+            "threshold": float(diag.threshold),
+            "table": horizon.to_table(diag),
+        }
+        if exp.pictures:
+            horizon.plot(diag, out_dir / f"horizon_{name}.png", f"{name}, {exp.horizon_size}x"
+                         f"{exp.horizon_size} maps")  # fmt: skip
+        results["planners"][name] = row
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
+    (out_dir / "summary.md").write_text(summary_markdown(results))
+    print(summary_markdown(results))
+    return results
+
+
+def summary_markdown(results: dict) -> str:
+    """The results as markdown: one row per (planner, test set), then each horizon table."""
+    exp = results["experiment"]
+    lines = [
+        f"# Train on {exp['train_size']}x{exp['train_size']} ({', '.join(exp['train_sources'])}), "
+        "test larger and on map families",
+        "",
+        f"{results['date']}, {results['machine']}, jax {results['jax']}. Command: "
+        f"`{results['command']}`",
+        "",
+        "| planner | test set | pairs | mean / max BFS length | strict success | "
+        + " | ".join(f"strict, {b}" for b in _bin_names())
+        + " | train time |",
+        "|---|---|---|---|---|" + "---|" * len(LENGTH_BINS) + "---|",
+    ]
+    for name, row in results["planners"].items():
+        for test_name, t in row["tests"].items():
+            cells = []
+            for b in _bin_names():
+                v = t["strict_by_length"][b]
+                cells.append(f"{v['strict_success']:.1%} ({v['pairs']})" if v["pairs"] else "-")
+            lines.append(
+                f"| {name} | {test_name} | {t['pairs']} | {t['mean_length']:.1f} / "
+                f"{t['max_length']} | {t['strict_success']:.2%} | "
+                + " | ".join(cells)
+                + f" | {row['train_seconds'] / 60:.1f} min |"
+            )
+    for name, row in results["planners"].items():
+        h = row["horizon"]
+        lines += [
+            "",
+            f"Horizon diagnostic, {name}, {h['maps']} random {h['size']}x{h['size']} maps:",
+            "",
+            h["table"],
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _bin_names() -> list[str]:
+    edges = [*LENGTH_BINS, None]
+    return [
+        f"{lo}+" if hi is None else f"{lo}-{hi - 1}"
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True)
+    ]
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[BeyondHorizonExperiment, Path, bool]:
+    return cli.parse_experiment(
+        BeyondHorizonExperiment,
+        PRESETS,
+        argv,
+        name="beyond_horizon",
+        description=__doc__,
+        choices={
+            "planners": PLANNERS,
+            "train_sources": SOURCES,
+            "test_families": FAMILY_NAMES,
+            "loss": training_config.LOSSES,
+        },
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    cli.setup_logging()
+    exp, out, resume = parse_args(argv)
+    run(exp, out, resume, cli.command_line("experiments.beyond_horizon", argv))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli.entry_point(main)())

@@ -54,6 +54,9 @@ class BeyondHorizonExperiment:
     """One run. Every field is a flag (``--field-name``)."""
 
     planners: tuple[str, ...] = ("mvprop", "vin")  # planners to train and test
+    pretrained: tuple[str, ...] = (
+        "vin20_2ch",
+    )  # shipped planners scored beside them (no training)
     train_size: int = 32  # training maps are train_size x train_size
     train_sources: tuple[str, ...] = ("random", "mixture")  # random obstacles; the families' mix
     maps: int = 2000  # training layouts per source
@@ -79,7 +82,10 @@ class BeyondHorizonExperiment:
 
     def __post_init__(self) -> None:
         """Check every field (a ValueError naming it)."""
-        checks.subset(self, "planners", PLANNERS)
+        checks.subset(self, "planners", PLANNERS, empty_ok=True)
+        checks.subset(self, "pretrained", tuple(vin_jax.pretrained.names()), empty_ok=True)
+        if not self.planners and not self.pretrained:
+            raise ValueError("planners: expected at least one planner (or a pretrained one)")
         checks.subset(self, "train_sources", SOURCES)
         checks.subset(self, "test_families", FAMILY_NAMES, empty_ok=True)
         checks.one_of(self, "loss", training_config.LOSSES)
@@ -267,40 +273,52 @@ def run(
             cfg, tc, train, val, run_dir=out_dir / name, resume=resume,
             extra_config={"curves_split": "validation", "train_size": exp.train_size},
         )  # fmt: skip
-        train_s = time.perf_counter() - t1
-        planner = vin_jax.Planner(cfg, res.params)
         row = {
-            "train_seconds": train_s,
+            "train_seconds": time.perf_counter() - t1,
             "curves": {
                 key: [m.get(key) for m in res.metrics]
                 for key in ("loss", "train_accuracy", "strict_success")
             },
-            "tests": {},
         }
-        for test_name, ds in tests.items():
-            t2 = time.perf_counter()
-            row["tests"][test_name] = score(planner, ds)
-            log.info(
-                "%s on %s: strict %.4f (%.0fs)",
-                name, test_name, row["tests"][test_name]["strict_success"],
-                time.perf_counter() - t2,
-            )  # fmt: skip
-        diag = horizon.diagnose_planner(planner, h_obstacles, h_goals)
-        row["horizon"] = {
-            "size": exp.horizon_size,
-            "maps": exp.horizon_maps,
-            "horizon": int(diag.horizon),
-            "threshold": float(diag.threshold),
-            "table": horizon.to_table(diag),
-        }
-        if exp.pictures:
-            horizon.plot(diag, out_dir / f"horizon_{name}.png", f"{name}, {exp.horizon_size}x"
-                         f"{exp.horizon_size} maps")  # fmt: skip
-        results["planners"][name] = row
+        results["planners"][name] = evaluate(
+            exp, name, vin_jax.Planner(cfg, res.params), row, tests, h_obstacles, h_goals, out_dir
+        )
+    for name in exp.pretrained:
+        log.info("== pretrained %s", name)
+        planner = vin_jax.pretrained.load(name)
+        row = {"train_seconds": None, "curves": None, "trained_by": planner.metadata["trained_by"]}
+        results["planners"][name] = evaluate(
+            exp, name, planner, row, tests, h_obstacles, h_goals, out_dir
+        )
     (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
     (out_dir / "summary.md").write_text(summary_markdown(results))
     print(summary_markdown(results))
     return results
+
+
+def evaluate(exp, name, planner, row, tests, h_obstacles, h_goals, out_dir) -> dict:
+    """``row`` with the planner's scores on every test set and its horizon diagnostic."""
+    row["tests"] = {}
+    for test_name, ds in tests.items():
+        t2 = time.perf_counter()
+        row["tests"][test_name] = score(planner, ds)
+        log.info(
+            "%s on %s: strict %.4f (%.0fs)",
+            name, test_name, row["tests"][test_name]["strict_success"],
+            time.perf_counter() - t2,
+        )  # fmt: skip
+    diag = horizon.diagnose_planner(planner, h_obstacles, h_goals)
+    row["horizon"] = {
+        "size": exp.horizon_size,
+        "maps": exp.horizon_maps,
+        "horizon": int(diag.horizon),
+        "threshold": float(diag.threshold),
+        "table": horizon.to_table(diag),
+    }
+    if exp.pictures:
+        title = f"{name}, {exp.horizon_size}x{exp.horizon_size} maps"
+        horizon.plot(diag, out_dir / f"horizon_{name}.png", title)
+    return row
 
 
 def summary_markdown(results: dict) -> str:
@@ -328,7 +346,11 @@ def summary_markdown(results: dict) -> str:
                 f"| {name} | {test_name} | {t['pairs']} | {t['mean_length']:.1f} / "
                 f"{t['max_length']} | {t['strict_success']:.2%} | "
                 + " | ".join(cells)
-                + f" | {row['train_seconds'] / 60:.1f} min |"
+                + (
+                    f" | {row['train_seconds'] / 60:.1f} min |"
+                    if row["train_seconds"]
+                    else " | shipped |"
+                )
             )
     for name, row in results["planners"].items():
         h = row["horizon"]
@@ -358,6 +380,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[BeyondHorizonExperiment, 
         description=__doc__,
         choices={
             "planners": PLANNERS,
+            "pretrained": tuple(vin_jax.pretrained.names()),
             "train_sources": SOURCES,
             "test_families": FAMILY_NAMES,
             "loss": training_config.LOSSES,

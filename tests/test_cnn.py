@@ -306,12 +306,14 @@ def test_auto_impl_is_fast_on_cpu():
 def test_every_model_config_has_the_protocol_properties():
     """The registry's configs: the properties training and evaluation read, init/apply through
     the registry, (de)serialisation, and the shared input check."""
+    from vin_jax.models.mvprop import MVPropConfig
     from vin_jax.models.reactive_cnn import ReactiveCNNConfig
 
     configs = [
         vin.VINConfig(k=2, l_h=4, include_agent=False),
         CNNConfig(k=2, channels=4, mlp_hidden=5),
         ReactiveCNNConfig(filters=(4, 4), pool_after=(0,)),
+        MVPropConfig(l_h=4),
     ]
     assert {type(c).__name__ for c in configs} == set(models.MODELS)
     for i, c in enumerate(configs):
@@ -323,7 +325,7 @@ def test_every_model_config_has_the_protocol_properties():
         out = models.apply_fn(c)(params, obs, _pos(2))
         chex.assert_shape(out.logits, (2, c.num_actions))
         assert models.config_from_dict(models.config_to_dict(c)) == c
-        assert models.is_vin(c) == isinstance(c, vin.VINConfig)
+        assert models.is_vin(c) == isinstance(c, vin.VINConfig | MVPropConfig)
         with pytest.raises(ValueError, match="^obs: the 2x2 map is smaller"):
             models.check_inputs(c, jnp.zeros((1, 2, 2, c.in_channels)), _pos(1))
         with pytest.raises(ValueError, match=f"^obs: expected {c.in_channels} channels"):

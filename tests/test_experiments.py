@@ -245,7 +245,7 @@ def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(tmp_path, 
     exp = beyond_horizon.PRESETS["tiny"]
     results = json.loads((out / "results.json").read_text())
     _metadata(results, "beyond_horizon")
-    assert set(results["planners"]) == set(exp.planners)
+    assert set(results["planners"]) == {*exp.planners, *exp.pretrained} and exp.pretrained
     names = {f"random_{s}" for s in exp.test_sizes}
     names |= {f"{f}_{exp.family_test_size}" for f in exp.test_families}
     assert set(results["data"]["tests"]) == names
@@ -254,13 +254,16 @@ def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(tmp_path, 
         for t in row["tests"].values():
             assert t["pairs"] == exp.test_maps and _unit(t["strict_success"])
             assert sum(b["pairs"] for b in t["strict_by_length"].values()) == t["pairs"]
-        assert len(row["curves"]["strict_success"]) == exp.epochs
         assert "| BFS distance |" in row["horizon"]["table"]
+        assert mpimg.imread(out / f"horizon_{name}.png").ndim == 3
+        if name in exp.pretrained:  # scored as shipped, not trained
+            assert row["curves"] is None and not (out / name).exists()
+            continue
+        assert len(row["curves"]["strict_success"]) == exp.epochs
         _run_folder(out / name, exp.epochs)
         assert json.loads((out / name / "config.json").read_text())["curves_split"] == (
             "validation"
         )
-        assert mpimg.imread(out / f"horizon_{name}.png").ndim == 3
     assert "| mvprop | random_12 |" in (out / "summary.md").read_text()
 
 

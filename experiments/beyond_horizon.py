@@ -33,7 +33,7 @@ import numpy as np
 
 import vin_jax
 from experiments import checks, cli
-from vin_jax import training
+from vin_jax import evaluation, training
 from vin_jax.data import datasets
 from vin_jax.data import families as family_data
 from vin_jax.domains import families, gridworld
@@ -209,26 +209,16 @@ def model_config(exp: BeyondHorizonExperiment, planner: str):
 
 
 def score(planner: vin_jax.Planner, ds: datasets.Dataset) -> dict:
-    """Strict success of full rollouts on every pair of ``ds``, overall and by BFS length."""
+    """Strict success of full rollouts on every pair of ``ds``, overall and by BFS length
+    (:func:`vin_jax.evaluation.summarize` over ``LENGTH_BINS``)."""
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
     r = vin_jax.plan(planner, obstacles, np.asarray(ds.goal), np.asarray(ds.start))
     strict = r.reached & (r.steps == r.length)
-    edges = [*LENGTH_BINS, np.inf]
-    by_length = {}
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        sel = (r.length >= lo) & (r.length < hi)
-        name = f"{lo}+" if hi == np.inf else f"{lo}-{int(hi) - 1}"
-        by_length[name] = {
-            "pairs": int(sel.sum()),
-            "strict_success": float(strict[sel].mean()) if sel.any() else None,
-        }
+    m = evaluation.RolloutMetrics(strict, r.reached, r.steps, r.reached, r.hit, r.length)
     return {
-        "pairs": int(len(strict)),
-        "strict_success": float(strict.mean()),
-        "hit_rate": float(r.hit.mean()) if hasattr(r, "hit") else None,
+        **evaluation.summarize(m, bins=LENGTH_BINS),
         "mean_length": float(r.length.mean()),
         "max_length": int(r.length.max()),
-        "strict_by_length": by_length,
     }
 
 

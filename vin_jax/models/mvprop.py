@@ -196,6 +196,11 @@ def cost_image(params: dict, obs: jax.Array, config: MVPropConfig) -> jax.Array:
     return jax.nn.softplus(z[..., 0]) + config.min_cost
 
 
+def _initial_values(obs: jax.Array) -> jax.Array:
+    """u_0 float32[B, H, W]: 0 at the goal (the observation's goal channel), -BIG elsewhere."""
+    return jnp.where(obs[..., 0] > 0, 0.0, -BIG)
+
+
 def apply(params: dict, obs: jax.Array, position: jax.Array, config: MVPropConfig) -> VINOutput:
     """Plan on float32[B, H, W, 2] observations (goal, obstacles) for agents at int32[B, 2].
 
@@ -205,8 +210,7 @@ def apply(params: dict, obs: jax.Array, position: jax.Array, config: MVPropConfi
     check_inputs(config, obs, position)
     b, h, w, _ = obs.shape
     cost = cost_image(params, obs, config)
-    u0 = jnp.where(obs[..., 0] > 0, 0.0, -BIG)
-    u = propagate(u0, cost, config.resolved_k(h, w))
+    u = propagate(_initial_values(obs), cost, config.resolved_k(h, w))
     q = neighbour_values(u)
     policy = jax.nn.softplus(params["beta"]) * q
     r = jnp.clip(position[:, 0], 0, h - 1)
@@ -219,8 +223,7 @@ def iterations(params: dict, obs: jax.Array, config: MVPropConfig) -> np.ndarray
     """int[]: the iterations the propagation took to its fixed point on ``obs`` (a diagnostic)."""
     h, w = obs.shape[1:3]
     cost = cost_image(params, obs, config)
-    u0 = jnp.where(obs[..., 0] > 0, 0.0, -BIG)
-    return np.asarray(_fixed_point(u0, cost, config.resolved_k(h, w))[1])
+    return np.asarray(_fixed_point(_initial_values(obs), cost, config.resolved_k(h, w))[1])
 
 
 __all__ = [

@@ -298,16 +298,9 @@ def evaluate(exp, name, planner, row, tests, h_obstacles, h_goals, out_dir) -> d
             time.perf_counter() - t2,
         )  # fmt: skip
     diag = horizon.diagnose_planner(planner, h_obstacles, h_goals)
-    row["horizon"] = {
-        "size": exp.horizon_size,
-        "maps": exp.horizon_maps,
-        "horizon": int(diag.horizon),
-        "threshold": float(diag.threshold),
-        "table": horizon.to_table(diag),
-    }
-    if exp.pictures:
-        title = f"{name}, {exp.horizon_size}x{exp.horizon_size} maps"
-        horizon.plot(diag, out_dir / f"horizon_{name}.png", title)
+    png = out_dir / f"horizon_{name}.png" if exp.pictures else None
+    title = f"{name}, {exp.horizon_size}x{exp.horizon_size} maps"
+    row["horizon"] = {"size": exp.horizon_size, **horizon.report(diag, png, title)}
     return row
 
 
@@ -354,11 +347,7 @@ def summary_markdown(results: dict) -> str:
 
 
 def _bin_names() -> list[str]:
-    edges = [*LENGTH_BINS, None]
-    return [
-        f"{lo}+" if hi is None else f"{lo}-{hi - 1}"
-        for lo, hi in zip(edges[:-1], edges[1:], strict=True)
-    ]
+    return [name for name, _, _ in evaluation.length_bins(LENGTH_BINS)]
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[BeyondHorizonExperiment, Path, bool]:

@@ -31,6 +31,7 @@ from vin_jax import evaluation, models, plotting, training
 from vin_jax.data import datasets
 from vin_jax.data import io as data_io
 from vin_jax.domains import gridworld
+from vin_jax.evaluation import horizon
 from vin_jax.models import cnn, vin
 from vin_jax.training import config as training_config
 from vin_jax.training import losses
@@ -81,6 +82,7 @@ class GridworldExperiment:
     )
     generalise: tuple[int, ...] = (28, 40, 64)  # larger generated test maps for the trained vin8
     generalise_maps: int = 500  # maps per larger size for the generalisation test
+    horizon_maps: int = 16  # (map, goal) rows of each VIN's horizon diagnostic (0: none)
     pictures: bool = True  # draw the value, reward and plan pictures
     impl: str = "auto"  # VIN/CNN implementation ("reference", "fast", "auto")
     cache_dir: str | None = None  # dataset cache (none: $VIN_JAX_CACHE_DIR or .cache/datasets)
@@ -104,6 +106,7 @@ class GridworldExperiment:
         for name in ("cnn_mlp_hidden", "epochs", "cnn_epochs", "batch_size", "cnn_batch_size"):
             checks.integer(self, name)
         checks.integer(self, "generalise_maps")
+        checks.integer(self, "horizon_maps", lo=0)
         checks.integer(self, "k", none="the paper's rule")
         checks.integer(self, "cnn_k", none="as the VIN")
         checks.integer(self, "cnn_max_samples", none="all")
@@ -251,6 +254,7 @@ PRESETS = {
         variants=("cnn", "vin8"),
         generalise=(8,),
         generalise_maps=4,
+        horizon_maps=3,
         impl="reference",  # compiles faster than the fast paths
     ),
 }
@@ -269,6 +273,27 @@ def generalisation(params, model_cfg, exp: GridworldExperiment, size: int) -> di
     scaled = dataclasses.replace(model_cfg, k=vin.default_k(size, size))
     out = evaluation.evaluate(params, scaled, ds)
     return {"size": size, "k": scaled.k, "obstacles_max": grid.max_obstacles, **out}
+
+
+def horizon_rows(exp: GridworldExperiment, vins: dict, out_dir: Path) -> dict:
+    """The horizon diagnostic (:mod:`vin_jax.evaluation.horizon`) of each trained VIN on
+    ``horizon_maps`` fresh maps of the largest ``generalise`` size (else ``size``), K by the paper's
+    rule there: accuracy and value against BFS distance, a table each and (with ``pictures``) a
+    PNG ``horizon_<variant>.png``. The CNN is left out: it needs one forward pass per cell."""
+    size = max(exp.generalise, default=exp.size)
+    grid = generalise_grid(exp, size)
+    keys = jax.random.split(jax.random.key(exp.seed + 7000 + size), exp.horizon_maps)
+    maps = [gridworld.generate(k, grid) for k in keys]
+    obstacles = np.stack([np.asarray(m.obstacles) for m in maps])
+    goals = np.stack([np.asarray(m.goal) for m in maps])
+    out = {"size": size, "maps": exp.horizon_maps, "variants": {}}
+    for name, (params, cfg) in vins.items():
+        scaled = dataclasses.replace(cfg, k=vin.default_k(size, size))
+        diag = horizon.diagnose_planner(vin_jax.Planner(scaled, params), obstacles, goals)
+        png = out_dir / f"horizon_{name}.png" if exp.pictures else None
+        title = f"{name}, {size}x{size} maps, K = {scaled.k}"
+        out["variants"][name] = {"k": scaled.k, **horizon.report(diag, png, title)}
+    return out
 
 
 def pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str) -> list[Path]:
@@ -384,6 +409,10 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False, command: 
         params, cfg = trained["vin8"]
         results["generalisation"] = [generalisation(params, cfg, exp, s) for s in exp.generalise]
 
+    vins = [v for v in trained if not v.startswith("cnn")]
+    if exp.horizon_maps and vins:
+        results["horizon"] = horizon_rows(exp, {v: trained[v] for v in vins}, out_dir)
+
     if exp.pictures and curves:
         plotting.save(
             plotting.plot_curves(
@@ -393,7 +422,6 @@ def run(exp: GridworldExperiment, out_dir: Path, resume: bool = False, command: 
             ),
             out_dir / "curves.png",
         )
-        vins = [v for v in trained if not v.startswith("cnn")]
         if vins:
             params, cfg = trained[vins[0]]
             pictures(params, cfg, test_ds, out_dir, vins[0])
@@ -458,6 +486,15 @@ def summary_markdown(results: dict) -> str:
                 f"| {g['size']}x{g['size']} | {g['k']} | {g['strict_success']:.2%} | "
                 f"{g['loose_success']:.2%} |"
             )
+    h = results.get("horizon")
+    for name, row in (h or {}).get("variants", {}).items():
+        lines += [
+            "",
+            f"Horizon diagnostic, {name} (K = {row['k']}), {h['maps']} random {h['size']}x"
+            f"{h['size']} maps: optimal-move accuracy and value against BFS distance",
+            "",
+            row["table"],
+        ]
     return "\n".join(lines) + "\n"
 
 

@@ -1,7 +1,16 @@
-"""Figures, plan pictures and the summary table of :mod:`experiments.gridworld_options`."""
+"""Figures, plan pictures and the summary table of :mod:`experiments.gridworld_options`.
+
+Redraw the figures and the summary of a finished run from its ``results.json`` (no training, no
+data; the plan pictures need the models and are not redrawn):
+
+    python -m experiments.gridworld_options_report runs/gridworld_options/ksweep_e6
+"""
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
 from pathlib import Path
 
 import jax
@@ -44,24 +53,55 @@ def figures(results: dict, out_dir: Path) -> None:
     )
     sweep = results["sweep"]
     if sweep["flat"] or sweep["options"]:
-        import matplotlib.pyplot as plt
+        plotting.save(sweep_figure(results), out_dir / "sweep_k.png")
 
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for label, runs, marker in (
-            ("flat VIN (8 moves, 3x3)", sweep["flat"], "o"),
-            (f"metacontroller ({results['experiment']['sweep_kernel']})", sweep["options"], "s"),
-        ):
-            ks = sorted(runs)
-            strict = [runs[k]["final"]["strict_success"] for k in ks]
-            (line,) = ax.plot(ks, strict, f"-{marker}", label=label)
-            loose = [runs[k]["final"]["loose_success"] for k in ks]
-            ax.plot(ks, loose, f":{marker}", color=line.get_color(), alpha=0.5, label="_loose")
-        ax.set_xlabel("K (value-iteration steps)")
-        ax.set_ylabel("test success (solid: strict, dotted: loose)")
-        ax.set_title(f"{size}x{size}: success against K")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        plotting.save(fig, out_dir / "sweep_k.png")
+
+def _by_k(runs: dict) -> list[tuple[int, dict]]:
+    """A sweep's runs sorted by K (keys are ints in a run, strings once read from JSON)."""
+    return sorted(((int(k), r) for k, r in runs.items()), key=lambda kr: kr[0])
+
+
+def smallest_k(runs: dict, threshold: float) -> int | None:
+    """The smallest K of a sweep whose strict success reaches ``threshold`` (None: none does)."""
+    return next((k for k, r in _by_k(runs) if r["final"]["strict_success"] >= threshold), None)
+
+
+def sweep_figure(results: dict):
+    """Strict (solid) and loose (dotted) test success against K, flat VIN and metacontroller,
+    with the 95% and 99% lines and the smallest K reaching each in the legend."""
+    import matplotlib.pyplot as plt
+
+    sweep, size = results["sweep"], results["experiment"]["size"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for label, runs, marker in (
+        ("flat VIN (8 moves, 3x3)", sweep["flat"], "o"),
+        (f"metacontroller ({results['experiment']['sweep_kernel']})", sweep["options"], "s"),
+    ):
+        if not runs:
+            continue
+        ks, rs = zip(*_by_k(runs), strict=True)
+        reach = ", ".join(
+            f"{t:.0%} at K={smallest_k(runs, t)}" if smallest_k(runs, t) else f"{t:.0%} not reached"
+            for t in (0.95, 0.99)
+        )
+        strict = [r["final"]["strict_success"] for r in rs]
+        (line,) = ax.plot(ks, strict, f"-{marker}", label=f"{label}: {reach}")
+        loose = [r["final"]["loose_success"] for r in rs]
+        ax.plot(ks, loose, f":{marker}", color=line.get_color(), alpha=0.5, label="_loose")
+    for t in (0.95, 0.99):
+        ax.axhline(t, color="grey", lw=0.8, ls="--")
+    epochs = {r["epochs"] for runs in sweep.values() for r in runs.values()}
+    pairs = {r["final"]["pairs"] for runs in sweep.values() for r in runs.values()}
+    ax.set_xlabel("K (value-iteration steps)")
+    ax.set_ylabel("test success (solid: strict, dotted: loose)")
+    ax.set_title(
+        f"{size}x{size}: success against K ({'/'.join(map(str, sorted(epochs)))} epochs per point, "
+        f"{'/'.join(map(str, sorted(pairs)))} test pairs)",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    return fig
 
 
 def plan_pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str) -> None:
@@ -138,8 +178,8 @@ def summary_markdown(results: dict) -> str:
             "|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for kind in ("flat", "options"):
-            for k in sorted(sweep[kind]):
-                lines.append(_row(kind, sweep[kind][k]))
+            for _, run in _by_k(sweep[kind]):
+                lines.append(_row(kind, run))
     return "\n".join(lines) + "\n"
 
 
@@ -155,3 +195,23 @@ def _row(name: str, v: dict) -> str:
         f"{opt} | {dps} | {f['optimal_accuracy']:.2%} | {f['test_loss']:.3f} | {acc:.2%} | {v['epochs']} | "
         f"{v['train_seconds'] / 60:.1f} min |"
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False)
+    p.add_argument("run_dir", type=Path, help="an options run's folder (holds results.json)")
+    args = p.parse_args(argv)
+    path = args.run_dir / "results.json"
+    if not path.is_file():
+        p.error(f"run_dir: {args.run_dir} has no results.json; pass a gridworld_options run folder")
+    results = json.loads(path.read_text())
+    if "variants" not in results or "sweep" not in results:
+        p.error(f"run_dir: {path} is not a gridworld_options results file")
+    figures(results, args.run_dir)
+    (args.run_dir / "summary.md").write_text(summary_markdown(results))
+    print(f"{args.run_dir}: figures and summary.md redrawn")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -2,6 +2,8 @@
 
 import dataclasses
 
+import numpy as np
+
 from benchmarks import vi_speed
 from benchmarks.vi_speed_report import table, target_table
 
@@ -66,3 +68,33 @@ def test_table_puts_reference_and_fast_side_by_side_with_their_ratio():
     cells = [c.strip() for c in lines[2].strip("|").split("|")]
     assert cells[:8] == ["20x20", "30", "128", "3x3", "train", "500", "2000", "4.0x"]
     assert cells[9] == "- / 1.50"  # compile time recorded for the fast row only
+
+
+def test_planner_speed_puts_the_vin_and_mvprop_side_by_side_with_their_ratio():
+    from benchmarks import planner_speed
+
+    def row(planner, rate, iterations):
+        return {"case": {"size": 64, "batch": 32}, "planner": planner, "mode": "plan",
+                "samples_per_s": rate, "median_s": 32 / rate, "compile_s": 1.0,
+                "iterations": iterations}  # fmt: skip
+
+    lines = planner_speed.table([row("vin", 100.0, 91), row("mvprop", 250.0, 64)]).splitlines()
+    assert lines[2] == (
+        "| 64x64 | 32 | plan | 91 | 100 | 64 | 250 | 2.50x | 320.0 / 128.0 | 1.00 / 1.00 |"
+    )
+    assert planner_speed.parse(["--quick"]).sizes == [20, 32]
+
+
+def test_planner_speed_batch_labels_are_the_experts_moves():
+    from benchmarks import planner_speed
+    from vin_jax.domains import bfs
+    from vin_jax.domains.moves import MOVES
+
+    obs, pos, label = planner_speed.batch(planner_speed.Case(8, 4))
+    assert obs.shape == (4, 8, 8, 2) and pos.shape == (4, 2) and label.shape == (4,)
+    obstacles = np.asarray(obs[..., 1]) > 0
+    goal = np.argwhere(np.asarray(obs[..., 0]) > 0)[:, 1:]
+    dist, _ = bfs.goal_maps(obstacles, goal.astype(np.int32))
+    nxt = np.asarray(pos) + np.asarray(MOVES)[np.asarray(label)]
+    here = dist[np.arange(4), pos[:, 0], pos[:, 1]]
+    assert (dist[np.arange(4), nxt[:, 0], nxt[:, 1]] == here - 1).all()  # one step closer

@@ -27,6 +27,7 @@ from experiments import (
     gridworld,
     gridworld_figure5,
     gridworld_options,
+    gridworld_options_report,
     vin_table1,
 )
 from vin_jax import models
@@ -112,9 +113,14 @@ def test_gridworld_writes_results_summary_and_pictures(gridworld_run):
     (g,) = results["generalisation"]
     assert g["size"] == 8 and g["k"] == vin_jax.models.vin.default_k(8, 8)
     assert _unit(g["strict_success"]) and g["pairs"] == exp.generalise_maps * exp.pairs
+    h = results["horizon"]  # the VINs' horizon diagnostic on the largest generalisation maps
+    assert (h["size"], h["maps"], set(h["variants"])) == (8, exp.horizon_maps, {"vin8"})
+    row = h["variants"]["vin8"]
+    assert row["k"] == vin_jax.models.vin.default_k(8, 8) and 0 <= row["horizon"] <= 8 * 8
     summary = (out / "summary.md").read_text()
     assert "| vin8 |" in summary and "| cnn |" in summary and "| 8x8 | 12 |" in summary
-    for name in ("curves", "observation", "reward", "value", "plan", "kernels"):
+    assert "Horizon diagnostic, vin8 (K = 12)" in summary and row["table"] in summary
+    for name in ("curves", "observation", "reward", "value", "plan", "kernels", "horizon_vin8"):
         _png(out / f"{name}.png")
 
 
@@ -167,6 +173,32 @@ def test_evaluate_run_reproduces_the_final_evaluation(gridworld_run, monkeypatch
     assert '"strict_success"' in capsys.readouterr().out
     assert evaluate_run.main([str(gridworld_run / "out" / "vin8"), "--pairs", "3"]) == 0  # 16 maps
     assert json.loads((gridworld_run / "out" / "vin8" / "eval.json").read_text())["pairs"] == 3
+
+
+def test_evaluate_run_scores_a_run_without_data_on_another_runs_test_set(
+    gridworld_run, monkeypatch, tmp_path, capsys
+):
+    monkeypatch.chdir(gridworld_run)  # the run's dataset cache
+    import shutil
+
+    run_dir = tmp_path / "no_data"  # a run trained elsewhere (e.g. beyond_horizon): no data config
+    shutil.copytree(gridworld_run / "out" / "vin8", run_dir)
+    config = json.loads((run_dir / "config.json").read_text())
+    del config["data"]
+    (run_dir / "config.json").write_text(json.dumps(config))
+    with pytest.raises(SystemExit):
+        evaluate_run.main([str(run_dir)])
+    assert "no data config" in capsys.readouterr().err
+    assert evaluate_run.main([str(run_dir), "--data-from", str(gridworld_run / "out" / "cnn")]) == 0
+    got = json.loads((run_dir / "eval.json").read_text())
+    assert got["data_from"].endswith("cnn")
+    assert evaluate_run.main([str(gridworld_run / "out" / "vin8")]) == 0
+    own = json.loads((gridworld_run / "out" / "vin8" / "eval.json").read_text())
+    for key in ("strict_success", "loose_success", "optimal_accuracy", "pairs"):
+        assert got[key] == own[key], key  # the same test set, the same parameters
+    with pytest.raises(SystemExit):
+        evaluate_run.main([str(run_dir), "--data-from", str(tmp_path)])
+    assert "--data-from:" in capsys.readouterr().err
 
 
 def test_evaluate_run_on_a_folder_that_is_not_a_run_is_a_usage_error(tmp_path, capsys):
@@ -233,12 +265,35 @@ def test_gridworld_options_trains_the_variants_and_the_k_sweep(tmp_path, monkeyp
     for name in ("fig9_train_accuracy", "fig10_test_loss", "test_loss_raw", "test_success",
                  "sweep_k", "plan", "reward", "value", "kernels"):  # fmt: skip
         _png(out / f"{name}.png")
+    # The figures and the summary redrawn from results.json alone (keys read back as strings).
+    (out / "sweep_k.png").unlink()
+    (out / "summary.md").write_text("")
+    assert gridworld_options_report.main([str(out)]) == 0
+    _png(out / "sweep_k.png")
+    assert (out / "summary.md").read_text() == summary
+
+
+def test_smallest_k_reads_the_sweep_in_k_order_not_key_order():
+    runs = {
+        str(k): {"final": {"strict_success": s}} for k, s in ((29, 0.995), (8, 0.96), (12, 0.97))
+    }
+    assert gridworld_options_report.smallest_k(runs, 0.95) == 8  # "12" < "29" < "8" as strings
+    assert gridworld_options_report.smallest_k(runs, 0.99) == 29
+    assert gridworld_options_report.smallest_k(runs, 0.999) is None
+
+
+def test_gridworld_options_report_refuses_a_folder_without_results(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        gridworld_options_report.main([str(tmp_path)])
+    assert e.value.code == 2 and "results.json" in capsys.readouterr().err
 
 
 # --- experiments.four_rooms --------------------------------------------------------------------
 
 
-def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(tmp_path, monkeypatch):
+def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(
+    tmp_path, monkeypatch, capsys
+):
     monkeypatch.chdir(tmp_path)
     assert beyond_horizon.main(["--preset", "tiny", "--out", "out"]) == 0
     out = tmp_path / "out"
@@ -265,6 +320,28 @@ def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(tmp_path, 
             "validation"
         )
     assert "| mvprop | random_12 |" in (out / "summary.md").read_text()
+    # Shipped from its run folder, measured on fresh random maps of a size it was not trained on.
+    from experiments import export_pretrained
+
+    base = [str(out / "mvprop"), "--name", "tiny_mvprop", "--trained-by", "beyond_horizon tiny",
+            "--pairs", "6", "--folder", str(tmp_path / "shipped")]  # fmt: skip
+    assert export_pretrained.main([*base, "--heldout", "random", "--size", "12"]) == 0
+    planner = vin_jax.pretrained.load("tiny_mvprop", tmp_path / "shipped")
+    held = planner.metadata["heldout"]
+    assert (held["source"], held["size"], held["pairs"]) == ("random", 12, 6)
+    assert planner.metadata["grid_shape"] == (exp.train_size,) * 2
+    rows = export_pretrained.heldout_rows(held, planner.metadata["train_data"], 6, held["seed"])
+    assert rows[0].shape == (6, 12, 12) and rows[3] is None
+    assert export_pretrained.measure(planner, *rows)["strict_success"] == held["strict_success"]
+    for argv, flag in (
+        (base, "--heldout"),  # its config does not say its data: auto cannot choose
+        ([*base, "--heldout", "random", "--size", str(exp.train_size)], "--size"),  # training size
+        ([*base, "--heldout", "random"], "--size"),
+    ):
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as e:
+            export_pretrained.main(argv)
+        assert e.value.code == 2 and flag in capsys.readouterr().err
 
 
 def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
@@ -314,9 +391,7 @@ def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
 # --- experiments.vin_table1 --------------------------------------------------------------------
 
 
-def test_vin_table1_scores_the_three_models_on_the_original_8x8_data(
-    tmp_path, monkeypatch, train8
-):
+def test_vin_table1_scores_the_three_models_on_the_original_8x8_data(tmp_path, monkeypatch, train8):
     # train8: a training file in the original format (conftest), so no external data is needed.
     monkeypatch.chdir(tmp_path)
     assert vin_table1.main(["--preset", "tiny", "--out", "out"]) == 0
@@ -342,6 +417,24 @@ def test_vin_table1_scores_the_three_models_on_the_original_8x8_data(
     summary = (out / "summary.md").read_text()
     for label in ("| 8x8 (K=10) | VIN |", "| 8x8 (K=10) | CNN |", "| 8x8 | reactive CNN |"):
         assert label in summary
+    # Shipped, measured on the original test file (shipped with the package) as Table 1 scores it.
+    from experiments import export_pretrained
+
+    argv = [str(out / "vin8"), "--name", "tiny_t1", "--trained-by", "vin_table1 tiny",
+            "--size", "8", "--pairs", "40", "--folder", str(tmp_path / "shipped")]  # fmt: skip
+    assert export_pretrained.main(argv) == 0  # --heldout auto: a Table 1 run's config
+    planner = vin_jax.pretrained.load("tiny_t1", tmp_path / "shipped")
+    held = planner.metadata["heldout"]
+    assert (held["source"], held["size"], held["pairs"]) == ("original", 8, 40)
+    assert held["file"] == "gridworld_8_test.mat" and planner.metadata["grid_shape"] == (8, 8)
+    assert 0 <= held["strict_success"] <= held["table1_success"] <= 1
+    obstacles, goal, start, demo = export_pretrained.heldout_rows(held, None, 40, held["seed"])
+    assert obstacles.shape == (40, 8, 8) and (demo >= 1).all()
+    again = export_pretrained.measure(planner, obstacles, goal, start, demo)
+    assert again == {k: held[k] for k in again}
+    with pytest.raises(SystemExit) as e:  # Table 1 has no 12x12 file
+        export_pretrained.main([*argv[:-6], "--size", "12", "--folder", str(tmp_path)])
+    assert e.value.code == 2
 
 
 # --- experiments.cli ---------------------------------------------------------------------------
@@ -427,7 +520,8 @@ def test_export_pretrained_measures_and_ships_a_run(gridworld_run, tmp_path, cap
     obstacles, goal, start = export_pretrained.heldout_pairs(
         planner.metadata["train_data"], 12, held["seed"]
     )
+    assert held["source"] == "generated"
     assert export_pretrained.measure(planner, obstacles, goal, start) == {
-        k: v for k, v in held.items() if k not in ("seed", "grid")
+        k: v for k, v in held.items() if k not in ("seed", "grid", "source")
     }
     assert "strict" in capsys.readouterr().out

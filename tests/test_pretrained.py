@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import vin_jax
-from experiments import export_pretrained
+from experiments import export_hierarchy, export_pretrained
 from vin_jax import pretrained
 from vin_jax.models import vin
 
@@ -58,11 +58,23 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
     meta = planner.metadata
     for key in ("trained_by", "date", "heldout", "train_data"):
         assert key in meta, key
-    stated = meta["heldout"]["strict_success"]
-    data, seed = meta["train_data"], meta["heldout"]["seed"] + 1  # other layouts than measured on
-    obstacles, goal, start = export_pretrained.heldout_pairs(data, 500, seed)
-    figure = export_pretrained.measure(planner, obstacles, goal, start)
+    heldout = meta["heldout"]
+    if isinstance(planner, vin_jax.HierarchyPlanner):  # the four-rooms hierarchy
+        rows = export_hierarchy.heldout_pairs(meta["train_data"], 300, heldout["seed"] + 1)
+        figure = export_hierarchy.measure(planner, *rows)
+        assert figure["success"] >= heldout["success"] - 0.015, (name, figure, heldout)
+        assert figure["length_ratio_bfs"] <= heldout["length_ratio_bfs"] + 0.01, (name, figure)
+        want = heldout["decisions_per_pair"]
+        assert abs(figure["decisions_per_pair"] - want) <= 0.1 * want, (name, figure, want)
+        return
+    stated = heldout["strict_success"]
+    # Other layouts than it was measured on (for a Table 1 planner: 500 of the 1000 test
+    # instances it was measured on, the only held-out maps of their origin).
+    rows = export_pretrained.heldout_rows(heldout, meta["train_data"], 500, heldout["seed"] + 1)
+    figure = export_pretrained.measure(planner, *rows)
     assert figure["strict_success"] >= stated - 0.015, (name, figure, stated)
+    if "table1_success" in heldout:
+        assert figure["table1_success"] >= heldout["table1_success"] - 0.015, (name, figure)
     if planner.options:  # it plans with its options as it did when measured
         want = meta["heldout"]["decisions_per_step"]
         assert abs(figure["decisions_per_step"] - want) <= 0.1 * want, (name, figure, want)

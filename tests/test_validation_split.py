@@ -81,6 +81,19 @@ def test_four_rooms_validation_layouts_are_new_and_deterministic(rooms_data):
         hd.build(cfg, val_maps=0)
 
 
+def test_four_rooms_training_layouts_and_a_heldout_split_without_building_the_training_pairs(
+    rooms_data,
+):
+    cfg, data = rooms_data
+    # The training split's walls, regenerated without solving its pairs (for fresh held-out pairs).
+    assert hd.training_layouts(cfg, chunk=4) == hd.layouts(data.train)
+    # The test stream of build(test_seed=...): the same maps, skipping the layouts given.
+    fresh = hd.build(cfg, test_seed=9).test
+    again = hd.heldout_split(cfg, cfg.test_maps, 9, hd.layouts(data.train))
+    assert _same(again.flat, fresh.flat) and _same(again.meta.path, fresh.meta.path)
+    assert not hd.layouts(again) & hd.layouts(data.train)
+
+
 # --- Table 1: carved out of the training maps -----------------------------------------------------
 
 

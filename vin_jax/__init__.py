@@ -40,7 +40,7 @@ from vin_jax.domains.gridworld import GridMap, GridWorldConfig, observation
 from vin_jax.domains.moves import MOVE_NAMES, MOVES, NUM_MOVES, legal_moves, step
 from vin_jax.evaluation import Rollout, rollout
 from vin_jax.models.vin import VINConfig, VINOutput
-from vin_jax.planning import Planner, PlanResult, expert_plan, plan
+from vin_jax.planning import HierarchyPlanner, Planner, PlanResult, expert_plan, plan
 from vin_jax.runs import RestoredRun, RunResult, restore_run, train_and_evaluate
 from vin_jax.training import TrainConfig
 
@@ -57,6 +57,7 @@ __all__ = [
     "FourRoomsMap",
     "GridMap",
     "GridWorldConfig",
+    "HierarchyPlanner",
     "PlanResult",
     "Planner",
     "RestoredRun",

@@ -142,10 +142,17 @@ class RestoredRun:
 
 
 def _grid_shape(config: dict) -> tuple[int, int]:
-    grid = (config.get("data") or {}).get("grid") if isinstance(config.get("data"), dict) else None
+    """The run's map size (a grid world's grid, the four-rooms size or ``train_size``): the
+    parameters' tree structure is taken from it, and a kernel may not exceed it."""
+    data = config.get("data") if isinstance(config.get("data"), dict) else {}
+    grid, rooms = data.get("grid"), data.get("rooms")
     if isinstance(grid, dict) and "height" in grid and "width" in grid:
         return int(grid["height"]), int(grid["width"])
-    return 16, 16  # any size: only the parameters' tree structure is taken from it
+    if isinstance(rooms, dict) and "size" in rooms:
+        return int(rooms["size"]), int(rooms["size"])
+    if isinstance(config.get("train_size"), int):
+        return config["train_size"], config["train_size"]
+    return 16, 16  # any size that fits the model's kernels
 
 
 def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:

@@ -31,8 +31,8 @@ import dataclasses
 import functools
 import logging
 import time
-from collections.abc import Iterable, Sequence
-from typing import NamedTuple
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -199,6 +199,55 @@ class _Built(NamedTuple):
     dropped: int
 
 
+def distinct_layouts(
+    draw: Callable[[jax.Array], Any],
+    layouts: Callable[[Any], np.ndarray],
+    num_maps: int,
+    chunk_maps: int,
+    exclude: set[bytes] | None,
+    unique: bool,
+    what: str,
+    on_chunk: Callable[[int, int], None] | None = None,
+) -> tuple[list[tuple[Any, np.ndarray]], int]:
+    """Draw candidate maps in chunks until ``num_maps`` are kept, dropping (with ``unique``) a
+    layout seen before or in ``exclude``: the one dedup loop of every dataset builder.
+
+    ``draw(indices uint32[C]) -> chunk`` makes candidates ``indices`` (map ``i`` from its own
+    key, so the result does not depend on ``chunk_maps``), ``layouts(chunk) -> bool[C, H, W]``
+    reads their obstacles; ``on_chunk(kept, candidates)`` is called after each chunk. Returns
+    the chunks with the indices kept in each (in order) and the number of candidates drawn.
+    Raises ValueError (``what`` has too few distinct layouts) after ``100 * num_maps + 10000``
+    candidates."""
+    seen: set[bytes] = set()
+    parts: list[tuple[Any, np.ndarray]] = []
+    kept = candidates = 0
+    max_candidates = 100 * num_maps + 10_000
+    while kept < num_maps:
+        if candidates >= max_candidates:
+            raise ValueError(
+                f"config: found only {kept} distinct layouts in {candidates} candidates, "
+                f"{num_maps} wanted ({what} has too few distinct layouts)"
+            )
+        out = draw(jnp.arange(candidates, candidates + chunk_maps, dtype=jnp.uint32))
+        obstacles = layouts(out)
+        sel = []
+        for j in range(chunk_maps):
+            if kept + len(sel) == num_maps:
+                break
+            candidates += 1
+            k = layout_key(obstacles[j])
+            if unique and (k in seen or (exclude is not None and k in exclude)):
+                continue
+            seen.add(k)
+            sel.append(j)
+        if sel:
+            parts.append((out, np.asarray(sel, np.int64)))
+            kept += len(sel)
+        if on_chunk is not None:
+            on_chunk(kept, candidates)
+    return parts, candidates
+
+
 def _build(
     key: jax.Array,
     config: DatasetConfig,
@@ -209,40 +258,21 @@ def _build(
     name: str,
 ) -> _Built:
     grid, m = config.grid, config.pairs_per_map
-    seen: set[bytes] = set()
-    parts: list[dict] = []
-    kept = candidates = 0
     t0 = time.perf_counter()
-    max_candidates = 100 * config.num_maps + 10_000
-    while kept < config.num_maps:
-        if candidates >= max_candidates:
-            raise ValueError(
-                f"config: found only {kept} distinct layouts in {candidates} candidates, "
-                f"{config.num_maps} wanted (grid {config.grid} has too few distinct layouts)"
-            )
-        indices = jnp.arange(candidates, candidates + chunk_maps, dtype=jnp.uint32)
-        out = _phase1(key, indices, grid, m)
-        obs_np = np.asarray(out[0])
-        sel = []
-        for j in range(chunk_maps):
-            if kept + len(sel) == config.num_maps:
-                break
-            candidates += 1
-            k = layout_key(obs_np[j])
-            if unique and (k in seen or (exclude is not None and k in exclude)):
-                continue
-            seen.add(k)
-            sel.append(j)
-        sel = np.asarray(sel, np.int64)
-        if len(sel):
-            parts.append(_extract(sel, out))
-            kept += len(sel)
+
+    def report(kept: int, candidates: int) -> None:
         if progress:
             log.info(
                 "%s: %s, %d duplicates dropped",
                 name, progress_status(kept, config.num_maps, time.perf_counter() - t0, "maps"),
                 candidates - kept,
             )  # fmt: skip
+
+    chunks, candidates = distinct_layouts(
+        lambda idx: _phase1(key, idx, grid, m), lambda out: np.asarray(out[0]),
+        config.num_maps, chunk_maps, exclude, unique, f"grid {config.grid}", report,
+    )  # fmt: skip
+    parts = [_extract(sel, out) for out, sel in chunks]
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     num_pairs = config.num_maps * m
     cat["pair_map"] = np.repeat(np.arange(config.num_maps, dtype=np.int32), m)

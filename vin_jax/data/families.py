@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.data.datasets import FIELDS, Dataset, Splits, layout_key
+from vin_jax.data.datasets import FIELDS, Dataset, Splits, distinct_layouts, layout_key
 from vin_jax.domains import bfs, families, gridworld
 from vin_jax.domains.moves import MOVES
 from vin_jax.domains.prng import check_key
@@ -232,31 +232,14 @@ def _build_family(key, config, num_maps, pairs_per_map, exclude, unique, chunk_m
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
     exclude = set() if exclude is None else set(exclude)
-    seen: set[bytes] = set()
-    kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    candidates, max_candidates = 0, 100 * num_maps + 10_000
     chunk_maps = min(chunk_maps, num_maps)  # one shape for every chunk of this call
-    while len(kept) < num_maps:
-        if candidates >= max_candidates:
-            raise ValueError(
-                f"config: found only {len(kept)} distinct layouts in {candidates} candidates, "
-                f"{num_maps} wanted ({config} has too few distinct layouts)"
-            )
-        idx = jnp.arange(candidates, candidates + chunk_maps, dtype=jnp.uint32)
-        out = jax.device_get(_family_chunk(key, idx, config, pairs_per_map))
-        for j in range(chunk_maps):
-            if len(kept) == num_maps:
-                break
-            candidates += 1
-            o = np.asarray(out.obstacles[j])
-            k = layout_key(o)
-            if unique and (k in seen or k in exclude):
-                continue
-            seen.add(k)
-            kept.append((o, np.asarray(out.start[j]), np.asarray(out.goal[j])))
-    obstacles = np.stack([k[0] for k in kept])
-    start = np.concatenate([k[1] for k in kept])
-    goal = np.concatenate([k[2] for k in kept])
+    chunks, candidates = distinct_layouts(
+        lambda idx: jax.device_get(_family_chunk(key, idx, config, pairs_per_map)),
+        lambda out: np.asarray(out.obstacles), num_maps, chunk_maps, exclude, unique, f"{config}",
+    )  # fmt: skip
+    obstacles = np.concatenate([np.asarray(out.obstacles)[sel] for out, sel in chunks])
+    start = np.concatenate([np.asarray(out.start)[sel].reshape(-1, 2) for out, sel in chunks])
+    goal = np.concatenate([np.asarray(out.goal)[sel].reshape(-1, 2) for out, sel in chunks])
     pair_map = np.repeat(np.arange(num_maps, dtype=np.int32), pairs_per_map)
     ds = dataset_from_pairs(obstacles, pair_map, start, goal, corner_cutting=config.corner_cutting)
     return ds, candidates - num_maps

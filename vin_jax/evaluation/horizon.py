@@ -350,6 +350,21 @@ def to_table(result: HorizonResult) -> str:
     return "\n".join(lines)
 
 
+def report(
+    result: HorizonResult, png: str | Path | None = None, title: str = "planning horizon"
+) -> dict:
+    """A JSON-ready summary for an experiment's results: ``horizon``, ``threshold``, ``maps`` and
+    the markdown ``table`` (:func:`to_table`); with ``png``, the figure (:func:`plot`) too."""
+    if png is not None:
+        plot(result, png, title)
+    return {
+        "maps": int(result.maps),
+        "horizon": int(result.horizon),
+        "threshold": float(result.threshold),
+        "table": to_table(result),
+    }
+
+
 def plot(result: HorizonResult, path: str | Path, title: str = "planning horizon") -> Path:
     """Write a PNG: accuracy against BFS distance (per distance and per bin, the horizon marked)
     and the mean value profile (+- sd). The backend is the caller's (e.g. ``MPLBACKEND=Agg``)."""

@@ -13,7 +13,7 @@ Metrics, per (start, goal) pair with BFS length L:
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import jax
@@ -98,6 +98,16 @@ def score_rollouts(ro: Rollout, length: np.ndarray) -> RolloutMetrics:
     return RolloutMetrics(strict, loose, steps, reached, np.asarray(ro.hit), length)
 
 
+def length_bins(bins: Sequence[int]) -> list[tuple[str, int, float]]:
+    """``(name, lo, hi)`` of each length bin from its lower edges: ``lo <= length < hi``, named
+    ``"lo-(hi-1)"``, the last open-ended (``"16+"``, ``hi = inf``)."""
+    edges = [*bins, np.inf]
+    return [
+        (f"{lo}+" if hi == np.inf else f"{lo}-{int(hi) - 1}", lo, hi)
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True)
+    ]
+
+
 def summarize(m: RolloutMetrics, bins: tuple[int, ...] = (1, 4, 8, 12, 16)) -> dict:
     """Aggregate metrics: success rates, mean length ratio, strict success binned by BFS length.
 
@@ -111,11 +121,9 @@ def summarize(m: RolloutMetrics, bins: tuple[int, ...] = (1, 4, 8, 12, 16)) -> d
         if m.loose.any()
         else float("nan"),
     }
-    edges = list(bins) + [np.inf]
     by_len = {}
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+    for name, lo, hi in length_bins(bins):
         sel = (m.length >= lo) & (m.length < hi)
-        name = f"{lo}+" if hi == np.inf else f"{lo}-{int(hi) - 1}"
         by_len[name] = {
             "pairs": int(sel.sum()),
             "strict_success": float(m.strict[sel].mean()) if sel.any() else float("nan"),

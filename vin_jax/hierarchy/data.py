@@ -120,6 +120,19 @@ def _meta_rows(values: fo.SMDPValues, model: fo.OptionModel, cells: jax.Array) -
     )
 
 
+def _map_keys(key: jax.Array, i) -> jax.Array:
+    """Map ``i``'s keys (its gaps, its pairs, its sub-controller starts)."""
+    return jax.random.split(jax.random.fold_in(key, i), 3)
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _layout_chunk(key, indices, config: fr.FourRoomsConfig) -> jax.Array:
+    """The obstacles bool[C, S, S] of maps ``indices``, without solving their pairs."""
+    return jax.vmap(lambda i: fr.wall_layout(fr.sample_gaps(_map_keys(key, i)[0], config))[0])(
+        indices
+    )
+
+
 @functools.partial(jax.jit, static_argnames=("config", "pairs", "sub_starts"))
 def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_starts: int):
     cc = config.corner_cutting
@@ -130,7 +143,7 @@ def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_start
     w = hw.window_size(size)
 
     def one_map(i):
-        k_gaps, k_pairs, k_sub = jax.random.split(jax.random.fold_in(key, i), 3)
+        k_gaps, k_pairs, k_sub = _map_keys(key, i)
         obstacles, room, gap_segment, num_gaps = fr.wall_layout(fr.sample_gaps(k_gaps, config))
 
         def one_pair(k):
@@ -368,6 +381,29 @@ def _generate(key, config: DataConfig, num_maps: int, exclude: set | None, chunk
         kept += len(sel)
         log.info("%s: %s", name, progress_status(kept, num_maps, time.perf_counter() - t0, "maps"))
     return _assemble(parts), seen
+
+
+def training_layouts(config: DataConfig, chunk: int = 256) -> set[bytes]:
+    """The :func:`layouts` of :func:`build`'s training split for ``config``, without solving its
+    pairs (cheap): that split keeps candidates ``0 .. num_maps - 1`` (it drops none), and a map's
+    walls depend only on its index and the seed."""
+    key = jax.random.fold_in(jax.random.key(config.seed), 0)
+    out: set[bytes] = set()
+    for lo in range(0, config.num_maps, chunk):
+        idx = jnp.arange(lo, min(lo + chunk, config.num_maps), dtype=jnp.uint32)
+        out |= {datasets.layout_key(o) for o in np.asarray(_layout_chunk(key, idx, config.rooms))}
+    return out
+
+
+def heldout_split(
+    config: DataConfig, num_maps: int, seed: int, exclude: set[bytes], chunk: int = 64
+) -> Split:
+    """``num_maps`` layouts with their pairs from ``fold_in(key(seed), 1)`` (the test stream of
+    :func:`build` under ``test_seed=seed``), none equal to a layout in ``exclude`` (e.g.
+    :func:`training_layouts`): fresh held-out pairs for a trained hierarchy."""
+    key = jax.random.fold_in(jax.random.key(seed), 1)
+    split, _ = _generate(key, config, num_maps, set(exclude), min(chunk, num_maps), "held-out")
+    return split
 
 
 class HierarchyData(NamedTuple):

@@ -11,10 +11,17 @@ A planner is two files in this folder: ``NAME.npz`` (the parameters, one array p
 its path in the parameter tree) and ``NAME.json`` (the model config, the options flag, the grid
 size it was trained on, the metadata, and the SHA-256 of the ``.npz``). :func:`save` writes them
 (``python -m experiments.export_pretrained`` exports a finished run and measures its figure).
+
+A four-rooms hierarchy (:class:`~vin_jax.planning.HierarchyPlanner`) is the same two files: the
+``.npz`` holds the sub-controllers' stacked parameters under ``sub/`` and the metacontroller's
+under ``meta/``; the ``.json`` says ``"kind": "hierarchy"`` and holds both model configs (null for
+an exact level), the map size and the option cap (``python -m experiments.export_hierarchy``).
+:func:`load` returns a HierarchyPlanner for such a file and a Planner for any other.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from pathlib import Path
@@ -24,11 +31,14 @@ import jax
 import numpy as np
 
 from vin_jax import models
+from vin_jax.hierarchy import controllers as hier
 from vin_jax.integrity import atomic_open, write_json_atomic
-from vin_jax.planning import Planner
+from vin_jax.planning import HierarchyPlanner, Planner
 
 FOLDER = Path(__file__).resolve().parent
 FORMAT = 1
+HIERARCHY = "hierarchy"  # the json's "kind" of a HierarchyPlanner (absent: a Planner)
+LEVELS = ("sub", "meta")  # the hierarchy's parameter trees, each under "LEVEL/" in the npz
 
 
 def names() -> list[str]:
@@ -36,9 +46,9 @@ def names() -> list[str]:
     return sorted(p.stem for p in FOLDER.glob("*.json"))
 
 
-def _flat(params: Any) -> dict[str, np.ndarray]:
+def _flat(params: Any, prefix: str = "") -> dict[str, np.ndarray]:
     return {
-        jax.tree_util.keystr(path): np.asarray(leaf)
+        prefix + jax.tree_util.keystr(path): np.asarray(leaf)
         for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]
     }
 
@@ -48,20 +58,52 @@ def _sha256(path: Path) -> str:
 
 
 def save(
-    planner: Planner, name: str, grid_shape: tuple[int, int], metadata: dict, folder: Path = FOLDER
+    planner: Planner | HierarchyPlanner,
+    name: str,
+    grid_shape: tuple[int, int] | None,
+    metadata: dict,
+    folder: Path = FOLDER,
 ) -> Path:
-    """Write ``planner`` as ``folder/name.npz`` + ``folder/name.json``; returns the json path."""
+    """Write ``planner`` as ``folder/name.npz`` + ``folder/name.json``; returns the json path.
+
+    ``grid_shape``: the grid a Planner was trained on; for a HierarchyPlanner None or its
+    ``(size, size)``."""
     if not name.replace("_", "").isalnum():
         raise ValueError(f"name: expected letters, digits and underscores, got {name!r}")
+    if isinstance(planner, HierarchyPlanner):
+        size = planner.size
+        if grid_shape is not None and tuple(grid_shape) != (size, size):
+            raise ValueError(f"grid_shape: a {size}x{size} hierarchy, got {tuple(grid_shape)}")
+        grid_shape = (size, size)
+        arrays = {
+            **_flat(planner.sub_params, "sub/"),  # an exact level (None) has no arrays
+            **_flat(planner.meta_params, "meta/"),
+        }
+        cfg = lambda c: None if c is None else models.config_to_dict(c)  # noqa: E731
+        head = {
+            "kind": HIERARCHY,
+            "sub_model": cfg(planner.sub_config),
+            "meta_model": cfg(planner.meta_config),
+            "size": size,
+            "option_cap": planner.option_cap,
+        }
+    elif isinstance(planner, Planner):
+        if grid_shape is None:
+            raise ValueError("grid_shape: expected the (height, width) the planner was trained on")
+        arrays = _flat(planner.params)
+        head = {"model": models.config_to_dict(planner.model_config), "options": planner.options}
+    else:
+        raise ValueError(
+            f"planner: expected a Planner or a HierarchyPlanner, got {type(planner).__name__}"
+        )
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     npz = folder / f"{name}.npz"
     with atomic_open(npz, "wb") as f:
-        np.savez_compressed(f, **_flat(planner.params))
+        np.savez_compressed(f, **arrays)
     spec = {
         "format": FORMAT,
-        "model": models.config_to_dict(planner.model_config),
-        "options": planner.options,
+        **head,
         "grid_shape": list(grid_shape),
         "sha256": _sha256(npz),
         "metadata": metadata,
@@ -71,9 +113,29 @@ def save(
     return out
 
 
-def load(name: str, folder: Path = FOLDER) -> Planner:
-    """The shipped planner ``name`` (see :func:`names`) as a :class:`~vin_jax.planning.Planner`
-    whose ``metadata`` says how it was trained and what it scored."""
+def _unflatten(template: Any, arrays: dict[str, np.ndarray], prefix: str, npz, spec_path) -> Any:
+    """The arrays named ``prefix + keystr(path)`` in the structure of ``template`` (shapes and
+    dtypes checked); ValueError naming the files when they do not fit."""
+    paths = [
+        prefix + jax.tree_util.keystr(p)
+        for p, _ in jax.tree_util.tree_flatten_with_path(template)[0]
+    ]
+    mine = sorted(k for k in arrays if k.startswith(prefix))
+    if sorted(paths) != mine:
+        raise ValueError(f"{npz}: parameter names do not match the model config in {spec_path}")
+    leaves = []
+    for p, t in zip(paths, jax.tree.leaves(template), strict=True):
+        a = arrays[p]
+        if a.shape != t.shape or a.dtype != t.dtype:
+            raise ValueError(f"{npz}: {p} is {a.dtype}{a.shape}, expected {t.dtype}{t.shape}")
+        leaves.append(a)
+    return jax.tree.unflatten(jax.tree.structure(template), leaves)
+
+
+def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
+    """The shipped planner ``name`` (see :func:`names`) as a :class:`~vin_jax.planning.Planner`,
+    or a :class:`~vin_jax.planning.HierarchyPlanner` for a four-rooms hierarchy, whose
+    ``metadata`` says how it was trained and what it scored."""
     folder = Path(folder)
     spec_path, npz = folder / f"{name}.json", folder / f"{name}.npz"
     if not spec_path.is_file():
@@ -83,24 +145,48 @@ def load(name: str, folder: Path = FOLDER) -> Planner:
         raise ValueError(f"{spec_path}: format {spec.get('format')!r}, this code reads {FORMAT}")
     if not npz.is_file() or _sha256(npz) != spec["sha256"]:
         raise ValueError(f"{npz}: missing or changed (its SHA-256 differs from {spec_path})")
+    with np.load(npz, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    metadata = {**spec["metadata"], "grid_shape": tuple(spec["grid_shape"])}
+    kind = spec.get("kind", "planner")
+    if kind not in ("planner", HIERARCHY):
+        raise ValueError(f"{spec_path}: kind {kind!r}; this code reads 'planner' and {HIERARCHY!r}")
+    if kind == HIERARCHY:
+        return _load_hierarchy(spec, arrays, metadata, npz, spec_path)
     config = models.config_from_dict(spec["model"])
     template = jax.eval_shape(
         lambda: models.init(jax.random.key(0), config, tuple(spec["grid_shape"]))
     )
-    with np.load(npz, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    paths = [jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(template)[0]]
-    if sorted(paths) != sorted(arrays):
-        raise ValueError(f"{npz}: parameter names do not match the model config in {spec_path}")
-    leaves = []
-    for p, t in zip(paths, jax.tree.leaves(template), strict=True):
-        a = arrays[p]
-        if a.shape != t.shape or a.dtype != t.dtype:
-            raise ValueError(f"{npz}: {p} is {a.dtype}{a.shape}, expected {t.dtype}{t.shape}")
-        leaves.append(a)
-    params = jax.tree.unflatten(jax.tree.structure(template), leaves)
-    metadata = {**spec["metadata"], "grid_shape": tuple(spec["grid_shape"])}
+    params = _unflatten(template, arrays, "", npz, spec_path)
     return Planner(config, params, bool(spec["options"]), metadata)
 
 
-__all__ = ["FOLDER", "load", "names", "save"]
+def _load_hierarchy(spec: dict, arrays: dict, metadata: dict, npz, spec_path) -> HierarchyPlanner:
+    """A HierarchyPlanner from its json ``spec`` and its npz ``arrays``."""
+    size = int(spec["size"])
+    if any(not k.startswith(tuple(f"{lv}/" for lv in LEVELS)) for k in arrays):
+        raise ValueError(f"{npz}: expected only sub/ and meta/ arrays (a hierarchy)")
+    levels = {}
+    for level in LEVELS:
+        d = spec[f"{level}_model"]
+        if d is None:  # the exact level
+            if any(k.startswith(f"{level}/") for k in arrays):
+                raise ValueError(f"{npz}: {level}/ arrays, but {spec_path} says an exact {level}")
+            levels[level] = (None, None)
+            continue
+        config = models.config_from_dict(d)
+        if level == "sub":  # the 9 stacked parameter sets
+            init = functools.partial(
+                hier.init_subcontrollers, config=config, size=size, init="random"
+            )
+        else:
+            init = functools.partial(models.init, config=config, grid_shape=(size, size))
+        template = jax.eval_shape(lambda init=init: init(jax.random.key(0)))
+        params = _unflatten(template, arrays, f"{level}/", npz, spec_path)
+        levels[level] = (config, params)
+    return HierarchyPlanner(
+        *levels["sub"], *levels["meta"], size, int(spec["option_cap"]), metadata
+    )
+
+
+__all__ = ["FOLDER", "HIERARCHY", "LEVELS", "load", "names", "save"]

@@ -121,7 +121,8 @@ def test_shipped_test_files_and_license():
     assert names == sorted([*od.SHIPPED_FILES, "LICENSE-original-VIN.md", "README.md"])
     for name in od.SHIPPED_FILES:
         path = od.PACKAGE_DATA_DIR / name
-        assert (path.stat().st_size, _sha256(path)) == od.FILES[name], name
+        spec = od.FILES[name]
+        assert (path.stat().st_size, _sha256(path)) == (spec.size, spec.sha256), name
     assert sum((od.PACKAGE_DATA_DIR / n).stat().st_size for n in od.SHIPPED_FILES) < 180_000
     license_text = (od.PACKAGE_DATA_DIR / "LICENSE-original-VIN.md").read_text()
     assert "Redistribution and use in source and binary forms" in license_text
@@ -189,21 +190,58 @@ def test_defaults_cache_and_url(monkeypatch, tmp_path):
     assert od.base_url("http://other/") == "http://other"  # the argument first
     monkeypatch.setenv(od.CACHE_ENV_VAR, str(tmp_path / "c"))
     assert od.cache_dir() == tmp_path / "c"
-    assert set(od.FILES) == {"gridworld_8.mat", "gridworld_16.mat", *od.SHIPPED_FILES}
-    for spec in od.FILES.values():
-        assert re.fullmatch("[0-9a-f]{64}", spec.sha256) and spec.size > 0
+    assert set(od.FILES) == {
+        "gridworld_8.mat", "gridworld_16.mat", "gridworld_28.mat", *od.SHIPPED_FILES
+    }  # fmt: skip
+    for name, spec in od.FILES.items():
+        if (
+            name == "gridworld_28.mat"
+        ):  # bytes not seen by us: pinned by the upstream tree's blob id
+            assert spec.sha256 is None and re.fullmatch("[0-9a-f]{40}", spec.git_blob)
+        else:
+            assert re.fullmatch("[0-9a-f]{64}", spec.sha256) and spec.size > 0
+
+
+def test_git_blob_ids_are_those_of_the_original_repository_tree():
+    """``git ls-tree`` of avivt/VIN@fe11bb1 lists these blob ids for the files we ship."""
+    upstream = {
+        "gridworld_8_test.mat": "31f3fe2cdc7871ec485af62d0d7d80c74e272109",
+        "gridworld_16_test.mat": "e19d04af22ae9ccc0b1a662857590ac2fa732f25",
+        "gridworld_28_test.mat": "04a2c54d5347f85b3c6efafcc68b669b3e34f6e9",
+    }
+    for name, blob in upstream.items():
+        assert od.git_blob_id((od.PACKAGE_DATA_DIR / name).read_bytes()) == blob, name
+    assert od.git_blob_id(b"") == "e69de29bb2d1d6434b8b29ae775ad8c2e48c5391"  # git's empty blob
 
 
 def test_no_download_for_an_unpublished_file_or_when_off(isolated):
     with pytest.raises(
-        FileNotFoundError, match=r"gridworld_28\.mat: not found .*no checksummed copy"
+        FileNotFoundError, match=r"gridworld_12\.mat: not found .*no checksummed copy"
     ):
-        od.load_train(28)
+        od.load_train(12)
     with pytest.raises(FileNotFoundError, match=r"gridworld_8\.mat: not found .*downloads are off"):
         od.locate(8, download=False)
     with pytest.raises(ValueError, match="no published copy"):
-        od.download_file("gridworld_28.mat")
+        od.download_file("gridworld_12.mat")
     assert _leftovers(isolated) == []
+
+
+def test_a_file_pinned_by_its_git_blob_id_is_checked_by_it(server, isolated, monkeypatch):
+    """The 28x28 training file: no sha256 known, its bytes checked against the blob id."""
+    monkeypatch.setenv(od.URL_ENV_VAR, server.url)
+    name, payload = "gridworld_28.mat", b"the 28x28 training file, as published"
+    (server.folder / "data" / name).write_bytes(payload)
+    monkeypatch.setitem(od.FILES, name, od.FileSpec(None, None, od.git_blob_id(payload + b"!")))
+    with pytest.raises(
+        ValueError, match=r"gridworld_28\.mat: .* not the published file .*git blob"
+    ):
+        od.download_file(name)
+    assert _leftovers(isolated) == []  # nothing kept
+    monkeypatch.setitem(od.FILES, name, od.FileSpec(None, None, od.git_blob_id(payload)))
+    path = od.download_file(name)
+    assert path == isolated / name and path.read_bytes() == payload
+    assert od.locate(28) == path  # found in the cache now, no second request
+    assert server.requests.count(f"/data/{name}") == 2
 
 
 # ---------------------------------------------------------------- downloads from 127.0.0.1

@@ -64,10 +64,16 @@ GOAL_VALUE: int = 10
 
 
 class FileSpec(NamedTuple):
-    """The published copy of one file: its size in bytes and sha256 (hex)."""
+    """The published copy of one file: its size in bytes and sha256 (hex), or, for a file whose
+    bytes we have not seen, only its git blob id at :data:`ORIGINAL_COMMIT` (the SHA-1 of
+    ``b"blob <size>\\0" + bytes``, which pins the bytes as well)."""
 
-    size: int
-    sha256: str
+    size: int | None
+    sha256: str | None
+    git_blob: str | None = None
+
+
+MAX_BLOB_BYTES: int = 256 << 20  # a file checked by its git blob id is read into memory
 
 
 FILES: dict[str, FileSpec] = {
@@ -86,6 +92,8 @@ FILES: dict[str, FileSpec] = {
     "gridworld_28_test.mat": FileSpec(
         117515, "19bfde1204ce8651ebad0a4b39e871ad1707adf597a4c599c31bc78db68c5643"
     ),
+    # Its bytes were not available to us: checked by the blob id of avivt/VIN@fe11bb1's tree.
+    "gridworld_28.mat": FileSpec(None, None, "5bc9e6bd80b4b0c3bac84afadb3e2e142210b0b0"),
 }
 SHIPPED_FILES: tuple[str, ...] = (
     "gridworld_8_test.mat",
@@ -215,6 +223,15 @@ def locate(
     )
 
 
+def git_blob_id(data: bytes) -> str:
+    """The git blob id (SHA-1 hex) of ``data``, as ``git hash-object`` computes it."""
+    return hashlib.sha1(b"blob %d\0" % len(data) + data).hexdigest()
+
+
+def _checksum(spec: FileSpec) -> str:
+    return f"sha256 {spec.sha256}" if spec.sha256 else f"git blob {spec.git_blob}"
+
+
 def download_file(
     name: str,
     folder: str | os.PathLike | None = None,
@@ -225,7 +242,8 @@ def download_file(
 ) -> Path:
     """Download ``name`` (a key of :data:`FILES`) from :func:`base_url` into ``folder`` (default
     :func:`cache_dir`) and return its path. The bytes must match the size and sha256 in
-    :data:`FILES` (else ValueError, and nothing is kept); the file is written atomically.
+    :data:`FILES`, or its git blob id (else ValueError, and nothing is kept); the file is written
+    atomically.
     A failed download raises FileNotFoundError saying what to do; ``looked`` (the folders already
     searched) goes into that message."""
     spec = FILES.get(name)
@@ -233,7 +251,8 @@ def download_file(
         raise ValueError(f"{name}: no published copy is known; expected one of {sorted(FILES)}")
     folder = Path(folder) if folder is not None else cache_dir()
     source, target = f"{base_url(url)}/{name}", folder / name
-    h, count = hashlib.sha256(), 0
+    limit = spec.size if spec.size is not None else MAX_BLOB_BYTES
+    h, count, data = hashlib.sha256(), 0, []
     try:
         folder.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(target)
@@ -241,11 +260,22 @@ def download_file(
             atomic_open(target, "wb") as out,
             urllib.request.urlopen(source, timeout=timeout) as response,
         ):
-            while count <= spec.size and (chunk := response.read(1 << 16)):
+            while count <= limit and (chunk := response.read(1 << 16)):
                 count += len(chunk)
                 h.update(chunk)
                 out.write(chunk)
-            if count != spec.size or h.hexdigest() != spec.sha256:
+                if spec.git_blob is not None:
+                    data.append(chunk)
+            if spec.git_blob is not None:
+                blob = git_blob_id(b"".join(data)) if count <= limit else "not computed"
+                if blob != spec.git_blob:
+                    raise ValueError(
+                        f"{name}: the download from {source} is not the published file ({count} "
+                        f"bytes, git blob {blob}; expected git blob {spec.git_blob} of "
+                        f"{ORIGINAL_REPOSITORY}@{ORIGINAL_COMMIT[:7]}); it was not kept. Check "
+                        f"{URL_ENV_VAR}, or put the right file in {folder}."
+                    )
+            elif count != spec.size or h.hexdigest() != spec.sha256:
                 got = (
                     f"{count} bytes, sha256 {h.hexdigest()}"
                     if count <= spec.size
@@ -264,7 +294,7 @@ def download_file(
         where = f"not found in {looked}, and " if looked else ""
         raise FileNotFoundError(
             f"{name}: {where}downloading {source} into {folder} failed ({reason}). Offline? Set "
-            f"{ENV_VAR} to a folder holding {name}, or put it in {folder} (sha256 {spec.sha256}); "
+            f"{ENV_VAR} to a folder holding {name}, or put it in {folder} ({_checksum(spec)}); "
             f"{URL_ENV_VAR} sets another download URL."
         ) from e
     return target

@@ -168,7 +168,11 @@ def parse(argv=None):
 
 
 def main(argv=None) -> None:
-    opts = parse(argv)
+    import shlex
+    import sys
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    opts = parse(args)
     meta, run_id = machine(), datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S")
     rows = []
     for case in cases(opts):
@@ -192,7 +196,7 @@ def main(argv=None) -> None:
         f"jax {meta['jax']}, {meta['device']} ({meta['cpu_count']} cores), "
         f"{rows[0]['date'][:16]} UTC. Load average at start {load[0]:.1f}, at end {load[1]:.1f} "
         "(a shared machine: compare the ratios). Command: `python -m benchmarks.planner_speed"
-        f"{' --quick' if opts.quick else ''}`. Maps/s = B / median seconds per call; plan = one "
+        f"{' ' + shlex.join(args) if args else ''}`. Maps/s = B / median seconds per call; plan = one "
         "forward pass per (map, goal) + the argmax at every cell; train = forward, backward, "
         "Adam. MVProp iterations: to its fixed point on this batch.\n\n" + table(rows) + "\n"
     )

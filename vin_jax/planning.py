@@ -162,10 +162,9 @@ class HierarchyPlanner:
                     f"run_dir: {run_dir} has no {level}/config.json; expected a finished "
                     "experiments.four_rooms run folder (sub/, meta/)"
                 )
-        sub_cfg, sub_params, sub_run = _restore_level(run_dir / "sub")
-        meta_cfg, meta_params, meta_run = _restore_level(run_dir / "meta")
-        data = sub_run.get("data")
-        if data != meta_run.get("data"):
+        sub, meta = restore_run(run_dir / "sub"), restore_run(run_dir / "meta")
+        data = sub.config.get("data")
+        if data != meta.config.get("data"):
             raise ValueError(
                 f"run_dir: {run_dir}: sub/ and meta/ were trained on different data configs"
             )
@@ -177,18 +176,14 @@ class HierarchyPlanner:
             log.warning("%s: no results.json; option_cap defaults to twice the room side", run_dir)
         metadata = {
             "run_dir": str(run_dir),
-            "sub_epoch": sub_run["epoch"],
-            "meta_epoch": meta_run["epoch"],
+            "sub_epoch": sub.epoch,
+            "meta_epoch": meta.epoch,
             "train_data": data,
         }
-        return cls(sub_cfg, sub_params, meta_cfg, meta_params, size, option_cap, metadata)
-
-
-def _restore_level(run_dir: Path) -> tuple[vin.VINConfig, Any, dict]:
-    """(model config, parameters, config.json + ``epoch``) of one level of a four-rooms run,
-    read by :func:`vin_jax.restore_run` (nothing written)."""
-    run = restore_run(run_dir)
-    return run.model_config, run.params, {**run.config, "epoch": run.epoch}
+        return cls(
+            sub.model_config, sub.params, meta.model_config, meta.params, size, option_cap,
+            metadata,
+        )  # fmt: skip
 
 
 class PlanResult(NamedTuple):
@@ -350,21 +345,7 @@ def _hierarchy_plans(sub_params, meta_params, maps, *, sub_config, meta_config, 
     config is None is the exact expert's (its value: minus the option-level cost-to-go)."""
 
     def one(m):
-        model = fo.option_model(m, corner_cutting)
-        if meta_config is None:  # as hierarchy.controllers.expert_plan
-            smdp = fo.smdp_values(m, corner_cutting, model)
-            logits = jax.nn.one_hot(smdp.label, fo.NUM_FOUR_ROOMS_OPTIONS)
-            cost = smdp.value.astype(jnp.float32)
-            value = jnp.where(smdp.value < fo.UNREACHABLE, -cost, -jnp.inf)
-        else:
-            obs = observation(m.obstacles, m.goal, m.goal, False)[None]
-            out = hier.meta_apply(meta_params, obs, meta_config)
-            logits, value = out.policy_logits[0], out.value[0]
-        if sub_config is None:
-            sub = model.labels
-        else:
-            sub = hier.sub_action_maps(sub_params, sub_config, m)
-        return hier.Plan(logits, sub, model.targets, model.available, model.regions), value
+        return hier.level_plan(sub_params, sub_config, meta_params, meta_config, m, corner_cutting)
 
     return jax.vmap(one)(maps)
 

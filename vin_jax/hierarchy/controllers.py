@@ -176,30 +176,41 @@ def sub_action_maps(params: dict, config: vin.VINConfig, fmap: fr.FourRoomsMap) 
     return jax.vmap(lambda a, o: hw.paste(a, o, fmap.size, -1))(act.astype(jnp.int32), win.origin)
 
 
-def meta_logits_image(params: dict, config: vin.VINConfig, fmap: fr.FourRoomsMap) -> jax.Array:
-    """float32[H, W, 9]: the metacontroller's logits at every cell of ``fmap``."""
-    obs = observation(fmap.obstacles, fmap.goal, fmap.goal, False)[None]
-    return meta_apply(params, obs, config).policy_logits[0]
+def level_plan(
+    sub_params,
+    sub_cfg: vin.VINConfig | None,
+    meta_params,
+    meta_cfg: vin.VINConfig | None,
+    fmap: fr.FourRoomsMap,
+    corner_cutting: bool = True,
+    model: fo.OptionModel | None = None,
+    smdp: fo.SMDPValues | None = None,
+) -> tuple[Plan, jax.Array]:
+    """The plan on one map with each level learned or exact, and the metacontroller's value
+    image float32[H, W]. A level whose config is None is exact: the SMDP expert's option (logit
+    1, others 0; value minus the option-level cost-to-go) or the BFS sub-policies. ``model`` and
+    ``smdp``: the map's option model and SMDP values when the caller has them already."""
+    model = fo.option_model(fmap, corner_cutting) if model is None else model
+    if meta_cfg is None:
+        smdp = fo.smdp_values(fmap, corner_cutting, model) if smdp is None else smdp
+        logits = jax.nn.one_hot(smdp.label, fo.NUM_FOUR_ROOMS_OPTIONS)  # label -1: all zero
+        value = jnp.where(smdp.value < fo.UNREACHABLE, -smdp.value.astype(jnp.float32), -jnp.inf)
+    else:
+        obs = observation(fmap.obstacles, fmap.goal, fmap.goal, False)[None]
+        out = meta_apply(meta_params, obs, meta_cfg)
+        logits, value = out.policy_logits[0], out.value[0]
+    sub = model.labels if sub_cfg is None else sub_action_maps(sub_params, sub_cfg, fmap)
+    return Plan(logits, sub, model.targets, model.available, model.regions), value
 
 
 def learned_plan(sub_params, sub_cfg, meta_params, meta_cfg, fmap: fr.FourRoomsMap) -> Plan:
     """The plan of the learned sub-controllers and metacontroller on one map."""
-    model = fo.option_model(fmap)
-    return Plan(
-        meta_logits_image(meta_params, meta_cfg, fmap),
-        sub_action_maps(sub_params, sub_cfg, fmap),
-        model.targets,
-        model.available,
-        model.regions,
-    )
+    return level_plan(sub_params, sub_cfg, meta_params, meta_cfg, fmap)[0]
 
 
 def expert_plan(fmap: fr.FourRoomsMap, corner_cutting: bool = True) -> Plan:
     """The exact plan: the SMDP expert's option (logit 1, others 0) and BFS sub-policies."""
-    model = fo.option_model(fmap, corner_cutting)
-    label = fo.smdp_values(fmap, corner_cutting, model).label
-    logits = jax.nn.one_hot(label, fo.NUM_FOUR_ROOMS_OPTIONS)  # label -1 (goal, walls): all zero
-    return Plan(logits, model.labels, model.targets, model.available, model.regions)
+    return level_plan(None, None, None, None, fmap, corner_cutting)[0]
 
 
 # ---------------------------------------------------------------------------------------------

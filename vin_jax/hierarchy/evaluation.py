@@ -64,10 +64,10 @@ def _evaluate_chunk(
     def one(m, b):
         model = fo.option_model(m, corner_cutting)
         values = fo.smdp_values(m, corner_cutting, model)
-        expert_logits = jax.nn.one_hot(values.label, fo.NUM_FOUR_ROOMS_OPTIONS)
-        meta = hier.meta_logits_image(meta_params, meta_cfg, m) if kind_meta else expert_logits
-        sub = hier.sub_action_maps(sub_params, sub_cfg, m) if kind_sub else model.labels
-        plan = hier.Plan(meta, sub, model.targets, model.available, model.regions)
+        plan, _ = hier.level_plan(
+            sub_params, sub_cfg if kind_sub else None, meta_params, meta_cfg if kind_meta else None,
+            m, corner_cutting, model, values,
+        )  # fmt: skip
         ro = hier.hierarchical_rollout(
             plan, m.obstacles, m.start, m.goal, max_steps, option_cap, b, corner_cutting
         )

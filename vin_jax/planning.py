@@ -330,24 +330,38 @@ def _check_rooms(obstacles: np.ndarray, goal: np.ndarray, size: int) -> None:
         )
 
 
+@jax.jit
+def _rooms_maps(obstacles, goal):
+    """The four-rooms maps of U (map, goal) rows."""
+    return jax.vmap(hw.maps_from_obstacles)(obstacles, goal, goal)
+
+
 @functools.partial(jax.jit, static_argnames=("corner_cutting",))
 def _option_costs(obstacles, goal, *, corner_cutting: bool):
-    """The four-rooms maps of U (map, goal) rows and their option-level costs-to-go int32[U, H, W]
-    (the SMDP expert's, :func:`vin_jax.hierarchy.options.smdp_values`)."""
+    """The four-rooms maps of U (map, goal) rows and their SMDP values (leading axis U; the
+    expert's option-level costs-to-go, :func:`vin_jax.hierarchy.options.smdp_values`)."""
     maps = jax.vmap(hw.maps_from_obstacles)(obstacles, goal, goal)
-    return maps, jax.vmap(lambda m: fo.smdp_values(m, corner_cutting).value)(maps)
+    return maps, jax.vmap(lambda m: fo.smdp_values(m, corner_cutting))(maps)
 
 
 @functools.partial(jax.jit, static_argnames=("sub_config", "meta_config", "corner_cutting"))
-def _hierarchy_plans(sub_params, meta_params, maps, *, sub_config, meta_config, corner_cutting):
+def _hierarchy_plans(
+    sub_params, meta_params, maps, smdp, *, sub_config, meta_config, corner_cutting
+):
     """The plans (:class:`~vin_jax.hierarchy.controllers.Plan`, leading axis U) of U maps, one
     per (map, goal), and the metacontroller's value images float32[U, H, W]. A level whose
-    config is None is the exact expert's (its value: minus the option-level cost-to-go)."""
+    config is None is the exact expert's (its value: minus the option-level cost-to-go);
+    ``smdp``: the maps' SMDP values when already computed (reused by an exact metacontroller),
+    else None."""
 
-    def one(m):
-        return hier.level_plan(sub_params, sub_config, meta_params, meta_config, m, corner_cutting)
+    def one(m, v):
+        return hier.level_plan(
+            sub_params, sub_config, meta_params, meta_config, m, corner_cutting, smdp=v
+        )
 
-    return jax.vmap(one)(maps)
+    if smdp is None:
+        return jax.vmap(lambda m: one(m, None))(maps)
+    return jax.vmap(one)(maps, smdp)
 
 
 def _plan_hierarchy(
@@ -369,14 +383,22 @@ def _plan_hierarchy(
     g = _bucket(u, _GROUP_CHUNK)
     padded = -(-u // g) * g
     group_obstacles, group_goal = _pad(obstacles[first], padded), _pad(goal[first], padded)
-    maps, costs = [], []
+    # The SMDP values are computed only where needed: for the default budget (from the
+    # option-level optimum) and as the plan of an exact metacontroller, which reuses them.
+    need_costs = budget is None or planner.meta_config is None
+    maps, smdps, costs = [], [], []
     for i in range(0, padded, g):
         chunk = (jnp.asarray(group_obstacles[i : i + g]), jnp.asarray(group_goal[i : i + g]))
-        m, c = _option_costs(*chunk, corner_cutting=corner_cutting)
+        if need_costs:
+            m, v = _option_costs(*chunk, corner_cutting=corner_cutting)
+            costs.append(np.asarray(v.value))
+            smdps.append(v if planner.meta_config is None else None)
+        else:
+            m = _rooms_maps(*chunk)
+            smdps.append(None)
         maps.append(m)
-        costs.append(np.asarray(c))
-    cost = np.concatenate(costs)[inverse, start[:, 0], start[:, 1]]
     if budget is None:  # twice the option-level optimum (>= twice the BFS length) of every row
+        cost = np.concatenate(costs)[inverse, start[:, 0], start[:, 1]]
         cost = np.where(cost < fo.UNREACHABLE, cost, length)
         budget = max(2 * int(np.maximum(cost, length).max()), 1)
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
@@ -395,7 +417,8 @@ def _plan_hierarchy(
     bounds = np.searchsorted(inverse[order], np.arange(0, padded + g, g))
     for j, i in enumerate(range(0, padded, g)):
         plans, values = _hierarchy_plans(
-            planner.sub_params, planner.meta_params, maps[j], sub_config=planner.sub_config,
+            planner.sub_params, planner.meta_params, maps[j], smdps[j],
+            sub_config=planner.sub_config,
             meta_config=planner.meta_config, corner_cutting=corner_cutting,
         )  # fmt: skip
         rows = order[bounds[j] : bounds[j + 1]]

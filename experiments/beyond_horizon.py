@@ -367,11 +367,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[BeyondHorizonExperiment, 
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    cli.setup_logging()
-    exp, out, resume = parse_args(argv)
-    run(exp, out, resume, cli.command_line("experiments.beyond_horizon", argv))
-    return 0
+main = cli.experiment_main("experiments.beyond_horizon", parse_args, run)
 
 
 if __name__ == "__main__":

@@ -404,6 +404,25 @@ def _out_arg(args: list[str]) -> Path | None:
 LOGGERS = ("vin_jax", "experiments", "__main__")
 
 
+def experiment_main(
+    module: str,
+    parse_args: Callable[[Sequence[str] | None], tuple[Any, Path, bool]],
+    run: Callable[..., Any],
+) -> Callable[[Sequence[str] | None], int]:
+    """The ``main(argv)`` of an experiment ``python -m module``: set up logging, parse the
+    flags (``parse_args(argv) -> (config, out, resume)``), then ``run(config, out, resume,
+    command)``, the command being the shell line that ran it (for its results files)."""
+
+    def main(argv: Sequence[str] | None = None) -> int:
+        setup_logging()
+        exp, out, resume = parse_args(argv)
+        run(exp, out, resume, command_line(module, argv))
+        return 0
+
+    main.__doc__ = f"The entry point of ``python -m {module}`` (argv: its flags)."
+    return main
+
+
 def setup_logging(level: int = logging.INFO) -> None:
     """Log the library's and the experiments' records of ``level`` and above to stderr as plain
     ``message`` lines (the library reports progress through :mod:`logging`); other packages'

@@ -502,11 +502,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[FourRoomsExperiment, Path
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    cli.setup_logging()
-    exp, out, resume = parse_args(argv)
-    run(exp, out, resume, cli.command_line("experiments.four_rooms", argv))
-    return 0
+main = cli.experiment_main("experiments.four_rooms", parse_args, run)
 
 
 if __name__ == "__main__":

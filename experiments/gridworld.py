@@ -516,11 +516,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[GridworldExperiment, Path
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    cli.setup_logging()
-    exp, out, resume = parse_args(argv)
-    run(exp, out, resume, cli.command_line("experiments.gridworld", argv))
-    return 0
+main = cli.experiment_main("experiments.gridworld", parse_args, run)
 
 
 if __name__ == "__main__":

@@ -495,11 +495,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[Table1Experiment, Path, b
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    cli.setup_logging()
-    exp, out, resume = parse_args(argv)
-    run(exp, out, resume, cli.command_line("experiments.vin_table1", argv))
-    return 0
+main = cli.experiment_main("experiments.vin_table1", parse_args, run)
 
 
 if __name__ == "__main__":

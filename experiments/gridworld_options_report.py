@@ -4,6 +4,12 @@ Redraw the figures and the summary of a finished run from its ``results.json`` (
 data; the plan pictures need the models and are not redrawn):
 
     python -m experiments.gridworld_options_report runs/gridworld_options/ksweep_e6
+
+Several run folders of one experiment (the same data and training settings, run as separate
+processes, e.g. one kernel each) are merged into one report in ``--out``: their variants side by
+side in the figures and the table, each folder's command listed.
+
+    python -m experiments.gridworld_options_report RUN_A RUN_B --out runs/gridworld_options/merged
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ def figures(results: dict, out_dir: Path) -> None:
     size = results["experiment"]["size"]
     curves = lambda key: {n.removeprefix("options_"): r["curves"][key] for n, r in v.items()}  # noqa: E731
     title = f"{size}x{size}, 8 moves + 16 options"
+    held_out = "validation" if results["data"].get("validation") else "test"
     plotting.save(
         plotting.plot_curves(
             curves("train_accuracy"), "training accuracy", title=f"Fig. 9: {title}"
@@ -38,16 +45,21 @@ def figures(results: dict, out_dir: Path) -> None:
         out_dir / "fig9_train_accuracy.png",
     )
     plotting.save(
-        plotting.plot_curves(curves("test_loss"), "test loss", title=f"Fig. 10: {title}"),
+        plotting.plot_curves(curves("test_loss"), f"{held_out} loss", title=f"Fig. 10: {title}"),
         out_dir / "fig10_test_loss.png",
     )
     plotting.save(
-        plotting.plot_curves(curves("test_loss"), "test loss", title=title, expanding_mean=False),
+        plotting.plot_curves(
+            curves("test_loss"), f"{held_out} loss", title=title, expanding_mean=False
+        ),
         out_dir / "test_loss_raw.png",
     )
     plotting.save(
         plotting.plot_curves(
-            curves("strict_success"), "test strict success", title=title, expanding_mean=False
+            curves("strict_success"),
+            f"{held_out} strict success",
+            title=title,
+            expanding_mean=False,
         ),
         out_dir / "test_success.png",
     )
@@ -197,19 +209,73 @@ def _row(name: str, v: dict) -> str:
     )
 
 
+# The experiment's fields that may differ between merged runs (they choose which models run).
+_PER_RUN = ("kernels", "sweep_k", "sweep_kernel", "sweep_epochs", "pictures", "cache_dir")
+
+
+def merge(results: list[dict], names: list[str]) -> dict:
+    """One results dict of several runs of one experiment (``names``: their folders, for the
+    errors): the variants and sweep points of all, the commands listed. Raises ValueError when
+    the runs differ in data or training settings, or share a variant."""
+    base = results[0]
+    same = {k: v for k, v in base["experiment"].items() if k not in _PER_RUN}
+    out = {**base, "variants": {}, "sweep": {"flat": {}, "options": {}}, "merged_from": []}
+    for name, r in zip(names, results, strict=True):
+        exp = {k: v for k, v in r["experiment"].items() if k not in _PER_RUN}
+        diff = sorted(k for k in same.keys() | exp.keys() if same.get(k) != exp.get(k))
+        if diff or r["data"] != base["data"]:
+            what = ", ".join(diff) if diff else "their data"
+            raise ValueError(
+                f"run_dir: {name} is another experiment than {names[0]} ({what} differ); "
+                "merge only runs of the same data and training settings"
+            )
+        for key, row in r["variants"].items():
+            if key in out["variants"]:
+                raise ValueError(f"run_dir: {name} has {key} again; merge each variant once")
+            out["variants"][key] = row
+        for kind in ("flat", "options"):
+            out["sweep"][kind].update(r["sweep"][kind])
+        out["merged_from"].append({"run_dir": name, "command": r["command"], "date": r["date"]})
+    out["experiment"] = {
+        **base["experiment"],
+        "kernels": [k.removeprefix("options_") for k in out["variants"]],
+    }
+    out["command"] = " ; ".join(m["command"] for m in out["merged_from"])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False)
-    p.add_argument("run_dir", type=Path, help="an options run's folder (holds results.json)")
+    p.add_argument(
+        "run_dirs", type=Path, nargs="+", metavar="run_dir",
+        help="options run folders (each holds results.json)",
+    )  # fmt: skip
+    p.add_argument("--out", type=Path, help="the merged report's folder (needed with 2+ runs)")
     args = p.parse_args(argv)
-    path = args.run_dir / "results.json"
-    if not path.is_file():
-        p.error(f"run_dir: {args.run_dir} has no results.json; pass a gridworld_options run folder")
-    results = json.loads(path.read_text())
-    if "variants" not in results or "sweep" not in results:
-        p.error(f"run_dir: {path} is not a gridworld_options results file")
-    figures(results, args.run_dir)
-    (args.run_dir / "summary.md").write_text(summary_markdown(results))
-    print(f"{args.run_dir}: figures and summary.md redrawn")
+    results = []
+    for run_dir in args.run_dirs:
+        path = run_dir / "results.json"
+        if not path.is_file():
+            p.error(f"run_dir: {run_dir} has no results.json; pass a gridworld_options run folder")
+        r = json.loads(path.read_text())
+        if "variants" not in r or "sweep" not in r:
+            p.error(f"run_dir: {path} is not a gridworld_options results file")
+        results.append(r)
+    if len(results) > 1 and args.out is None:
+        p.error("--out: expected the merged report's folder when merging several run folders")
+    if args.out is not None and args.out in args.run_dirs:
+        p.error(f"--out: {args.out} is one of the run folders; expected a folder of its own")
+    try:
+        merged = merge(results, [str(d) for d in args.run_dirs])
+    except ValueError as e:
+        p.error(str(e))
+    out = args.out or args.run_dirs[0]
+    out.mkdir(parents=True, exist_ok=True)
+    figures(merged, out)
+    (out / "summary.md").write_text(summary_markdown(merged))
+    if len(results) > 1:
+        (out / "results.json").write_text(json.dumps(merged, indent=2, default=float))
+    print(f"{out}: figures and summary.md {'merged' if len(results) > 1 else 'redrawn'}")
     return 0
 
 

@@ -226,7 +226,7 @@ def test_gridworld_figure5_draws_the_runs_of_a_gridworld_run(gridworld_run):
 # --- experiments.gridworld_options -------------------------------------------------------------
 
 
-def test_gridworld_options_trains_the_variants_and_the_k_sweep(tmp_path, monkeypatch):
+def test_gridworld_options_trains_the_variants_and_the_k_sweep(tmp_path, monkeypatch, capsys):
     """The whole run, the K sweep of flat VINs (scored by vin_jax.evaluation.evaluate) included."""
     monkeypatch.chdir(tmp_path)
     assert gridworld_options.main(["--preset", "tiny", "--out", "out"]) == 0
@@ -271,6 +271,52 @@ def test_gridworld_options_trains_the_variants_and_the_k_sweep(tmp_path, monkeyp
     assert gridworld_options_report.main([str(out)]) == 0
     _png(out / "sweep_k.png")
     assert (out / "summary.md").read_text() == summary
+    _merge_the_kernels_of_two_runs(out, summary, capsys)
+
+
+def _merge_the_kernels_of_two_runs(out: Path, summary: str, capsys) -> None:
+    """Two runs of one experiment, one kernel each (as two processes would write them), merged
+    into one report; runs of other settings, or sharing a variant, are refused."""
+    results = json.loads((out / "results.json").read_text())
+    parts = []
+    for kernel in ("3x3", "5x5"):
+        part = {
+            **results,
+            "variants": {f"options_{kernel}": results["variants"][f"options_{kernel}"]},
+        }
+        part["experiment"] = {**results["experiment"], "kernels": [kernel]}
+        part["sweep"] = results["sweep"] if kernel == "5x5" else {"flat": {}, "options": {}}
+        part["command"] = f"python -m experiments.gridworld_options --kernels {kernel}"
+        (out / kernel).mkdir()
+        (out / kernel / "results.json").write_text(json.dumps(part))
+        parts.append(str(out / kernel))
+    merged = out / "merged"
+    assert gridworld_options_report.main([*parts, "--out", str(merged)]) == 0
+    back = json.loads((merged / "results.json").read_text())
+    assert set(back["variants"]) == {"options_3x3", "options_5x5"}
+    assert back["variants"] == {k: results["variants"][k] for k in back["variants"]}
+    assert [m["run_dir"] for m in back["merged_from"]] == parts
+    table = (merged / "summary.md").read_text()
+    for line in summary.splitlines():
+        if line.startswith("| options_") or line.startswith("| flat |"):
+            assert line in table, line  # the same rows as the single run's summary
+    assert "--kernels 3x3" in table and "--kernels 5x5" in table
+    for name in ("fig9_train_accuracy", "fig10_test_loss", "sweep_k"):
+        _png(merged / f"{name}.png")
+    other = json.loads((out / "5x5" / "results.json").read_text())
+    other["experiment"]["epochs"] += 1
+    (out / "other").mkdir()
+    (out / "other" / "results.json").write_text(json.dumps(other))
+    for argv, match in (
+        ([parts[0], str(out / "other"), "--out", str(out / "m2")], "epochs differ"),
+        ([parts[1], parts[1], "--out", str(out / "m3")], "options_5x5 again"),
+        (parts, "--out: expected"),
+        ([parts[0], parts[1], "--out", parts[0]], "one of the run folders"),
+    ):
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as e:
+            gridworld_options_report.main(argv)
+        assert e.value.code == 2 and match in capsys.readouterr().err, (argv, match)
 
 
 def test_smallest_k_reads_the_sweep_in_k_order_not_key_order():

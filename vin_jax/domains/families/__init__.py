@@ -30,7 +30,7 @@ The families, one module each:
   and :func:`generate`, one map of any family.
 
 :mod:`.pairs` places the (start, goal) pairs (:func:`generate_pairs`, :func:`generate_map`,
-:func:`sample_component_pair`); :mod:`._common` holds the config checks and uniform draws the
+:func:`sample_component_pair`); :mod:`.common` holds the config checks and uniform draws the
 families share. Every public name is re-exported here: import the package, not its modules.
 """
 

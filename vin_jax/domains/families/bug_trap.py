@@ -12,16 +12,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from vin_jax.domains.families._common import (
-    _check_config,
-    _choice,
-    _finish,
-    _grid,
-    _integer,
-    _pick_cell,
-    _randint,
-    _region,
-)
+from vin_jax.domains.families import common
 from vin_jax.domains.prng import check_key, random_words
 
 TRAP_ENDS: tuple[str, ...] = ("goal", "start")
@@ -60,12 +51,12 @@ class BugTrapConfig:
     corner_cutting: bool = True
 
     def __post_init__(self):
-        span, depth = _integer(self, "min_span", 1), _integer(self, "min_depth", 1)
-        h, w = _grid(self, max(span + 4, depth + 3), "bug trap")
-        _choice(self, "around", TRAP_ENDS)
+        span, depth = common.integer(self, "min_span", 1), common.integer(self, "min_depth", 1)
+        h, w = common.grid(self, max(span + 4, depth + 3), "bug trap")
+        common.choice(self, "around", TRAP_ENDS)
         for name, low in (("max_span", span), ("max_depth", depth)):
             if getattr(self, name) is not None:
-                _integer(self, name, low)
+                common.integer(self, name, low)
 
 
 @jax.tree_util.register_dataclass
@@ -88,8 +79,8 @@ class Trap:
 def sample_trap(key: jax.Array, config: BugTrapConfig = BugTrapConfig()) -> Trap:
     """Draw one trap: its opening, size and place (see :class:`BugTrapConfig`)."""
     check_key(key)
-    _check_config(config, BugTrapConfig)
-    rh, rw, off = _region(config)
+    common.check_config(config, BugTrapConfig)
+    rh, rw, off = common.region(config)
     words = random_words(key, 5)
     opening = (words[0] % jnp.uint32(4)).astype(jnp.int32)
     vertical = opening < 2  # N or S: the trap opens up or down; its depth runs along the rows
@@ -97,11 +88,11 @@ def sample_trap(key: jax.Array, config: BugTrapConfig = BugTrapConfig()) -> Trap
     across = jnp.where(vertical, rw, rh)
     span_hi = across - 4 if config.max_span is None else jnp.minimum(config.max_span, across - 4)
     depth_hi = along - 3 if config.max_depth is None else jnp.minimum(config.max_depth, along - 3)
-    span = _randint(words[1], config.min_span, span_hi)
-    depth = _randint(words[2], config.min_depth, depth_hi)
+    span = common.randint(words[1], config.min_span, span_hi)
+    depth = common.randint(words[2], config.min_depth, depth_hi)
     # One free line around the box: the cells behind the base and the way round.
-    a0 = _randint(words[3], 1, along - 2 - depth)
-    c0 = _randint(words[4], 1, across - 3 - span)
+    a0 = common.randint(words[3], 1, along - 2 - depth)
+    c0 = common.randint(words[4], 1, across - 3 - span)
     a1, c1 = a0 + depth, c0 + span + 1
     top, bottom = jnp.where(vertical, a0, c0) + off, jnp.where(vertical, a1, c1) + off
     left, right = jnp.where(vertical, c0, a0) + off, jnp.where(vertical, c1, a1) + off
@@ -145,7 +136,7 @@ def _trap_masks(trap: Trap, height: int, width: int) -> tuple[jax.Array, jax.Arr
 def render_trap(trap: Trap, config: BugTrapConfig = BugTrapConfig()) -> jax.Array:
     """bool[H, W]: the wall ring (if any) and the trap's U."""
     walls, _, _ = _trap_masks(trap, config.height, config.width)
-    ring = _finish(jnp.zeros(_region(config)[:2], bool), config)
+    ring = common.finish(jnp.zeros(common.region(config)[:2], bool), config)
     return ring | walls
 
 
@@ -153,7 +144,7 @@ def trap_cells(trap: Trap, config: BugTrapConfig = BugTrapConfig()) -> tuple[jax
     """bool[H, W] (inside, behind): the cells inside the trap, and those behind its base (within
     the region), where :func:`trap_pair` draws the two ends."""
     _, inside, behind = _trap_masks(trap, config.height, config.width)
-    ring = _finish(jnp.zeros(_region(config)[:2], bool), config)
+    ring = common.finish(jnp.zeros(common.region(config)[:2], bool), config)
     return inside & ~ring, behind & ~ring
 
 
@@ -163,10 +154,10 @@ def trap_pair(
     """(start int32[2], goal int32[2]): the ``config.around`` end uniform inside the trap, the
     other uniform behind its base."""
     check_key(key)
-    _check_config(config, BugTrapConfig)
+    common.check_config(config, BugTrapConfig)
     inside, behind = trap_cells(trap, config)
     bits = random_words(key, 2)
-    trapped, outer = _pick_cell(bits[0], inside), _pick_cell(bits[1], behind)
+    trapped, outer = common.pick_cell(bits[0], inside), common.pick_cell(bits[1], behind)
     return (outer, trapped) if config.around == "goal" else (trapped, outer)
 
 

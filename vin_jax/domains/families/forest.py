@@ -13,16 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains.families._common import (
-    _check_config,
-    _finish,
-    _fraction,
-    _grid,
-    _integer,
-    _randint,
-    _region,
-    _unit,
-)
+from vin_jax.domains.families import common
 from vin_jax.domains.prng import check_key, random_words
 
 
@@ -66,14 +57,14 @@ class ForestConfig:
     corner_cutting: bool = True
 
     def __post_init__(self):
-        _grid(self, 2, "forest")
-        lo = _fraction(self, "min_density", 0.0, 0.9)
-        if _fraction(self, "max_density", 0.0, 0.9) < lo:
+        common.grid(self, 2, "forest")
+        lo = common.fraction(self, "min_density", 0.0, 0.9)
+        if common.fraction(self, "max_density", 0.0, 0.9) < lo:
             raise ValueError(f"max_density: expected >= min_density ({lo}), got {self.max_density}")
-        _fraction(self, "disc_fraction")
-        if _integer(self, "max_block", _integer(self, "min_block", 1)) > 64:
+        common.fraction(self, "disc_fraction")
+        if common.integer(self, "max_block", common.integer(self, "min_block", 1)) > 64:
             raise ValueError(f"max_block: expected <= 64, got {self.max_block}")
-        if _integer(self, "max_radius", _integer(self, "min_radius", 1)) > 32:
+        if common.integer(self, "max_radius", common.integer(self, "min_radius", 1)) > 32:
             raise ValueError(f"max_radius: expected <= 32, got {self.max_radius}")
         low, high = self.count_range
         if low > high:
@@ -84,7 +75,7 @@ class ForestConfig:
 
     @property
     def region_cells(self) -> int:
-        h, w, _ = _region(self)
+        h, w, _ = common.region(self)
         return h * w
 
     @property
@@ -105,17 +96,17 @@ class ForestConfig:
 def generate_forest(key: jax.Array, config: ForestConfig = ForestConfig()) -> jax.Array:
     """A forest: obstacles bool[H, W] (see :class:`ForestConfig`)."""
     check_key(key)
-    _check_config(config, ForestConfig)
-    h, w, _ = _region(config)
+    common.check_config(config, ForestConfig)
+    h, w, _ = common.region(config)
     b = config.num_slots
     words = random_words(key, 1 + 4 * b + h * w)
     low, high = config.count_range
-    target = _randint(words[0], low, high)
+    target = common.randint(words[0], low, high)
     kind, row, col, size = words[1 : 1 + 4 * b].reshape(4, b)
-    disc = _unit(kind) < config.disc_fraction
-    row, col = _randint(row, 0, h - 1), _randint(col, 0, w - 1)
-    radius = _randint(size, config.min_radius, config.max_radius)
-    side = _randint(size, config.min_block, config.max_block)
+    disc = common.unit(kind) < config.disc_fraction
+    row, col = common.randint(row, 0, h - 1), common.randint(col, 0, w - 1)
+    radius = common.randint(size, config.min_radius, config.max_radius)
+    side = common.randint(size, config.min_block, config.max_block)
     rr = jnp.arange(h)[:, None]
     cc = jnp.arange(w)[None, :]
 
@@ -134,4 +125,4 @@ def generate_forest(key: jax.Array, config: ForestConfig = ForestConfig()) -> ja
     order = jnp.argsort(priority, stable=True)
     rank = jnp.zeros(h * w, jnp.int32).at[order].set(jnp.arange(h * w, dtype=jnp.int32))
     obs = obs | (rank < deficit).reshape(h, w)
-    return _finish(obs, config)
+    return common.finish(obs, config)

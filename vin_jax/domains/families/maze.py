@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains.families._common import _check_config, _choice, _finish, _grid, _region
+from vin_jax.domains.families import common
 from vin_jax.domains.prng import check_key, random_words
 
 MAZE_ALGORITHMS: tuple[str, ...] = ("dfs", "prim")
@@ -41,13 +41,13 @@ class MazeConfig:
     corner_cutting: bool = True
 
     def __post_init__(self):
-        _grid(self, 3, "maze")
-        _choice(self, "algorithm", MAZE_ALGORITHMS)
+        common.grid(self, 3, "maze")
+        common.choice(self, "algorithm", MAZE_ALGORITHMS)
 
     @property
     def lattice(self) -> tuple[int, int]:
         """(rows, cols) of the maze's cells."""
-        h, w, _ = _region(self)
+        h, w, _ = common.region(self)
         return (h + 1) // 2, (w + 1) // 2
 
 
@@ -130,10 +130,10 @@ def _lattice_free(rows: int, cols: int) -> jax.Array:
 def generate_maze(key: jax.Array, config: MazeConfig = MazeConfig()) -> jax.Array:
     """A perfect maze: obstacles bool[H, W] (see :class:`MazeConfig`)."""
     check_key(key)
-    _check_config(config, MazeConfig)
+    common.check_config(config, MazeConfig)
     rows, cols = config.lattice
-    h, w, _ = _region(config)
+    h, w, _ = common.region(config)
     bits = random_words(key, 2 * rows * cols)
     carve = _maze_dfs if config.algorithm == "dfs" else _maze_prim
     free = carve(bits, rows, cols)[:h, :w]
-    return _finish(~free, config)
+    return common.finish(~free, config)

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains.families._common import _check_config, _unit
+from vin_jax.domains.families import common
 from vin_jax.domains.families.bug_trap import BugTrapConfig, generate_bug_trap
 from vin_jax.domains.families.forest import ForestConfig, generate_forest
 from vin_jax.domains.families.maze import MazeConfig, generate_maze
@@ -112,8 +112,8 @@ FAMILIES: dict[str, type] = {
 def family_index(key: jax.Array, config: MixtureConfig) -> jax.Array:
     """int32[]: the member of ``config.families`` that :func:`generate` draws for ``key``."""
     check_key(key)
-    _check_config(config, MixtureConfig)
-    u = _unit(random_words(jax.random.split(key)[0], 1)[0])
+    common.check_config(config, MixtureConfig)
+    u = common.unit(random_words(jax.random.split(key)[0], 1)[0])
     cum = jnp.asarray(np.cumsum(config.probabilities)[:-1], jnp.float32)
     return jnp.searchsorted(cum, u, side="right").astype(jnp.int32)
 
@@ -126,7 +126,8 @@ _GENERATORS = {
 }
 
 
-def _check_family(config) -> None:
+def check_family(config: object) -> None:
+    """A ValueError naming ``config`` unless it is one of the families' configs."""
     if not isinstance(config, tuple(FAMILIES.values())):
         raise ValueError(
             f"config: expected one of {[c.__name__ for c in FAMILIES.values()]}, "
@@ -140,7 +141,7 @@ def generate(key: jax.Array, config: FamilyConfig) -> jax.Array:
     A mixture draws its member with :func:`family_index` and the member's map from
     ``jax.random.split(key)[1]``."""
     check_key(key)
-    _check_family(config)
+    check_family(config)
     if isinstance(config, MixtureConfig):
         k_map = jax.random.split(key)[1]
         branches = [lambda k, f=f: generate(k, f) for f in config.families]

@@ -13,13 +13,13 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from vin_jax.domains.families._common import _pick_cell
+from vin_jax.domains.families import common
 from vin_jax.domains.families.bug_trap import BugTrapConfig, render_trap, sample_trap, trap_pair
 from vin_jax.domains.families.mixture import (
     FamilyConfig,
     MixtureConfig,
     SingleFamilyConfig,
-    _check_family,
+    check_family,
     family_index,
     generate,
 )
@@ -77,7 +77,7 @@ def sample_component_pair(
     obstacles = jnp.where(movable.any(), obstacles, fixed)
     free = ~obstacles
     movable = free & _neighbours(free, corner_cutting)
-    goal = _pick_cell(bits[0], movable)
+    goal = common.pick_cell(bits[0], movable)
     at_goal = (jnp.arange(h)[:, None] == goal[0]) & (jnp.arange(w)[None, :] == goal[1])
 
     def grow(carry):
@@ -86,7 +86,7 @@ def sample_component_pair(
         return new, jnp.any(new != reached)
 
     reached, _ = jax.lax.while_loop(lambda c: c[1], grow, (at_goal, jnp.bool_(True)))
-    start = _pick_cell(bits[1], reached & ~at_goal)
+    start = common.pick_cell(bits[1], reached & ~at_goal)
     return obstacles, start, goal
 
 
@@ -109,7 +109,7 @@ def generate_pairs(key: jax.Array, config: FamilyConfig, num_pairs: int) -> Fami
     Should a layout have no free cell with a legal move (only a very dense forest could),
     :func:`sample_component_pair`'s fallback clears a cell, which the returned layout shows."""
     check_key(key)
-    _check_family(config)
+    check_family(config)
     if isinstance(num_pairs, bool) or not isinstance(num_pairs, int) or num_pairs < 1:
         raise ValueError(f"num_pairs: expected an int >= 1, got {num_pairs!r}")
     k_obs, k_pairs = jax.random.split(key)

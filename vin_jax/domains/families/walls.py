@@ -12,15 +12,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from vin_jax.domains.families._common import (
-    _check_config,
-    _choice,
-    _finish,
-    _grid,
-    _integer,
-    _randint,
-    _region,
-)
+from vin_jax.domains.families import common
 from vin_jax.domains.prng import check_key, random_words
 
 WALL_ORIENTATIONS: tuple[str, ...] = ("horizontal", "vertical", "any")
@@ -64,13 +56,13 @@ class WallsConfig:
     corner_cutting: bool = True
 
     def __post_init__(self):
-        _integer(self, "max_walls", _integer(self, "min_walls", 1))
-        _integer(self, "max_gaps", _integer(self, "min_gaps", 1))
-        _integer(self, "gap_width", 1)
-        _choice(self, "orientation", WALL_ORIENTATIONS)
-        _choice(self, "gap_layout", GAP_LAYOUTS)
-        _grid(self, max(2, self.gap_width), "walls map")
-        h, w, _ = _region(self)
+        common.integer(self, "max_walls", common.integer(self, "min_walls", 1))
+        common.integer(self, "max_gaps", common.integer(self, "min_gaps", 1))
+        common.integer(self, "gap_width", 1)
+        common.choice(self, "orientation", WALL_ORIENTATIONS)
+        common.choice(self, "gap_layout", GAP_LAYOUTS)
+        common.grid(self, max(2, self.gap_width), "walls map")
+        h, w, _ = common.region(self)
         need = 2 * self.max_walls + 1
         checks = {"horizontal": [(h, w, "height")], "vertical": [(w, h, "width")]}
         checks["any"] = checks["horizontal"] + checks["vertical"]
@@ -105,8 +97,8 @@ class Walls:
 def sample_walls(key: jax.Array, config: WallsConfig = WallsConfig()) -> Walls:
     """Draw one map's walls and gaps (see :class:`WallsConfig`)."""
     check_key(key)
-    _check_config(config, WallsConfig)
-    rh, rw, off = _region(config)
+    common.check_config(config, WallsConfig)
+    rh, rw, off = common.region(config)
     m, g, gw = config.max_walls, config.max_gaps, config.gap_width
     length = max(config.height, config.width)
     words = random_words(key, 5 + m + m * (g + 1))
@@ -116,20 +108,20 @@ def sample_walls(key: jax.Array, config: WallsConfig = WallsConfig()) -> Walls:
         vertical = jnp.bool_(config.orientation == "vertical")
     across = jnp.where(vertical, rw, rh)
     along = jnp.where(vertical, rh, rw)
-    n = _randint(words[1], config.min_walls, config.max_walls)
+    n = common.randint(words[1], config.min_walls, config.max_walls)
     i = jnp.arange(m, dtype=jnp.int32)
     base = (i + 1) * (across + 1) // (n + 1) - 1
     jitter = jnp.maximum(((across + 1) // (n + 1) - 2) // 2, 0)
-    position = base + _randint(words[5 : 5 + m], -jitter, jitter) + off
+    position = base + common.randint(words[5 : 5 + m], -jitter, jitter) + off
     # Gaps: slot 0 follows the layout, the others are uniform; slots past a wall's count unused.
-    places = _randint(words[5 + m : 5 + m + m * g].reshape(m, g), 0, along - gw)
-    count = _randint(words[5 + m + m * g :], config.min_gaps, config.max_gaps)
+    places = common.randint(words[5 + m : 5 + m + m * g].reshape(m, g), 0, along - gw)
+    count = common.randint(words[5 + m + m * g :], config.min_gaps, config.max_gaps)
     if config.gap_layout == "alternating":
         at_end = ((i + (words[2] & jnp.uint32(1)).astype(jnp.int32)) % 2) == 1
         places = places.at[:, 0].set(jnp.where(at_end, along - gw, 0))
     elif config.gap_layout == "shifting":
-        first = _randint(words[3], 0, along - gw)
-        step = _randint(words[4], 1, jnp.maximum(along - gw, 1))
+        first = common.randint(words[3], 0, along - gw)
+        step = common.randint(words[4], 1, jnp.maximum(along - gw, 1))
         places = places.at[:, 0].set((first + i * step) % (along - gw + 1))
     x = jnp.arange(length)[None, None, :] - off  # along-wall region coordinate
     used = jnp.arange(g)[None, :, None] < count[:, None, None]
@@ -148,7 +140,7 @@ def render_walls(walls: Walls, config: WallsConfig = WallsConfig()) -> jax.Array
     rows = on & (r == pos) & ~walls.gap[:, None, :w]
     cols = on & (c == pos) & ~walls.gap[:, :h, None]
     blocked = jnp.where(walls.vertical, cols.any(0), rows.any(0))
-    return _finish(jnp.zeros(_region(config)[:2], bool), config) | blocked
+    return common.finish(jnp.zeros(common.region(config)[:2], bool), config) | blocked
 
 
 def generate_walls(key: jax.Array, config: WallsConfig = WallsConfig()) -> jax.Array:

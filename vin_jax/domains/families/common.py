@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 
 
-def _integer(config, name: str, low: int, high: int | None = None) -> int:
+def integer(config, name: str, low: int, high: int | None = None) -> int:
     v = getattr(config, name)
     if isinstance(v, bool) or not isinstance(v, int) or v < low or (high is not None and v > high):
         bound = f">= {low}" if high is None else f"in [{low}, {high}]"
@@ -20,24 +20,24 @@ def _integer(config, name: str, low: int, high: int | None = None) -> int:
     return v
 
 
-def _fraction(config, name: str, low: float = 0.0, high: float = 1.0) -> float:
+def fraction(config, name: str, low: float = 0.0, high: float = 1.0) -> float:
     v = getattr(config, name)
     if isinstance(v, bool) or not isinstance(v, int | float) or not low <= v <= high:
         raise ValueError(f"{name}: expected a number in [{low}, {high}], got {v!r}")
     return float(v)
 
 
-def _flag(config, name: str) -> None:
+def flag(config, name: str) -> None:
     if not isinstance(getattr(config, name), bool):
         raise ValueError(f"{name}: expected a bool, got {getattr(config, name)!r}")
 
 
-def _choice(config, name: str, options: tuple[str, ...]) -> None:
+def choice(config, name: str, options: tuple[str, ...]) -> None:
     if getattr(config, name) not in options:
         raise ValueError(f"{name}: expected one of {options}, got {getattr(config, name)!r}")
 
 
-def _grid(config, min_region: int, family: str) -> tuple[int, int]:
+def grid(config, min_region: int, family: str) -> tuple[int, int]:
     """Check height, width, wall_ring and corner_cutting; the region's (height, width)."""
     ring = 2 if getattr(config, "wall_ring", False) is True else 0
     for name in ("height", "width"):
@@ -47,23 +47,23 @@ def _grid(config, min_region: int, family: str) -> tuple[int, int]:
             raise ValueError(
                 f"{name}: a {family} needs an int >= {min_region + ring}{extra}, got {v!r}"
             )
-    _flag(config, "wall_ring")
-    _flag(config, "corner_cutting")
+    flag(config, "wall_ring")
+    flag(config, "corner_cutting")
     return config.height - ring, config.width - ring
 
 
-def _region(config) -> tuple[int, int, int]:
+def region(config) -> tuple[int, int, int]:
     """(region height, region width, offset of the region in the grid: 1 with a wall ring)."""
     ring = int(config.wall_ring)
     return config.height - 2 * ring, config.width - 2 * ring, ring
 
 
-def _finish(inner: jax.Array, config) -> jax.Array:
+def finish(inner: jax.Array, config) -> jax.Array:
     """The region's obstacles as the grid's: padded with the wall ring if there is one."""
     return jnp.pad(inner, 1, constant_values=True) if config.wall_ring else inner
 
 
-def _randint(bits: jax.Array, low, high) -> jax.Array:
+def randint(bits: jax.Array, low, high) -> jax.Array:
     """int32 uniform in [low, high] (bounds may be traced, high >= low) from uniform uint32
     ``bits``; the modulo bias is below (high - low + 1) / 2**32."""
     low = jnp.asarray(low, jnp.int32)
@@ -71,12 +71,12 @@ def _randint(bits: jax.Array, low, high) -> jax.Array:
     return low + (bits % jnp.maximum(span, jnp.uint32(1))).astype(jnp.int32)
 
 
-def _unit(bits: jax.Array) -> jax.Array:
+def unit(bits: jax.Array) -> jax.Array:
     """float32 uniform in [0, 1) from uint32 ``bits`` (their 24 high bits: exact)."""
     return (bits >> 8).astype(jnp.float32) * 2.0**-24
 
 
-def _pick_cell(bits: jax.Array, mask: jax.Array) -> jax.Array:
+def pick_cell(bits: jax.Array, mask: jax.Array) -> jax.Array:
     """A uniformly random True cell of ``mask`` (bool[H, W]) as int32[2]; cell 0 if none."""
     w = mask.shape[1]
     flat = mask.reshape(-1)
@@ -85,6 +85,6 @@ def _pick_cell(bits: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.stack([cell // w, cell % w]).astype(jnp.int32)
 
 
-def _check_config(config, cls) -> None:
+def check_config(config, cls) -> None:
     if not isinstance(config, cls):
         raise ValueError(f"config: expected a {cls.__name__}, got {type(config).__name__}")

@@ -534,6 +534,13 @@ def test_train_and_evaluate_scores_the_final_parameters_on_the_given_pairs(tmp_p
     restored = vin_jax.restore_run(tmp_path / "r")
     for a, b in zip(jax.tree.leaves(restored.params), jax.tree.leaves(res.params), strict=True):
         np.testing.assert_array_equal(a, b)
+    # The finished run resumed: nothing is trained, and its train time is still the run's.
+    res2 = vin_jax.train_and_evaluate(
+        model, train, ds, ds, run_dir=tmp_path / "r", resume=True, final_evaluate_fn=final_fn,
+        final_pairs=pairs, progress=False,
+    )  # fmt: skip
+    assert res2.metrics == res.metrics and res.metrics[0]["wall_seconds"] > 0
+    assert res2.train_seconds == res.train_seconds == res.metrics[0]["wall_seconds"]
 
 
 def test_pair_subset_is_fixed_sorted_and_none_for_all():

@@ -38,7 +38,8 @@ class RunResult:
       params: the final parameters (host arrays).
       metrics: one dict per epoch (loss, accuracy, the per-epoch evaluation), as in ``metrics.jsonl``.
       final: the final evaluation's metrics on the test set (or its ``final_pairs`` subset).
-      train_seconds: wall-clock seconds of training (the per-epoch evaluations included).
+      train_seconds: wall-clock seconds of training (the per-epoch evaluations included), summed
+        over the epochs' metrics rows: a resumed run counts the epochs its earlier processes ran.
       eval_seconds: wall-clock seconds of the final evaluation.
       run_dir: the run folder, or None.
     """
@@ -104,6 +105,8 @@ def train_and_evaluate(
         evaluate_fn=evaluate_fn,
     )
     train_s = time.perf_counter() - t0
+    if res.metrics:  # the epochs of every process of a resumed run (rows before 0.2: training only)
+        train_s = sum(m.get("wall_seconds", m.get("epoch_seconds", 0.0)) for m in res.metrics)
     t1 = time.perf_counter()
     final = final_evaluate_fn(res.params, model_config, test_ds, corner_cutting, final_pairs)
     eval_s = time.perf_counter() - t1

@@ -193,8 +193,8 @@ def fit(
       progress: log progress at INFO level; ``name`` prefixes the messages and errors.
 
     Returns the final parameters and the metrics rows: ``epoch``, ``step``, ``loss``,
-    ``train_accuracy`` (the epoch's means), ``epoch_seconds`` (training only),
-    ``samples_per_second`` (batch rows), plus ``evaluate``'s keys.
+    ``train_accuracy`` (the epoch's means), ``epoch_seconds`` (training only), ``wall_seconds``
+    (training and ``evaluate``), ``samples_per_second`` (batch rows), plus ``evaluate``'s keys.
     """
     n_dev = jax.device_count()
     if config.batch_size % n_dev:
@@ -271,6 +271,7 @@ def fit(
                 row["train_accuracy_per_model"] = accs.mean(0).tolist()
             if evaluate is not None:
                 row.update(evaluate(state.params, epoch + 1))
+            row["wall_seconds"] = time.perf_counter() - t0
             metrics.append(row)
             if manager is not None:
                 # Metrics first: a kill between the two leaves a metrics row that resume drops.

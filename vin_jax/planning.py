@@ -340,7 +340,7 @@ def _rooms_maps(obstacles, goal):
 def _option_costs(obstacles, goal, *, corner_cutting: bool):
     """The four-rooms maps of U (map, goal) rows and their SMDP values (leading axis U; the
     expert's option-level costs-to-go, :func:`vin_jax.hierarchy.options.smdp_values`)."""
-    maps = jax.vmap(hw.maps_from_obstacles)(obstacles, goal, goal)
+    maps = _rooms_maps(obstacles, goal)
     return maps, jax.vmap(lambda m: fo.smdp_values(m, corner_cutting))(maps)
 
 
@@ -359,9 +359,7 @@ def _hierarchy_plans(
             sub_params, sub_config, meta_params, meta_config, m, corner_cutting, smdp=v
         )
 
-    if smdp is None:
-        return jax.vmap(lambda m: one(m, None))(maps)
-    return jax.vmap(one)(maps, smdp)
+    return jax.vmap(one)(maps, smdp)  # smdp None: an empty pytree, nothing mapped
 
 
 def _plan_hierarchy(

@@ -105,7 +105,7 @@ def train_and_evaluate(
         evaluate_fn=evaluate_fn,
     )
     train_s = time.perf_counter() - t0
-    if res.metrics:  # the epochs of every process of a resumed run (rows before 0.2: training only)
+    if res.metrics:  # every process's epochs (rows written before wall_seconds: training only)
         train_s = sum(m.get("wall_seconds", m.get("epoch_seconds", 0.0)) for m in res.metrics)
     t1 = time.perf_counter()
     final = final_evaluate_fn(res.params, model_config, test_ds, corner_cutting, final_pairs)

@@ -35,6 +35,7 @@ import vin_jax
 from experiments import cli
 from vin_jax import pretrained
 from vin_jax.data import datasets, original
+from vin_jax.data import original_files as of
 from vin_jax.domains import gridworld
 
 HELDOUT = ("auto", "generated", "original", "random")
@@ -143,7 +144,7 @@ def _heldout_spec(args, config: dict, p: argparse.ArgumentParser) -> dict:
         return {
             "source": "original",
             "size": args.size,
-            "file": original.file_name(args.size, "test"),
+            "file": of.file_name(args.size, "test"),
         }
     train_size = training_size(config)
     if train_size is None or args.size == train_size:

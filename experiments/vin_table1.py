@@ -49,6 +49,7 @@ from vin_jax import integrity, training
 from vin_jax.data import datasets
 from vin_jax.data import io as data_io
 from vin_jax.data import original as od
+from vin_jax.data import original_files as of
 from vin_jax.data import table1 as t1
 from vin_jax.domains import block_maps, gridworld
 from vin_jax.models import cnn, reactive_cnn, vin
@@ -269,12 +270,12 @@ def _training_source(exp: Table1Experiment, size: int) -> tuple[datasets.Dataset
     28x28 maps with their goals."""
     if size in (8, 16):
         ds = od.load_train(size)
-        return ds, {"source": str(od.file_path(size)), "pairs": ds.num_pairs}
+        return ds, {"source": str(of.file_path(size)), "pairs": ds.num_pairs}
     # no 28x28 training file: tiles of the original 16x16 maps, or our generators
     if exp.source_28 == "tiles":
         sources = np.asarray(od.load_train(16).obstacles)
         maps = t1.tiled_maps(sources, exp.gen_maps, size, exp.seed)
-        info = {"source": "tiles", "of": str(od.file_path(16)), "maps": exp.gen_maps}
+        info = {"source": "tiles", "of": str(of.file_path(16)), "maps": exp.gen_maps}
     elif exp.source_28 == "blocks":
         cfg = blocks_config(size)
         maps = t1.block_map_set(cfg, exp.gen_maps, exp.seed)

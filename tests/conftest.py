@@ -12,6 +12,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from vin_jax.data import original as od  # noqa: E402
+from vin_jax.data import original_files as of  # noqa: E402
 
 
 @pytest.fixture
@@ -30,7 +31,7 @@ def train8(tmp_path_factory, monkeypatch) -> Path:
         for q in (p, p[1:]) if n > 1 else (p,):
             maps.append(m)
             paths.append(q)
-    monkeypatch.setenv(od.ENV_VAR, str(folder))
+    monkeypatch.setenv(of.ENV_VAR, str(folder))
     return od.write_train(folder / "gridworld_8.mat", np.stack(maps), paths)
 
 

@@ -15,6 +15,7 @@ import scipy.sparse.csgraph
 
 from vin_jax.data import io as dataset_io
 from vin_jax.data import original as od
+from vin_jax.data import original_files as of
 from vin_jax.data.datasets import FIELDS, Dataset
 from vin_jax.domains import bfs
 from vin_jax.domains.moves import MOVES, step
@@ -24,7 +25,7 @@ SQRT2_COST = np.where(np.abs(MOVES).sum(1) == 2, np.sqrt(2), 1.0)
 
 @functools.cache
 def _test(n: int) -> od.TestSet:
-    return od.load_test(n, data_dir=od.PACKAGE_DATA_DIR)  # the copies shipped with the package
+    return od.load_test(n, data_dir=of.PACKAGE_DATA_DIR)  # the copies shipped with the package
 
 
 _step = jax.jit(jax.vmap(step))
@@ -432,7 +433,7 @@ def test_demonstrations_are_legal_paths_to_the_goal(test_set):
 def test_test_set_matches_the_raw_file_and_bfs(test_set):
     """Against a direct read (Fortran order, 1-based) and the deque BFS on a subsample."""
     n, ts = test_set
-    raw = scipy.io.loadmat(od.PACKAGE_DATA_DIR / f"gridworld_{n}_test.mat")
+    raw = scipy.io.loadmat(of.PACKAGE_DATA_DIR / f"gridworld_{n}_test.mat")
     for i in _rows(1000, 20, seed=3):
         im = raw["all_im_data"][i].reshape(n, n, order="F")
         np.testing.assert_array_equal(ts.obstacles[i], im == 0)
@@ -456,7 +457,7 @@ def test_overlap_8x8_against_raw_files(train_dir):
     ds, ts = _train(train_dir, 8), _test(8)
     got = od.overlap(ds, ts)
     tr = scipy.io.loadmat(train_dir / "gridworld_8.mat")
-    te = scipy.io.loadmat(od.PACKAGE_DATA_DIR / "gridworld_8_test.mat")
+    te = scipy.io.loadmat(of.PACKAGE_DATA_DIR / "gridworld_8_test.mat")
     test_maps = [m.reshape(8, 8, order="F").reshape(-1) for m in te["all_im_data"]]
     train_maps = {m.tobytes() for m in tr["im_data"]}
     train_map_goal = {
@@ -497,19 +498,19 @@ def test_overlap_8x8_against_raw_files(train_dir):
 def test_data_dir_resolution(monkeypatch, tmp_path):
     repo = Path(od.__file__).resolve().parents[2]
     assert (
-        od.SHARED_DATA_DIR == od.DEFAULT_DATA_DIR == repo.parent / "shared" / "data" / "vin_tamar"
+        of.SHARED_DATA_DIR == of.DEFAULT_DATA_DIR == repo.parent / "shared" / "data" / "vin_tamar"
     )
-    assert od.PACKAGE_DATA_DIR == repo / "vin_jax" / "data" / "vin_original"
-    monkeypatch.delenv(od.ENV_VAR, raising=False)
-    assert od.resolve_data_dir() == od.SHARED_DATA_DIR
-    monkeypatch.setenv(od.ENV_VAR, str(tmp_path))
-    assert od.resolve_data_dir() == tmp_path
-    assert od.resolve_data_dir("/x") == Path("/x")
+    assert of.PACKAGE_DATA_DIR == repo / "vin_jax" / "data" / "vin_original"
+    monkeypatch.delenv(of.ENV_VAR, raising=False)
+    assert of.resolve_data_dir() == of.SHARED_DATA_DIR
+    monkeypatch.setenv(of.ENV_VAR, str(tmp_path))
+    assert of.resolve_data_dir() == tmp_path
+    assert of.resolve_data_dir("/x") == Path("/x")
     # Test files: the env folder if it holds the file, else the shipped copy.
-    assert od.file_path(8, "test") == od.PACKAGE_DATA_DIR / "gridworld_8_test.mat"
+    assert of.file_path(8, "test") == of.PACKAGE_DATA_DIR / "gridworld_8_test.mat"
     assert od.load_test(8).num_instances == 1000
     _write_test(tmp_path / "gridworld_8_test.mat", [[(2, 2), (3, 3)]])
-    assert od.file_path(8, "test") == tmp_path / "gridworld_8_test.mat"
+    assert of.file_path(8, "test") == tmp_path / "gridworld_8_test.mat"
     with pytest.raises(ValueError, match="expected 8x8"):  # it is the one read
         od.load_test(8)
     # An explicit data_dir is the only folder looked in, and nothing is downloaded.
@@ -518,11 +519,11 @@ def test_data_dir_resolution(monkeypatch, tmp_path):
         FileNotFoundError, match=r"gridworld_8\.mat: not found in .*empty \(data_dir was given"
     ):
         od.load_train(8, data_dir=empty)
-    assert od.file_path(16, "train", empty) == empty / "gridworld_16.mat"
+    assert of.file_path(16, "train", empty) == empty / "gridworld_16.mat"
     with pytest.raises(FileNotFoundError, match="no such file"):
         od.load_test(tmp_path / "nope.mat")
     with pytest.raises(ValueError, match="split"):
-        od.file_path(8, "valid")
+        of.file_path(8, "valid")
 
 
 @pytest.mark.parametrize("arg", [8.0, True, None, [8]])
@@ -533,7 +534,7 @@ def test_bad_path_or_size(arg):
 
 @pytest.mark.parametrize("fraction", [0.0, 0.05, 0.5, 0.99])
 def test_truncated_file(tmp_path, fraction):
-    src = (od.PACKAGE_DATA_DIR / "gridworld_8_test.mat").read_bytes()
+    src = (of.PACKAGE_DATA_DIR / "gridworld_8_test.mat").read_bytes()
     bad = tmp_path / "cut.mat"
     bad.write_bytes(src[: int(len(src) * fraction)])
     with pytest.raises(ValueError, match="truncated"):

@@ -148,14 +148,8 @@ def test_table1_validation_instances_score_like_the_test_files():
         np.testing.assert_array_equal(getattr(back, f), getattr(paths, f))
 
 
-def _need_8x8():
-    for split in ("train", "test"):
-        if not od.file_path(8, split).is_file():
-            pytest.skip(f"the original VIN 8x8 {split} file is absent; set {od.ENV_VAR}")
-
-
-def test_table1_validation_maps_are_neither_training_nor_test_maps():
-    _need_8x8()
+def test_table1_validation_maps_are_neither_training_nor_test_maps(train8):
+    # train8: an original-format training file (conftest), so no external data is needed
     exp = vin_table1.PRESETS["tiny"]
     test = od.load_test(8)
     train, info, val = vin_table1.splits(exp, "vin", 8, test)

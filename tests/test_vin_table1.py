@@ -15,6 +15,7 @@ from experiments import vin_table1 as t1
 from vin_jax import evaluation
 from vin_jax.data import datasets
 from vin_jax.data import original as od
+from vin_jax.data import original_files as of
 from vin_jax.data import table1 as lib
 from vin_jax.domains import bfs, gridworld
 from vin_jax.domains.gridworld import GridWorldConfig
@@ -254,7 +255,7 @@ def test_tiled_maps_are_crops_of_the_sources():
 
 def test_group_by_goal_keeps_the_samples(train8):
     ds = od.load_train(8)
-    assert od.file_path(8) == train8
+    assert of.file_path(8) == train8
     g = lib.group_by_goal(ds)
     key = lambda d: np.sort(  # noqa: E731
         np.c_[

@@ -41,6 +41,7 @@ DEFAULT_BASE_URL: str = (
 )
 DOWNLOAD_TIMEOUT_S: float = 60.0
 
+
 class FileSpec(NamedTuple):
     """The published copy of one file: its size in bytes and sha256 (hex), or, for a file whose
     bytes we have not seen, only its git blob id at :data:`ORIGINAL_COMMIT` (the SHA-1 of
@@ -78,6 +79,7 @@ SHIPPED_FILES: tuple[str, ...] = (
     "gridworld_16_test.mat",
     "gridworld_28_test.mat",
 )
+
 
 def resolve_data_dir(data_dir: str | os.PathLike | None = None) -> Path:
     """The first folder looked in: ``data_dir``, else ``$VIN_JAX_TAMAR_DATA``, else the shared

@@ -13,12 +13,13 @@ import pytest
 
 import vin_jax
 from experiments import export_hierarchy
-from vin_jax import planning, pretrained
+from vin_jax import pretrained
 from vin_jax.data.datasets import layout_key
 from vin_jax.domains import four_rooms as fr
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd
 from vin_jax.models import vin
+from vin_jax.planners import core
 from vin_jax.training import TrainConfig, checkpoints
 from vin_jax.training.loop import make_run_config
 
@@ -140,13 +141,13 @@ def test_one_plan_per_map_and_goal_and_the_same_result_as_one_at_a_time(learned,
     obstacles, goal, _ = rows
     starts = np.array([[7, 7], [1, 3], [6, 2], [2, 6], [7, 1]], np.int32)
     planned = []
-    real = planning._hierarchy_plans
+    real = core._prepare_jit
 
-    def counting(*args, **kwargs):
-        planned.append(args[2].obstacles.shape[0])
-        return real(*args, **kwargs)
+    def counting(planner, obstacles, *args, **kwargs):
+        planned.append(obstacles.shape[0])
+        return real(planner, obstacles, *args, **kwargs)
 
-    monkeypatch.setattr(planning, "_hierarchy_plans", counting)
+    monkeypatch.setattr(core, "_prepare_jit", counting)
     for planner in (learned, EXPERT):
         planned.clear()
         many = vin_jax.plan(planner, obstacles[0], goal[0], starts, budget=BUDGET)
@@ -182,7 +183,7 @@ def test_bad_inputs_name_the_argument(learned, rows):
     with pytest.raises(ValueError, match=r"obstacles: expected bool\[B, 9, 9\] four-rooms maps"):
         vin_jax.plan(learned, np.zeros((1, 20, 20), bool), [5, 5], [1, 1])
     with pytest.raises(ValueError, match="obstacles: expected bool"):
-        vin_jax.plan(learned, obstacles.astype(np.int32), goal, start)
+        vin_jax.plan(learned, obstacles.astype(np.float32), goal, start)
     with pytest.raises(ValueError, match="start"):
         vin_jax.plan(learned, obstacles[0], goal[0], [0, 0])  # on the outer wall
     other = obstacles[:1].copy()

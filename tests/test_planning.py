@@ -50,9 +50,9 @@ def test_plan_of_a_batch_equals_planning_each_row_alone(maps, include_agent):
     r = vin_jax.plan(planner, obstacles, goal, start)
     assert r.reached.dtype == bool and r.steps.dtype == np.int32 and r.path.shape[:2][0] == 24
     assert (r.decisions == r.steps).all()  # a flat planner decides every move
-    assert (r.value is None) == include_agent
+    assert r.value.shape == obstacles.shape and np.isfinite(r.value).all()
     for i in (0, 5, 17):
-        one = vin_jax.plan(planner, obstacles[i], goal[i], start[i], budget=2 * int(r.length.max()))
+        one = vin_jax.plan(planner, obstacles[i], goal[i], start[i])  # its own default budget
         assert one.steps[0] == r.steps[i] and one.reached[0] == r.reached[i]
         np.testing.assert_array_equal(one.path[0, : r.steps[i] + 1], r.path[i, : r.steps[i] + 1])
     for i in range(len(start)):
@@ -82,14 +82,24 @@ def test_an_options_planner_counts_decisions_and_primitive_steps(maps):
     [
         (lambda o, g, s: (o, g, _set(s, 3, (8, 0))), r"start: \(8, 0\) \(row 3\) is off the 8x8 grid"),
         (lambda o, g, s: (o, _set(g, 2, (0, -1)), s), r"goal: \(0, -1\) \(row 2\) is off"),
-        (lambda o, g, s: (o.astype(np.int32), g, s), r"obstacles: expected bool\[B, H, W\]"),
-        (lambda o, g, s: (o, g[:5], s), r"goal: batch of 5, expected 1 or 24"),
+        (lambda o, g, s: (o.astype(np.float32), g, s), r"obstacles: expected bool\[B, H, W\]"),
+        (lambda o, g, s: (2 * o.astype(np.int32), g, s), r"0/1 integers\), got int32.* other val"),
+        (lambda o, g, s: (o[..., None], g, s), r"obstacles: .*a trailing channel axis of 1\?"),
+        (lambda o, g, s: (o, g[:5], s), r"goal: a batch of 5 rows, expected 1 or 24"),
         (lambda o, g, s: (o, g.astype(np.float32), s), r"goal: expected int\[24, 2\]"),
     ],
 )
 def test_bad_inputs_are_clear_errors(maps, change, message):
     with pytest.raises(ValueError, match=message):
         vin_jax.plan(_planner(), *change(*maps))
+
+
+def test_int_maps_plan_as_bool_maps(maps):
+    obstacles, goal, start = maps
+    a = vin_jax.plan(_planner(), obstacles, goal, start)
+    b = vin_jax.plan(_planner(), obstacles.astype(np.int8), goal, start)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
 
 
 def _set(a, i, v):
@@ -105,5 +115,7 @@ def test_a_start_on_an_obstacle_or_cut_off_is_refused():
         vin_jax.expert_plan(obstacles, [[0, 0]], [[0, 3]])
     with pytest.raises(ValueError, match=r"start: row 0 \(0, 5\) cannot reach its goal"):
         vin_jax.plan(_planner(), obstacles, [[0, 0]], [[0, 5]])
-    with pytest.raises(ValueError, match="planner: expected a Planner"):
+    with pytest.raises(ValueError, match="planner: 'vin' is not a run folder"):
         vin_jax.plan("vin", obstacles, [[0, 0]], [[1, 0]])
+    with pytest.raises(ValueError, match="planner: expected a planner .* got int"):
+        vin_jax.plan(3, obstacles, [[0, 0]], [[1, 0]])

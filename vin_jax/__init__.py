@@ -11,7 +11,8 @@ The curated public API. The subpackages follow the paper's concepts:
 - :mod:`vin_jax.hierarchy`: the four-rooms options, sub-controllers and metacontroller;
 - :mod:`vin_jax.runs`: one training run end to end (:func:`train_and_evaluate`) and a run folder
   read back (:func:`restore_run`);
-- :mod:`vin_jax.planning`: one call to plan on your own maps (``plan``, ``expert_plan``);
+- :mod:`vin_jax.planners`: one planner protocol; ``plan`` on your own maps from Python,
+  ``plan_fn`` from JAX (jit, vmap, scan), ``expert_plan`` (the BFS expert);
 - :mod:`vin_jax.pretrained`: trained planners shipped in the package;
 - :mod:`vin_jax.plotting` (matplotlib; imported explicitly).
 """
@@ -23,7 +24,8 @@ from vin_jax import (
     hierarchy,
     models,
     options,
-    pretrained,  # noqa: E402  (after planning, which it uses)
+    planners,
+    pretrained,
     training,
 )
 from vin_jax.data.datasets import Dataset, DatasetConfig
@@ -39,8 +41,9 @@ from vin_jax.domains.four_rooms import FourRoomsConfig, FourRoomsMap
 from vin_jax.domains.gridworld import GridMap, GridWorldConfig, observation
 from vin_jax.domains.moves import MOVE_NAMES, MOVES, NUM_MOVES, legal_moves, step
 from vin_jax.evaluation import Rollout, rollout
+from vin_jax.hierarchy.planner import HierarchyPlanner
 from vin_jax.models.vin import VINConfig, VINOutput
-from vin_jax.planning import HierarchyPlanner, Planner, PlanResult, expert_plan, plan
+from vin_jax.planners import BFSPlanner, Planner, PlanResult, expert_plan, plan, plan_fn
 from vin_jax.runs import RestoredRun, RunResult, restore_run, train_and_evaluate
 from vin_jax.training import TrainConfig
 
@@ -51,6 +54,7 @@ __all__ = [
     "MOVE_NAMES",
     "NUM_MOVES",
     "UNREACHABLE",
+    "BFSPlanner",
     "Dataset",
     "DatasetConfig",
     "FourRoomsConfig",
@@ -80,6 +84,8 @@ __all__ = [
     "optimal_actions",
     "options",
     "plan",
+    "plan_fn",
+    "planners",
     "pretrained",
     "restore_run",
     "rollout",

@@ -144,9 +144,9 @@ class RestoredRun:
     epoch: int
 
 
-def _grid_shape(config: dict) -> tuple[int, int]:
-    """The run's map size (a grid world's grid, the four-rooms size or ``train_size``): the
-    parameters' tree structure is taken from it, and a kernel may not exceed it."""
+def trained_shape(config: dict) -> tuple[int, int] | None:
+    """The map size a run trained on (a grid world's grid, the four-rooms size or
+    ``train_size``), from its ``config.json`` dict; None when the config does not say."""
     data = config.get("data") if isinstance(config.get("data"), dict) else {}
     grid, rooms = data.get("grid"), data.get("rooms")
     if isinstance(grid, dict) and "height" in grid and "width" in grid:
@@ -155,7 +155,13 @@ def _grid_shape(config: dict) -> tuple[int, int]:
         return int(rooms["size"]), int(rooms["size"])
     if isinstance(config.get("train_size"), int):
         return config["train_size"], config["train_size"]
-    return 16, 16  # any size that fits the model's kernels
+    return None
+
+
+def _grid_shape(config: dict) -> tuple[int, int]:
+    """The run's map size (:func:`trained_shape`): the parameters' tree structure is taken from
+    it, and a kernel may not exceed it."""
+    return trained_shape(config) or (16, 16)  # any size that fits the model's kernels
 
 
 def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
@@ -210,4 +216,11 @@ def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
     return RestoredRun(params, model_config, train_config, config, int(saved.epoch))
 
 
-__all__ = ["RestoredRun", "RunResult", "pair_subset", "restore_run", "train_and_evaluate"]
+__all__ = [
+    "RestoredRun",
+    "RunResult",
+    "pair_subset",
+    "restore_run",
+    "train_and_evaluate",
+    "trained_shape",
+]

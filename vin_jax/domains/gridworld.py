@@ -184,7 +184,8 @@ def observation(
     """The paper's observation image, channels last.
 
     Args:
-      obstacles: bool[H, W].
+      obstacles: bool[H, W] (or 0/1 integers), or a batch bool[B, H, W] (then the cells are
+        int32[B, 2] and the result has a leading B).
       position: int32[2], the agent's cell.
       goal: int32[2].
       include_agent: static. True: 3 channels (agent, goal, obstacles), the paper's input.
@@ -194,9 +195,22 @@ def observation(
     Returns:
       dtype[H, W, 3] (or [H, W, 2]).
     """
+    obstacles = jnp.asarray(obstacles)
+    if obstacles.ndim == 3:  # a batch: obstacles [B, H, W], cells [B, 2]
+        for name, cell in (("position", position), ("goal", goal)):
+            if jnp.shape(cell) != (obstacles.shape[0], 2):
+                raise ValueError(
+                    f"{name}: expected shape ({obstacles.shape[0]}, 2) with obstacles of shape "
+                    f"{obstacles.shape}, got {jnp.shape(cell)}"
+                )
+        return jax.vmap(lambda o, p, g: observation(o, p, g, include_agent, dtype))(
+            obstacles, position, goal
+        )
+    if obstacles.dtype != jnp.bool_ and jnp.issubdtype(obstacles.dtype, jnp.integer):
+        obstacles = obstacles != 0  # 0/1 maps
     check_obstacles(obstacles, min_size=1)
     if obstacles.ndim != 2:
-        raise ValueError(f"obstacles: expected shape [H, W], got {obstacles.shape} (vmap to batch)")
+        raise ValueError(f"obstacles: expected shape [H, W] or [B, H, W], got {obstacles.shape}")
     h, w = obstacles.shape
     for name, cell in (("position", position), ("goal", goal)):
         if jnp.shape(cell) != (2,):

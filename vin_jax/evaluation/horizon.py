@@ -140,7 +140,7 @@ def model_map_policy(
 
 
 def planner_map_policy(planner, **kwargs) -> MapPolicy:
-    """:func:`model_map_policy` of a :class:`vin_jax.planning.Planner` (or anything with
+    """:func:`model_map_policy` of a :class:`vin_jax.Planner` (or anything with
     ``model_config`` and ``params``; an options metacontroller is refused: its greedy choice may
     be an option, not a move)."""
     if not hasattr(planner, "model_config") or not hasattr(planner, "params"):
@@ -321,7 +321,7 @@ def diagnose(
 
 
 def diagnose_planner(planner, obstacles, goal, **kwargs) -> HorizonResult:
-    """:func:`diagnose` of a :class:`vin_jax.planning.Planner` (:func:`planner_map_policy`)."""
+    """:func:`diagnose` of a :class:`vin_jax.Planner` (:func:`planner_map_policy`)."""
     return diagnose(planner_map_policy(planner), obstacles, goal, **kwargs)
 
 

@@ -1,8 +1,10 @@
 """The planners: the VIN (and its fast VI path), the tied-weight CNN baseline (and its fast path),
 the VIN paper's reactive CNN, their shared helpers (:mod:`vin_jax.models.common`), and one registry
-that dispatches ``init``/``apply`` on a model config (:data:`ModelConfig`)."""
+that dispatches ``init``/``apply`` on a model config (:data:`ModelConfig`), and models as values
+(:func:`make`: ``model.init(key, (H, W))``, ``model.apply(params, obs, position)``)."""
 
 from vin_jax.models.common import PlannerConfig, check_inputs, default_k, plan_jit
+from vin_jax.models.model import Model, make
 from vin_jax.models.registry import (
     MODELS,
     ModelConfig,
@@ -17,6 +19,7 @@ from vin_jax.models.registry import (
 
 __all__ = [
     "MODELS",
+    "Model",
     "ModelConfig",
     "ModelOutput",
     "Params",
@@ -28,5 +31,6 @@ __all__ = [
     "default_k",
     "init",
     "is_vin",
+    "make",
     "plan_jit",
 ]

@@ -12,7 +12,7 @@ its path in the parameter tree) and ``NAME.json`` (the model config, the options
 size it was trained on, the metadata, and the SHA-256 of the ``.npz``). :func:`save` writes them
 (``python -m experiments.export_pretrained`` exports a finished run and measures its figure).
 
-A four-rooms hierarchy (:class:`~vin_jax.planning.HierarchyPlanner`) is the same two files: the
+A four-rooms hierarchy (:class:`~vin_jax.HierarchyPlanner`) is the same two files: the
 ``.npz`` holds the sub-controllers' stacked parameters under ``sub/`` and the metacontroller's
 under ``meta/``; the ``.json`` says ``"kind": "hierarchy"`` and holds both model configs (null for
 an exact level), the map size and the option cap (``python -m experiments.export_hierarchy``).
@@ -32,8 +32,9 @@ import numpy as np
 
 from vin_jax import models
 from vin_jax.hierarchy import controllers as hier
+from vin_jax.hierarchy.planner import HierarchyPlanner
 from vin_jax.integrity import atomic_open, write_json_atomic
-from vin_jax.planning import HierarchyPlanner, Planner
+from vin_jax.planners.flat import Planner
 
 FOLDER = Path(__file__).resolve().parent
 FORMAT = 1
@@ -133,8 +134,8 @@ def _unflatten(template: Any, arrays: dict[str, np.ndarray], prefix: str, npz, s
 
 
 def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
-    """The shipped planner ``name`` (see :func:`names`) as a :class:`~vin_jax.planning.Planner`,
-    or a :class:`~vin_jax.planning.HierarchyPlanner` for a four-rooms hierarchy, whose
+    """The shipped planner ``name`` (see :func:`names`) as a :class:`~vin_jax.Planner`,
+    or a :class:`~vin_jax.HierarchyPlanner` for a four-rooms hierarchy, whose
     ``metadata`` says how it was trained and what it scored."""
     folder = Path(folder)
     spec_path, npz = folder / f"{name}.json", folder / f"{name}.npz"

@@ -1,0 +1,194 @@
+"""Planners of one network: a VIN, the CNN baselines, the max-propagation planner, and an options
+metacontroller over the 8 moves and the 16 two-step grid options (:class:`Planner`), and the BFS
+expert (:class:`BFSPlanner`). Both implement :mod:`vin_jax.planners.protocol`.
+
+A model without the agent channel plans once per (map, goal): one forward pass gives its action
+(the argmax of its logits) at every cell and its value image. A model that reads the agent's cell
+runs its network at every step of the rollout.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import warnings
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax import models
+from vin_jax.domains import bfs
+from vin_jax.domains.gridworld import observation
+from vin_jax.evaluation import engine
+from vin_jax.models.common import default_k
+from vin_jax.models.mvprop import MVPropConfig
+from vin_jax.options.rollout import grid_executor
+from vin_jax.planners.protocol import PlanMaps, register_planner
+from vin_jax.runs import RestoredRun, restore_run, trained_shape
+
+log = logging.getLogger(__name__)
+
+NUM_GRID_ACTIONS = 24  # a metacontroller's actions: the 8 moves, then the 16 grid options
+
+
+class HorizonWarning(UserWarning):
+    """A planner asked to plan paths much longer than those it was trained on."""
+
+
+def _read_at(actions: jax.Array, positions: jax.Array) -> jax.Array:
+    """int32[B]: each row's action map int32[B, H, W] at its position int32[B, 2] ("follow an
+    action map": the one place it is written)."""
+    return actions[jnp.arange(actions.shape[0]), positions[:, 0], positions[:, 1]]
+
+
+@dataclasses.dataclass(frozen=True)
+class Planner:
+    """A trained network as a planner.
+
+    Attributes:
+      model_config: the model's config (any of :data:`vin_jax.models.MODELS`).
+      params: its parameters (a pytree leaf of the planner; not compared or hashed).
+      options: a metacontroller whose actions are the 8 moves then the 16 grid options.
+      metadata: what is known about it (command, date, measured figure, ``grid_shape`` trained
+        on, optionally ``horizon``: the longest BFS length it is known to plan); not compared.
+    """
+
+    model_config: models.ModelConfig
+    params: Any = dataclasses.field(compare=False, repr=False)
+    options: bool = False
+    metadata: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self):
+        if not isinstance(self.model_config, tuple(cls for cls, _ in models.MODELS.values())):
+            raise ValueError(
+                f"model_config: expected one of {sorted(models.MODELS)}, "
+                f"got {type(self.model_config).__name__}"
+            )
+        need = NUM_GRID_ACTIONS if self.options else 8
+        if self.model_config.num_actions < need:
+            raise ValueError(
+                f"model_config: {self.model_config.num_actions} actions, but a "
+                f"{'metacontroller over 8 moves + 16 options' if self.options else 'flat planner'}"
+                f" needs {need}"
+            )
+
+    @classmethod
+    def from_run(cls, run, epoch: int | None = None) -> Planner:
+        """The planner of a training run: a run folder (``config.json`` and checkpoints, read by
+        :func:`vin_jax.restore_run`) or a :class:`vin_jax.RestoredRun`. A metacontroller run
+        (``experiments.gridworld_options``, ``"actions": "options"`` in its config) plans with
+        the grid options."""
+        if not isinstance(run, RestoredRun):
+            run = restore_run(run, epoch)
+        options = run.config.get("actions") == "options"
+        metadata = {"run_epoch": run.epoch, "train_data": run.config.get("data")}
+        shape = trained_shape(run.config)
+        if shape is not None:
+            metadata["grid_shape"] = shape
+        return cls(run.model_config, run.params, options, metadata)
+
+    # --- the protocol ---------------------------------------------------------------------------
+
+    @property
+    def _num_actions(self) -> int:
+        return NUM_GRID_ACTIONS if self.options else 8
+
+    def _apply(self, obs, positions):
+        return models.apply_fn(self.model_config)(self.params, obs, positions)
+
+    def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
+        if self.model_config.include_agent:
+            return PlanMaps(None, None)
+        obs = jax.vmap(lambda o, g: observation(o, g, g, False))(obstacles, goal)
+        out = self._apply(obs, goal)
+        actions = jnp.argmax(out.policy_logits[..., : self._num_actions], axis=-1)
+        return PlanMaps(actions.astype(jnp.int32), getattr(out, "value", None))
+
+    def decide(self, maps: PlanMaps, obstacles, positions, goals):
+        if maps.actions is not None:
+            return _read_at(maps.actions, positions)
+        obs = jax.vmap(lambda o, p, g: observation(o, p, g, True))(obstacles, positions, goals)
+        logits = self._apply(obs, positions.astype(jnp.int32)).logits
+        return jnp.argmax(logits[..., : self._num_actions], axis=-1).astype(jnp.int32)
+
+    def start_value(self, obstacles, start, goal):
+        """float32[B, H, W]: the value image of the first forward pass (at the start), for a model
+        that reads the agent's cell; None for a model without a value image."""
+        obs = jax.vmap(lambda o, p, g: observation(o, p, g, True))(obstacles, start, goal)
+        return getattr(self._apply(obs, start), "value", None)
+
+    def executor(self, *, corner_cutting: bool) -> engine.Executor:
+        if self.options:
+            return grid_executor(corner_cutting)
+        return engine.Executor(corner_cutting=corner_cutting)
+
+    def check_maps(self, obstacles: np.ndarray, goal: np.ndarray) -> None:
+        eff = self.model_config.effective_kernel
+        h, w = obstacles.shape[-2:]
+        if eff > max(h, w):
+            raise ValueError(
+                f"obstacles: {h}x{w} maps are smaller than the model's {eff}x{eff} kernel"
+            )
+
+    def min_budget(self, obstacles, goal, start, corner_cutting):
+        return None
+
+    def horizon(self) -> int | None:
+        """The longest BFS length this planner is known to plan (``metadata["horizon"]``), else,
+        for a planner of a fixed depth trained on a known grid, the paper's K of that grid (the
+        longest paths it saw); None for a planner run to its fixed point (no horizon)."""
+        if "horizon" in self.metadata:
+            return self.metadata["horizon"]
+        if isinstance(self.model_config, MVPropConfig):
+            return None
+        shape = self.metadata.get("grid_shape")
+        return None if shape is None else default_k(*shape)
+
+    def warn_horizon(self, length: np.ndarray, grid_shape: tuple[int, int]) -> None:
+        """A :class:`HorizonWarning` when some BFS length is over twice :meth:`horizon`."""
+        horizon = self.horizon()
+        if horizon is not None and int(length.max()) > 2 * horizon:
+            warnings.warn(
+                f"planner: paths of up to {int(length.max())} moves on {grid_shape[0]}x"
+                f"{grid_shape[1]} maps, but this planner was trained on "
+                f"{tuple(self.metadata.get('grid_shape', ()))} maps and is known to plan about "
+                f"{horizon} moves; expect failures on the longer paths",
+                HorizonWarning,
+                stacklevel=4,
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class BFSPlanner:
+    """The BFS expert as a planner: its shortest-path move at every cell (the lowest-index optimal
+    move), value minus the BFS distance (-inf where the goal cannot be reached)."""
+
+    def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
+        def one(o, g):
+            dist = bfs.distance_map(o, g, corner_cutting)
+            optimal = bfs.optimal_actions(o, dist, corner_cutting)
+            act = jnp.where(optimal.any(-1), jnp.argmax(optimal, -1), 0).astype(jnp.int32)
+            return act, jnp.where(dist < bfs.UNREACHABLE, -dist.astype(jnp.float32), -jnp.inf)
+
+        return PlanMaps(*jax.vmap(one)(obstacles, goal))
+
+    def decide(self, maps: PlanMaps, obstacles, positions, goals):
+        return _read_at(maps.actions, positions)
+
+    def executor(self, *, corner_cutting: bool) -> engine.Executor:
+        return engine.Executor(corner_cutting=corner_cutting)
+
+    def check_maps(self, obstacles, goal) -> None:
+        return None
+
+    def min_budget(self, obstacles, goal, start, corner_cutting):
+        return None
+
+
+register_planner(Planner, ("params",))
+register_planner(BFSPlanner, ())
+
+
+__all__ = ["BFSPlanner", "HorizonWarning", "Planner"]

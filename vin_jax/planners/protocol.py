@@ -1,0 +1,118 @@
+"""The planner protocol: what every planner (a VIN, a CNN, the max-propagation planner, an options
+metacontroller, the four-rooms hierarchy, the BFS expert) is to :func:`vin_jax.plan`.
+
+A planner is a value: a frozen dataclass whose parameters are pytree leaves and whose other fields
+(configs, flags) are static, registered with :func:`register_planner`, so it can be passed through
+``jax.jit`` and ``jax.vmap`` like any pytree. It plans a batch of (map, goal) rows at once and
+says which executor (:class:`vin_jax.evaluation.engine.Executor`) runs its actions:
+
+    maps = planner.prepare(obstacles, goal, corner_cutting=True)   # bool[U, H, W], int32[U, 2]
+    actions = planner.decide(rows, obstacles, positions, goals)      # int32[B] (rows: maps gathered)
+    executor = planner.executor(corner_cutting=True)
+
+``prepare`` runs once per distinct (map, goal) and may compute everything the rollout reads (a
+VIN without the agent channel: its action map at every cell; the hierarchy: its metacontroller's
+choices and every option's moves); ``decide`` is called at every step of the rollout on the rows
+of :class:`PlanMaps` gathered to the rollouts (a planner that reads the agent's cell, e.g. a VIN
+with the agent channel, runs its network there).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple, Protocol, runtime_checkable
+
+import jax
+import numpy as np
+
+from vin_jax.evaluation import engine
+
+
+class PlanMaps(NamedTuple):
+    """What a planner computes once per (map, goal) (leading axis U, one row per (map, goal)).
+
+    Attributes:
+      actions: int32[U, H, W], the action (an index into the executor's actions) at every cell,
+        or None for a planner that decides from the agent's cell at every step.
+      value: float32[U, H, W], the planner's value image, or None.
+      ctx: the executor's option-set context (any pytree, leading axis U), or None.
+      extra: anything else ``decide`` reads (a pytree, leading axis U), or None.
+    """
+
+    actions: jax.Array | None
+    value: jax.Array | None
+    ctx: Any = None
+    extra: Any = None
+
+
+@runtime_checkable
+class PlannerProtocol(Protocol):
+    """The protocol (see the module docstring). ``check_maps`` and ``min_budget`` are host-side."""
+
+    def prepare(self, obstacles: jax.Array, goal: jax.Array, *, corner_cutting: bool) -> PlanMaps:
+        """Pure and jittable: bool[U, H, W] maps and int32[U, 2] goals -> :class:`PlanMaps`."""
+        ...
+
+    def decide(
+        self, maps: PlanMaps, obstacles: jax.Array, positions: jax.Array, goals: jax.Array
+    ) -> jax.Array:
+        """Pure and jittable: the action int32[B] of B rollouts at ``positions`` int32[B, 2] (their
+        ``maps`` gathered to B rows; obstacles bool[B, H, W], goals int32[B, 2])."""
+        ...
+
+    def executor(self, *, corner_cutting: bool) -> engine.Executor:
+        """The (static, hashable) executor of the planner's actions."""
+        ...
+
+    def check_maps(self, obstacles: np.ndarray, goal: np.ndarray) -> None:
+        """Host-side: ValueError (naming the argument) for maps the planner cannot plan on."""
+        ...
+
+    def min_budget(
+        self, obstacles: np.ndarray, goal: np.ndarray, start: np.ndarray, corner_cutting: bool
+    ) -> np.ndarray | None:
+        """Host-side: int[B] primitive moves the planner's own optimum needs (None: the BFS
+        length); :func:`vin_jax.plan`'s default budget is twice the larger of the two."""
+        ...
+
+
+def is_planner(x: Any) -> bool:
+    """Whether ``x`` implements :class:`PlannerProtocol`."""
+    return isinstance(x, PlannerProtocol) and dataclasses.is_dataclass(x)
+
+
+def _copy(obj, **changes):
+    """A copy of the frozen dataclass ``obj`` with ``changes``, without ``__post_init__`` (its
+    checks ran when ``obj`` was made; JAX unflattens with tracers and placeholders)."""
+    new = object.__new__(type(obj))
+    new.__dict__.update(obj.__dict__)
+    new.__dict__.update(changes)
+    return new
+
+
+def register_planner(cls: type, data_fields: tuple[str, ...]) -> type:
+    """Register the frozen dataclass ``cls`` as a pytree: ``data_fields`` (parameter pytrees, or
+    None) are its children, every other field static. Two planners that differ only in their
+    parameters (and in fields declared ``compare=False``, such as metadata) share a tree
+    structure, so a jitted function compiles once for both."""
+    if not dataclasses.is_dataclass(cls):
+        raise ValueError(f"cls: expected a dataclass, got {cls!r}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    missing = set(data_fields) - names
+    if missing:
+        raise ValueError(f"data_fields: {sorted(missing)} are not fields of {cls.__name__}")
+
+    def flatten(p):
+        children = tuple(getattr(p, f) for f in data_fields)
+        # The static part: the planner without its parameters. Its equality and hash are the
+        # dataclass's, over the compared fields (configs and flags).
+        return children, _copy(p, **dict.fromkeys(data_fields))
+
+    def unflatten(aux, children):
+        return _copy(aux, **dict(zip(data_fields, children, strict=True)))
+
+    jax.tree_util.register_pytree_node(cls, flatten, unflatten)
+    return cls
+
+
+__all__ = ["PlanMaps", "PlannerProtocol", "is_planner", "register_planner"]

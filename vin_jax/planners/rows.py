@@ -1,0 +1,93 @@
+"""The host side of planning: checking (map, goal, start) rows, grouping them by (map, goal), and
+the buckets that keep the number of compiled shapes small."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vin_jax.domains import bfs
+from vin_jax.evaluation import engine
+
+
+def bucket(n: int, cap: int, least: int = 1) -> int:
+    """The power of two >= ``n`` and ``least``, at most ``cap``: few compiled shapes."""
+    return min(max(1 << max(int(n) - 1, 0).bit_length(), least), cap)
+
+
+def budget_bucket(n: int) -> int:
+    """The static step budget for ``n`` steps: a multiple of 8 up to 64, then four per octave
+    (80, 96, 112, 128, 160, ...): few compiled scans, at most 25% of steps past ``n``, and the
+    rollouts skip the steps after they have all ended."""
+    n = max(int(n), 1)
+    if n <= 64:
+        return engine.bucket_budget(n)
+    q = 1 << (n.bit_length() - 3)
+    return -(-n // q) * q
+
+
+def pad(x: np.ndarray, n: int) -> np.ndarray:
+    """``x`` with its last row repeated up to ``n`` rows."""
+    return np.concatenate([x, np.repeat(x[-1:], n - len(x), axis=0)]) if len(x) < n else x
+
+
+def check_rows(obstacles, goal, start) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(obstacles bool[B, H, W], goal int32[B, 2], start int32[B, 2])`` from maps bool or 0/1
+    int[B, H, W] (or [H, W], shared) and cells int[B, 2] (or [2], shared), on the grid and off the
+    obstacles; a ValueError names the argument and what was expected."""
+    obstacles = np.asarray(obstacles)
+    if obstacles.ndim in (3, 4) and obstacles.shape[-1] == 1:
+        raise ValueError(
+            f"obstacles: expected bool[B, H, W] or [H, W], got shape {obstacles.shape}; a "
+            "trailing channel axis of 1? pass obstacles[..., 0]"
+        )
+    if obstacles.ndim == 2:
+        obstacles = obstacles[None]
+    if obstacles.ndim != 3 or obstacles.size == 0:
+        raise ValueError(
+            f"obstacles: expected bool[B, H, W] or [H, W], got {obstacles.dtype}{obstacles.shape}"
+        )
+    if obstacles.dtype != np.bool_:
+        ok = np.issubdtype(obstacles.dtype, np.integer) and np.isin(obstacles, (0, 1)).all()
+        if not ok:
+            raise ValueError(
+                f"obstacles: expected bool[B, H, W] (or 0/1 integers), got {obstacles.dtype}"
+                f"{obstacles.shape}"
+                + ("" if obstacles.dtype.kind in "fc" else " with other values")
+            )
+        obstacles = obstacles.astype(bool)
+    goal, start = np.asarray(goal), np.asarray(start)
+    goal, start = (x[None] if x.ndim == 1 else x for x in (goal, start))
+    b = max(len(obstacles), len(goal), len(start))
+    out = []
+    for name, a in (("obstacles", obstacles), ("goal", goal), ("start", start)):
+        if len(a) not in (1, b):
+            raise ValueError(
+                f"{name}: a batch of {len(a)} rows, expected 1 or {b} (obstacles "
+                f"{obstacles.shape}, goal {goal.shape}, start {start.shape})"
+            )
+        out.append(np.broadcast_to(a, (b, *a.shape[1:])))
+    obstacles, goal, start = out
+    for name, a in (("goal", goal), ("start", start)):
+        if a.shape != (b, 2) or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"{name}: expected int[{b}, 2] (row, col), got {a.dtype}{a.shape}")
+        bfs.check_cell(obstacles, a, name)
+    return tuple(
+        np.ascontiguousarray(x) for x in (obstacles, goal.astype(np.int32), start.astype(np.int32))
+    )
+
+
+def groups(obstacles: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(first, inverse)``: the index of one row per distinct (map, goal), and the group of every
+    row (``obstacles[first][inverse] == obstacles``)."""
+    keys = np.concatenate(
+        [
+            np.packbits(obstacles.reshape(len(obstacles), -1), axis=1),
+            goal.astype(np.int32).view(np.uint8).reshape(len(goal), -1),
+        ],
+        axis=1,
+    )
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    return first, inverse.reshape(-1)
+
+
+__all__ = ["bucket", "budget_bucket", "check_rows", "groups", "pad"]

@@ -1,0 +1,202 @@
+"""A conformance kit: checks that a planner, a generator or an option set keeps the library's
+contracts, for the library's own tests and for one's own planners (as jumanji and pgx ship API
+tests every environment must pass).
+
+    from vin_jax import testing
+    testing.check_planner(my_planner)                       # jit, vmap, retraces, dtypes, legality
+    testing.check_planner(trained, min_success=0.95)        # ... and optimality against BFS
+    testing.check_generator(gridworld.generate, GridWorldConfig(height=8, width=8))
+    testing.check_option_set(GRID_OPTIONS, None, obstacles)
+
+Every check raises AssertionError with what broke.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.domains import gridworld
+from vin_jax.domains.moves import MOVES
+from vin_jax.options.grid_options import OptionSet
+from vin_jax.planners import core, is_planner
+from vin_jax.planners.dispatch import as_planner
+
+_STEPS = {tuple(m) for m in MOVES.tolist()}
+
+
+def random_rows(key: jax.Array, grid_shape: tuple[int, int], n: int = 16):
+    """``n`` fresh grid-world rows (obstacles bool[n, H, W], goal, start int32[n, 2]; up to 10%
+    of the cells blocked) from ``key``."""
+    h, w = grid_shape
+    cfg = gridworld.GridWorldConfig(height=h, width=w, max_obstacles=max(h * w // 10, 1))
+    m = jax.vmap(lambda k: gridworld.generate(k, cfg))(jax.random.split(key, n))
+    return np.asarray(m.obstacles), np.asarray(m.goal), np.asarray(m.start)
+
+
+def check_paths(result: core.PlanResult, obstacles, goal, start) -> None:
+    """Every rollout starts at its start, moves by one of the 8 moves into free cells of the grid,
+    is frozen after its end, and a reached one ends at its goal in at least the BFS length."""
+    path, steps = np.asarray(result.path), np.asarray(result.steps)
+    h, w = obstacles.shape[-2:]
+    assert (path[:, 0] == start).all(), "path: row 0 of a path is not its start"
+    assert ((path >= 0) & (path < (h, w))).all(), "path: leaves the grid"
+    for i in range(len(path)):
+        p, n = path[i], int(steps[i])
+        cells = obstacles[i][p[:, 0], p[:, 1]]
+        assert not cells.any(), f"path: row {i} enters an obstacle"
+        deltas = {tuple(d) for d in (p[1 : n + 1] - p[:n]).tolist()}
+        assert deltas <= _STEPS, f"path: row {i} takes a step that is not a move: {deltas - _STEPS}"
+        assert (p[n:] == p[n]).all(), f"path: row {i} moves after its end"
+        if result.reached[i]:
+            assert tuple(p[n]) == tuple(goal[i]), f"reached: row {i} does not end at its goal"
+            assert n >= result.length[i], f"steps: row {i} is shorter than the BFS length"
+
+
+def _dtypes(r: core.PlanResult, b: int, grid_shape) -> None:
+    for name, dtype in (("reached", np.bool_), ("hit", np.bool_), ("steps", np.int32),
+                        ("decisions", np.int32), ("length", np.int32),
+                        ("option_choices", np.int32)):  # fmt: skip
+        x = np.asarray(getattr(r, name))
+        assert x.dtype == dtype and x.shape == (b,), f"{name}: {x.dtype}{x.shape}, expected [{b}]"
+    path = np.asarray(r.path)
+    assert path.dtype == np.int32 and path.shape[0] == b and path.shape[2] == 2, "path: dtype/shape"
+    if r.value is not None:
+        v = np.asarray(r.value)
+        assert v.dtype == np.float32 and v.shape == (b, *grid_shape), f"value: {v.dtype}{v.shape}"
+
+
+def check_planner(
+    planner: Any,
+    rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    *,
+    key: jax.Array | None = None,
+    grid_shape: tuple[int, int] | None = None,
+    max_steps: int | None = None,
+    min_success: float | None = None,
+    corner_cutting: bool = True,
+) -> core.PlanResult:
+    """Check ``planner`` against the protocol and :func:`vin_jax.plan`'s contracts.
+
+    On ``rows`` (obstacles, goal, start; default 16 fresh grid-world rows of ``grid_shape``, its
+    ``metadata["grid_shape"]`` or 8x8, from ``key``): the planner is a pytree of the protocol;
+    ``plan`` returns the documented dtypes and shapes and legal paths; ``jax.jit(plan_fn)`` equals
+    ``plan`` with the same budget and traces once for two calls; ``jax.vmap`` over a further
+    leading axis equals the flat call; ``plan`` of another batch size in the same bucket compiles
+    nothing new. ``min_success``: also the fraction of rows reached in exactly the BFS length
+    (strict success) is at least this. Returns ``plan``'s result."""
+    planner = as_planner(planner)
+    assert is_planner(planner), f"planner: {type(planner).__name__} is not of the protocol"
+    jax.tree.flatten(planner)  # a pytree
+    if rows is None:
+        shape = grid_shape or tuple(getattr(planner, "metadata", {}).get("grid_shape", (8, 8)))
+        rows = random_rows(jax.random.key(0) if key is None else key, shape)
+    obstacles, goal, start = (np.asarray(x) for x in rows)
+    b = len(obstacles)
+    assert b >= 2 and b % 2 == 0, "rows: expected an even number of rows, at least 2"
+    r = core.plan(planner, obstacles, goal, start, corner_cutting=corner_cutting)
+    _dtypes(r, b, obstacles.shape[-2:])
+    check_paths(r, obstacles, goal, start)
+    steps = max_steps or core.budget_bucket(2 * int(r.length.max()))
+
+    f = plan_fn_traced_once(planner, steps, corner_cutting)
+    jitted = f(obstacles, goal, start)
+    again = f(obstacles[::-1], goal[::-1], start[::-1])  # other values, the same shapes
+    host = core.plan(planner, obstacles, goal, start, budget=steps, corner_cutting=corner_cutting)
+    for name in core.PlanResult._fields:
+        a, h = getattr(jitted, name), getattr(host, name)
+        assert (a is None) == (h is None), f"{name}: plan_fn and plan disagree on None"
+        if a is not None:
+            np.testing.assert_allclose(np.asarray(a), h, rtol=1e-5, atol=1e-5, err_msg=name)
+    np.testing.assert_array_equal(np.asarray(again.steps), host.steps[::-1], err_msg="again")
+
+    split = lambda x: x.reshape(2, b // 2, *x.shape[1:])  # noqa: E731
+    vm = jax.jit(jax.vmap(core.plan_fn(planner, max_steps=steps, corner_cutting=corner_cutting)))
+    out = vm(split(obstacles), split(goal), split(start))
+    for name in ("reached", "steps", "path", "hit"):
+        np.testing.assert_array_equal(
+            np.asarray(getattr(out, name)).reshape(getattr(host, name).shape),
+            getattr(host, name), err_msg=f"vmap: {name}",
+        )  # fmt: skip
+
+    before = core._follow_jit._cache_size(), core._prepare_jit._cache_size()
+    core.plan(planner, obstacles[:-1], goal[:-1], start[:-1], budget=steps,
+              corner_cutting=corner_cutting)  # fmt: skip
+    after = core._follow_jit._cache_size(), core._prepare_jit._cache_size()
+    assert after == before, (
+        f"plan: a batch of {b - 1} after {b} compiled again ({before} -> {after})"
+    )
+
+    if min_success is not None:
+        strict = float(np.mean(r.reached & (r.steps == r.length)))
+        assert strict >= min_success, f"strict success {strict:.3f} < {min_success}"
+    return r
+
+
+def plan_fn_traced_once(planner, max_steps: int, corner_cutting: bool = True) -> Callable:
+    """``jax.jit(plan_fn(planner))`` that fails (chex) if it traces more than once."""
+    return jax.jit(
+        chex.assert_max_traces(core.plan_fn(planner, max_steps=max_steps,
+                                            corner_cutting=corner_cutting), n=1)
+    )  # fmt: skip
+
+
+def check_generator(generate: Callable, config: Any, *, n: int = 8) -> None:
+    """``generate(key, config)`` of a domain: pure in its key (the same key, the same map; other
+    keys, other maps), jittable and vmappable (equal to one call per key), traced once for two
+    calls, with bool[H, W] obstacles and int32[2] start and goal on free cells, distinct and
+    reachable."""
+    from vin_jax.domains import bfs
+
+    keys = jax.random.split(jax.random.key(1), n)
+    f = jax.jit(chex.assert_max_traces(lambda k: generate(k, config), n=1))
+    one = f(keys[0])
+    f(keys[1])
+    np.testing.assert_array_equal(np.asarray(f(keys[0]).obstacles), np.asarray(one.obstacles))
+    batch = jax.vmap(lambda k: generate(k, config))(keys)
+    np.testing.assert_array_equal(np.asarray(batch.obstacles[0]), np.asarray(one.obstacles))
+    obstacles, start, goal = (np.asarray(x) for x in (batch.obstacles, batch.start, batch.goal))
+    assert obstacles.dtype == np.bool_ and obstacles.ndim == 3, f"obstacles: {obstacles.dtype}"
+    for name, cell in (("start", start), ("goal", goal)):
+        assert cell.dtype == np.int32 and cell.shape == (n, 2), f"{name}: {cell.dtype}{cell.shape}"
+        assert not obstacles[np.arange(n), cell[:, 0], cell[:, 1]].any(), f"{name}: on an obstacle"
+    assert (start != goal).any(1).all(), "start: equal to its goal"
+    assert len({o.tobytes() for o in obstacles}) > 1 or n == 1, "obstacles: every key the same"
+    dist = jax.vmap(bfs.distance_map)(jnp.asarray(obstacles), jnp.asarray(goal))
+    assert (np.asarray(dist)[np.arange(n), start[:, 0], start[:, 1]] < bfs.UNREACHABLE).all(), (
+        "start: cannot reach its goal"
+    )
+
+
+def check_option_set(option_set: OptionSet, ctx: Any, obstacles: np.ndarray) -> None:
+    """An option set's functions are jittable and vmappable over cells, with bool[O] initiation,
+    int32 moves in [-1, 8) and bool termination, the same under ``jit`` as eagerly."""
+    assert isinstance(option_set, OptionSet), f"option_set: {type(option_set).__name__}"
+    o = option_set.num_options
+    h, w = obstacles.shape
+    cells = jnp.asarray(np.argwhere(~obstacles)[:16], jnp.int32)
+
+    def at(pos):
+        opts = jnp.arange(o)
+        t = jnp.ones(o, jnp.int32)
+        moves = jax.vmap(lambda k: option_set.policy(ctx, k, pos, t[0]))(opts)
+        ends = jax.vmap(lambda k: option_set.termination(ctx, k, pos, t[0]))(opts)
+        return option_set.initiation(ctx, pos), moves, ends
+
+    init, moves, ends = jax.jit(jax.vmap(at))(cells)
+    e_init, e_moves, e_ends = at(cells[0])
+    assert init.dtype == jnp.bool_ and init.shape == (len(cells), o), f"initiation: {init.shape}"
+    assert ends.dtype == jnp.bool_, f"termination: {ends.dtype}"
+    assert jnp.issubdtype(moves.dtype, jnp.integer), f"policy: {moves.dtype}"
+    assert ((moves >= -1) & (moves < len(MOVES))).all(), "policy: a move outside [-1, 8)"
+    np.testing.assert_array_equal(np.asarray(init[0]), np.asarray(e_init))
+    np.testing.assert_array_equal(np.asarray(moves[0]), np.asarray(e_moves))
+    np.testing.assert_array_equal(np.asarray(ends[0]), np.asarray(e_ends))
+
+
+__all__ = ["check_generator", "check_option_set", "check_paths", "check_planner", "random_rows"]

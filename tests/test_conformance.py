@@ -17,8 +17,8 @@ from vin_jax.options.grid_options import GRID_OPTIONS
 CONFIGS = {
     "VINConfig": vin.VINConfig(k=6, l_h=4, include_agent=False),
     "VINConfig-agent": vin.VINConfig(k=6, l_h=4, include_agent=True),
-    "CNNConfig": cnn.CNNConfig(k=3, l_h=4),
-    "ReactiveCNNConfig": reactive_cnn.ReactiveCNNConfig(),
+    "CNNConfig": cnn.CNNConfig(k=3, channels=4),
+    "ReactiveCNNConfig": reactive_cnn.ReactiveCNNConfig(filters=(4, 4), pool_after=(0,)),
     "MVPropConfig": mvprop.MVPropConfig(l_h=4),
 }
 

@@ -14,6 +14,7 @@ from vin_jax.domains import bfs
 from vin_jax.domains.moves import MOVES
 from vin_jax.options import data as option_data
 from vin_jax.options import grid_options as options
+from vin_jax.options import option_set
 from vin_jax.options import rollout as option_rollout
 
 # --- the options ---------------------------------------------------------------------------
@@ -263,8 +264,10 @@ def test_tabular_options_follow_their_tables_and_respect_initiation():
     labels = bfs.expert_labels(bfs.optimal_actions(jnp.asarray(obs), dist))
     init = np.zeros((5, 5), bool)
     init[:, :2] = True
-    ctx = options.TabularOptions(jnp.asarray(init)[None], labels[None], jnp.asarray(target)[None])
-    opts = options.tabular_options(1, ("to_corner",))
+    ctx = option_set.TabularOptions(
+        jnp.asarray(init)[None], labels[None], jnp.asarray(target)[None]
+    )
+    opts = option_set.tabular_options(1, ("to_corner",))
     goal = (4, 4)
 
     def policy(o, p, g):

@@ -1,5 +1,8 @@
 """One call to plan: ``vin_jax.plan`` and ``vin_jax.expert_plan`` on maps of one's own."""
 
+import dataclasses
+import warnings
+
 import jax
 import numpy as np
 import pytest
@@ -80,7 +83,10 @@ def test_an_options_planner_counts_decisions_and_primitive_steps(maps):
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (lambda o, g, s: (o, g, _set(s, 3, (8, 0))), r"start: \(8, 0\) \(row 3\) is off the 8x8 grid"),
+        (
+            lambda o, g, s: (o, g, _set(s, 3, (8, 0))),
+            r"start: \(8, 0\) \(row 3\) is off the 8x8 grid",
+        ),
         (lambda o, g, s: (o, _set(g, 2, (0, -1)), s), r"goal: \(0, -1\) \(row 2\) is off"),
         (lambda o, g, s: (o.astype(np.float32), g, s), r"obstacles: expected bool\[B, H, W\]"),
         (lambda o, g, s: (2 * o.astype(np.int32), g, s), r"0/1 integers\), got int32.* other val"),
@@ -119,3 +125,53 @@ def test_a_start_on_an_obstacle_or_cut_off_is_refused():
         vin_jax.plan("vin", obstacles, [[0, 0]], [[1, 0]])
     with pytest.raises(ValueError, match="planner: expected a planner .* got int"):
         vin_jax.plan(3, obstacles, [[0, 0]], [[1, 0]])
+
+
+def test_plan_takes_a_restored_run_and_a_run_folder(maps, tmp_path):
+    from vin_jax.data import datasets
+
+    cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(8, 8, 6), num_maps=4, pairs_per_map=2)
+    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    model = vin.VINConfig(k=6, l_h=4, include_agent=False)
+    train = vin_jax.TrainConfig(batch_size=4, epochs=1, eval_pairs=0)
+    vin_jax.train_and_evaluate(
+        model, train, ds, ds, run_dir=tmp_path / "r", extra_config={"data": cfg.to_dict()},
+        progress=False,
+    )  # fmt: skip
+    obstacles, goal, start = maps
+    run = vin_jax.restore_run(tmp_path / "r")
+    planner = vin_jax.Planner.from_run(tmp_path / "r")
+    assert planner.metadata["grid_shape"] == (8, 8) and not planner.options
+    want = vin_jax.plan(planner, obstacles, goal, start)
+    for p in (run, tmp_path / "r", str(tmp_path / "r")):
+        got = vin_jax.plan(p, obstacles, goal, start)
+        np.testing.assert_array_equal(got.steps, want.steps)
+        np.testing.assert_array_equal(got.value, want.value)
+    # A metacontroller run (its config says "actions": "options") plans with the grid options.
+    meta = vin.VINConfig(k=6, l_h=4, l_q=24, num_actions=24, include_agent=False)
+    params = vin_jax.models.make(meta).init(jax.random.key(0), (8, 8))
+    options_run = dataclasses.replace(run, params=params, model_config=meta,
+                                      config={**run.config, "actions": "options"})  # fmt: skip
+    assert vin_jax.planners.as_planner(options_run).options
+
+
+def test_plan_warns_when_the_paths_are_far_past_the_trained_horizon():
+    planner = dataclasses.replace(_planner(), metadata={"grid_shape": (4, 4)})  # K rule: 6 moves
+    obstacles = np.zeros((32, 32), bool)
+    with pytest.warns(vin_jax.planners.HorizonWarning, match="paths of up to 31 moves"):
+        vin_jax.plan(planner, obstacles, [31, 31], [[0, 0], [31, 0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        vin_jax.plan(planner, obstacles, [5, 5], [[0, 0], [1, 0]])  # 5 moves: no warning
+
+
+def test_plan_compiles_a_handful_of_shapes_for_batches_of_many_sizes(maps):
+    from vin_jax.planners import core
+
+    obstacles, goal, start = maps
+    planner = _planner()
+    vin_jax.plan(planner, obstacles, goal, start, budget=16)
+    before = core._follow_jit._cache_size() + core._prepare_jit._cache_size()
+    for n in (9, 11, 13, 15, 16):  # 9-16 rows, 9-16 (map, goal) groups: one bucket of 16
+        vin_jax.plan(planner, obstacles[:n], goal[:n], start[:n], budget=16)
+    assert core._follow_jit._cache_size() + core._prepare_jit._cache_size() <= before + 2

@@ -3,7 +3,6 @@
 import re
 from pathlib import Path
 
-import jax
 import numpy as np
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -11,31 +10,33 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 def _api_example() -> str:
     text = README.read_text()
-    section = text.split("## Using the functional API", 1)[1]
+    section = text.split("## Use from JAX", 1)[1].split("\n## ", 1)[0]
     match = re.search(r"```python\n(.*?)```", section, re.S)
-    assert match, "README: no python block under 'Using the functional API'"
+    assert match, "README: no python block under 'Use from JAX'"
     return match.group(1)
 
 
-def test_readme_api_example_runs_and_returns_the_shapes_it_claims():
+def test_readme_use_from_jax_example_trains_and_plans_under_jit_and_vmap():
     ns: dict = {}
     exec(compile(_api_example(), "README.md", "exec"), ns)
-    out, grads, dist = ns["out"], ns["grads"], ns["dist"]
-    assert out.logits.shape == (128, 8)
-    assert out.reward.shape == (128, 20, 20)
-    assert out.value.shape == (128, 20, 20)
-    assert dist.shape == (128, 20, 20)
-    # BFS distance 0 exactly at each map's goal.
-    goal = np.asarray(ns["maps"].goal)
-    np.testing.assert_array_equal(np.asarray(dist)[np.arange(128), goal[:, 0], goal[:, 1]], 0)
-    leaves = jax.tree.leaves(grads)
-    assert leaves and all(np.all(np.isfinite(np.asarray(g))) for g in leaves)
-    assert any(np.any(np.asarray(g) != 0) for g in leaves)
+    result, loss = ns["result"], ns["loss"]
+    assert np.isfinite(float(loss))
+    assert result.steps.shape == (2, 160) and result.value.shape == (2, 160, 8, 8)
+    # The jitted, vmapped core equals vin_jax.plan on the same rows and budget.
+    rows = [np.asarray(x) for x in ns["rows"]]
+    host = ns["vin_jax"].plan(ns["planner"], *rows, budget=32)
+    np.testing.assert_array_equal(np.asarray(result.steps).reshape(-1), host.steps)
+    np.testing.assert_array_equal(np.asarray(result.reached).reshape(-1), host.reached)
+    assert float(np.mean(host.reached)) > 0.5  # two short epochs train a planner
 
 
 def _layout_paths() -> set[str]:
     section = README.read_text().split("## Layout", 1)[1].split("\n## ", 1)[0]
-    return {p for p in re.findall(r"`(vin_jax/[a-z0-9_/]+\.py)`", section) if not p.endswith("__init__.py")}
+    return {
+        p
+        for p in re.findall(r"`(vin_jax/[a-z0-9_/]+\.py)`", section)
+        if not p.endswith("__init__.py")
+    }
 
 
 def test_readme_layout_table_matches_the_tree():

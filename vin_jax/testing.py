@@ -23,7 +23,7 @@ import numpy as np
 
 from vin_jax.domains import gridworld
 from vin_jax.domains.moves import MOVES
-from vin_jax.options.grid_options import OptionSet
+from vin_jax.options.option_set import OptionSet
 from vin_jax.planners import core, is_planner
 from vin_jax.planners.dispatch import as_planner
 
@@ -40,8 +40,9 @@ def random_rows(key: jax.Array, grid_shape: tuple[int, int], n: int = 16):
 
 
 def check_paths(result: core.PlanResult, obstacles, goal, start) -> None:
-    """Every rollout starts at its start, moves by one of the 8 moves into free cells of the grid,
-    is frozen after its end, and a reached one ends at its goal in at least the BFS length."""
+    """Every rollout starts at its start, moves by one of the 8 moves into free cells of the grid
+    (a rollout that ended on a blocked move counts that step in place), is frozen after its end,
+    and a reached one ends at its goal in at least the BFS length."""
     path, steps = np.asarray(result.path), np.asarray(result.steps)
     h, w = obstacles.shape[-2:]
     assert (path[:, 0] == start).all(), "path: row 0 of a path is not its start"
@@ -50,7 +51,8 @@ def check_paths(result: core.PlanResult, obstacles, goal, start) -> None:
         p, n = path[i], int(steps[i])
         cells = obstacles[i][p[:, 0], p[:, 1]]
         assert not cells.any(), f"path: row {i} enters an obstacle"
-        deltas = {tuple(d) for d in (p[1 : n + 1] - p[:n]).tolist()}
+        moved = n - 1 if result.hit[i] else n  # a blocked move counts as a step, in place
+        deltas = {tuple(d) for d in (p[1 : moved + 1] - p[:moved]).tolist()}
         assert deltas <= _STEPS, f"path: row {i} takes a step that is not a move: {deltas - _STEPS}"
         assert (p[n:] == p[n]).all(), f"path: row {i} moves after its end"
         if result.reached[i]:
@@ -139,7 +141,9 @@ def check_planner(
 
 
 def plan_fn_traced_once(planner, max_steps: int, corner_cutting: bool = True) -> Callable:
-    """``jax.jit(plan_fn(planner))`` that fails (chex) if it traces more than once."""
+    """``jax.jit(plan_fn(planner))`` that fails (chex) if it traces more than once. (chex counts
+    the traces of a function by its code, shared by every ``plan_fn``: the count starts again.)"""
+    chex.clear_trace_counter()
     return jax.jit(
         chex.assert_max_traces(core.plan_fn(planner, max_steps=max_steps,
                                             corner_cutting=corner_cutting), n=1)
@@ -154,6 +158,7 @@ def check_generator(generate: Callable, config: Any, *, n: int = 8) -> None:
     from vin_jax.domains import bfs
 
     keys = jax.random.split(jax.random.key(1), n)
+    chex.clear_trace_counter()
     f = jax.jit(chex.assert_max_traces(lambda k: generate(k, config), n=1))
     one = f(keys[0])
     f(keys[1])

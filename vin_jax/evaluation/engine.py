@@ -3,7 +3,7 @@
 A rollout is a fixed-length ``lax.scan`` over a static budget of primitive steps with a done mask (no
 auto-reset, no while loop). At a *decision* step (no option running) the policy picks an action:
 actions ``[0, num_primitives)`` are primitive moves (one-step options), the next O are the options
-of an :class:`vin_jax.options.grid_options.OptionSet`. A chosen option runs its policy one primitive
+of an :class:`vin_jax.options.option_set.OptionSet`. A chosen option runs its policy one primitive
 step at a time until its termination rule, or its ``max_steps`` cap, ends it; then the policy
 decides again. So flat moves (no option set), the grid world's two-step options (a fixed sequence
 of two moves) and the four-rooms hierarchy (options that run a sub-controller's action map until
@@ -43,7 +43,7 @@ import numpy as np
 from vin_jax.domains.gridworld import observation
 from vin_jax.domains.moves import NUM_MOVES, step
 from vin_jax.models import plan_jit
-from vin_jax.options.grid_options import OptionSet
+from vin_jax.options.option_set import OptionSet
 
 # policy(obstacles bool[H, W], position int32[2], goal int32[2]) -> action int32[]
 Policy = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]

@@ -48,7 +48,7 @@ from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
 from vin_jax.models import vin
 from vin_jax.models.fast_vi import fft_value_iteration  # noqa: F401  (part of this module's API)
-from vin_jax.options.grid_options import OptionSet
+from vin_jax.options.option_set import OptionSet
 
 NEG = -1e9  # the logit of a masked option (finite: no NaN when everything is masked)
 

@@ -29,7 +29,7 @@ from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
 from vin_jax.hierarchy.train import padded_paths
 from vin_jax.models import vin
-from vin_jax.options.grid_options import TabularOptions, tabular_options
+from vin_jax.options.option_set import TabularOptions, tabular_options
 
 # Failure causes, in the order a failed rollout is attributed to the first that applies: a blocked
 # move; leaving the option's region; no available option; an option stopped by the cap; a

@@ -17,7 +17,8 @@ may be bool or 0/1 numbers wherever they go in; observations may be bool or floa
 Forward-mode autodiff (``jax.jvp``, ``jax.jacfwd``): the fast paths of the VIN and the
 max-propagation planner have hand-written reverse-mode rules (``jax.custom_vjp``), which JAX cannot
 differentiate forward; :meth:`Model.apply` then raises an error that says what to use instead
-(``VINConfig(impl="reference")``, the same function and parameters, plain autodiff).
+(``VINConfig(impl="reference")``, the same function and parameters, plain autodiff); so does
+:func:`vin_jax.models.apply_fn`.
 """
 
 from __future__ import annotations
@@ -28,15 +29,6 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax.models import registry
-
-
-def _forward_mode_hint(config) -> str:
-    if hasattr(config, "impl"):
-        return (
-            "use dataclasses.replace(config, impl='reference') (the same function and parameters, "
-            "differentiated by plain autodiff in both modes)"
-        )
-    return "use reverse mode (jax.grad, jax.vjp, jax.jacrev): its fixed point has a custom VJP only"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,16 +62,7 @@ class Model:
             obs, position = obs[None], position[None]
         if not jnp.issubdtype(obs.dtype, jnp.floating):
             obs = obs.astype(jnp.float32)  # bool (or 0/1 int) observations
-        fn = registry.apply_fn(self.config)
-        try:
-            out = fn(params, obs, position)
-        except TypeError as e:
-            if "jvp" in str(e) and "custom_vjp" in str(e):
-                raise TypeError(
-                    f"{type(self.config).__name__}: forward-mode autodiff (jax.jvp, jax.jacfwd) "
-                    f"cannot go through this model's custom VJP; {_forward_mode_hint(self.config)}"
-                ) from e
-            raise
+        out = registry.apply_fn(self.config)(params, obs, position)
         return jax.tree.map(lambda x: x[0], out) if single else out
 
 

@@ -61,9 +61,26 @@ def apply_fn(config: ModelConfig) -> Callable[[Params, jax.Array, jax.Array], Mo
     module = _module(config)
 
     def f(params: Params, obs: jax.Array, position: jax.Array) -> ModelOutput:
-        return module.apply(params, obs, position, config)
+        try:
+            return module.apply(params, obs, position, config)
+        except TypeError as e:
+            if "jvp" in str(e) and "custom_vjp" in str(e):
+                raise TypeError(
+                    f"{type(config).__name__}: forward-mode autodiff (jax.jvp, jax.jacfwd) "
+                    f"cannot go through this model's custom VJP; {_forward_mode_hint(config)}"
+                ) from e
+            raise
 
     return f
+
+
+def _forward_mode_hint(config: ModelConfig) -> str:
+    if hasattr(config, "impl"):
+        return (
+            "use dataclasses.replace(config, impl='reference') (the same function and parameters, "
+            "differentiated by plain autodiff in both modes)"
+        )
+    return "use reverse mode (jax.grad, jax.vjp, jax.jacrev): its fixed point has a custom VJP only"
 
 
 def config_to_dict(config: ModelConfig) -> dict:

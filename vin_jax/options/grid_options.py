@@ -1,9 +1,9 @@
 """Options (temporally extended actions) and the 16 length-2 options of the grid world (paper 2.6-2.7).
 
-An :class:`OptionSet` is O options given as pure, jittable functions of a per-map context ``ctx``
-(any pytree: nothing for the fixed grid options; e.g. the sub-controllers' action maps for the
-four-rooms options). :func:`vin_jax.options.rollout.rollout` executes any option set; the
-metacontroller's actions are the 8 primitive moves followed by the O options.
+The grid options are an :class:`~vin_jax.options.option_set.OptionSet` (the option-set protocol,
+:mod:`vin_jax.options.option_set`) with no per-map context. :func:`vin_jax.options.rollout.rollout`
+executes any option set; the metacontroller's actions are the 8 primitive moves followed by the O
+options.
 
 The grid options: one per cell of the ring at Chebyshev distance exactly 2 (the border of the
 5 x 5 neighbourhood), in row-major order of their offsets, each a fixed sequence of two primitive
@@ -31,9 +31,7 @@ the goal in exactly d primitive steps. Datasets of its decision states: :mod:`vi
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -42,6 +40,7 @@ import numpy as np
 from vin_jax.domains import bfs
 from vin_jax.domains.moves import MOVE_NAMES, MOVES, NUM_MOVES, check_obstacles, legal_moves, shift
 from vin_jax.models import vin
+from vin_jax.options.option_set import OptionSet
 
 NUM_PRIMITIVES: int = NUM_MOVES
 NUM_GRID_OPTIONS: int = 16
@@ -76,51 +75,6 @@ for _a in (OPTION_OFFSETS, OPTION_MOVES, ACTION_OFFSETS, ACTION_COST):
     _a.setflags(write=False)
 
 
-# ---------------------------------------------------------------------------------------------
-# The option abstraction.
-
-
-@dataclasses.dataclass(frozen=True)
-class OptionSet:
-    """O options as pure, jittable functions of a per-map context ``ctx`` (any pytree).
-
-    Hashable (use module-level functions), so it can be a static argument or closed over.
-
-    Attributes:
-      num_options: O.
-      max_steps: the rollout ends an option after this many primitive steps whatever its
-        termination says (a cap for learned sub-controllers that may loop); None: no cap.
-      initiation: ``(ctx, position int32[2]) -> bool[O]``: which options may be started there.
-        Choosing an option outside its initiation set is a hit (the agent does not move).
-      policy: ``(ctx, option int32[], position int32[2], t int32[]) -> move int32[]``: the
-        primitive move taken at ``position`` after ``t`` steps of the option (a move outside
-        [0, 8), or a blocked one, is a hit).
-      termination: ``(ctx, option, position, t) -> bool[]``: whether the option ends at
-        ``position`` after ``t >= 1`` steps.
-      names: one name per option.
-    """
-
-    num_options: int
-    max_steps: int | None
-    initiation: Callable[[Any, jax.Array], jax.Array]
-    policy: Callable[[Any, jax.Array, jax.Array, jax.Array], jax.Array]
-    termination: Callable[[Any, jax.Array, jax.Array, jax.Array], jax.Array]
-    names: tuple[str, ...] = ()
-
-    def __post_init__(self):
-        if not isinstance(self.num_options, int) or self.num_options < 1:
-            raise ValueError(f"num_options: expected an int >= 1, got {self.num_options!r}")
-        if self.max_steps is not None and (
-            not isinstance(self.max_steps, int) or self.max_steps < 1
-        ):
-            raise ValueError(f"max_steps: expected None or an int >= 1, got {self.max_steps!r}")
-        for name in ("initiation", "policy", "termination"):
-            if not callable(getattr(self, name)):
-                raise ValueError(f"{name}: expected a callable, got {getattr(self, name)!r}")
-        if self.names and len(self.names) != self.num_options:
-            raise ValueError(f"names: expected {self.num_options} names, got {len(self.names)}")
-
-
 def _two_step_initiation(ctx, position):
     # Like a primitive move, an option may be chosen anywhere; a blocked move is a hit.
     return jnp.ones(NUM_GRID_OPTIONS, bool)
@@ -138,37 +92,6 @@ def _two_step_termination(ctx, option, position, t):
 GRID_OPTIONS = OptionSet(
     NUM_GRID_OPTIONS, 2, _two_step_initiation, _two_step_policy, _two_step_termination, OPTION_NAMES
 )
-
-
-class TabularOptions(NamedTuple):
-    """The context of :data:`TABULAR_OPTIONS`: state-based options on one H x W map.
-
-    Attributes:
-      initiation: bool[O, H, W], where each option may start.
-      policy: int32[O, H, W], its primitive move at each cell (e.g. a sub-controller's greedy map).
-      termination: bool[O, H, W], the cells where it ends (e.g. its targets).
-    """
-
-    initiation: jax.Array
-    policy: jax.Array
-    termination: jax.Array
-
-
-def _tab_initiation(ctx: TabularOptions, position):
-    return ctx.initiation[:, position[0], position[1]]
-
-
-def _tab_policy(ctx: TabularOptions, option, position, t):
-    return ctx.policy[option, position[0], position[1]]
-
-
-def _tab_termination(ctx: TabularOptions, option, position, t):
-    return ctx.termination[option, position[0], position[1]]
-
-
-def tabular_options(num_options: int, names: tuple[str, ...] = ()) -> OptionSet:
-    """Options read from :class:`TabularOptions` arrays (e.g. the four-rooms sub-controllers)."""
-    return OptionSet(num_options, None, _tab_initiation, _tab_policy, _tab_termination, names)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -324,13 +247,10 @@ __all__ = [
     "OPTION_NAMES",
     "OPTION_OFFSETS",
     "DecisionPath",
-    "OptionSet",
-    "TabularOptions",
     "action_feasible",
     "expert_labels",
     "expert_path",
     "metacontroller_config",
     "option_feasible",
     "optimal_actions",
-    "tabular_options",
 ]

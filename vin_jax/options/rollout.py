@@ -1,7 +1,7 @@
 """Option-aware plan rollouts of a metacontroller and their metrics (paper sections 2.7-2.8).
 
 The metacontroller's actions are ``num_primitives`` primitive moves (8, or 0 for an options-only
-metacontroller) followed by the options of an :class:`vin_jax.options.grid_options.OptionSet`
+metacontroller) followed by the options of an :class:`vin_jax.options.option_set.OptionSet`
 (default: the 16 two-step grid options). Rollouts are those of :mod:`vin_jax.evaluation.engine`: a
 fixed-length ``lax.scan`` over *primitive* steps with a done mask; at a decision state the
 metacontroller picks an action, a primitive move is taken at once, an option runs its policy one
@@ -27,7 +27,8 @@ import numpy as np
 from vin_jax import evaluation, models
 from vin_jax.evaluation import engine
 from vin_jax.options import grid_options as options
-from vin_jax.options.grid_options import GRID_OPTIONS, NUM_PRIMITIVES, OptionSet
+from vin_jax.options.grid_options import GRID_OPTIONS, NUM_PRIMITIVES
+from vin_jax.options.option_set import OptionSet
 
 # meta_policy(obstacles bool[H, W], position int32[2], goal int32[2]) -> action int32[]
 MetaPolicy = engine.Policy

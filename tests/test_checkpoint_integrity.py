@@ -7,10 +7,12 @@ uninterrupted run ended."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import jax
@@ -61,7 +63,9 @@ def _fit(run_dir, resume=False, tc=TC, **kw):
 
 
 def _same(a, b) -> bool:
-    return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+    return all(
+        np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+    )
 
 
 def _data_files(step_dir: Path) -> list[Path]:
@@ -215,3 +219,100 @@ def test_a_non_finite_loss_mid_epoch_stops_before_the_epoch_ends(tmp_path):
 def test_an_ordinary_run_is_not_stopped_by_the_guard(uninterrupted):
     assert len(uninterrupted.metrics) == 3
     assert uninterrupted.metrics[-1]["loss"] < uninterrupted.metrics[0]["loss"]
+
+
+def _scramble_data_files(step: Path):
+    """Random bytes over every array data file: tensorstore's reads fail while others are in
+    flight (the case that printed 17 "Event loop is closed" tracebacks)."""
+    rng = np.random.default_rng(2)
+    for f in _data_files(step):
+        f.write_bytes(rng.integers(0, 256, 300, np.uint8).tobytes())
+
+
+def _scramble_everything(step: Path):
+    rng = np.random.default_rng(3)
+    for f in [p for p in step.rglob("*") if p.is_file()]:
+        f.write_bytes(rng.integers(0, 256, 300, np.uint8).tobytes())
+
+
+@pytest.mark.parametrize("corrupt", [_scramble_data_files, _scramble_everything])
+def test_a_skipped_step_is_one_warning_line_without_traceback_noise(
+    corrupt, uninterrupted, tmp_path, caplog, capfd
+):
+    run = tmp_path / "run"
+    _fit(run)
+    corrupt(run / "checkpoints" / "3")
+    capfd.readouterr()
+    with caplog.at_level(logging.WARNING):
+        resumed = _fit(run, resume=True)
+    import gc
+
+    gc.collect()  # any late callback into orbax's closed event loop lands before the check
+    err = capfd.readouterr().err
+    assert "Event loop is closed" not in err and "Traceback" not in err, err[-2000:]
+    warnings = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    skipped = [r for r in warnings if "checkpoint skipped" in r.getMessage()]
+    assert len(skipped) == 1 and str(run / "checkpoints" / "3") in skipped[0].getMessage()
+    assert all(r.name.startswith("vin_jax") for r in warnings), [r.name for r in warnings]
+    assert _same(resumed.params, uninterrupted.params)
+
+
+def test_other_unraisable_exceptions_still_reach_the_previous_hook(monkeypatch):
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", seen.append)
+    checkpoints._quiet_dead_loop_callbacks()
+
+    class Boom:
+        def __del__(self):
+            raise KeyError("mine")
+
+    Boom()
+    import gc
+
+    gc.collect()
+    assert len(seen) == 1 and seen[0].exc_type is KeyError
+
+
+def test_when_no_step_is_usable_the_advice_leads_to_a_working_command(tmp_path):
+    run = tmp_path / "run"
+    _fit(run)
+    for s in ("2", "3"):
+        _scramble_data_files(run / "checkpoints" / s)
+    with pytest.raises(checkpoints.CheckpointError) as e:
+        _fit(run, resume=True)
+    msg = str(e.value)
+    assert f"delete {run / 'checkpoints'} (rm -r {run / 'checkpoints'})" in msg
+    shutil.rmtree(run / "checkpoints")  # what it says
+    assert len(_fit(run).metrics) == 3  # and the run trains again, without --resume
+
+
+def test_a_diverged_run_reruns_in_its_folder_with_a_lower_learning_rate(tmp_path, caplog):
+    run = tmp_path / "run"
+    high = training.TrainConfig(batch_size=8, epochs=2, learning_rate=1e-1, schedule="constant")
+    batches = _batches({(1, 3): 1e6})  # a huge loss at epoch 2 at this learning rate
+    with pytest.raises(FloatingPointError) as e:
+        _fit(run, tc=high, batches=batches)
+    record = run / "checkpoints" / checkpoints.DIVERGED_FILE
+    assert "lower the learning rate and run again in the same folder" in str(e.value)
+    assert str(record) in str(e.value)
+    events = json.loads(record.read_text())
+    assert events[0]["learning_rate"] == 0.1 and "diverged at step" in events[0]["what"]
+    # The same learning rate again (or a higher one) is refused, saying what to do.
+    same = dataclasses.replace(high, learning_rate=0.2)
+    with pytest.raises(ValueError, match=r"diverged with learning_rate 0.1 .*below 0.1, not 0.2"):
+        _fit(run, tc=same)
+    # Another change than the learning rate is still another run.
+    other = dataclasses.replace(high, learning_rate=1e-2, batch_size=4)
+    with pytest.raises(ValueError, match=r"written by another config \(train.batch_size"):
+        _fit(run, tc=other)
+    # A lower one starts the run again from scratch in the same folder.
+    low = dataclasses.replace(high, learning_rate=1e-2)
+    with caplog.at_level(logging.WARNING, logger="vin_jax.training.checkpoints"):
+        res = _fit(run, tc=low, batches=_batches())
+    assert "starting it again from scratch with learning_rate 0.01" in caplog.text
+    assert len(res.metrics) == 2
+    fresh = _fit(tmp_path / "fresh", tc=low, batches=_batches())
+    assert _same(res.params, fresh.params)  # nothing of the diverged attempt was reused
+    saved = json.loads((run / "checkpoints" / "run_config.json").read_text())
+    assert saved["train"]["learning_rate"] == 1e-2
+    assert json.loads(record.read_text()) == events  # the divergence stays recorded

@@ -82,6 +82,11 @@ def _resolve(path_or_size, data_dir, split: str, url: str | None) -> tuple[Path,
         return locate(path_or_size, split, data_dir, url=url), path_or_size
     if isinstance(path_or_size, str | os.PathLike):
         path = Path(path_or_size)
+        if path.is_dir():
+            raise ValueError(
+                f"path_or_size: {path} is a folder, not a .mat file; pass a .mat file in it, "
+                f"or a grid size (8 or 16) with data_dir={str(path)!r}"
+            )
         if not path.is_file():
             raise FileNotFoundError(
                 f"{path}: no such file. Pass a grid size to use the original VIN data "

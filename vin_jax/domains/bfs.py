@@ -49,7 +49,9 @@ def check_cell(obstacles: jax.Array, cell, name: str = "cell") -> jax.Array:
         where = (lambda i: "") if cell.ndim == 1 else (lambda i: f" (row {i})")
         if off.any():
             i = int(np.argmax(off))
-            raise ValueError(f"{name}: {tuple(cells[i].tolist())}{where(i)} is off the {h}x{w} grid")
+            raise ValueError(
+                f"{name}: {tuple(cells[i].tolist())}{where(i)} is off the {h}x{w} grid"
+            )
         if _is_concrete(obstacles):
             obs = np.asarray(obstacles)
             if obs.ndim == 2 or (obs.ndim == 3 and cell.ndim == 2 and obs.shape[0] == len(cells)):
@@ -61,6 +63,22 @@ def check_cell(obstacles: jax.Array, cell, name: str = "cell") -> jax.Array:
                         f"{name}: {tuple(cells[i].tolist())}{where(i)} is on an obstacle"
                     )
     return cell.astype(jnp.int32)
+
+
+def is_free_cell(obstacles: jax.Array, cell: jax.Array) -> jax.Array:
+    """bool[...]: whether ``cell`` (int[..., 2]) is on the grid and off the obstacles of
+    ``obstacles`` (bool[..., H, W], batch dims matching ``cell``'s); jittable, the condition
+    :func:`check_cell` raises on for concrete cells."""
+    check_obstacles(obstacles, min_size=1)
+    cell = jnp.asarray(cell)
+    h, w = obstacles.shape[-2:]
+    r, c = cell[..., 0], cell[..., 1]
+    on_grid = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+    rr, cc = jnp.clip(r, 0, h - 1), jnp.clip(c, 0, w - 1)
+    free = ~jnp.take_along_axis(
+        obstacles.reshape(*obstacles.shape[:-2], h * w), (rr * w + cc)[..., None], axis=-1
+    )[..., 0]
+    return on_grid & free
 
 
 # Bit-parallel BFS. A set of cells is packed as uint32[..., H, K], bit j of word k of row r being
@@ -225,9 +243,16 @@ def distance_map(
     """BFS distance from every cell to ``goal`` (int32[2] (row, col)): int32[H, W].
 
     ``UNREACHABLE`` on obstacles and cells cut off from the goal. See
-    :func:`multi_source_distance` for ``num_iters``. A concrete goal off the grid or on an
-    obstacle is a ValueError; under ``jit``/``vmap`` (a traced goal) it cannot be checked and
-    gives ``UNREACHABLE`` at every cell, which callers can test for.
+    :func:`multi_source_distance` for ``num_iters``.
+
+    The goal's contract. A concrete goal off the grid or on an obstacle is a ValueError. A
+    traced goal (under ``jit``/``vmap``) has no value to check and a jitted function cannot
+    raise, so such a goal gives the documented sentinel, ``UNREACHABLE`` at every cell (a valid
+    goal's own cell is 0): test it with :func:`is_free_cell` (the same condition, jittable) or
+    ``dist.min() == UNREACHABLE``. Every host-side entry point that jits this function checks
+    its goals first with :func:`check_cell`: :func:`goal_maps` (and so the datasets, the
+    evaluation and :func:`vin_jax.plan`). ``jax.experimental.checkify`` is not used: its checks
+    only raise under a ``checkify.checkify`` transform that every caller would have to add.
     """
     check_obstacles(obstacles, min_size=1)
     goal = check_cell(obstacles, goal, "goal")
@@ -269,7 +294,8 @@ def goal_maps(
     (int32[N, H, W] distances, bool[N, H, W, 8] optimal moves) as numpy arrays.
 
     Runs in jitted chunks of ``chunk`` maps (the last one padded with a copy of the first map),
-    so it compiles once per grid size however many maps there are."""
+    so it compiles once per grid size however many maps there are. A goal off the grid or on its
+    map's obstacle is a ValueError naming its row."""
     obstacles, goal = np.asarray(obstacles), np.asarray(goal)
     if obstacles.ndim != 3 or obstacles.dtype != bool:
         raise ValueError(
@@ -282,6 +308,8 @@ def goal_maps(
         )
     if n == 0:
         raise ValueError("obstacles: expected at least one map, got 0")
+    # The jitted BFS cannot refuse a bad goal (it would give UNREACHABLE everywhere): check here.
+    check_cell(obstacles, goal, "goal")
     dists, opts = [], []
     for i in range(0, n, chunk):
         o, g = obstacles[i : i + chunk], goal[i : i + chunk].astype(np.int32)

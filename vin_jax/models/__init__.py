@@ -2,7 +2,13 @@
 the VIN paper's reactive CNN, their shared helpers (:mod:`vin_jax.models.common`), and one registry
 that dispatches ``init``/``apply`` on a model config (:data:`ModelConfig`)."""
 
-from vin_jax.models.common import PlannerConfig, check_inputs, default_k, plan_jit
+from vin_jax.models.common import (
+    PlannerConfig,
+    check_inputs,
+    check_params,
+    default_k,
+    plan_jit,
+)
 from vin_jax.models.registry import (
     MODELS,
     ModelConfig,
@@ -23,6 +29,7 @@ __all__ = [
     "PlannerConfig",
     "apply_fn",
     "check_inputs",
+    "check_params",
     "config_from_dict",
     "config_to_dict",
     "default_k",

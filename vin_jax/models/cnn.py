@@ -37,7 +37,14 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax.models import cnn_fast
-from vin_jax.models.common import AgentChannelInput, check_inputs, conv3x3, conv_init, default_k
+from vin_jax.models.common import (
+    AgentChannelInput,
+    check_inputs,
+    check_params,
+    conv3x3,
+    conv_init,
+    default_k,
+)
 
 IMPLS = ("reference", "fast", "auto")
 
@@ -194,4 +201,5 @@ def apply(params: dict, obs: jax.Array, position: jax.Array, config: CNNConfig) 
             f"obs: the parameters were initialised for a grid of {got} MLP inputs, but a "
             f"{h}x{w} grid gives {expected}"
         )
+    check_params(params, config, obs.shape[1:], init)
     return CNNModule(config).apply({"params": params}, obs)

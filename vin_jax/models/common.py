@@ -10,6 +10,7 @@ float32[B, num_actions]. :mod:`vin_jax.models.registry` dispatches on the config
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Protocol
@@ -105,6 +106,43 @@ def check_inputs(config: PlannerConfig, obs: jax.Array, position: jax.Array) -> 
         )
 
 
+@functools.lru_cache(maxsize=256)
+def _expected_params(init: Callable, config, obs_shape: tuple[int, int, int]) -> dict:
+    """``{keystr(path): shape}`` of ``init(key, config, obs_shape)``'s parameters (traced once
+    by ``jax.eval_shape``, nothing computed)."""
+    abstract = jax.eval_shape(lambda: init(jax.random.key(0), config, obs_shape))
+    flat = jax.tree_util.tree_flatten_with_path(abstract)[0]
+    return {jax.tree_util.keystr(p): tuple(leaf.shape) for p, leaf in flat}
+
+
+def check_params(params, config, obs_shape: tuple[int, int, int], init: Callable) -> None:
+    """ValueError unless ``params`` has the tree and leaf shapes that ``init(key, config,
+    obs_shape)`` gives (checked against ``jax.eval_shape`` of it, at trace time under jit),
+    naming the first leaf that differs: parameters of another config (e.g. another ``l_h``)
+    fail here instead of deep inside Flax."""
+    try:
+        flat = jax.tree_util.tree_flatten_with_path(params)[0]
+        got = {jax.tree_util.keystr(p): tuple(np.shape(leaf)) for p, leaf in flat}
+    except Exception as e:  # not a pytree of arrays
+        raise ValueError(f"params: expected the parameter tree of {config}, got {e}") from None
+    want = _expected_params(init, config, tuple(obs_shape))
+    if got == want:
+        return
+    name = type(config).__name__
+    missing, extra = sorted(want.keys() - got.keys()), sorted(got.keys() - want.keys())
+    if missing or extra:
+        raise ValueError(
+            f"params: not the parameters of this {name} (missing {missing[:3]}, unexpected "
+            f"{extra[:3]}); were they made for another model config? config: {config}"
+        )
+    leaf = next(k for k in want if got[k] != want[k])
+    raise ValueError(
+        f"params: {leaf} has shape {got[leaf]} but this {name} expects {want[leaf]}; the "
+        f"parameters were made for another config (e.g. another l_h or kernel size). "
+        f"config: {config}"
+    )
+
+
 def conv_same(x: jax.Array, kernel: jax.Array, dilation: int = 1) -> jax.Array:
     """SAME zero-padded NHWC cross-correlation with an HWIO kernel: x [B, H, W, I] -> [B, H, W, O].
 
@@ -143,11 +181,42 @@ def plan_compiler_options() -> dict | None:
     """XLA options for jitting forward-only (planning) code: on the CPU backend, 512-bit vectors
     for LLVM's loop vectoriser (the batch-innermost stencil loops of
     :mod:`vin_jax.models.fast_vi` fill AVX-512 registers; where 512-bit vectors do not exist LLVM
-    splits them); None on other backends."""
+    splits them); None on other backends. Reads the backend (initialising JAX's runtime): call it
+    at run time, never at import time."""
     return {"xla_cpu_prefer_vector_width": 512} if jax.default_backend() == "cpu" else None
+
+
+class _LazyPlanJit:
+    """``jax.jit(fn, compiler_options=plan_compiler_options(), **kwargs)``, built at its first
+    use: the backend is read then, not when the decorated module is imported, so importing
+    vin_jax never initialises JAX's runtime (``jax.distributed.initialize`` must come first).
+    Calls and attributes (``lower``, ``trace``, ``eval_shape``, ...) go to the jitted function."""
+
+    def __init__(self, fn: Callable, kwargs: dict):
+        self._fn, self._kwargs, self._jitted = fn, kwargs, None
+        functools.update_wrapper(self, fn)
+
+    def _get(self) -> Callable:
+        if self._jitted is None:
+            self._jitted = jax.jit(
+                self._fn, compiler_options=plan_compiler_options(), **self._kwargs
+            )
+        return self._jitted
+
+    def __call__(self, *args, **kwargs):
+        return self._get()(*args, **kwargs)
+
+    def __getattr__(self, name: str):
+        if name.startswith("__") or name in ("_fn", "_kwargs", "_jitted"):
+            raise AttributeError(name)
+        return getattr(self._get(), name)
+
+    def __get__(self, obj, objtype=None):  # as a method: bind like a function
+        return self if obj is None else functools.partial(self, obj)
 
 
 def plan_jit(fn: Callable, **kwargs) -> Callable:
     """``jax.jit(fn, **kwargs)`` with :func:`plan_compiler_options`, for forward-only planning
-    and evaluation functions (training steps use plain ``jax.jit``)."""
-    return jax.jit(fn, compiler_options=plan_compiler_options(), **kwargs)
+    and evaluation functions (training steps use plain ``jax.jit``). The jit is built at the
+    first call (so the backend is not read at import time)."""
+    return _LazyPlanJit(fn, kwargs)

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.domains.moves import MOVES, NUM_MOVES
-from vin_jax.models.common import check_inputs, conv3x3, conv_init
+from vin_jax.models.common import check_inputs, check_params, conv3x3, conv_init
 from vin_jax.models.vin import VINOutput
 
 # The cost head's output gain: obstacle costs must grow to tens of free-cell costs, which at
@@ -208,6 +208,7 @@ def apply(params: dict, obs: jax.Array, position: jax.Array, config: MVPropConfi
     cost to the goal), ``q`` = the 8 neighbour values, ``policy_logits`` = beta * q at every
     cell, ``logits`` at the agent's cell, ``reward`` = minus the cost image."""
     check_inputs(config, obs, position)
+    check_params(params, config, obs.shape[1:], init)
     b, h, w, _ = obs.shape
     cost = cost_image(params, obs, config)
     u = propagate(_initial_values(obs), cost, config.resolved_k(h, w))

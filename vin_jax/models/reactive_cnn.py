@@ -33,7 +33,13 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from vin_jax.models.common import AgentChannelInput, check_inputs, conv3x3, conv_init
+from vin_jax.models.common import (
+    AgentChannelInput,
+    check_inputs,
+    check_params,
+    conv3x3,
+    conv_init,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,4 +159,5 @@ def apply(
             f"obs: the parameters were initialised for {got} dense-layer inputs, but a {h}x{w} "
             f"grid gives {expected}"
         )
+    check_params(params, config, obs.shape[1:], init)
     return ReactiveCNNModule(config).apply({"params": params}, obs)

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax.models import fast_vi
-from vin_jax.models.common import check_inputs, conv_same, default_k
+from vin_jax.models.common import check_inputs, check_params, conv_same, default_k
 
 HEADS = ("direct", "linear", "mlp")
 IMPLS = ("reference", "fast", "auto")
@@ -284,4 +284,5 @@ def _init(key: jax.Array, config: VINConfig, obs_shape: tuple[int, int, int]) ->
 def apply(params: dict, obs: jax.Array, position: jax.Array, config: VINConfig) -> VINOutput:
     """Run the VIN on float32[B, H, W, C] observations with agents at int32[B, 2]."""
     check_inputs(config, obs, position)
+    check_params(params, config, obs.shape[1:], init)
     return VINModule(config).apply({"params": params}, obs, position)

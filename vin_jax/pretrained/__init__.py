@@ -136,6 +136,16 @@ def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
     """The shipped planner ``name`` (see :func:`names`) as a :class:`~vin_jax.planning.Planner`,
     or a :class:`~vin_jax.planning.HierarchyPlanner` for a four-rooms hierarchy, whose
     ``metadata`` says how it was trained and what it scored."""
+    if not isinstance(name, str) or not name.replace("_", "").isalnum():
+        hint = (
+            "; to load from another folder pass its name and folder=..."
+            if isinstance(name, str | Path) and ("/" in str(name) or "\\" in str(name))
+            else ""
+        )
+        raise ValueError(
+            f"name: expected a planner's name (letters, digits and underscores, one of "
+            f"{names()}), got {name!r}{hint}"
+        )
     folder = Path(folder)
     spec_path, npz = folder / f"{name}.json", folder / f"{name}.npz"
     if not spec_path.is_file():

@@ -17,10 +17,12 @@ warning), a step in a format newer than :data:`FORMAT` is refused.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import re
 import shutil
+import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -31,6 +33,8 @@ from vin_jax.integrity import read_json, tree_digest, write_json_atomic
 
 log = logging.getLogger(__name__)
 
+RUN_CONFIG = "run_config.json"  # the run's config, beside the step folders
+DIVERGED_FILE = "diverged.json"  # a stopped run's divergences (see Manager.record_divergence)
 DIGEST_FILE = "vin_jax_digest.json"  # inside each step's folder, beside orbax's files
 FORMAT = 2  # the layout this version writes: 2 named trees; 1 positional keys "00000", ...
 LEGACY = 1
@@ -53,21 +57,65 @@ class Manager:
         self.directory = Path(directory).absolute()
         self.directory.mkdir(parents=True, exist_ok=True)
         self.config = json.loads(json.dumps(config))
-        cfg_file = self.directory / "run_config.json"
+        cfg_file = self.directory / RUN_CONFIG
         if cfg_file.exists():
             saved = read_json(cfg_file, "checkpoint config")
-            new = _strip_new_nones(self.config, saved)
-            if new != saved:
-                diff = _diff(saved, new)
-                raise ValueError(
-                    f"checkpoint: {self.directory} was written by another config ({diff}); "
-                    f"use another run folder"
-                )
+            diff = config_difference(saved, self.config)
+            if diff is not None:
+                self._rerun_after_divergence(saved, diff)
         else:
             write_json_atomic(cfg_file, self.config)
-        self._mngr = ocp.CheckpointManager(
-            self.directory, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep)
+        with _quiet_orbax_metadata_errors():
+            self._mngr = ocp.CheckpointManager(
+                self.directory, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep)
+            )
+
+    def _rerun_after_divergence(self, saved: dict, diff: str) -> None:
+        """Accept a config that differs from the saved one only by a lower
+        ``train.learning_rate`` when the saved run diverged (:meth:`record_divergence`): the
+        diverged attempt's steps are deleted, the new config replaces the saved one, and the
+        run starts over. Any other difference is a ValueError saying what differs."""
+        record_file = self.directory / DIVERGED_FILE
+        old_lr, new_lr = _learning_rate(saved), _learning_rate(self.config)
+        same_otherwise = (
+            old_lr is not None
+            and new_lr is not None
+            and config_difference(_with_learning_rate(saved, new_lr), self.config) is None
         )
+        if not record_file.exists() or not same_otherwise:
+            raise ValueError(
+                f"checkpoint: {self.directory} was written by another config ({diff}); "
+                f"use another run folder (--out), or delete {self.directory.parent} to start it "
+                f"again"
+            )
+        if not new_lr < old_lr:
+            raise ValueError(
+                f"checkpoint: the run in {self.directory} diverged with learning_rate {old_lr:g} "
+                f"(see {record_file}); rerun it with a learning rate below {old_lr:g}, not "
+                f"{new_lr:g}"
+            )
+        log.warning(
+            "checkpoint: %s diverged with learning_rate %g (recorded in %s); starting it again "
+            "from scratch with learning_rate %g",
+            self.directory, old_lr, record_file, new_lr,
+        )  # fmt: skip
+        for step in saved_steps(self.directory):
+            shutil.rmtree(self.directory / str(step), ignore_errors=True)
+        if jax.process_index() == 0:
+            write_json_atomic(self.directory / RUN_CONFIG, self.config)
+
+    def record_divergence(self, what: str, epoch: int) -> Path:
+        """Append ``what`` (the stop's message) to :data:`DIVERGED_FILE` with the run's learning
+        rate: the folder then accepts a rerun with a lower one. Returns the file."""
+        path = self.directory / DIVERGED_FILE
+        if jax.process_index() == 0:
+            events = read_json(path, "divergence record") if path.exists() else []
+            events = events if isinstance(events, list) else [events]
+            events.append(
+                {"what": what, "epoch": epoch, "learning_rate": _learning_rate(self.config)}
+            )
+            write_json_atomic(path, events)
+        return path
 
     def latest_epoch(self) -> int | None:
         return self._mngr.latest_step()
@@ -99,7 +147,8 @@ class Manager:
                 self._mngr.delete(bad)
             except Exception:  # a step orbax does not list (e.g. an emptied folder)
                 shutil.rmtree(self.directory / str(bad), ignore_errors=True)
-        self._mngr.reload()
+        with _quiet_orbax_metadata_errors():
+            self._mngr.reload()
         if saved.format == LEGACY:
             log.warning(
                 "checkpoint %s: written by an older vin_jax with positional keys; read by the "
@@ -163,7 +212,8 @@ def restore_verified(
     raise CheckpointError(
         f"checkpoint: no usable checkpoint in {directory}: "
         + "; ".join(failures)
-        + ". Start the run again in a new folder (or without --resume)"
+        + f". To train the run again from scratch, delete {directory} (rm -r {directory}); "
+        "or use another run folder (--out)"
     )
 
 
@@ -197,8 +247,9 @@ def _read_step(where: Path, abstract: Any, any_digest: bool) -> tuple[dict, int]
     if abstract is not None:
         target = positional_tree(abstract) if fmt == LEGACY else named_tree(abstract)
         _check_names(where, fmt, names, _flat_names(target))
+    _quiet_dead_loop_callbacks()
     try:
-        with ocp.StandardCheckpointer() as reader:
+        with ocp.StandardCheckpointer() as reader, _quiet_orbax_metadata_errors():
             tree = reader.restore(where / "default", target)
     except Exception as e:  # orbax/tensorstore raise many types for a damaged step
         raise _Skip(f"{where}: unreadable ({_first_line(e)})") from None
@@ -210,11 +261,64 @@ def _read_step(where: Path, abstract: Any, any_digest: bool) -> tuple[dict, int]
     return tree, fmt
 
 
+# A damaged step makes orbax's restore fail on its first unreadable array while tensorstore still
+# reads the others; orbax then closes its event loop, and each of those reads, finishing, calls
+# back into the closed loop. Python reports every such callback as an unraisable
+# "RuntimeError: Event loop is closed" traceback (17 for a VIN's state), after the step was
+# already reported and skipped. Only that exact exception, raised by asyncio's closed-loop check,
+# is dropped (logged at DEBUG); every other unraisable exception goes to the previous hook.
+def _is_dead_loop_callback(unraisable) -> bool:
+    if (
+        unraisable.exc_type is not RuntimeError
+        or str(unraisable.exc_value) != "Event loop is closed"
+    ):
+        return False
+    tb = unraisable.exc_traceback
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb is not None and tb.tb_frame.f_code.co_name == "_check_closed"
+
+
+def _quiet_dead_loop_callbacks() -> None:
+    """Install (once) the ``sys.unraisablehook`` filter described above."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_vin_jax_dead_loop_filter", False):
+        return
+
+    def hook(unraisable):
+        if _is_dead_loop_callback(unraisable):
+            log.debug("dropped a tensorstore callback into orbax's closed event loop")
+            return
+        previous(unraisable)
+
+    hook._vin_jax_dead_loop_filter = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
+
+
+class _DropOrbaxMetadataErrors(logging.Filter):
+    """Orbax logs ERROR "Failed to read Metadata file" for a step whose metadata is damaged; the
+    step is reported by vin_jax's own warning (one line per skipped step)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Failed to read Metadata file")
+
+
+@contextlib.contextmanager
+def _quiet_orbax_metadata_errors():
+    absl_log, f = logging.getLogger("absl"), _DropOrbaxMetadataErrors()
+    absl_log.addFilter(f)
+    try:
+        yield
+    finally:
+        absl_log.removeFilter(f)
+
+
 def _saved_names(item_dir: Path) -> list[str]:
     """The ``/``-joined names of the arrays saved in an orbax item folder (its metadata only)."""
     handler = ocp.StandardCheckpointHandler()
     try:
-        meta = handler.metadata(item_dir)
+        with _quiet_orbax_metadata_errors():
+            meta = handler.metadata(item_dir)
     finally:
         handler.close()
     return _flat_names(getattr(meta, "tree", meta))
@@ -315,6 +419,24 @@ def from_positional_tree(template: Any, tree: dict) -> Any:
     """A format-1 tree put back into the structure of ``template`` (its leaves in key order)."""
     treedef = jax.tree.structure(template)
     return jax.tree.unflatten(treedef, [tree[k] for k in sorted(tree)])
+
+
+def config_difference(saved: dict, new: dict) -> str | None:
+    """The first difference (``"key.sub: old != new"``) between a run's saved config and
+    ``new``, or None. A key ``saved`` lacks whose new value is None (a field added later, at its
+    "off" default) is not a difference."""
+    new = _strip_new_nones(json.loads(json.dumps(new)), saved)
+    return None if new == saved else _diff(saved, new)
+
+
+def _learning_rate(config: dict) -> float | None:
+    train = config.get("train")
+    lr = train.get("learning_rate") if isinstance(train, dict) else None
+    return float(lr) if isinstance(lr, int | float) and not isinstance(lr, bool) else None
+
+
+def _with_learning_rate(config: dict, lr: float) -> dict:
+    return {**config, "train": {**config["train"], "learning_rate": lr}}
 
 
 def _strip_new_nones(new: dict, saved: dict) -> dict:

@@ -325,15 +325,23 @@ class _DivergenceGuard:
 
 
 def _stop(what: str, epoch: int, manager, name: str):
-    """Raise FloatingPointError saying what happened and where the newest good checkpoint is."""
+    """Raise FloatingPointError saying what happened, where the newest good checkpoint is and
+    what to do; the run folder records the divergence (so it accepts a lower learning rate)."""
+    advice = "lower the learning rate and run again"
     if manager is None:
         where = "none (no run_dir)"
-    elif manager.latest_epoch() is None:
-        where = f"none yet in {manager.directory}"
     else:
+        record = manager.record_divergence(f"{name}: {what}", epoch + 1)
         last = manager.latest_epoch()
-        where = f"epoch {last} ({manager.directory / str(last)}); resume=True restarts from it"
-    raise FloatingPointError(f"{name}: {what} (epoch {epoch + 1}); last good checkpoint: {where}")
+        where = (
+            f"none yet in {manager.directory}"
+            if last is None
+            else f"epoch {last} ({manager.directory / str(last)})"
+        )
+        advice += f" in the same folder: it starts over (the divergence is recorded in {record})"
+    raise FloatingPointError(
+        f"{name}: {what} (epoch {epoch + 1}); last good checkpoint: {where}; {advice}"
+    )
 
 
 def write_metrics(path: Path, metrics: list[dict]) -> None:

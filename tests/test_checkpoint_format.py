@@ -218,3 +218,25 @@ def test_restore_run_writes_nothing_into_the_run(ds, full, tmp_path, monkeypatch
         for epoch in (None, 1):
             vin_jax.restore_run(run, epoch=epoch)
         assert _snapshot(run) == before, run
+
+
+def test_a_run_whose_config_json_was_edited_is_refused_naming_the_change(full, tmp_path):
+    from experiments import evaluate_run
+
+    run = tmp_path / "run"
+    shutil.copytree(full.run_dir, run)
+    config = json.loads((run / "config.json").read_text())
+    config["model"]["l_h"] = 9  # another model's parameters would not fit
+    config["data"] = {"grid": {"height": 5, "width": 5}}
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match=r"^run_dir: .*config\.json differs from the config its "
+                       r"checkpoints were written with \(data: None != .*; was config\.json "
+                       r"edited\?"):  # fmt: skip
+        vin_jax.restore_run(run)
+    config.pop("data")
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match=r"\(model\.l_h: 4 != 9, "):
+        evaluate_run.evaluate_run(run)
+    # What the message says to do restores the run.
+    shutil.copy(run / "checkpoints" / "run_config.json", run / "config.json")
+    assert _same(vin_jax.restore_run(run).params, full.params)

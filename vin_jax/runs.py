@@ -158,6 +158,23 @@ def _grid_shape(config: dict) -> tuple[int, int]:
     return 16, 16  # any size that fits the model's kernels
 
 
+def _check_config_unchanged(cfg_path: Path, ckpt_dir: Path) -> None:
+    """ValueError when ``config.json`` differs from the config its checkpoints were written with
+    (``checkpoints/run_config.json``): an edited config.json would read the parameters into
+    another model."""
+    saved_path = ckpt_dir / checkpoints.RUN_CONFIG
+    if not saved_path.is_file():
+        return  # a run folder written before run_config.json existed
+    saved = read_json(saved_path, "checkpoint config")
+    diff = checkpoints.config_difference(saved, read_json(cfg_path, "run config"))
+    if diff is not None:
+        raise ValueError(
+            f"run_dir: {cfg_path} differs from the config its checkpoints were written with "
+            f"({diff}, {saved_path} first); was config.json edited? Copy {saved_path} over it "
+            f"to read the run as it was trained"
+        )
+
+
 def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
     """The parameters and configs of a run folder written by :func:`vin_jax.training.train`.
 
@@ -174,6 +191,7 @@ def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
     if not cfg_path.is_file():
         raise FileNotFoundError(f"run_dir: {run_dir} has no config.json; expected a training run")
     config = read_json(cfg_path, "run config")
+    _check_config_unchanged(cfg_path, ckpt_dir)
     model_config = models.config_from_dict(config["model"])
     train_config = training.TrainConfig(**config["train"])
     abstract = jax.eval_shape(

@@ -1,6 +1,7 @@
 """Dataset building, the train/test split, views, and the .npz format (vin_jax.data.datasets)."""
 
 import dataclasses
+import json
 import logging
 import os
 import time
@@ -313,22 +314,124 @@ def test_the_cache_location_comes_from_the_environment(tmp_path, monkeypatch):
     assert dataset_io.cache_paths(cfg, 5)[0].startswith(dataset_io.DEFAULT_CACHE_DIR)
     # An explicit folder wins over the environment.
     monkeypatch.setenv(dataset_io.CACHE_ENV, str(tmp_path / "env_cache"))
-    assert dataset_io.cache_paths(cfg, 5, str(tmp_path / "flag"))[0].startswith(str(tmp_path / "flag"))
+    assert dataset_io.cache_paths(cfg, 5, str(tmp_path / "flag"))[0].startswith(
+        str(tmp_path / "flag")
+    )
 
 
-def test_a_well_formed_resave_with_changed_labels_is_detected_and_rebuilt(tmp_path, caplog):
+def _shift_label(d):
+    label = d["label"].copy()
+    label[5] = (label[5] + 1) % 8  # in range: only the content check can see it
+    return {"label": label}
+
+
+def _block_a_path_cell(d):
+    obstacles = d["obstacles"].copy()
+    r, c = d["position"][2]  # a path cell of map 0 becomes an obstacle
+    obstacles[d["pair_map"][d["sample_pair"][2]], r, c] = True
+    return {"obstacles": obstacles}
+
+
+def _clear_the_maps(d):
+    return {"obstacles": np.zeros_like(d["obstacles"])}  # shortcuts: the distances are too long
+
+
+def _flip_optimal(d):
+    optimal = d["optimal"].copy()
+    optimal[7] = ~optimal[7]
+    return {"optimal": optimal}
+
+
+def _move_start(d):
+    start = d["start"].copy()
+    start[1] = d["position"][0]  # pair 1 now claims pair 0's first cell
+    return {"start": start}
+
+
+def _move_goal(d):
+    goal = d["goal"].copy()
+    goal[0] = d["position"][1]  # a cell of the path itself
+    return {"goal": goal}
+
+
+# (what is changed, the rewrite, what the error must say): each a well-formed file (keys, dtypes,
+# shapes and index arrays intact), written over the saved one with its meta untouched.
+TAMPERED = [
+    ("label", _shift_label, r"label\[5\] = \d \(\w+\) moves from"),
+    (
+        "distance + 1",
+        lambda d: {"distance": d["distance"] + 1},
+        r"distance\[0\] = \d+, but the BFS",
+    ),
+    (
+        "distance - 1",
+        lambda d: {"distance": d["distance"] - 1},
+        r"distance\[0\] = \d+, but the BFS",
+    ),
+    ("an obstacle on a path", _block_a_path_cell, r"not a legal move on map"),
+    ("no obstacles", _clear_the_maps, r"(distance|optimal|label)\[\d+\]"),
+    ("optimal", _flip_optimal, r"optimal\[7\] = .*but the BFS's optimal moves"),
+    ("start", _move_start, r"start\[1\] = .* is not its path's first position"),
+    ("goal", _move_goal, r"label\[\d+\] = .*not to the next cell of its path"),
+    ("off the grid", lambda d: {"goal": d["goal"] + 100}, r"goal\[0\] = .* is off the 7x9 grid"),
+]
+
+
+@pytest.mark.parametrize(("what", "change", "message"), TAMPERED, ids=[t[0] for t in TAMPERED])
+def test_a_tampered_file_is_refused_whatever_its_digest(saved, what, change, message):
+    with np.load(saved) as z:
+        data = {k: z[k] for k in z.files}
+    _rewrite(saved, **change(data))
+    with pytest.raises(ValueError, match=message) as e:
+        dataset_io.load_dataset(saved, CONFIG)
+    assert str(e.value).startswith(saved)
+
+
+def test_save_refuses_a_dataset_that_fails_its_own_checks(splits, tmp_path):
+    label = np.asarray(splits.train.label).copy()
+    label[3] = (label[3] + 4) % 8
+    bad = dataclasses.replace(splits.train, label=label)
+    with pytest.raises(ValueError, match=r"^ds: label\[3\]"):
+        dataset_io.save_dataset(tmp_path / "d.npz", bad, CONFIG)
+    assert not (tmp_path / "d.npz").exists()
+    with pytest.raises(ValueError, match="^labels: expected one of"):
+        dataset_io.save_dataset(tmp_path / "d.npz", splits.train, CONFIG, labels="bfs")
+    with pytest.raises(ValueError, match="^corner_cutting: True, but config"):
+        dataset_io.save_dataset(tmp_path / "d.npz", splits.train, CONFIG, corner_cutting=True)
+    # The data's move rule matters: CONFIG forbids corner cutting, so its optimal moves differ.
+    with pytest.raises(ValueError, match=r"^ds: (distance|optimal)\["):
+        dataset_io.save_dataset(tmp_path / "d.npz", splits.train, corner_cutting=True)
+
+
+def test_a_tampered_cache_entry_is_rebuilt_and_the_digest_still_guards_valid_edits(
+    tmp_path, caplog
+):
     cfg = dataclasses.replace(CONFIG, num_maps=6)
     kw = dict(num_test_maps=5, progress=False, chunk_maps=16)
     train, _ = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
     train_path, _ = dataset_io.cache_paths(cfg, 5, str(tmp_path))
-    meta = dataset_io.read_meta(train_path)
-    tampered = dataclasses.replace(train, label=(np.asarray(train.label) + 1) % 8)
-    dataset_io.save_dataset(train_path, tampered, cfg, meta["split"], meta["dropped"])
-    assert dataset_io.load_dataset(train_path, cfg).num_maps == 6  # well-formed on its own
+    # Changed labels, the digest file rewritten to match: refused by the content check.
+    _rewrite(train_path, label=(np.asarray(train.label) + 1) % 8)
+    manifest = dataset_io._manifest_path(train_path)
+    with open(manifest) as f:
+        digests = json.load(f)
+    digests["train"] = dataset_io.file_digest(train_path)
+    with open(manifest, "w") as f:
+        json.dump(digests, f)
+    with pytest.raises(ValueError, match=r"label\[0\]"):
+        dataset_io.load_dataset(train_path, cfg)
     with caplog.at_level(logging.WARNING, logger="vin_jax.data.io"):
         again, _ = dataset_io.load_or_build(cfg, str(tmp_path), **kw)
-    assert any("content differs from the digest" in r.getMessage() for r in caplog.records)
+    assert any("cache unusable, rebuilding" in r.getMessage() for r in caplog.records)
     np.testing.assert_array_equal(again.label, train.label)
+    # A re-save that passes the content checks but differs (another meta) fails the digest.
+    caplog.clear()
+    meta = dataset_io.read_meta(train_path)
+    dataset_io.save_dataset(train_path, train, cfg, meta["split"], meta["dropped"] + 1)
+    assert dataset_io.load_dataset(train_path, cfg).num_maps == 6  # well-formed and correct
+    with caplog.at_level(logging.WARNING, logger="vin_jax.data.io"):
+        dataset_io.load_or_build(cfg, str(tmp_path), **kw)
+    assert any("content differs from the digest" in r.getMessage() for r in caplog.records)
 
 
 def test_a_killed_write_leaves_no_temporary_file_behind(tmp_path):

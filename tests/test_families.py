@@ -361,8 +361,8 @@ def test_family_datasets_pass_the_dataset_invariants(name, tmp_path):
     check_dataset(ds, 6, 3, (config.height, config.width), config.corner_cutting)
     assert len({datasets.layout_key(o) for o in ds.obstacles}) == 6  # distinct layouts
     # The on-disk format's checks, and the training views, accept it.
-    dataset_io.save_dataset(tmp_path / "d.npz", ds)
-    back = dataset_io.load_dataset(tmp_path / "d.npz")
+    dataset_io.save_dataset(tmp_path / "d.npz", ds, corner_cutting=config.corner_cutting)
+    back = dataset_io.load_dataset(tmp_path / "d.npz")  # the content checks included
     for f in datasets.FIELDS:
         np.testing.assert_array_equal(getattr(back, f), getattr(ds, f))
     positions, labels, optimal, mask = datasets.pair_paths(ds)

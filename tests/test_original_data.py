@@ -286,8 +286,8 @@ def test_train_shapes_and_dtypes(train):
 
 def test_train_passes_the_dataset_io_checks(tmp_path, train_dir):
     ds = _train(train_dir, 8)
-    dataset_io.save_dataset(tmp_path / "d.npz", ds)
-    back = dataset_io.load_dataset(tmp_path / "d.npz")
+    dataset_io.save_dataset(tmp_path / "d.npz", ds, labels="demonstration")
+    back = dataset_io.load_dataset(tmp_path / "d.npz")  # the content checks included
     for name in FIELDS:
         np.testing.assert_array_equal(getattr(back, name), getattr(ds, name), err_msg=name)
 

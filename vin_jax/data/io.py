@@ -3,8 +3,12 @@
 A file holds the ten arrays of the layout plus ``format_version`` (int64[]) and ``meta`` (a JSON
 string: the generating :class:`~vin_jax.data.datasets.DatasetConfig` under ``"config"``, the split name
 and the number of dropped duplicate layouts). :func:`load_dataset` checks every key, dtype and
-shape, the consistency of the index arrays, and the config, and raises a ValueError that names the
-file and what is wrong. Bump ``FORMAT_VERSION`` whenever the layout or the generated data change:
+shape, the consistency of the index arrays, and the config, then verifies the content (see
+:func:`verify_dataset`: every path follows its labels to its goal with legal moves, and the stored
+distances, optimal moves and expert labels are the BFS's on the stored maps), and raises a
+ValueError that names the file, the row and what is wrong: a tampered file is refused whatever
+digest accompanies it. The check costs one bit-parallel BFS per distinct (map, goal), a few
+percent of building the data. Bump ``FORMAT_VERSION`` whenever the layout or the generated data change:
 old cache entries then stop matching.
 """
 
@@ -27,6 +31,8 @@ from vin_jax.data.datasets import (
     held_out_config,
     layout_key,
 )
+from vin_jax.domains import bfs
+from vin_jax.domains.moves import MOVE_NAMES, MOVES
 from vin_jax.integrity import atomic_open, remove_stale_temporaries, write_json_atomic
 
 log = logging.getLogger(__name__)
@@ -52,26 +58,51 @@ _SPEC: dict[str, tuple[type, tuple]] = {
 }
 
 
+LABEL_KINDS = ("expert", "demonstration")  # meta "labels": see verify_dataset
+
+
 def save_dataset(
     path: str | os.PathLike,
     ds: Dataset,
     config: DatasetConfig | None = None,
     split: str = "",
     dropped: int = 0,
+    *,
+    corner_cutting: bool | None = None,
+    labels: str = "expert",
 ) -> None:
-    """Write ``ds`` to ``path`` (``.npz``, uncompressed), atomically (a temp file, then rename).
+    """Write ``ds`` to ``path`` (``.npz``, uncompressed), atomically (a temp file, then rename),
+    after checking its content with :func:`verify_dataset`.
 
-    ``config`` is the generating config (stored as JSON; ``load_dataset`` can check it)."""
+    ``config`` is the generating config (stored as JSON; ``load_dataset`` can check it).
+    ``corner_cutting``: the move rule of the data (default: ``config.grid.corner_cutting``, or
+    True without a config); ``labels``: ``"expert"`` (the BFS expert's lowest-index optimal move)
+    or ``"demonstration"`` (another expert's legal moves, e.g. the original VIN data's). Both are
+    stored in the meta and checked again at every load."""
     if not isinstance(ds, Dataset):
         raise ValueError(f"ds: expected a Dataset, got {type(ds).__name__}")
     if config is not None and not isinstance(config, DatasetConfig):
         raise ValueError(f"config: expected a DatasetConfig or None, got {type(config).__name__}")
+    if labels not in LABEL_KINDS:
+        raise ValueError(f"labels: expected one of {LABEL_KINDS}, got {labels!r}")
+    if corner_cutting is not None and not isinstance(corner_cutting, bool):
+        raise ValueError(f"corner_cutting: expected a bool or None, got {corner_cutting!r}")
+    if config is not None and corner_cutting not in (None, config.grid.corner_cutting):
+        raise ValueError(
+            f"corner_cutting: {corner_cutting}, but config.grid.corner_cutting is "
+            f"{config.grid.corner_cutting}"
+        )
+    if corner_cutting is None:
+        corner_cutting = True if config is None else config.grid.corner_cutting
     arrays = {f: np.asarray(getattr(ds, f)) for f in FIELDS}
     _check_arrays(arrays, "ds")
+    verify_dataset(arrays, corner_cutting, labels, "ds")
     meta = {
         "config": None if config is None else config.to_dict(),
         "split": split,
         "dropped": int(dropped),
+        "corner_cutting": corner_cutting,
+        "labels": labels,
     }
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
@@ -126,6 +157,8 @@ def _read(path, expected_config) -> tuple[Dataset, dict]:
     except (ValueError, KeyError, TypeError) as e:
         raise ValueError(f"{path}: bad meta JSON: {e}") from None
     _check_arrays(data, path)
+    corner_cutting, labels = _data_rules(meta, stored, path)
+    verify_dataset(data, corner_cutting, labels, path)
     if expected_config is not None:
         if stored != expected_config:
             raise ValueError(
@@ -174,6 +207,144 @@ def _check_arrays(arrays: dict[str, np.ndarray], where: str) -> None:
     label = arrays["label"]
     if sizes["S"] and (label.min() < 0 or label.max() >= 8):
         raise ValueError(f"{where}: label: expected moves in [0, 8)")
+
+
+def _data_rules(meta: dict, stored: DatasetConfig | None, path: str) -> tuple[bool, str]:
+    """``(corner_cutting, labels)`` of a file's meta (files written before they were recorded:
+    the config's rule, or True, and expert labels)."""
+    default_cc = True if stored is None else stored.grid.corner_cutting
+    cc, labels = meta.get("corner_cutting", default_cc), meta.get("labels", "expert")
+    if not isinstance(cc, bool) or labels not in LABEL_KINDS:
+        raise ValueError(
+            f"{path}: bad meta: corner_cutting {cc!r} (expected a bool), labels {labels!r} "
+            f"(expected one of {LABEL_KINDS})"
+        )
+    if stored is not None and cc != stored.grid.corner_cutting:
+        raise ValueError(f"{path}: meta corner_cutting {cc} differs from its config's")
+    return cc, labels
+
+
+_VERIFY_PAIRS = 4096  # (map, goal) BFS maps held at once by verify_dataset
+
+
+def verify_dataset(
+    ds: Dataset | dict[str, np.ndarray],
+    corner_cutting: bool = True,
+    labels: str = "expert",
+    where: str = "ds",
+) -> None:
+    """Check a dataset's content against its maps; ValueError naming ``where``, the field and
+    the first bad row.
+
+    Every path starts at its pair's start and follows its labels, with legal moves (under
+    ``corner_cutting``), through its samples' positions to the goal; every sample's ``distance``
+    and ``optimal`` moves are the BFS's (one bit-parallel BFS per distinct (map, goal), in
+    chunks); with ``labels="expert"`` every label is the lowest-index optimal move, and so each
+    ``length`` is the BFS distance. ``"demonstration"`` labels (another expert's) need only be
+    legal. Vectorised: a few percent of the time building the data takes."""
+    a = ds if isinstance(ds, dict) else {f: np.asarray(getattr(ds, f)) for f in FIELDS}
+    if labels not in LABEL_KINDS:
+        raise ValueError(f"labels: expected one of {LABEL_KINDS}, got {labels!r}")
+    obstacles, pair_map = a["obstacles"], a["pair_map"].astype(np.int64)
+    start, goal, length = a["start"], a["goal"], a["length"]
+    position, label, sample_pair = a["position"], a["label"].astype(np.int64), a["sample_pair"]
+    if not len(pair_map):
+        return
+    _, h, w = obstacles.shape
+    for name, cells in (("start", start), ("goal", goal), ("position", position)):
+        off = (cells[:, 0] < 0) | (cells[:, 0] >= h) | (cells[:, 1] < 0) | (cells[:, 1] >= w)
+        if off.any():
+            i = int(np.argmax(off))
+            raise ValueError(
+                f"{where}: {name}[{i}] = {tuple(cells[i].tolist())} is off the {h}x{w} grid"
+            )
+    sample_map = pair_map[sample_pair]
+    ends = np.cumsum(length)
+    first, last = ends - length, ends - 1
+    bad = (position[first] != start).any(1)
+    if bad.any():
+        p = int(np.argmax(bad))
+        raise ValueError(
+            f"{where}: start[{p}] = {tuple(start[p].tolist())} is not its path's first position "
+            f"{tuple(position[first[p]].tolist())}"
+        )
+    want = np.empty_like(position)
+    want[:-1] = position[1:]
+    want[last] = goal
+    nxt = position + MOVES[label]
+    bad = (nxt != want).any(1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"{where}: label[{i}] = {label[i]} ({MOVE_NAMES[label[i]]}) moves from "
+            f"{tuple(position[i].tolist())} to {tuple(nxt[i].tolist())}, not to the next cell of its path "
+            f"{tuple(want[i].tolist())} (pair {sample_pair[i]})"
+        )
+    blocked = obstacles[sample_map, want[:, 0], want[:, 1]]
+    dr, dc = MOVES[label, 0], MOVES[label, 1]
+    if not corner_cutting:
+        diagonal = (dr != 0) & (dc != 0)
+        side_r = obstacles[sample_map, position[:, 0] + dr, position[:, 1]]
+        side_c = obstacles[sample_map, position[:, 0], position[:, 1] + dc]
+        blocked |= diagonal & (side_r | side_c)
+    blocked |= obstacles[sample_map, position[:, 0], position[:, 1]]
+    if blocked.any():
+        i = int(np.argmax(blocked))
+        raise ValueError(
+            f"{where}: label[{i}] = {label[i]} ({MOVE_NAMES[label[i]]}) from "
+            f"{tuple(position[i].tolist())} is not a legal move on map {sample_map[i]} "
+            f"(corner_cutting={corner_cutting})"
+        )
+    # One BFS per distinct (map, goal), in chunks; each sample reads its cell of its pair's.
+    combos, pair_combo = np.unique(np.column_stack([pair_map, goal]), axis=0, return_inverse=True)
+    pair_combo = pair_combo.reshape(-1)
+    sample_combo = pair_combo[sample_pair]
+    order = np.argsort(sample_combo, kind="stable")
+    sorted_combo = sample_combo[order]
+    true_dist = np.empty(len(label), np.int64)
+    true_opt = np.empty(a["optimal"].shape, bool)
+    for c0 in range(0, len(combos), _VERIFY_PAIRS):
+        chunk = combos[c0 : c0 + _VERIFY_PAIRS]
+        dist, opt = bfs.goal_maps(obstacles[chunk[:, 0]], chunk[:, 1:], corner_cutting)
+        lo, hi = np.searchsorted(sorted_combo, [c0, c0 + len(chunk)])
+        rows = order[lo:hi]
+        local, pos = sample_combo[rows] - c0, position[rows]
+        true_dist[rows] = dist[local, pos[:, 0], pos[:, 1]]
+        true_opt[rows] = opt[local, pos[:, 0], pos[:, 1]]
+    bad = a["distance"] != true_dist
+    if bad.any():
+        i = int(np.argmax(bad))
+        shown = "unreachable" if true_dist[i] >= bfs.UNREACHABLE else str(true_dist[i])
+        raise ValueError(
+            f"{where}: distance[{i}] = {a['distance'][i]}, but the BFS distance from "
+            f"{tuple(position[i].tolist())} to the goal {tuple(goal[sample_pair[i]].tolist())} on map "
+            f"{sample_map[i]} is {shown}"
+        )
+    bad = (a["optimal"] != true_opt).any(1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        names = lambda m: [MOVE_NAMES[k] for k in np.flatnonzero(m)]  # noqa: E731
+        raise ValueError(
+            f"{where}: optimal[{i}] = {names(a['optimal'][i])}, but the BFS's optimal moves "
+            f"at {tuple(position[i].tolist())} are {names(true_opt[i])}"
+        )
+    if labels == "expert":
+        expert = np.argmax(true_opt, axis=1)
+        bad = label != expert
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"{where}: label[{i}] = {label[i]} ({MOVE_NAMES[label[i]]}), but the expert's "
+                f"move at {tuple(position[i].tolist())} is {expert[i]} ({MOVE_NAMES[expert[i]]}), the "
+                f"lowest-index optimal move"
+            )
+        bad = length != true_dist[first]
+        if bad.any():
+            p = int(np.argmax(bad))
+            raise ValueError(
+                f"{where}: length[{p}] = {length[p]}, but the BFS distance from start to goal "
+                f"is {true_dist[first[p]]}"
+            )
 
 
 def cache_key(config: DatasetConfig, num_test_maps: int | None = None) -> str:

@@ -91,7 +91,9 @@ def field_help(cls: type) -> dict[str, str]:
             current = None
     doc = inspect.getdoc(cls) or ""
     if "Attributes:" in doc:
-        for m in re.finditer(r"^\s*(\w+):\s*(.+(?:\n\s{4,}.+)*)", doc.split("Attributes:", 1)[1], re.M):
+        for m in re.finditer(
+            r"^\s*(\w+):\s*(.+(?:\n\s{4,}.+)*)", doc.split("Attributes:", 1)[1], re.M
+        ):
             if m.group(1) in names and m.group(1) not in out:
                 out[m.group(1)] = " ".join(m.group(2).split())
     return out
@@ -243,19 +245,61 @@ def apply_quiet(args: argparse.Namespace) -> None:
             logging.getLogger(name).setLevel(logging.WARNING)
 
 
-def check_out_folder(parser: argparse.ArgumentParser, out: Path) -> None:
-    """A usage error unless ``out`` is a folder that exists or can be created (checked without
-    creating it)."""
-    p = Path(out).absolute()
-    if p.exists() and not p.is_dir():
-        parser.error(f"--out: {out} exists and is not a folder")
-    parent = p
-    while not parent.exists():
-        parent = parent.parent
+def folder_problem(path: str | os.PathLike) -> str | None:
+    """Why ``path`` cannot be used as an output folder (None: it can): it exists and is not a
+    folder or not writable, or the missing folders on the way to it cannot be created. Checked by
+    creating those folders and removing them again, so the answer is the file system's own."""
+    p = Path(path).absolute()
+    if p.exists():
+        if not p.is_dir():
+            return f"{path} exists and is not a folder"
+        if not os.access(p, os.W_OK | os.X_OK):
+            return f"{path} is not writable"
+        return None
+    top = p
+    while not top.parent.exists() and top.parent != top:
+        top = top.parent
+    parent = top.parent
     if not parent.is_dir():
-        parser.error(f"--out: {out} cannot be created: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        parser.error(f"--out: {out} cannot be created: {parent} is not writable")
+        return f"{path} cannot be created: {parent} is not a folder"
+    try:
+        p.mkdir(parents=True)
+    except OSError as e:
+        return f"{path} cannot be created ({e.strerror or e})"
+    finally:  # leave nothing behind: remove what was created, deepest first
+        q = p
+        while q != parent and q.is_dir():
+            try:
+                q.rmdir()
+            except OSError:
+                break
+            q = q.parent
+    return None
+
+
+def check_folder_flag(parser: argparse.ArgumentParser, flag: str, path) -> None:
+    """A usage error naming ``flag`` unless ``path`` can be used as an output folder (see
+    :func:`folder_problem`); nothing is left on disk."""
+    problem = folder_problem(path)
+    if problem is not None:
+        parser.error(f"{flag}: {problem}")
+
+
+def check_out_folder(parser: argparse.ArgumentParser, out: Path) -> None:
+    """A usage error unless ``out`` is a folder that exists or can be created (nothing is left
+    on disk)."""
+    check_folder_flag(parser, "--out", out)
+
+
+def check_cache_folder(parser: argparse.ArgumentParser, cache_dir: str | None) -> None:
+    """A usage error unless the dataset cache's folder (``--cache-dir``, else
+    ``$VIN_JAX_CACHE_DIR``) can be used, before any data is built."""
+    from vin_jax.data import io as data_io
+
+    if cache_dir is not None:
+        check_folder_flag(parser, "--cache-dir", cache_dir)
+    elif os.environ.get(data_io.CACHE_ENV):
+        check_folder_flag(parser, f"${data_io.CACHE_ENV}", data_io.default_cache_dir())
 
 
 def check_resume_seed(parser: argparse.ArgumentParser, out: Path, seed: int) -> None:
@@ -497,6 +541,8 @@ def parse_experiment(
     apply_quiet(args)
     if args.out is not None:
         check_out_folder(parser, args.out)
+    if hasattr(exp, "cache_dir"):
+        check_cache_folder(parser, exp.cache_dir)
     out = args.out or Path("runs") / name / args.preset
     track_new_folders(out)  # entry_point removes it on a failure if the run leaves it empty
     if args.resume and hasattr(exp, "seed"):

@@ -126,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         err = err and err.replace("run_dir:", "--data-from:")
     if err:
         parser.error(err)
+    cli.check_cache_folder(parser, args.cache_dir)
     try:
         out = evaluate_run(
             args.run_dir, args.test_maps, args.pairs, cache_dir=args.cache_dir,

@@ -158,6 +158,99 @@ def test_a_bad_flag_is_a_usage_error_before_any_work(module, argv, flag, no_work
     assert not out.exists()
 
 
+# Output folders that cannot be used: (flag, how to make the bad path from the test's folder).
+# A usage error naming the flag, before any data is built, and nothing left on disk.
+BAD_FOLDERS = [
+    ("--out", lambda tmp: Path("/proc/no-such-process/y")),  # creating it fails (ENOENT)
+    ("--out", lambda tmp: _file(tmp / "a_file")),
+    ("--out", lambda tmp: _file(tmp / "a_file") / "below"),
+    ("--cache-dir", lambda tmp: Path("/proc/no-such-process/cache")),
+    ("--cache-dir", lambda tmp: _file(tmp / "a_file")),
+    ("--cache-dir", lambda tmp: _file(tmp / "a_file") / "below"),
+]
+CACHE_ENTRY_POINTS = ("gridworld", "gridworld_options", "vin_table1")
+
+
+def _file(path: Path) -> Path:
+    path.write_text("not a folder")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("module", "flag", "make"),
+    [
+        (m, flag, make)
+        for m in CONFIG_ENTRY_POINTS
+        for flag, make in BAD_FOLDERS
+        if flag == "--out" or m in CACHE_ENTRY_POINTS
+    ],
+    ids=lambda x: x if isinstance(x, str) else "",
+)
+def test_an_unusable_output_folder_is_a_usage_error_naming_its_flag(
+    module, flag, make, no_work, capsys
+):
+    bad = make(no_work)
+    before = sorted(no_work.rglob("*"))
+    argv = [flag, str(bad)] + ([] if flag == "--out" else ["--out", str(no_work / "out")])
+    with pytest.raises(SystemExit) as e:
+        importlib.import_module(f"experiments.{module}").main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2, err
+    line = next(ln for ln in err.splitlines() if ": error:" in ln)
+    assert f"error: {flag}: {bad}" in line, line
+    assert "Traceback" not in err
+    assert sorted(no_work.rglob("*")) == before  # no folder left behind
+
+
+def test_evaluate_run_refuses_an_unusable_cache_dir_before_any_work(no_work, capsys):
+    run = _variant(no_work / "exp" / "vin8", {"data": {}}, checkpoints=True)
+    bad = _file(no_work / "a_file")
+    line = _usage_error(evaluate_run.main, [str(run), "--cache-dir", str(bad)], capsys)
+    assert f"--cache-dir: {bad} exists and is not a folder" in line
+
+
+# Every flag of every entry point, given garbage: a usage error naming it, or a flag that takes
+# free text (a path, an address), listed here. A new flag joins this check automatically: it
+# must refuse garbage or be listed.
+GARBAGE = "@@not-a-value@@"
+FREE_TEXT = {"--out", "--cache-dir", "--coordinator-address"}
+NO_VALUE = {"--help", "-h", "--resume", "--debug", "--quiet"}
+
+
+def _flags(module: str, monkeypatch) -> list[str]:
+    import argparse
+
+    seen: list = []
+    original = argparse.ArgumentParser.parse_args
+
+    def capture(self, args=None, namespace=None):
+        seen.append(self)
+        return original(self, args, namespace)
+
+    with monkeypatch.context() as m:
+        m.setattr(argparse.ArgumentParser, "parse_args", capture)
+        importlib.import_module(f"experiments.{module}").parse_args([])
+    return sorted({o for a in seen[0]._actions for o in a.option_strings if o.startswith("--")})
+
+
+@pytest.mark.parametrize("module", CONFIG_ENTRY_POINTS)
+def test_every_flag_refuses_garbage_naming_itself(module, no_work, monkeypatch, capsys):
+    mod = importlib.import_module(f"experiments.{module}")
+    flags = [f for f in _flags(module, monkeypatch) if f not in NO_VALUE | FREE_TEXT]
+    assert len(flags) > 10
+    accepted = []
+    for flag in flags:
+        try:
+            mod.parse_args([flag, GARBAGE, "--out", str(no_work / "out")])
+            accepted.append(flag)
+        except SystemExit as e:
+            err = capsys.readouterr().err
+            assert e.code == 2 and _flag_named(err, flag), (flag, err)
+            assert "Traceback" not in err
+    assert not accepted, f"flags that took {GARBAGE!r}: {accepted} (refuse it or list them)"
+    assert not (no_work / "out").exists()
+
+
 # (config, field, a bad value): the configs refuse it in code too, the message naming the field.
 BAD_VALUES = [
     ("gridworld", "variants", "cnn"),  # a string, not a tuple

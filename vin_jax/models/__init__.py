@@ -3,7 +3,13 @@ the VIN paper's reactive CNN, their shared helpers (:mod:`vin_jax.models.common`
 that dispatches ``init``/``apply`` on a model config (:data:`ModelConfig`), and models as values
 (:func:`make`: ``model.init(key, (H, W))``, ``model.apply(params, obs, position)``)."""
 
-from vin_jax.models.common import PlannerConfig, check_inputs, default_k, plan_jit
+from vin_jax.models.common import (
+    PlannerConfig,
+    check_inputs,
+    check_params,
+    default_k,
+    plan_jit,
+)
 from vin_jax.models.model import Model, make
 from vin_jax.models.registry import (
     MODELS,
@@ -26,6 +32,7 @@ __all__ = [
     "PlannerConfig",
     "apply_fn",
     "check_inputs",
+    "check_params",
     "config_from_dict",
     "config_to_dict",
     "default_k",

@@ -1,0 +1,487 @@
+"""Options induced from the map of a rooms world, planned over as a semi-MDP.
+
+The options are found from the obstacle image (:mod:`vin_jax.domains.rooms`), not listed by
+hand. Every room has four walls, N, E, S, W (``DIRECTIONS``); an inner wall is a segment whose
+free cells are doorways. A room's options, in *slots* ``k = 0 .. K - 1``:
+
+- ``mode="door"``: one option per doorway: slot ``d * D + i`` is "go to the i-th doorway (in
+  row/column order) of wall d" (``D = door_slots`` doorways per wall at most), slot ``4 D`` is
+  "go to the goal" (only in the goal's room). ``K = 4 D + 1``.
+- ``mode="segment"``: the report's options: slot d is "go to the nearest doorway of wall d"
+  (every doorway of the wall is a target), slot 4 the goal. ``K = 5``. On 2 x 2 rooms these are
+  the report's 9 four-rooms options (:data:`FOUR_ROOMS_SLOTS`, tested against
+  :mod:`vin_jax.hierarchy.options`).
+
+An option of room r may start and move in the room's *region*: its cells and its doorways (a
+doorway is in both rooms it joins). Its targets are its doorways (or the goal). Every room looks
+the same from inside, so one sub-controller (:mod:`vin_jax.hierarchy.rooms_controller`) plans every
+option of every room, on the room's *window*: the ``(n + 4) x (n + 4)`` box of the room, its walls
+and one ring (19 x 19 for 15 x 15 rooms), with the option's targets in the goal channel and
+everything outside its region in the obstacle channel (translation: one network for all rooms).
+A sub-controller's action map holds a move 0..7 or ``STOP`` (8) at every window cell.
+
+Executing an option (engine options, :func:`rooms_executor`): the engine's option index is
+``side * K + k``; at a room cell the option runs in the cell's room (side ignored), at a doorway
+in the room on ``side`` 0 (north or west of it) or 1 (south or east). An option ends on arriving
+at a doorway (every doorway is a decision state), where its sub-controller says ``STOP`` (its
+learned termination; elsewhere than at a doorway this is an *early* termination), at the goal,
+or after ``option_cap`` moves.
+
+The semi-MDP (:func:`smdp_plan`): the option model of each (room, slot) is read off its action
+map (follow the moves from every cell to where the option ends: its cost in moves and its end
+cell; a move that is blocked or loops costs ``UNREACHABLE``), then value iteration over the grid's
+cells with these options as actions (Bellman-Ford sweeps until nothing changes; each sweep moves
+values one option across the map). It gives the option-level cost-to-go at every cell and the
+option of least cost (lowest engine index ``side * K + slot`` among ties): the plan's choice map. With the
+BFS expert's action maps (:func:`expert_actions`) this is the exact SMDP optimum; with a learned
+sub-controller's maps it is planning over the learned options' own models (SMDP planning with
+option models, Sutton, Precup and Singh 1999), so a sub-controller that loops or walks into a
+wall makes its option cost ``UNREACHABLE`` and the plan avoids it.
+
+All functions are pure and jittable with the static :class:`OptionSpec`; vmap over maps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.domains import bfs
+from vin_jax.domains import rooms as rw
+from vin_jax.domains.moves import MOVES, legal_moves, shift
+from vin_jax.evaluation import engine
+from vin_jax.options.grid_options import OptionSet
+
+UNREACHABLE = bfs.UNREACHABLE
+STOP: int = 8  # the sub-controller's "terminate here" action, after the 8 moves
+DIRECTIONS: tuple[str, ...] = ("N", "E", "S", "W")
+MODES = ("door", "segment")
+# The report's 9 four-rooms options (vin_jax.hierarchy.options order) as (room here, wall)
+# slots of mode "segment" on 2 x 2 rooms (four-rooms rooms 1, 2, 3, 4 are rooms 1, 2, 4, 3 here,
+# 0-based 0, 1, 3, 2); the goal option is slot 4 of the goal's room.
+FOUR_ROOMS_SLOTS: np.ndarray = np.array(
+    [[0, 1], [0, 2], [1, 2], [1, 3], [3, 3], [3, 0], [2, 0], [2, 1]], np.int32
+)
+FOUR_ROOMS_SLOTS.setflags(write=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class OptionSpec:
+    """The static shape of the induced options on R x C rooms of n x n cells.
+
+    Attributes:
+      rows, cols, room_size: the rooms world.
+      mode: "door" (one option per doorway) or "segment" (one per wall, the report's).
+      door_slots: D, doorways per wall with an option of their own (mode "door"); a wall with
+        more is refused by :func:`check_door_counts`.
+    """
+
+    rows: int
+    cols: int
+    room_size: int = rw.ROOM_SIZE
+    mode: str = "door"
+    door_slots: int = 5
+
+    def __post_init__(self):
+        rw.RoomsConfig(self.rows, self.cols, self.room_size, 1)
+        if self.mode not in MODES:
+            raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
+        d = self.door_slots
+        if isinstance(d, bool) or not isinstance(d, int) or not 1 <= d <= self.room_size:
+            raise ValueError(f"door_slots: expected an int in [1, room_size], got {d!r}")
+
+    @classmethod
+    def for_shape(cls, shape, room_size: int = rw.ROOM_SIZE, **kw) -> OptionSpec:
+        cfg = rw.config_for(shape, room_size)
+        return cls(cfg.rows, cfg.cols, room_size, **kw)
+
+    @property
+    def rooms(self) -> rw.RoomsConfig:
+        return rw.RoomsConfig(self.rows, self.cols, self.room_size, 1)
+
+    @property
+    def per_wall(self) -> int:
+        return self.door_slots if self.mode == "door" else 1
+
+    @property
+    def num_slots(self) -> int:
+        """K: option slots per room (the last is the goal option)."""
+        return 4 * self.per_wall + 1
+
+    @property
+    def goal_slot(self) -> int:
+        return 4 * self.per_wall
+
+    @property
+    def window(self) -> int:
+        """w = n + 4."""
+        return self.room_size + 4
+
+    @property
+    def num_rooms(self) -> int:
+        return self.rows * self.cols
+
+
+def num_options(mode: str, door_slots: int) -> int:
+    """The engine's option count ``2 K`` (two sides of a doorway)."""
+    per = door_slots if mode == "door" else 1
+    return 2 * (4 * per + 1)
+
+
+@functools.cache
+def _geometry(spec: OptionSpec):
+    """Static numpy arrays of the layout:
+
+    - origin int32[RC, 2]: the grid cell of window cell (0, 0) of each room;
+    - wall_cells int32[RC, 4, n, 2]: each wall's candidate doorway cells (grid coordinates; an
+      outer wall: -1);
+    - room int32[H, W] (1-based), side_room int32[H, W, 2]: the rooms on side 0 (N/W) and 1
+      (S/E) of each candidate doorway cell (0 elsewhere);
+    - cell_window int32[H, W, 2, 3]: for each cell and side, (room index, window row, window col)
+      of the window it is seen in (room index -1 where none).
+    """
+    n, rows, cols = spec.room_size, spec.rows, spec.cols
+    cfg = spec.rooms
+    _, room, cells, ends = rw._layout(rows, cols, n)
+    h, w = room.shape
+    rc = rows * cols
+    origin = np.array([[i * (n + 1) - 1, j * (n + 1) - 1] for i in range(rows) for j in range(cols)])
+    wall_cells = np.full((rc, 4, n, 2), -1, np.int32)
+    seg_of = {}
+    for s, (a, b) in enumerate(ends):
+        seg_of[(int(a), int(b))] = s
+    for i in range(rows):
+        for j in range(cols):
+            r = i * cols + j + 1
+            nbrs = [(i - 1, j), (i, j + 1), (i + 1, j), (i, j - 1)]
+            for d, (ii, jj) in enumerate(nbrs):
+                if 0 <= ii < rows and 0 <= jj < cols:
+                    o = ii * cols + jj + 1
+                    wall_cells[r - 1, d] = cells[seg_of[(min(r, o), max(r, o))]]
+    side_room = np.zeros((h, w, 2), np.int32)
+    side_room[cells[..., 0], cells[..., 1]] = ends[:, None, :]
+    cell_window = np.full((h, w, 2, 3), -1, np.int32)
+    for rr, cc in np.argwhere(room > 0):
+        k = room[rr, cc] - 1
+        cell_window[rr, cc, 0] = [k, rr - origin[k, 0], cc - origin[k, 1]]
+    for rr, cc in np.argwhere(side_room[..., 0] > 0):
+        for s in (0, 1):
+            k = side_room[rr, cc, s] - 1
+            cell_window[rr, cc, s] = [k, rr - origin[k, 0], cc - origin[k, 1]]
+    del cfg
+    out = (origin.astype(np.int32), wall_cells, room, side_room, cell_window)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _crop(image: jax.Array, origin: jax.Array, w: int, fill) -> jax.Array:
+    pad = jnp.pad(image, 1, constant_values=fill)
+    return jax.lax.dynamic_slice(pad, (origin[0] + 1, origin[1] + 1), (w, w))
+
+
+class RoomWindows(NamedTuple):
+    """The options of one map, in window coordinates (RC rooms, K slots, w = window side).
+
+    Attributes:
+      region: bool[RC, w, w], the room's cells and doorways.
+      targets: bool[RC, K, w, w], each option's targets.
+      exists: bool[RC, K], the option has a target (its doorway is open; the goal is in the room).
+      doorway: bool[RC, w, w], the doorway cells of the region.
+      goal: bool[RC, w, w], the goal cell (if in the window).
+    """
+
+    region: jax.Array
+    targets: jax.Array
+    exists: jax.Array
+    doorway: jax.Array
+    goal: jax.Array
+
+
+def room_windows(obstacles: jax.Array, goal: jax.Array, spec: OptionSpec) -> RoomWindows:
+    """The induced options of one rooms world (obstacles bool[H, W], goal int32[2])."""
+    origin, wall_cells, room, _, _ = _geometry(spec)
+    h, w_grid = room.shape
+    w, n, rc = spec.window, spec.room_size, spec.num_rooms
+    rr = jnp.arange(h)[:, None]
+    cc = jnp.arange(w_grid)[None, :]
+    goal_img = (rr == goal[0]) & (cc == goal[1])
+    valid = wall_cells[..., 0] >= 0  # [RC, 4, n]
+    wc = np.maximum(wall_cells, 0)
+    open_ = valid & ~obstacles[wc[..., 0], wc[..., 1]]  # [RC, 4, n]
+    rank = jnp.cumsum(open_, axis=-1) - 1
+    # Window coordinates of each wall cell.
+    wr, wcol = wc[..., 0] - origin[:, None, None, 0], wc[..., 1] - origin[:, None, None, 1]
+    room_win = jax.vmap(lambda o: _crop(jnp.asarray(room), o, w, 0))(jnp.asarray(origin))
+    own = room_win == (jnp.arange(rc) + 1)[:, None, None]
+    empty = jnp.zeros((rc, w, w), bool)
+    ridx = np.broadcast_to(np.arange(rc)[:, None, None], wr.shape)
+    doorway = empty.at[ridx, wr, wcol].max(open_)
+    region = own | doorway
+    goal_win = jax.vmap(lambda o: _crop(goal_img, o, w, False))(jnp.asarray(origin)) & own
+    per = spec.per_wall
+    if spec.mode == "door":
+        slot = jnp.arange(4)[None, :, None] * per + rank  # [RC, 4, n]
+        use = open_ & (rank < per)
+    else:
+        slot = jnp.broadcast_to(jnp.arange(4)[None, :, None], open_.shape)
+        use = open_
+    k = spec.num_slots
+    targets = jnp.zeros((rc, k, w, w), bool)
+    targets = targets.at[ridx, jnp.where(use, slot, k - 1), wr, wcol].max(use)
+    targets = targets.at[:, k - 1].set(goal_win)
+    exists = targets.any((-1, -2))
+    return RoomWindows(region, targets, exists, doorway, goal_win)
+
+
+def check_door_counts(obstacles: np.ndarray, spec: OptionSpec, name: str = "obstacles") -> None:
+    """Host-side: ValueError if a wall of some map has more doorways than ``spec.door_slots``
+    (mode "door")."""
+    if spec.mode != "door":
+        return
+    cells = rw.segment_cells(spec.rooms)
+    counts = (~np.asarray(obstacles)[:, cells[..., 0], cells[..., 1]]).sum(-1)  # [B, S]
+    if counts.size and counts.max() > spec.door_slots:
+        i, s = np.unravel_index(np.argmax(counts), counts.shape)
+        raise ValueError(
+            f"{name}: row {int(i)} has {int(counts[i, s])} doorways in one wall; this planner "
+            f"has options for at most {spec.door_slots} per wall (door_slots)"
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# The BFS expert's sub-policies (the sub-controller's training labels and the exact plan).
+
+
+class WindowExpert(NamedTuple):
+    """The BFS expert of every (room, slot) window: labels int32[RC, K, w, w] (a move, ``STOP``
+    on targets, -1 outside the region or where no target is reachable), optimal bool[RC, K, w, w,
+    9] (every optimal action; ``STOP`` only on targets), distance int32[RC, K, w, w]."""
+
+    labels: jax.Array
+    optimal: jax.Array
+    distance: jax.Array
+
+
+def window_expert(win: RoomWindows, corner_cutting: bool = True) -> WindowExpert:
+    """The expert of each option: a shortest path inside its region to its nearest target."""
+    outside = jnp.broadcast_to(~win.region[:, None], win.targets.shape)
+    dist_fn = lambda o, t: bfs.multi_source_distance(o, t, corner_cutting)  # noqa: E731
+    dist = jax.vmap(jax.vmap(dist_fn))(outside, win.targets)
+    opt = jax.vmap(jax.vmap(lambda o, d: bfs.optimal_actions(o, d, corner_cutting)))(outside, dist)
+    moves = bfs.expert_labels(opt)
+    labels = jnp.where(win.targets, STOP, jnp.where(dist < UNREACHABLE, moves, -1))
+    optimal = jnp.concatenate([opt & ~win.targets[..., None], win.targets[..., None]], -1)
+    return WindowExpert(labels.astype(jnp.int32), optimal, dist)
+
+
+def sub_observation(win: RoomWindows) -> jax.Array:
+    """float32[RC, K, w, w, 2]: (goal channel = the option's targets, obstacle channel = outside
+    its region), as :func:`vin_jax.hierarchy.windows.sub_observation`."""
+    outside = jnp.broadcast_to(~win.region[:, None], win.targets.shape)
+    return jnp.stack([win.targets, outside], -1).astype(jnp.float32)
+
+
+# ---------------------------------------------------------------------------------------------
+# Option models and the semi-MDP.
+
+
+def _add(a: jax.Array, b: jax.Array) -> jax.Array:
+    return jnp.where((a < UNREACHABLE) & (b < UNREACHABLE), a + b, UNREACHABLE)
+
+
+class OptionModels(NamedTuple):
+    """Each (room, slot) option started at each window cell: ``cost`` int32[RC, K, w, w] (its
+    moves; ``UNREACHABLE`` where it cannot start or never ends) and ``end`` int32[RC, K, w, w]
+    (the flat grid index ``row * W + col`` of the cell it ends on; -1 with ``UNREACHABLE``)."""
+
+    cost: jax.Array
+    end: jax.Array
+
+
+def option_models(
+    actions: jax.Array, win: RoomWindows, spec: OptionSpec, corner_cutting: bool = True
+) -> OptionModels:
+    """Follow each option's action map (int[RC, K, w, w], moves 0..7 or ``STOP``) from every cell
+    of its region to where it ends (see the module docstring), with sweeps until nothing changes.
+    """
+    origin = jnp.asarray(_geometry(spec)[0])
+    _, grid_w = _geometry(spec)[2].shape
+    w = spec.window
+    legal = legal_moves(~win.region, corner_cutting)[:, None]  # [RC, 1, w, w, 8]
+    iw = jnp.arange(w)
+    flat = (origin[:, 0, None, None] + iw[:, None]) * grid_w + origin[:, 1, None, None] + iw
+    flat = jnp.broadcast_to(flat[:, None], actions.shape)
+    stop = actions == STOP
+    arrive_end = (win.doorway | win.goal)[:, None] | stop  # an option arriving here ends here
+    region = jnp.broadcast_to(win.region[:, None], actions.shape)
+
+    def follow(x, fill):
+        """x at the cell each action moves to (``fill`` where the move is not allowed)."""
+        out = jnp.full_like(x, fill)
+        for a, (dr, dc) in enumerate(MOVES.tolist()):
+            ok = (actions == a) & legal[..., a]
+            out = jnp.where(ok, shift(x, dr, dc, fill), out)
+        return out
+
+    def sweep(carry):
+        cont, end, _ = carry
+        nc = jnp.where(arrive_end, 0, _add(follow(cont, UNREACHABLE), 1))
+        ne = jnp.where(arrive_end, flat, follow(end, -1))
+        nc = jnp.where(region, nc, UNREACHABLE)
+        return nc, ne, jnp.any(nc != cont)
+
+    init = (jnp.where(arrive_end & region, 0, UNREACHABLE), jnp.where(arrive_end, flat, -1))
+    cont, end, _ = jax.lax.while_loop(lambda c: c[2], sweep, (*init, jnp.array(True)))
+    cost = jnp.where(region & ~stop, _add(follow(cont, UNREACHABLE), 1), UNREACHABLE)
+    cost = jnp.where(win.exists[..., None, None], cost, UNREACHABLE)
+    end = jnp.where(cost < UNREACHABLE, follow(end, -1), -1)
+    return OptionModels(cost, end)
+
+
+class RoomsPlan(NamedTuple):
+    """What a rollout of the induced hierarchy reads on one map (leading axis U under vmap).
+
+    Attributes:
+      actions: int8[RC, K, w, w], each option's sub-controller moves (``STOP``: terminate).
+      exists: bool[RC, K].
+      choice: int32[H, W], the engine option ``side * K + slot`` chosen at each cell (-1 at the
+        goal, on walls and where no option path reaches the goal).
+      value: int32[H, W], the option-level cost-to-go of the plan (``UNREACHABLE`` where none).
+      sweeps: int32[], the value-iteration sweeps it took.
+    """
+
+    actions: jax.Array
+    exists: jax.Array
+    choice: jax.Array
+    value: jax.Array
+    sweeps: jax.Array
+
+
+def smdp_plan(
+    actions: jax.Array,
+    win: RoomWindows,
+    goal: jax.Array,
+    spec: OptionSpec,
+    corner_cutting: bool = True,
+) -> RoomsPlan:
+    """Value iteration over the options of ``actions`` (int[RC, K, w, w]) on one map."""
+    _, _, room, side_room, cell_window = _geometry(spec)
+    h, grid_w = room.shape
+    k = spec.num_slots
+    model = option_models(actions, win, spec, corner_cutting)
+    cw = np.maximum(cell_window, 0)
+    has = cell_window[..., 0] >= 0  # [H, W, 2]
+    goal_flat = goal[0] * grid_w + goal[1]
+    is_goal = jnp.arange(h * grid_w).reshape(h, grid_w) == goal_flat
+
+    def q_of(value):
+        q = _add(model.cost, value.reshape(-1)[jnp.maximum(model.end, 0)])  # [RC, K, w, w]
+        q_cell = q[cw[..., 0], :, cw[..., 1], cw[..., 2]]  # [H, W, 2, K]
+        return jnp.where(has[..., None], q_cell, UNREACHABLE)
+
+    def sweep(carry):
+        value, _, i = carry
+        new = jnp.where(is_goal, 0, q_of(value).min((-1, -2)))
+        return new, jnp.any(new != value), i + 1
+
+    init = jnp.where(is_goal, 0, UNREACHABLE).astype(jnp.int32)
+    value, _, sweeps = jax.lax.while_loop(lambda c: c[1], sweep, (init, jnp.array(True), 0))
+    q = q_of(value).reshape(h, grid_w, 2 * k)  # option index side * K + slot
+    best = jnp.argmin(q, -1).astype(jnp.int32)
+    ok = (q.min(-1) < UNREACHABLE) & ~is_goal
+    del side_room
+    return RoomsPlan(
+        actions.astype(jnp.int8), win.exists, jnp.where(ok, best, -1), value, sweeps
+    )
+
+
+def expert_actions(win: RoomWindows, corner_cutting: bool = True) -> jax.Array:
+    """int32[RC, K, w, w]: the BFS expert's action maps (``STOP`` on targets)."""
+    return window_expert(win, corner_cutting).labels
+
+
+# ---------------------------------------------------------------------------------------------
+# The executor.
+
+
+class _Ctx(NamedTuple):
+    plan: RoomsPlan
+    room: jax.Array  # int32[H, W]
+    side_room: jax.Array  # int32[H, W, 2]
+    origin: jax.Array  # int32[RC, 2]
+
+
+def _lookup(ctx: _Ctx, side, position):
+    """(room index 0-based or -1, window row, window col) of ``position`` seen from ``side``."""
+    r, c = position[0], position[1]
+    rm = jnp.where(ctx.room[r, c] > 0, ctx.room[r, c], ctx.side_room[r, c, side]) - 1
+    o = ctx.origin[jnp.maximum(rm, 0)]
+    return rm, r - o[0], c - o[1]
+
+
+def _num_slots(ctx: _Ctx) -> int:
+    return ctx.plan.exists.shape[-1]
+
+
+def _action(ctx: _Ctx, option, position):
+    k = _num_slots(ctx)
+    rm, wr, wc = _lookup(ctx, option // k, position)
+    a = ctx.plan.actions[jnp.maximum(rm, 0), option % k, wr, wc].astype(jnp.int32)
+    ok = (rm >= 0) & ctx.plan.exists[jnp.maximum(rm, 0), option % k]
+    return jnp.where(ok, a, -1)
+
+
+def _initiation(ctx: _Ctx, position):
+    o = jnp.arange(2 * _num_slots(ctx))
+    a = jax.vmap(lambda oo: _action(ctx, oo, position))(o)
+    at_door = ctx.side_room[position[0], position[1], 0] > 0
+    side_ok = (o < _num_slots(ctx)) | at_door
+    return side_ok & (a >= 0) & (a < STOP)
+
+
+def _policy(ctx: _Ctx, option, position, t):
+    a = _action(ctx, option, position)
+    return jnp.where(a == STOP, -1, a)
+
+
+def _termination(ctx: _Ctx, option, position, t):
+    at_door = ctx.side_room[position[0], position[1], 0] > 0
+    return at_door | (_action(ctx, option, position) == STOP)
+
+
+def option_names(mode: str, door_slots: int) -> tuple[str, ...]:
+    per = door_slots if mode == "door" else 1
+    slots = [
+        f"{d}{i}" if mode == "door" else f"{d}" for d in DIRECTIONS for i in range(per)
+    ] + ["goal"]
+    return tuple(f"{s}:{name}" for s in ("nw", "se") for name in slots)
+
+
+@functools.cache
+def rooms_executor(
+    mode: str = "door", door_slots: int = 5, option_cap: int = 64, corner_cutting: bool = True
+) -> engine.Executor:
+    """The engine executor of the induced options (context: :func:`rollout_context`)."""
+    options = OptionSet(
+        num_options(mode, door_slots), option_cap, _initiation, _policy, _termination,
+        option_names(mode, door_slots),
+    )  # fmt: skip
+    return engine.Executor(options, 0, corner_cutting)
+
+
+def rollout_context(plan: RoomsPlan, spec: OptionSpec) -> _Ctx:
+    """The executor's context of one plan (the layout's static maps added)."""
+    origin, _, room, side_room, _ = _geometry(spec)
+    return _Ctx(plan, jnp.asarray(room), jnp.asarray(side_room), jnp.asarray(origin))
+
+
+def plan_choice(plan: RoomsPlan, positions: jax.Array) -> jax.Array:
+    """int32[B]: the plan's option at each row's cell (plan with leading axis B)."""
+    b = jnp.arange(positions.shape[0])
+    return plan.choice[b, positions[:, 0], positions[:, 1]]

@@ -268,7 +268,9 @@ def run(exp: RoomsExperiment, out_dir: Path, resume: bool = False, command: str 
             "learned_segment_options": re_.summarize(
                 re_.evaluate(params, cfg, ob, st, go, seg_spec, **kw)
             ),
-            "expert_door_options": re_.summarize(re_.evaluate(None, None, ob, st, go, fr_spec, **kw)),
+            "expert_door_options": re_.summarize(
+                re_.evaluate(None, None, ob, st, go, fr_spec, **kw)
+            ),
             "expert_segment_options": re_.summarize(
                 re_.evaluate(None, None, ob, st, go, seg_spec, **kw)
             ),
@@ -288,7 +290,13 @@ def run(exp: RoomsExperiment, out_dir: Path, resume: bool = False, command: str 
         log.info("%dx%d rooms: %s", r, r, row)
         largest = (ob[0], st[0], go[0])
     if exp.pictures and largest is not None:
-        _picture(params, cfg, exp, *largest, out_dir / f"plan_{exp.eval_rooms[-1]}x{exp.eval_rooms[-1]}.png")
+        _picture(
+            params,
+            cfg,
+            exp,
+            *largest,
+            out_dir / f"plan_{exp.eval_rooms[-1]}x{exp.eval_rooms[-1]}.png",
+        )
     (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
     (out_dir / "summary.md").write_text(summary_markdown(results))
     return results

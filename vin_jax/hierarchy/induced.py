@@ -92,7 +92,8 @@ class OptionSpec:
         if self.mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
         d = self.door_slots
-        if isinstance(d, bool) or not isinstance(d, int) or not 1 <= d <= self.room_size:
+        top = self.room_size if self.mode == "door" else d
+        if isinstance(d, bool) or not isinstance(d, int) or not 1 <= d <= top:
             raise ValueError(f"door_slots: expected an int in [1, room_size], got {d!r}")
 
     @classmethod
@@ -150,7 +151,9 @@ def _geometry(spec: OptionSpec):
     _, room, cells, ends = rw._layout(rows, cols, n)
     h, w = room.shape
     rc = rows * cols
-    origin = np.array([[i * (n + 1) - 1, j * (n + 1) - 1] for i in range(rows) for j in range(cols)])
+    origin = np.array(
+        [[i * (n + 1) - 1, j * (n + 1) - 1] for i in range(rows) for j in range(cols)]
+    )
     wall_cells = np.full((rc, 4, n, 2), -1, np.int32)
     seg_of = {}
     for s, (a, b) in enumerate(ends):
@@ -396,9 +399,7 @@ def smdp_plan(
     best = jnp.argmin(q, -1).astype(jnp.int32)
     ok = (q.min(-1) < UNREACHABLE) & ~is_goal
     del side_room
-    return RoomsPlan(
-        actions.astype(jnp.int8), win.exists, jnp.where(ok, best, -1), value, sweeps
-    )
+    return RoomsPlan(actions.astype(jnp.int8), win.exists, jnp.where(ok, best, -1), value, sweeps)
 
 
 def expert_actions(win: RoomWindows, corner_cutting: bool = True) -> jax.Array:
@@ -457,9 +458,9 @@ def _termination(ctx: _Ctx, option, position, t):
 
 def option_names(mode: str, door_slots: int) -> tuple[str, ...]:
     per = door_slots if mode == "door" else 1
-    slots = [
-        f"{d}{i}" if mode == "door" else f"{d}" for d in DIRECTIONS for i in range(per)
-    ] + ["goal"]
+    slots = [f"{d}{i}" if mode == "door" else f"{d}" for d in DIRECTIONS for i in range(per)] + [
+        "goal"
+    ]
     return tuple(f"{s}:{name}" for s in ("nw", "se") for name in slots)
 
 

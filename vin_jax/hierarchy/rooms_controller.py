@@ -166,7 +166,9 @@ def build_windows(config: WindowDataConfig, corner_cutting: bool = True) -> dict
         keys = jax.random.split(jax.random.fold_in(key, 1000), config.four_rooms_maps)
         fmaps = jax.vmap(lambda k: fr.generate(k, fr.FourRoomsConfig(33, 5, corner_cutting)))(keys)
         room = rw._layout(2, 2, 15)[1]
-        sources.append((2, 2, np.asarray(fmaps.obstacles), np.broadcast_to(room, (len(keys), 33, 33))))
+        sources.append(
+            (2, 2, np.asarray(fmaps.obstacles), np.broadcast_to(room, (len(keys), 33, 33)))
+        )
     modes = ("door", "segment") if config.segment_windows else ("door",)
     rng = np.random.default_rng(config.seed)
     for rows, cols, obstacles, room in sources:

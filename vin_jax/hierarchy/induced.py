@@ -210,7 +210,7 @@ def room_windows(obstacles: jax.Array, goal: jax.Array, spec: OptionSpec) -> Roo
     """The induced options of one rooms world (obstacles bool[H, W], goal int32[2])."""
     origin, wall_cells, room, _, _ = _geometry(spec)
     h, w_grid = room.shape
-    w, n, rc = spec.window, spec.room_size, spec.num_rooms
+    w, rc = spec.window, spec.num_rooms
     rr = jnp.arange(h)[:, None]
     cc = jnp.arange(w_grid)[None, :]
     goal_img = (rr == goal[0]) & (cc == goal[1])

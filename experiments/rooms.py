@@ -123,8 +123,8 @@ PRESETS = {
         option_cap=16,
         four_rooms_pairs=4,
         val_pairs=2,
-        eval_rooms=(2, 3),
-        eval_doors=2,
+        eval_rooms=(2,),  # the four-rooms options' shape: one compile serves both
+        eval_doors=3,
         eval_pairs=3,
         flat=("vin20_2ch",),
     ),

@@ -1,0 +1,92 @@
+"""The rooms hierarchy as a planner (vin_jax.hierarchy.rooms_planner): the planner protocol's
+prepare / decide / executor / check_maps on rooms worlds of several sizes, and its errors."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vin_jax.domains import bfs
+from vin_jax.domains import rooms as rw
+from vin_jax.evaluation import engine
+from vin_jax.hierarchy import rooms_controller as rc
+from vin_jax.hierarchy.rooms_planner import RoomsPlanner
+
+N = 3
+
+
+def _maps(rows, cols, n, seed, doors=2):
+    cfg = rw.RoomsConfig(rows, cols, N, doors)
+    keys = jax.random.split(jax.random.key(seed), n)
+    return jax.tree.map(np.asarray, jax.vmap(lambda k: rw.generate(k, cfg))(keys))
+
+
+def _rollout(planner, obstacles, goal, start, budget):
+    """What vin_jax.plan does with a protocol planner: prepare per row, decide, execute."""
+    planner.check_maps(obstacles, goal)
+    maps = planner.prepare(jnp.asarray(obstacles), jnp.asarray(goal), corner_cutting=True)
+
+    def policy(ob, positions, goals):
+        return planner.decide(maps, ob, positions, goals)
+
+    return engine.batched_rollout(
+        policy, jnp.asarray(obstacles), jnp.asarray(start), jnp.asarray(goal),
+        engine.bucket_budget(budget), planner.executor(corner_cutting=True), maps.ctx,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("rows,cols", [(2, 2), (1, 3), (3, 2)])
+def test_expert_planner_is_exact_on_any_size(rows, cols):
+    m = _maps(rows, cols, 6, rows * 10 + cols)
+    planner = RoomsPlanner.expert(room_size=N, door_slots=2)
+    tr = _rollout(planner, m.obstacles, m.goal, m.start, 64)
+    length = [bfs.numpy_bfs(o, g)[tuple(s)] for o, g, s in zip(m.obstacles, m.goal, m.start)]
+    assert np.asarray(tr.reached).all()
+    np.testing.assert_array_equal(np.asarray(tr.steps), length)
+    maps = planner.prepare(jnp.asarray(m.obstacles), jnp.asarray(m.goal))
+    # The value is minus the option-level cost-to-go: minus the BFS distance at the starts.
+    v = np.asarray(maps.value)[np.arange(6), m.start[:, 0], m.start[:, 1]]
+    np.testing.assert_array_equal(v, -np.asarray(length, np.float32))
+    assert maps.actions is None
+
+
+def test_learned_planner_is_a_pytree_and_jits():
+    cfg = rc.sub_config(N, l_h=4)
+    params = rc.init_subcontroller(jax.random.key(0), cfg, N)
+    planner = RoomsPlanner(cfg, params, room_size=N, door_slots=2, metadata={"note": "x"})
+    leaves = jax.tree.leaves(planner)
+    assert len(leaves) == len(jax.tree.leaves(params))
+    m = _maps(2, 2, 2, 3)
+
+    @jax.jit
+    def values(p, ob, g):
+        return p.prepare(ob, g).value
+
+    out = values(planner, jnp.asarray(m.obstacles), jnp.asarray(m.goal))
+    assert out.shape == m.obstacles.shape and out.dtype == jnp.float32
+    again = jax.tree.unflatten(jax.tree.structure(planner), leaves)
+    assert again.metadata == {"note": "x"} and again.sub_config == cfg
+
+
+def test_check_maps_errors():
+    planner = RoomsPlanner.expert(room_size=N, door_slots=2)
+    m = _maps(2, 2, 2, 5)
+    planner.check_maps(m.obstacles, m.goal)
+    with pytest.raises(ValueError, match="obstacles: a 20x20 grid is not a rooms world"):
+        planner.check_maps(np.zeros((1, 20, 20), bool), np.array([[1, 1]]))
+    ob = m.obstacles.copy()
+    ob[0, 1, 1] = True
+    with pytest.raises(ValueError, match="obstacles: row 0 is not a rooms world"):
+        planner.check_maps(ob, m.goal)
+    door = np.argwhere(m.door[0] > 0)[0]
+    with pytest.raises(ValueError, match="goal: row 1 .* is not a room cell"):
+        planner.check_maps(m.obstacles, np.stack([m.goal[0], door]))
+    full = np.asarray(
+        rw.make_map(np.ones((4, N), bool), (1, 1), (5, 5), rw.RoomsConfig(2, 2, N, N)).obstacles
+    )
+    with pytest.raises(ValueError, match="doorways in one wall"):
+        planner.check_maps(full[None], np.array([[1, 1]]))
+    with pytest.raises(ValueError, match="sub_config: give both"):
+        RoomsPlanner(rc.sub_config(N), None)
+    with pytest.raises(ValueError, match="sub_config: expected a rooms sub-controller"):
+        RoomsPlanner(rc.sub_config(N).__class__(k=3), {})

@@ -1,0 +1,160 @@
+"""The induced rooms hierarchy as a planner: ``vin_jax.plan(planner, obstacles, goal, start)`` on
+rooms worlds of any size (:mod:`vin_jax.domains.rooms`; the report's four rooms are 2 x 2).
+
+    planner = vin_jax.pretrained.load("rooms_any")
+    result = vin_jax.plan(planner, obstacles, goal, start)   # bool[B, 16R+1, 16C+1]
+    result.reached, result.steps, result.path, result.decisions
+
+Per (map, goal), :meth:`RoomsPlanner.prepare` finds the options from the map (one per doorway of
+each room and the goal option, :mod:`vin_jax.hierarchy.induced`), runs the one shared
+sub-controller VIN on every (room, option) window (:mod:`vin_jax.hierarchy.rooms_controller`) and
+plans over the learned options' models by value iteration; :meth:`decide` reads the option at
+each row's cell and the engine executes it (:meth:`executor`). A None sub-controller plans with
+the BFS window policies (the exact option-level optimum, :meth:`RoomsPlanner.expert`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.domains import rooms as rw
+from vin_jax.evaluation import engine
+from vin_jax.hierarchy import induced as ind
+from vin_jax.hierarchy import rooms_controller as rc
+from vin_jax.models import vin
+
+
+class _Maps(NamedTuple):
+    """The fallback PlanMaps layout (actions, value, ctx) before vin_jax.planners lands."""
+
+    actions: Any
+    value: Any
+    ctx: Any
+
+
+def _plan_maps_cls():
+    try:
+        from vin_jax.planners.protocol import PlanMaps
+    except ImportError:  # pragma: no cover - before the planner protocol module exists
+        return _Maps
+    return PlanMaps
+
+
+@dataclasses.dataclass(frozen=True)
+class RoomsPlanner:
+    """The rooms hierarchy.
+
+    Attributes:
+      sub_config: the shared sub-controller's VIN config (:func:`rooms_controller.sub_config`),
+        or None with ``sub_params`` None: the BFS window policies.
+      sub_params: its parameters (a pytree leaf field), or None.
+      room_size: n, cells per room side (the report: 15).
+      mode: "door" (one option per doorway) or "segment" (the report's nearest-doorway options).
+      door_slots: doorways per wall with an option of their own (mode "door").
+      option_cap: moves before a running option is stopped.
+      metadata: what is known about it (not compared).
+    """
+
+    sub_config: vin.VINConfig | None
+    sub_params: Any = dataclasses.field(default=None, compare=False, repr=False)
+    room_size: int = rw.ROOM_SIZE
+    mode: str = "door"
+    door_slots: int = 5
+    option_cap: int = 64
+    metadata: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self):
+        if (self.sub_config is None) != (self.sub_params is None):
+            raise ValueError("sub_config: give both sub_config and sub_params, or neither (exact)")
+        if self.sub_config is not None:
+            rc.check_sub_config(self.sub_config)
+        ind.OptionSpec(1, 1, self.room_size, self.mode, self.door_slots)
+        if isinstance(self.option_cap, bool) or not isinstance(self.option_cap, int):
+            raise ValueError(f"option_cap: expected an int >= 1, got {self.option_cap!r}")
+        if self.option_cap < 1:
+            raise ValueError(f"option_cap: expected an int >= 1, got {self.option_cap!r}")
+
+    @classmethod
+    def expert(cls, room_size: int = rw.ROOM_SIZE, mode: str = "door", door_slots: int = 5):
+        """The BFS window policies planned over exactly (no learned part)."""
+        return cls(None, None, room_size, mode, door_slots, metadata={"kind": "expert"})
+
+    def spec(self, shape) -> ind.OptionSpec:
+        """The options' static shape on grids of ``shape`` [..., H, W]."""
+        return ind.OptionSpec.for_shape(
+            shape, self.room_size, mode=self.mode, door_slots=self.door_slots
+        )
+
+    # --- the planner protocol ---------------------------------------------------------------
+
+    def check_maps(self, obstacles: np.ndarray, goal: np.ndarray) -> None:
+        """Host side: every map a rooms world of ``room_size`` rooms with at most
+        ``door_slots`` doorways per wall; every goal a room cell (not a doorway)."""
+        obstacles = np.asarray(obstacles)
+        rw.check_rooms_world(obstacles, self.room_size)
+        spec = self.spec(obstacles.shape)
+        ind.check_door_counts(obstacles.reshape((-1,) + obstacles.shape[-2:]), spec)
+        goal = np.asarray(goal).reshape(-1, 2)
+        room = np.asarray(ind._geometry(spec)[2])
+        off = room[goal[:, 0], goal[:, 1]] == 0
+        if off.any():
+            i = int(np.argmax(off))
+            raise ValueError(
+                f"goal: row {i} {tuple(goal[i].tolist())} is not a room cell; expected a goal "
+                "inside a room (the goal option plans in the goal's room)"
+            )
+
+    def prepare(self, obstacles: jax.Array, goal: jax.Array, *, corner_cutting: bool = True):
+        """PlanMaps of U (map, goal) rows: no action map, the plan's value (minus the
+        option-level cost-to-go, -inf where none) and the executor's context."""
+        spec = self.spec(obstacles.shape)
+
+        def one(ob, g):
+            win = ind.room_windows(ob, g, spec)
+            if self.sub_config is None:
+                actions = ind.expert_actions(win, corner_cutting)
+            else:
+                actions = rc.sub_actions(self.sub_params, self.sub_config, win)
+            plan = ind.smdp_plan(actions, win, g, spec, corner_cutting)
+            return ind.rollout_context(plan, spec)
+
+        ctx = jax.vmap(one)(obstacles, goal)
+        cost = ctx.plan.value
+        value = jnp.where(cost < ind.UNREACHABLE, -cost.astype(jnp.float32), -jnp.inf)
+        return _plan_maps_cls()(None, value, ctx)
+
+    def decide(self, maps, obstacles, positions, goals) -> jax.Array:
+        """int32[B]: the plan's option at each row's cell."""
+        return ind.plan_choice(maps.ctx.plan, positions)
+
+    def executor(self, *, corner_cutting: bool = True) -> engine.Executor:
+        return ind.rooms_executor(self.mode, self.door_slots, self.option_cap, corner_cutting)
+
+
+try:  # the planner protocol (vin_jax.planners) registers the parameters as pytree leaves
+    from vin_jax.planners.protocol import register_planner
+
+    register_planner(RoomsPlanner, data_fields=("sub_params",))
+except ImportError:  # pragma: no cover - before the planner protocol module exists
+    _STATIC = ("sub_config", "room_size", "mode", "door_slots", "option_cap")
+
+    def _flatten(p: RoomsPlanner):
+        meta = tuple(getattr(p, f) for f in _STATIC)
+        return (p.sub_params,), (meta, json.dumps(p.metadata, sort_keys=True, default=str))
+
+    def _unflatten(aux, children):
+        meta, md = aux
+        out = object.__new__(RoomsPlanner)
+        for f, v in zip(_STATIC, meta, strict=True):
+            object.__setattr__(out, f, v)
+        object.__setattr__(out, "sub_params", children[0])
+        object.__setattr__(out, "metadata", json.loads(md))
+        return out
+
+    jax.tree_util.register_pytree_node(RoomsPlanner, _flatten, _unflatten)

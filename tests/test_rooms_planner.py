@@ -40,7 +40,9 @@ def test_expert_planner_is_exact_on_any_size(rows, cols):
     m = _maps(rows, cols, 6, rows * 10 + cols)
     planner = RoomsPlanner.expert(room_size=N, door_slots=2)
     tr = _rollout(planner, m.obstacles, m.goal, m.start, 64)
-    length = [bfs.numpy_bfs(o, g)[tuple(s)] for o, g, s in zip(m.obstacles, m.goal, m.start)]
+    length = [
+        bfs.numpy_bfs(o, g)[tuple(s)] for o, g, s in zip(m.obstacles, m.goal, m.start, strict=True)
+    ]
     assert np.asarray(tr.reached).all()
     np.testing.assert_array_equal(np.asarray(tr.steps), length)
     maps = planner.prepare(jnp.asarray(m.obstacles), jnp.asarray(m.goal))

@@ -16,8 +16,7 @@ the BFS window policies (the exact option-level optimum, :meth:`RoomsPlanner.exp
 from __future__ import annotations
 
 import dataclasses
-import json
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -28,22 +27,7 @@ from vin_jax.evaluation import engine
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
 from vin_jax.models import vin
-
-
-class _Maps(NamedTuple):
-    """The fallback PlanMaps layout (actions, value, ctx) before vin_jax.planners lands."""
-
-    actions: Any
-    value: Any
-    ctx: Any
-
-
-def _plan_maps_cls():
-    try:
-        from vin_jax.planners.protocol import PlanMaps
-    except ImportError:  # pragma: no cover - before the planner protocol module exists
-        return _Maps
-    return PlanMaps
+from vin_jax.planners.protocol import PlanMaps, register_planner
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,7 +111,7 @@ class RoomsPlanner:
         ctx = jax.vmap(one)(obstacles, goal)
         cost = ctx.plan.value
         value = jnp.where(cost < ind.UNREACHABLE, -cost.astype(jnp.float32), -jnp.inf)
-        return _plan_maps_cls()(None, value, ctx)
+        return PlanMaps(None, value, ctx)
 
     def decide(self, maps, obstacles, positions, goals) -> jax.Array:
         """int32[B]: the plan's option at each row's cell."""
@@ -136,25 +120,10 @@ class RoomsPlanner:
     def executor(self, *, corner_cutting: bool = True) -> engine.Executor:
         return ind.rooms_executor(self.mode, self.door_slots, self.option_cap, corner_cutting)
 
+    def min_budget(self, obstacles, goal, start, corner_cutting: bool) -> None:
+        """None: the default budget is twice the BFS length (an option path of the door
+        options is never longer than the shortest path)."""
+        return None
 
-try:  # the planner protocol (vin_jax.planners) registers the parameters as pytree leaves
-    from vin_jax.planners.protocol import register_planner
 
-    register_planner(RoomsPlanner, data_fields=("sub_params",))
-except ImportError:  # pragma: no cover - before the planner protocol module exists
-    _STATIC = ("sub_config", "room_size", "mode", "door_slots", "option_cap")
-
-    def _flatten(p: RoomsPlanner):
-        meta = tuple(getattr(p, f) for f in _STATIC)
-        return (p.sub_params,), (meta, json.dumps(p.metadata, sort_keys=True, default=str))
-
-    def _unflatten(aux, children):
-        meta, md = aux
-        out = object.__new__(RoomsPlanner)
-        for f, v in zip(_STATIC, meta, strict=True):
-            object.__setattr__(out, f, v)
-        object.__setattr__(out, "sub_params", children[0])
-        object.__setattr__(out, "metadata", json.loads(md))
-        return out
-
-    jax.tree_util.register_pytree_node(RoomsPlanner, _flatten, _unflatten)
+register_planner(RoomsPlanner, data_fields=("sub_params",))

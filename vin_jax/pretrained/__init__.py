@@ -32,13 +32,16 @@ import numpy as np
 
 from vin_jax import models
 from vin_jax.hierarchy import controllers as hier
+from vin_jax.hierarchy import rooms_controller
 from vin_jax.hierarchy.planner import HierarchyPlanner
+from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.integrity import atomic_open, write_json_atomic
 from vin_jax.planners.flat import Planner
 
 FOLDER = Path(__file__).resolve().parent
 FORMAT = 1
 HIERARCHY = "hierarchy"  # the json's "kind" of a HierarchyPlanner (absent: a Planner)
+ROOMS = "rooms"  # the json's "kind" of a RoomsPlanner (vin_jax.hierarchy.rooms_planner)
 LEVELS = ("sub", "meta")  # the hierarchy's parameter trees, each under "LEVEL/" in the npz
 
 
@@ -86,6 +89,20 @@ def save(
             "sub_model": cfg(planner.sub_config),
             "meta_model": cfg(planner.meta_config),
             "size": size,
+            "option_cap": planner.option_cap,
+        }
+    elif isinstance(planner, RoomsPlanner):
+        w = planner.room_size + 4
+        grid_shape = (w, w)  # the sub-controller's window; it plans rooms worlds of any size
+        arrays = _flat(planner.sub_params, "sub/")
+        head = {
+            "kind": ROOMS,
+            "sub_model": None
+            if planner.sub_config is None
+            else models.config_to_dict(planner.sub_config),
+            "room_size": planner.room_size,
+            "mode": planner.mode,
+            "door_slots": planner.door_slots,
             "option_cap": planner.option_cap,
         }
     elif isinstance(planner, Planner):
@@ -150,8 +167,12 @@ def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
         arrays = {k: z[k] for k in z.files}
     metadata = {**spec["metadata"], "grid_shape": tuple(spec["grid_shape"])}
     kind = spec.get("kind", "planner")
-    if kind not in ("planner", HIERARCHY):
-        raise ValueError(f"{spec_path}: kind {kind!r}; this code reads 'planner' and {HIERARCHY!r}")
+    if kind not in ("planner", HIERARCHY, ROOMS):
+        raise ValueError(
+            f"{spec_path}: kind {kind!r}; this code reads 'planner', {HIERARCHY!r} and {ROOMS!r}"
+        )
+    if kind == ROOMS:
+        return _load_rooms(spec, arrays, metadata, npz, spec_path)
     if kind == HIERARCHY:
         return _load_hierarchy(spec, arrays, metadata, npz, spec_path)
     config = models.config_from_dict(spec["model"])
@@ -190,4 +211,20 @@ def _load_hierarchy(spec: dict, arrays: dict, metadata: dict, npz, spec_path) ->
     )
 
 
-__all__ = ["FOLDER", "HIERARCHY", "LEVELS", "load", "names", "save"]
+def _load_rooms(spec: dict, arrays: dict, metadata: dict, npz, spec_path) -> RoomsPlanner:
+    """A RoomsPlanner from its json ``spec`` and its npz ``arrays`` (``sub/``)."""
+    n = int(spec["room_size"])
+    config, params = None, None
+    if spec["sub_model"] is not None:
+        config = models.config_from_dict(spec["sub_model"])
+        template = jax.eval_shape(
+            lambda: rooms_controller.init_subcontroller(jax.random.key(0), config, n)
+        )
+        params = _unflatten(template, arrays, "sub/", npz, spec_path)
+    return RoomsPlanner(
+        config, params, n, spec["mode"], int(spec["door_slots"]), int(spec["option_cap"]),
+        metadata,
+    )  # fmt: skip
+
+
+__all__ = ["FOLDER", "HIERARCHY", "LEVELS", "ROOMS", "load", "names", "save"]

@@ -1,0 +1,25 @@
+"""experiments.rooms: the whole run() on the tiny preset (3x3-cell rooms), its files and figures."""
+
+import json
+
+import numpy as np
+
+from experiments import rooms as exp_rooms
+
+
+def test_tiny_run_end_to_end(tmp_path):
+    exp = exp_rooms.PRESETS["tiny"]
+    res = exp_rooms.run(exp, tmp_path, command="test")
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["windows"] == res["windows"] > 0
+    for key in ("four_rooms_validation", "four_rooms_test", "rooms_test"):
+        assert key in saved
+    expert = saved["four_rooms_test"]["expert_door_options"]
+    # The exact window policies with one option per doorway: every pair, shortest.
+    assert expert["reached"] == 1.0 and expert["length_ratio"] == 1.0
+    row = saved["rooms_test"]["2x2"]
+    assert 0.0 <= row["hierarchy"]["reached"] <= 1.0 and row["flat"][0]["planner"] == "vin20_2ch"
+    assert np.isfinite(row["hierarchy"]["seconds_per_pair"])
+    assert (tmp_path / "plan_2x2.png").stat().st_size > 1000
+    assert "Four rooms" in (tmp_path / "summary.md").read_text()
+    assert (tmp_path / "sub" / "config.json").is_file()

@@ -32,8 +32,11 @@ def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Pa
     heldout = {
         "four_rooms": results.get("four_rooms_test", {}).get("learned_door_options"),
         "rooms": {k: v["hierarchy"] for k, v in results.get("rooms_test", {}).items()},
+        "seed": exp["seed"] + 2,  # the test pairs' seed (experiments.rooms._rooms_pairs)
     }
     metadata = {
+        "trained_by": results["command"],
+        "train_data": sub.config.get("windows_config"),
         "command": results["command"],
         "date": results["date"],
         "machine": results["machine"],

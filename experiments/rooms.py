@@ -288,7 +288,8 @@ def run(exp: RoomsExperiment, out_dir: Path, resume: bool = False, command: str 
         row["flat"] = [_flat_row(name, ob, st, go) for name in exp.flat]
         results["rooms_test"][f"{r}x{r}"] = row
         log.info("%dx%d rooms: %s", r, r, row)
-        largest = (ob[0], st[0], go[0])
+        far = int(np.argmax(np.abs(st - go).max(-1)))  # the pair farthest apart (Chebyshev)
+        largest = (ob[far], st[far], go[far])
     if exp.pictures and largest is not None:
         _picture(
             params,

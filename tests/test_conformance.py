@@ -10,6 +10,7 @@ import pytest
 import vin_jax
 from vin_jax import models, pretrained, testing
 from vin_jax.domains import four_rooms, gridworld
+from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.models import cnn, mvprop, reactive_cnn, vin
 from vin_jax.options.grid_options import GRID_OPTIONS
 
@@ -51,7 +52,11 @@ def _four_rooms_rows(size, n=8):
 @pytest.mark.parametrize("name", pretrained.names())
 def test_every_shipped_planner_conforms_and_plans_optimally(name):
     planner = pretrained.load(name)
-    if isinstance(planner, vin_jax.HierarchyPlanner):
+    if isinstance(planner, RoomsPlanner):  # rooms worlds: the report's four rooms are 2x2
+        rows = _four_rooms_rows(2 * planner.room_size + 3)
+        r = testing.check_planner(planner, rows)
+        assert r.reached.mean() >= 0.75
+    elif isinstance(planner, vin_jax.HierarchyPlanner):
         rows = _four_rooms_rows(planner.size)
         r = testing.check_planner(planner, rows)
         assert r.reached.mean() >= 0.75

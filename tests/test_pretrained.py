@@ -1,6 +1,7 @@
 """Shipped planners: the file format round-trips, damage is refused, and every shipped planner
 meets its stated held-out figure on fresh pairs it was not measured on."""
 
+import dataclasses
 import json
 
 import jax
@@ -9,7 +10,9 @@ import pytest
 
 import vin_jax
 from experiments import export_hierarchy, export_pretrained
+from experiments import rooms as exp_rooms
 from vin_jax import pretrained
+from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.models import vin
 
 
@@ -59,6 +62,15 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
     for key in ("trained_by", "date", "heldout", "train_data"):
         assert key in meta, key
     heldout = meta["heldout"]
+    if isinstance(planner, RoomsPlanner):  # the rooms hierarchy: fresh 2x2-room worlds
+        exp = dataclasses.replace(exp_rooms.PRESETS["quick"], room_size=planner.room_size)
+        ob, st, go = exp_rooms._rooms_pairs(exp, 2, 100, heldout["seed"] + 1)
+        res = vin_jax.plan(planner, ob, go, st)
+        stated = heldout["rooms"]["2x2"]
+        assert res.reached.mean() >= stated["reached"] - 0.015, (name, res.reached.mean())
+        ratio = (res.steps[res.reached] / res.length[res.reached]).mean()
+        assert ratio <= stated["length_ratio"] + 0.01, (name, ratio, stated)
+        return
     if isinstance(planner, vin_jax.HierarchyPlanner):  # the four-rooms hierarchy
         rows = export_hierarchy.heldout_pairs(meta["train_data"], 300, heldout["seed"] + 1)
         figure = export_hierarchy.measure(planner, *rows)

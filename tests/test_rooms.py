@@ -149,8 +149,9 @@ def test_check_rooms_world_accepts_and_refuses(small):
     sealed = small.obstacles[:1].copy()
     sealed[0, :, 4] = True  # close every door of the first vertical wall line
     sealed[0, 4, :] = True
+    rooms.check_rooms_world(sealed, SMALL.room_size)  # a sealed room is still a rooms world
     with pytest.raises(ValueError, match="not a connected rooms world"):
-        rooms.check_rooms_world(sealed, SMALL.room_size)
+        rooms.check_rooms_world(sealed, SMALL.room_size, connected=True)
     with pytest.raises(ValueError, match="expected bool"):
         rooms.check_rooms_world(small.obstacles.astype(int), SMALL.room_size)
 

@@ -303,10 +303,16 @@ def parse(obstacles: jax.Array, config: RoomsConfig) -> tuple[jax.Array, jax.Arr
     return room, door, num
 
 
-def check_rooms_world(obstacles: np.ndarray, room_size: int = ROOM_SIZE, name: str = "obstacles"):
+def check_rooms_world(
+    obstacles: np.ndarray,
+    room_size: int = ROOM_SIZE,
+    name: str = "obstacles",
+    connected: bool = False,
+):
     """Host-side: raise ValueError unless every map of ``obstacles`` (bool[B, H, W] or [H, W]) is
-    a rooms world (the layout's walls, doors only on segment cells, rooms obstacle-free, every
-    room reachable from every other). Returns its RoomsConfig."""
+    a rooms world (the layout's walls, doors only on segment cells, rooms obstacle-free; with
+    ``connected``, also every room reachable from every other, as :func:`generate` makes them;
+    the report's four rooms may seal a room off). Returns its RoomsConfig."""
     obstacles = np.asarray(obstacles)
     if obstacles.dtype != np.bool_ or obstacles.ndim not in (2, 3):
         raise ValueError(f"{name}: expected bool[B, H, W], got {obstacles.dtype}{obstacles.shape}")
@@ -325,6 +331,8 @@ def check_rooms_world(obstacles: np.ndarray, room_size: int = ROOM_SIZE, name: s
             f"obstacle-free {room_size}x{room_size} rooms inside one-cell walls, doors only on "
             "the walls between two rooms"
         )
+    if not connected:
+        return config
     # Connected: BFS from one room cell reaches every room.
     corner = np.array([1, 1], np.int32)
     for i, obs in enumerate(obstacles):

@@ -6,8 +6,10 @@ training horizon).
     python -m experiments.beyond_horizon --preset paper         # 32x32 training, tests to 100x100
     python -m experiments.beyond_horizon --preset tiny          # seconds: every step on 8x8 maps
     python -m experiments.beyond_horizon --planners mvprop --epochs 3 --test-sizes 32 64 100
+    python -m experiments.beyond_horizon --preset gated         # the gated planner (issue 28)
 
-Each planner (``mvprop``: :mod:`vin_jax.models.mvprop`, run to its fixed point; ``vin``: the
+Each planner (``mvprop``: :mod:`vin_jax.models.mvprop`, run to its fixed point; ``gated``:
+:mod:`vin_jax.models.gated_prop`, the same with a learned gate that closes walls exactly; ``vin``: the
 report's VIN with K by the paper's rule at each map size) imitates the BFS expert on a mix of
 random-obstacle maps and the map families (mazes, bug traps, forests, walls with gaps) at
 ``train_size``; the learning curves are measured on a validation split of the same sources. Each
@@ -38,12 +40,12 @@ from vin_jax.data import datasets
 from vin_jax.data import families as family_data
 from vin_jax.domains import families, gridworld
 from vin_jax.evaluation import horizon
-from vin_jax.models import mvprop, vin
+from vin_jax.models import gated_prop, mvprop, vin
 from vin_jax.training import config as training_config
 
 log = logging.getLogger(__name__)
 
-PLANNERS = ("mvprop", "vin")
+PLANNERS = ("mvprop", "gated", "vin")
 SOURCES = ("random", "mixture")
 FAMILY_NAMES = ("maze", "bug_trap", "forest", "walls")
 LENGTH_BINS = (1, 16, 40, 100)
@@ -73,7 +75,7 @@ class BeyondHorizonExperiment:
     batch_size: int = 64  # pairs per step
     learning_rate: float = 1e-2  # peak learning rate (Adam, cosine decay)
     loss: str = "optimal_set"  # "label" or "optimal_set"
-    mvprop_l_h: int = 16  # hidden channels of the max-propagation planner's cost network
+    mvprop_l_h: int = 16  # hidden channels of the max-propagation planners' cost network
     vin_l_h: int = 150  # the VIN's hidden channels
     vin_learning_rate: float = 3e-3  # the VIN's peak learning rate (its paper setting)
     seed: int = 0  # the only source of randomness
@@ -122,6 +124,11 @@ PRESETS = {
         eval_pairs=100,
     ),
     "paper": BeyondHorizonExperiment(),
+    # Issue 28: the gated planner on the paper preset's data (its long-path tests:
+    # experiments.long_horizon).
+    "gated": BeyondHorizonExperiment(
+        planners=("gated",), pretrained=(), test_sizes=(20, 32, 64), epochs=4
+    ),
     # Seconds: every step of run() on 8x8 training maps.
     "tiny": BeyondHorizonExperiment(
         train_size=8,
@@ -205,6 +212,8 @@ def model_config(exp: BeyondHorizonExperiment, planner: str):
     """The planner's model config (the VIN's K: the paper's rule at each map size)."""
     if planner == "mvprop":
         return mvprop.MVPropConfig(l_h=exp.mvprop_l_h)
+    if planner == "gated":
+        return gated_prop.GatedPropConfig(l_h=exp.mvprop_l_h)
     return vin.VINConfig(k=None, l_h=exp.vin_l_h, l_q=8, include_agent=False)
 
 
@@ -252,7 +261,7 @@ def run(
     }
     for name in exp.planners:
         cfg = model_config(exp, name)
-        lr = exp.learning_rate if name == "mvprop" else exp.vin_learning_rate
+        lr = exp.vin_learning_rate if name == "vin" else exp.learning_rate
         tc = training.TrainConfig(
             learning_rate=lr, batch_size=exp.batch_size, epochs=exp.epochs, loss=exp.loss,
             seed=exp.seed, eval_pairs=exp.eval_pairs,

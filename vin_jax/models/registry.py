@@ -16,13 +16,14 @@ from typing import Any, TypeAlias
 
 import jax
 
-from vin_jax.models import cnn, mvprop, reactive_cnn, vin
+from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.models.cnn import CNNConfig, CNNOutput
+from vin_jax.models.gated_prop import GatedPropConfig
 from vin_jax.models.mvprop import MVPropConfig
 from vin_jax.models.reactive_cnn import ReactiveCNNConfig, ReactiveCNNOutput
 from vin_jax.models.vin import VINConfig, VINOutput
 
-ModelConfig: TypeAlias = VINConfig | CNNConfig | ReactiveCNNConfig | MVPropConfig
+ModelConfig: TypeAlias = VINConfig | CNNConfig | ReactiveCNNConfig | MVPropConfig | GatedPropConfig
 ModelOutput: TypeAlias = VINOutput | CNNOutput | ReactiveCNNOutput
 Params: TypeAlias = dict[str, Any]
 
@@ -32,6 +33,7 @@ MODELS: dict[str, tuple[type, ModuleType]] = {
     "CNNConfig": (CNNConfig, cnn),
     "ReactiveCNNConfig": (ReactiveCNNConfig, reactive_cnn),
     "MVPropConfig": (MVPropConfig, mvprop),
+    "GatedPropConfig": (GatedPropConfig, gated_prop),
 }
 
 
@@ -44,8 +46,8 @@ def _module(config: ModelConfig) -> ModuleType:
 
 def is_vin(config: ModelConfig) -> bool:
     """Whether ``config`` is a VIN-like planner's (a Q image at every cell, read out at the agent's
-    cell: the VIN and the max-propagation planner)."""
-    return isinstance(config, (VINConfig, MVPropConfig))
+    cell: the VIN and the max-propagation planners)."""
+    return isinstance(config, (VINConfig, MVPropConfig, GatedPropConfig))
 
 
 def init(key: jax.Array, config: ModelConfig, grid_shape: tuple[int, int]) -> Params:

@@ -1,0 +1,334 @@
+"""A gated max-propagation planner: learned costs, and a learned gate that can close a cell exactly.
+
+:mod:`vin_jax.models.mvprop` learns one cost per cell, so a wall is only ever *expensive*: once a
+corridor's summed cost exceeds one wall cell's, its fixed point routes the value through the wall
+and the plan walks into it (on mazes with paths of hundreds of moves). Here the cost network has
+a second head, a propagation gate as in MVProp (Nardelli et al., ICLR 2019), whose nonlinearity
+reaches exactly zero:
+
+    g(s) = relu(tanh(z(s)))            in [0, 1): closed where z(s) <= 0
+    c(s) = softplus(y(s)) + min_cost    the free-cell cost
+    cost(s) = c(s) / g(s)  (open),  +inf  (closed, g(s) = 0)
+
+so a learned wall costs *infinitely* more than any corridor and no path length makes it cheaper.
+Propagated in log space to the fixed point, as in mvprop (``u`` = minus the cheapest path cost to
+the goal, ``-BIG`` where the goal is unreachable through open cells):
+
+    u_{t+1}(s) = max(u_0(s), -cost(s) + max_{a in 8 moves} u_t(s + a))
+
+and the policy reads the 8 neighbour values, ``logits_a(s) = beta * max((u(s + a) - max_b u(s +
+b)) / cost(s), -ADVANTAGE_FLOOR)``: the greedy move is the best neighbour's, as for mvprop; the
+advantages are in units of the cell's own cost, so scaling every cost (closing every gate a
+little) does not sharpen the policy and training has no reason to close free cells (without
+it, it does: the gate becomes a temperature and closes everything); a closed or off-grid
+neighbour scores the floor, below every open neighbour that reaches the goal, so a greedy move
+never enters a cell the gate closed while one does. Impassability is learned from the input (the gate is
+a function of the goal and obstacle channels through the 3x3 conv), not copied from it; the
+gradient reaches the gate through ``c / g`` on every open cell (``d cost / dz = -c (1 - g^2) /
+g^2``, growing as the gate closes), and is exactly zero on a closed one. The gradient through the
+fixed point is exact (mvprop's custom VJP, down the greedy chains).
+
+Two variants, for ablations (static config, the same parameters):
+
+* ``gate="mask"``: the gate copied from the obstacle channel (a hard mask baseline): every free
+  cell open, ``cost = c``.
+* ``costs="constant"``: every open cell costs 1 (the learned free-cell costs replaced by a
+  constant). With the mask gate the fixed point is then minus the BFS distance exactly, and the
+  greedy plan a shortest path.
+
+Speed (issue 28): the fixed point needs about as many iterations as the longest path. One
+iteration here is a separable 3x3 max filter (4 shifted maxima, not mvprop's 8-way stack) and
+``check_every`` iterations run between convergence tests; the loop stops at the fixed point
+(``max_iterations`` caps it). Moves follow the corner-cutting rule: train and plan with
+``corner_cutting=True``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.domains.moves import NUM_MOVES
+from vin_jax.models import mvprop
+from vin_jax.models.common import check_inputs, conv3x3, conv_init
+from vin_jax.models.mvprop import BIG, neighbour_values
+from vin_jax.models.vin import VINOutput
+
+COST_GAIN = mvprop.COST_GAIN
+GATE_GAIN = 3.0  # the gate head's output gain (larger: walls close sooner, free cells too)
+# The policy's logits are beta * (q - max q) / cost(s), floored at -beta * ADVANTAGE_FLOOR: a
+# closed neighbour (q = -BIG) scores the floor, so a training loss stays bounded (and beta's
+# gradient finite) where an optimal neighbour is closed; the argmax is unchanged (the best
+# scores 0).
+ADVANTAGE_FLOOR = 30.0
+GATES = ("learned", "mask")
+COSTS = ("learned", "constant")
+SCHEDULE_NAMES = ("jacobi", "sweep")
+
+
+@dataclasses.dataclass(frozen=True)
+class GatedPropConfig:
+    """Static configuration of the gated max-propagation planner.
+
+    Attributes:
+      l_h: hidden channels of the cost network.
+      gate: "learned" (the gate head, exactly 0 where it closes a cell) or "mask" (the obstacle
+        channel copied: a hard-mask baseline).
+      costs: "learned" (``c / g``) or "constant" (1 on every open cell: the ablation).
+      max_iterations: cap on the propagation's iterations (None: H * W, enough for any map).
+      check_every: iterations between two convergence tests.
+      schedule: "jacobi" (one 8-move step an iteration) or "sweep" (the step, then directional
+        max-plus scans along every row and column); the same fixed point, different speed.
+      min_cost: the least free-cell cost (> 0, so the propagation converges).
+    """
+
+    l_h: int = 16
+    gate: str = "learned"
+    costs: str = "learned"
+    max_iterations: int | None = None
+    check_every: int = 8
+    schedule: str = "jacobi"
+    min_cost: float = 1e-2
+
+    def __post_init__(self):
+        for name in ("l_h", "check_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
+        m = self.max_iterations
+        if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 1):
+            raise ValueError(f"max_iterations: expected None or an int >= 1, got {m!r}")
+        if self.gate not in GATES:
+            raise ValueError(f"gate: expected one of {GATES}, got {self.gate!r}")
+        if self.schedule not in SCHEDULE_NAMES:
+            raise ValueError(f"schedule: expected one of {SCHEDULE_NAMES}, got {self.schedule!r}")
+        if self.costs not in COSTS:
+            raise ValueError(f"costs: expected one of {COSTS}, got {self.costs!r}")
+        if not (
+            isinstance(self.min_cost, (int, float))
+            and not isinstance(self.min_cost, bool)
+            and self.min_cost > 0
+        ):
+            raise ValueError(f"min_cost: expected a number > 0, got {self.min_cost!r}")
+
+    @property
+    def num_actions(self) -> int:
+        return NUM_MOVES
+
+    @property
+    def include_agent(self) -> bool:
+        return False
+
+    @property
+    def in_channels(self) -> int:
+        return 2
+
+    @property
+    def effective_kernel(self) -> int:
+        return 3
+
+    def resolved_k(self, height: int, width: int) -> int:
+        """The iteration cap on an H x W map (the propagation stops at its fixed point)."""
+        return self.max_iterations or height * width
+
+
+def _max3(u: jax.Array, axis: int) -> jax.Array:
+    """The max of ``u`` and its two neighbours along ``axis`` (-BIG off the grid)."""
+    n = u.shape[axis]
+    pad = [(0, 0)] * u.ndim
+    pad[axis] = (1, 1)
+    p = jnp.pad(u, pad, constant_values=-BIG)
+    take = lambda lo: jax.lax.slice_in_dim(p, lo, lo + n, axis=axis)  # noqa: E731
+    return jnp.maximum(jnp.maximum(take(0), take(1)), take(2))
+
+
+def step(u0: jax.Array, cost: jax.Array, u: jax.Array) -> jax.Array:
+    """One iteration: ``max(u0, maxfilter3x3(u) - cost)`` on [B, H, W].
+
+    The 3x3 window holds the cell itself, which never binds (``u(s) - cost(s) < u(s)``): the
+    fixed point is mvprop's 8-move one. A closed cell (``cost >= BIG``) keeps ``u0 = -BIG``."""
+    return jnp.maximum(u0, _max3(_max3(u, -1), -2) - cost)
+
+
+def _combine(e1, e2):
+    """Compose two max-plus maps ``x -> max(a, x + b)``: ``e1`` first, then ``e2``."""
+    a1, b1 = e1
+    a2, b2 = e2
+    return jnp.maximum(a2, a1 + b2), b1 + b2
+
+
+def sweep(u0: jax.Array, cost: jax.Array, u: jax.Array) -> jax.Array:
+    """:func:`step`, then four directional sweeps (east, west, south, north): along each row or
+    column ``x_j = max(u_j, x_{j-1} - cost_j)`` by ``lax.associative_scan`` over the max-plus
+    semiring, so a value runs down a whole straight corridor in one iteration. Same fixed point
+    as :func:`step` (each sweep follows legal straight moves and pays each cell entered)."""
+    u = step(u0, cost, u)
+    b = -cost
+    for axis in (-1, -2):
+        for reverse in (False, True):
+            u = jax.lax.associative_scan(_combine, (u, b), reverse=reverse, axis=u.ndim + axis)[0]
+    return u
+
+
+SCHEDULES = {"jacobi": step, "sweep": sweep}
+
+
+def fixed_point(
+    u0: jax.Array,
+    cost: jax.Array,
+    max_iterations: int,
+    check_every: int = 8,
+    schedule: str = "jacobi",
+) -> tuple[jax.Array, jax.Array]:
+    """(u* float32[B, H, W], iterations int32): ``schedule``'s iteration (:func:`step` or
+    :func:`sweep`) from ``u0`` to its fixed point, tested every ``check_every`` iterations (so
+    the count is a multiple of it, or the cap)."""
+    step = SCHEDULES[schedule]
+
+    def cond(carry):
+        u, prev, t = carry
+        return (t < max_iterations) & jnp.any(u != prev)
+
+    def body(carry):
+        u, _, t = carry
+        k = jnp.minimum(check_every, max_iterations - t)
+        v = jax.lax.fori_loop(0, k - 1, lambda _, x: step(u0, cost, x), u)
+        return step(u0, cost, v), v, t + k
+
+    u1 = step(u0, cost, u0)
+    u, _, t = jax.lax.while_loop(cond, body, (u1, u0, jnp.int32(1)))
+    return u, t
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3, 4))
+def propagate(
+    u0: jax.Array,
+    cost: jax.Array,
+    max_iterations: int,
+    check_every: int = 8,
+    schedule: str = "jacobi",
+) -> jax.Array:
+    """float32[B, H, W]: the fixed point of ``u <- max(u0, -cost + max over 8 moves of u)``.
+
+    ``u0``: 0 at the goal, -BIG elsewhere; ``cost`` float32[B, H, W] > 0, ``BIG`` on a closed
+    cell. Differentiable in ``cost`` exactly (mvprop's VJP down the greedy chains), not in u0."""
+    return fixed_point(u0, cost, max_iterations, check_every, schedule)[0]
+
+
+def _propagate_fwd(u0, cost, max_iterations, check_every, schedule):
+    u = fixed_point(u0, cost, max_iterations, check_every, schedule)[0]
+    q = neighbour_values(u)
+    has_parent = jnp.max(q, axis=-1) - cost > u0
+    parent = jnp.where(has_parent, jnp.argmax(q, axis=-1), -1)
+    return u, (parent, jnp.zeros_like(u0))
+
+
+def _propagate_bwd(max_iterations, check_every, schedule, res, g):
+    return mvprop._propagate_bwd(max_iterations, res, g)
+
+
+propagate.defvjp(_propagate_fwd, _propagate_bwd)
+
+
+def init(key: jax.Array, config: GatedPropConfig, obs_shape: tuple[int, int, int]) -> dict:
+    """Parameters for observations of shape ``obs_shape`` = (H, W, 2) (goal, obstacles)."""
+    h, w, c = obs_shape
+    check_inputs(config, jnp.zeros((1, h, w, c), jnp.float32), jnp.zeros((1, 2), jnp.int32))
+    k1, k2, k3 = jax.random.split(key, 3)
+    return {
+        "h": {"kernel": conv_init(k1, (3, 3, c, config.l_h)), "bias": jnp.zeros(config.l_h)},
+        "cost": {
+            "kernel": conv_init(k2, (1, 1, config.l_h, 1)) * (0.1 / COST_GAIN),
+            "bias": jnp.full((1,), 0.5413, jnp.float32),  # softplus(0.5413) = 1
+        },
+        "gate": {
+            "kernel": conv_init(k3, (1, 1, config.l_h, 1)) * (0.1 / GATE_GAIN),
+            "bias": jnp.full((1,), 1.5, jnp.float32),  # tanh(1.5) = 0.91: every cell open
+        },
+        "beta": jnp.zeros((), jnp.float32) + 0.5413,
+    }
+
+
+def _heads(params: dict, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(y, z) float32[B, H, W]: the cost and gate heads' pre-activations."""
+    hid = jax.nn.relu(conv3x3(obs, params["h"]["kernel"]) + params["h"]["bias"])
+    y = COST_GAIN * jnp.einsum("bhwc,c->bhw", hid, params["cost"]["kernel"][0, 0, :, 0])
+    z = GATE_GAIN * jnp.einsum("bhwc,c->bhw", hid, params["gate"]["kernel"][0, 0, :, 0])
+    return y + params["cost"]["bias"][0], z + params["gate"]["bias"][0]
+
+
+def gate_image(params: dict, obs: jax.Array, config: GatedPropConfig) -> jax.Array:
+    """float32[B, H, W] in [0, 1]: the propagation gate (0: the cell is closed)."""
+    if config.gate == "mask":
+        return 1.0 - (obs[..., 1] > 0).astype(jnp.float32)
+    return jax.nn.relu(jnp.tanh(_heads(params, obs)[1]))
+
+
+def cost_image(params: dict, obs: jax.Array, config: GatedPropConfig) -> jax.Array:
+    """float32[B, H, W]: the cost of entering each cell, ``BIG`` where the gate closes it."""
+    y, z = _heads(params, obs)
+    g = gate_image(params, obs, config)
+    open_ = g > 0
+    if config.costs == "constant":
+        c = jnp.ones_like(y)
+    else:
+        c = jax.nn.softplus(y) + config.min_cost
+        if config.gate == "learned":
+            c = c / jnp.where(open_, g, 1.0)
+    return jnp.where(open_, jnp.minimum(c, BIG), BIG)
+
+
+def _initial_values(obs: jax.Array) -> jax.Array:
+    return jnp.where(obs[..., 0] > 0, 0.0, -BIG)
+
+
+def apply(params: dict, obs: jax.Array, position: jax.Array, config: GatedPropConfig) -> VINOutput:
+    """Plan on float32[B, H, W, 2] observations (goal, obstacles) for agents at int32[B, 2].
+
+    Returns a :class:`~vin_jax.models.vin.VINOutput`: ``value`` = u* (minus the learned path
+    cost to the goal, -BIG where unreachable), ``q`` = the 8 neighbour values,
+    ``policy_logits`` = beta * max((q - max q) / cost, -ADVANTAGE_FLOOR) at every cell, ``logits`` at
+    the agent's cell, ``reward`` = minus the cost image (-BIG on closed cells)."""
+    check_inputs(config, obs, position)
+    b, h, w, _ = obs.shape
+    cost = cost_image(params, obs, config)
+    u = propagate(
+        _initial_values(obs), cost, config.resolved_k(h, w), config.check_every, config.schedule
+    )
+    q = neighbour_values(u)
+    best = jax.lax.stop_gradient(jnp.max(q, axis=-1, keepdims=True))
+    # In units of the cell's own cost: scaling every cost (or closing every gate a little) no
+    # longer sharpens the policy, so training cannot use the gate as a temperature.
+    advantage = (q - best) / cost[..., None]
+    policy = jax.nn.softplus(params["beta"]) * jnp.maximum(advantage, -ADVANTAGE_FLOOR)
+    r = jnp.clip(position[:, 0], 0, h - 1)
+    c = jnp.clip(position[:, 1], 0, w - 1)
+    logits = policy[jnp.arange(b), r, c]
+    return VINOutput(logits=logits, policy_logits=policy, q=q, value=u, reward=-cost)
+
+
+def iterations(params: dict, obs: jax.Array, config: GatedPropConfig) -> np.ndarray:
+    """int[]: the iterations the propagation took to its fixed point on ``obs`` (a diagnostic)."""
+    h, w = obs.shape[1:3]
+    cost = cost_image(params, obs, config)
+    u0 = _initial_values(obs)
+    k = config.resolved_k(h, w)
+    return np.asarray(fixed_point(u0, cost, k, config.check_every, config.schedule)[1])
+
+
+__all__ = [
+    "GatedPropConfig",
+    "apply",
+    "cost_image",
+    "fixed_point",
+    "gate_image",
+    "init",
+    "iterations",
+    "propagate",
+    "step",
+    "sweep",
+]

@@ -5,6 +5,12 @@ experiment.
 
     python -m benchmarks.planner_speed            # 20, 32, 64, 100 (a few minutes on 2 cores)
     python -m benchmarks.planner_speed --quick    # 20 and 32, B = 32 (about a minute)
+    python -m benchmarks.planner_speed --scaling --gated gated32   # 64-256 mazes, random maps
+
+``--scaling`` (issue 28) times one plan of the trained max-propagation planners (``mvprop32``,
+the gated planner with its two schedules) beside the jitted BFS expert on perfect mazes and
+random maps of 64, 128 and 256 cells a side, with the propagation's iterations; it writes
+``planner_scaling.jsonl`` and ``planner_scaling.md``.
 
 Each case (map size S, batch B) times, for each planner, on the same B random-obstacle maps
 (at most S * S / 8 obstacles, a goal each; ``vin_jax.domains.gridworld``):
@@ -153,7 +159,21 @@ def parse(argv=None):
     p.add_argument("--max-repeats", type=int, default=20)
     p.add_argument("--min-time", type=float, default=1.0, help="keep timing for this long (s)")
     p.add_argument("--out", default=RESULTS)
+    p.add_argument("--scaling", action="store_true", help="long paths: 64-256 mazes, BFS beside")
+    p.add_argument("--gated", default="gated32", help="--scaling: a pretrained name or run folder")
+    p.add_argument(
+        "--planners", type=lambda s: s.split(","), default=list(SCALING_PLANNERS),
+        help="--scaling: of " + ",".join(SCALING_PLANNERS),
+    )  # fmt: skip
     opts = p.parse_args(argv)
+    if opts.scaling:
+        if "--sizes" not in (argv or []):
+            opts.sizes = list(SCALING_SIZES)
+        if "--batch" not in (argv or []):
+            opts.batch = 4
+        for n in opts.planners:
+            if n not in SCALING_PLANNERS:
+                p.error(f"--planners: expected some of {','.join(SCALING_PLANNERS)}, got {n!r}")
     if opts.quick:
         opts.sizes, opts.batch = [20, 32], 32
     for s in opts.sizes:
@@ -173,6 +193,8 @@ def main(argv=None) -> None:
 
     args = sys.argv[1:] if argv is None else list(argv)
     opts = parse(args)
+    if opts.scaling:
+        return scaling_main(opts, args)
     meta, run_id = machine(), datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S")
     rows = []
     for case in cases(opts):
@@ -207,3 +229,146 @@ def main(argv=None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+# ---------------------------------------------------------------------------------------------
+# Scaling to long paths (issue 28): `python -m benchmarks.planner_speed --scaling`.
+
+SCALING_SIZES = (64, 128, 256)
+SCALING_PLANNERS = ("bfs", "mvprop", "gated", "gated_sweep")
+
+
+def scaling_maps(kind: str, size: int, batch: int, seed: int = 0):
+    """obstacles bool[B, S, S] (perfect mazes or random obstacles, at most S * S / 8) and a goal
+    per map (a free cell drawn from ``seed``)."""
+    from vin_jax.domains.families import maze
+
+    keys = jax.random.split(jax.random.key(seed), batch)
+    if kind == "maze":
+        obstacles = np.stack(
+            [np.asarray(maze.generate_maze(k, maze.MazeConfig(size, size))) for k in keys]
+        )
+    else:
+        grid = gridworld.GridWorldConfig(size, size, size * size // 8)
+        obstacles = np.stack([np.asarray(gridworld.generate(k, grid).obstacles) for k in keys])
+    rng = np.random.default_rng(seed)
+    goal = np.stack([(f := np.argwhere(~o))[rng.integers(len(f))] for o in obstacles])
+    return obstacles, goal.astype(np.int32)
+
+
+def scaling_planner(name: str, gated_source: str | None):
+    """(config, params) of a trained planner: the shipped ``mvprop32``; the gated planner (a
+    pretrained name or a run folder), with the Jacobi or the sweep schedule. Trained ones: an
+    untrained planner's walls are cheap, so its propagation takes the straight-line distance."""
+    import vin_jax
+
+    if name == "mvprop":
+        p = vin_jax.pretrained.load("mvprop32")
+        return p.model_config, p.params
+    if gated_source in vin_jax.pretrained.names():
+        p = vin_jax.pretrained.load(gated_source)
+        cfg, params = p.model_config, p.params
+    else:
+        run = vin_jax.restore_run(gated_source)
+        cfg, params = run.model_config, run.params
+    schedule = "sweep" if name == "gated_sweep" else "jacobi"
+    return dataclasses.replace(cfg, schedule=schedule), params
+
+
+def measure_scaling(kind: str, size: int, name: str, opts) -> dict:
+    """Time one plan (the value image and the argmax move of every cell, B maps per call) and
+    count the propagation's iterations (the BFS: its levels, the largest distance + 1)."""
+    obstacles, goal = scaling_maps(kind, size, opts.batch)
+    if name == "bfs":
+        fn = jax.jit(lambda o, g: bfs._goal_maps_chunk(o, g, True))
+        args = (jnp.asarray(obstacles), jnp.asarray(goal))
+        out = compile_and_time(fn, args, opts)
+        dist = np.asarray(fn(*args)[0])
+        out["iterations"] = int(dist[dist < bfs.UNREACHABLE].max()) + 1
+        return out
+    from vin_jax.models import gated_prop
+
+    cfg, params = scaling_planner(name, opts.gated)
+    obs = jax.vmap(lambda o, g: gridworld.observation(o, g, g, False))(
+        jnp.asarray(obstacles), jnp.asarray(goal)
+    )
+    apply = models.apply_fn(cfg)
+
+    def plan(params, obs, goal):
+        out = apply(params, obs, goal)
+        return jnp.argmax(out.policy_logits[..., :8], axis=-1), out.value
+
+    out = compile_and_time(jax.jit(plan), (params, obs, jnp.asarray(goal)), opts)
+    module = mvprop if name == "mvprop" else gated_prop
+    out["iterations"] = int(module.iterations(params, obs, cfg))
+    return out
+
+
+def scaling_table(rows: list[dict]) -> str:
+    """Markdown: one line per (maps, size), each planner's iterations and ms per map, and each
+    one's time over the BFS expert's (measured in the same run)."""
+    by_key: dict = {}
+    for r in rows:
+        by_key.setdefault((r["kind"], r["case"]["size"]), {})[r["planner"]] = r
+    names = [n for n in SCALING_PLANNERS if any(n in v for v in by_key.values())]
+    head = " | ".join(f"{n} iterations | {n} ms/map" for n in names)
+    lines = [
+        f"| maps | size | B | {head} | " + " | ".join(f"{n} / bfs" for n in names[1:]) + " |",
+        "|---|---|---|" + "---|---|" * len(names) + "---|" * len(names[1:]),
+    ]
+    for (kind, size), got in sorted(by_key.items()):
+        cells, b = [], None
+        for n in names:
+            r = got.get(n)
+            b = b or (r and r["case"]["batch"])
+            cells.append(f"{r['iterations']} | {r['ms_per_map']:.1f}" if r else "- | -")
+        base = got.get("bfs")
+        ratios = [
+            f"{got[n]['ms_per_map'] / base['ms_per_map']:.1f}x" if base and n in got else "-"
+            for n in names[1:]
+        ]
+        lines.append(f"| {kind} | {size}x{size} | {b} | " + " | ".join(cells + ratios) + " |")
+    return "\n".join(lines)
+
+
+def scaling_main(opts, args) -> None:
+    import shlex
+
+    meta, run_id = machine(), datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S")
+    rows = []
+    for kind in ("maze", "random"):
+        for size in opts.sizes:
+            for name in opts.planners:
+                case = Case(size, opts.batch)
+                r = record(
+                    case, name, "plan", measure_scaling(kind, size, name, opts), run_id, meta
+                )
+                r["kind"], r["ms_per_map"] = kind, r["median_s"] * 1e3 / opts.batch
+                rows.append(r)
+                print(
+                    f"{kind:6s} {size:3d}x{size:<3d} {name:11s} {r['iterations']:6d} iterations "
+                    f"{r['ms_per_map']:9.1f} ms/map",
+                    flush=True,
+                )
+    os.makedirs(opts.out, exist_ok=True)
+    with open(os.path.join(opts.out, "planner_scaling.jsonl"), "a") as f:
+        for r in rows:
+            f.write(json.dumps(r) + "\n")
+    load = rows[0]["loadavg"][0], rows[-1]["loadavg"][0]
+    md = (
+        f"# Planner scaling to long paths (run {run_id})\n\n"
+        f"jax {meta['jax']}, {meta['device']} ({meta['cpu_count']} cores, shared with other "
+        f"jobs; niced), {rows[0]['date'][:16]} UTC. Load average at start {load[0]:.1f}, at end "
+        f"{load[1]:.1f}: compare the ratios, measured in the same run. Command: "
+        f"`python -m benchmarks.planner_speed {shlex.join(args)}`. One plan = the value image "
+        "and the argmax move at every cell for one (map, goal), B maps per jitted call; "
+        "iterations: the propagation's to its fixed point on the batch (the BFS: its levels). "
+        "mvprop: the shipped `mvprop32` (8-way stacked step, tested every iteration); gated: "
+        "the gated planner (3x3 max-filter step, tested every 8); gated_sweep: the same with "
+        "row and column max-plus scans each iteration (lax.associative_scan).\n\n"
+        + scaling_table(rows)
+        + "\n"
+    )
+    with open(os.path.join(opts.out, "planner_scaling.md"), "w") as f:
+        f.write(md)
+    print(md)

@@ -98,3 +98,22 @@ def test_planner_speed_batch_labels_are_the_experts_moves():
     nxt = np.asarray(pos) + np.asarray(MOVES)[np.asarray(label)]
     here = dist[np.arange(4), pos[:, 0], pos[:, 1]]
     assert (dist[np.arange(4), nxt[:, 0], nxt[:, 1]] == here - 1).all()  # one step closer
+
+
+def test_planner_scaling_table_puts_every_planner_beside_the_bfs_expert():
+    from benchmarks import planner_speed
+
+    def row(planner, kind, ms, iterations):
+        return {"case": {"size": 128, "batch": 4}, "planner": planner, "kind": kind,
+                "ms_per_map": ms, "iterations": iterations}  # fmt: skip
+
+    rows = [row("bfs", "maze", 2.0, 900), row("mvprop", "maze", 50.0, 1200),
+            row("gated", "maze", 10.0, 904), row("bfs", "random", 1.0, 80)]  # fmt: skip
+    lines = planner_speed.scaling_table(rows).splitlines()
+    assert lines[0].startswith(
+        "| maps | size | B | bfs iterations | bfs ms/map | mvprop iterations"
+    )
+    assert "| maze | 128x128 | 4 | 900 | 2.0 | 1200 | 50.0 | 904 | 10.0 | 25.0x | 5.0x |" in lines
+    assert "| random | 128x128 | 4 | 80 | 1.0 | - | - | - | - | - | - |" in lines
+    opts = planner_speed.parse(["--scaling"])
+    assert opts.sizes == [64, 128, 256] and opts.batch == 4

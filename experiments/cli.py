@@ -91,7 +91,9 @@ def field_help(cls: type) -> dict[str, str]:
             current = None
     doc = inspect.getdoc(cls) or ""
     if "Attributes:" in doc:
-        for m in re.finditer(r"^\s*(\w+):\s*(.+(?:\n\s{4,}.+)*)", doc.split("Attributes:", 1)[1], re.M):
+        for m in re.finditer(
+            r"^\s*(\w+):\s*(.+(?:\n\s{4,}.+)*)", doc.split("Attributes:", 1)[1], re.M
+        ):
             if m.group(1) in names and m.group(1) not in out:
                 out[m.group(1)] = " ".join(m.group(2).split())
     return out

@@ -77,7 +77,9 @@ class FourRoomsExperiment:
     meta_states: str = "cells"  # the metacontroller's training states: path, all or cells
     # with "cells": weight of a cost-sensitive term, the expected relative regret of the chosen
     # option (hierarchy_train.meta_cells_loss_fn); None: imitation only
-    meta_regret_weight: float | None = None  # weight of the cost-sensitive regret loss (cells only; none or 0: off)
+    meta_regret_weight: float | None = (
+        None  # weight of the cost-sensitive regret loss (cells only; none or 0: off)
+    )
     loss: str = "optimal_set"  # "optimal_set" or "label" (see training.TrainConfig)
     option_cap: int | None = None  # moves before an option is stopped (None: the room side x 2)
     flat: bool = True  # train the flat VIN baseline

@@ -73,7 +73,9 @@ class GridworldExperiment:
     loss: str = "label"  # "label" or "optimal_set"
     seed: int = 0  # the only source of randomness (data, init, shuffling)
     eval_pairs: int = 1000  # test pairs rolled out after each epoch (the learning curve)
-    variants: tuple[str, ...] = (  # the models to train (cnn, vin8, vin_large, with or without _curriculum)
+    variants: tuple[
+        str, ...
+    ] = (  # the models to train (cnn, vin8, vin_large, with or without _curriculum)
         "cnn",
         "vin8",
         "vin8_curriculum",

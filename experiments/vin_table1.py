@@ -85,7 +85,11 @@ class Table1Experiment:
     optimizer: str = "adam"  # adam or rmsprop
     learning_rate: float = 1e-2  # the VIN's peak learning rate
     batch_size: int = 32  # VIN: (map, goal) groups per step
-    vin_epochs: tuple[int, ...] = (100, 60, 60)  # VIN epochs per size (one value per size in SIZES order)
+    vin_epochs: tuple[int, ...] = (
+        100,
+        60,
+        60,
+    )  # VIN epochs per size (one value per size in SIZES order)
     group_by_goal: bool = True  # one forward pass per (map, goal): the same samples, ~7x less work
     cnn_channels: int = 250  # the tied CNN's width
     cnn_mlp_hidden: int = 1024  # width of the tied CNN's MLP head
@@ -94,7 +98,11 @@ class Table1Experiment:
     cnn_epochs: tuple[int, ...] = (2, 2, 2)  # tied CNN epochs per size
     cnn_max_samples: tuple[int, ...] = (40000, 20000, 4000)  # training states kept (0: all)
     # CNN states per epoch, epochs walking one shuffled stream over them (0: one pass an epoch)
-    cnn_epoch_samples: tuple[int, ...] = (0, 0, 0)  # tied CNN states per epoch per size from a stream (0: a pass)
+    cnn_epoch_samples: tuple[int, ...] = (
+        0,
+        0,
+        0,
+    )  # tied CNN states per epoch per size from a stream (0: a pass)
     cnn_eval_pairs: int = 100  # test instances rolled out after each CNN epoch (per-step: costly)
     cnn_state_instances: int = 300  # test instances for the CNN's per-state metrics (costly)
     # The VIN paper's reactive CNN: cheap (no recurrence), so all states, full evaluation.

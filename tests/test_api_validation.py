@@ -21,7 +21,9 @@ def params():
 def test_vin_apply_refuses_an_off_grid_position_naming_the_row(params, cell):
     obs = jnp.zeros((2, 6, 6, CFG.in_channels))
     pos = jnp.asarray([(1, 1), cell], jnp.int32)
-    with pytest.raises(ValueError, match=rf"position: row 1 is \({cell[0]}, {cell[1]}\), off the 6x6"):
+    with pytest.raises(
+        ValueError, match=rf"position: row 1 is \({cell[0]}, {cell[1]}\), off the 6x6"
+    ):
         vin.apply(params, obs, pos, CFG)
 
 

@@ -61,7 +61,9 @@ def _fit(run_dir, resume=False, tc=TC, **kw):
 
 
 def _same(a, b) -> bool:
-    return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+    return all(
+        np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+    )
 
 
 def _data_files(step_dir: Path) -> list[Path]:

@@ -313,7 +313,9 @@ def test_the_cache_location_comes_from_the_environment(tmp_path, monkeypatch):
     assert dataset_io.cache_paths(cfg, 5)[0].startswith(dataset_io.DEFAULT_CACHE_DIR)
     # An explicit folder wins over the environment.
     monkeypatch.setenv(dataset_io.CACHE_ENV, str(tmp_path / "env_cache"))
-    assert dataset_io.cache_paths(cfg, 5, str(tmp_path / "flag"))[0].startswith(str(tmp_path / "flag"))
+    assert dataset_io.cache_paths(cfg, 5, str(tmp_path / "flag"))[0].startswith(
+        str(tmp_path / "flag")
+    )
 
 
 def test_a_well_formed_resave_with_changed_labels_is_detected_and_rebuilt(tmp_path, caplog):

@@ -175,7 +175,9 @@ def test_experiments_and_benchmarks_import_only_the_public_surface():
                 if not target.startswith("vin_jax"):
                     continue
                 parts = target.split(".")
-                ok_target = len(parts) == 1 or (len(parts) == 2 and parts[1] in SUBPACKAGES + ("plotting",))
+                ok_target = len(parts) == 1 or (
+                    len(parts) == 2 and parts[1] in SUBPACKAGES + ("plotting",)
+                )
                 private = [n for n in names if n.startswith("_")]
                 if not ok_target or private:
                     bad.append(f"{path.relative_to(ROOT)}:{line} imports {target} {names}")

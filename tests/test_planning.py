@@ -80,7 +80,10 @@ def test_an_options_planner_counts_decisions_and_primitive_steps(maps):
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (lambda o, g, s: (o, g, _set(s, 3, (8, 0))), r"start: \(8, 0\) \(row 3\) is off the 8x8 grid"),
+        (
+            lambda o, g, s: (o, g, _set(s, 3, (8, 0))),
+            r"start: \(8, 0\) \(row 3\) is off the 8x8 grid",
+        ),
         (lambda o, g, s: (o, _set(g, 2, (0, -1)), s), r"goal: \(0, -1\) \(row 2\) is off"),
         (lambda o, g, s: (o.astype(np.int32), g, s), r"obstacles: expected bool\[B, H, W\]"),
         (lambda o, g, s: (o, g[:5], s), r"goal: batch of 5, expected 1 or 24"),

@@ -35,7 +35,11 @@ def test_readme_api_example_runs_and_returns_the_shapes_it_claims():
 
 def _layout_paths() -> set[str]:
     section = README.read_text().split("## Layout", 1)[1].split("\n## ", 1)[0]
-    return {p for p in re.findall(r"`(vin_jax/[a-z0-9_/]+\.py)`", section) if not p.endswith("__init__.py")}
+    return {
+        p
+        for p in re.findall(r"`(vin_jax/[a-z0-9_/]+\.py)`", section)
+        if not p.endswith("__init__.py")
+    }
 
 
 def test_readme_layout_table_matches_the_tree():

@@ -49,7 +49,9 @@ def check_cell(obstacles: jax.Array, cell, name: str = "cell") -> jax.Array:
         where = (lambda i: "") if cell.ndim == 1 else (lambda i: f" (row {i})")
         if off.any():
             i = int(np.argmax(off))
-            raise ValueError(f"{name}: {tuple(cells[i].tolist())}{where(i)} is off the {h}x{w} grid")
+            raise ValueError(
+                f"{name}: {tuple(cells[i].tolist())}{where(i)} is off the {h}x{w} grid"
+            )
         if _is_concrete(obstacles):
             obs = np.asarray(obstacles)
             if obs.ndim == 2 or (obs.ndim == 3 and cell.ndim == 2 and obs.shape[0] == len(cells)):

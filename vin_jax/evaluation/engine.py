@@ -422,7 +422,9 @@ def check_pairs(
     argument and the first bad row."""
     obstacles, start, goal, steps = (np.asarray(x) for x in (obstacles, start, goal, steps))
     if obstacles.ndim != 3 or obstacles.dtype != np.bool_:
-        raise ValueError(f"obstacles: expected bool[N, H, W], got {obstacles.dtype}{obstacles.shape}")
+        raise ValueError(
+            f"obstacles: expected bool[N, H, W], got {obstacles.dtype}{obstacles.shape}"
+        )
     n, h, w = obstacles.shape
     for arg, a in (("start", start), ("goal", goal)):
         if a.shape != (n, 2) or not np.issubdtype(a.dtype, np.integer):

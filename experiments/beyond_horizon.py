@@ -33,11 +33,11 @@ import numpy as np
 
 import vin_jax
 from experiments import checks, cli
-from vin_jax import evaluation, training
+from vin_jax import training
 from vin_jax.data import datasets
 from vin_jax.data import families as family_data
 from vin_jax.domains import families, gridworld
-from vin_jax.evaluation import horizon
+from vin_jax.evaluation import horizon, metrics
 from vin_jax.models import mvprop, vin
 from vin_jax.training import config as training_config
 
@@ -210,13 +210,11 @@ def model_config(exp: BeyondHorizonExperiment, planner: str):
 
 def score(planner: vin_jax.Planner, ds: datasets.Dataset) -> dict:
     """Strict success of full rollouts on every pair of ``ds``, overall and by BFS length
-    (:func:`vin_jax.evaluation.summarize` over ``LENGTH_BINS``)."""
+    (:func:`vin_jax.evaluation.metrics.summarize` over ``LENGTH_BINS``)."""
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
     r = vin_jax.plan(planner, obstacles, np.asarray(ds.goal), np.asarray(ds.start))
-    strict = r.reached & (r.steps == r.length)
-    m = evaluation.RolloutMetrics(strict, r.reached, r.steps, r.reached, r.hit, r.length)
     return {
-        **evaluation.summarize(m, bins=LENGTH_BINS),
+        **metrics.summarize(r.reached, r.steps, r.length, hit=r.hit, bins=LENGTH_BINS),
         "mean_length": float(r.length.mean()),
         "max_length": int(r.length.max()),
     }
@@ -347,7 +345,7 @@ def summary_markdown(results: dict) -> str:
 
 
 def _bin_names() -> list[str]:
-    return [name for name, _, _ in evaluation.length_bins(LENGTH_BINS)]
+    return [name for name, _, _ in metrics.length_bins(LENGTH_BINS)]
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[BeyondHorizonExperiment, Path, bool]:

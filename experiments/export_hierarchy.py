@@ -27,6 +27,7 @@ from experiments import cli
 from experiments.export_pretrained import export_parser
 from vin_jax import pretrained
 from vin_jax.domains import four_rooms as fr
+from vin_jax.evaluation import metrics
 from vin_jax.hierarchy import data as hd
 
 
@@ -57,14 +58,16 @@ def measure(planner, obstacles, goal, start, smdp_cost=None) -> dict:
     None: within :func:`vin_jax.plan`'s default budget), strict success (exactly the BFS length),
     the mean moves / BFS length over the successes and the options invoked per pair."""
     r = vin_jax.plan(planner, obstacles, goal, start)  # budget >= 2 x every option-level optimum
-    ok = r.reached if smdp_cost is None else r.reached & (r.steps <= 2 * np.asarray(smdp_cost))
-    strict = ok & (r.steps == r.length)
-    ratio = r.steps[ok] / r.length[ok]
+    # Loose success against the option-level optimum: within twice each pair's smdp_cost.
+    ok = (
+        r.reached if smdp_cost is None else metrics.loose(r.reached, r.steps, np.asarray(smdp_cost))
+    )
+    ratio = metrics.length_ratio(r.steps, r.length, ok)
     return {
         "pairs": int(len(ok)),
         "success": float(ok.mean()),
-        "strict_success": float(strict.mean()),
-        "length_ratio_bfs": float(ratio.mean()) if ok.any() else None,
+        "strict_success": float(metrics.strict(ok, r.steps, r.length).mean()),
+        "length_ratio_bfs": ratio if ok.any() else None,
         "decisions_per_pair": float(r.decisions.mean()),
         "budget": "plan's default" if smdp_cost is None else "2 x the option-level optimum",
     }

@@ -37,6 +37,7 @@ from vin_jax import pretrained
 from vin_jax.data import datasets, original
 from vin_jax.data import original_files as of
 from vin_jax.domains import gridworld
+from vin_jax.evaluation import metrics
 
 HELDOUT = ("auto", "generated", "original", "random")
 TABLE1_SIZES = (8, 16, 28)  # the shipped original test files
@@ -97,19 +98,21 @@ def measure(planner, obstacles, goal, start, demo_length=None) -> dict:
     with ``demo_length`` int[P] also Table 1's success (within ``2 * (demo + 1) - 1`` moves)."""
     budget = None if demo_length is None else int(2 * np.max(demo_length) + 1)
     r = vin_jax.plan(planner, obstacles, goal, start, budget=budget)
-    strict = r.reached & (r.steps == r.length)
-    long = r.length >= 16
+    m = metrics.summarize(r.reached, r.steps, r.length, bins=(1, 16))
+    long = m["strict_by_length"]["16+"]
     out = {
-        "pairs": int(len(strict)),
-        "strict_success": float(strict.mean()),
-        "strict_success_16plus": float(strict[long].mean()) if long.any() else None,
-        "pairs_16plus": int(long.sum()),
-        "decisions_per_step": float(r.decisions.sum() / max(int(r.steps.sum()), 1)),
-        # Two-step options: each is one decision for two steps, so steps - decisions of them.
-        "option_fraction": float((r.steps - r.decisions).sum() / max(int(r.decisions.sum()), 1)),
+        "pairs": m["pairs"],
+        "strict_success": m["strict_success"],
+        "strict_success_16plus": long["strict_success"] if long["pairs"] else None,
+        "pairs_16plus": long["pairs"],
+        # Over every pair (the shipped figures' definition), not only the strict successes.
+        "decisions_per_step": metrics.decisions_per_step(r.decisions, r.steps),
+        # PlanResult has no option count: each two-step option is one decision for two steps.
+        "option_fraction": metrics.option_fraction(r.decisions, r.steps - r.decisions),
     }
     if demo_length is not None:
-        out["table1_success"] = float((r.reached & (r.steps <= 2 * demo_length + 1)).mean())
+        demo = np.asarray(demo_length)
+        out["table1_success"] = float(metrics.demo_success(r.reached, r.steps, demo).mean())
     return out
 
 

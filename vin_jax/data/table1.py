@@ -20,7 +20,7 @@ from vin_jax.data import original as od
 from vin_jax.data.datasets import Dataset, layout_key
 from vin_jax.domains import bfs, block_maps
 from vin_jax.domains.moves import MOVES
-from vin_jax.evaluation import engine
+from vin_jax.evaluation import engine, metrics
 
 # ---------------------------------------------------------------------------------------------
 # Data.
@@ -329,8 +329,8 @@ def score(steps, reached, demo_length, bfs_length) -> dict:
     """Table 1's metrics from rollout outcomes (arrays [N]); see the module docstring."""
     steps, reached = np.asarray(steps), np.asarray(reached, bool)
     demo, short = np.asarray(demo_length), np.asarray(bfs_length)
-    success = reached & (steps <= 2 * demo + 1)
-    strict = reached & (steps <= short)
+    success = metrics.demo_success(reached, steps, demo)
+    strict = metrics.strict(reached, steps, short)
 
     def mean(x):
         return float(x.mean()) if x.size else float("nan")

@@ -1,8 +1,9 @@
 """Evaluation by full plan rollouts (paper section 2.8): the rollout engine
-(:mod:`vin_jax.evaluation.engine`), the paper's success metrics and a trained model scored on a
+(:mod:`vin_jax.evaluation.engine`), the paper's success metrics
+(:mod:`vin_jax.evaluation.metrics`) and a trained model scored on a
 dataset."""
 
-from vin_jax.evaluation import engine
+from vin_jax.evaluation import engine, metrics
 from vin_jax.evaluation.engine import Executor, Trace, bucket_budget
 from vin_jax.evaluation.rollout import (
     Rollout,
@@ -29,6 +30,7 @@ __all__ = [
     "evaluate_rollouts",
     "length_bins",
     "map_policy",
+    "metrics",
     "model_policy",
     "rollout",
     "score_rollouts",

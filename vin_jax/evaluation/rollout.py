@@ -4,16 +4,13 @@ A rollout starts at the start cell and takes the policy's move each step until t
 hits an obstacle or the grid's edge, or the step budget runs out: :mod:`vin_jax.evaluation.engine` with
 no options, a fixed-length ``lax.scan`` with a done mask, vmapped or batched over pairs.
 
-Metrics, per (start, goal) pair with BFS length L:
-- strict success (the paper's): reaches the goal in exactly L moves without hitting an obstacle;
-- loose success: reaches the goal at all within 2L moves;
-- length ratio: moves taken / L, over loosely successful pairs.
+The metrics (strict, loose, length ratio, by-length bins) are :mod:`vin_jax.evaluation.metrics`'s.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -24,7 +21,7 @@ from vin_jax import models
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains.gridworld import observation
 from vin_jax.domains.moves import NUM_MOVES
-from vin_jax.evaluation import engine
+from vin_jax.evaluation import engine, metrics
 from vin_jax.models import plan_jit
 
 Policy = engine.Policy
@@ -89,47 +86,27 @@ class RolloutMetrics(NamedTuple):
 
 
 def score_rollouts(ro: Rollout, length: np.ndarray) -> RolloutMetrics:
-    """Strict and loose success of batched rollouts (budget >= 2 * length) against BFS ``length``."""
-    steps = np.asarray(ro.steps)
-    reached = np.asarray(ro.reached)
-    length = np.asarray(length)
-    strict = reached & (steps <= length)
-    loose = reached & (steps <= 2 * length)
-    return RolloutMetrics(strict, loose, steps, reached, np.asarray(ro.hit), length)
+    """Strict and loose success (:mod:`vin_jax.evaluation.metrics`) of batched rollouts (budget
+    >= 2 * length) against BFS ``length``."""
+    reached, steps, length = metrics.check(ro.reached, ro.steps, length)
+    return RolloutMetrics(
+        metrics.strict(reached, steps, length),
+        metrics.loose(reached, steps, length),
+        steps,
+        reached,
+        np.asarray(ro.hit),
+        length,
+    )
 
 
-def length_bins(bins: Sequence[int]) -> list[tuple[str, int, float]]:
-    """``(name, lo, hi)`` of each length bin from its lower edges: ``lo <= length < hi``, named
-    ``"lo-(hi-1)"``, the last open-ended (``"16+"``, ``hi = inf``)."""
-    edges = [*bins, np.inf]
-    return [
-        (f"{lo}+" if hi == np.inf else f"{lo}-{int(hi) - 1}", lo, hi)
-        for lo, hi in zip(edges[:-1], edges[1:], strict=True)
-    ]
+length_bins = metrics.length_bins
 
 
-def summarize(m: RolloutMetrics, bins: tuple[int, ...] = (1, 4, 8, 12, 16)) -> dict:
-    """Aggregate metrics: success rates, mean length ratio, strict success binned by BFS length.
-
-    ``bins`` are the lower edges of the length bins; the last bin is open-ended (e.g. '16+')."""
-    out = {
-        "pairs": int(m.strict.size),
-        "strict_success": float(m.strict.mean()),
-        "loose_success": float(m.loose.mean()),
-        "hit_rate": float(m.hit.mean()),
-        "length_ratio": float((m.steps[m.loose] / m.length[m.loose]).mean())
-        if m.loose.any()
-        else float("nan"),
-    }
-    by_len = {}
-    for name, lo, hi in length_bins(bins):
-        sel = (m.length >= lo) & (m.length < hi)
-        by_len[name] = {
-            "pairs": int(sel.sum()),
-            "strict_success": float(m.strict[sel].mean()) if sel.any() else float("nan"),
-        }
-    out["strict_by_length"] = by_len
-    return out
+def summarize(m: RolloutMetrics, bins: tuple[int, ...] = metrics.LENGTH_BINS) -> dict:
+    """Aggregate metrics (:func:`vin_jax.evaluation.metrics.summarize`): success rates, mean
+    length ratio, strict success binned by BFS length; ``bins`` are the lower edges of the length
+    bins, the last open-ended (e.g. '16+')."""
+    return metrics.summarize(m.reached, m.steps, m.length, hit=m.hit, bins=bins)
 
 
 def model_policy(apply_fn: Callable, params, include_agent: bool) -> Policy:

@@ -11,9 +11,8 @@ an invalid move, or an option chosen outside its initiation set), or when the bu
 primitive steps runs out.
 
 Metrics per (start, goal) pair with BFS length L (an option counts as its primitive steps):
-strict success (reaches the goal within L primitive steps without a hit), loose success (within
-2L), as in :mod:`vin_jax.evaluation`; and the fraction of the metacontroller's choices that are
-options.
+strict success (reaches the goal in exactly L primitive steps), loose success (within 2L), and
+the fraction of the metacontroller's choices that are options: :mod:`vin_jax.evaluation.metrics`.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ import jax
 import numpy as np
 
 from vin_jax import evaluation, models
-from vin_jax.evaluation import engine
+from vin_jax.evaluation import engine, metrics
 from vin_jax.options import grid_options as options
 from vin_jax.options.grid_options import GRID_OPTIONS, NUM_PRIMITIVES, OptionSet
 
@@ -117,17 +116,14 @@ def evaluate_option_rollouts(
 
 
 def summarize(m: OptionMetrics) -> dict:
-    """:func:`vin_jax.evaluation.summarize` plus the option fractions of the choices (over all
-    pairs, and over strictly successful ones), the mean number of decisions, and the decisions
-    per primitive step of the strictly successful rollouts (the option-aware expert: about 0.53
-    on 20x20 maps; a planner that never takes an option: 1)."""
-    out = evaluation.summarize(m.rollouts)
-    dec, opt, ok = m.decisions, m.option_choices, m.rollouts.strict
-    out["option_fraction"] = float(opt.sum() / max(dec.sum(), 1))
-    out["option_fraction_strict"] = float(opt[ok].sum() / max(dec[ok].sum(), 1))
-    out["decisions_per_step"] = float(dec[ok].sum() / max(m.rollouts.length[ok].sum(), 1))
-    out["decisions_mean"] = float(dec.mean()) if len(dec) else float("nan")
-    return out
+    """:func:`vin_jax.evaluation.metrics.summarize` with the options: the option fractions of the
+    choices (over all pairs, and over strictly successful ones), the mean number of decisions,
+    and the decisions per primitive step of the strictly successful rollouts (the option-aware
+    expert: about 0.53 on 20x20 maps; a planner that never takes an option: 1)."""
+    r = m.rollouts
+    return metrics.summarize(
+        r.reached, r.steps, r.length, hit=r.hit, decisions=m.decisions, options=m.option_choices
+    )
 
 
 def evaluate(params, model_config, ds, corner_cutting: bool = True, pairs=None) -> dict:

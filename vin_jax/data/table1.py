@@ -376,7 +376,6 @@ def evaluate_test(apply_fn, params, include_agent: bool, test: od.TestSet, idx=N
         )
         steps, reached, hit = tr.steps, tr.reached, tr.hit
     else:
-        # Budget >= 2 * (demo + 1) (evaluate_rollouts gives 2 x length): room for 2 * demo + 1 moves.
         m = evaluation.evaluate_rollouts(
             apply_fn,
             params,
@@ -384,9 +383,10 @@ def evaluate_test(apply_fn, params, include_agent: bool, test: od.TestSet, idx=N
             obstacles,
             start,
             goal,
-            demo + 1,
+            get(test.bfs_length),
             corner_cutting=True,
             chunk=256,
+            budget=2 * demo + 1,  # Table 1's success needs at most 2 * demo + 1 moves
         )
         steps, reached, hit = m.steps, m.reached, m.hit
     out = score(steps, reached, demo, get(test.bfs_length))

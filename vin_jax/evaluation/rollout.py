@@ -127,8 +127,10 @@ def evaluate_rollouts(
     corner_cutting: bool = True,
     chunk: int | None = None,
     plan_once: bool | None = None,
+    budget: np.ndarray | None = None,
 ) -> RolloutMetrics:
-    """Full plan rollouts of a model's greedy policy on P pairs, budget 2 x BFS length.
+    """Full plan rollouts of a model's greedy policy on P pairs, budget 2 x BFS length (or the
+    moves int[P] ``budget``, at least that for the loose success to mean what it says).
 
     Pairs are processed in chunks sorted by length (each chunk's budget is
     :func:`vin_jax.evaluation.engine.bucket_budget` of its longest, so few shapes compile).
@@ -144,7 +146,7 @@ def evaluate_rollouts(
         obstacles,
         start,
         goal,
-        2 * length,
+        2 * length if budget is None else np.asarray(budget),
         executor=engine.Executor(corner_cutting=corner_cutting),
         plan_once=plan_once,
         # Per-step models pay budget x chunk forwards per chunk: small chunks keep budgets tight.

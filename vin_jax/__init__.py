@@ -44,6 +44,7 @@ from vin_jax.planning import HierarchyPlanner, Planner, PlanResult, expert_plan,
 from vin_jax.runs import RestoredRun, RunResult, restore_run, train_and_evaluate
 from vin_jax.training import TrainConfig
 
+# The one version number (pyproject.toml reads it): bumped when behaviour changes.
 __version__ = "0.2.0"
 
 __all__ = [

@@ -1,125 +1,19 @@
-"""Field checks for the experiments' frozen config dataclasses and the run-folder arguments.
-
-Every check raises ValueError with a message that starts with the field's name (``"variants:
-expected ..."``), which :func:`experiments.cli.parse_experiment` reports as a usage error naming
-the flag, before any data is built. Run-folder checks return a message (or None) for
-``parser.error``.
+"""Field checks for the experiments' config dataclasses (:mod:`vin_jax.pipelines.checks`, the
+pipelines' own) and the command-line checks: a count flag and the run-folder arguments (a message
+or None for ``parser.error``).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
-from collections.abc import Callable, Collection, Iterator, Mapping
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+
+from vin_jax.pipelines import checks as _fields
 
 
-def is_int(v: Any) -> bool:
-    """An int that is not a bool."""
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def integer(obj: Any, name: str, lo: int = 1, hi: int | None = None, none: str = "") -> None:
-    """``obj.name`` is an int in ``[lo, hi]``; ``none``: None is allowed and means this."""
-    v = getattr(obj, name)
-    if none and v is None:
-        return
-    if not is_int(v) or v < lo or (hi is not None and v > hi):
-        want = f"an int >= {lo}" if hi is None else f"an int in [{lo}, {hi}]"
-        if none:
-            want += f" or none ({none})"
-        raise ValueError(f"{name}: expected {want}, got {v!r}")
-
-
-def number(obj: Any, name: str, lo: float = 0.0, strict: bool = True, none: str = "") -> None:
-    """``obj.name`` is a finite number ``> lo`` (``>= lo`` unless ``strict``)."""
-    v = getattr(obj, name)
-    if none and v is None:
-        return
-    ok = (
-        isinstance(v, int | float)
-        and not isinstance(v, bool)
-        and math.isfinite(v)
-        and (v > lo if strict else v >= lo)
-    )
-    if not ok:
-        want = f"a finite number {'>' if strict else '>='} {lo:g}"
-        if none:
-            want += f" or none ({none})"
-        raise ValueError(f"{name}: expected {want}, got {v!r}")
-
-
-def boolean(obj: Any, name: str) -> None:
-    """``obj.name`` is a bool."""
-    v = getattr(obj, name)
-    if not isinstance(v, bool):
-        raise ValueError(f"{name}: expected true or false, got {v!r}")
-
-
-def folder(obj: Any, name: str, none: str = "") -> None:
-    """``obj.name`` is a non-empty path string (a folder, not checked on disk); ``none``: None is
-    allowed and means this."""
-    v = getattr(obj, name)
-    if none and v is None:
-        return
-    if not isinstance(v, str) or not v.strip():
-        want = "a folder path" + (f" or none ({none})" if none else "")
-        raise ValueError(f"{name}: expected {want}, got {v!r}")
-
-
-def one_of(obj: Any, name: str, allowed: Collection) -> None:
-    """``obj.name`` is one of ``allowed``."""
-    v = getattr(obj, name)
-    if not isinstance(v, str) or v not in allowed:
-        raise ValueError(f"{name}: expected one of {tuple(allowed)}, got {v!r}")
-
-
-def as_tuple(obj: Any, name: str) -> tuple:
-    """``obj.name`` as a tuple (a list given in code is stored as a tuple)."""
-    v = getattr(obj, name)
-    if isinstance(v, list):
-        v = tuple(v)
-        object.__setattr__(obj, name, v)
-    if not isinstance(v, tuple):
-        raise ValueError(f"{name}: expected a tuple of values, got {v!r}")
-    return v
-
-
-def subset(obj: Any, name: str, allowed: Collection, empty_ok: bool = False) -> None:
-    """``obj.name`` is a tuple of distinct values of ``allowed`` (one or more unless ``empty_ok``)."""
-    v = as_tuple(obj, name)
-    if (not v and not empty_ok) or any(x not in allowed for x in v):
-        many = "zero or more" if empty_ok else "one or more"
-        raise ValueError(f"{name}: expected {many} of {tuple(allowed)}, got {v!r}")
-    if len(set(v)) != len(v):
-        raise ValueError(f"{name}: expected distinct values, got {v!r}")
-
-
-def integers(
-    obj: Any,
-    name: str,
-    lo: int = 1,
-    *,
-    length: int | None = None,
-    empty_ok: bool = False,
-    distinct: bool = False,
-    what: str = "",
-) -> None:
-    """``obj.name`` is a tuple of ints >= ``lo``: ``length`` of them (one per ``what``), or one or
-    more (zero or more with ``empty_ok``), ``distinct`` if asked."""
-    v = as_tuple(obj, name)
-    if length is not None:
-        count = f"{length} ints >= {lo} (one per {what})" if what else f"{length} ints >= {lo}"
-    else:
-        count = f"{'zero' if empty_ok else 'one'} or more ints >= {lo}"
-    bad_len = (length is not None and len(v) != length) or (not v and not empty_ok)
-    if bad_len or any(not is_int(x) or x < lo for x in v):
-        raise ValueError(f"{name}: expected {count}, got {v!r}")
-    if distinct and len(set(v)) != len(v):
-        raise ValueError(f"{name}: expected distinct values, got {v!r}")
+def __getattr__(name: str):
+    """The field checks (``checks.integer``, ...) are :mod:`vin_jax.pipelines.checks`'s."""
+    return getattr(_fields, name)
 
 
 def count(text: str) -> int:
@@ -133,64 +27,34 @@ def count(text: str) -> int:
     return v
 
 
-def zero_is_none(obj: Any, *names: str) -> None:
-    """Store None for each of ``names`` that is 0 (for fields whose None means "all" or "off")."""
-    for name in names:
-        v = getattr(obj, name)
-        if v == 0 and not isinstance(v, bool):
-            object.__setattr__(obj, name, None)
-
-
-@contextmanager
-def renamed(fields: Mapping[str, str], default: str) -> Iterator[None]:
-    """Re-raise a library config's ValueError under the experiment's field names: a message
-    ``"x: ..."`` becomes ``"fields[x]: ..."``, any other ``"default: ..."``."""
-    try:
-        yield
-    except ValueError as e:
-        msg = str(e)
-        head, sep, rest = msg.partition(":")
-        if sep and head in fields:
-            raise ValueError(f"{fields[head]}:{rest}") from e
-        raise ValueError(f"{default}: {msg}") from e
-
-
-def checked(obj: Any, build: Callable[[], Any], fields: Mapping[str, str], default: str) -> Any:
-    """``build()`` with its ValueError renamed (:func:`renamed`): a library field named as one of
-    ``obj``'s fields keeps its name, ``fields`` renames others, anything else is ``default``'s."""
-    names = {f.name: f.name for f in dataclasses.fields(obj)}
-    with renamed({**names, **fields}, default):
-        return build()
-
-
 # ---------------------------------------------------------------------------------------------
 # Run folders (experiments.evaluate_run, experiments.gridworld_figure5).
 
 
-def variant_folders(folder: Path) -> list[Path]:
-    """The sub-folders of ``folder`` that hold a ``config.json`` (an experiment's variants)."""
-    if not folder.is_dir():
+def variant_folders(root: Path) -> list[Path]:
+    """The sub-folders of ``root`` that hold a ``config.json`` (an experiment's variants)."""
+    if not root.is_dir():
         return []
-    return sorted(p for p in folder.iterdir() if (p / "config.json").is_file())
+    return sorted(p for p in root.iterdir() if (p / "config.json").is_file())
 
 
-def run_folder_error(folder: Path, needs: tuple[str, ...] = ("config.json",)) -> str | None:
-    """Why ``folder`` is not a variant run folder holding ``needs`` (None if it is one); for an
+def run_folder_error(root: Path, needs: tuple[str, ...] = ("config.json",)) -> str | None:
+    """Why ``root`` is not a variant run folder holding ``needs`` (None if it is one); for an
     experiment folder the message lists its variant folders to pass instead."""
     example = "a variant folder written by experiments.gridworld (e.g. runs/gridworld/quick/vin8)"
-    if not folder.exists():
-        return f"run_dir: {folder} does not exist; expected {example}"
-    if not folder.is_dir():
-        return f"run_dir: {folder} is not a folder; expected {example}"
-    if not (folder / "config.json").is_file():
-        variants = variant_folders(folder)
+    if not root.exists():
+        return f"run_dir: {root} does not exist; expected {example}"
+    if not root.is_dir():
+        return f"run_dir: {root} is not a folder; expected {example}"
+    if not (root / "config.json").is_file():
+        variants = variant_folders(root)
         if variants:
             listed = ", ".join(str(p) for p in variants)
             return (
-                f"run_dir: {folder} is an experiment folder, not a run: pass one of its variant "
+                f"run_dir: {root} is an experiment folder, not a run: pass one of its variant "
                 f"folders instead: {listed}"
             )
     for name in needs:
-        if not (folder / name).exists():
-            return f"run_dir: {folder} has no {name}; expected {example}"
+        if not (root / name).exists():
+            return f"run_dir: {root} has no {name}; expected {example}"
     return None

@@ -21,16 +21,16 @@ import inspect
 import json
 import logging
 import os
-import platform
 import re
 import shlex
 import sys
-import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import jax
+
+from vin_jax.pipelines import common
 
 _SCALARS: dict[str, Callable[[str], Any]] = {"int": int, "float": float, "str": str}
 
@@ -434,23 +434,8 @@ def setup_logging(level: int = logging.INFO) -> None:
         logging.getLogger(name).setLevel(level)
 
 
-def machine() -> str:
-    """The machine, for results files: architecture, processor, device kind, cores, devices."""
-    parts = (platform.machine(), platform.processor(), jax.devices()[0].device_kind)
-    return " ".join(x for x in parts if x) + (
-        f", {os.cpu_count()} cores, {jax.device_count()} device(s)"
-    )
-
-
-def run_metadata(command: str = "") -> dict:
-    """``command``, ``machine``, ``devices``, ``date`` (UTC) and ``jax`` of a results file."""
-    return {
-        "command": command,
-        "machine": machine(),
-        "devices": jax.device_count(),
-        "date": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
-        "jax": jax.__version__,
-    }
+machine = common.machine
+run_metadata = common.run_metadata
 
 
 def command_line(module: str, argv: Sequence[str] | None) -> str:

@@ -12,7 +12,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "vin_jax"
-SUBPACKAGES = ("data", "domains", "evaluation", "hierarchy", "models", "options", "training")
+SUBPACKAGES = (
+    "data", "domains", "evaluation", "hierarchy", "models", "options", "pipelines", "training",
+)  # fmt: skip
 
 
 def _module_name(path: Path) -> str:

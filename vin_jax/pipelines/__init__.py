@@ -1,0 +1,14 @@
+"""Library pipelines: one ``train_and_evaluate(config, workdir)`` per kind of experiment, as the
+flax examples keep ``train.py`` beside a thin ``main.py``. The ``experiments`` package is their
+command lines (flags over these configs), presets and reports.
+
+- :mod:`vin_jax.pipelines.gridworld`: the flat planners on random grid worlds
+  (:class:`~vin_jax.pipelines.gridworld.GridworldConfig`);
+- :mod:`vin_jax.pipelines.hierarchy`: the four-rooms hierarchy against a flat VIN
+  (:class:`~vin_jax.pipelines.hierarchy.HierarchyConfig`);
+- :mod:`vin_jax.pipelines.checks`: the configs' field checks (errors that name the field);
+- :mod:`vin_jax.pipelines.common`: the run metadata and the atomic ``results.json``.
+
+Imported explicitly (they draw pictures with matplotlib): ``from vin_jax.pipelines import
+gridworld``.
+"""

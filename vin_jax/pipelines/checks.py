@@ -1,0 +1,149 @@
+"""Field checks for the pipelines' frozen config dataclasses.
+
+Every check raises ValueError with a message that starts with the field's name (``"variants:
+expected ..."``), which :func:`experiments.cli.parse_experiment` reports as a usage error naming
+the flag, before any data is built.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Collection, Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any
+
+
+def is_int(v: Any) -> bool:
+    """An int that is not a bool."""
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def integer(obj: Any, name: str, lo: int = 1, hi: int | None = None, none: str = "") -> None:
+    """``obj.name`` is an int in ``[lo, hi]``; ``none``: None is allowed and means this."""
+    v = getattr(obj, name)
+    if none and v is None:
+        return
+    if not is_int(v) or v < lo or (hi is not None and v > hi):
+        want = f"an int >= {lo}" if hi is None else f"an int in [{lo}, {hi}]"
+        if none:
+            want += f" or none ({none})"
+        raise ValueError(f"{name}: expected {want}, got {v!r}")
+
+
+def number(obj: Any, name: str, lo: float = 0.0, strict: bool = True, none: str = "") -> None:
+    """``obj.name`` is a finite number ``> lo`` (``>= lo`` unless ``strict``)."""
+    v = getattr(obj, name)
+    if none and v is None:
+        return
+    ok = (
+        isinstance(v, int | float)
+        and not isinstance(v, bool)
+        and math.isfinite(v)
+        and (v > lo if strict else v >= lo)
+    )
+    if not ok:
+        want = f"a finite number {'>' if strict else '>='} {lo:g}"
+        if none:
+            want += f" or none ({none})"
+        raise ValueError(f"{name}: expected {want}, got {v!r}")
+
+
+def boolean(obj: Any, name: str) -> None:
+    """``obj.name`` is a bool."""
+    v = getattr(obj, name)
+    if not isinstance(v, bool):
+        raise ValueError(f"{name}: expected true or false, got {v!r}")
+
+
+def folder(obj: Any, name: str, none: str = "") -> None:
+    """``obj.name`` is a non-empty path string (a folder, not checked on disk); ``none``: None is
+    allowed and means this."""
+    v = getattr(obj, name)
+    if none and v is None:
+        return
+    if not isinstance(v, str) or not v.strip():
+        want = "a folder path" + (f" or none ({none})" if none else "")
+        raise ValueError(f"{name}: expected {want}, got {v!r}")
+
+
+def one_of(obj: Any, name: str, allowed: Collection) -> None:
+    """``obj.name`` is one of ``allowed``."""
+    v = getattr(obj, name)
+    if not isinstance(v, str) or v not in allowed:
+        raise ValueError(f"{name}: expected one of {tuple(allowed)}, got {v!r}")
+
+
+def as_tuple(obj: Any, name: str) -> tuple:
+    """``obj.name`` as a tuple (a list given in code is stored as a tuple)."""
+    v = getattr(obj, name)
+    if isinstance(v, list):
+        v = tuple(v)
+        object.__setattr__(obj, name, v)
+    if not isinstance(v, tuple):
+        raise ValueError(f"{name}: expected a tuple of values, got {v!r}")
+    return v
+
+
+def subset(obj: Any, name: str, allowed: Collection, empty_ok: bool = False) -> None:
+    """``obj.name`` is a tuple of distinct values of ``allowed`` (one or more unless ``empty_ok``)."""
+    v = as_tuple(obj, name)
+    if (not v and not empty_ok) or any(x not in allowed for x in v):
+        many = "zero or more" if empty_ok else "one or more"
+        raise ValueError(f"{name}: expected {many} of {tuple(allowed)}, got {v!r}")
+    if len(set(v)) != len(v):
+        raise ValueError(f"{name}: expected distinct values, got {v!r}")
+
+
+def integers(
+    obj: Any,
+    name: str,
+    lo: int = 1,
+    *,
+    length: int | None = None,
+    empty_ok: bool = False,
+    distinct: bool = False,
+    what: str = "",
+) -> None:
+    """``obj.name`` is a tuple of ints >= ``lo``: ``length`` of them (one per ``what``), or one or
+    more (zero or more with ``empty_ok``), ``distinct`` if asked."""
+    v = as_tuple(obj, name)
+    if length is not None:
+        count = f"{length} ints >= {lo} (one per {what})" if what else f"{length} ints >= {lo}"
+    else:
+        count = f"{'zero' if empty_ok else 'one'} or more ints >= {lo}"
+    bad_len = (length is not None and len(v) != length) or (not v and not empty_ok)
+    if bad_len or any(not is_int(x) or x < lo for x in v):
+        raise ValueError(f"{name}: expected {count}, got {v!r}")
+    if distinct and len(set(v)) != len(v):
+        raise ValueError(f"{name}: expected distinct values, got {v!r}")
+
+
+def zero_is_none(obj: Any, *names: str) -> None:
+    """Store None for each of ``names`` that is 0 (for fields whose None means "all" or "off")."""
+    for name in names:
+        v = getattr(obj, name)
+        if v == 0 and not isinstance(v, bool):
+            object.__setattr__(obj, name, None)
+
+
+@contextmanager
+def renamed(fields: Mapping[str, str], default: str) -> Iterator[None]:
+    """Re-raise a library config's ValueError under the experiment's field names: a message
+    ``"x: ..."`` becomes ``"fields[x]: ..."``, any other ``"default: ..."``."""
+    try:
+        yield
+    except ValueError as e:
+        msg = str(e)
+        head, sep, rest = msg.partition(":")
+        if sep and head in fields:
+            raise ValueError(f"{fields[head]}:{rest}") from e
+        raise ValueError(f"{default}: {msg}") from e
+
+
+def checked(obj: Any, build: Callable[[], Any], fields: Mapping[str, str], default: str) -> Any:
+    """``build()`` with its ValueError renamed (:func:`renamed`): a library field named as one of
+    ``obj``'s fields keeps its name, ``fields`` renames others, anything else is ``default``'s."""
+    names = {f.name: f.name for f in dataclasses.fields(obj)}
+    with renamed({**names, **fields}, default):
+        return build()

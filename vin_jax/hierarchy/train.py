@@ -12,8 +12,9 @@
 Both train through :func:`vin_jax.training.fit`, the loop of the flat planners, with their own
 loss and batch source: the same optimiser, ``TrainConfig`` and ``TrainResult``, the same
 ``metrics.jsonl``, orbax checkpoints, resume, NaN stop and batch sharding (``epochs`` counts
-passes over the largest option's windows, or over the pairs; ``curriculum`` and ``eval_pairs``
-are not used; ``evaluate`` is a per-epoch closure as in ``fit``).
+passes over the largest option's windows, or over the pairs, or ``epoch_samples`` of them); the
+batches are :class:`vin_jax.training.batching.IndexSampler`'s, as the flat planners'; a
+``curriculum`` is refused, ``eval_pairs`` not used; ``evaluate`` is a per-epoch closure as in ``fit``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from vin_jax.hierarchy import windows as hw
 from vin_jax.hierarchy.cells import meta_cell_data, unpack_options
 from vin_jax.models import vin
 from vin_jax.training import losses
+from vin_jax.training.batching import IndexSampler
 from vin_jax.training.config import TrainConfig
 from vin_jax.training.loop import TrainResult, TrainState, fit, make_optimizer, make_run_config
 
@@ -155,6 +157,22 @@ def meta_cells_loss_fn(
 SUPERVISION = ("paths", "cells")
 
 
+# The samplers' streams (vin_jax.training.batching.IndexSampler): one per level.
+SUB_STREAM, META_STREAM = 1, 2
+
+
+def _check_train_config(train_config: TrainConfig) -> None:
+    """Refuse what the hierarchy's trainings cannot honour: a curriculum (their samples have no
+    one distance to the goal). ``eval_pairs`` is not theirs: the ``evaluate`` closure is."""
+    if not isinstance(train_config, TrainConfig):
+        raise ValueError(f"train_config: expected a TrainConfig, got {type(train_config).__name__}")
+    if train_config.curriculum:
+        raise ValueError(
+            "train_config.curriculum: the hierarchy's trainings have no curriculum; "
+            "expected curriculum=False"
+        )
+
+
 def train_subcontrollers(
     config: vin.VINConfig,
     train_config: TrainConfig,
@@ -175,18 +193,24 @@ def train_subcontrollers(
     :func:`vin_jax.hierarchy.controllers.init_subcontrollers`. ``evaluate(params, epoch) ->
     dict``: an optional per-epoch closure (stacked params), as in :func:`vin_jax.training.fit`.
     Metrics rows also hold ``loss_per_model`` and ``train_accuracy_per_model`` (9 each)."""
+    _check_train_config(train_config)
     if not isinstance(data, hd.SubData):
         raise ValueError(f"data: expected a hierarchy_data.SubData, got {type(data).__name__}")
     if supervision not in SUPERVISION:
         raise ValueError(f"supervision: expected one of {SUPERVISION}, got {supervision!r}")
     if config.include_agent:
         raise ValueError("config: sub-controllers take no agent channel (include_agent=False)")
-    bs = train_config.batch_size
     mask = path_cells(data) if supervision == "paths" else data.initiation
     eligible = [np.flatnonzero(mask[o].any((1, 2))) for o in range(fo.NUM_FOUR_ROOMS_OPTIONS)]
     if min(len(e) for e in eligible) == 0:
         raise ValueError("data: an option has no training window")
-    steps_per_epoch = max(max(len(e) for e in eligible) // bs, 1)
+    samplers = [
+        IndexSampler(
+            len(e), train_config, stream=(SUB_STREAM, o), epoch_rows=max(map(len, eligible))
+        )
+        for o, e in enumerate(eligible)
+    ]
+    steps_per_epoch = samplers[0].steps_per_epoch()
     optimizer = make_optimizer(train_config, steps_per_epoch * train_config.epochs)
     size = 2 * data.obstacles.shape[-1] - 5  # the window is size // 2 + 3 wide
     params = hier.init_subcontrollers(jax.random.key(train_config.seed), config, size, init)
@@ -204,10 +228,7 @@ def train_subcontrollers(
 
     def batches(epoch: int, i: int) -> np.ndarray:
         """int32[9, B]: the windows of each option at step ``i`` of ``epoch``."""
-        rows = []
-        for o, e in enumerate(eligible):
-            perm = np.random.default_rng([train_config.seed, o, epoch]).permutation(e)
-            rows.append(np.resize(perm, steps_per_epoch * bs)[i * bs : (i + 1) * bs])
+        rows = [e[s.indices(epoch, i)] for e, s in zip(eligible, samplers, strict=True)]
         return np.stack(rows).astype(np.int32)
 
     extra = {"supervision": supervision, "init": init, **(extra_config or {})}
@@ -256,6 +277,7 @@ def train_metacontroller(
     None or 0: imitation only (and the every-cell regret array is not built).
     ``evaluate(params, epoch) -> dict``: an optional per-epoch closure, as in
     :func:`vin_jax.training.fit`."""
+    _check_train_config(train_config)
     if not isinstance(data, hd.MetaData):
         raise ValueError(f"data: expected a hierarchy_data.MetaData, got {type(data).__name__}")
     if states not in META_STATES:
@@ -269,7 +291,6 @@ def train_metacontroller(
     if regret_weight and states != "cells":
         raise ValueError(f"regret_weight: needs states='cells', got states={states!r}")
     hier.check_meta_config(config)
-    bs = train_config.batch_size
     ds, avail = (
         (data.path, data.path_available)
         if states == "path"
@@ -290,8 +311,8 @@ def train_metacontroller(
         def inputs() -> np.ndarray:
             return np.asarray(ds.obstacles)
 
-    n = len(next(iter(arrays.values())))
-    steps_per_epoch = max(n // bs, 1)
+    sampler = IndexSampler(len(next(iter(arrays.values()))), train_config, stream=(META_STREAM,))
+    steps_per_epoch = sampler.steps_per_epoch()
     optimizer = make_optimizer(train_config, steps_per_epoch * train_config.epochs)
     height, width = ds.obstacles.shape[1:]
     params = vin.init(jax.random.key(train_config.seed), config, (height, width, 2))
@@ -299,8 +320,7 @@ def train_metacontroller(
 
     def batches(epoch: int, i: int) -> dict:
         """The rows of ``arrays`` (one per pair) at step ``i`` of ``epoch``."""
-        perm = np.resize(np.random.default_rng([train_config.seed, epoch]).permutation(n), n + bs)
-        idx = perm[i * bs : (i + 1) * bs]
+        idx = sampler.indices(epoch, i)
         return {k: v[idx] for k, v in arrays.items()}
 
     extra = {

@@ -13,8 +13,93 @@ from vin_jax.data.datasets import Dataset, pair_paths
 from vin_jax.training.config import TrainConfig
 
 
+class IndexSampler:
+    """The one sampler of every training: which of ``n`` rows each step reads.
+
+    ``indices(epoch, i, step, total_steps) -> int[B]`` (B = ``config.batch_size``), by
+    ``config``: shuffled passes over the rows, one an epoch (the default); a stream of shuffled
+    passes cut into epochs of ``epoch_samples`` rows; or the curriculum (rows ordered by
+    ``distance`` int[n], drawn among those within the stage's distance). Deterministic in
+    (seed, ``stream``, epoch, step): a resumed run draws the same batches. ``stream``: a tuple of
+    ints naming this sampler among several of one run (the nine sub-controllers' options).
+    ``epoch_rows``: rows an epoch covers in the default mode (default ``n``; more wraps the pass).
+    ``max_distance``: the curriculum's last stage (default the largest ``distance``).
+
+    A setting it cannot honour is refused: ``curriculum`` without distances.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        config: TrainConfig,
+        *,
+        distance: np.ndarray | None = None,
+        stream: tuple[int, ...] = (),
+        epoch_rows: int | None = None,
+        max_distance: int | None = None,
+    ):
+        if n < 1:
+            raise ValueError(f"n: expected at least one training row, got {n}")
+        if config.curriculum and distance is None:
+            raise ValueError(
+                "curriculum: this training has no distances to order its rows by; "
+                "expected curriculum=False"
+            )
+        self.n, self.config, self.stream = n, config, tuple(stream)
+        self.epoch_rows = n if epoch_rows is None else epoch_rows
+        self._orders: dict[int, np.ndarray] = {}
+        if distance is not None:
+            distance = np.asarray(distance)
+            self.max_distance = int(
+                max(distance.max(), 1) if max_distance is None else max_distance
+            )
+            self.by_distance = np.argsort(distance, kind="stable")
+            self.count_upto = np.searchsorted(
+                distance[self.by_distance], np.arange(1, self.max_distance + 2), "right"
+            )
+
+    def steps_per_epoch(self) -> int:
+        per_epoch = self.config.epoch_samples or self.epoch_rows
+        return max(per_epoch // self.config.batch_size, 1)
+
+    def _pass_order(self, p: int) -> np.ndarray:
+        """The shuffled order of pass ``p`` over the rows (cached: one per pass)."""
+        if p not in self._orders:
+            if len(self._orders) >= 2:
+                self._orders.pop(min(self._orders))
+            rng = np.random.default_rng([self.config.seed, *self.stream, 0, p])
+            self._orders[p] = rng.permutation(self.n)
+        return self._orders[p]
+
+    def stage(self, step: int, total_steps: int) -> int:
+        """The curriculum's largest allowed distance at ``step`` (without it: the largest)."""
+        if not self.config.curriculum:
+            return getattr(self, "max_distance", 0)
+        per_stage = total_steps / self.max_distance
+        return min(self.max_distance, 1 + int(step // per_stage))
+
+    def indices(self, epoch: int, i: int, step: int = 0, total_steps: int = 1) -> np.ndarray:
+        bs = self.config.batch_size
+        if self.config.curriculum:
+            rng = np.random.default_rng([self.config.seed, *self.stream, 1, step])
+            allowed = max(int(self.count_upto[self.stage(step, total_steps) - 1]), 1)
+            return self.by_distance[rng.integers(0, allowed, bs)]
+        if self.config.epoch_samples is None:
+            perm = self._pass_order(epoch)
+            perm = np.resize(perm, max(self.n, self.steps_per_epoch() * bs))
+            return perm[i * bs : (i + 1) * bs]
+        # Position in the stream of passes: pass g // n, entry g % n of its order.
+        g = epoch * self.steps_per_epoch() * bs + i * bs + np.arange(bs)
+        idx = np.empty(bs, np.int64)
+        for p in np.unique(g // self.n):
+            sel = g // self.n == p
+            idx[sel] = self._pass_order(int(p))[g[sel] % self.n]
+        return idx
+
+
 class Batcher:
-    """The batches of a run for sample or path mode, with the curriculum's max distance.
+    """The batches of a flat planner's run for sample or path mode, drawn by an
+    :class:`IndexSampler` (with the curriculum's max distance).
 
     ``batch(epoch, i, step, total_steps) -> (batch, max_distance)``: ``batch`` is a dict of NumPy
     arrays for B = ``config.batch_size`` rows. Sample mode: ``map`` int[B] (index into the
@@ -52,55 +137,25 @@ class Batcher:
                 "distance": np.asarray(ds.distance),
             }
         self.n = len(self.arrays["map"])
-        self._orders: dict[int, np.ndarray] = {}
         self.max_distance = int(np.asarray(ds.distance).max())
         min_dist = self.arrays["distance"]
         if path_mode:
             min_dist = np.where(self.arrays["mask"], min_dist, np.iinfo(np.int32).max).min(1)
-        self.by_distance = np.argsort(min_dist, kind="stable")
-        self.count_upto = np.searchsorted(
-            min_dist[self.by_distance], np.arange(1, self.max_distance + 2), "right"
+        # The curriculum's stages: one per distance of the dataset.
+        self.sampler = IndexSampler(
+            self.n, config, distance=min_dist, max_distance=self.max_distance
         )
 
     def steps_per_epoch(self) -> int:
-        per_epoch = self.config.epoch_samples or self.n
-        return max(per_epoch // self.config.batch_size, 1)
-
-    def _pass_order(self, p: int) -> np.ndarray:
-        """The shuffled order of pass ``p`` over the training set (cached: one per pass)."""
-        if p not in self._orders:
-            if len(self._orders) >= 2:
-                self._orders.pop(min(self._orders))
-            self._orders[p] = np.random.default_rng([self.config.seed, 0, p]).permutation(self.n)
-        return self._orders[p]
+        return self.sampler.steps_per_epoch()
 
     def stage(self, step: int, total_steps: int) -> int:
         """The curriculum's largest allowed distance at ``step``."""
-        if not self.config.curriculum:
-            return self.max_distance
-        per_stage = total_steps / self.max_distance
-        return min(self.max_distance, 1 + int(step // per_stage))
+        return self.sampler.stage(step, total_steps)
 
     def batch(self, epoch: int, i: int, step: int, total_steps: int) -> tuple[dict, int]:
-        bs = self.config.batch_size
-        stage = self.stage(step, total_steps)
-        if self.config.curriculum:
-            rng = np.random.default_rng([self.config.seed, 1, step])
-            allowed = max(int(self.count_upto[stage - 1]), 1)
-            idx = self.by_distance[rng.integers(0, allowed, bs)]
-        elif self.config.epoch_samples is None:
-            perm = self._pass_order(epoch)
-            if self.n < bs:
-                perm = np.resize(perm, bs)
-            idx = perm[i * bs : (i + 1) * bs]
-        else:
-            # Position in the stream of passes: pass g // n, entry g % n of its order.
-            g = epoch * self.steps_per_epoch() * bs + i * bs + np.arange(bs)
-            idx = np.empty(bs, np.int64)
-            for p in np.unique(g // self.n):
-                sel = g // self.n == p
-                idx[sel] = self._pass_order(int(p))[g[sel] % self.n]
-        return {k: v[idx] for k, v in self.arrays.items()}, stage
+        idx = self.sampler.indices(epoch, i, step, total_steps)
+        return {k: v[idx] for k, v in self.arrays.items()}, self.stage(step, total_steps)
 
 
 def path_distances(ds: Dataset, max_len: int) -> np.ndarray:
@@ -113,4 +168,4 @@ def path_distances(ds: Dataset, max_len: int) -> np.ndarray:
     return out
 
 
-__all__ = ["Batcher", "path_distances"]
+__all__ = ["Batcher", "IndexSampler", "path_distances"]

@@ -33,7 +33,7 @@ import numpy as np
 
 import vin_jax
 from experiments import checks, cli
-from vin_jax import training
+from vin_jax import keys, training
 from vin_jax.data import datasets
 from vin_jax.data import families as family_data
 from vin_jax.domains import families, gridworld
@@ -167,10 +167,10 @@ def _layouts(ds: datasets.Dataset) -> set[bytes]:
 
 def build_training(exp: BeyondHorizonExperiment) -> tuple[datasets.Dataset, datasets.Dataset]:
     """``(train, validation)``: every source at ``train_size``, validation layouts distinct."""
-    root = jax.random.key(exp.seed)
     train, val = [], []
     for i, source in enumerate(exp.train_sources):
-        k_train, k_val = jax.random.fold_in(root, 2 * i), jax.random.fold_in(root, 2 * i + 1)
+        k_train = keys.stream(exp.seed, keys.TRAIN, i)
+        k_val = keys.stream(exp.seed, keys.VALIDATION, i)
         if source == "random":
             tr = _random_set(k_train, exp, exp.train_size, exp.maps, exp.pairs, None)
             va = _random_set(k_val, exp, exp.train_size, exp.val_maps, exp.pairs, _layouts(tr))
@@ -187,13 +187,12 @@ def build_training(exp: BeyondHorizonExperiment) -> tuple[datasets.Dataset, data
 
 def build_tests(exp: BeyondHorizonExperiment, exclude: set[bytes]) -> dict[str, datasets.Dataset]:
     """The held-out test sets: ``random_<size>`` and ``<family>_<size>``, one pair per layout."""
-    root = jax.random.fold_in(jax.random.key(exp.seed), 1000)
     tests = {}
     for j, size in enumerate(exp.test_sizes):
-        key = jax.random.fold_in(root, j)
+        key = keys.stream(exp.seed, keys.TEST, j)
         tests[f"random_{size}"] = _random_set(key, exp, size, exp.test_maps, 1, exclude)
     for j, name in enumerate(exp.test_families):
-        key = jax.random.fold_in(root, 100 + j)
+        key = keys.stream(exp.seed, keys.FAMILY_TEST, j)
         cfg = _family_config(name, exp.family_test_size)
         tests[f"{name}_{exp.family_test_size}"] = family_data.build_family_dataset(
             key, cfg, exp.test_maps, 1, exclude=exclude
@@ -234,7 +233,8 @@ def run(
     )  # fmt: skip
     h_cfg = random_config(exp, exp.horizon_size)
     h_maps = [
-        gridworld.generate(k, h_cfg) for k in jax.random.split(jax.random.key(7), exp.horizon_maps)
+        gridworld.generate(k, h_cfg)
+        for k in jax.random.split(keys.stream(exp.seed, keys.HORIZON), exp.horizon_maps)
     ]
     h_obstacles = np.stack([np.asarray(m.obstacles) for m in h_maps])
     h_goals = np.stack([np.asarray(m.goal) for m in h_maps])

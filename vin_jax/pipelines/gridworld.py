@@ -22,7 +22,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from vin_jax import evaluation, models, plotting, runs, training
+from vin_jax import evaluation, keys, models, plotting, runs, training
 from vin_jax.data import datasets
 from vin_jax.data import io as data_io
 from vin_jax.domains import gridworld
@@ -216,9 +216,9 @@ def generalisation(params, model_cfg, exp: GridworldConfig, size: int) -> dict:
         grid=grid,
         num_maps=exp.generalise_maps,
         pairs_per_map=exp.pairs,
-        seed=exp.seed + 1000 + size,
+        seed=exp.seed,
     )
-    ds = datasets.build_dataset(jax.random.key(cfg.seed), cfg)
+    ds = datasets.build_dataset(keys.stream(exp.seed, keys.GENERALISATION, size), cfg)
     scaled = dataclasses.replace(model_cfg, k=vin.default_k(size, size))
     out = evaluation.evaluate(params, scaled, ds)
     return {"size": size, "k": scaled.k, "obstacles_max": grid.max_obstacles, **out}
@@ -231,8 +231,8 @@ def horizon_rows(exp: GridworldConfig, vins: dict, out_dir: Path) -> dict:
     PNG ``horizon_<variant>.png``. The CNN is left out: it needs one forward pass per cell."""
     size = max(exp.generalise, default=exp.size)
     grid = generalise_grid(exp, size)
-    keys = jax.random.split(jax.random.key(exp.seed + 7000 + size), exp.horizon_maps)
-    maps = [gridworld.generate(k, grid) for k in keys]
+    split = jax.random.split(keys.stream(exp.seed, keys.HORIZON, size), exp.horizon_maps)
+    maps = [gridworld.generate(k, grid) for k in split]
     obstacles = np.stack([np.asarray(m.obstacles) for m in maps])
     goals = np.stack([np.asarray(m.goal) for m in maps])
     out = {"size": size, "maps": exp.horizon_maps, "variants": {}}

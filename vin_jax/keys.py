@@ -1,0 +1,46 @@
+"""Named PRNG key streams: every random draw of a run comes from its one seed through
+``jax.random.fold_in`` with a named constant (and indices), never from a magic seed.
+
+    key = keys.stream(seed, keys.TEST, j)      # the j-th test set's key
+    key = keys.stream(seed, keys.HORIZON)      # the horizon diagnostic's maps
+
+Two streams of one seed never share a key: each name is its own constant. Adding a stream
+means adding a name here, never reusing a number.
+"""
+
+from __future__ import annotations
+
+import jax
+
+TRAIN = 1  # training data
+VALIDATION = 2  # the validation split (curves, model choice)
+TEST = 3  # held-out test data
+HORIZON = 4  # the horizon diagnostic's maps
+GENERALISATION = 5  # the larger maps a trained planner is tried on
+FAMILY_TEST = 6  # held-out test sets of the map families
+
+NAMES = {
+    "train": TRAIN,
+    "validation": VALIDATION,
+    "test": TEST,
+    "horizon": HORIZON,
+    "generalisation": GENERALISATION,
+    "family_test": FAMILY_TEST,
+}
+
+
+def stream(seed: int | jax.Array, name: int, *index: int) -> jax.Array:
+    """The key of stream ``name`` (one of this module's constants) of ``seed`` (an int >= 0 or a
+    key), folded with each of ``index`` (ints: the i-th set of that stream)."""
+    if name not in NAMES.values():
+        raise ValueError(f"name: expected one of vin_jax.keys' streams {NAMES}, got {name!r}")
+    if isinstance(seed, bool) or (isinstance(seed, int) and seed < 0):
+        raise ValueError(f"seed: expected an int >= 0 or a PRNG key, got {seed!r}")
+    key = jax.random.key(seed) if isinstance(seed, int) else seed
+    key = jax.random.fold_in(key, name)
+    for i in index:
+        key = jax.random.fold_in(key, i)
+    return key
+
+
+__all__ = [*(n.upper() for n in NAMES), "NAMES", "stream"]

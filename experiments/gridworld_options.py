@@ -20,135 +20,25 @@ with its option boundaries; reward, value and kernels).
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import logging
 import sys
-import time
 from pathlib import Path
 
-import vin_jax
-from experiments import checks, cli
+from experiments import cli
 from experiments import gridworld_options_report as report
-from vin_jax import evaluation, training
-from vin_jax.data import datasets
-from vin_jax.data import io as data_io
-from vin_jax.domains import gridworld
 from vin_jax.models import vin
 from vin_jax.options import data as option_data
 from vin_jax.options import grid_options as options
-from vin_jax.options import rollout as option_rollout
+from vin_jax.pipelines import options as options_pipeline
 from vin_jax.training import config as training_config
 
 log = logging.getLogger(__name__)
 
 
-@dataclasses.dataclass(frozen=True)
-class OptionsExperiment:
-    """One run of the comparison. Every field is a flag (``--field-name``)."""
-
-    size: int = 20  # grid height = width
-    max_obstacles: int = 50  # obstacles per map uniform in [0, max]
-    maps: int = 5000  # training obstacle layouts
-    test_maps: int = 5000  # held-out layouts (never equal to a training layout)
-    val_maps: int | None = 500  # validation layouts: curves and choices (none: on the test split)
-    cache_dir: str | None = None  # dataset cache (none: $VIN_JAX_CACHE_DIR or .cache/datasets)
-    pairs: int = 10  # (start, goal) pairs per layout
-    kernels: tuple[str, ...] = ("3x3", "5x5", "3x3_dilated")  # transition kernel variants
-    k: int | None = None  # VI iterations (None: the paper's rule, floor(diagonal) + 1)
-    l_h: int = 150  # VIN hidden channels
-    l_q: int = 24  # A_bar, Q channels (>= 24; head "direct" at 24, else "linear")
-    vin_input: str = "no_agent"  # "no_agent" (2 channels, one pass per path) or "agent"
-    epochs: int = 30  # epochs of each kernel variant
-    batch_size: int = 128  # pairs per step ("no_agent") or samples per step ("agent")
-    learning_rate: float = 3e-3  # peak learning rate (cosine decay)
-    optimizer: str = "adam"  # adam or rmsprop
-    loss: str = "label"  # "label", "optimal_set" or "prefer_options" (an optimal option if any)
-    option_states: str = "decisions"  # train on the expert's "decisions" or every "path" state
-    curriculum: bool = False  # grow the training states' distance to the goal over the run
-    seed: int = 0  # the only source of randomness (data, init, shuffling)
-    eval_pairs: int = 1000  # test pairs scored after each epoch (the learning curves)
-    final_pairs: int | None = None  # test pairs of the final table (None: all)
-    sweep_k: tuple[int, ...] = ()  # K values of the flat-vs-options sweep (empty: no sweep)
-    sweep_kernel: str = "5x5"  # the metacontroller's kernel in the sweep
-    sweep_epochs: int | None = None  # epochs of each sweep run (None: epochs)
-    pictures: bool = True  # draw the Figure 9-10 curves and the value images
-    impl: str = "auto"  # VIN implementation ("reference", "fast", "auto": fast where supported)
-
-    def __post_init__(self) -> None:
-        """Check every field (a ValueError naming it); ``final_pairs`` 0 means None (all)."""
-        checks.zero_is_none(self, "final_pairs")
-        checks.zero_is_none(self, "val_maps")
-        checks.folder(self, "cache_dir", none="$VIN_JAX_CACHE_DIR or .cache/datasets")
-        checks.one_of(self, "option_states", option_data.STATES)
-        known = tuple(options.KERNEL_VARIANTS)
-        checks.subset(self, "kernels", known)
-        checks.one_of(self, "sweep_kernel", known)
-        checks.one_of(self, "vin_input", VIN_INPUTS)
-        checks.one_of(self, "optimizer", training_config.OPTIMIZERS)
-        checks.one_of(self, "loss", training_config.LOSSES)
-        checks.one_of(self, "impl", vin.IMPLS)
-        checks.integer(self, "size", lo=3)
-        checks.integer(self, "max_obstacles", lo=0, hi=self.size * self.size - 2)
-        for name in ("maps", "test_maps", "pairs", "l_h", "epochs", "batch_size"):
-            checks.integer(self, name)
-        checks.integer(self, "l_q", lo=options.NUM_ACTIONS)
-        checks.integer(self, "k", none="the paper's rule")
-        checks.integer(self, "final_pairs", none="all")
-        checks.integer(self, "val_maps", none="curves on the test split")
-        checks.integer(self, "sweep_epochs", none="as epochs")
-        checks.integer(self, "eval_pairs", lo=0)
-        checks.integer(self, "seed", lo=0)
-        checks.number(self, "learning_rate")
-        checks.boolean(self, "curriculum")
-        checks.boolean(self, "pictures")
-        checks.integers(self, "sweep_k", empty_ok=True, distinct=True)
-        used = [("kernels", kernel) for kernel in self.kernels]
-        if self.sweep_k:
-            used.append(("sweep_kernel", self.sweep_kernel))
-        for name, kernel in used:  # each transition kernel must fit the map
-            size, dilation = options.KERNEL_VARIANTS[kernel]
-            cells = dilation * (size - 1) + 1
-            if cells > self.size:
-                raise ValueError(
-                    f"{name}: the {kernel} kernel spans {cells} cells, more than the "
-                    f"{self.size}x{self.size} map (size)"
-                )
-        fields = {"kernel": "kernels"}
-        for kernel in {*self.kernels, self.sweep_kernel}:  # the library's own checks
-            checks.checked(
-                self, lambda kernel=kernel: metacontroller(self, kernel), fields, "kernels"
-            )
-        checks.checked(self, lambda: train_config(self), {}, "epochs")
-
-
-VIN_INPUTS = ("no_agent", "agent")
-
-
-def train_config(exp: OptionsExperiment, epochs: int | None = None) -> training.TrainConfig:
-    """The training config of a run (``epochs``: the sweep's, default the experiment's)."""
-    return training.TrainConfig(
-        optimizer=exp.optimizer,
-        learning_rate=exp.learning_rate,
-        batch_size=exp.batch_size,
-        epochs=epochs or exp.epochs,
-        loss=exp.loss,
-        curriculum=exp.curriculum,
-        seed=exp.seed,
-        eval_pairs=exp.eval_pairs,
-    )
-
-
-def metacontroller(exp: OptionsExperiment, kernel: str, k: int | None = None) -> vin.VINConfig:
-    """The metacontroller VIN (8 moves + 16 options) with the given transition kernel."""
-    return options.metacontroller_config(
-        kernel,
-        l_q=exp.l_q,
-        k=k or exp.k,
-        l_h=exp.l_h,
-        include_agent=exp.vin_input == "agent",
-        impl=exp.impl,
-    )
+OptionsExperiment = options_pipeline.OptionsConfig
+VIN_INPUTS = options_pipeline.VIN_INPUTS
+metacontroller = options_pipeline.metacontroller
+train_config = options_pipeline.train_config
 
 
 PRESETS = {
@@ -189,140 +79,15 @@ PRESETS = {
 }
 
 
-def flat_vin(exp: OptionsExperiment, k: int | None) -> vin.VINConfig:
-    """The flat 8-move VIN of the K sweep."""
-    return vin.VINConfig(
-        k=k, l_h=exp.l_h, l_q=8, include_agent=exp.vin_input == "agent", impl=exp.impl
-    )
-
-
-def train_one(
-    exp: OptionsExperiment,
-    name: str,
-    model_cfg: vin.VINConfig,
-    tc: training.TrainConfig,
-    data: tuple[datasets.Dataset, datasets.Dataset, datasets.Dataset | None],
-    kind: str,
-    out_dir: Path,
-    resume: bool,
-    extra: dict,
-) -> tuple[dict, dict]:
-    """Train and score one model: ``kind`` "options" (the option datasets, the option-aware
-    evaluation) or "flat" (the flat datasets, :func:`vin_jax.evaluation.evaluate`).
-    Returns its ``results.json`` row and its parameters."""
-    train_ds, test_ds, val_ds = data
-    evaluate_fn = option_rollout.evaluate if kind == "options" else evaluation.evaluate
-    k = model_cfg.resolved_k(exp.size, exp.size)
-    log.info("== %s: k=%d %d samples", name, k, train_ds.num_samples)
-    res = vin_jax.train_and_evaluate(
-        model_cfg,
-        tc,
-        train_ds,
-        test_ds,
-        run_dir=out_dir / name,
-        resume=resume,
-        evaluate_fn=evaluate_fn,
-        final_pairs=vin_jax.runs.pair_subset(test_ds.num_pairs, exp.final_pairs, exp.seed),
-        extra_config={**extra, "actions": kind},
-        validation_ds=val_ds,
-    )
-    keys = ("train_accuracy", "loss", "test_loss", "optimal_accuracy", "strict_success")
-    row = {
-        "k": k,
-        "kernel_size": model_cfg.kernel_size,
-        "dilation": model_cfg.dilation,
-        "final": res.final,
-        "train_seconds": res.train_seconds,
-        "epochs": tc.epochs,
-        "train_samples": train_ds.num_samples,
-        "curves": {key: [m.get(key) for m in res.metrics] for key in keys},
-    }
-    return row, res.params
-
-
 def run(exp: OptionsExperiment, out_dir: Path, resume: bool = False, command: str = "") -> dict:
-    """Build the data, train every kernel variant (and the K sweep), write results and pictures."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    grid = gridworld.GridWorldConfig(exp.size, exp.size, exp.max_obstacles)
-    data_cfg = datasets.DatasetConfig(
-        grid=grid, num_maps=exp.maps, pairs_per_map=exp.pairs, seed=exp.seed
-    )
-    t0 = time.perf_counter()
-    flat_train, flat_test = data_io.load_or_build(
-        data_cfg, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
-    )
-    flat_val = None
-    if exp.val_maps:
-        flat_val = data_io.load_or_build_validation(
-            data_cfg, exp.val_maps, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
-        )
-    opt_train = option_data.option_dataset(
-        flat_train, grid.corner_cutting, states=exp.option_states
-    )
-    opt_test = option_data.option_dataset(flat_test, grid.corner_cutting)
-    opt_val = flat_val and option_data.option_dataset(flat_val, grid.corner_cutting)
-    data_s = time.perf_counter() - t0
-    log.info(
-        "data: %d flat / %d option train samples, %d test pairs (%.1fs)",
-        flat_train.num_samples,
-        opt_train.num_samples,
-        flat_test.num_pairs,
-        data_s,
-    )
-    results = {
-        **cli.run_metadata(command),
-        "experiment": dataclasses.asdict(exp),
-        "data": {
-            "train": datasets.summary(flat_train),
-            "test": datasets.summary(flat_test),
-            "validation": flat_val and datasets.summary(flat_val),
-            "train_options": option_data.option_summary(opt_train),
-            "test_options": option_data.option_summary(opt_test),
-        },
-        "variants": {},
-        "sweep": {"flat": {}, "options": {}},
-    }
-    data = {"options": (opt_train, opt_test, opt_val), "flat": (flat_train, flat_test, flat_val)}
-    extra = {"data": data_cfg.to_dict()}
-
-    def one(name, cfg, tc, kind):
-        return train_one(exp, name, cfg, tc, data[kind], kind, out_dir, resume, extra)
-
-    trained = {}
-    for kernel in exp.kernels:
-        name = f"options_{kernel}"
-        row, params = one(name, metacontroller(exp, kernel), train_config(exp), "options")
-        results["variants"][name] = row
-        trained[kernel] = params
-
-    sweep_tc = train_config(exp, exp.sweep_epochs)
-    default_k = metacontroller(exp, exp.sweep_kernel).resolved_k(exp.size, exp.size)
-    for k in exp.sweep_k:
-        main = results["variants"].get(f"options_{exp.sweep_kernel}")
-        if main is not None and k == default_k and sweep_tc.epochs == exp.epochs:
-            results["sweep"]["options"][k] = main  # the same run
-        else:
-            name = f"sweep/options_{exp.sweep_kernel}_k{k}"
-            cfg = metacontroller(exp, exp.sweep_kernel, k)
-            results["sweep"]["options"][k] = one(name, cfg, sweep_tc, "options")[0]
-        results["sweep"]["flat"][k] = one(f"sweep/flat_k{k}", flat_vin(exp, k), sweep_tc, "flat")[0]
-
+    """:func:`vin_jax.pipelines.options.train_and_evaluate`, then the figures and ``summary.md``
+    (printed)."""
+    results = options_pipeline.train_and_evaluate(exp, out_dir, resume=resume, command=command)
     if exp.pictures and results["variants"]:
         report.figures(results, out_dir)
-        best = max(trained, key=lambda k: _selection_score(results["variants"][f"options_{k}"]))
-        report.plan_pictures(trained[best], metacontroller(exp, best), opt_test, out_dir, best)
-
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
     (out_dir / "summary.md").write_text(report.summary_markdown(results))
     print(report.summary_markdown(results))
     return results
-
-
-def _selection_score(row: dict) -> float:
-    """The last learning-curve point (validation, or test without a validation split), else
-    the final test figure: how the plan pictures pick their kernel."""
-    curve = [x for x in row["curves"]["strict_success"] if x is not None]
-    return curve[-1] if curve else row["final"]["strict_success"]
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[OptionsExperiment, Path, bool]:

@@ -19,16 +19,8 @@ import json
 import sys
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-
-from vin_jax import models, plotting
-from vin_jax.data import datasets
-from vin_jax.domains import gridworld
-from vin_jax.models import vin
-from vin_jax.options import grid_options as options
-from vin_jax.options import rollout as option_rollout
+from vin_jax import plotting
+from vin_jax.pipelines import options as options_pipeline
 
 
 def figures(results: dict, out_dir: Path) -> None:
@@ -116,48 +108,7 @@ def sweep_figure(results: dict):
     return fig
 
 
-def plan_pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str) -> None:
-    """The longest test pair: the metacontroller's plan with its option boundaries, R, V, kernels."""
-    i = int(np.argmax(np.asarray(test.length)))
-    obstacles = np.asarray(test.obstacles)[int(test.pair_map[i])]
-    start, goal = np.asarray(test.start[i], np.int32), np.asarray(test.goal[i], np.int32)
-    obs = gridworld.observation(obstacles, start, goal, model_cfg.include_agent)[None]
-    out = vin.apply(params, obs, start[None], model_cfg)
-    policy = option_rollout.model_meta_policy(
-        models.apply_fn(model_cfg), params, model_cfg.include_agent
-    )
-    budget = 2 * int(test.length[i])
-    ro = jax.jit(lambda o, s, g: option_rollout.rollout(policy, o, s, g, budget))(
-        jnp.asarray(obstacles), start, goal
-    )
-    steps = int(ro.steps)
-    boundaries = np.flatnonzero(np.asarray(ro.choices)[:steps] >= 0)
-    n_opt = int(ro.option_choices)
-    marks = {"agent": start, "goal": goal}
-    title = f"{name}: {steps} steps ({int(test.length[i])} shortest), {n_opt} options"
-    plotting.save(
-        plotting.plot_plan(
-            obstacles,
-            np.asarray(ro.positions)[: steps + 1],
-            start,
-            goal,
-            title=title,
-            boundaries=boundaries,
-        ),
-        out_dir / "plan.png",
-    )
-    plotting.save(
-        plotting.plot_image(out.reward[0], obstacles, title=f"{name}: reward R", marks=marks),
-        out_dir / "reward.png",
-    )
-    plotting.save(
-        plotting.plot_image(out.value[0], obstacles, title=f"{name}: value V", marks=marks),
-        out_dir / "value.png",
-    )
-    names = list(options.ACTION_NAMES) + [f"q{j}" for j in range(24, model_cfg.l_q)]
-    plotting.save(
-        plotting.plot_kernels(params["q_r"], params["q_v"], names), out_dir / "kernels.png"
-    )
+plan_pictures = options_pipeline.plan_pictures
 
 
 def summary_markdown(results: dict) -> str:

@@ -195,3 +195,26 @@ def test_the_library_does_no_application_work():
             if needle in text:
                 bad.append(f"{path.relative_to(ROOT)}: {needle}")
     assert bad == []
+
+
+def test_experiments_compute_nothing_with_jax():
+    """Experiments are flags, presets and reports over the library's pipelines: no ``jnp``,
+    ``jit``, ``vmap`` or ``lax`` in them (names, attributes or imports)."""
+    banned = {"jnp", "jit", "vmap", "lax", "pmap", "scan"}
+    bad = []
+    for path in (ROOT / "experiments").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            name = getattr(node, "id", None) or getattr(node, "attr", None)
+            if isinstance(node, ast.Name | ast.Attribute) and name in banned:
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno} uses {name}")
+            if isinstance(node, ast.ImportFrom | ast.Import):
+                mods = [getattr(node, "module", None) or ""] + [a.name for a in node.names]
+                if any(m.startswith(("jax.numpy", "jax.lax")) for m in mods):
+                    bad.append(f"{path.relative_to(ROOT)}:{node.lineno} imports {mods}")
+    assert bad == []
+
+
+def test_experiments_stay_thin():
+    """The experiments package under 2,800 lines in all (the pipelines are the library's)."""
+    lines = sum(len(p.read_text().splitlines()) for p in (ROOT / "experiments").rglob("*.py"))
+    assert lines < 2800, lines

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.domains.gridworld import observation
-from vin_jax.evaluation import engine
+from vin_jax.evaluation import engine, metrics
 from vin_jax.evaluation.engine import bucket_budget
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd
@@ -108,6 +108,9 @@ def evaluate_hierarchy(
     cost = np.asarray(data.smdp_cost)
     maps = data.maps
     n = len(length)
+    # No chunk larger than the pairs (rounded up to a multiple of 8): a small test set is not
+    # padded to hundreds of maps.
+    chunk = min(chunk, bucket_budget(n))
     results = {}
     for plan in plans:
         kind_meta = plan in ("learned", "expert_sub")
@@ -239,6 +242,7 @@ def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, ch
     obstacles = np.asarray(data.path.obstacles)
 
     n = len(arrays["map"])
+    chunk = min(chunk, bucket_budget(n))  # no padding beyond the states (a multiple of 8)
     picks = []
     for i in range(0, n, chunk):
         idx = np.minimum(np.arange(i, i + chunk), n - 1)
@@ -319,7 +323,7 @@ def subcontroller_success(params, config: vin.VINConfig, data: hd.SubData, optio
                 "option": fo.OPTION_NAMES[o],
                 "pairs": int(k),
                 "success": float(ok.mean()),
-                "strict_success": float((ok & (steps == np.asarray(ds.length))).mean()),
+                "strict_success": float(metrics.strict(ok, steps, np.asarray(ds.length)).mean()),
                 "state_accuracy": float(np.asarray(ds.optimal)[np.arange(len(a)), a].mean()),
             }
         )

@@ -226,6 +226,7 @@ def test_gridworld_figure5_draws_the_runs_of_a_gridworld_run(gridworld_run):
 # --- experiments.gridworld_options -------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_gridworld_options_trains_the_variants_and_the_k_sweep(tmp_path, monkeypatch, capsys):
     """The whole run, the K sweep of flat VINs (scored by vin_jax.evaluation.evaluate) included."""
     monkeypatch.chdir(tmp_path)
@@ -337,6 +338,7 @@ def test_gridworld_options_report_refuses_a_folder_without_results(tmp_path, cap
 # --- experiments.four_rooms --------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(
     tmp_path, monkeypatch, capsys
 ):
@@ -390,6 +392,7 @@ def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(
         assert e.value.code == 2 and flag in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert four_rooms.main(["--preset", "tiny", "--out", "out"]) == 0
@@ -437,6 +440,7 @@ def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
 # --- experiments.vin_table1 --------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_vin_table1_scores_the_three_models_on_the_original_8x8_data(tmp_path, monkeypatch, train8):
     # train8: a training file in the original format (conftest), so no external data is needed.
     monkeypatch.chdir(tmp_path)

@@ -131,7 +131,7 @@ def test_distributed_start_up_is_the_experiments_and_needs_a_complete_set_of_fla
 def test_run_metadata_and_command_line():
     meta = cli.run_metadata("python -m experiments.toy --seed 1")
     assert meta["command"] == "python -m experiments.toy --seed 1" and meta["devices"] >= 1
-    assert set(meta) == {"command", "machine", "devices", "date", "jax"}
+    assert set(meta) == {"command", "machine", "devices", "date", "jax", "vin_jax"}
     assert cli.command_line("experiments.toy", ["--out", "a b"]) == (
         "python -m experiments.toy --out 'a b'"
     )

@@ -131,7 +131,7 @@ PRESETS = {
 
 def plan_rows(planner: vin_jax.Planner, obstacles, goal, start, chunk: int = 32):
     """``vin_jax.plan(planner, obstacles, goal, start)`` (default budget), as a
-    :class:`vin_jax.planning.PlanResult` without ``path``; a planner without the agent channel
+    :class:`vin_jax.PlanResult` without ``path``; a planner without the agent channel
     plans once per row (one (map, goal) each) and follows its action map, ``chunk`` rows a call."""
     cfg = planner.model_config
     if planner.options or not (models.is_vin(cfg) and not cfg.include_agent):

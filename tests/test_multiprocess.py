@@ -164,7 +164,7 @@ def test_two_processes_train_like_one_and_resume_from_their_checkpoint(data, tmp
 
 def test_importing_vin_jax_and_the_experiments_starts_no_backend():
     code = (
-        "import vin_jax, vin_jax.evaluation, vin_jax.planning, experiments.gridworld, "
+        "import vin_jax, vin_jax.evaluation, vin_jax.planners, experiments.gridworld, "
         "experiments.four_rooms, experiments.vin_table1, experiments.gridworld_options\n"
         "from jax._src import xla_bridge\n"
         "print(xla_bridge.backends_are_initialized())"

@@ -47,6 +47,7 @@ from vin_jax.planners import BFSPlanner, Planner, PlanResult, expert_plan, plan,
 from vin_jax.runs import RestoredRun, RunResult, restore_run, train_and_evaluate
 from vin_jax.training import TrainConfig
 
+# The one version number (pyproject.toml reads it): bumped when behaviour changes.
 __version__ = "0.2.0"
 
 __all__ = [

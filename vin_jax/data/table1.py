@@ -20,7 +20,7 @@ from vin_jax.data import original as od
 from vin_jax.data.datasets import Dataset, layout_key
 from vin_jax.domains import bfs, block_maps
 from vin_jax.domains.moves import MOVES
-from vin_jax.evaluation import engine
+from vin_jax.evaluation import engine, metrics
 
 # ---------------------------------------------------------------------------------------------
 # Data.
@@ -329,8 +329,8 @@ def score(steps, reached, demo_length, bfs_length) -> dict:
     """Table 1's metrics from rollout outcomes (arrays [N]); see the module docstring."""
     steps, reached = np.asarray(steps), np.asarray(reached, bool)
     demo, short = np.asarray(demo_length), np.asarray(bfs_length)
-    success = reached & (steps <= 2 * demo + 1)
-    strict = reached & (steps <= short)
+    success = metrics.demo_success(reached, steps, demo)
+    strict = metrics.strict(reached, steps, short)
 
     def mean(x):
         return float(x.mean()) if x.size else float("nan")
@@ -376,7 +376,6 @@ def evaluate_test(apply_fn, params, include_agent: bool, test: od.TestSet, idx=N
         )
         steps, reached, hit = tr.steps, tr.reached, tr.hit
     else:
-        # Budget >= 2 * (demo + 1) (evaluate_rollouts gives 2 x length): room for 2 * demo + 1 moves.
         m = evaluation.evaluate_rollouts(
             apply_fn,
             params,
@@ -384,9 +383,10 @@ def evaluate_test(apply_fn, params, include_agent: bool, test: od.TestSet, idx=N
             obstacles,
             start,
             goal,
-            demo + 1,
+            get(test.bfs_length),
             corner_cutting=True,
             chunk=256,
+            budget=2 * demo + 1,  # Table 1's success needs at most 2 * demo + 1 moves
         )
         steps, reached, hit = m.steps, m.reached, m.hit
     out = score(steps, reached, demo, get(test.bfs_length))

@@ -42,7 +42,7 @@ import optax
 
 from benchmarks.vi_speed import compile_and_time, machine, peak_rss_mb
 from vin_jax import models
-from vin_jax.domains import bfs, gridworld
+from vin_jax.domains import bfs, families, gridworld
 from vin_jax.models import mvprop, vin
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
@@ -241,12 +241,10 @@ SCALING_PLANNERS = ("bfs", "mvprop", "gated", "gated_sweep")
 def scaling_maps(kind: str, size: int, batch: int, seed: int = 0):
     """obstacles bool[B, S, S] (perfect mazes or random obstacles, at most S * S / 8) and a goal
     per map (a free cell drawn from ``seed``)."""
-    from vin_jax.domains.families import maze
-
     keys = jax.random.split(jax.random.key(seed), batch)
     if kind == "maze":
         obstacles = np.stack(
-            [np.asarray(maze.generate_maze(k, maze.MazeConfig(size, size))) for k in keys]
+            [np.asarray(families.generate_maze(k, families.MazeConfig(size, size))) for k in keys]
         )
     else:
         grid = gridworld.GridWorldConfig(size, size, size * size // 8)

@@ -17,15 +17,15 @@ import sys
 from pathlib import Path
 
 import vin_jax
-from vin_jax.hierarchy.rooms_planner import RoomsPlanner
-from vin_jax.runs import restore_run
+from vin_jax import restore_run
+from vin_jax.hierarchy import rooms_planner
 
 
 def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Path:
     results = json.loads((run / "results.json").read_text())
     sub = restore_run(run / "sub")
     exp = results["experiment"]
-    planner = RoomsPlanner(
+    planner = rooms_planner.RoomsPlanner(
         sub.model_config, sub.params, exp["room_size"], "door", exp["door_slots"],
         exp["option_cap"],
     )  # fmt: skip

@@ -17,10 +17,9 @@ learned free-cell costs replaced by 1. The horizon diagnostic runs on ``horizon_
 ``horizon_size``. ``ship`` writes the first run's planner into ``vin_jax.pretrained`` under that
 name with its maze figures.
 
-Rollouts follow ``vin_jax.plan``'s rules (default budget: twice the batch's longest BFS path;
-strict: the goal in exactly the BFS number of moves): a planner without the agent channel plans
-once per (map, goal) and is followed (:func:`plan_rows`, equal to ``vin_jax.plan``, which on this
-branch re-plans such a model at every step). Writes ``results.json``, ``summary.md`` and one
+Rollouts are ``vin_jax.plan``'s (default budget: twice each pair's BFS length; strict: the
+goal in exactly the BFS number of moves; a planner without the agent channel plans once per
+(map, goal) and is followed). Writes ``results.json``, ``summary.md`` and one
 horizon PNG per planner under ``runs/long_horizon/<preset>/``.
 """
 
@@ -34,7 +33,6 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import vin_jax
@@ -42,8 +40,8 @@ from experiments import checks, cli, export_pretrained
 from vin_jax import evaluation, models, pretrained
 from vin_jax.data import datasets
 from vin_jax.data import families as family_data
-from vin_jax.domains import bfs, families, gridworld
-from vin_jax.evaluation import engine, horizon
+from vin_jax.domains import families, gridworld
+from vin_jax.evaluation import horizon
 from vin_jax.models import gated_prop
 
 log = logging.getLogger(__name__)
@@ -129,57 +127,9 @@ PRESETS = {
 }
 
 
-def plan_rows(planner: vin_jax.Planner, obstacles, goal, start, chunk: int = 32):
-    """``vin_jax.plan(planner, obstacles, goal, start)`` (default budget), as a
-    :class:`vin_jax.PlanResult` without ``path``; a planner without the agent channel
-    plans once per row (one (map, goal) each) and follows its action map, ``chunk`` rows a call."""
-    cfg = planner.model_config
-    if planner.options or not (models.is_vin(cfg) and not cfg.include_agent):
-        return vin_jax.plan(planner, obstacles, goal, start)
-    obstacles, goal, start = (np.asarray(x) for x in (obstacles, goal, start))
-    dist, _ = bfs.goal_maps(obstacles, goal, True)
-    length = dist[np.arange(len(start)), start[:, 0], start[:, 1]].astype(np.int32)
-    if (length >= bfs.UNREACHABLE).any():
-        raise ValueError("start: a row cannot reach its goal (an unreachable pair)")
-    budget = max(2 * int(length.max()), 1)
-    max_steps = engine.bucket_budget(budget)
-    n = len(start)
-    chunk = min(chunk, n)
-    keys = ("reached", "steps", "hit", "positions")
-    out = {k: [] for k in keys}
-    for i in range(0, n, chunk):
-        idx = np.minimum(np.arange(i, i + chunk), n - 1)  # pad with copies of the last row
-        tr = engine.model_rollouts(
-            planner.params, jnp.asarray(obstacles[idx]), jnp.asarray(start[idx]),
-            jnp.asarray(goal[idx]), jnp.full(chunk, budget, jnp.int32),
-            apply_fn=models.apply_fn(cfg), include_agent=False, plan_once=True,
-            executor=engine.Executor(corner_cutting=True), max_steps=max_steps,
-        )  # fmt: skip
-        k = min(chunk, n - i)
-        for key in keys:
-            out[key].append(np.asarray(getattr(tr, key))[:k])
-    steps = np.concatenate(out["steps"])
-    reached = np.concatenate(out["reached"]) & (steps <= budget)
-    return Rows(
-        reached, steps, np.concatenate(out["hit"]), length, np.concatenate(out["positions"])
-    )
-
-
-@dataclasses.dataclass(frozen=True)
-class Rows:
-    """The rollouts of :func:`plan_rows`: bool[N] reached and hit, int[N] steps and BFS length,
-    int32[N, T + 1, 2] the cell after each step (frozen after the end)."""
-
-    reached: np.ndarray
-    steps: np.ndarray
-    hit: np.ndarray
-    length: np.ndarray
-    positions: np.ndarray
-
-
 def score(planner, obstacles, goal, start, chunk: int) -> dict:
     """Strict success overall and by BFS length (``LENGTH_BINS``), hits, mean / max length."""
-    r = plan_rows(planner, obstacles, goal, start, chunk)
+    r = vin_jax.plan(planner, obstacles, goal, start)
     strict = r.reached & (r.steps == r.length)
     m = evaluation.RolloutMetrics(strict, r.reached, r.steps, r.reached, r.hit, r.length)
     return {
@@ -320,7 +270,7 @@ def ship(exp: LongHorizonExperiment, results: dict, folder: Path = pretrained.FO
     # The figure tests/test_pretrained.py re-measures on fresh maps (export_pretrained's rows).
     spec = {"source": "random", "size": 64, "density": exp.density, "seed": exp.seed}
     rows = export_pretrained.random_rows(64, exp.density, 500, exp.seed)
-    r = plan_rows(planner, *rows, chunk=exp.chunk)
+    r = vin_jax.plan(planner, *rows)
     strict = r.reached & (r.steps == r.length)
     long = r.length >= 16
     metadata["heldout"].update(

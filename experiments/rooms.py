@@ -36,11 +36,12 @@ import numpy as np
 import vin_jax
 from experiments import checks, cli
 from vin_jax.domains import four_rooms as fr
+from vin_jax.domains import generate_many
 from vin_jax.domains import rooms as rw
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
 from vin_jax.hierarchy import rooms_eval as re_
-from vin_jax.training.config import TrainConfig
+from vin_jax.training import TrainConfig
 
 log = logging.getLogger(__name__)
 
@@ -141,15 +142,15 @@ def window_config(exp: RoomsExperiment) -> rc.WindowDataConfig:
 
 
 def _four_rooms_pairs(exp: RoomsExperiment, n: int, seed: int):
-    keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), 7), n)
-    maps = jax.vmap(lambda k: fr.generate(k, exp.four_rooms))(keys)
+    key = jax.random.fold_in(jax.random.key(seed), 7)
+    maps = generate_many(fr.generate, key, exp.four_rooms, n)
     return jax.tree.map(np.asarray, (maps.obstacles, maps.start, maps.goal))
 
 
 def _rooms_pairs(exp: RoomsExperiment, r: int, n: int, seed: int):
     cfg = rw.RoomsConfig(r, r, exp.room_size, min(exp.eval_doors, exp.room_size))
-    keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), 100 + r), n)
-    maps = jax.jit(jax.vmap(lambda k: rw.generate(k, cfg)))(keys)
+    key = jax.random.fold_in(jax.random.key(seed), 100 + r)
+    maps = generate_many(rw.generate, key, cfg, n)
     return jax.tree.map(np.asarray, (maps.obstacles, maps.start, maps.goal))
 
 

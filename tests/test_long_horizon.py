@@ -1,9 +1,8 @@
 """experiments.long_horizon end to end on its tiny preset (a tiny gated run trained by
-experiments.beyond_horizon), and its one-plan-per-row rollouts against vin_jax.plan."""
+experiments.beyond_horizon)."""
 
 import json
 
-import numpy as np
 import pytest
 
 import vin_jax
@@ -17,17 +16,6 @@ def gated_run(tmp_path_factory):
     assert beyond_horizon.main(argv) == 0
     assert "| gated | random_12 |" in (out / "summary.md").read_text()
     return out / "gated"
-
-
-def test_plan_rows_equals_vin_jax_plan(gated_run):
-    planner = vin_jax.Planner(*_restored(gated_run))
-    rows = long_horizon.export_pretrained.random_rows(10, 0.2, 6, 3)
-    a = long_horizon.plan_rows(planner, *rows, chunk=4)  # two calls, the last one padded
-    b = vin_jax.plan(planner, *rows)
-    for key in ("reached", "steps", "hit", "length"):
-        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
-    t = b.path.shape[1]
-    np.testing.assert_array_equal(a.positions[:, :t], b.path)
 
 
 def _restored(run_dir):

@@ -171,7 +171,7 @@ def test_plan_compiles_a_handful_of_shapes_for_batches_of_many_sizes(maps):
     obstacles, goal, start = maps
     planner = _planner()
     vin_jax.plan(planner, obstacles, goal, start, budget=16)
-    before = core._follow_jit._cache_size() + core._prepare_jit._cache_size()
+    before = core.compiled_shapes()
     for n in (9, 11, 13, 15, 16):  # 9-16 rows, 9-16 (map, goal) groups: one bucket of 16
         vin_jax.plan(planner, obstacles[:n], goal[:n], start[:n], budget=16)
-    assert core._follow_jit._cache_size() + core._prepare_jit._cache_size() <= before + 2
+    assert core.compiled_shapes() <= before + 2

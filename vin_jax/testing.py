@@ -126,10 +126,10 @@ def check_planner(
             getattr(host, name), err_msg=f"vmap: {name}",
         )  # fmt: skip
 
-    before = core._follow_jit._cache_size(), core._prepare_jit._cache_size()
+    before = core.compiled_shapes()
     core.plan(planner, obstacles[:-1], goal[:-1], start[:-1], budget=steps,
               corner_cutting=corner_cutting)  # fmt: skip
-    after = core._follow_jit._cache_size(), core._prepare_jit._cache_size()
+    after = core.compiled_shapes()
     assert after == before, (
         f"plan: a batch of {b - 1} after {b} compiled again ({before} -> {after})"
     )

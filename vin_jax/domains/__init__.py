@@ -5,3 +5,7 @@ first (checked by :func:`vin_jax.domains.prng.check_key`) and return map pytrees
 dataclasses registered with ``jax.tree_util.register_dataclass``; ``dataclasses.replace`` makes
 modified copies); the BFS expert labels them.
 """
+
+from vin_jax.domains.prng import generate_many
+
+__all__ = ["generate_many"]

@@ -1,7 +1,11 @@
 """PRNG helpers shared by the domain generators (and the dataset builders): a key check and a
-fast draw of uniform random words."""
+fast draw of uniform random words, and a batch of instances of any generator."""
 
 from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -26,3 +30,17 @@ def random_words(key: jax.Array, n: int) -> jax.Array:
     compile-bound."""
     words = jax.random.key_data(jax.random.split(key, -(-n // 2)))
     return words.reshape(-1)[:n].astype(jnp.uint32)
+
+
+def generate_many(generate: Callable, key: jax.Array, config: Any, n: int) -> Any:
+    """``n`` instances of ``generate(key, config)`` (a domain's generator), one per key of
+    ``jax.random.split(key, n)``, jitted and vmapped: a pytree with leading axis ``n``."""
+    check_key(key)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n: expected an int >= 1, got {n!r}")
+    return _generate_many(generate, config, jax.random.split(key, n))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _generate_many(generate, config, keys):
+    return jax.vmap(lambda k: generate(k, config))(keys)

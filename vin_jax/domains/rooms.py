@@ -117,7 +117,7 @@ class RoomsMap:
 
 
 @functools.cache
-def _layout(rows: int, cols: int, n: int):
+def base_layout(rows: int, cols: int, n: int):
     """Static numpy arrays: walls bool[H, W] (no doors), room int32[H, W], segment cells
     int32[S, n, 2] and the two rooms (1-based) of each segment int32[S, 2]."""
     h, w = grid_shape(rows, cols, n)
@@ -150,12 +150,12 @@ def _layout(rows: int, cols: int, n: int):
 
 def segment_cells(config: RoomsConfig) -> np.ndarray:
     """int32[S, n, 2]: the (row, col) of each candidate door cell; row s - 1 is segment s."""
-    return _layout(config.rows, config.cols, config.room_size)[2]
+    return base_layout(config.rows, config.cols, config.room_size)[2]
 
 
 def segment_rooms(config: RoomsConfig) -> np.ndarray:
     """int32[S, 2]: the two rooms (1-based, ascending) each segment joins."""
-    return _layout(config.rows, config.cols, config.room_size)[3]
+    return base_layout(config.rows, config.cols, config.room_size)[3]
 
 
 def four_rooms_segments() -> np.ndarray:
@@ -189,7 +189,7 @@ def _spanning_tree(key: jax.Array, ends: np.ndarray, num_rooms: int) -> jax.Arra
 def sample_doors(key: jax.Array, config: RoomsConfig) -> jax.Array:
     """bool[S, n]: which cells of each segment are doors (see the module docstring)."""
     check_key(key)
-    _, _, cells, ends = _layout(config.rows, config.cols, config.room_size)
+    _, _, cells, ends = base_layout(config.rows, config.cols, config.room_size)
     s, n = cells.shape[:2]
     k_tree, k_count, k_tree_count, k_perm = jax.random.split(key, 4)
     tree = _spanning_tree(k_tree, ends, config.num_rooms)
@@ -206,7 +206,7 @@ def wall_layout(doors: jax.Array, config: RoomsConfig):
     Returns:
       ``(obstacles bool[H, W], room int32[H, W], door int32[H, W], num_doors int32[S])``.
     """
-    walls, room, cells, _ = _layout(config.rows, config.cols, config.room_size)
+    walls, room, cells, _ = base_layout(config.rows, config.cols, config.room_size)
     if doors.shape != cells.shape[:2] or doors.dtype != jnp.bool_:
         raise ValueError(
             f"doors: expected bool{list(cells.shape[:2])}, got {doors.dtype}{doors.shape}"
@@ -297,7 +297,7 @@ def parse(obstacles: jax.Array, config: RoomsConfig) -> tuple[jax.Array, jax.Arr
     """``(room int32[H, W], door int32[H, W], num_doors int32[S])`` of a rooms world's obstacles
     (its doors are the free cells of its segments; jittable, no checks: see
     :func:`check_rooms_world`)."""
-    walls, room, cells, _ = _layout(config.rows, config.cols, config.room_size)
+    walls, room, cells, _ = base_layout(config.rows, config.cols, config.room_size)
     doors = ~obstacles[cells[..., 0], cells[..., 1]]
     _, room, door, num = wall_layout(doors, config)
     return room, door, num
@@ -318,7 +318,7 @@ def check_rooms_world(
         raise ValueError(f"{name}: expected bool[B, H, W], got {obstacles.dtype}{obstacles.shape}")
     obstacles = obstacles.reshape((-1,) + obstacles.shape[-2:])
     config = config_for(obstacles.shape, room_size)
-    walls, room, cells, _ = _layout(config.rows, config.cols, room_size)
+    walls, room, cells, _ = base_layout(config.rows, config.cols, room_size)
     fixed = np.ones(walls.shape, bool)
     fixed[cells[..., 0], cells[..., 1]] = False
     bad = ((obstacles != walls) & fixed).any((1, 2))

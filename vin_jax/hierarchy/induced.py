@@ -135,7 +135,7 @@ def num_options(mode: str, door_slots: int) -> int:
 
 
 @functools.cache
-def _geometry(spec: OptionSpec):
+def geometry(spec: OptionSpec):
     """Static numpy arrays of the layout:
 
     - origin int32[RC, 2]: the grid cell of window cell (0, 0) of each room;
@@ -148,7 +148,7 @@ def _geometry(spec: OptionSpec):
     """
     n, rows, cols = spec.room_size, spec.rows, spec.cols
     cfg = spec.rooms
-    _, room, cells, ends = rw._layout(rows, cols, n)
+    _, room, cells, ends = rw.base_layout(rows, cols, n)
     h, w = room.shape
     rc = rows * cols
     origin = np.array(
@@ -208,7 +208,7 @@ class RoomWindows(NamedTuple):
 
 def room_windows(obstacles: jax.Array, goal: jax.Array, spec: OptionSpec) -> RoomWindows:
     """The induced options of one rooms world (obstacles bool[H, W], goal int32[2])."""
-    origin, wall_cells, room, _, _ = _geometry(spec)
+    origin, wall_cells, room, _, _ = geometry(spec)
     h, w_grid = room.shape
     w, rc = spec.window, spec.num_rooms
     rr = jnp.arange(h)[:, None]
@@ -313,8 +313,8 @@ def option_models(
     """Follow each option's action map (int[RC, K, w, w], moves 0..7 or ``STOP``) from every cell
     of its region to where it ends (see the module docstring), with sweeps until nothing changes.
     """
-    origin = jnp.asarray(_geometry(spec)[0])
-    _, grid_w = _geometry(spec)[2].shape
+    origin = jnp.asarray(geometry(spec)[0])
+    _, grid_w = geometry(spec)[2].shape
     w = spec.window
     legal = legal_moves(~win.region, corner_cutting)[:, None]  # [RC, 1, w, w, 8]
     iw = jnp.arange(w)
@@ -374,7 +374,7 @@ def smdp_plan(
     corner_cutting: bool = True,
 ) -> RoomsPlan:
     """Value iteration over the options of ``actions`` (int[RC, K, w, w]) on one map."""
-    _, _, room, side_room, cell_window = _geometry(spec)
+    _, _, room, side_room, cell_window = geometry(spec)
     h, grid_w = room.shape
     k = spec.num_slots
     model = option_models(actions, win, spec, corner_cutting)
@@ -478,7 +478,7 @@ def rooms_executor(
 
 def rollout_context(plan: RoomsPlan, spec: OptionSpec) -> _Ctx:
     """The executor's context of one plan (the layout's static maps added)."""
-    origin, _, room, side_room, _ = _geometry(spec)
+    origin, _, room, side_room, _ = geometry(spec)
     return _Ctx(plan, jnp.asarray(room), jnp.asarray(side_room), jnp.asarray(origin))
 
 

@@ -165,7 +165,7 @@ def build_windows(config: WindowDataConfig, corner_cutting: bool = True) -> dict
             raise ValueError("four_rooms_maps: the report's four rooms have 15 x 15 rooms")
         keys = jax.random.split(jax.random.fold_in(key, 1000), config.four_rooms_maps)
         fmaps = jax.vmap(lambda k: fr.generate(k, fr.FourRoomsConfig(33, 5, corner_cutting)))(keys)
-        room = rw._layout(2, 2, 15)[1]
+        room = rw.base_layout(2, 2, 15)[1]
         sources.append(
             (2, 2, np.asarray(fmaps.obstacles), np.broadcast_to(room, (len(keys), 33, 33)))
         )

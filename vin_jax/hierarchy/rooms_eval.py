@@ -87,7 +87,7 @@ def evaluate(
     n = len(start)
     max_steps = engine.bucket_budget(2 * int(length.max()))
     executor = ind.rooms_executor(spec.mode, spec.door_slots, option_cap, corner_cutting)
-    room = np.asarray(ind._geometry(spec)[2])
+    room = np.asarray(ind.geometry(spec)[2])
     out = {k: np.zeros(n, np.int64) for k in ("steps", "decisions", "early", "capped", "sweeps")}
     out["reached"] = np.zeros(n, bool)
     seconds = 0.0

@@ -85,7 +85,7 @@ class RoomsPlanner:
         spec = self.spec(obstacles.shape)
         ind.check_door_counts(obstacles.reshape((-1,) + obstacles.shape[-2:]), spec)
         goal = np.asarray(goal).reshape(-1, 2)
-        room = np.asarray(ind._geometry(spec)[2])
+        room = np.asarray(ind.geometry(spec)[2])
         off = room[goal[:, 0], goal[:, 1]] == 0
         if off.any():
             i = int(np.argmax(off))

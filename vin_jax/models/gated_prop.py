@@ -228,7 +228,7 @@ def _propagate_fwd(u0, cost, max_iterations, check_every, schedule):
 
 
 def _propagate_bwd(max_iterations, check_every, schedule, res, g):
-    return mvprop._propagate_bwd(max_iterations, res, g)
+    return mvprop.propagate_bwd(max_iterations, res, g)
 
 
 propagate.defvjp(_propagate_fwd, _propagate_bwd)

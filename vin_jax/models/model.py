@@ -38,7 +38,7 @@ class Model:
     config: registry.ModelConfig
 
     def __post_init__(self):
-        registry._module(self.config)  # a registered config, else a ValueError
+        registry.model_module(self.config)  # a registered config, else a ValueError
 
     def init(self, key: jax.Array, grid_shape: tuple[int, int]) -> registry.Params:
         """Parameters for H x W maps (``grid_shape`` = (H, W))."""

@@ -146,6 +146,11 @@ def _propagate_fwd(u0, cost, max_iterations):
     return u, (parent, jnp.zeros_like(u0))
 
 
+def propagate_bwd(max_iterations, res, g):
+    """The VJP of :func:`propagate` (reused by :mod:`vin_jax.models.gated_prop`)."""
+    return _propagate_bwd(max_iterations, res, g)
+
+
 def _propagate_bwd(max_iterations, res, g):
     parent, zeros = res
     moves = MOVES.tolist()

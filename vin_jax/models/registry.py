@@ -37,7 +37,7 @@ MODELS: dict[str, tuple[type, ModuleType]] = {
 }
 
 
-def _module(config: ModelConfig) -> ModuleType:
+def model_module(config: ModelConfig) -> ModuleType:
     for cls, module in MODELS.values():
         if isinstance(config, cls):
             return module
@@ -53,14 +53,14 @@ def is_vin(config: ModelConfig) -> bool:
 def init(key: jax.Array, config: ModelConfig, grid_shape: tuple[int, int]) -> Params:
     """Parameters of ``config``'s model for H x W grids (observations of ``config.in_channels``)."""
     h, w = grid_shape
-    return _module(config).init(key, config, (h, w, config.in_channels))
+    return model_module(config).init(key, config, (h, w, config.in_channels))
 
 
 @functools.lru_cache(maxsize=64)
 def apply_fn(config: ModelConfig) -> Callable[[Params, jax.Array, jax.Array], ModelOutput]:
     """``f(params, obs float32[B, H, W, C], position int32[B, 2]) -> output`` (with ``.logits``
     float32[B, num_actions]), pure; the same function object for equal configs."""
-    module = _module(config)
+    module = model_module(config)
 
     def f(params: Params, obs: jax.Array, position: jax.Array) -> ModelOutput:
         try:
@@ -87,7 +87,7 @@ def _forward_mode_hint(config: ModelConfig) -> str:
 
 def config_to_dict(config: ModelConfig) -> dict:
     """JSON-serialisable: the config's fields and its ``type`` (class name)."""
-    _module(config)
+    model_module(config)
     return {"type": type(config).__name__, **dataclasses.asdict(config)}
 
 

@@ -149,6 +149,12 @@ _prepare_jit = jax.jit(_prepare, static_argnames=("corner_cutting",))
 _follow_jit = jax.jit(_follow, static_argnames=("max_steps", "corner_cutting"))
 
 
+def compiled_shapes() -> int:
+    """How many shapes :func:`plan`'s two jitted steps have compiled so far in this process (a
+    diagnostic: calls of other sizes in the same buckets add none)."""
+    return _prepare_jit._cache_size() + _follow_jit._cache_size()
+
+
 @jax.jit
 def _lengths_at(dist, local, start):
     return dist[local, start[:, 0], start[:, 1]]
@@ -265,4 +271,4 @@ def expert_plan(obstacles, goal, start, *, corner_cutting: bool = True) -> PlanR
     return plan(BFSPlanner(), obstacles, goal, start, corner_cutting=corner_cutting)
 
 
-__all__ = ["PlanResult", "expert_plan", "plan", "plan_fn"]
+__all__ = ["PlanResult", "compiled_shapes", "expert_plan", "plan", "plan_fn"]

@@ -30,7 +30,7 @@ from vin_jax.hierarchy import windows as hw
 from vin_jax.integrity import read_json
 from vin_jax.models import vin
 from vin_jax.planners.protocol import PlanMaps, register_planner
-from vin_jax.planners.rows import groups
+from vin_jax.planners.rows import bucket, groups, pad
 from vin_jax.runs import restore_run
 
 log = logging.getLogger(__name__)
@@ -190,7 +190,9 @@ class HierarchyPlanner:
     def min_budget(self, obstacles, goal, start, corner_cutting: bool) -> np.ndarray:
         """int[B]: the option-level optimum (the SMDP expert's primitive moves) of every row."""
         first, inverse = groups(obstacles, goal)
-        cost = np.asarray(_option_costs(obstacles[first], goal[first], corner_cutting))
+        u = bucket(len(first), 1 << 30)  # padded: one compiled shape for many counts
+        cost = np.asarray(_option_costs(pad(obstacles[first], u), pad(goal[first], u),
+                                        corner_cutting))  # fmt: skip
         return cost[inverse, start[:, 0], start[:, 1]]
 
 

@@ -74,7 +74,8 @@ def _follow(
     planner, maps: PlanMaps, group, obstacles, start, goal, budget, max_steps: int,
     corner_cutting: bool,
 ):  # fmt: skip
-    """B rollouts; row b follows the plan ``group[b]`` of ``maps``. Returns (trace, value)."""
+    """B rollouts; row b follows the plan ``group[b]`` of ``maps``: a :class:`PlanResult` whose
+    ``length`` is left 0 (the caller's)."""
     rows = jax.tree.map(lambda x: x[group], maps)
     executor = dataclasses.replace(planner.executor(corner_cutting=corner_cutting), early_exit=True)
 
@@ -87,7 +88,7 @@ def _follow(
     value = rows.value
     if value is None and hasattr(planner, "start_value"):
         value = planner.start_value(obstacles, start, goal)
-    return tr, value
+    return _result(tr, value, jnp.zeros_like(budget), budget)
 
 
 def _result(tr: engine.Trace, value, length, budget) -> PlanResult:
@@ -124,11 +125,11 @@ def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True):
         n = start.shape[0]
         length = dist[jnp.arange(n), start[:, 0], start[:, 1]]
         budget = jnp.full(n, max_steps, jnp.int32)
-        tr, value = _follow(
+        res = _follow(
             planner, maps, jnp.arange(n), obstacles, start, goal, budget, max_steps,
             corner_cutting,
         )  # fmt: skip
-        return _result(tr, value, length, budget)
+        return res._replace(length=length)
 
     return f
 
@@ -211,8 +212,9 @@ def plan(planner, obstacles, goal, start, *, budget: int | None = None,
             planner, group_obstacles[i : i + g], group_goal[i : i + g], corner_cutting
         )
         rows = order[bounds[j] : bounds[j + 1]]
-        if len(rows):
-            length[rows] = np.asarray(_lengths_at(dist, inverse[rows] - i, start[rows]))
+        if len(rows):  # padded to a bucket: one compiled shape for many row counts
+            idx = pad(rows, bucket(len(rows), 1 << 30, least=8))
+            length[rows] = np.asarray(_lengths_at(dist, inverse[idx] - i, start[idx]))[: len(rows)]
         chunks.append((i, maps, rows))
     bad = length >= bfs.UNREACHABLE
     if bad.any():
@@ -247,11 +249,12 @@ def plan(planner, obstacles, goal, start, *, budget: int | None = None,
         for k in range(0, len(rows), r):
             part = rows[k : k + r]
             idx = pad(part, r)
-            tr, v = _follow_jit(
-                planner, maps, inverse[idx] - i, obstacles[idx], start[idx], goal[idx],
-                row_budget[idx], max_steps, corner_cutting,
+            res = jax.device_get(
+                _follow_jit(
+                    planner, maps, inverse[idx] - i, obstacles[idx], start[idx], goal[idx],
+                    row_budget[idx], max_steps, corner_cutting,
+                )
             )  # fmt: skip
-            res = jax.device_get(_result(tr, v, jnp.zeros(r, jnp.int32), row_budget[idx]))
             m = len(part)
             for key in out:
                 out[key][part] = np.asarray(getattr(res, key))[:m]

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from vin_jax.domains import bfs
 from vin_jax.evaluation import engine
 
 
@@ -70,10 +69,24 @@ def check_rows(obstacles, goal, start) -> tuple[np.ndarray, np.ndarray, np.ndarr
     for name, a in (("goal", goal), ("start", start)):
         if a.shape != (b, 2) or not np.issubdtype(a.dtype, np.integer):
             raise ValueError(f"{name}: expected int[{b}, 2] (row, col), got {a.dtype}{a.shape}")
-        bfs.check_cell(obstacles, a, name)
+        _check_cells(obstacles, a, name)
     return tuple(
         np.ascontiguousarray(x) for x in (obstacles, goal.astype(np.int32), start.astype(np.int32))
     )
+
+
+def _check_cells(obstacles: np.ndarray, cells: np.ndarray, name: str) -> None:
+    """ValueError naming the first row whose cell is off the grid or on an obstacle (NumPy: no
+    XLA computation, so no compilation per batch size)."""
+    h, w = obstacles.shape[-2:]
+    off = ~((cells[:, 0] >= 0) & (cells[:, 0] < h) & (cells[:, 1] >= 0) & (cells[:, 1] < w))
+    if off.any():
+        i = int(np.argmax(off))
+        raise ValueError(f"{name}: {tuple(cells[i].tolist())} (row {i}) is off the {h}x{w} grid")
+    hit = obstacles[np.arange(len(cells)), cells[:, 0], cells[:, 1]]
+    if hit.any():
+        i = int(np.argmax(hit))
+        raise ValueError(f"{name}: {tuple(cells[i].tolist())} (row {i}) is on an obstacle")
 
 
 def groups(obstacles: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -306,6 +306,7 @@ def test_auto_impl_is_fast_on_cpu():
 def test_every_model_config_has_the_protocol_properties():
     """The registry's configs: the properties training and evaluation read, init/apply through
     the registry, (de)serialisation, and the shared input check."""
+    from vin_jax.models.gated_prop import GatedPropConfig
     from vin_jax.models.mvprop import MVPropConfig
     from vin_jax.models.reactive_cnn import ReactiveCNNConfig
 
@@ -314,6 +315,7 @@ def test_every_model_config_has_the_protocol_properties():
         CNNConfig(k=2, channels=4, mlp_hidden=5),
         ReactiveCNNConfig(filters=(4, 4), pool_after=(0,)),
         MVPropConfig(l_h=4),
+        GatedPropConfig(l_h=4),
     ]
     assert {type(c).__name__ for c in configs} == set(models.MODELS)
     for i, c in enumerate(configs):

@@ -11,7 +11,7 @@ import vin_jax
 from vin_jax import models, pretrained, testing
 from vin_jax.domains import four_rooms, gridworld
 from vin_jax.hierarchy.rooms_planner import RoomsPlanner
-from vin_jax.models import cnn, mvprop, reactive_cnn, vin
+from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.options.grid_options import GRID_OPTIONS
 
 # One small config of every registered model (and the options metacontroller).
@@ -21,6 +21,7 @@ CONFIGS = {
     "CNNConfig": cnn.CNNConfig(k=3, channels=4),
     "ReactiveCNNConfig": reactive_cnn.ReactiveCNNConfig(filters=(4, 4), pool_after=(0,)),
     "MVPropConfig": mvprop.MVPropConfig(l_h=4),
+    "GatedPropConfig": gated_prop.GatedPropConfig(l_h=4),
 }
 
 
@@ -66,7 +67,7 @@ def test_every_shipped_planner_conforms_and_plans_optimally(name):
 
 def test_the_generators_and_option_sets_conform():
     testing.check_generator(gridworld.generate, gridworld.GridWorldConfig(height=8, width=8))
-    testing.check_generator(four_rooms.generate, four_rooms.FourRoomsConfig(size=9))
+    testing.check_generator(four_rooms.generate, four_rooms.FourRoomsConfig(size=9, max_gaps=3))
     testing.check_option_set(GRID_OPTIONS, None, np.zeros((6, 6), bool))
 
 

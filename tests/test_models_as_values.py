@@ -12,7 +12,7 @@ import pytest
 import vin_jax
 from vin_jax import models
 from vin_jax.domains import gridworld
-from vin_jax.models import cnn, mvprop, reactive_cnn, vin
+from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 
 CONFIGS = [
     vin.VINConfig(k=5, l_h=4, include_agent=False),
@@ -20,6 +20,7 @@ CONFIGS = [
     cnn.CNNConfig(k=3, channels=4),
     reactive_cnn.ReactiveCNNConfig(filters=(4, 4), pool_after=(0,)),
     mvprop.MVPropConfig(l_h=4),
+    gated_prop.GatedPropConfig(l_h=4),
 ]
 
 

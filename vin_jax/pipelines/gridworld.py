@@ -38,6 +38,10 @@ log = logging.getLogger(__name__)
 VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curriculum", "cnn_curriculum")
 
 
+# Every model the experiment trains, with or without the curriculum.
+ALL_VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curriculum")
+
+
 @dataclasses.dataclass(frozen=True)
 class GridworldConfig:
     """One run of the comparison (``experiments.gridworld`` makes every field a flag,
@@ -71,15 +75,7 @@ class GridworldConfig:
     loss: str = "label"  # "label" or "optimal_set"
     seed: int = 0  # the only source of randomness (data, init, shuffling)
     eval_pairs: int = 1000  # test pairs rolled out after each epoch (the learning curve)
-    variants: tuple[
-        str, ...
-    ] = (  # the models to train (cnn, vin8, vin_large, with or without _curriculum)
-        "cnn",
-        "vin8",
-        "vin8_curriculum",
-        "vin_large",
-        "vin_large_curriculum",
-    )
+    variants: tuple[str, ...] = ALL_VARIANTS  # the models to train (cnn, vin8, vin_large, ...)
     generalise: tuple[int, ...] = (28, 40, 64)  # larger generated test maps for the trained vin8
     generalise_maps: int = 500  # maps per larger size for the generalisation test
     horizon_maps: int = 16  # (map, goal) rows of each VIN's horizon diagnostic (0: none)

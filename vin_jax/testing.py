@@ -113,8 +113,11 @@ def check_planner(
     for name in core.PlanResult._fields:
         a, h = getattr(jitted, name), getattr(host, name)
         assert (a is None) == (h is None), f"{name}: plan_fn and plan disagree on None"
-        if a is not None:
-            np.testing.assert_allclose(np.asarray(a), h, rtol=1e-5, atol=1e-5, err_msg=name)
+        if a is not None and name == "value":  # float rounding depends on the batch's padding
+            scale = float(np.abs(h).max()) if np.isfinite(h).all() else 1.0
+            np.testing.assert_allclose(np.asarray(a), h, rtol=1e-4, atol=1e-4 * scale, err_msg=name)
+        elif a is not None:
+            np.testing.assert_array_equal(np.asarray(a), h, err_msg=name)
     np.testing.assert_array_equal(np.asarray(again.steps), host.steps[::-1], err_msg="again")
 
     split = lambda x: x.reshape(2, b // 2, *x.shape[1:])  # noqa: E731

@@ -164,7 +164,13 @@ def test_input_validation():
     with pytest.raises(ValueError, match="goal"):
         gridworld.observation(obstacles, jnp.array([0, 0]), jnp.array([1]))
     with pytest.raises(ValueError, match="obstacles: expected dtype bool"):
-        gridworld.observation(obstacles.astype(jnp.int32), jnp.array([0, 0]), jnp.array([1, 1]))
+        gridworld.observation(obstacles.astype(jnp.float32), jnp.array([0, 0]), jnp.array([1, 1]))
+    as_int = gridworld.observation(
+        obstacles.astype(jnp.int32), jnp.array([0, 0]), jnp.array([1, 1])
+    )
+    np.testing.assert_array_equal(  # 0/1 maps are maps
+        as_int, gridworld.observation(obstacles, jnp.array([0, 0]), jnp.array([1, 1]))
+    )
 
 
 def test_observation():

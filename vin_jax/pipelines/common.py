@@ -42,3 +42,26 @@ def write_results(workdir: str | Path, results: dict[str, Any]) -> Path:
     path = Path(workdir) / "results.json"
     write_atomic(path, json.dumps(results, indent=2, default=float) + "\n")
     return path
+
+
+def grid_data(exp: Any):
+    """``(data_config, train, test, validation or None)``: the random grid-world datasets of an
+    experiment config with ``size``, ``max_obstacles``, ``maps``, ``pairs``, ``seed``,
+    ``cache_dir``, ``test_maps`` and ``val_maps`` (built once, then read from the cache)."""
+    from vin_jax.data import datasets
+    from vin_jax.data import io as data_io
+    from vin_jax.domains import gridworld
+
+    grid = gridworld.GridWorldConfig(exp.size, exp.size, exp.max_obstacles)
+    data_cfg = datasets.DatasetConfig(
+        grid=grid, num_maps=exp.maps, pairs_per_map=exp.pairs, seed=exp.seed
+    )
+    train, test = data_io.load_or_build(
+        data_cfg, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
+    )
+    val = None
+    if exp.val_maps:
+        val = data_io.load_or_build_validation(
+            data_cfg, exp.val_maps, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
+        )
+    return data_cfg, train, test, val

@@ -24,7 +24,6 @@ import numpy as np
 
 from vin_jax import evaluation, keys, models, plotting, runs, training
 from vin_jax.data import datasets
-from vin_jax.data import io as data_io
 from vin_jax.domains import gridworld
 from vin_jax.evaluation import horizon
 from vin_jax.models import cnn, vin
@@ -296,19 +295,8 @@ def train_and_evaluate(
         raise ValueError(f"exp: expected a GridworldConfig, got {type(exp).__name__}")
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    grid = gridworld.GridWorldConfig(exp.size, exp.size, exp.max_obstacles)
-    data_cfg = datasets.DatasetConfig(
-        grid=grid, num_maps=exp.maps, pairs_per_map=exp.pairs, seed=exp.seed
-    )
     t0 = time.perf_counter()
-    train_ds, test_ds = data_io.load_or_build(
-        data_cfg, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
-    )
-    val_ds = None
-    if exp.val_maps:
-        val_ds = data_io.load_or_build_validation(
-            data_cfg, exp.val_maps, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
-        )
+    data_cfg, train_ds, test_ds, val_ds = common.grid_data(exp)
     data_s = time.perf_counter() - t0
     log.info(
         "data: %d train samples, %s validation pairs, %d test pairs (%.1fs)",
@@ -346,7 +334,7 @@ def train_and_evaluate(
             test_ds,
             run_dir=out_dir / variant,
             resume=resume,
-            corner_cutting=grid.corner_cutting,
+            corner_cutting=data_cfg.grid.corner_cutting,
             final_pairs=final_pairs,
             extra_config={"data": data_cfg.to_dict(), "train_samples": ds.num_samples},
             validation_ds=val_ds,

@@ -26,7 +26,6 @@ import numpy as np
 
 from vin_jax import evaluation, models, plotting, runs, training
 from vin_jax.data import datasets
-from vin_jax.data import io as data_io
 from vin_jax.domains import gridworld
 from vin_jax.models import vin
 from vin_jax.options import data as option_data
@@ -252,24 +251,13 @@ def train_and_evaluate(
         raise ValueError(f"exp: expected an OptionsConfig, got {type(exp).__name__}")
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    grid = gridworld.GridWorldConfig(exp.size, exp.size, exp.max_obstacles)
-    data_cfg = datasets.DatasetConfig(
-        grid=grid, num_maps=exp.maps, pairs_per_map=exp.pairs, seed=exp.seed
-    )
     t0 = time.perf_counter()
-    flat_train, flat_test = data_io.load_or_build(
-        data_cfg, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
-    )
-    flat_val = None
-    if exp.val_maps:
-        flat_val = data_io.load_or_build_validation(
-            data_cfg, exp.val_maps, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
-        )
+    data_cfg, flat_train, flat_test, flat_val = common.grid_data(exp)
     opt_train = option_data.option_dataset(
-        flat_train, grid.corner_cutting, states=exp.option_states
+        flat_train, data_cfg.grid.corner_cutting, states=exp.option_states
     )
-    opt_test = option_data.option_dataset(flat_test, grid.corner_cutting)
-    opt_val = flat_val and option_data.option_dataset(flat_val, grid.corner_cutting)
+    opt_test = option_data.option_dataset(flat_test, data_cfg.grid.corner_cutting)
+    opt_val = flat_val and option_data.option_dataset(flat_val, data_cfg.grid.corner_cutting)
     data_s = time.perf_counter() - t0
     log.info(
         "data: %d flat / %d option train samples, %d test pairs (%.1fs)",

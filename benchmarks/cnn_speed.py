@@ -47,7 +47,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from vin_jax import training
 from vin_jax.models import cnn
+from vin_jax.training.losses import action_loss
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 
@@ -117,12 +119,13 @@ def bench_step(cfg: cnn.CNNConfig, b: int, h: int, w: int, repeats: int) -> dict
 
     def loss(p):
         logits = cnn.apply(p, obs, pos, cfg).logits
-        return optax.softmax_cross_entropy_with_integer_labels(logits, labels).mean()
+        return action_loss(logits, labels, None, "label").mean(), 0.0
+
+    update = training.make_update(loss, opt)  # the library's optimiser step
 
     def step(p, s):
-        value, grads = jax.value_and_grad(loss)(p)
-        updates, s = opt.update(grads, s, p)
-        return optax.apply_updates(p, updates), s, value
+        new, value, _ = update(training.TrainState(p, s, 0))
+        return new.params, new.opt_state, value
 
     t = time.perf_counter()
     compiled = jax.jit(step, donate_argnums=(0, 1)).lower(params, state).compile()

@@ -41,9 +41,10 @@ import numpy as np
 import optax
 
 from benchmarks.vi_speed import compile_and_time, machine, peak_rss_mb
-from vin_jax import models
+from vin_jax import models, training
 from vin_jax.domains import bfs, families, gridworld
 from vin_jax.models import mvprop, vin
+from vin_jax.training.losses import action_loss
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 PLANNERS = ("vin", "mvprop")
@@ -89,16 +90,13 @@ def measure(case: Case, name: str, mode: str, opts) -> dict:
     def plan(params, obs, pos):
         return jnp.argmax(apply(params, obs, pos).policy_logits[..., :8], axis=-1)
 
-    def train(params, opt_state, obs, pos, label):
-        def loss(p):
-            logits = apply(p, obs, pos).logits
-            return optax.softmax_cross_entropy_with_integer_labels(logits, label).mean()
+    def loss(p, obs, pos, label):
+        logits = apply(p, obs, pos).logits
+        return action_loss(logits, label, None, "label").mean(), 0.0
 
-        value, grads = jax.value_and_grad(loss)(params)
-        updates, opt_state = opt.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, value
-
-    args = (params, obs, pos) if mode == "plan" else (params, opt.init(params), obs, pos, label)
+    train = training.make_update(loss, opt)  # the library's optimiser step
+    state = training.TrainState(params, opt.init(params), 0)
+    args = (params, obs, pos) if mode == "plan" else (state, obs, pos, label)
     out = compile_and_time(jax.jit(plan if mode == "plan" else train), args, opts)
     if name == "mvprop":
         out["iterations"] = int(mvprop.iterations(params, obs, cfg))
@@ -225,10 +223,6 @@ def main(argv=None) -> None:
     with open(os.path.join(opts.out, "planner_speed.md"), "w") as f:
         f.write(md)
     print(md)
-
-
-if __name__ == "__main__":
-    main()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -370,3 +364,7 @@ def scaling_main(opts, args) -> None:
     with open(os.path.join(opts.out, "planner_scaling.md"), "w") as f:
         f.write(md)
     print(md)
+
+
+if __name__ == "__main__":
+    main()

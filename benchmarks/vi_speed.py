@@ -48,10 +48,11 @@ import numpy as np
 import optax
 
 from benchmarks.vi_speed_report import line, plot, table, target_table
-from vin_jax import DatasetConfig, GridWorldConfig
+from vin_jax import DatasetConfig, GridWorldConfig, training
 from vin_jax.data import datasets
 from vin_jax.models import plan_jit, vin
 from vin_jax.training import TrainConfig, TrainState, batching, make_optimizer, make_train_step
+from vin_jax.training.losses import action_loss
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 IMPLS = ("reference", "fast")
@@ -101,14 +102,11 @@ def make_fns(cfg: vin.VINConfig):
     def plan(params, obs, pos):
         return jnp.argmax(vin.apply(params, obs, pos, cfg).logits, axis=-1)
 
-    def train(params, opt_state, obs, pos, labels):
-        def loss(p):
-            logits = vin.apply(p, obs, pos, cfg).logits
-            return optax.softmax_cross_entropy_with_integer_labels(logits, labels).mean()
+    def loss(p, obs, pos, labels):
+        logits = vin.apply(p, obs, pos, cfg).logits
+        return action_loss(logits, labels, None, "label").mean(), 0.0
 
-        value, grads = jax.value_and_grad(loss)(params)
-        updates, opt_state = opt.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, value
+    train = training.make_update(loss, opt)  # the library's optimiser step
 
     return opt, plan, train
 
@@ -142,7 +140,7 @@ def measure_jax(case: Case, impl: str, mode: str, opts) -> dict:
     if mode == "plan":
         fn, args = plan, (params, obs, pos)
     else:
-        fn, args = train, (params, opt.init(params), obs, pos, labels)
+        fn, args = train, (training.TrainState(params, opt.init(params), 0), obs, pos, labels)
     # Planning is jitted as the library's own planning code is (vin_jax.models.plan_jit), for
     # both impls; training steps with plain jax.jit, as vin_jax.training does.
     jit = plan_jit if mode == "plan" else jax.jit

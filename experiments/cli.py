@@ -467,11 +467,29 @@ def experiment_main(
     return main
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is when a record is emitted, not the stream of the day it
+    was made (a caller that swaps stderr, as pytest's capture does, then closes it)."""
+
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
 def setup_logging(level: int = logging.INFO) -> None:
     """Log the library's and the experiments' records of ``level`` and above to stderr as plain
     ``message`` lines (the library reports progress through :mod:`logging`); other packages'
     (orbax, absl, jax) from WARNING up."""
-    logging.basicConfig(level=logging.WARNING, format="%(message)s", stream=sys.stderr, force=True)
+    handler = _StderrHandler()
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    logging.basicConfig(level=logging.WARNING, handlers=[handler], force=True)
     for name in LOGGERS:
         logging.getLogger(name).setLevel(level)
 

@@ -7,7 +7,8 @@ with the horizon diagnostic to distance 1000+.
 
 Every planner (each ``--runs`` folder, trained e.g. by ``python -m experiments.beyond_horizon
 --preset gated``, and each ``--pretrained`` name) is scored once by full rollouts on held-out
-maps: perfect mazes of every ``maze_sizes`` (the repo's maze family, randomised depth-first
+maps: the paper's 20x20 test set (the test split of ``python -m experiments.gridworld --preset
+paper``'s data, 50,000 pairs; read from the dataset cache if built), perfect mazes of every ``maze_sizes`` (the repo's maze family, randomised depth-first
 carving; one (start, goal) pair per maze, the goal uniform over the free cells, the start uniform
 over the cells that reach it), random-obstacle maps of ``random_size`` and every map family at
 ``family_size``, with strict success overall and by BFS length. A gated planner
@@ -43,6 +44,8 @@ from vin_jax.data import families as family_data
 from vin_jax.domains import families, gridworld
 from vin_jax.evaluation import horizon
 from vin_jax.models import gated_prop
+from vin_jax.pipelines.common import grid_data
+from vin_jax.pipelines.gridworld import GridworldConfig
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +69,10 @@ class LongHorizonExperiment:
     density: float = 0.125  # at most density * H * W obstacles (as beyond_horizon)
     family_size: int = 32  # the map families' test size (0: none)
     family_maps: int = 200  # layouts per family
+    paper_maps: int = (
+        5000  # the paper's 20x20 test set: its held-out layouts, 10 pairs each (0: none)
+    )
+    paper_train_maps: int = 5000  # the paper data's training layouts that those are held out from
     horizon_size: int = 201  # the horizon diagnostic's mazes
     horizon_maps: int = 8  # its (maze, goal) rows
     chunk: int = 32  # rows planned per call
@@ -88,7 +95,8 @@ class LongHorizonExperiment:
             )
         checks.integer(self, "random_size", lo=0)
         checks.integer(self, "family_size", lo=0)
-        for name in ("random_maps", "family_maps", "horizon_maps", "chunk"):
+        checks.integer(self, "paper_maps", lo=0)
+        for name in ("random_maps", "family_maps", "paper_train_maps", "horizon_maps", "chunk"):
             checks.integer(self, name)
         checks.integer(self, "horizon_size", lo=5)
         checks.integer(self, "seed", lo=0)
@@ -108,6 +116,7 @@ PRESETS = {
         maze_sizes=(33, 65, 101),
         maze_maps=(20, 40, 40),
         random_maps=50,
+        paper_maps=500,
         family_maps=50,
         horizon_size=101,
         horizon_maps=4,
@@ -120,6 +129,8 @@ PRESETS = {
         random_maps=3,
         family_size=12,
         family_maps=2,
+        paper_maps=2,
+        paper_train_maps=3,
         horizon_size=15,
         horizon_maps=2,
         pictures=False,
@@ -165,6 +176,9 @@ def build_tests(exp: LongHorizonExperiment) -> dict[str, datasets.Dataset]:
             tests[f"{name}_{s}"] = _family_set(
                 jax.random.fold_in(root, 200 + j), cfg, exp.family_maps
             )
+    if exp.paper_maps:
+        paper = GridworldConfig(maps=exp.paper_train_maps, test_maps=exp.paper_maps, val_maps=0)
+        tests["paper_20"] = grid_data(paper)[2]
     return tests
 
 
@@ -197,6 +211,11 @@ def planners(exp: LongHorizonExperiment) -> dict[str, vin_jax.Planner]:
     return out
 
 
+def _certifiable(planner) -> bool:
+    cfg = planner.model_config
+    return isinstance(cfg, gated_prop.GatedPropConfig) and cfg.gate_input == "map"
+
+
 def run(exp: LongHorizonExperiment, out_dir: Path, resume: bool = False, command: str = "") -> dict:
     """Build the test sets, score every planner on each, run the horizon diagnostic, write."""
     for r in exp.runs:  # here, not in the config: a documented command parses without the run
@@ -217,6 +236,10 @@ def run(exp: LongHorizonExperiment, out_dir: Path, resume: bool = False, command
     }
     for name, planner in planners(exp).items():
         row = {"model": models.config_to_dict(planner.model_config), "tests": {}}
+        if _certifiable(planner):
+            row["wall_certificate"] = gated_prop.wall_certificate(
+                planner.params, planner.model_config
+            )
         for test_name, ds in tests.items():
             t1 = time.perf_counter()
             row["tests"][test_name] = score(planner, *_rows(ds), exp.chunk)
@@ -265,6 +288,7 @@ def ship(exp: LongHorizonExperiment, results: dict, folder: Path = pretrained.FO
         "horizon": {
             k: results["planners"][name]["horizon"].get(k) for k in ("size", "maps", "horizon")
         },
+        "wall_certificate": results["planners"][name].get("wall_certificate"),
     }
     planner = vin_jax.Planner(run.model_config, run.params)
     # The figure tests/test_pretrained.py re-measures on fresh maps (export_pretrained's rows).
@@ -310,6 +334,15 @@ def summary_markdown(results: dict) -> str:
                 + " | ".join(cells)
                 + f" | {t['hit_rate']:.1%} |"
             )
+    for name, row in results["planners"].items():
+        if "wall_certificate" in row:
+            c = row["wall_certificate"]
+            lines += [
+                "",
+                f"Wall certificate, {name}: of the 256 3x3 neighbourhoods with an obstacle centre, "
+                f"{c['walls_open']} leave it open; of the 256 with a free centre, "
+                f"{c['free_closed']} close it.",
+            ]
     for name, row in results["planners"].items():
         if "horizon" in row:
             h = row["horizon"]

@@ -43,3 +43,15 @@ def fast_compiles():
     jax.config.update("jax_disable_most_optimizations", True)
     yield
     jax.config.update("jax_disable_most_optimizations", before)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_code():
+    """Drop every compiled executable after each test module: one process compiles thousands
+    of programs over the suite, and keeping them all grew it past 20 GB (CI crashed in XLA's
+    compiler at 80% of the suite)."""
+    yield
+    jax.clear_caches()
+    import gc
+
+    gc.collect()

@@ -117,3 +117,43 @@ def test_planner_scaling_table_puts_every_planner_beside_the_bfs_expert():
     assert "| random | 128x128 | 4 | 80 | 1.0 | - | - | - | - | - | - |" in lines
     opts = planner_speed.parse(["--scaling"])
     assert opts.sizes == [64, 128, 256] and opts.batch == 4
+
+
+def test_the_benchmarks_train_step_is_the_librarys_and_lowers_the_loss():
+    """vi_speed times the library's optimiser step (training.make_update): ten steps on one
+    batch lower its loss, and the state counts them."""
+    import jax
+
+    from vin_jax import training
+    from vin_jax.models import vin
+
+    case = vi_speed.Case(8, None, 8)
+    cfg = case.config("reference")
+    obs, pos, labels = vi_speed.random_batch(case)
+    params = vin.init(jax.random.key(0), cfg, obs.shape[1:])
+    opt, _, train = vi_speed.make_fns(cfg)
+    state = training.TrainState(params, opt.init(params), 0)
+    step = jax.jit(train)
+    first = None
+    for _ in range(10):
+        state, loss, _ = step(state, obs, pos, labels)
+        first = float(loss) if first is None else first
+    assert int(state.step) == 10 and float(loss) < first
+
+
+def test_planner_speed_runs_as_a_module_and_writes_its_rows(tmp_path):
+    """``python -m benchmarks.planner_speed`` end to end on 8x8 maps (its scaling section once
+    sat below the ``__main__`` guard, so the command failed on a name it had not defined yet)."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "bench"
+    cmd = [sys.executable, "-m", "benchmarks.planner_speed", "--sizes", "8", "--batch", "2",
+           "--repeats", "1", "--max-repeats", "1", "--min-time", "0", "--out", str(out)]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+    rows = [json.loads(x) for x in (out / "planner_speed.jsonl").read_text().splitlines()]
+    assert {(r["planner"], r["mode"]) for r in rows} == {
+        (p, m) for p in ("vin", "mvprop") for m in ("plan", "train")
+    }
+    assert all(r["median_s"] > 0 for r in rows)

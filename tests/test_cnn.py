@@ -327,7 +327,7 @@ def test_every_model_config_has_the_protocol_properties():
         out = models.apply_fn(c)(params, obs, _pos(2))
         chex.assert_shape(out.logits, (2, c.num_actions))
         assert models.config_from_dict(models.config_to_dict(c)) == c
-        assert models.is_vin(c) == isinstance(c, vin.VINConfig | MVPropConfig)
+        assert models.is_vin(c) == isinstance(c, vin.VINConfig | MVPropConfig | GatedPropConfig)
         with pytest.raises(ValueError, match="^obs: the 2x2 map is smaller"):
             models.check_inputs(c, jnp.zeros((1, 2, 2, c.in_channels)), _pos(1))
         with pytest.raises(ValueError, match=f"^obs: expected {c.in_channels} channels"):

@@ -10,6 +10,7 @@ import re
 import shlex
 from pathlib import Path
 
+import jax
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,11 +43,17 @@ def _parse_only(monkeypatch, module: str, argv: list[str]) -> None:
         raise _Parsed
 
     mod = importlib.import_module(module)
+    # A multi-host command names a coordinator that is not there: record the call, do not wait.
+    calls = []
+    monkeypatch.setattr(jax.distributed, "initialize", lambda *a, **k: calls.append(a))
     if hasattr(mod, "parse_args"):
         mod.parse_args(argv)  # flags and the config's own checks
     monkeypatch.setattr(argparse.ArgumentParser, "parse_args", parse_and_stop)
     with pytest.raises(_Parsed):
         mod.main(argv)
+    if "--coordinator-address" in argv:
+        i = argv.index("--coordinator-address")
+        assert calls and calls[0][0] == argv[i + 1], calls
 
 
 COMMANDS = documented_commands()

@@ -183,9 +183,10 @@ def test_evaluate_run_scores_a_run_without_data_on_another_runs_test_set(
 
     run_dir = tmp_path / "no_data"  # a run trained elsewhere (e.g. beyond_horizon): no data config
     shutil.copytree(gridworld_run / "out" / "vin8", run_dir)
-    config = json.loads((run_dir / "config.json").read_text())
-    del config["data"]
-    (run_dir / "config.json").write_text(json.dumps(config))
+    for path in (run_dir / "config.json", run_dir / "checkpoints" / "run_config.json"):
+        config = json.loads(path.read_text())  # and the copy its checkpoints were written with
+        del config["data"]
+        path.write_text(json.dumps(config))
     with pytest.raises(SystemExit):
         evaluate_run.main([str(run_dir)])
     assert "no data config" in capsys.readouterr().err

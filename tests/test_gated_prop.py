@@ -2,6 +2,8 @@
 the fixed point (against autodiff), exact BFS plans with constant costs and the mask gate, the
 model protocol (registry, vin_jax.plan, path-mode training)."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -183,6 +185,32 @@ def test_the_learned_gate_can_close_cells_exactly_and_then_no_plan_enters_them()
     assert np.all((gate == 0) == obstacles)
     r = vin_jax.plan(vin_jax.Planner(config, params), obstacles, goal, start)
     assert r.reached.all() and not r.hit.any()
+    # And so on every map: all 512 neighbourhoods, walls closed, free cells open.
+    assert gp.wall_certificate(params, config) == {
+        "patterns": 512,
+        "walls_open": 0,
+        "free_closed": 0,
+    }
+
+
+def test_the_wall_certificate_finds_every_open_wall_pattern():
+    """At initialisation the gate opens everything (256 wall patterns open); one wall pattern
+    opened by hand (a wall with free cells all round) is found and only it; a goal-dependent
+    gate cannot be certified."""
+    config = gp.GatedPropConfig(l_h=2)
+    params = jax.tree.map(np.array, gp.init(jax.random.key(1), config, (9, 9, 2)))
+    assert gp.wall_certificate(params, config)["walls_open"] == 256
+    params["h"]["kernel"][:] = 0.0
+    params["h"]["kernel"][:, :, 1, 0] = 1.0  # hidden 0 = obstacles in the 3x3 neighbourhood
+    params["h"]["bias"][:] = 0.0
+    params["gate"]["kernel"][0, 0, :, 0] = [-1.0, 0.0]
+    params["gate"]["bias"][:] = 4.0  # z = 4 - 3 * (#obstacles): open iff at most one obstacle
+    cert = gp.wall_certificate(params, config)
+    assert cert["walls_open"] == 1 and cert["free_closed"] == 256 - 9
+    with pytest.raises(ValueError, match="gate_input"):
+        gp.wall_certificate(params, dataclasses.replace(config, gate_input="all"))
+    mask = dataclasses.replace(config, gate="mask")
+    assert gp.wall_certificate(params, mask)["walls_open"] == 0
 
 
 def test_the_config_is_checked_and_registered():
@@ -193,6 +221,7 @@ def test_the_config_is_checked_and_registered():
         {"l_h": 0},
         {"gate": "hard"},
         {"costs": "zero"},
+        {"gate_input": "goal"},
         {"check_every": 0},
         {"max_iterations": 0},
         {"min_cost": 0.0},

@@ -23,7 +23,8 @@ def _restored(run_dir):
     return run.model_config, run.params
 
 
-def test_long_horizon_scores_every_planner_and_variant_and_ships(gated_run, tmp_path):
+def test_long_horizon_scores_every_planner_and_variant_and_ships(gated_run, tmp_path, monkeypatch):
+    monkeypatch.setenv("VIN_JAX_CACHE_DIR", str(tmp_path / "cache"))
     out, shipped = tmp_path / "lh", tmp_path / "shipped"
     argv = ["--preset", "tiny", "--runs", str(gated_run), "--pretrained", "mvprop32",
             "--ship", "tiny_gated", "--ship-folder", str(shipped), "--out", str(out)]  # fmt: skip
@@ -32,7 +33,7 @@ def test_long_horizon_scores_every_planner_and_variant_and_ships(gated_run, tmp_
     exp = long_horizon.PRESETS["tiny"]
     assert set(results["planners"]) == {"gated", "gated (mask)", "gated (constant)", "mvprop32"}
     names = {f"maze_{s}" for s in exp.maze_sizes} | {f"random_{exp.random_size}"}
-    names |= {f"{f}_{exp.family_size}" for f in long_horizon.FAMILY_NAMES}
+    names |= {f"{f}_{exp.family_size}" for f in long_horizon.FAMILY_NAMES} | {"paper_20"}
     for name, row in results["planners"].items():
         assert set(row["tests"]) == names
         for t in row["tests"].values():
@@ -40,13 +41,18 @@ def test_long_horizon_scores_every_planner_and_variant_and_ships(gated_run, tmp_
             assert sum(b["pairs"] for b in t["strict_by_length"].values()) == t["pairs"]
         assert ("horizon" in row) == ("(" not in name)  # the diagnostic: planners, not ablations
     assert results["planners"]["gated"]["horizon"]["maps"] == exp.horizon_maps
+    # The paper's test split: its held-out layouts with the paper's 10 pairs each, 20x20.
+    assert results["tests"]["paper_20"]["pairs"] == exp.paper_maps * 10
     # The mask gate with constant costs is BFS: so is the constant-cost variant of a gate that
     # closes exactly the walls; the mask variant keeps the learned costs.
+    cert = results["planners"]["gated"]["wall_certificate"]
+    assert cert["patterns"] == 512 and 0 <= cert["walls_open"] <= 256
     assert results["planners"]["gated (mask)"]["model"]["gate"] == "mask"
     assert results["planners"]["gated (constant)"]["model"]["costs"] == "constant"
     planner = vin_jax.pretrained.load("tiny_gated", shipped)
     meta = planner.metadata
     assert set(meta["heldout"]["tests"]) == names and meta["heldout"]["size"] == 64
+    assert meta["wall_certificate"] == cert
     for key in ("pairs", "strict_success", "max_length"):
         want = results["planners"]["gated"]["tests"]["maze_15"][key]
         assert meta["heldout"]["tests"]["maze_15"][key] == want

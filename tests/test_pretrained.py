@@ -9,11 +9,14 @@ import numpy as np
 import pytest
 
 import vin_jax
+import vin_jax.testing
 from experiments import export_hierarchy, export_pretrained
 from experiments import rooms as exp_rooms
 from vin_jax import pretrained
+from vin_jax.data import families as family_data
+from vin_jax.domains import families
 from vin_jax.hierarchy.rooms_planner import RoomsPlanner
-from vin_jax.models import vin
+from vin_jax.models import gated_prop, vin
 
 
 def _tiny():
@@ -92,3 +95,57 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
         assert abs(figure["decisions_per_step"] - want) <= 0.1 * want, (name, figure, want)
     else:
         assert figure["decisions_per_step"] == 1.0
+
+
+def _maze_rows(size: int, maps: int, seed: int):
+    """``maps`` fresh perfect mazes of ``size`` (the repo's maze family), one pair each."""
+    cfg = families.FAMILIES["maze"](height=size, width=size)
+    ds = family_data.build_family_dataset(jax.random.key(seed), cfg, maps, 1)
+    return (
+        np.asarray(ds.obstacles)[np.asarray(ds.pair_map)],
+        np.asarray(ds.goal),
+        np.asarray(ds.start),
+    )
+
+
+def _long_horizon_rows(seed: int):
+    """Random 32x32 maps (up to 30% obstacles) and perfect mazes of 33 and 65 cells."""
+    parts = [
+        export_pretrained.random_rows(32, 0.3, 150, seed),
+        _maze_rows(33, 60, seed + 1),
+        _maze_rows(65, 20, seed + 2),
+    ]
+    return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
+
+
+def test_the_gated_planner_closes_every_wall_on_every_map():
+    """gated32's learned gate, checked on all 512 3x3 obstacle neighbourhoods (all it reads):
+    every wall closed, every free cell open; as its metadata states."""
+    planner = pretrained.load("gated32")
+    cert = gated_prop.wall_certificate(planner.params, planner.model_config)
+    assert cert == {"patterns": 512, "walls_open": 0, "free_closed": 0}, cert
+    assert planner.metadata["wall_certificate"] == cert
+
+
+def test_the_gated_planner_never_enters_an_obstacle_nor_leaves_the_grid():
+    """gated32 (issue 28) on fresh random and maze maps: every step a legal move into a free cell,
+    no rollout ends on a blocked move, and the mazes meet their stated figure."""
+    planner = pretrained.load("gated32")
+    rows = _long_horizon_rows(seed=71)
+    r = vin_jax.plan(planner, *rows)
+    vin_jax.testing.check_paths(r, *rows)
+    assert not r.hit.any(), f"{int(r.hit.sum())} rollouts walked into a wall"
+    assert r.length.max() > 150  # the 65x65 mazes' paths are long
+    maze = slice(150 + 60, None)
+    stated = planner.metadata["heldout"]["tests"]["maze_65"]["strict_success"]
+    strict = r.reached & (r.steps == r.length)
+    assert strict[maze].mean() >= stated - 0.05, (strict[maze].mean(), stated)
+
+
+def test_the_gated_planner_with_constant_costs_is_exactly_bfs():
+    """Its learned free-cell costs replaced by 1: the learned gate alone gives shortest paths."""
+    planner = pretrained.load("gated32")
+    cfg = dataclasses.replace(planner.model_config, costs="constant")
+    rows = _long_horizon_rows(seed=72)
+    r = vin_jax.plan(vin_jax.Planner(cfg, planner.params), *rows)
+    assert r.reached.all() and np.array_equal(r.steps, r.length)

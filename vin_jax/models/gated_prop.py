@@ -23,7 +23,9 @@ little) does not sharpen the policy and training has no reason to close free cel
 it, it does: the gate becomes a temperature and closes everything); a closed or off-grid
 neighbour scores the floor, below every open neighbour that reaches the goal, so a greedy move
 never enters a cell the gate closed while one does. Impassability is learned from the input (the gate is
-a function of the goal and obstacle channels through the 3x3 conv), not copied from it; the
+a function of the obstacle channel's 3x3 neighbourhood through the shared 3x3 conv: a property of
+the map, not of the goal; :func:`wall_certificate` checks all 512 neighbourhoods, so a trained
+planner can be shown to close every wall on every map), not copied from it; the
 gradient reaches the gate through ``c / g`` on every open cell (``d cost / dz = -c (1 - g^2) /
 g^2``, growing as the gate closes), and is exactly zero on a closed one. The gradient through the
 fixed point is exact (mvprop's custom VJP, down the greedy chains).
@@ -66,6 +68,7 @@ GATE_GAIN = 3.0  # the gate head's output gain (larger: walls close sooner, free
 # scores 0).
 ADVANTAGE_FLOOR = 30.0
 GATES = ("learned", "mask")
+GATE_INPUTS = ("map", "all")
 COSTS = ("learned", "constant")
 SCHEDULE_NAMES = ("jacobi", "sweep")
 
@@ -79,6 +82,10 @@ class GatedPropConfig:
       gate: "learned" (the gate head, exactly 0 where it closes a cell) or "mask" (the obstacle
         channel copied: a hard-mask baseline).
       costs: "learned" (``c / g``) or "constant" (1 on every open cell: the ablation).
+      gate_input: what the learned gate reads: "map" (the obstacle channel only, through the
+        shared 3x3 layer: passability is a property of the map, not of the goal, and a 3x3
+        neighbourhood has 512 patterns, so :func:`wall_certificate` can check every one) or "all"
+        (goal and obstacles, as the cost head).
       max_iterations: cap on the propagation's iterations (None: H * W, enough for any map).
       check_every: iterations between two convergence tests.
       schedule: "jacobi" (one 8-move step an iteration) or "sweep" (the step, then directional
@@ -89,6 +96,7 @@ class GatedPropConfig:
     l_h: int = 16
     gate: str = "learned"
     costs: str = "learned"
+    gate_input: str = "map"
     max_iterations: int | None = None
     check_every: int = 8
     schedule: str = "jacobi"
@@ -106,6 +114,8 @@ class GatedPropConfig:
             raise ValueError(f"gate: expected one of {GATES}, got {self.gate!r}")
         if self.schedule not in SCHEDULE_NAMES:
             raise ValueError(f"schedule: expected one of {SCHEDULE_NAMES}, got {self.schedule!r}")
+        if self.gate_input not in GATE_INPUTS:
+            raise ValueError(f"gate_input: expected one of {GATE_INPUTS}, got {self.gate_input!r}")
         if self.costs not in COSTS:
             raise ValueError(f"costs: expected one of {COSTS}, got {self.costs!r}")
         if not (
@@ -253,10 +263,16 @@ def init(key: jax.Array, config: GatedPropConfig, obs_shape: tuple[int, int, int
     }
 
 
-def _heads(params: dict, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+def _hidden(params: dict, obs: jax.Array) -> jax.Array:
+    return jax.nn.relu(conv3x3(obs, params["h"]["kernel"]) + params["h"]["bias"])
+
+
+def _heads(params: dict, obs: jax.Array, config: GatedPropConfig) -> tuple[jax.Array, jax.Array]:
     """(y, z) float32[B, H, W]: the cost and gate heads' pre-activations."""
-    hid = jax.nn.relu(conv3x3(obs, params["h"]["kernel"]) + params["h"]["bias"])
+    hid = _hidden(params, obs)
     y = COST_GAIN * jnp.einsum("bhwc,c->bhw", hid, params["cost"]["kernel"][0, 0, :, 0])
+    if config.gate_input == "map":  # the same layer with the goal channel blanked
+        hid = _hidden(params, obs * jnp.array([0.0, 1.0], obs.dtype))
     z = GATE_GAIN * jnp.einsum("bhwc,c->bhw", hid, params["gate"]["kernel"][0, 0, :, 0])
     return y + params["cost"]["bias"][0], z + params["gate"]["bias"][0]
 
@@ -265,12 +281,37 @@ def gate_image(params: dict, obs: jax.Array, config: GatedPropConfig) -> jax.Arr
     """float32[B, H, W] in [0, 1]: the propagation gate (0: the cell is closed)."""
     if config.gate == "mask":
         return 1.0 - (obs[..., 1] > 0).astype(jnp.float32)
-    return jax.nn.relu(jnp.tanh(_heads(params, obs)[1]))
+    return jax.nn.relu(jnp.tanh(_heads(params, obs, config)[1]))
+
+
+def wall_certificate(params: dict, config: GatedPropConfig) -> dict:
+    """Check the learned gate on every 3x3 obstacle neighbourhood (off-grid cells read as free,
+    as the zero-padded conv sees them): ``walls_open``, the patterns with an obstacle centre that
+    the gate leaves open (0 of 256: no plan on any map, at any path length, enters an obstacle),
+    and ``free_closed``, those with a free centre it closes (of 256: cells that can never be
+    reached). Only for ``gate_input="map"``, where the gate depends on nothing else."""
+    if config.gate == "mask":
+        return {"patterns": 512, "walls_open": 0, "free_closed": 0}
+    if config.gate_input != "map":
+        raise ValueError(
+            "config: gate_input='all' makes the gate depend on the goal as well; the 512 map "
+            "patterns do not cover it (use gate_input='map')"
+        )
+    bits = (np.arange(512)[:, None] >> np.arange(9)) & 1  # pattern i: its 9 cells, row-major
+    maps = bits.reshape(512, 3, 3).astype(np.float32)
+    obs = jnp.stack([jnp.zeros_like(maps), maps], axis=-1)
+    centre = np.asarray(gate_image(params, obs, config))[:, 1, 1]
+    wall = maps[:, 1, 1] > 0
+    return {
+        "patterns": 512,
+        "walls_open": int(((centre > 0) & wall).sum()),
+        "free_closed": int(((centre == 0) & ~wall).sum()),
+    }
 
 
 def cost_image(params: dict, obs: jax.Array, config: GatedPropConfig) -> jax.Array:
     """float32[B, H, W]: the cost of entering each cell, ``BIG`` where the gate closes it."""
-    y, z = _heads(params, obs)
+    y, _ = _heads(params, obs, config)
     g = gate_image(params, obs, config)
     open_ = g > 0
     if config.costs == "constant":
@@ -326,6 +367,7 @@ __all__ = [
     "cost_image",
     "fixed_point",
     "gate_image",
+    "wall_certificate",
     "init",
     "iterations",
     "propagate",

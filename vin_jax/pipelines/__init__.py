@@ -4,8 +4,11 @@ command lines (flags over these configs), presets and reports.
 
 - :mod:`vin_jax.pipelines.gridworld`: the flat planners on random grid worlds
   (:class:`~vin_jax.pipelines.gridworld.GridworldConfig`);
+- :mod:`vin_jax.pipelines.options`: the options metacontroller;
 - :mod:`vin_jax.pipelines.hierarchy`: the four-rooms hierarchy against a flat VIN
   (:class:`~vin_jax.pipelines.hierarchy.HierarchyConfig`);
+- :mod:`vin_jax.pipelines.table1`: the VIN paper's Table 1 on its original data
+  (:class:`~vin_jax.pipelines.table1.Table1Config`);
 - :mod:`vin_jax.pipelines.checks`: the configs' field checks (errors that name the field);
 - :mod:`vin_jax.pipelines.common`: the run metadata and the atomic ``results.json``.
 

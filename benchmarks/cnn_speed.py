@@ -49,7 +49,6 @@ import optax
 
 from vin_jax import training
 from vin_jax.models import cnn
-from vin_jax.training.losses import action_loss
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 
@@ -119,7 +118,7 @@ def bench_step(cfg: cnn.CNNConfig, b: int, h: int, w: int, repeats: int) -> dict
 
     def loss(p):
         logits = cnn.apply(p, obs, pos, cfg).logits
-        return action_loss(logits, labels, None, "label").mean(), 0.0
+        return optax.softmax_cross_entropy_with_integer_labels(logits, labels).mean(), 0.0
 
     update = training.make_update(loss, opt)  # the library's optimiser step
 

@@ -44,7 +44,6 @@ from benchmarks.vi_speed import compile_and_time, machine, peak_rss_mb
 from vin_jax import models, training
 from vin_jax.domains import bfs, families, gridworld
 from vin_jax.models import mvprop, vin
-from vin_jax.training.losses import action_loss
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 PLANNERS = ("vin", "mvprop")
@@ -92,7 +91,7 @@ def measure(case: Case, name: str, mode: str, opts) -> dict:
 
     def loss(p, obs, pos, label):
         logits = apply(p, obs, pos).logits
-        return action_loss(logits, label, None, "label").mean(), 0.0
+        return optax.softmax_cross_entropy_with_integer_labels(logits, label).mean(), 0.0
 
     train = training.make_update(loss, opt)  # the library's optimiser step
     state = training.TrainState(params, opt.init(params), 0)

@@ -52,7 +52,6 @@ from vin_jax import DatasetConfig, GridWorldConfig, training
 from vin_jax.data import datasets
 from vin_jax.models import plan_jit, vin
 from vin_jax.training import TrainConfig, TrainState, batching, make_optimizer, make_train_step
-from vin_jax.training.losses import action_loss
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 IMPLS = ("reference", "fast")
@@ -104,7 +103,7 @@ def make_fns(cfg: vin.VINConfig):
 
     def loss(p, obs, pos, labels):
         logits = vin.apply(p, obs, pos, cfg).logits
-        return action_loss(logits, labels, None, "label").mean(), 0.0
+        return optax.softmax_cross_entropy_with_integer_labels(logits, labels).mean(), 0.0
 
     train = training.make_update(loss, opt)  # the library's optimiser step
 

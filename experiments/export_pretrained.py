@@ -23,97 +23,20 @@ run; a run of another kind needs ``--heldout random --size N``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path
 
-import jax
-import numpy as np
-
 import vin_jax
 from experiments import cli
 from vin_jax import pretrained
-from vin_jax.data import datasets, original
 from vin_jax.data import original_files as of
-from vin_jax.domains import gridworld
-from vin_jax.evaluation import metrics
+from vin_jax.pipelines import heldout
 
-HELDOUT = ("auto", "generated", "original", "random")
-TABLE1_SIZES = (8, 16, 28)  # the shipped original test files
-
-
-def heldout_pairs(data_config: dict, pairs: int, seed: int):
-    """``pairs`` (map, goal, start) rows on fresh layouts of the run's grid, none equal to one of
-    its training layouts: (obstacles bool[P, H, W], goal int[P, 2], start int[P, 2])."""
-    cfg = datasets.DatasetConfig.from_dict(data_config)
-    train = datasets.build_dataset(jax.random.key(cfg.seed), cfg)
-    fresh = dataclasses.replace(cfg, num_maps=pairs, pairs_per_map=1, seed=seed)
-    exclude = {datasets.layout_key(o) for o in np.asarray(train.obstacles)}
-    ds = datasets.build_dataset(jax.random.key(seed), fresh, exclude=exclude)
-    obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
-    return obstacles, np.asarray(ds.goal), np.asarray(ds.start)
-
-
-def original_rows(size: int, pairs: int | None, seed: int):
-    """The original test file of ``size`` (the instances our BFS finds reachable), all of them or
-    ``pairs`` drawn from ``seed``: (obstacles, goal, start, demo_length)."""
-    test = original.load_test(size)
-    idx = np.flatnonzero(np.asarray(test.bfs_length) > 0)
-    if pairs is not None and pairs < len(idx):
-        idx = np.sort(np.random.default_rng(seed).choice(idx, pairs, replace=False))
-    get = lambda x: np.asarray(x)[idx]  # noqa: E731
-    return get(test.obstacles), get(test.goal), get(test.start), get(test.demo_length)
-
-
-def random_rows(size: int, density: float, pairs: int, seed: int):
-    """``pairs`` fresh random-obstacle ``size`` x ``size`` maps (at most ``density`` x area
-    obstacles), one pair each: (obstacles, goal, start)."""
-    grid = gridworld.GridWorldConfig(size, size, int(density * size * size))
-    ds = datasets.build_dataset(
-        jax.random.key(seed), datasets.DatasetConfig(grid, pairs, 1, seed=seed)
-    )
-    return (
-        np.asarray(ds.obstacles)[np.asarray(ds.pair_map)],
-        np.asarray(ds.goal),
-        np.asarray(ds.start),
-    )
-
-
-def heldout_rows(heldout: dict, train_data: dict | None, pairs: int, seed: int):
-    """The rows a figure is measured on, from a planner's ``heldout`` metadata (its ``source``,
-    default ``generated``; ``size``, ``density``): (obstacles, goal, start, demo_length or None)."""
-    source = heldout.get("source", "generated")
-    if source == "generated":
-        return (*heldout_pairs(train_data, pairs, seed), None)
-    if source == "original":
-        return original_rows(heldout["size"], pairs, seed)
-    if source == "random":
-        return (*random_rows(heldout["size"], heldout["density"], pairs, seed), None)
-    raise ValueError(f"heldout: unknown source {source!r}; expected one of {HELDOUT[1:]}")
-
-
-def measure(planner, obstacles, goal, start, demo_length=None) -> dict:
-    """Strict success (the goal in exactly the BFS number of moves), overall and on 16+ moves;
-    with ``demo_length`` int[P] also Table 1's success (within ``2 * (demo + 1) - 1`` moves)."""
-    budget = None if demo_length is None else int(2 * np.max(demo_length) + 1)
-    r = vin_jax.plan(planner, obstacles, goal, start, budget=budget)
-    m = metrics.summarize(r.reached, r.steps, r.length, bins=(1, 16))
-    long = m["strict_by_length"]["16+"]
-    out = {
-        "pairs": m["pairs"],
-        "strict_success": m["strict_success"],
-        "strict_success_16plus": long["strict_success"] if long["pairs"] else None,
-        "pairs_16plus": long["pairs"],
-        # Over every pair (the shipped figures' definition), not only the strict successes.
-        "decisions_per_step": metrics.decisions_per_step(r.decisions, r.steps),
-        # PlanResult has no option count: each two-step option is one decision for two steps.
-        "option_fraction": metrics.option_fraction(r.decisions, r.steps - r.decisions),
-    }
-    if demo_length is not None:
-        demo = np.asarray(demo_length)
-        out["table1_success"] = float(metrics.demo_success(r.reached, r.steps, demo).mean())
-    return out
+HELDOUT = heldout.HELDOUT
+TABLE1_SIZES = heldout.TABLE1_SIZES
+heldout_pairs, heldout_rows, measure = heldout.heldout_pairs, heldout.heldout_rows, heldout.measure
+original_rows, random_rows = heldout.original_rows, heldout.random_rows
 
 
 def training_size(config: dict) -> int | None:

@@ -32,7 +32,7 @@ def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Pa
     heldout = {
         "four_rooms": results.get("four_rooms_test", {}).get("learned_door_options"),
         "rooms": {k: v["hierarchy"] for k, v in results.get("rooms_test", {}).items()},
-        "seed": exp["seed"] + 2,  # the test pairs' seed (experiments.rooms._rooms_pairs)
+        "seed": exp["seed"] + 2,  # the test pairs' seed (vin_jax.pipelines.rooms.rooms_pairs)
     }
     metadata = {
         "trained_by": results["command"],

@@ -55,3 +55,20 @@ def _release_compiled_code():
     import gc
 
     gc.collect()
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging():
+    """An entry point's ``setup_logging`` configures the root logger for its process; in the
+    suite that would outlive the test that ran it (later tests' records reach its handler), so
+    each test gets the logging set-up it started with back."""
+    import logging
+
+    root = logging.getLogger()
+    levels = {n: logging.getLogger(n).level for n in ("vin_jax", "experiments", "__main__")}
+    handlers, root_level = list(root.handlers), root.level
+    yield
+    root.handlers[:] = handlers
+    root.setLevel(root_level)
+    for n, level in levels.items():
+        logging.getLogger(n).setLevel(level)

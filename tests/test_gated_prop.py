@@ -195,8 +195,9 @@ def test_the_learned_gate_can_close_cells_exactly_and_then_no_plan_enters_them()
 
 def test_the_wall_certificate_finds_every_open_wall_pattern():
     """At initialisation the gate opens everything (256 wall patterns open); one wall pattern
-    opened by hand (a wall with free cells all round) is found and only it; a goal-dependent
-    gate cannot be certified."""
+    opened by hand (a wall with free cells all round) is found and only it, enterable while it
+    costs about as much as a free cell and proven never entered once it costs more than the
+    detour round it; a goal-dependent gate cannot be certified."""
     config = gp.GatedPropConfig(l_h=2)
     params = jax.tree.map(np.array, gp.init(jax.random.key(1), config, (9, 9, 2)))
     assert gp.wall_certificate(params, config)["walls_open"] == 256
@@ -207,10 +208,22 @@ def test_the_wall_certificate_finds_every_open_wall_pattern():
     params["gate"]["bias"][:] = 4.0  # z = 4 - 3 * (#obstacles): open iff at most one obstacle
     cert = gp.wall_certificate(params, config)
     assert cert["walls_open"] == 1 and cert["free_closed"] == 256 - 9
+    assert cert["walls_enterable"] == 1  # it costs 1 / tanh(1): less than a 2-move detour
+    # The centre alone closes walls; the ring count only nudges: the isolated wall stays open
+    # with a gate of 0.02, a cost of about 50 against free cells' 1.
+    params["h"]["kernel"][:] = 0.0
+    params["h"]["kernel"][1, 1, 1, 0] = 1.0  # hidden 0: the centre is an obstacle
+    params["h"]["kernel"][:, :, 1, 1] = 1.0  # hidden 1: obstacles in the 3x3
+    params["h"]["kernel"][1, 1, 1, 1] = 0.0  # ... of the ring
+    params["gate"]["kernel"][0, 0, :, 0] = [-1.0, -0.01]
+    params["gate"]["bias"][:] = 3.02
+    cert = gp.wall_certificate(params, config)
+    assert cert["walls_open"] == 1 and cert["free_closed"] == 0
+    assert cert["walls_enterable"] == 0 and cert["min_open_wall_cost"] > 10 * cert["max_free_cost"]
     with pytest.raises(ValueError, match="gate_input"):
         gp.wall_certificate(params, dataclasses.replace(config, gate_input="all"))
     mask = dataclasses.replace(config, gate="mask")
-    assert gp.wall_certificate(params, mask)["walls_open"] == 0
+    assert gp.wall_certificate(params, mask)["walls_enterable"] == 0
 
 
 def test_the_config_is_checked_and_registered():

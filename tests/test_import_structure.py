@@ -215,9 +215,7 @@ def test_experiments_compute_nothing_with_jax():
 
 
 def test_experiments_stay_thin():
-    """The experiments package may not grow (the pipelines are the library's). Issue 31 asked for
-    under 2,800 lines; the experiments were 2,794 lines before the two new research entry points
-    (experiments.long_horizon, experiments.rooms: about 750 lines) landed beside them. Moving
-    those into pipelines is open work: until then this is a ratchet at today's size."""
+    """Issue 31: the experiments package is flags, presets and reports, under 2,800 lines in all
+    (the pipelines are the library's, in vin_jax.pipelines)."""
     lines = sum(len(p.read_text().splitlines()) for p in (ROOT / "experiments").rglob("*.py"))
-    assert lines <= 3610, lines
+    assert lines < 2800, lines

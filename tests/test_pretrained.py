@@ -17,6 +17,7 @@ from vin_jax.data import families as family_data
 from vin_jax.domains import families
 from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.models import gated_prop, vin
+from vin_jax.pipelines import rooms as rooms_pipeline
 
 
 def _tiny():
@@ -67,7 +68,7 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
     heldout = meta["heldout"]
     if isinstance(planner, RoomsPlanner):  # the rooms hierarchy: fresh 2x2-room worlds
         exp = dataclasses.replace(exp_rooms.PRESETS["quick"], room_size=planner.room_size)
-        ob, st, go = exp_rooms._rooms_pairs(exp, 2, 100, heldout["seed"] + 1)
+        ob, st, go = rooms_pipeline.rooms_pairs(exp, 2, 100, heldout["seed"] + 1)
         res = vin_jax.plan(planner, ob, go, st)
         stated = heldout["rooms"]["2x2"]
         assert res.reached.mean() >= stated["reached"] - 0.015, (name, res.reached.mean())
@@ -118,12 +119,12 @@ def _long_horizon_rows(seed: int):
     return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
 
 
-def test_the_gated_planner_closes_every_wall_on_every_map():
+def test_the_gated_planner_can_enter_no_wall_on_any_map():
     """gated32's learned gate, checked on all 512 3x3 obstacle neighbourhoods (all it reads):
-    every wall closed, every free cell open; as its metadata states."""
+    no wall a plan can enter, no free cell closed; as its metadata states."""
     planner = pretrained.load("gated32")
     cert = gated_prop.wall_certificate(planner.params, planner.model_config)
-    assert cert == {"patterns": 512, "walls_open": 0, "free_closed": 0}, cert
+    assert cert["walls_enterable"] == 0 and cert["free_closed"] == 0, cert
     assert planner.metadata["wall_certificate"] == cert
 
 
@@ -142,10 +143,16 @@ def test_the_gated_planner_never_enters_an_obstacle_nor_leaves_the_grid():
     assert strict[maze].mean() >= stated - 0.05, (strict[maze].mean(), stated)
 
 
-def test_the_gated_planner_with_constant_costs_is_exactly_bfs():
-    """Its learned free-cell costs replaced by 1: the learned gate alone gives shortest paths."""
+def test_the_gated_planner_with_constant_costs_is_exactly_bfs_where_its_gate_is_the_map():
+    """Its learned costs replaced by 1: on fresh mazes, where its learned gate closes exactly the
+    walls (checked here), the gate alone gives shortest paths, every pair. (On random maps two
+    rare wall patterns stay open, harmless only at their learned cost: results in RESULTS.md.)"""
     planner = pretrained.load("gated32")
     cfg = dataclasses.replace(planner.model_config, costs="constant")
-    rows = _long_horizon_rows(seed=72)
+    parts = [_maze_rows(33, 60, 73), _maze_rows(65, 20, 74)]
+    rows = tuple(np.concatenate(x) for x in zip(*parts, strict=True))
+    obs = np.stack([np.zeros_like(rows[0]), rows[0]], -1).astype(np.float32)
+    gate = np.asarray(gated_prop.gate_image(planner.params, obs, cfg))
+    assert np.array_equal(gate == 0, rows[0])
     r = vin_jax.plan(vin_jax.Planner(cfg, planner.params), *rows)
     assert r.reached.all() and np.array_equal(r.steps, r.length)

@@ -284,28 +284,99 @@ def gate_image(params: dict, obs: jax.Array, config: GatedPropConfig) -> jax.Arr
     return jax.nn.relu(jnp.tanh(_heads(params, obs, config)[1]))
 
 
+_RING = [(r, c) for r in range(3) for c in range(3) if (r, c) != (1, 1)]
+
+
+def _patterns() -> np.ndarray:
+    """float32[512, 3, 3]: every 3x3 obstacle neighbourhood (pattern i: bit j = cell j, row-major)."""
+    return ((np.arange(512)[:, None] >> np.arange(9)) & 1).reshape(512, 3, 3).astype(np.float32)
+
+
+def _ring_detour(pattern: np.ndarray) -> int | None:
+    """The most king moves between two free cells of a wall's ring (its 8 neighbours) through free
+    ring cells only, or None if some two are not connected so (corner cutting allowed)."""
+    free = [rc for rc in _RING if pattern[rc] == 0]
+    worst = 0
+    for src in free:
+        dist, frontier = {src: 0}, [src]
+        while frontier:
+            nxt = []
+            for r, c in frontier:
+                for q in free:
+                    if q not in dist and max(abs(q[0] - r), abs(q[1] - c)) == 1:
+                        dist[q] = dist[(r, c)] + 1
+                        nxt.append(q)
+            frontier = nxt
+        if len(dist) < len(free):
+            return None
+        worst = max(worst, *dist.values())
+    return worst
+
+
 def wall_certificate(params: dict, config: GatedPropConfig) -> dict:
     """Check the learned gate on every 3x3 obstacle neighbourhood (off-grid cells read as free,
-    as the zero-padded conv sees them): ``walls_open``, the patterns with an obstacle centre that
-    the gate leaves open (0 of 256: no plan on any map, at any path length, enters an obstacle),
-    and ``free_closed``, those with a free centre it closes (of 256: cells that can never be
-    reached). Only for ``gate_input="map"``, where the gate depends on nothing else."""
+    as the zero-padded conv sees them; only for ``gate_input="map"``, where the gate depends on
+    nothing else). Returns:
+
+    - ``walls_open``: patterns with an obstacle centre that the gate leaves open (of 256);
+    - ``walls_enterable``: those of them a greedy plan might still enter. An open wall ``s`` is
+      never entered from a neighbour that reaches the goal when its ring's other walls are closed
+      whatever lies beyond the 3x3, its free ring cells are connected through each other within
+      ``D`` king moves, and its least cost (over goal positions) exceeds ``(D - 1)`` times the
+      largest free-cell cost: the next ring cell towards ``s``'s best neighbour is then worth more
+      than ``s``. 0: no plan on any map, at any path length, enters an obstacle;
+    - ``free_closed``: patterns with a free centre that the gate closes (cells no plan reaches);
+    - ``max_free_cost`` and ``min_open_wall_cost`` (over every pattern and goal position)."""
     if config.gate == "mask":
-        return {"patterns": 512, "walls_open": 0, "free_closed": 0}
+        return {"patterns": 512, "walls_open": 0, "walls_enterable": 0, "free_closed": 0}
     if config.gate_input != "map":
         raise ValueError(
             "config: gate_input='all' makes the gate depend on the goal as well; the 512 map "
             "patterns do not cover it (use gate_input='map')"
         )
-    bits = (np.arange(512)[:, None] >> np.arange(9)) & 1  # pattern i: its 9 cells, row-major
-    maps = bits.reshape(512, 3, 3).astype(np.float32)
-    obs = jnp.stack([jnp.zeros_like(maps), maps], axis=-1)
-    centre = np.asarray(gate_image(params, obs, config))[:, 1, 1]
+    maps = _patterns()
     wall = maps[:, 1, 1] > 0
+    # Costs depend on the goal too: no goal in the 3x3, or the goal on each of its 9 cells.
+    goals = np.zeros((10, 3, 3), np.float32)
+    goals[1:].reshape(9, 9)[np.arange(9), np.arange(9)] = 1.0
+    obs = np.stack(np.broadcast_arrays(goals[:, None], maps[None]), -1).reshape(-1, 3, 3, 2)
+    gate = np.asarray(gate_image(params, jnp.asarray(obs[:512]), config))[:, 1, 1]
+    cost = np.asarray(cost_image(params, jnp.asarray(obs), config))[:, 1, 1].reshape(10, 512)
+    legal = (goals[:, None] * maps[None]).sum((-1, -2)) == 0  # a goal is never on an obstacle
+    legal[1 + 4] = False  # nor on the centre whose cost is asked
+    free_cost = np.where(legal & ~wall, cost, -np.inf).max()
+    open_walls = np.flatnonzero(wall & (gate > 0))
+    wall_cost = np.where(legal, cost, np.inf).min(0)
+
+    def always_closed(p: np.ndarray, rc: tuple[int, int]) -> bool:
+        # the ring wall at rc: is no open wall pattern consistent with the cells p shows of it?
+        dr, dc = rc[0] - 1, rc[1] - 1
+        for q in open_walls:
+            view = maps[q]
+            rows = slice(max(0, -dr), 3 - max(0, dr))
+            cols = slice(max(0, -dc), 3 - max(0, dc))
+            seen = p[max(0, dr) : 3 + min(0, dr), max(0, dc) : 3 + min(0, dc)]
+            if np.array_equal(view[rows, cols], seen):
+                return False
+        return True
+
+    enterable = 0
+    for i in open_walls:
+        p = maps[i]
+        detour = _ring_detour(p)
+        safe = (
+            detour is not None
+            and all(always_closed(p, rc) for rc in _RING if p[rc] > 0)
+            and wall_cost[i] > max(detour - 1, 0) * free_cost
+        )
+        enterable += not safe
     return {
         "patterns": 512,
-        "walls_open": int(((centre > 0) & wall).sum()),
-        "free_closed": int(((centre == 0) & ~wall).sum()),
+        "walls_open": int(len(open_walls)),
+        "walls_enterable": int(enterable),
+        "free_closed": int(((gate == 0) & ~wall).sum()),
+        "max_free_cost": float(free_cost),
+        "min_open_wall_cost": float(wall_cost[open_walls].min()) if len(open_walls) else None,
     }
 
 

@@ -14,16 +14,20 @@ traceback of a runtime failure, which :func:`entry_point` otherwise prints as on
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import errno
 import functools
 import inspect
+import io
 import json
 import logging
 import os
 import re
 import shlex
 import sys
+import textwrap
+import tokenize
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -58,37 +62,37 @@ def _scalar(type_str: str) -> Callable[[str], Any]:
 
 
 def field_help(cls: type) -> dict[str, str]:
-    """Each field's help: the comment after it in ``cls``'s source (``name: type = x  # help``),
-    else its entry in an ``Attributes:`` docstring section."""
+    """Each field's help: the comment on the field's own lines in ``cls``'s source (``name: type
+    = x  # help``, also inside a default that spans lines), then the comment-only lines right
+    above the field (comments apply to the code that follows), else its entry in an
+    ``Attributes:`` docstring section. The source is read with Python's own parser and tokenizer
+    (``ast``, ``tokenize``), not patterns."""
+    names = {f.name for f in dataclasses.fields(cls)}
     out: dict[str, str] = {}
     try:
-        source = inspect.getsource(cls)
+        source = textwrap.dedent(inspect.getsource(cls))
     except (OSError, TypeError):
         source = ""
-    names = {f.name for f in dataclasses.fields(cls)}
-    current = None
-    wrapped = None  # a field whose default a formatter wrapped in "( ... )" over several lines
-    for line in source.splitlines():
-        if wrapped is not None:
-            w = re.match(r"[^#]*#\s*(.*)$", line)  # "    500  # help" inside the parentheses
-            if w and wrapped not in out:
-                out[wrapped] = w.group(1).strip()
-            if line.strip().startswith(")"):
-                wrapped = None
-            continue
-        m = re.match(r"\s+(\w+)\s*:\s*[^=#]+(?:=[^#]*)?(?:#\s*(.*))?$", line)
-        if m and m.group(1) in names:
-            current = m.group(1)
-            if m.group(2):
-                out[current] = m.group(2).strip()
-            elif line.rstrip().endswith("("):
-                wrapped = current
-            continue
-        c = re.match(r"\s+#\s*(.*)$", line)  # a comment line continuing the previous field's
-        if c and current in out:
-            out[current] += " " + c.group(1).strip()
-        elif line.strip():
-            current = None
+    if source:
+        comments = {
+            tok.start[0]: tok.string.lstrip("#").strip()
+            for tok in tokenize.generate_tokens(io.StringIO(source).readline)
+            if tok.type == tokenize.COMMENT
+        }
+        lines = source.splitlines()
+        (node,) = ast.parse(source).body
+        for field in node.body:
+            if not (isinstance(field, ast.AnnAssign) and isinstance(field.target, ast.Name)):
+                continue
+            if field.target.id not in names:
+                continue
+            own = [comments[i] for i in range(field.lineno, field.end_lineno + 1) if i in comments]
+            above, line = [], field.lineno - 1
+            while line in comments and lines[line - 1].lstrip().startswith("#"):
+                above.insert(0, comments[line])
+                line -= 1
+            if own or above:
+                out[field.target.id] = " ".join(own + above)
     doc = inspect.getdoc(cls) or ""
     if "Attributes:" in doc:
         for m in re.finditer(

@@ -23,7 +23,6 @@ from vin_jax.pipelines import rooms
 log = logging.getLogger(__name__)
 
 RoomsExperiment = rooms.RoomsHierarchyConfig
-_rooms_pairs, _four_rooms_pairs = rooms.rooms_pairs, rooms.four_rooms_pairs
 
 
 PRESETS = {

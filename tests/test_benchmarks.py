@@ -157,3 +157,21 @@ def test_planner_speed_runs_as_a_module_and_writes_its_rows(tmp_path):
         (p, m) for p in ("vin", "mvprop") for m in ("plan", "train")
     }
     assert all(r["median_s"] > 0 for r in rows)
+
+
+def test_rooms_speed_table_compares_every_planner_with_the_hierarchy():
+    import pytest
+
+    from benchmarks import rooms_speed
+
+    rows = [
+        {"world": "2x2", "size": 33, "pairs": 8, "planner": p, "pairs_per_s": v, "median_s": 8 / v,
+         "first_call_s": 1.0, "reached": 1.0, "decisions_per_pair": 3.0}
+        for p, v in (("rooms_any", 200.0), ("vin20_2ch", 2000.0))
+    ]  # fmt: skip
+    lines = rooms_speed.table(rows).splitlines()
+    assert "| 2x2 | 33x33 | 8 | rooms_any | 200 |" in lines[2] and lines[2].endswith("1.00x |")
+    assert "| vin20_2ch | 2,000 |" in lines[3] and lines[3].endswith("10.00x |")
+    for bad in (["--planners", "nope"], ["--rooms", "0"], ["--pairs", "0"]):
+        with pytest.raises(SystemExit):
+            rooms_speed.parse(bad)

@@ -150,8 +150,18 @@ def test_field_help_reads_comments_and_docstrings():
 
         a: int = 1  # the first one
         b: int = 2
+        # about c, above it: not b's
+        c: tuple[int, ...] = (
+            3,
+            4,
+        )  # the third one, a default on several lines
+        d: str = "# not a comment"
 
-    assert cli.field_help(C) == {"a": "the first one", "b": "the second one, on two lines."}
+    assert cli.field_help(C) == {
+        "a": "the first one",
+        "b": "the second one, on two lines.",
+        "c": "the third one, a default on several lines about c, above it: not b's",
+    }
 
 
 def test_quiet_silences_progress_but_not_warnings():

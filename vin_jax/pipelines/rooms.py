@@ -111,7 +111,7 @@ def window_config(exp: RoomsHierarchyConfig) -> rc.WindowDataConfig:
     )  # fmt: skip
 
 
-def fourrooms_pairs(exp: RoomsHierarchyConfig, n: int, seed: int):
+def four_rooms_rows(exp: RoomsHierarchyConfig, n: int, seed: int):
     key = jax.random.fold_in(jax.random.key(seed), 7)
     maps = generate_many(fr.generate, key, exp.four_rooms, n)
     return jax.tree.map(np.asarray, (maps.obstacles, maps.start, maps.goal))
@@ -224,13 +224,13 @@ def train_and_evaluate(
     seg_spec = ind.OptionSpec(2, 2, exp.room_size, "segment", exp.door_slots)
     kw = {"option_cap": exp.option_cap}
     if exp.val_pairs:
-        ob, st, go = fourrooms_pairs(exp, exp.val_pairs, exp.seed + 1)
+        ob, st, go = four_rooms_rows(exp, exp.val_pairs, exp.seed + 1)
         results["four_rooms_validation"] = re_.summarize(
             re_.evaluate(params, cfg, ob, st, go, fr_spec, **kw)
         )
         log.info("four rooms, validation: %s", results["four_rooms_validation"])
     if exp.four_rooms_pairs:
-        ob, st, go = fourrooms_pairs(exp, exp.four_rooms_pairs, exp.seed + 2)
+        ob, st, go = four_rooms_rows(exp, exp.four_rooms_pairs, exp.seed + 2)
         results["four_rooms_test"] = {
             "learned_door_options": re_.summarize(
                 re_.evaluate(params, cfg, ob, st, go, fr_spec, **kw)

@@ -95,7 +95,6 @@ class Table1Config:
     cnn_batch_size: int = 64  # the tied CNN's batch size
     cnn_epochs: tuple[int, ...] = (2, 2, 2)  # tied CNN epochs per size
     cnn_max_samples: tuple[int, ...] = (40000, 20000, 4000)  # training states kept (0: all)
-    # CNN states per epoch, epochs walking one shuffled stream over them (0: one pass an epoch)
     cnn_epoch_samples: tuple[int, ...] = (
         0,
         0,
@@ -103,7 +102,6 @@ class Table1Config:
     )  # tied CNN states per epoch per size from a stream (0: a pass)
     cnn_eval_pairs: int = 100  # test instances rolled out after each CNN epoch (per-step: costly)
     cnn_state_instances: int = 300  # test instances for the CNN's per-state metrics (costly)
-    # The VIN paper's reactive CNN: cheap (no recurrence), so all states, full evaluation.
     reactive_learning_rate: float = 1e-3  # the reactive CNN's learning rate
     reactive_batch_size: int = 128  # the reactive CNN's batch size
     reactive_epochs: tuple[int, ...] = (30, 20, 10)  # reactive CNN epochs per size

@@ -175,3 +175,18 @@ def test_rooms_speed_table_compares_every_planner_with_the_hierarchy():
     for bad in (["--planners", "nope"], ["--rooms", "0"], ["--pairs", "0"]):
         with pytest.raises(SystemExit):
             rooms_speed.parse(bad)
+
+
+def test_subcontroller_training_table_reports_the_vmapped_speed_up():
+    import pytest
+
+    from benchmarks import subcontroller_training as sc
+
+    row = {"l_h": 8, "k": 20, "window": 19, "batch": 8, "vmapped_s": 0.05, "sequential_s": 0.1,
+           "speedup": 2.0, "vmapped_first_call_s": 5.0, "sequential_first_call_s": 4.0,
+           "max_param_difference": 3e-8}  # fmt: skip
+    line = sc.table([row]).splitlines()[2]
+    assert "| 50 ms | 100 ms | 2.00x | 5.0 / 4.0 s |" in line
+    for bad in (["--batch", "0"], ["--l-h", "0"]):
+        with pytest.raises(SystemExit):
+            sc.parse(bad)

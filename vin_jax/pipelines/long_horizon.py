@@ -316,8 +316,8 @@ def summary_markdown(results: dict) -> str:
             lines += [
                 "",
                 f"Wall certificate, {name}: of the 256 3x3 neighbourhoods with an obstacle centre, "
-                f"{c['walls_open']} leave it open; of the 256 with a free centre, "
-                f"{c['free_closed']} close it.",
+                f"{c['walls_open']} leave it open, {c['walls_enterable']} of them enterable by a "
+                f"plan; of the 256 with a free centre, {c['free_closed']} close it.",
             ]
     for name, row in results["planners"].items():
         if "horizon" in row:

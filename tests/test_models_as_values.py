@@ -50,7 +50,9 @@ def test_a_model_jits_differentiates_and_batches_as_documented(config, batch):
     one = model.apply(params, one_obs, batch.start[0])  # one example: no batch axis
     np.testing.assert_allclose(one.logits, out.logits[0], rtol=1e-5, atol=1e-5)
     as_bool = model.apply(params, obs.astype(bool), batch.start)  # bool observations
-    np.testing.assert_allclose(as_bool.logits, out.logits, rtol=1e-6)
+    np.testing.assert_allclose(
+        as_bool.logits, out.logits, rtol=1e-6, atol=1e-7
+    )  # float rounding near 0
     vm = jax.vmap(model.apply, in_axes=(None, 0, 0))(params, obs[:, None], batch.start[:, None])
     np.testing.assert_allclose(vm.logits[:, 0], out.logits, rtol=1e-5, atol=1e-5)
     grads = jax.grad(lambda p: model.apply(p, obs, batch.start).logits.sum())(params)

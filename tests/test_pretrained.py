@@ -109,14 +109,14 @@ def _maze_rows(size: int, maps: int, seed: int):
     )
 
 
-def _long_horizon_rows(seed: int):
-    """Random 32x32 maps (up to 30% obstacles) and perfect mazes of 33 and 65 cells."""
-    parts = [
+def _long_horizon_rows(seed: int) -> list[tuple]:
+    """Random 32x32 maps (up to 30% obstacles) and perfect mazes of 33 and 65 cells: one
+    (obstacles, goal, start) per map size."""
+    return [
         export_pretrained.random_rows(32, 0.3, 150, seed),
         _maze_rows(33, 60, seed + 1),
         _maze_rows(65, 20, seed + 2),
     ]
-    return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
 
 
 def test_the_gated_planner_can_enter_no_wall_on_any_map():
@@ -132,15 +132,16 @@ def test_the_gated_planner_never_enters_an_obstacle_nor_leaves_the_grid():
     """gated32 (issue 28) on fresh random and maze maps: every step a legal move into a free cell,
     no rollout ends on a blocked move, and the mazes meet their stated figure."""
     planner = pretrained.load("gated32")
-    rows = _long_horizon_rows(seed=71)
-    r = vin_jax.plan(planner, *rows)
-    vin_jax.testing.check_paths(r, *rows)
-    assert not r.hit.any(), f"{int(r.hit.sum())} rollouts walked into a wall"
-    assert r.length.max() > 150  # the 65x65 mazes' paths are long
-    maze = slice(150 + 60, None)
-    stated = planner.metadata["heldout"]["tests"]["maze_65"]["strict_success"]
-    strict = r.reached & (r.steps == r.length)
-    assert strict[maze].mean() >= stated - 0.05, (strict[maze].mean(), stated)
+    for rows in _long_horizon_rows(seed=71):
+        r = vin_jax.plan(planner, *rows)
+        vin_jax.testing.check_paths(r, *rows)
+        assert not r.hit.any(), f"{int(r.hit.sum())} rollouts walked into a wall"
+        size = rows[0].shape[-1]
+        if size == 65:
+            assert r.length.max() > 150  # the 65x65 mazes' paths are long
+            stated = planner.metadata["heldout"]["tests"]["maze_65"]["strict_success"]
+            strict = r.reached & (r.steps == r.length)
+            assert strict.mean() >= stated - 0.05, (strict.mean(), stated)
 
 
 def test_the_gated_planner_with_constant_costs_is_exactly_bfs_where_its_gate_is_the_map():
@@ -149,10 +150,9 @@ def test_the_gated_planner_with_constant_costs_is_exactly_bfs_where_its_gate_is_
     rare wall patterns stay open, harmless only at their learned cost: results in RESULTS.md.)"""
     planner = pretrained.load("gated32")
     cfg = dataclasses.replace(planner.model_config, costs="constant")
-    parts = [_maze_rows(33, 60, 73), _maze_rows(65, 20, 74)]
-    rows = tuple(np.concatenate(x) for x in zip(*parts, strict=True))
-    obs = np.stack([np.zeros_like(rows[0]), rows[0]], -1).astype(np.float32)
-    gate = np.asarray(gated_prop.gate_image(planner.params, obs, cfg))
-    assert np.array_equal(gate == 0, rows[0])
-    r = vin_jax.plan(vin_jax.Planner(cfg, planner.params), *rows)
-    assert r.reached.all() and np.array_equal(r.steps, r.length)
+    for rows in (_maze_rows(33, 60, 73), _maze_rows(65, 20, 74)):
+        obs = np.stack([np.zeros_like(rows[0]), rows[0]], -1).astype(np.float32)
+        gate = np.asarray(gated_prop.gate_image(planner.params, obs, cfg))
+        assert np.array_equal(gate == 0, rows[0])
+        r = vin_jax.plan(vin_jax.Planner(cfg, planner.params), *rows)
+        assert r.reached.all() and np.array_equal(r.steps, r.length)

@@ -27,7 +27,7 @@ def test_readme_use_from_jax_example_trains_and_plans_under_jit_and_vmap():
     host = ns["vin_jax"].plan(ns["planner"], *rows, budget=32)
     np.testing.assert_array_equal(np.asarray(result.steps).reshape(-1), host.steps)
     np.testing.assert_array_equal(np.asarray(result.reached).reshape(-1), host.reached)
-    assert float(np.mean(host.reached)) > 0.5  # two short epochs train a planner
+    assert float(np.mean(host.reached)) > 0.5  # four short epochs train a planner
 
 
 def _layout_paths() -> set[str]:

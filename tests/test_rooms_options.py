@@ -37,7 +37,7 @@ def four_maps():
 
 def test_four_rooms_options_are_the_segment_options(four_maps):
     spec = ind.OptionSpec(2, 2, N, "segment")
-    origin = ind._geometry(spec)[0]
+    origin = ind.geometry(spec)[0]
     for i in range(len(four_maps.goal)):
         fmap = jax.tree.map(lambda x, i=i: x[i], four_maps)
         model = jax.tree.map(np.asarray, fo.option_model(fmap, FR.corner_cutting))
@@ -132,7 +132,7 @@ def test_option_model_follows_the_action_map():
         jnp.array([20]), spec=spec, executor=ind.rooms_executor("door", 2, 16), max_steps=24,
     )  # fmt: skip
     assert bool(tr.reached[0]) and int(tr.steps[0]) == 6
-    early_count = re_.early_terminations(tr, np.asarray(ind._geometry(spec)[2]), None)
+    early_count = re_.early_terminations(tr, np.asarray(ind.geometry(spec)[2]), None)
     assert int(early_count[0]) == 1 and int(tr.decisions[0]) == 3
     np.testing.assert_array_equal(np.asarray(tr.positions[0, 1]), p1)
 

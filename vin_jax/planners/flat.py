@@ -23,6 +23,7 @@ from vin_jax.domains import bfs
 from vin_jax.domains.gridworld import observation
 from vin_jax.evaluation import engine
 from vin_jax.models.common import default_k
+from vin_jax.models.gated_prop import GatedPropConfig
 from vin_jax.models.mvprop import MVPropConfig
 from vin_jax.options.rollout import grid_executor
 from vin_jax.planners.protocol import PlanMaps, register_planner
@@ -138,10 +139,13 @@ class Planner:
     def horizon(self) -> int | None:
         """The longest BFS length this planner is known to plan (``metadata["horizon"]``), else,
         for a planner of a fixed depth trained on a known grid, the paper's K of that grid (the
-        longest paths it saw); None for a planner run to its fixed point (no horizon)."""
+        longest paths it saw); None for a planner run to its fixed point (no horizon). A
+        ``horizon`` entry may be a diagnostic's summary (``{"size", "maps", "horizon"}``)."""
         if "horizon" in self.metadata:
-            return self.metadata["horizon"]
-        if isinstance(self.model_config, MVPropConfig):
+            h = self.metadata["horizon"]  # a number, or a horizon diagnostic's summary
+            h = h.get("horizon") if isinstance(h, dict) else h
+            return None if h is None else int(h)
+        if isinstance(self.model_config, MVPropConfig | GatedPropConfig):
             return None
         shape = self.metadata.get("grid_shape")
         return None if shape is None else default_k(*shape)

@@ -57,17 +57,26 @@ def _release_compiled_code():
     gc.collect()
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging():
-    """An entry point's ``setup_logging`` configures the root logger for its process; in the
-    suite that would outlive the test that ran it (later tests' records reach its handler), so
-    each test gets the logging set-up it started with back."""
+@pytest.fixture(scope="session")
+def _logging_baseline():
     import logging
 
     root = logging.getLogger()
     levels = {n: logging.getLogger(n).level for n in ("vin_jax", "experiments", "__main__")}
-    handlers, root_level = list(root.handlers), root.level
+    return list(root.handlers), root.level, levels
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging(_logging_baseline):
+    """An entry point's ``setup_logging`` configures the root logger for its process; in the
+    suite that would outlive the test (or the module fixture) that ran it, and later tests'
+    records would reach its handler. After every test the logging set-up of the session's start
+    comes back."""
+    import logging
+
     yield
+    handlers, root_level, levels = _logging_baseline
+    root = logging.getLogger()
     root.handlers[:] = handlers
     root.setLevel(root_level)
     for n, level in levels.items():

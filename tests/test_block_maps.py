@@ -18,6 +18,7 @@ from vin_jax.data import table1 as lib
 from vin_jax.domains import bfs
 from vin_jax.domains import block_maps as bm
 from vin_jax.domains.moves import MOVES
+from vin_jax.pipelines import table1
 
 CFG = bm.BlockMapConfig()
 PLUS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool)
@@ -228,7 +229,7 @@ def test_blocks_source_builds_paths_to_each_goal():
     exp = dataclasses.replace(t1.PRESETS["quick"], source_28="blocks", gen_maps=6, gen_starts=3)
     ds, info = t1.training_data(exp, "vin", 28)
     assert info["source"] == "blocks" and info["maps"] == 6 and info["samples"] == ds.num_samples
-    assert info["config"] == t1.blocks_config(28).to_dict()
+    assert info["config"] == table1.blocks_config(28).to_dict()
     assert 0 < info["inner_density"] < 0.6
     obstacles = np.asarray(ds.obstacles)
     assert obstacles.shape == (6, 28, 28) and obstacles[:, [0, -1]].all()
@@ -245,7 +246,7 @@ def test_blocks_source_builds_paths_to_each_goal():
         assert (np.asarray(dense.sample_pair) == p).sum() == (
             (ref > 0) & (ref < bfs.UNREACHABLE)
         ).sum()
-    same = lib.block_map_set(t1.blocks_config(28), 6, exp.seed)
+    same = lib.block_map_set(table1.blocks_config(28), 6, exp.seed)
     np.testing.assert_array_equal(same.obstacles, obstacles)  # deterministic for the seed
 
 

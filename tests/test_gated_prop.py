@@ -186,11 +186,8 @@ def test_the_learned_gate_can_close_cells_exactly_and_then_no_plan_enters_them()
     r = vin_jax.plan(vin_jax.Planner(config, params), obstacles, goal, start)
     assert r.reached.all() and not r.hit.any()
     # And so on every map: all 512 neighbourhoods, walls closed, free cells open.
-    assert gp.wall_certificate(params, config) == {
-        "patterns": 512,
-        "walls_open": 0,
-        "free_closed": 0,
-    }
+    cert = gp.wall_certificate(params, config)
+    assert (cert["walls_open"], cert["walls_enterable"], cert["free_closed"]) == (0, 0, 0)
 
 
 def test_the_wall_certificate_finds_every_open_wall_pattern():

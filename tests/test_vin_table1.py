@@ -20,6 +20,7 @@ from vin_jax.data import table1 as lib
 from vin_jax.domains import bfs, gridworld
 from vin_jax.domains.gridworld import GridWorldConfig
 from vin_jax.domains.moves import MOVES
+from vin_jax.pipelines import table1
 
 
 @functools.cache
@@ -180,7 +181,7 @@ def test_wall_ring_validation():
 def test_generated_dataset_has_ring_and_dense_labels():
     exp = dataclasses.replace(t1.PRESETS["quick"], gen_maps=12, gen_max_obstacles=200)
     cfg = dataclasses.replace(
-        t1.generated_config(exp), grid=GridWorldConfig(10, 10, 40, wall_ring=True)
+        table1.generated_config(exp), grid=GridWorldConfig(10, 10, 40, wall_ring=True)
     )
     ds = datasets.build_dataset(jax.random.key(1), cfg)
     assert (
@@ -202,7 +203,7 @@ def test_generated_dataset_has_ring_and_dense_labels():
 
 def test_goal_paths_follow_the_expert_to_the_goal():
     cfg = dataclasses.replace(
-        t1.generated_config(t1.PRESETS["quick"]),
+        table1.generated_config(t1.PRESETS["quick"]),
         grid=GridWorldConfig(10, 10, 40, wall_ring=True),
         num_maps=12,
     )

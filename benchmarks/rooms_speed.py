@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 import vin_jax
-from benchmarks.vi_speed import machine
+from benchmarks.vi_speed import machine, write_results
 from vin_jax.pipelines import rooms
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
@@ -103,18 +103,12 @@ def main(argv=None) -> list[dict]:
                    "pairs": opts.pairs, "planner": name, "loadavg": list(os.getloadavg()), **row}  # fmt: skip
             out.append(row)
             print(json.dumps({k: row[k] for k in ("world", "planner", "pairs_per_s", "reached")}))
-    os.makedirs(opts.out, exist_ok=True)
-    with open(os.path.join(opts.out, "rooms_speed.jsonl"), "a") as f:
-        for row in out:
-            f.write(json.dumps(row) + "\n")
     md = (
         f"# rooms hierarchy vs flat planners: plan speed\n\nRun {run_id}, {meta['device_kind']}, "
         f"`python -m benchmarks.rooms_speed` ({dataclasses.asdict(exp)['eval_doors']} doors per "
         f"wall at most)\n\n{table(out)}\n"
     )
-    with open(os.path.join(opts.out, "rooms_speed.md"), "w") as f:
-        f.write(md)
-    print(md)
+    write_results(opts.out, "rooms_speed", out, md)
     return out
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import os
 import statistics
 import time
@@ -28,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from benchmarks.vi_speed import machine
+from benchmarks.vi_speed import machine, write_results
 from vin_jax import training
 from vin_jax.domains import four_rooms as fr
 from vin_jax.hierarchy import controllers as hier
@@ -134,17 +133,12 @@ def main(argv=None) -> dict:
     meta = {"date": datetime.datetime.now(datetime.UTC).isoformat(), **machine(),
             "loadavg": list(os.getloadavg())}  # fmt: skip
     row = {**meta, **measure(opts.l_h, opts.batch, opts.maps, opts.repeats)}
-    os.makedirs(opts.out, exist_ok=True)
-    with open(os.path.join(opts.out, "subcontroller_training.jsonl"), "a") as f:
-        f.write(json.dumps(row) + "\n")
     md = (
         f"# 9 sub-controllers: one vmapped step vs 9 single steps\n\n{meta['date'][:16]} UTC, "
         f"{meta['device_kind']}, {meta['cpu_count']} cores, `python -m "
         f"benchmarks.subcontroller_training{' --quick' if opts.quick else ''}`\n\n{table([row])}\n"
     )
-    with open(os.path.join(opts.out, "subcontroller_training.md"), "w") as f:
-        f.write(md)
-    print(md)
+    write_results(opts.out, "subcontroller_training", [row], md)
     return row
 
 

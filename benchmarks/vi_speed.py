@@ -236,6 +236,17 @@ def machine() -> dict:
     }  # fmt: skip
 
 
+def write_results(out: str, name: str, rows: list[dict], markdown: str) -> None:
+    """Append ``rows`` to ``out/name.jsonl``, write ``out/name.md`` and print it."""
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, f"{name}.jsonl"), "a") as f:
+        for row in rows:
+            f.write(json.dumps(row) + "\n")
+    with open(os.path.join(out, f"{name}.md"), "w") as f:
+        f.write(markdown)
+    print(markdown)
+
+
 def record(case: Case, impl: str, mode: str, result: dict, run_id: str, meta: dict) -> dict:
     times = result.pop("times_s")
     median = statistics.median(times)

@@ -48,8 +48,9 @@ def fast_compiles():
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_code():
     """Drop every compiled executable after each test module: one process compiles thousands
-    of programs over the suite, and keeping them all grew it past 20 GB (CI crashed in XLA's
-    compiler at 80% of the suite)."""
+    of programs over the suite, and with all of them kept XLA's compiler aborted (here) or
+    segfaulted (in CI) at 75-80% of the suite, the process at 6.2 GB; released per module it
+    stays near 3 GB and the suite completes."""
     yield
     jax.clear_caches()
     import gc

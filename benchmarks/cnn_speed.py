@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import json
 import os
 import platform
 import statistics
@@ -47,10 +46,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from benchmarks.results_io import RESULTS, write_results
 from vin_jax import training
 from vin_jax.models import cnn
-
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
 
 
 def model_flops(h: int, w: int, c: int, k: int, cfg: cnn.CNNConfig) -> float:
@@ -156,8 +154,8 @@ def _row_md(r: dict) -> str:
     )
 
 
-def write_markdown(path_jsonl: str, path_md: str) -> None:
-    rows = [json.loads(line) for line in open(path_jsonl) if line.strip()]
+def markdown(rows: list[dict]) -> str:
+    """The table of every run's ``rows`` (``cnn_speed.jsonl``)."""
     head = (
         "# CNN train-step speed (python -m benchmarks.cnn_speed)\n\n"
         "One training step (forward, backward, Adam) of the 250-channel recurrent CNN on 20x20 "
@@ -174,8 +172,7 @@ def write_markdown(path_jsonl: str, path_md: str) -> None:
         "exec frac | cpu frac | exec cpu frac | matmul GFLOP/s | compile s | speedup | load |\n"
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
-    with open(path_md, "w") as f:
-        f.write(head + "\n".join(_row_md(r) for r in rows) + "\n")
+    return head + "\n".join(_row_md(r) for r in rows) + "\n"
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -242,12 +239,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 rows.append(row)
                 print(_row_md(dict(row, load_start=load_start, load_end=os.getloadavg()[0])))
     load_end = os.getloadavg()[0]
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "cnn_speed.jsonl")
-    with open(path, "a") as f:
-        for r in rows:
-            f.write(json.dumps(dict(r, load_start=load_start, load_end=load_end)) + "\n")
-    write_markdown(path, os.path.join(args.out, "cnn_speed.md"))
+    loads = [dict(r, load_start=load_start, load_end=load_end) for r in rows]
+    write_results(args.out, "cnn_speed", loads, markdown, echo=False)  # a table of every run
     return rows
 
 

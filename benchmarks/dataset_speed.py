@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import os
 import platform
 import statistics
@@ -28,11 +27,10 @@ import time
 import jax
 import numpy as np
 
+from benchmarks.results_io import RESULTS, write_results
 from vin_jax import DatasetConfig, GridWorldConfig
 from vin_jax.data import datasets
 from vin_jax.domains import bfs, gridworld
-
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
 
 
 def _stats(times: list[float]) -> dict:
@@ -113,12 +111,8 @@ def machine() -> dict:
     }
 
 
-def write_markdown(jsonl: str, md: str) -> None:
-    rows = []
-    with open(jsonl) as f:
-        for line in f:
-            if line.strip():
-                rows.append(json.loads(line))
+def markdown(rows: list[dict]) -> str:
+    """The table of every run's ``rows`` (``dataset_speed.jsonl``)."""
     out = [
         "# Dataset build and BFS speed",
         "",
@@ -150,8 +144,7 @@ def write_markdown(jsonl: str, md: str) -> None:
             f"{q['jax']['max_s'] * 1e3:.2f}] | {q['numpy']['median_s']:.2f} s | "
             f"{q['ratio']:.0f}x | {q['equal']} |"
         )
-    with open(md, "w") as f:
-        f.write("\n".join(out) + "\n")
+    return "\n".join(out) + "\n"
 
 
 def main(argv=None) -> dict:
@@ -183,11 +176,7 @@ def main(argv=None) -> dict:
     }
     record["build"] = bench_build(config, num_test, args.build_repeats, args.chunk_maps)
     record["bfs"] = bench_bfs(grid, args.bfs_maps, args.repeats)
-    os.makedirs(args.results, exist_ok=True)
-    jsonl = os.path.join(args.results, "dataset_speed.jsonl")
-    with open(jsonl, "a") as f:
-        f.write(json.dumps(record) + "\n")
-    write_markdown(jsonl, os.path.join(args.results, "dataset_speed.md"))
+    write_results(args.results, "dataset_speed", [record], markdown, echo=False)  # every run
     b, q = record["build"], record["bfs"]
     warm = b["warm"]["median_s"] if b["warm"] else float("nan")
     print(

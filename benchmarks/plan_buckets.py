@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
-import os
 import statistics
 import time
 
@@ -29,11 +27,11 @@ import jax
 import numpy as np
 
 import vin_jax
+from benchmarks.results_io import RESULTS, write_results
 from benchmarks.vi_speed import machine
 from vin_jax import models, testing
 from vin_jax.models import vin
 
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
 _COMPILES = [0]
 
 
@@ -123,18 +121,12 @@ def main(argv=None) -> None:
         records = run(20, 64, 512, 20, 150)
     meta = {"date": datetime.datetime.now(datetime.UTC).isoformat(), "machine": machine(),
             "quick": args.quick}  # fmt: skip
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "plan_buckets.jsonl"), "a") as f:
-        for r in records:
-            f.write(json.dumps({**meta, **r}) + "\n")
     text = (
         f"# plan_buckets ({meta['date'][:16]} UTC, {meta['machine']['device_kind']}, "
         f"{meta['machine']['cpu_count']} cores; `python -m benchmarks.plan_buckets"
         f"{' --quick' if args.quick else ''}`)\n\n{table(records)}\n"
     )
-    with open(os.path.join(args.out, "plan_buckets.md"), "w") as f:
-        f.write(text)
-    print(text)
+    write_results(args.out, "plan_buckets", [{**meta, **r} for r in records], text)
 
 
 if __name__ == "__main__":

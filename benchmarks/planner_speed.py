@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import json
 import os
 
 import jax
@@ -40,12 +39,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from benchmarks.results_io import RESULTS, write_results
 from benchmarks.vi_speed import compile_and_time, machine, peak_rss_mb
 from vin_jax import models, training
 from vin_jax.domains import bfs, families, gridworld
 from vin_jax.models import mvprop, vin
 
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
 PLANNERS = ("vin", "mvprop")
 
 
@@ -205,10 +204,6 @@ def main(argv=None) -> None:
                     f"iterations {r['iterations']}",
                     flush=True,
                 )
-    os.makedirs(opts.out, exist_ok=True)
-    with open(os.path.join(opts.out, "planner_speed.jsonl"), "a") as f:
-        for r in rows:
-            f.write(json.dumps(r) + "\n")
     load = rows[0]["loadavg"][0], rows[-1]["loadavg"][0]
     md = (
         f"# Planner speed (run {run_id})\n\n"
@@ -219,9 +214,7 @@ def main(argv=None) -> None:
         "forward pass per (map, goal) + the argmax at every cell; train = forward, backward, "
         "Adam. MVProp iterations: to its fixed point on this batch.\n\n" + table(rows) + "\n"
     )
-    with open(os.path.join(opts.out, "planner_speed.md"), "w") as f:
-        f.write(md)
-    print(md)
+    write_results(opts.out, "planner_speed", rows, md)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -341,10 +334,6 @@ def scaling_main(opts, args) -> None:
                     f"{r['ms_per_map']:9.1f} ms/map",
                     flush=True,
                 )
-    os.makedirs(opts.out, exist_ok=True)
-    with open(os.path.join(opts.out, "planner_scaling.jsonl"), "a") as f:
-        for r in rows:
-            f.write(json.dumps(r) + "\n")
     load = rows[0]["loadavg"][0], rows[-1]["loadavg"][0]
     md = (
         f"# Planner scaling to long paths (run {run_id})\n\n"
@@ -360,9 +349,7 @@ def scaling_main(opts, args) -> None:
         + scaling_table(rows)
         + "\n"
     )
-    with open(os.path.join(opts.out, "planner_scaling.md"), "w") as f:
-        f.write(md)
-    print(md)
+    write_results(opts.out, "planner_scaling", rows, md)
 
 
 if __name__ == "__main__":

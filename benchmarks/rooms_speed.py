@@ -24,10 +24,10 @@ import time
 import numpy as np
 
 import vin_jax
-from benchmarks.vi_speed import machine, write_results
+from benchmarks.results_io import RESULTS, write_results
+from benchmarks.vi_speed import machine
 from vin_jax.pipelines import rooms
 
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
 PLANNERS = ("rooms_any", "vin20_2ch", "mvprop32", "gated32")
 
 

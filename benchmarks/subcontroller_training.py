@@ -27,14 +27,14 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from benchmarks.vi_speed import machine, write_results
+from benchmarks.results_io import RESULTS, write_results
+from benchmarks.vi_speed import machine
 from vin_jax import training
 from vin_jax.domains import four_rooms as fr
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd
 from vin_jax.hierarchy import train as ht
 
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
 NUM = 9  # the report's four-rooms options
 
 

@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import json
 import os
 import platform
 import resource
@@ -47,13 +46,13 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from benchmarks.results_io import RESULTS, write_results
 from benchmarks.vi_speed_report import line, plot, table, target_table
 from vin_jax import DatasetConfig, GridWorldConfig, training
 from vin_jax.data import datasets
 from vin_jax.models import plan_jit, vin
 from vin_jax.training import TrainConfig, TrainState, batching, make_optimizer, make_train_step
 
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
 IMPLS = ("reference", "fast")
 
 
@@ -236,17 +235,6 @@ def machine() -> dict:
     }  # fmt: skip
 
 
-def write_results(out: str, name: str, rows: list[dict], markdown: str) -> None:
-    """Append ``rows`` to ``out/name.jsonl``, write ``out/name.md`` and print it."""
-    os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, f"{name}.jsonl"), "a") as f:
-        for row in rows:
-            f.write(json.dumps(row) + "\n")
-    with open(os.path.join(out, f"{name}.md"), "w") as f:
-        f.write(markdown)
-    print(markdown)
-
-
 def record(case: Case, impl: str, mode: str, result: dict, run_id: str, meta: dict) -> dict:
     times = result.pop("times_s")
     median = statistics.median(times)
@@ -343,9 +331,6 @@ def main(argv=None) -> None:
     os.makedirs(opts.out, exist_ok=True)
     load = os.getloadavg()
     rows = run(opts)
-    with open(os.path.join(opts.out, "vi_speed.jsonl"), "a") as f:
-        for r in rows:
-            f.write(json.dumps(r) + "\n")
     m = rows[0]
     kind = "quick" if opts.quick else "targets" if opts.targets else "full"
     flag = {"quick": " --quick", "targets": " --targets", "full": ""}[kind]
@@ -361,9 +346,8 @@ def main(argv=None) -> None:
         f"{peak_rss_mb():.0f} MiB. Command: `python -m benchmarks.vi_speed{flag}`.\n\n"
     )
     body = table(rows) + (("\n" + target_table(rows, TARGETS)) if opts.targets else "")
-    name = "vi_speed_targets.md" if opts.targets else "vi_speed.md"
-    with open(os.path.join(opts.out, name), "w") as f:
-        f.write(header + body)
+    md_name = "vi_speed_targets" if opts.targets else "vi_speed"
+    write_results(opts.out, "vi_speed", rows, header + body, md_name=md_name, echo=False)
     if not opts.no_plot and not opts.targets:
         plot(rows, os.path.join(opts.out, "vi_speed.png"))
     print(body)

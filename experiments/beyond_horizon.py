@@ -343,13 +343,7 @@ def summary_markdown(results: dict) -> str:
                 )
             )
     for name, row in results["planners"].items():
-        h = row["horizon"]
-        lines += [
-            "",
-            f"Horizon diagnostic, {name}, {h['maps']} random {h['size']}x{h['size']} maps:",
-            "",
-            h["table"],
-        ]
+        lines += horizon.summary_lines(name, row["horizon"])  # random maps
     return "\n".join(lines) + "\n"
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextvars
 import dataclasses
 import errno
 import functools
@@ -335,18 +336,19 @@ def entry_point(main: Callable[[Sequence[str] | None], Any], resumable: bool = T
     def wrapped(argv: Sequence[str] | None = None):
         args = sys.argv[1:] if argv is None else list(argv)
         debug = "--debug" in args
-        _TRACKED.clear()
+        tracker = OutputTracker()
+        token = _CURRENT_TRACKER.set(tracker)
         out = _out_arg(args)
         if out is not None:
-            track_new_folders(out)
+            tracker.track(out)
         try:
             return main(argv)
         except KeyboardInterrupt:
-            remove_new_empty_folders()
+            tracker.remove_new_empty_folders()
             print("interrupted; --resume continues from the last checkpoint", file=sys.stderr)
             return 130
         except Exception as e:
-            remove_new_empty_folders()
+            tracker.remove_new_empty_folders()
             if debug:
                 raise
             full = disk_full(e)
@@ -358,7 +360,7 @@ def entry_point(main: Callable[[Sequence[str] | None], Any], resumable: bool = T
             print("(run again with --debug to see the traceback)", file=sys.stderr)
             return 1
         finally:
-            _TRACKED.clear()
+            _CURRENT_TRACKER.reset(token)
 
     return wrapped
 
@@ -391,24 +393,60 @@ def disk_full_message(e: OSError, resumable: bool = True) -> str:
     )
 
 
-# Output folders of the current entry_point call: (the folder, the topmost folder of its path
-# that did not exist when it was tracked, the folders that existed below that one then).
-_TRACKED: list[tuple[Path, Path, frozenset[Path]]] = []
+class OutputTracker:
+    """The output folders of one run: for each tracked folder, the topmost folder of its path
+    that did not exist when it was tracked and the folders that existed below that one then, so
+    that :meth:`remove_new_empty_folders` removes only the ones the run creates."""
+
+    def __init__(self) -> None:
+        self._tracked: list[tuple[Path, Path, frozenset[Path]]] = []
+
+    def track(self, out: Path) -> None:
+        """Remember, before anything is written, which folders on the way to ``out`` and below
+        it exist now."""
+        p = Path(out).absolute()
+        if any(t[0] == p for t in self._tracked):
+            return
+        top = p
+        while not top.parent.exists() and top.parent != top:
+            top = top.parent
+        if top.exists() and not top.is_dir():
+            return
+        existing = frozenset(_folders(top)) if top.exists() else frozenset()
+        self._tracked.append((p, top, existing))
+
+    def remove_new_empty_folders(self) -> list[Path]:
+        """Remove (deepest first) every tracked folder that this run created and left empty;
+        returns them. A folder that existed before, or holds a file, stays."""
+        removed = []
+        for _, top, existing in self._tracked:
+            if not top.is_dir():
+                continue
+            for folder in sorted(_folders(top), key=lambda f: len(f.parts), reverse=True):
+                if folder in existing:
+                    continue
+                try:
+                    folder.rmdir()  # only an empty folder
+                    removed.append(folder)
+                except OSError:
+                    pass
+        return removed
+
+
+# The tracker of the :func:`entry_point` call in progress (None outside one): the entry point
+# creates it, :func:`parse_experiment` adds the output folder it chose, deep inside ``main``.
+_CURRENT_TRACKER: contextvars.ContextVar[OutputTracker | None] = contextvars.ContextVar(
+    "vin_jax_output_tracker", default=None
+)
 
 
 def track_new_folders(out: Path) -> None:
-    """Remember, before anything is written, which folders on the way to ``out`` and below it
-    exist now, so that :func:`remove_new_empty_folders` removes only the ones this run creates."""
-    p = Path(out).absolute()
-    if any(t[0] == p for t in _TRACKED):
-        return
-    top = p
-    while not top.parent.exists() and top.parent != top:
-        top = top.parent
-    if top.exists() and not top.is_dir():
-        return
-    existing = frozenset(_folders(top)) if top.exists() else frozenset()
-    _TRACKED.append((p, top, existing))
+    """Track ``out`` (see :class:`OutputTracker`) for the :func:`entry_point` call in progress,
+    which removes the folders its run created if it fails and leaves them empty; nothing
+    outside one."""
+    tracker = _CURRENT_TRACKER.get()
+    if tracker is not None:
+        tracker.track(out)
 
 
 def _folders(root: Path) -> list[Path]:
@@ -416,24 +454,6 @@ def _folders(root: Path) -> list[Path]:
     for dirpath, dirnames, _ in os.walk(root):
         out += [Path(dirpath) / d for d in dirnames]
     return out
-
-
-def remove_new_empty_folders() -> list[Path]:
-    """Remove (deepest first) every tracked folder that this run created and left empty; returns
-    them. A folder that existed before, or holds a file, stays."""
-    removed = []
-    for _, top, existing in _TRACKED:
-        if not top.is_dir():
-            continue
-        for folder in sorted(_folders(top), key=lambda f: len(f.parts), reverse=True):
-            if folder in existing:
-                continue
-            try:
-                folder.rmdir()  # only an empty folder
-                removed.append(folder)
-            except OSError:
-                pass
-    return removed
 
 
 def _out_arg(args: list[str]) -> Path | None:

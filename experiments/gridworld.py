@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from experiments import cli
+from vin_jax.evaluation import horizon
 from vin_jax.models import vin
 from vin_jax.pipelines import gridworld
 from vin_jax.training import config as training_config
@@ -128,13 +129,11 @@ def summary_markdown(results: dict) -> str:
             )
     h = results.get("horizon")
     for name, row in (h or {}).get("variants", {}).items():
-        lines += [
-            "",
-            f"Horizon diagnostic, {name} (K = {row['k']}), {h['maps']} random {h['size']}x"
-            f"{h['size']} maps: optimal-move accuracy and value against BFS distance",
-            "",
-            row["table"],
-        ]
+        lines += horizon.summary_lines(
+            f"{name} (K = {row['k']})",
+            {"size": h["size"], "maps": h["maps"], "table": row["table"]},
+            caption="optimal-move accuracy and value against BFS distance",
+        )
     return "\n".join(lines) + "\n"
 
 

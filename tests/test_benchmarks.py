@@ -190,3 +190,36 @@ def test_subcontroller_training_table_reports_the_vmapped_speed_up():
     for bad in (["--batch", "0"], ["--l-h", "0"]):
         with pytest.raises(SystemExit):
             sc.parse(bad)
+
+
+def test_write_results_appends_the_rows_and_writes_the_table(tmp_path, capsys):
+    import json
+
+    from benchmarks import results_io
+
+    out = str(tmp_path / "bench")
+    results_io.write_results(out, "x", [{"a": 1}], "# run 1\n")
+    results_io.write_results(out, "x", [{"a": 2}, {"a": 3}], "# run 2\n")
+    lines = (tmp_path / "bench" / "x.jsonl").read_text().splitlines()
+    assert [json.loads(x) for x in lines] == [{"a": 1}, {"a": 2}, {"a": 3}]  # appended
+    assert (tmp_path / "bench" / "x.md").read_text() == "# run 2\n"  # this run's table
+    assert "# run 2" in capsys.readouterr().out
+    # A table of every run (a function of all the rows), under another name, not printed.
+    table = lambda rows: f"{sum(r['a'] for r in rows)}\n"  # noqa: E731
+    results_io.write_results(out, "x", [{"a": 4}], table, md_name="x_all", echo=False)
+    assert (tmp_path / "bench" / "x_all.md").read_text() == "10\n"
+    assert capsys.readouterr().out == "" and results_io.read_rows(out, "x")[-1] == {"a": 4}
+    assert results_io.read_rows(out, "missing") == []
+
+
+def test_every_benchmark_writes_its_files_through_results_io():
+    from pathlib import Path
+
+    folder = Path(vi_speed.__file__).parent
+    by_hand = [
+        p.name
+        for p in folder.glob("*.py")
+        if p.name != "results_io.py"
+        and ("open(" in p.read_text() or ".write_text(" in p.read_text())
+    ]
+    assert by_hand == []

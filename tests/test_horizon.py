@@ -172,6 +172,18 @@ def test_table_and_plot(tmp_path):
     H.plot(no_value, tmp_path / "nv.png")
 
 
+def test_summary_lines_are_a_heading_and_the_table():
+    maps = maze_maps()
+    r = H.diagnose(H.expert_map_policy(), maps, _free_goals(maps, 6), bins=[1, 2, 10])
+    summary = {"size": maps.shape[-1], **H.report(r)}
+    n = maps.shape[-1]
+    assert H.summary_lines("bfs", summary) == [
+        "", f"Horizon diagnostic, bfs, {r.maps} random {n}x{n} maps:", "", H.to_table(r),
+    ]  # fmt: skip
+    lines = H.summary_lines("bfs", summary, maps="{size}x{size} mazes", caption="accuracy")
+    assert lines[1] == f"Horizon diagnostic, bfs, {r.maps} {n}x{n} mazes: accuracy"
+
+
 def test_bad_arguments_are_value_errors():
     expert = H.expert_map_policy()
     o = np.zeros((2, 8, 8), bool)

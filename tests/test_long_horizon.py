@@ -53,6 +53,9 @@ def test_long_horizon_scores_every_planner_and_variant_and_ships(gated_run, tmp_
     meta = planner.metadata
     assert set(meta["heldout"]["tests"]) == names and meta["heldout"]["size"] == 64
     assert meta["wall_certificate"] == cert
+    diag = results["planners"]["gated"]["horizon"]  # the integer, and the diagnostic's summary
+    assert meta["horizon"] == diag["horizon"] and planner.horizon() == diag["horizon"]
+    assert meta["horizon_diagnostic"] == {k: diag[k] for k in ("size", "maps", "horizon")}
     for key in ("pairs", "strict_success", "max_length"):
         want = results["planners"]["gated"]["tests"]["maze_15"][key]
         assert meta["heldout"]["tests"]["maze_15"][key] == want

@@ -165,6 +165,16 @@ def test_plan_warns_when_the_paths_are_far_past_the_trained_horizon():
         vin_jax.plan(planner, obstacles, [5, 5], [[0, 0], [1, 0]])  # 5 moves: no warning
 
 
+def test_a_planners_horizon_is_its_metadatas_integer():
+    planner = dataclasses.replace(_planner(), metadata={"grid_shape": (4, 4), "horizon": 40})
+    assert planner.horizon() == 40  # the stated horizon, not the K rule's 6
+    summary = {"size": 201, "maps": 4, "horizon": 40}  # a diagnostic's summary: its own key
+    for bad in (summary, "40", 40.0, True, None):
+        odd = dataclasses.replace(planner, metadata={"grid_shape": (4, 4), "horizon": bad})
+        with pytest.raises(ValueError, match=r"metadata\['horizon'\].*horizon_diagnostic"):
+            odd.horizon()
+
+
 def test_plan_compiles_a_handful_of_shapes_for_batches_of_many_sizes(maps):
     from vin_jax.planners import core
 

@@ -128,6 +128,16 @@ def test_the_gated_planner_can_enter_no_wall_on_any_map():
     assert planner.metadata["wall_certificate"] == cert
 
 
+def test_the_gated_planner_states_its_horizon_as_an_integer():
+    """gated32's metadata: the horizon (an int, what Planner.horizon() reads) and the horizon
+    diagnostic's summary under its own key."""
+    meta = pretrained.load("gated32").metadata
+    assert isinstance(meta["horizon"], int) and meta["horizon"] > 0
+    assert meta["horizon_diagnostic"]["horizon"] == meta["horizon"]
+    assert {"size", "maps"} <= set(meta["horizon_diagnostic"])
+    assert pretrained.load("gated32").horizon() == meta["horizon"]
+
+
 def test_the_gated_planner_never_enters_an_obstacle_nor_leaves_the_grid():
     """gated32 (issue 28) on fresh random and maze maps: every step a legal move into a free cell,
     no rollout ends on a blocked move, and the mazes meet their stated figure."""

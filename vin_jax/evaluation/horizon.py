@@ -365,6 +365,18 @@ def report(
     }
 
 
+def summary_lines(
+    name: str, summary: dict, maps: str = "random {size}x{size} maps", caption: str = ""
+) -> list[str]:
+    """The horizon block of an experiment's ``summary.md`` for planner ``name``: a blank line,
+    the heading ``Horizon diagnostic, NAME, COUNT MAPS:`` (``maps`` with the maps' ``{size}``
+    filled in, then ``caption`` if any), a blank line and the table. ``summary``: a
+    :func:`report` with the maps' ``size`` added."""
+    size = summary["size"]
+    heading = f"Horizon diagnostic, {name}, {summary['maps']} {maps.format(size=size)}:"
+    return ["", f"{heading} {caption}" if caption else heading, "", summary["table"]]
+
+
 def plot(result: HorizonResult, path: str | Path, title: str = "planning horizon") -> Path:
     """Write a PNG: accuracy against BFS distance (per distance and per bin, the horizon marked)
     and the mean value profile (+- sd). The backend is the caller's (e.g. ``MPLBACKEND=Agg``)."""

@@ -251,6 +251,7 @@ def ship(exp: LongHorizonConfig, results: dict, folder: Path = pretrained.FOLDER
                                                   "hit_rate", "mean_length", "max_length")}
         for t, s in results["planners"][name]["tests"].items()
     }  # fmt: skip
+    diagnostic = results["planners"][name]["horizon"]
     metadata = {
         "trained_by": run.config.get(
             "trained_by", "python -m experiments.beyond_horizon --preset gated"
@@ -261,9 +262,8 @@ def ship(exp: LongHorizonConfig, results: dict, folder: Path = pretrained.FOLDER
         "machine": results["machine"],
         "train_data": {"train_size": run.config.get("train_size")},
         "heldout": {"seed": exp.seed, "tests": figures},
-        "horizon": {
-            k: results["planners"][name]["horizon"].get(k) for k in ("size", "maps", "horizon")
-        },
+        "horizon": int(diagnostic["horizon"]),  # what Planner.horizon() reads
+        "horizon_diagnostic": {k: diagnostic.get(k) for k in ("size", "maps", "horizon")},
         "wall_certificate": results["planners"][name].get("wall_certificate"),
     }
     planner = vin_jax.Planner(run.model_config, run.params)
@@ -321,11 +321,5 @@ def summary_markdown(results: dict) -> str:
             ]
     for name, row in results["planners"].items():
         if "horizon" in row:
-            h = row["horizon"]
-            lines += [
-                "",
-                f"Horizon diagnostic, {name}, {h['maps']} {h['size']}x{h['size']} mazes:",
-                "",
-                h["table"],
-            ]
+            lines += horizon.summary_lines(name, row["horizon"], maps="{size}x{size} mazes")
     return "\n".join(lines) + "\n"

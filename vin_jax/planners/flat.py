@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import numbers
 import warnings
 from typing import Any
 
@@ -53,7 +54,8 @@ class Planner:
       params: its parameters (a pytree leaf of the planner; not compared or hashed).
       options: a metacontroller whose actions are the 8 moves then the 16 grid options.
       metadata: what is known about it (command, date, measured figure, ``grid_shape`` trained
-        on, optionally ``horizon``: the longest BFS length it is known to plan); not compared.
+        on, optionally ``horizon``: the longest BFS length it is known to plan, an int); not
+        compared.
     """
 
     model_config: models.ModelConfig
@@ -139,12 +141,18 @@ class Planner:
     def horizon(self) -> int | None:
         """The longest BFS length this planner is known to plan (``metadata["horizon"]``), else,
         for a planner of a fixed depth trained on a known grid, the paper's K of that grid (the
-        longest paths it saw); None for a planner run to its fixed point (no horizon). A
-        ``horizon`` entry may be a diagnostic's summary (``{"size", "maps", "horizon"}``)."""
+        longest paths it saw); None for a planner run to its fixed point (no horizon).
+        ``metadata["horizon"]`` must be an integer (a horizon diagnostic's summary goes under
+        ``metadata["horizon_diagnostic"]``); ValueError otherwise."""
         if "horizon" in self.metadata:
-            h = self.metadata["horizon"]  # a number, or a horizon diagnostic's summary
-            h = h.get("horizon") if isinstance(h, dict) else h
-            return None if h is None else int(h)
+            h = self.metadata["horizon"]
+            if isinstance(h, bool) or not isinstance(h, numbers.Integral):
+                raise ValueError(
+                    f"metadata['horizon']: expected an integer (the longest BFS length this "
+                    f"planner is known to plan), got {h!r}; a horizon diagnostic's summary "
+                    f"belongs under metadata['horizon_diagnostic']"
+                )
+            return int(h)
         if isinstance(self.model_config, MVPropConfig | GatedPropConfig):
             return None
         shape = self.metadata.get("grid_shape")

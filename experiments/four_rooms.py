@@ -3,6 +3,7 @@
     python -m experiments.four_rooms                     # quick preset (minutes on a laptop CPU)
     python -m experiments.four_rooms --preset paper      # 33x33, 5000 x 10 pairs, 20x20 kernels
     python -m experiments.four_rooms --preset tiny       # about a minute: every step on 9x9 maps
+    python -m experiments.four_rooms --preset e2e        # quick, then both levels fine-tuned together
     python -m experiments.four_rooms --meta-kernel 31 --meta-epochs 20 --resume
 
 Builds the data (:mod:`vin_jax.hierarchy.data`), trains the 9 sub-controllers (stacked, vmapped),
@@ -19,6 +20,7 @@ value image).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 from pathlib import Path
@@ -70,9 +72,13 @@ PRESETS = {
         flat_l_h=8,
         flat_epochs=1,
         flat_batch_size=4,
+        e2e_epochs=1,
+        e2e_batch_size=4,
         impl="reference",  # compiles faster than the fast paths
     ),
 }
+# The quick hierarchy, then both levels fine-tuned together (no flat VIN), on 200 test layouts.
+PRESETS["e2e"] = dataclasses.replace(PRESETS["quick"], test_maps=200, e2e_epochs=4, flat=False)
 
 
 def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False, command: str = "") -> dict:
@@ -173,6 +179,7 @@ def summary_markdown(r: dict) -> str:
             f"{_pct(s['strict_success'])} | {_pct(s['state_accuracy'])} |"
         )
     ts = r["train_seconds"]
+    lines += _end_to_end_lines(r)
     lines += ["", "## Flat VIN on the same pairs", ""]
     if "flat" in r:
         f = r["flat"]
@@ -188,6 +195,40 @@ def summary_markdown(r: dict) -> str:
     else:
         lines.append("(not trained: --flat false)")
     return "\n".join(lines) + "\n"
+
+
+def _end_to_end_lines(r: dict) -> list[str]:
+    """The summary's end-to-end section (none for a run without it)."""
+    e = r.get("end_to_end")
+    if e is None:
+        return []
+    exp, ts = r["experiment"], r["train_seconds"]
+    rows = [("separate (test)", r["hierarchy"]["learned"]), ("end to end (test)", e["test"])]
+    if "validation" in e:
+        rows = [
+            ("separate (validation)", e["validation"]["separate"]),
+            ("end to end (validation)", e["validation"]["end_to_end"]),
+            *rows,
+        ]
+    lines = [
+        "",
+        f"## Both levels fine-tuned end to end ({exp['e2e_epochs']} epochs, lr {exp['e2e_lr']})",
+        "",
+        "| hierarchy | success | length / BFS | = BFS length | option acc. | decisions |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, v in rows:
+        lines.append(
+            f"| {name} | {_pct(v['success'])} | {v['length_ratio_bfs']:.4f} | "
+            f"{_pct(v['bfs_length_fraction'])} | {_pct(v['option_accuracy'])} | "
+            f"{v['decisions_per_pair']:.2f} |"
+        )
+    lines += [
+        "",
+        f"Training time (wall clock): separately {(ts['sub'] + ts['meta']) / 60:.1f} min "
+        f"(sub-controllers + metacontroller), then end to end {e['train_seconds'] / 60:.1f} min.",
+    ]
+    return lines
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[FourRoomsExperiment, Path, bool]:

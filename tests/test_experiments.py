@@ -413,8 +413,16 @@ def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
     assert _unit(results["metacontroller"]["optimal_accuracy"])
     _check_final(results["flat"])
     assert results["flat"]["k"] == vin_jax.models.vin.default_k(exp.size, exp.size)
-    assert set(results["train_seconds"]) == {"sub", "meta", "flat"}
+    assert set(results["train_seconds"]) == {"sub", "meta", "flat", "end_to_end"}
     assert len(results["curves"]["flat_loss"]) == exp.flat_epochs
+    # Both levels fine-tuned together, scored beside the separate ones on the same pairs.
+    e = results["end_to_end"]
+    assert e["test"]["pairs"] == h["learned"]["pairs"] and _unit(e["test"]["success"])
+    assert set(e["validation"]) == {"separate", "end_to_end"}
+    for row in e["validation"].values():
+        assert row["pairs"] == exp.val_maps * exp.pairs and _unit(row["success"])
+    assert len(e["curves"]["loss"]) == len(e["curves"]["success"]) == exp.e2e_epochs
+    assert e["train_seconds"] > 0
     # The per-epoch curves of the three models: on the validation layouts, not the test pairs.
     assert results["curves_split"] == "validation"
     assert results["data"]["validation_pairs"] == exp.val_maps * exp.pairs
@@ -430,10 +438,12 @@ def test_four_rooms_trains_both_levels_and_the_flat_vin(tmp_path, monkeypatch):
         ("sub", exp.sub_epochs),
         ("meta", exp.meta_epochs),
         ("flat", exp.flat_epochs),
+        ("e2e", exp.e2e_epochs),
     ):
         _run_folder(out / name, epochs)
     summary = (out / "summary.md").read_text()
     assert "| expert meta + BFS subs | 100.00% |" in summary and "Flat VIN" in summary
+    assert "fine-tuned end to end" in summary and "| end to end (test) |" in summary
     for name in ("observation", "meta_reward", "meta_value", "plan", "sub_value"):
         _png(out / f"{name}.png")
 

@@ -39,6 +39,9 @@ _plans = jax.jit(jax.vmap(hier.expert_plan))
 _plan = jax.jit(hier.expert_plan)
 _rollout = jax.jit(hier.hierarchical_rollout, static_argnums=(4, 5))
 
+# Compile-bound (tiny maps, many programs): 145 s optimised, 92 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 
 def _take(tree, i):
     return jax.tree.map(lambda x: x[i], tree)

@@ -14,6 +14,9 @@ from vin_jax import models
 from vin_jax.domains import gridworld
 from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 
+# Compile-bound (small maps, many programs): 87 s optimised, 59 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 CONFIGS = [
     vin.VINConfig(k=5, l_h=4, include_agent=False),
     vin.VINConfig(k=5, l_h=4),
@@ -50,9 +53,8 @@ def test_a_model_jits_differentiates_and_batches_as_documented(config, batch):
     one = model.apply(params, one_obs, batch.start[0])  # one example: no batch axis
     np.testing.assert_allclose(one.logits, out.logits[0], rtol=1e-5, atol=1e-5)
     as_bool = model.apply(params, obs.astype(bool), batch.start)  # bool observations
-    np.testing.assert_allclose(
-        as_bool.logits, out.logits, rtol=1e-6, atol=1e-7
-    )  # float rounding near 0
+    # float32 rounding: eager and jitted programs may sum in another order
+    np.testing.assert_allclose(as_bool.logits, out.logits, rtol=1e-5, atol=1e-6)
     vm = jax.vmap(model.apply, in_axes=(None, 0, 0))(params, obs[:, None], batch.start[:, None])
     np.testing.assert_allclose(vm.logits[:, 0], out.logits, rtol=1e-5, atol=1e-5)
     grads = jax.grad(lambda p: model.apply(p, obs, batch.start).logits.sum())(params)

@@ -19,6 +19,9 @@ from vin_jax.options import grid_options as options
 from vin_jax.options import rollout as option_rollout
 from vin_jax.training import batching
 
+# Compile-bound (small maps, many programs): 50 s optimised, 37 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 
 @pytest.fixture(scope="module")
 def flat():

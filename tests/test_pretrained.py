@@ -125,7 +125,14 @@ def test_the_gated_planner_can_enter_no_wall_on_any_map():
     planner = pretrained.load("gated32")
     cert = gated_prop.wall_certificate(planner.params, planner.model_config)
     assert cert["walls_enterable"] == 0 and cert["free_closed"] == 0, cert
-    assert planner.metadata["wall_certificate"] == cert
+    # The shipped certificate is this one: counts exactly, costs to float32 rounding (XLA may
+    # sum in another order on another machine or optimisation level).
+    shipped = planner.metadata["wall_certificate"]
+    assert set(shipped) == set(cert)
+    for key, value in cert.items():
+        assert shipped[key] == (
+            pytest.approx(value, rel=1e-6) if isinstance(value, float) else value
+        )
 
 
 def test_the_gated_planner_states_its_horizon_as_an_integer():

@@ -14,6 +14,9 @@ from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import rooms_eval as re_
 
+# Compile-bound (small maps, many programs): 73 s optimised, 58 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 N = 3  # cells per room side: four-rooms size 2 N + 3 = 9
 FR = fr.FourRoomsConfig(size=2 * N + 3, max_gaps=N)
 

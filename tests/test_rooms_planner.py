@@ -12,6 +12,9 @@ from vin_jax.evaluation import engine
 from vin_jax.hierarchy import rooms_controller as rc
 from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 
+# Compile-bound (small maps, many programs): 96 s optimised, 66 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 N = 3
 
 

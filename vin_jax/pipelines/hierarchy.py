@@ -29,6 +29,7 @@ from vin_jax.domains import four_rooms as fr
 from vin_jax.domains import gridworld
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd
+from vin_jax.hierarchy import end_to_end as e2e
 from vin_jax.hierarchy import evaluation as he
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import train as ht
@@ -76,6 +77,11 @@ class HierarchyConfig:
     )
     loss: str = "optimal_set"  # "optimal_set" or "label" (see training.TrainConfig)
     option_cap: int | None = None  # moves before an option is stopped (None: the room side x 2)
+    # End-to-end fine-tuning of both levels together (vin_jax.hierarchy.end_to_end) after the
+    # separate trainings, scored beside them: its epochs (0: off)
+    e2e_epochs: int = 0
+    e2e_lr: float = 1e-3  # the end-to-end fine-tuning's learning rate
+    e2e_batch_size: int = 16  # (map, goal) pairs per end-to-end step
     flat: bool = True  # train the flat VIN baseline
     flat_k: int | None = None  # None: the paper's rule, floor(diagonal) + 1
     flat_l_h: int = 150  # the flat VIN baseline's hidden channels
@@ -104,8 +110,13 @@ class HierarchyConfig:
             checks.integer(self, name)
         for name in ("sub_batch_size", "meta_k", "meta_l_h", "meta_epochs", "meta_batch_size"):
             checks.integer(self, name)
-        for name in ("flat_l_h", "flat_epochs", "flat_batch_size"):
+        for name in ("flat_l_h", "flat_epochs", "flat_batch_size", "e2e_batch_size"):
             checks.integer(self, name)
+        checks.integer(self, "e2e_epochs", lo=0)
+        if self.e2e_epochs and self.loss not in e2e.KINDS:
+            raise ValueError(
+                f"loss: end-to-end fine-tuning needs one of {e2e.KINDS}, got {self.loss!r}"
+            )
         checks.integer(self, "meta_kernel")
         if self.meta_kernel > self.size:  # the metacontroller plans on the whole map
             raise ValueError(
@@ -118,7 +129,7 @@ class HierarchyConfig:
         checks.integer(self, "seed", lo=0)
         checks.integer(self, "test_seed", lo=0, none="the train seed")
         checks.integer(self, "val_maps", none="curves on the test split")
-        for name in ("sub_lr", "meta_lr", "flat_lr"):
+        for name in ("sub_lr", "meta_lr", "flat_lr", "e2e_lr"):
             checks.number(self, name)
         checks.number(self, "meta_regret_weight", none="imitation only")
         for name in ("meta_mask_loss", "flat", "pictures"):
@@ -164,6 +175,17 @@ def configs(exp: HierarchyConfig):
         (sub, tc(exp.sub_batch_size, exp.sub_epochs, exp.sub_lr)),
         (meta, tc(exp.meta_batch_size, exp.meta_epochs, exp.meta_lr)),
         (flat, tc(exp.flat_batch_size, exp.flat_epochs, exp.flat_lr, eval_pairs=300)),
+    )
+
+
+def e2e_train_config(exp: HierarchyConfig) -> training.TrainConfig:
+    """The end-to-end fine-tuning's TrainConfig (``e2e_*`` fields; the run's loss and seed)."""
+    return training.TrainConfig(
+        learning_rate=exp.e2e_lr,
+        batch_size=exp.e2e_batch_size,
+        epochs=max(exp.e2e_epochs, 1),
+        loss=exp.loss,
+        seed=exp.seed,
     )
 
 
@@ -234,6 +256,62 @@ def pictures(sub_params, sub_cfg, meta_params, meta_cfg, test: hd.MetaData, cap,
     ]
 
 
+def end_to_end(
+    exp: HierarchyConfig,
+    sub_params,
+    meta_params,
+    train: hd.MetaData,
+    test: hd.MetaData,
+    val: hd.MetaData | None,
+    cap: int,
+    run_dir: Path,
+    resume: bool = False,
+    extra: dict | None = None,
+) -> dict:
+    """Fine-tune the separately trained levels together (:func:`vin_jax.hierarchy.end_to_end.finetune`)
+    on the training pairs and score both hierarchies the same way: a per-epoch curve and the
+    before/after rollouts on the validation pairs (where settings are chosen), the fine-tuned
+    hierarchy's rollouts once on the test pairs. Returns ``{"train_seconds", "curves",
+    "validation": {"separate", "end_to_end"}, "test"}`` (rollout summaries as
+    :func:`vin_jax.hierarchy.evaluation.evaluate_hierarchy`'s)."""
+    (sub_cfg, _), (meta_cfg, _), _ = configs(exp)
+    cc = exp_rooms(exp).corner_cutting
+
+    def score(params, data):
+        return he.evaluate_hierarchy(
+            params["sub"], sub_cfg, params["meta"], meta_cfg, data, cap, ("learned",), cc
+        )["learned"]
+
+    def curve(params, _epoch):  # the fine-tuned hierarchy on the validation pairs
+        s = score(params, val)
+        return {k: s[k] for k in ("success", "length_ratio_bfs", "bfs_length_fraction")}
+
+    t = time.perf_counter()
+    res = e2e.finetune(
+        sub_params, sub_cfg, meta_params, meta_cfg, e2e_train_config(exp), train, run_dir,
+        resume, extra_config=extra, corner_cutting=cc, evaluate=None if val is None else curve,
+    )  # fmt: skip
+    seconds = time.perf_counter() - t
+    out = {
+        "train_seconds": seconds,
+        "curves": {"loss": [m["loss"] for m in res.metrics]},
+        "test": score(res.params, test),
+    }
+    if val is not None:
+        for k in ("success", "length_ratio_bfs", "bfs_length_fraction"):
+            out["curves"][k] = [m.get(k) for m in res.metrics]
+        out["validation"] = {
+            "separate": score({"sub": sub_params, "meta": meta_params}, val),
+            "end_to_end": score(res.params, val),
+        }
+    return out
+
+
+def exp_rooms(exp: HierarchyConfig) -> fr.FourRoomsConfig:
+    """The run's four-rooms generator."""
+    return fr.FourRoomsConfig(size=exp.size, max_gaps=exp.max_gaps)
+
+
 def train_and_evaluate(
     exp: HierarchyConfig, workdir: str | Path, *, resume: bool = False, command: str = ""
 ) -> dict:
@@ -244,7 +322,7 @@ def train_and_evaluate(
         raise ValueError(f"exp: expected a HierarchyConfig, got {type(exp).__name__}")
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rooms = fr.FourRoomsConfig(size=exp.size, max_gaps=exp.max_gaps)
+    rooms = exp_rooms(exp)
     data_cfg = hd.DataConfig(rooms, exp.maps, exp.test_maps, exp.pairs, exp.sub_starts, exp.seed)
     t0 = time.perf_counter()
     data = hd.build(data_cfg, test_seed=exp.test_seed, val_maps=exp.val_maps)
@@ -324,6 +402,13 @@ def train_and_evaluate(
             m.get("optimal_accuracy") for m in meta.metrics
         ]
 
+    if exp.e2e_epochs:
+        results["end_to_end"] = end_to_end(
+            exp, sub.params, meta.params, train.meta, test.meta,
+            None if val is None else val.meta, cap, out_dir / "e2e", resume, level_extra,
+        )  # fmt: skip
+        results["train_seconds"]["end_to_end"] = results["end_to_end"]["train_seconds"]
+
     if exp.flat:
         flat = runs.train_and_evaluate(
             flat_cfg, flat_tc, train.flat, test.flat, run_dir=out_dir / "flat", resume=resume,
@@ -341,4 +426,12 @@ def train_and_evaluate(
     return results
 
 
-__all__ = ["HierarchyConfig", "configs", "option_cap", "pictures", "train_and_evaluate"]
+__all__ = [
+    "HierarchyConfig",
+    "configs",
+    "e2e_train_config",
+    "end_to_end",
+    "option_cap",
+    "pictures",
+    "train_and_evaluate",
+]

@@ -16,6 +16,9 @@ from vin_jax import models
 from vin_jax.models import cnn, cnn_fast, vin
 from vin_jax.models.cnn import CNNConfig
 
+# Compile-bound (small maps, many programs): 64 s optimised, 38 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 H, W, C = 5, 6, 3
 IMPLS = ["reference", "fast"]
 SMALL = CNNConfig(k=3, channels=6, mlp_hidden=9)

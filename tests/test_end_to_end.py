@@ -79,21 +79,21 @@ def test_fine_tuning_moves_both_levels_and_lowers_the_loss(setting):
     loss = e2e.loss_fn(SUB, META)
     maps = jax.tree.map(jnp.asarray, meta_data.maps)
     pairs = jnp.arange(meta_data.maps.obstacles.shape[0])
-    grads = jax.grad(lambda p: loss(p, maps, pairs)[0])(params)
+    value_and_grad = jax.jit(jax.value_and_grad(lambda p: loss(p, maps, pairs)[0]))
+    before, grads = value_and_grad(params)
     for level in ("sub", "meta"):
         assert sum(float(jnp.abs(g).sum()) for g in jax.tree.leaves(grads[level])) > 0, level
-    before, _ = loss(params, maps, pairs)
     tc = TrainConfig(learning_rate=1e-2, batch_size=4, epochs=3, loss="optimal_set")
     res = e2e.finetune(params["sub"], SUB, params["meta"], META, tc, meta_data, progress=False)
-    after, acc = loss(res.params, maps, pairs)
+    after, _ = value_and_grad(res.params)
     assert float(after) < float(before) - 0.05, (before, after)
-    assert 0.0 <= float(acc) <= 1.0
     for level in ("sub", "meta"):
         moved = jax.tree.map(
             lambda a, b: float(jnp.abs(a - b).max()), params[level], res.params[level]
         )
         assert max(jax.tree.leaves(moved)) > 0, level
     assert [m["epoch"] for m in res.metrics] == [1, 2, 3]
+    assert all(0.0 <= m["train_accuracy"] <= 1.0 for m in res.metrics)
 
 
 def test_the_label_loss_reads_the_experts_one_move(setting):

@@ -12,6 +12,9 @@ import pytest
 from vin_jax.models import fast_vi, vin
 from vin_jax.models.common import conv_same
 
+# Compile-bound (small maps, many programs): 96 s optimised, 52 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 
 def rel_err(a, b) -> float:
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)

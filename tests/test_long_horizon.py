@@ -8,6 +8,9 @@ import pytest
 import vin_jax
 from experiments import beyond_horizon, long_horizon
 
+# Compile-bound (small maps, many programs): 152 s optimised, 90 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 
 @pytest.fixture(scope="module")
 def gated_run(tmp_path_factory):

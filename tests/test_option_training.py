@@ -21,6 +21,9 @@ from vin_jax.options import grid_options as options
 from vin_jax.options import rollout as option_rollout
 from vin_jax.training import losses
 
+# Compile-bound (small maps, many programs): 75 s optimised, 45 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 
 @pytest.fixture(scope="module")
 def flat():

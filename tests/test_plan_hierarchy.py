@@ -23,6 +23,9 @@ from vin_jax.planners import core
 from vin_jax.training import TrainConfig, checkpoints
 from vin_jax.training.loop import make_run_config
 
+# Compile-bound (small maps, many programs): 37 s optimised, 24 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 SIZE = 9
 ROOMS = fr.FourRoomsConfig(size=SIZE, max_gaps=2)
 # One pair and one sub-controller start per layout, as export_hierarchy regenerates the training

@@ -3,8 +3,12 @@
 import json
 
 import numpy as np
+import pytest
 
 from experiments import rooms as exp_rooms
+
+# Compile-bound (tiny rooms, many programs): 63 s optimised, 49 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 
 def test_tiny_run_end_to_end(tmp_path):

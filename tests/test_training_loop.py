@@ -25,6 +25,9 @@ from vin_jax.models import vin
 from vin_jax.training import checkpoints, losses
 from vin_jax.training import loop as training_loop
 
+# Compile-bound (small maps, many programs): 59 s optimised, 51 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 NUM_OPTIONS = fo.NUM_FOUR_ROOMS_OPTIONS
 SIZE = 9  # full grids 9 x 9, sub-controller windows 7 x 7
 

@@ -14,6 +14,9 @@ from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.options.grid_options import GRID_OPTIONS
 
+# Compile-bound (small maps, many programs): 197 s optimised, 160 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 # One small config of every registered model (and the options metacontroller).
 CONFIGS = {
     "VINConfig": vin.VINConfig(k=6, l_h=4, include_agent=False),

@@ -15,6 +15,9 @@ from vin_jax.domains.moves import MOVES
 from vin_jax.models import vin
 from vin_jax.models.common import conv_same
 
+# Compile-bound (small maps, many programs): 39 s optimised, 33 s without most optimisations.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 IMPLS = ("reference", "fast")
 
 

@@ -179,11 +179,12 @@ def configs(exp: HierarchyConfig):
 
 
 def e2e_train_config(exp: HierarchyConfig) -> training.TrainConfig:
-    """The end-to-end fine-tuning's TrainConfig (``e2e_*`` fields; the run's loss and seed)."""
+    """The end-to-end fine-tuning's TrainConfig (``e2e_*`` fields, ``e2e_epochs`` >= 1; the run's
+    loss and seed)."""
     return training.TrainConfig(
         learning_rate=exp.e2e_lr,
         batch_size=exp.e2e_batch_size,
-        epochs=max(exp.e2e_epochs, 1),
+        epochs=exp.e2e_epochs,
         loss=exp.loss,
         seed=exp.seed,
     )

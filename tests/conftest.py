@@ -4,6 +4,13 @@ the test demonstrations shipped with the package (so no test needs external data
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# XLA:CPU's fusion emitters compile this suite's many small programs 20-40% slower than the
+# older loop emitters (A/B on test_end_to_end, test_gated_prop, test_plan_hierarchy); the
+# suite is mostly compile time. Set before the backend starts; subprocesses inherit it.
+if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false"
+    ).strip()
 
 from pathlib import Path  # noqa: E402
 

@@ -40,6 +40,7 @@ def _can_build_wheels() -> bool:
 def _run(args, cwd, **kw) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     env["MPLBACKEND"] = "Agg"
+    env["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"  # a compile-bound tiny run: 28 s -> 20 s
     out = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, **kw)
     assert out.returncode == 0, (args, out.stdout[-3000:], out.stderr[-3000:])
     return out

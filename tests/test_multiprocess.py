@@ -71,7 +71,7 @@ def _env() -> dict:
     env = dict(os.environ)
     env.update(
         JAX_PLATFORMS="cpu",
-        XLA_FLAGS="--xla_force_host_platform_device_count=1",
+        XLA_FLAGS=f"{env.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=1",
         JAX_DISABLE_MOST_OPTIMIZATIONS="1",  # compile-bound tiny trainings
         PYTHONPATH=str(REPO) + os.pathsep + env.get("PYTHONPATH", ""),
     )

@@ -57,7 +57,9 @@ SCRIPT = textwrap.dedent(
 
 def _run(devices: int, batch: int, hierarchy: bool = False) -> dict:
     env = dict(os.environ)
-    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    env["XLA_FLAGS"] = (
+        f"{env.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}"
+    )
     # Compile-bound tiny trainings: both sides compiled without most optimisations.
     env["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"
     env["JAX_PLATFORMS"] = "cpu"

@@ -7,6 +7,11 @@ command lines (flags over these configs), presets and reports.
 - :mod:`vin_jax.pipelines.options`: the options metacontroller;
 - :mod:`vin_jax.pipelines.hierarchy`: the four-rooms hierarchy against a flat VIN
   (:class:`~vin_jax.pipelines.hierarchy.HierarchyConfig`);
+- :mod:`vin_jax.pipelines.beyond_horizon`: planners trained small, tested on larger maps and
+  map families (:class:`~vin_jax.pipelines.beyond_horizon.BeyondHorizonConfig`);
+- :mod:`vin_jax.pipelines.long_horizon`: trained planners scored on long paths (mazes to 101x101
+  and beyond) with the horizon diagnostic;
+- :mod:`vin_jax.pipelines.rooms`: the rooms-world hierarchy of any size;
 - :mod:`vin_jax.pipelines.table1`: the VIN paper's Table 1 on its original data
   (:class:`~vin_jax.pipelines.table1.Table1Config`);
 - :mod:`vin_jax.pipelines.checks`: the configs' field checks (errors that name the field);

@@ -63,3 +63,25 @@ def test_named_key_streams_differ_and_refuse_unknown_names():
         keys.stream(0, 99)
     with pytest.raises(ValueError, match="seed: expected an int >= 0"):
         keys.stream(-1, keys.TEST)
+
+
+def test_the_data_splits_are_drawn_from_the_named_split_keys_of_the_seed():
+    import jax
+
+    from vin_jax import keys
+    from vin_jax.data import datasets
+    from vin_jax.domains import gridworld
+
+    cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(6, 6, 4), 4, 2, seed=3)
+    splits = datasets.build_train_test(cfg, 3)
+    val = datasets.build_validation(cfg, 2, exclude=())
+    root = jax.random.key(3)
+    for got, name, n in ((splits.train, keys.SPLIT_TRAIN, 4), (splits.test, keys.SPLIT_TEST, 3),
+                         (val, keys.SPLIT_VALIDATION, 2)):  # fmt: skip
+        want = datasets.build_dataset(
+            jax.random.fold_in(root, name), datasets.held_out_config(cfg, n)
+        )
+        np.testing.assert_array_equal(got.obstacles, want.obstacles)
+        np.testing.assert_array_equal(got.goal, want.goal)
+    # Changing a number would draw other data than every shipped planner was trained on.
+    assert (keys.SPLIT_TRAIN, keys.SPLIT_TEST, keys.SPLIT_VALIDATION) == (0, 1, 2)

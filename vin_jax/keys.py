@@ -28,6 +28,17 @@ NAMES = {
     "family_test": FAMILY_TEST,
 }
 
+# Numbers fixed before the named streams, kept so that the data of every shipped planner and every
+# figure in RESULTS.md is drawn again bit for bit; named so that no module folds in a bare number.
+# The data builders fold a split into their own config's seed (``fold_in(key(seed), SPLIT_*)``,
+# then map ``i`` from ``fold_in(split_key, i)``); they are not streams of :func:`stream`.
+SPLIT_TRAIN = 0  # vin_jax.data.datasets, vin_jax.data.families, vin_jax.hierarchy.data
+SPLIT_TEST = 1
+SPLIT_VALIDATION = 2
+ROOMS_FOUR_ROOMS_TEST = 7  # vin_jax.pipelines.rooms: the four-rooms test maps
+ROOMS_WORLDS_TEST = 100  # vin_jax.pipelines.rooms: the r x r rooms worlds' test maps, + r
+ROOMS_FOUR_ROOMS_WINDOWS = 1000  # vin_jax.hierarchy.rooms_controller: four-rooms training maps
+
 
 def stream(seed: int | jax.Array, name: int, *index: int) -> jax.Array:
     """The key of stream ``name`` (one of this module's constants) of ``seed`` (an int >= 0 or a
@@ -43,4 +54,14 @@ def stream(seed: int | jax.Array, name: int, *index: int) -> jax.Array:
     return key
 
 
-__all__ = [*(n.upper() for n in NAMES), "NAMES", "stream"]
+__all__ = [
+    *(n.upper() for n in NAMES),
+    "NAMES",
+    "ROOMS_FOUR_ROOMS_TEST",
+    "ROOMS_FOUR_ROOMS_WINDOWS",
+    "ROOMS_WORLDS_TEST",
+    "SPLIT_TEST",
+    "SPLIT_TRAIN",
+    "SPLIT_VALIDATION",
+    "stream",
+]

@@ -42,6 +42,7 @@ from flax import struct
 from vin_jax.domains import bfs, gridworld
 from vin_jax.domains.gridworld import GridWorldConfig
 from vin_jax.domains.prng import check_key
+from vin_jax.keys import SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION
 from vin_jax.progress import status as progress_status
 
 log = logging.getLogger(__name__)
@@ -352,11 +353,11 @@ def build_train_test(
     root = jax.random.key(config.seed)
     test_cfg = held_out_config(config, num_test_maps)
     train = _build_checked(
-        jax.random.fold_in(root, 0), config, None, True, chunk_maps, progress, "train"
+        jax.random.fold_in(root, SPLIT_TRAIN), config, None, True, chunk_maps, progress, "train"
     )
     exclude = {layout_key(o) for o in train.dataset.obstacles}
     test = _build_checked(
-        jax.random.fold_in(root, 1), test_cfg, exclude, True, chunk_maps, progress, "test"
+        jax.random.fold_in(root, SPLIT_TEST), test_cfg, exclude, True, chunk_maps, progress, "test"
     )
     if progress:
         log.info(
@@ -381,7 +382,7 @@ def build_validation(
     if not isinstance(config, DatasetConfig):
         raise ValueError(f"config: expected a DatasetConfig, got {type(config).__name__}")
     val_cfg = held_out_config(config, num_maps)
-    key = jax.random.fold_in(jax.random.key(config.seed), 2)
+    key = jax.random.fold_in(jax.random.key(config.seed), SPLIT_VALIDATION)
     built = _build_checked(key, val_cfg, exclude, True, chunk_maps, progress, "validation")
     if progress:
         log.info("validation: dropped %d duplicate layouts", built.dropped)

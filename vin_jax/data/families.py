@@ -29,6 +29,7 @@ from vin_jax.data.datasets import FIELDS, Dataset, Splits, distinct_layouts, lay
 from vin_jax.domains import bfs, families, gridworld
 from vin_jax.domains.moves import MOVES
 from vin_jax.domains.prng import check_key
+from vin_jax.keys import SPLIT_TEST, SPLIT_TRAIN
 
 
 def _follow(start: np.ndarray, length: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -259,10 +260,10 @@ def build_family_splits(
         raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
     root = jax.random.key(seed)
     train, d_train = _build_family(
-        jax.random.fold_in(root, 0), config, num_maps, pairs_per_map, None, True, 256
+        jax.random.fold_in(root, SPLIT_TRAIN), config, num_maps, pairs_per_map, None, True, 256
     )
     test, d_test = _build_family(
-        jax.random.fold_in(root, 1), config, num_test_maps or num_maps, pairs_per_map,
+        jax.random.fold_in(root, SPLIT_TEST), config, num_test_maps or num_maps, pairs_per_map,
         {layout_key(o) for o in train.obstacles}, True, 256,
     )  # fmt: skip
     return Splits(train, test, d_train, d_test)

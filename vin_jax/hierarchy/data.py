@@ -39,6 +39,7 @@ from vin_jax.domains import bfs
 from vin_jax.domains import four_rooms as fr
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
+from vin_jax.keys import SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION
 from vin_jax.progress import status as progress_status
 
 log = logging.getLogger(__name__)
@@ -387,7 +388,7 @@ def training_layouts(config: DataConfig, chunk: int = 256) -> set[bytes]:
     """The :func:`layouts` of :func:`build`'s training split for ``config``, without solving its
     pairs (cheap): that split keeps candidates ``0 .. num_maps - 1`` (it drops none), and a map's
     walls depend only on its index and the seed."""
-    key = jax.random.fold_in(jax.random.key(config.seed), 0)
+    key = jax.random.fold_in(jax.random.key(config.seed), SPLIT_TRAIN)
     out: set[bytes] = set()
     for lo in range(0, config.num_maps, chunk):
         idx = jnp.arange(lo, min(lo + chunk, config.num_maps), dtype=jnp.uint32)
@@ -401,7 +402,7 @@ def heldout_split(
     """``num_maps`` layouts with their pairs from ``fold_in(key(seed), 1)`` (the test stream of
     :func:`build` under ``test_seed=seed``), none equal to a layout in ``exclude`` (e.g.
     :func:`training_layouts`): fresh held-out pairs for a trained hierarchy."""
-    key = jax.random.fold_in(jax.random.key(seed), 1)
+    key = jax.random.fold_in(jax.random.key(seed), SPLIT_TEST)
     split, _ = _generate(key, config, num_maps, set(exclude), min(chunk, num_maps), "held-out")
     return split
 
@@ -432,7 +433,7 @@ def build_validation(
         raise ValueError(f"num_maps: expected an int >= 1, got {num_maps!r}")
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"chunk: expected an int >= 1, got {chunk!r}")
-    key = jax.random.fold_in(jax.random.key(config.seed), 2)
+    key = jax.random.fold_in(jax.random.key(config.seed), SPLIT_VALIDATION)
     chunk_val = min(chunk, config.num_maps)
     val, _ = _generate(key, config, num_maps, set(exclude), chunk_val, "validation")
     return val
@@ -465,12 +466,17 @@ def build(
     root = jax.random.key(config.seed)
     chunk_train = min(chunk, config.num_maps)
     train, seen = _generate(
-        jax.random.fold_in(root, 0), config, config.num_maps, None, chunk_train, "train"
+        jax.random.fold_in(root, SPLIT_TRAIN), config, config.num_maps, None, chunk_train, "train"
     )
     chunk_test = min(chunk, config.test_maps)
     test_root = root if test_seed is None else jax.random.key(test_seed)
     test, test_seen = _generate(
-        jax.random.fold_in(test_root, 1), config, config.test_maps, seen, chunk_test, "test"
+        jax.random.fold_in(test_root, SPLIT_TEST),
+        config,
+        config.test_maps,
+        seen,
+        chunk_test,
+        "test",
     )
     val = None
     if val_maps is not None:

@@ -28,6 +28,7 @@ from vin_jax.domains import four_rooms as fr
 from vin_jax.domains import rooms as rw
 from vin_jax.domains.moves import MOVES
 from vin_jax.hierarchy import induced as ind
+from vin_jax.keys import ROOMS_FOUR_ROOMS_WINDOWS
 from vin_jax.models import vin
 from vin_jax.training import losses
 from vin_jax.training.config import TrainConfig
@@ -163,7 +164,9 @@ def build_windows(config: WindowDataConfig, corner_cutting: bool = True) -> dict
     if config.four_rooms_maps:
         if config.room_size != 15:
             raise ValueError("four_rooms_maps: the report's four rooms have 15 x 15 rooms")
-        keys = jax.random.split(jax.random.fold_in(key, 1000), config.four_rooms_maps)
+        keys = jax.random.split(
+            jax.random.fold_in(key, ROOMS_FOUR_ROOMS_WINDOWS), config.four_rooms_maps
+        )
         fmaps = jax.vmap(lambda k: fr.generate(k, fr.FourRoomsConfig(33, 5, corner_cutting)))(keys)
         room = rw.base_layout(2, 2, 15)[1]
         sources.append(

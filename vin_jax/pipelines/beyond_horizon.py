@@ -35,7 +35,7 @@ from vin_jax.domains import families, gridworld
 from vin_jax.evaluation import horizon, metrics
 from vin_jax.models import gated_prop, mvprop, vin
 from vin_jax.pipelines import checks
-from vin_jax.pipelines.common import run_metadata, write_results
+from vin_jax.pipelines.common import run_metadata, score_row, write_results
 from vin_jax.training import config as training_config
 
 log = logging.getLogger(__name__)
@@ -186,6 +186,7 @@ def train_and_evaluate(
     """Build the data, train every planner (a run folder each under ``workdir``; ``resume``: go on
     from their checkpoints), score it and every ``exp.pretrained`` planner on every test set, write
     ``workdir``'s ``results.json`` (after each planner), ``summary.md`` and horizon PNGs."""
+    checks.config_of(exp, BeyondHorizonConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -293,20 +294,12 @@ def summary_markdown(results: dict) -> str:
     ]
     for name, row in results["planners"].items():
         for test_name, t in row["tests"].items():
-            cells = []
-            for b in _bin_names():
-                v = t["strict_by_length"][b]
-                cells.append(f"{v['strict_success']:.1%} ({v['pairs']})" if v["pairs"] else "-")
-            lines.append(
-                f"| {name} | {test_name} | {t['pairs']} | {t['mean_length']:.1f} / "
-                f"{t['max_length']} | {t['strict_success']:.2%} | "
-                + " | ".join(cells)
-                + (
-                    f" | {row['train_seconds'] / 60:.1f} min |"
-                    if row["train_seconds"]
-                    else " | shipped |"
-                )
+            last = (
+                f" | {row['train_seconds'] / 60:.1f} min |"
+                if row["train_seconds"]
+                else " | shipped |"
             )
+            lines.append(score_row(name, test_name, t, _bin_names()) + last)
     for name, row in results["planners"].items():
         lines += horizon.summary_lines(name, row["horizon"])  # random maps
     return "\n".join(lines) + "\n"

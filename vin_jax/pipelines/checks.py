@@ -19,6 +19,13 @@ def is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
+def config_of(value: Any, cls: type, name: str = "exp") -> None:
+    """A pipeline's argument ``name`` is a ``cls`` (not another pipeline's config)."""
+    if not isinstance(value, cls):
+        article = "an" if cls.__name__[0] in "AEIOU" else "a"
+        raise ValueError(f"{name}: expected {article} {cls.__name__}, got {type(value).__name__}")
+
+
 def integer(obj: Any, name: str, lo: int = 1, hi: int | None = None, none: str = "") -> None:
     """``obj.name`` is an int in ``[lo, hi]``; ``none``: None is allowed and means this."""
     v = getattr(obj, name)

@@ -65,3 +65,17 @@ def grid_data(exp: Any):
             data_cfg, exp.val_maps, exp.cache_dir, num_test_maps=exp.test_maps, progress=True
         )
     return data_cfg, train, test, val
+
+
+def score_row(planner: str, test: str, t: dict, bins: list[str]) -> str:
+    """A summary table row of one planner's scores on one test set ``t`` (``pairs``,
+    ``mean_length``, ``max_length``, ``strict_success`` and ``strict_by_length`` over ``bins``),
+    without its closing cell: ``| planner | test | pairs | mean / max | strict | per bin...``."""
+    cells = []
+    for b in bins:
+        v = t["strict_by_length"][b]
+        cells.append(f"{v['strict_success']:.1%} ({v['pairs']})" if v["pairs"] else "-")
+    return (
+        f"| {planner} | {test} | {t['pairs']} | {t['mean_length']:.1f} / {t['max_length']} | "
+        f"{t['strict_success']:.2%} | " + " | ".join(cells)
+    )

@@ -291,8 +291,7 @@ def train_and_evaluate(
     """Build the data, train and evaluate every variant; ``results.json`` and the pictures in
     ``workdir`` (``resume``: continue killed trainings from their checkpoints; ``command``:
     recorded in the results). Returns the results."""
-    if not isinstance(exp, GridworldConfig):
-        raise ValueError(f"exp: expected a GridworldConfig, got {type(exp).__name__}")
+    checks.config_of(exp, GridworldConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

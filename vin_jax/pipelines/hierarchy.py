@@ -319,8 +319,7 @@ def train_and_evaluate(
     """Build the data, train both levels and the flat VIN, evaluate; ``results.json`` and the
     pictures in ``workdir`` (``resume``: continue killed trainings from their checkpoints;
     ``command``: recorded in the results). Returns the results."""
-    if not isinstance(exp, HierarchyConfig):
-        raise ValueError(f"exp: expected a HierarchyConfig, got {type(exp).__name__}")
+    checks.config_of(exp, HierarchyConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rooms = exp_rooms(exp)

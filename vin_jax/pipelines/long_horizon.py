@@ -40,7 +40,7 @@ from vin_jax.domains import families, gridworld
 from vin_jax.evaluation import horizon
 from vin_jax.models import gated_prop
 from vin_jax.pipelines import checks, heldout
-from vin_jax.pipelines.common import run_metadata, write_results
+from vin_jax.pipelines.common import run_metadata, score_row, write_results
 from vin_jax.pipelines.gridworld import GridworldConfig
 
 log = logging.getLogger(__name__)
@@ -194,6 +194,7 @@ def train_and_evaluate(exp: LongHorizonConfig, workdir: str | Path, command: str
     """Build the test sets, score every planner on each, run the horizon diagnostic, write
     ``workdir``'s ``results.json``, ``summary.md`` and horizon PNGs (nothing is trained here:
     the planners are ``exp.runs``' and the shipped ones)."""
+    checks.config_of(exp, LongHorizonConfig)
     out_dir = Path(workdir)
     for r in exp.runs:  # here, not in the config: a documented command parses without the run
         if not (Path(r) / "config.json").is_file():
@@ -300,16 +301,7 @@ def summary_markdown(results: dict) -> str:
     ]
     for name, row in results["planners"].items():
         for test_name, t in row["tests"].items():
-            cells = []
-            for b in bins:
-                v = t["strict_by_length"][b]
-                cells.append(f"{v['strict_success']:.1%} ({v['pairs']})" if v["pairs"] else "-")
-            lines.append(
-                f"| {name} | {test_name} | {t['pairs']} | {t['mean_length']:.1f} / "
-                f"{t['max_length']} | {t['strict_success']:.2%} | "
-                + " | ".join(cells)
-                + f" | {t['hit_rate']:.1%} |"
-            )
+            lines.append(score_row(name, test_name, t, bins) + f" | {t['hit_rate']:.1%} |")
     for name, row in results["planners"].items():
         if "wall_certificate" in row:
             c = row["wall_certificate"]

@@ -247,8 +247,7 @@ def train_and_evaluate(
     """Build the flat and option data, train every kernel variant (and the K sweep), score them;
     ``results.json`` and the plan pictures in ``workdir`` (``resume``: continue killed trainings
     from their checkpoints; ``command``: recorded in the results). Returns the results."""
-    if not isinstance(exp, OptionsConfig):
-        raise ValueError(f"exp: expected an OptionsConfig, got {type(exp).__name__}")
+    checks.config_of(exp, OptionsConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -35,6 +35,7 @@ from vin_jax.domains import rooms as rw
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
 from vin_jax.hierarchy import rooms_eval as re_
+from vin_jax.keys import ROOMS_FOUR_ROOMS_TEST, ROOMS_WORLDS_TEST
 from vin_jax.pipelines import checks
 from vin_jax.pipelines.common import run_metadata, write_results
 from vin_jax.training import TrainConfig
@@ -112,7 +113,7 @@ def window_config(exp: RoomsHierarchyConfig) -> rc.WindowDataConfig:
 
 
 def four_rooms_rows(exp: RoomsHierarchyConfig, n: int, seed: int):
-    key = jax.random.fold_in(jax.random.key(seed), 7)
+    key = jax.random.fold_in(jax.random.key(seed), ROOMS_FOUR_ROOMS_TEST)
     maps = generate_many(fr.generate, key, exp.four_rooms, n)
     return jax.tree.map(np.asarray, (maps.obstacles, maps.start, maps.goal))
 
@@ -120,7 +121,7 @@ def four_rooms_rows(exp: RoomsHierarchyConfig, n: int, seed: int):
 def rooms_pairs(exp: RoomsHierarchyConfig, r: int, n: int, seed: int):
     """``n`` fresh ``r`` x ``r`` rooms worlds (one pair each) from ``seed``: (obstacles, start, goal)."""
     cfg = rw.RoomsConfig(r, r, exp.room_size, min(exp.eval_doors, exp.room_size))
-    key = jax.random.fold_in(jax.random.key(seed), 100 + r)
+    key = jax.random.fold_in(jax.random.key(seed), ROOMS_WORLDS_TEST + r)
     maps = generate_many(rw.generate, key, cfg, n)
     return jax.tree.map(np.asarray, (maps.obstacles, maps.start, maps.goal))
 
@@ -195,6 +196,7 @@ def train_and_evaluate(
     exp: RoomsHierarchyConfig, workdir: str | Path, resume: bool = False, command: str = ""
 ) -> dict:
     """Build the windows, train the sub-controller, evaluate, write results and the picture."""
+    checks.config_of(exp, RoomsHierarchyConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

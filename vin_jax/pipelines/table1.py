@@ -366,6 +366,7 @@ def train_and_evaluate(
 ) -> dict:
     """Train and evaluate every (model, size) of ``config``; the rows merge into
     ``workdir/results.json`` (a later call with other sizes or models adds to it)."""
+    checks.config_of(config, Table1Config, "config")
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for size in config.sizes:

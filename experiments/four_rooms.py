@@ -30,7 +30,7 @@ from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import evaluation as he
 from vin_jax.hierarchy import train as ht
 from vin_jax.models import vin
-from vin_jax.pipelines import hierarchy
+from vin_jax.pipelines import common, hierarchy
 from vin_jax.training import config as training_config
 
 log = logging.getLogger(__name__)
@@ -89,8 +89,7 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False, command: 
     return results
 
 
-def _pct(x) -> str:
-    return f"{100 * x:.2f}%"
+_pct, _num = common.pct, common.num
 
 
 def _validation_line(r: dict) -> list[str]:
@@ -125,18 +124,18 @@ def summary_markdown(r: dict) -> str:
         f"- success >= 99% on held-out pairs: **{_pct(learned['success'])}** "
         f"({'met' if learned['success'] >= 0.99 else 'not met'})",
         f"- mean primitive length <= 1.05 x BFS (mean over solved pairs of length / BFS "
-        f"length): **{learned['length_ratio_bfs']:.4f}** "
-        f"(standard error {learned.get('length_ratio_bfs_se', float('nan')):.4f}) "
-        f"({'met' if learned['length_ratio_bfs'] <= 1.05 else 'not met'}); the option-level "
-        f"optimum's own ratio: {h['expert']['length_ratio_bfs']:.4f} (all pairs), "
-        f"{learned['smdp_ratio_bfs_on_successes']:.4f} (on the pairs the hierarchy solved). "
-        f"Total moves / total BFS moves: {learned['length_ratio_bfs_of_means']:.4f} (option-level "
-        f"optimum: {h['expert']['length_ratio_bfs_of_means']:.4f}).",
+        f"length): **{_num(learned['length_ratio_bfs'])}** "
+        f"(standard error {_num(learned.get('length_ratio_bfs_se', float('nan')))}) "
+        f"({'met' if (learned['length_ratio_bfs'] or 9.0) <= 1.05 else 'not met'}); the option-level "
+        f"optimum's own ratio: {_num(h['expert']['length_ratio_bfs'])} (all pairs), "
+        f"{_num(learned['smdp_ratio_bfs_on_successes'])} (on the pairs the hierarchy solved). "
+        f"Total moves / total BFS moves: {_num(learned['length_ratio_bfs_of_means'])} (option-level "
+        f"optimum: {_num(h['expert']['length_ratio_bfs_of_means'])}).",
         "- against the option-level optimum, pair by pair: "
         f"{learned.get('pairs_longer_than_option_level', '-')} solved pairs longer, "
         f"{learned.get('pairs_shorter_than_option_level', '-')} shorter; excess of the ratio "
-        f"{learned.get('ratio_excess_over_option_level', float('nan')):+.4f}, of which "
-        f"{learned.get('ratio_excess_from_worst_1pct', float('nan')):+.4f} from the worst 1% "
+        f"{_num(learned.get('ratio_excess_over_option_level', float('nan')), '+.4f')}, of which "
+        f"{_num(learned.get('ratio_excess_from_worst_1pct', float('nan')), '+.4f')} from the worst 1% "
         "of pairs.",
         "",
         "## Hierarchical rollouts",
@@ -155,8 +154,8 @@ def summary_markdown(r: dict) -> str:
     for key, v in h.items():
         f = v["failure_breakdown"]
         lines.append(
-            f"| {names[key]} | {_pct(v['success'])} | {v['length_ratio_bfs']:.4f} | "
-            f"{v['length_ratio_smdp']:.4f} | {_pct(v['bfs_length_fraction'])} | "
+            f"| {names[key]} | {_pct(v['success'])} | {_num(v['length_ratio_bfs'])} | "
+            f"{_num(v['length_ratio_smdp'])} | {_pct(v['bfs_length_fraction'])} | "
             f"{_pct(v['option_accuracy'])} | {_pct(v['option_accuracy_with_choice'])} | "
             f"{v['decisions_per_pair']:.2f} | " + " / ".join(str(f[k]) for k in he.FAILURES) + " |"
         )
@@ -186,7 +185,7 @@ def summary_markdown(r: dict) -> str:
         lines += [
             f"Flat VIN (3x3, 8 moves, K={f['k']}, l_h={exp['flat_l_h']}): loose success (goal "
             f"within 2 x BFS) {_pct(f['loose_success'])}, strict (exactly BFS) "
-            f"{_pct(f['strict_success'])}, length / BFS {f['length_ratio']:.4f}; hierarchy: "
+            f"{_pct(f['strict_success'])}, length / BFS {_num(f['length_ratio'])}; hierarchy: "
             f"{_pct(learned['success'])} and {_pct(learned['bfs_length_fraction'] * learned['success'])}.",
             "",
             f"Training time (wall clock, shared CPU): sub-controllers {ts['sub'] / 60:.1f} min + "
@@ -219,7 +218,7 @@ def _end_to_end_lines(r: dict) -> list[str]:
     ]
     for name, v in rows:
         lines.append(
-            f"| {name} | {_pct(v['success'])} | {v['length_ratio_bfs']:.4f} | "
+            f"| {name} | {_pct(v['success'])} | {_num(v['length_ratio_bfs'])} | "
             f"{_pct(v['bfs_length_fraction'])} | {_pct(v['option_accuracy'])} | "
             f"{v['decisions_per_pair']:.2f} |"
         )

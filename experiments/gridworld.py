@@ -22,7 +22,7 @@ from pathlib import Path
 from experiments import cli
 from vin_jax.evaluation import horizon
 from vin_jax.models import vin
-from vin_jax.pipelines import gridworld
+from vin_jax.pipelines import common, gridworld
 from vin_jax.training import config as training_config
 
 log = logging.getLogger(__name__)
@@ -117,7 +117,7 @@ def summary_markdown(results: dict) -> str:
         long_s = f"{long['strict_success']:.2%} ({long['pairs']})" if long.get("pairs") else "-"
         lines.append(
             f"| {name} | {f['strict_success']:.2%} | {f['loose_success']:.2%} | {long_s} | "
-            f"{f['length_ratio']:.3f} | {f['optimal_accuracy']:.2%} | {v['epochs']} | "
+            f"{common.num(f['length_ratio'], '.3f')} | {f['optimal_accuracy']:.2%} | {v['epochs']} | "
             f"{v['train_seconds'] / 60:.1f} min | {v['samples_per_second_mean']:,.0f} |"
         )
     if results.get("generalisation"):

@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from vin_jax import plotting
+from vin_jax.pipelines import common
 from vin_jax.pipelines import options as options_pipeline
 
 
@@ -225,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     figures(merged, out)
     (out / "summary.md").write_text(summary_markdown(merged))
     if len(results) > 1:
-        (out / "results.json").write_text(json.dumps(merged, indent=2, default=float))
+        common.write_results(out, merged)
     print(f"{out}: figures and summary.md {'merged' if len(results) > 1 else 'redrawn'}")
     return 0
 

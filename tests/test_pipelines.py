@@ -3,6 +3,7 @@ the experiments' command lines): the config each takes, the metadata and results
 
 import json
 
+import numpy as np
 import pytest
 
 import vin_jax
@@ -56,6 +57,20 @@ def test_results_carry_the_version_and_are_written_whole(tmp_path):
     path = common.write_results(tmp_path, {**meta, "x": 1.5})
     assert json.loads(path.read_text())["x"] == 1.5
     assert [p.name for p in tmp_path.iterdir()] == ["results.json"]  # no temporary left
+
+
+def test_results_are_standard_json_and_summaries_show_missing_values(tmp_path):
+    # A length ratio over no successes is NaN: written as null (Python's default, NaN, is not
+    # JSON), and a summary shows "-" for it either way.
+    path = common.write_results(
+        tmp_path, {"ratio": float("nan"), "rows": [np.float32(0.5), np.inf], "n": np.int64(3)}
+    )
+    text = path.read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    back = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON {c}"))
+    assert back == {"ratio": None, "rows": [0.5, None], "n": 3}
+    assert common.num(back["ratio"]) == common.num(float("nan")) == common.pct(None) == "-"
+    assert common.pct(0.98765) == "98.77%" and common.num(1.05, "+.3f") == "+1.050"
 
 
 def test_a_score_row_has_a_cell_per_length_bin():

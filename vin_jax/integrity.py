@@ -79,8 +79,30 @@ def write_atomic(path: str | os.PathLike, text: str) -> None:
         f.write(text)
 
 
+def strict_json(obj: Any) -> Any:
+    """``obj`` with every NaN or infinite float (Python or NumPy) replaced by None and NumPy
+    scalars and arrays made Python values: what :func:`dumps` writes."""
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [strict_json(v) for v in obj]
+    if isinstance(obj, np.ndarray | jax.Array):
+        return strict_json(np.asarray(obj).tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def dumps(obj: Any, **kwargs: Any) -> str:
+    """Standard JSON (``json.dumps`` with ``allow_nan=False``): a NaN or infinite float is written
+    as ``null``, so every JSON reader takes the file (Python's default writes ``NaN``)."""
+    return json.dumps(strict_json(obj), allow_nan=False, **kwargs)
+
+
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
-    write_atomic(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    write_atomic(path, dumps(obj, indent=2, sort_keys=True) + "\n")
 
 
 def read_json(path: str | os.PathLike, what: str) -> Any:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+import math
 import os
 import platform
 import time
@@ -11,7 +11,7 @@ from typing import Any
 
 import jax
 
-from vin_jax.integrity import write_atomic
+from vin_jax.integrity import dumps, write_atomic
 
 
 def machine() -> str:
@@ -37,10 +37,26 @@ def run_metadata(command: str = "") -> dict:
     }
 
 
+def _missing(x: Any) -> bool:
+    return x is None or (isinstance(x, float) and math.isnan(x))
+
+
+def pct(x: float | None, digits: int = 2) -> str:
+    """A fraction as a percentage for a summary table; ``-`` for a missing value (None or NaN:
+    e.g. a length ratio over no successes, which ``results.json`` holds as null)."""
+    return "-" if _missing(x) else f"{100 * x:.{digits}f}%"
+
+
+def num(x: float | None, spec: str = ".4f") -> str:
+    """A number for a summary table (``format(x, spec)``); ``-`` for a missing value (see
+    :func:`pct`)."""
+    return "-" if _missing(x) else format(x, spec)
+
+
 def write_results(workdir: str | Path, results: dict[str, Any]) -> Path:
     """``workdir/results.json``, written atomically (a killed run leaves the old one or none)."""
     path = Path(workdir) / "results.json"
-    write_atomic(path, json.dumps(results, indent=2, default=float) + "\n")
+    write_atomic(path, dumps(results, indent=2) + "\n")
     return path
 
 

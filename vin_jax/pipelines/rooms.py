@@ -37,7 +37,7 @@ from vin_jax.hierarchy import rooms_controller as rc
 from vin_jax.hierarchy import rooms_eval as re_
 from vin_jax.keys import ROOMS_FOUR_ROOMS_TEST, ROOMS_WORLDS_TEST
 from vin_jax.pipelines import checks
-from vin_jax.pipelines.common import run_metadata, write_results
+from vin_jax.pipelines.common import num, pct, run_metadata, write_results
 from vin_jax.training import TrainConfig
 
 log = logging.getLogger(__name__)
@@ -275,8 +275,7 @@ def train_and_evaluate(
     return results
 
 
-def _pct(x) -> str:
-    return f"{100 * x:.2f}%"
+_pct = pct
 
 
 def summary_markdown(r: dict) -> str:
@@ -290,7 +289,7 @@ def summary_markdown(r: dict) -> str:
 
     def row(name, s):
         return (
-            f"| {name} | {s['pairs']} | {_pct(s['reached'])} | {s['length_ratio']:.4f} | "
+            f"| {name} | {s['pairs']} | {_pct(s['reached'])} | {num(s['length_ratio'])} | "
             f"{_pct(s['shortest'])} | {s['decisions_per_pair']:.2f} | {s['early_per_pair']:.3f} | "
             f"{s['seconds_per_pair'] * 1e3:.1f} ms |"
         )
@@ -306,12 +305,12 @@ def summary_markdown(r: dict) -> str:
         lines.append(
             f"| {world} | hierarchy ({h['windows_per_plan']} windows x {h['sub_k']} sweeps + "
             f"{h['sweeps_per_plan']:.1f} SMDP sweeps) | {_pct(h['reached'])} | "
-            f"{h['length_ratio']:.4f} | {_pct(h['shortest'])} | {h['sub_k']} + "
+            f"{num(h['length_ratio'])} | {_pct(h['shortest'])} | {h['sub_k']} + "
             f"{h['sweeps_per_plan']:.1f} | {h['seconds_per_pair'] * 1e3:.1f} ms |"
         )
         for f in v["flat"]:
             lines.append(
-                f"| {world} | {f['planner']} | {_pct(f['reached'])} | {f['length_ratio']:.4f} | "
+                f"| {world} | {f['planner']} | {_pct(f['reached'])} | {num(f['length_ratio'])} | "
                 f"{_pct(f['shortest'])} | {f['sweeps_per_plan']} | "
                 f"{f['seconds_per_pair'] * 1e3:.1f} ms |"
             )

@@ -47,7 +47,7 @@ from vin_jax.data import table1 as t1
 from vin_jax.domains import block_maps, gridworld
 from vin_jax.models import cnn, reactive_cnn, vin
 from vin_jax.pipelines import checks
-from vin_jax.pipelines.common import run_metadata
+from vin_jax.pipelines.common import num, run_metadata
 from vin_jax.runs import pair_subset
 from vin_jax.runs import train_and_evaluate as train_run
 from vin_jax.training import config as training_config
@@ -381,7 +381,7 @@ def _merge(path: Path, name: str, row: dict, exp: Table1Config) -> dict:
     results = json.loads(path.read_text()) if path.exists() else {"runs": {}}
     results["runs"][name] = {**row, "experiment": dataclasses.asdict(exp)}
     results["jax"] = jax.__version__
-    integrity.write_atomic(path, json.dumps(results, indent=2, default=float))
+    integrity.write_atomic(path, integrity.dumps(results, indent=2))
     return results
 
 
@@ -416,7 +416,7 @@ def summary_markdown(results: dict) -> str:
         label = MODEL_LABELS[r["model"]]
         lines.append(
             f"| {name} | {r['size']}x{r['size']}{k} | {label} | {f['success']:.1%} | "
-            f"{r['paper_success']:.1%} | {f['traj_diff']:.3f} | {f['strict_success']:.1%} | "
+            f"{r['paper_success']:.1%} | {num(f['traj_diff'], '.3f')} | {f['strict_success']:.1%} | "
             f"{f['optimal_accuracy']:.1%} | {f['test_loss']:.3f} | {r['train_data']['samples']:,} "
             f"({src}) | {r['epochs']} | {r['train_seconds'] / 60:.1f} min |"
         )

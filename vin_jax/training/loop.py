@@ -31,7 +31,7 @@ import optax
 
 from vin_jax import evaluation, models
 from vin_jax.data.datasets import Dataset
-from vin_jax.integrity import write_atomic
+from vin_jax.integrity import dumps, write_atomic
 from vin_jax.progress import status as progress_status
 from vin_jax.training import checkpoints
 from vin_jax.training.batching import Batcher
@@ -228,7 +228,7 @@ def fit(
                 if progress:
                     log.info("%s: resumed from epoch %d (%s)", name, start_epoch, run_dir)
             if writer:
-                write_atomic(run_dir / "config.json", json.dumps(run_config, indent=2))
+                write_atomic(run_dir / "config.json", dumps(run_config, indent=2))
                 write_metrics(run_dir / "metrics.jsonl", metrics)
         state = jax.device_put(state, replicated)
         consts = None
@@ -346,7 +346,7 @@ def _stop(what: str, epoch: int, manager, name: str):
 
 def write_metrics(path: Path, metrics: list[dict]) -> None:
     """Write the metrics rows as JSON lines, atomically (a temporary file, then a rename)."""
-    write_atomic(path, "".join(json.dumps(m) + "\n" for m in metrics))
+    write_atomic(path, "".join(dumps(m) + "\n" for m in metrics))
 
 
 def read_metrics(path: Path, upto_epoch: int) -> list[dict]:

@@ -8,7 +8,7 @@ import json
 import os
 from collections.abc import Callable
 
-from vin_jax.integrity import dumps
+from vin_jax.pipelines import common
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 
@@ -39,7 +39,7 @@ def write_results(
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, f"{name}.jsonl"), "a") as f:
         for row in rows:
-            f.write(dumps(row) + "\n")
+            f.write(common.dumps(row) + "\n")
     text = markdown(read_rows(out, name)) if callable(markdown) else markdown
     with open(os.path.join(out, f"{md_name or name}.md"), "w") as f:
         f.write(text)

@@ -25,7 +25,7 @@ from experiments import checks, cli
 from vin_jax import evaluation
 from vin_jax.data import datasets
 from vin_jax.data import io as data_io
-from vin_jax.integrity import dumps, write_atomic
+from vin_jax.pipelines import common
 
 
 def evaluate_run(
@@ -63,7 +63,7 @@ def evaluate_run(
     out = {"run_dir": str(run_dir), "epoch": run.epoch, "data": data_cfg.to_dict(), **out}
     if data_from is not None:
         out["data_from"] = str(data_from)
-    write_atomic(Path(run_dir) / "eval.json", dumps(out, indent=2) + "\n")
+    common.write_json(Path(run_dir) / "eval.json", out)
     return out
 
 
@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         )  # fmt: skip
     except (FileNotFoundError, ValueError) as e:
         parser.error(str(e))
-    print(dumps(out, indent=2))
+    print(common.dumps(out, indent=2))
     return 0
 
 

@@ -2,10 +2,14 @@
 
 import json
 
+import jax
 import numpy as np
 import pytest
 
+import vin_jax
+from experiments import export_rooms
 from experiments import rooms as exp_rooms
+from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 
 # Compile-bound (tiny rooms, many programs): 63 s optimised, 49 s without most optimisations.
 pytestmark = pytest.mark.usefixtures("fast_compiles")
@@ -27,3 +31,19 @@ def test_tiny_run_end_to_end(tmp_path):
     assert (tmp_path / "plan_2x2.png").stat().st_size > 1000
     assert "Four rooms" in (tmp_path / "summary.md").read_text()
     assert (tmp_path / "sub" / "config.json").is_file()
+    # experiments.export_rooms ships the run: it loads back as the run's planner, with the run's
+    # held-out figures.
+    shipped = tmp_path / "shipped"
+    export_rooms.export(tmp_path, "tiny_rooms", shipped)
+    planner = vin_jax.pretrained.load("tiny_rooms", shipped)
+    assert isinstance(planner, RoomsPlanner) and planner.room_size == exp.room_size
+    meta = planner.metadata
+    assert meta["trained_by"] == "test" and meta["trained_on"] == list(exp.train_rooms)
+    assert meta["heldout"]["rooms"]["2x2"] == row["hierarchy"]
+    assert meta["heldout"]["four_rooms"] == saved["four_rooms_test"]["learned_door_options"]
+    sub = vin_jax.restore_run(tmp_path / "sub")
+    for a, b in zip(jax.tree.leaves(planner.sub_params), jax.tree.leaves(sub.params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(SystemExit) as e:  # a name the package would not list as a rooms planner
+        export_rooms.main(["--run", str(tmp_path), "--name", "tiny"])
+    assert e.value.code == 2

@@ -53,11 +53,16 @@ def num(x: float | None, spec: str = ".4f") -> str:
     return "-" if _missing(x) else format(x, spec)
 
 
+def write_json(path: str | Path, obj: Any) -> Path:
+    """``obj`` as standard JSON (:func:`vin_jax.integrity.dumps`: NaN as null) at ``path``,
+    written atomically (a killed run leaves the old file or none)."""
+    write_atomic(path, dumps(obj, indent=2) + "\n")
+    return Path(path)
+
+
 def write_results(workdir: str | Path, results: dict[str, Any]) -> Path:
-    """``workdir/results.json``, written atomically (a killed run leaves the old one or none)."""
-    path = Path(workdir) / "results.json"
-    write_atomic(path, dumps(results, indent=2) + "\n")
-    return path
+    """``workdir/results.json`` (:func:`write_json`)."""
+    return write_json(Path(workdir) / "results.json", results)
 
 
 def grid_data(exp: Any):

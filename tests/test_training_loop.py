@@ -297,6 +297,8 @@ def test_a_finished_run_resumed_does_not_build_its_inputs(tmp_path):
     again = training.fit(*args, inputs=inputs, run_dir=tmp_path / "r", resume=True, progress=False)
     assert built == [1]
     assert again.metrics == first.metrics and _equal(again.params, first.params)
+    # Its training time is the first process's (the rows'), not the resume's few milliseconds.
+    assert again.seconds == first.seconds == sum(m["wall_seconds"] for m in first.metrics) > 0
 
 
 # --- the regret array -----------------------------------------------------------------------------

@@ -104,9 +104,7 @@ def train_and_evaluate(
         extra_config={**(extra_config or {}), "curves_split": curves_split},
         evaluate_fn=evaluate_fn,
     )
-    train_s = time.perf_counter() - t0
-    if res.metrics:  # every process's epochs (rows written before wall_seconds: training only)
-        train_s = sum(m.get("wall_seconds", m.get("epoch_seconds", 0.0)) for m in res.metrics)
+    train_s = res.seconds if res.metrics else time.perf_counter() - t0
     t1 = time.perf_counter()
     final = final_evaluate_fn(res.params, model_config, test_ds, corner_cutting, final_pairs)
     eval_s = time.perf_counter() - t1

@@ -227,7 +227,7 @@ def train_and_evaluate(
             extra_config={"curves_split": "validation", "train_size": exp.train_size},
         )  # fmt: skip
         row = {
-            "train_seconds": time.perf_counter() - t1,
+            "train_seconds": res.seconds if res.metrics else time.perf_counter() - t1,
             "curves": {
                 key: [m.get(key) for m in res.metrics]
                 for key in ("loss", "train_accuracy", "strict_success")

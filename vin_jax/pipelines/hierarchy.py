@@ -292,7 +292,7 @@ def end_to_end(
         sub_params, sub_cfg, meta_params, meta_cfg, e2e_train_config(exp), train, run_dir,
         resume, extra_config=extra, corner_cutting=cc, evaluate=None if val is None else curve,
     )  # fmt: skip
-    seconds = time.perf_counter() - t
+    seconds = res.seconds if res.metrics else time.perf_counter() - t
     out = {
         "train_seconds": seconds,
         "curves": {"loss": [m["loss"] for m in res.metrics]},
@@ -378,14 +378,14 @@ def train_and_evaluate(
         extra_config=level_extra,
         evaluate=None if val is None else sub_curve,
     )
-    sub_s = time.perf_counter() - t
+    sub_s = sub.seconds if sub.metrics else time.perf_counter() - t
     t = time.perf_counter()
     meta = ht.train_metacontroller(
         meta_cfg, meta_tc, train.meta, exp.meta_mask_loss, exp.meta_states, out_dir / "meta",
         resume, extra_config=level_extra, corner_cutting=rooms.corner_cutting,
         regret_weight=exp.meta_regret_weight, evaluate=None if val is None else meta_curve,
     )  # fmt: skip
-    meta_s = time.perf_counter() - t
+    meta_s = meta.seconds if meta.metrics else time.perf_counter() - t
     results["train_seconds"] = {"sub": sub_s, "meta": meta_s}
     results["subcontrollers"] = he.subcontroller_success(sub.params, sub_cfg, test.sub, cap)
     results["metacontroller"] = he.metacontroller_accuracy(meta.params, meta_cfg, test.meta)

@@ -213,7 +213,7 @@ def train_and_evaluate(
         cfg, tc, windows, exp.room_size, run_dir=out_dir / "sub", resume=resume,
         extra_config={"windows_config": dataclasses.asdict(window_config(exp))},
     )  # fmt: skip
-    train_s = time.perf_counter() - t0
+    train_s = res.seconds if res.metrics else time.perf_counter() - t0
     params = res.params
     results: dict = {
         **run_metadata(command),

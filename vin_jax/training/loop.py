@@ -61,6 +61,13 @@ class TrainResult:
     metrics: list[dict]
     run_dir: Path | None
 
+    @property
+    def seconds(self) -> float:
+        """Wall-clock seconds of training (the per-epoch evaluations included), summed over the
+        metrics rows: a resumed run counts the epochs its earlier processes ran, so a finished
+        run resumed reports its training time, not the seconds of the resume."""
+        return float(sum(m.get("wall_seconds", m.get("epoch_seconds", 0.0)) for m in self.metrics))
+
 
 def make_optimizer(config: TrainConfig, total_steps: int) -> optax.GradientTransformation:
     """The optax optimiser with its learning-rate schedule (and clipping)."""

@@ -38,9 +38,17 @@ def _can_build_wheels() -> bool:
 
 
 def _run(args, cwd, **kw) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    # As a user runs it: JAX and XLA at their defaults, without the suite's compile settings
+    # (conftest's XLA:CPU loop emitters, the fast_compiles fixture's), so one whole experiment
+    # of the suite runs exactly as shipped.
+    drop = ("PYTHONPATH", "PYTHONHOME", "XLA_FLAGS", "JAX_DISABLE_MOST_OPTIMIZATIONS")
+    env = {k: v for k, v in os.environ.items() if k not in drop}
+    flags = " ".join(
+        f for f in os.environ.get("XLA_FLAGS", "").split() if "xla_cpu_use_fusion_emitters" not in f
+    )
+    if flags:
+        env["XLA_FLAGS"] = flags
     env["MPLBACKEND"] = "Agg"
-    env["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"  # a compile-bound tiny run: 28 s -> 20 s
     out = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, **kw)
     assert out.returncode == 0, (args, out.stdout[-3000:], out.stderr[-3000:])
     return out

@@ -89,7 +89,9 @@ def run(exp: FourRoomsExperiment, out_dir: Path, resume: bool = False, command: 
     return results
 
 
-_pct, _num = common.pct, common.num
+def _at_most(x: float | None, bound: float) -> bool:
+    """``x <= bound``; False for a missing value (None, or NaN: no successes)."""
+    return x is not None and x <= bound
 
 
 def _validation_line(r: dict) -> list[str]:
@@ -121,21 +123,21 @@ def summary_markdown(r: dict) -> str:
         *_validation_line(r),
         "## Targets",
         "",
-        f"- success >= 99% on held-out pairs: **{_pct(learned['success'])}** "
+        f"- success >= 99% on held-out pairs: **{common.pct(learned['success'])}** "
         f"({'met' if learned['success'] >= 0.99 else 'not met'})",
         f"- mean primitive length <= 1.05 x BFS (mean over solved pairs of length / BFS "
-        f"length): **{_num(learned['length_ratio_bfs'])}** "
-        f"(standard error {_num(learned.get('length_ratio_bfs_se', float('nan')))}) "
-        f"({'met' if (learned['length_ratio_bfs'] or 9.0) <= 1.05 else 'not met'}); the option-level "
-        f"optimum's own ratio: {_num(h['expert']['length_ratio_bfs'])} (all pairs), "
-        f"{_num(learned['smdp_ratio_bfs_on_successes'])} (on the pairs the hierarchy solved). "
-        f"Total moves / total BFS moves: {_num(learned['length_ratio_bfs_of_means'])} (option-level "
-        f"optimum: {_num(h['expert']['length_ratio_bfs_of_means'])}).",
+        f"length): **{common.num(learned['length_ratio_bfs'])}** "
+        f"(standard error {common.num(learned.get('length_ratio_bfs_se'))}) "
+        f"({'met' if _at_most(learned['length_ratio_bfs'], 1.05) else 'not met'}); the option-level "
+        f"optimum's own ratio: {common.num(h['expert']['length_ratio_bfs'])} (all pairs), "
+        f"{common.num(learned['smdp_ratio_bfs_on_successes'])} (on the pairs the hierarchy solved). "
+        f"Total moves / total BFS moves: {common.num(learned['length_ratio_bfs_of_means'])} (option-level "
+        f"optimum: {common.num(h['expert']['length_ratio_bfs_of_means'])}).",
         "- against the option-level optimum, pair by pair: "
         f"{learned.get('pairs_longer_than_option_level', '-')} solved pairs longer, "
         f"{learned.get('pairs_shorter_than_option_level', '-')} shorter; excess of the ratio "
-        f"{_num(learned.get('ratio_excess_over_option_level', float('nan')), '+.4f')}, of which "
-        f"{_num(learned.get('ratio_excess_from_worst_1pct', float('nan')), '+.4f')} from the worst 1% "
+        f"{common.num(learned.get('ratio_excess_over_option_level'), '+.4f')}, of which "
+        f"{common.num(learned.get('ratio_excess_from_worst_1pct'), '+.4f')} from the worst 1% "
         "of pairs.",
         "",
         "## Hierarchical rollouts",
@@ -154,28 +156,28 @@ def summary_markdown(r: dict) -> str:
     for key, v in h.items():
         f = v["failure_breakdown"]
         lines.append(
-            f"| {names[key]} | {_pct(v['success'])} | {_num(v['length_ratio_bfs'])} | "
-            f"{_num(v['length_ratio_smdp'])} | {_pct(v['bfs_length_fraction'])} | "
-            f"{_pct(v['option_accuracy'])} | {_pct(v['option_accuracy_with_choice'])} | "
+            f"| {names[key]} | {common.pct(v['success'])} | {common.num(v['length_ratio_bfs'])} | "
+            f"{common.num(v['length_ratio_smdp'])} | {common.pct(v['bfs_length_fraction'])} | "
+            f"{common.pct(v['option_accuracy'])} | {common.pct(v['option_accuracy_with_choice'])} | "
             f"{v['decisions_per_pair']:.2f} | " + " / ".join(str(f[k]) for k in he.FAILURES) + " |"
         )
     m = r["metacontroller"]
     lines += [
         "",
         f"Metacontroller at the expert's decision states ({m['decision_states']}): label "
-        f"{_pct(m['label_accuracy'])}, optimal option {_pct(m['optimal_accuracy'])}; with more "
+        f"{common.pct(m['label_accuracy'])}, optimal option {common.pct(m['optimal_accuracy'])}; with more "
         f"than one available option ({m['states_with_choice']}): "
-        f"{_pct(m['optimal_accuracy_with_choice'])}; at the pairs' starts ({m['start_states']}): "
-        f"{_pct(m['optimal_accuracy_start'])}, at later decision states ({m['later_states']}): "
-        f"{_pct(m['optimal_accuracy_later'])}.",
+        f"{common.pct(m['optimal_accuracy_with_choice'])}; at the pairs' starts ({m['start_states']}): "
+        f"{common.pct(m['optimal_accuracy_start'])}, at later decision states ({m['later_states']}): "
+        f"{common.pct(m['optimal_accuracy_later'])}.",
         "",
         "| sub-controller | held-out starts | reaches a target | in BFS distance | state acc. |",
         "|---|---|---|---|---|",
     ]
     for s in r["subcontrollers"]:
         lines.append(
-            f"| {s['option']} | {s['pairs']} | {_pct(s['success'])} | "
-            f"{_pct(s['strict_success'])} | {_pct(s['state_accuracy'])} |"
+            f"| {s['option']} | {s['pairs']} | {common.pct(s['success'])} | "
+            f"{common.pct(s['strict_success'])} | {common.pct(s['state_accuracy'])} |"
         )
     ts = r["train_seconds"]
     lines += _end_to_end_lines(r)
@@ -184,9 +186,9 @@ def summary_markdown(r: dict) -> str:
         f = r["flat"]
         lines += [
             f"Flat VIN (3x3, 8 moves, K={f['k']}, l_h={exp['flat_l_h']}): loose success (goal "
-            f"within 2 x BFS) {_pct(f['loose_success'])}, strict (exactly BFS) "
-            f"{_pct(f['strict_success'])}, length / BFS {_num(f['length_ratio'])}; hierarchy: "
-            f"{_pct(learned['success'])} and {_pct(learned['bfs_length_fraction'] * learned['success'])}.",
+            f"within 2 x BFS) {common.pct(f['loose_success'])}, strict (exactly BFS) "
+            f"{common.pct(f['strict_success'])}, length / BFS {common.num(f['length_ratio'])}; hierarchy: "
+            f"{common.pct(learned['success'])} and {common.pct(learned['bfs_length_fraction'] * learned['success'])}.",
             "",
             f"Training time (wall clock, shared CPU): sub-controllers {ts['sub'] / 60:.1f} min + "
             f"metacontroller {ts['meta'] / 60:.1f} min vs flat VIN {ts['flat'] / 60:.1f} min.",
@@ -218,8 +220,8 @@ def _end_to_end_lines(r: dict) -> list[str]:
     ]
     for name, v in rows:
         lines.append(
-            f"| {name} | {_pct(v['success'])} | {_num(v['length_ratio_bfs'])} | "
-            f"{_pct(v['bfs_length_fraction'])} | {_pct(v['option_accuracy'])} | "
+            f"| {name} | {common.pct(v['success'])} | {common.num(v['length_ratio_bfs'])} | "
+            f"{common.pct(v['bfs_length_fraction'])} | {common.pct(v['option_accuracy'])} | "
             f"{v['decisions_per_pair']:.2f} |"
         )
     lines += [

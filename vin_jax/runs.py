@@ -90,7 +90,6 @@ def train_and_evaluate(
     ``"curves_split"``), so the test split is read once, by the final evaluation."""
     evaluate_fn = evaluate_fn or evaluation.evaluate
     final_evaluate_fn = final_evaluate_fn or evaluate_fn
-    t0 = time.perf_counter()
     curves_split = "test" if validation_ds is None else "validation"
     res = training.train(
         model_config,
@@ -104,7 +103,7 @@ def train_and_evaluate(
         extra_config={**(extra_config or {}), "curves_split": curves_split},
         evaluate_fn=evaluate_fn,
     )
-    train_s = res.seconds if res.metrics else time.perf_counter() - t0
+    train_s = res.seconds
     t1 = time.perf_counter()
     final = final_evaluate_fn(res.params, model_config, test_ds, corner_cutting, final_pairs)
     eval_s = time.perf_counter() - t1

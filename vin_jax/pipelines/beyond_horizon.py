@@ -221,13 +221,12 @@ def train_and_evaluate(
             seed=exp.seed, eval_pairs=exp.eval_pairs,
         )  # fmt: skip
         log.info("== %s", name)
-        t1 = time.perf_counter()
         res = training.train(
             cfg, tc, train, val, run_dir=out_dir / name, resume=resume,
             extra_config={"curves_split": "validation", "train_size": exp.train_size},
         )  # fmt: skip
         row = {
-            "train_seconds": res.seconds if res.metrics else time.perf_counter() - t1,
+            "train_seconds": res.seconds,
             "curves": {
                 key: [m.get(key) for m in res.metrics]
                 for key in ("loss", "train_accuracy", "strict_success")
@@ -245,7 +244,6 @@ def train_and_evaluate(
             exp, name, planner, row, tests, h_obstacles, h_goals, out_dir
         )
         write_results(out_dir, results)
-    write_results(out_dir, results)
     (out_dir / "summary.md").write_text(summary_markdown(results))
     return results
 

@@ -287,14 +287,12 @@ def end_to_end(
         s = score(params, val)
         return {k: s[k] for k in ("success", "length_ratio_bfs", "bfs_length_fraction")}
 
-    t = time.perf_counter()
     res = e2e.finetune(
         sub_params, sub_cfg, meta_params, meta_cfg, e2e_train_config(exp), train, run_dir,
         resume, extra_config=extra, corner_cutting=cc, evaluate=None if val is None else curve,
     )  # fmt: skip
-    seconds = res.seconds if res.metrics else time.perf_counter() - t
     out = {
-        "train_seconds": seconds,
+        "train_seconds": res.seconds,
         "curves": {"loss": [m["loss"] for m in res.metrics]},
         "test": score(res.params, test),
     }
@@ -366,7 +364,6 @@ def train_and_evaluate(
     # once, by the final evaluation); the flat VIN's curve is then on the test split.
     level_extra = {**extra, "curves_split": None if val is None else "validation"}
 
-    t = time.perf_counter()
     sub = ht.train_subcontrollers(
         sub_cfg,
         sub_tc,
@@ -378,15 +375,12 @@ def train_and_evaluate(
         extra_config=level_extra,
         evaluate=None if val is None else sub_curve,
     )
-    sub_s = sub.seconds if sub.metrics else time.perf_counter() - t
-    t = time.perf_counter()
     meta = ht.train_metacontroller(
         meta_cfg, meta_tc, train.meta, exp.meta_mask_loss, exp.meta_states, out_dir / "meta",
         resume, extra_config=level_extra, corner_cutting=rooms.corner_cutting,
         regret_weight=exp.meta_regret_weight, evaluate=None if val is None else meta_curve,
     )  # fmt: skip
-    meta_s = meta.seconds if meta.metrics else time.perf_counter() - t
-    results["train_seconds"] = {"sub": sub_s, "meta": meta_s}
+    results["train_seconds"] = {"sub": sub.seconds, "meta": meta.seconds}
     results["subcontrollers"] = he.subcontroller_success(sub.params, sub_cfg, test.sub, cap)
     results["metacontroller"] = he.metacontroller_accuracy(meta.params, meta_cfg, test.meta)
     t = time.perf_counter()

@@ -208,18 +208,16 @@ def train_and_evaluate(
         learning_rate=exp.sub_lr, batch_size=exp.sub_batch_size, epochs=exp.sub_epochs,
         eval_pairs=0, seed=exp.seed,
     )  # fmt: skip
-    t0 = time.perf_counter()
     res = rc.train_subcontroller(
         cfg, tc, windows, exp.room_size, run_dir=out_dir / "sub", resume=resume,
         extra_config={"windows_config": dataclasses.asdict(window_config(exp))},
     )  # fmt: skip
-    train_s = res.seconds if res.metrics else time.perf_counter() - t0
     params = res.params
     results: dict = {
         **run_metadata(command),
         "experiment": dataclasses.asdict(exp),
         "windows": len(windows["label"]),
-        "train_seconds": train_s,
+        "train_seconds": res.seconds,
         "final_train_accuracy": res.metrics[-1]["train_accuracy"] if res.metrics else None,
     }
     fr_spec = ind.OptionSpec(2, 2, exp.room_size, "door", exp.door_slots)
@@ -275,9 +273,6 @@ def train_and_evaluate(
     return results
 
 
-_pct = pct
-
-
 def summary_markdown(r: dict) -> str:
     lines = [f"# rooms hierarchy ({r['date']}, {r['machine']})", "", f"`{r['command']}`", ""]
     lines.append(
@@ -289,8 +284,8 @@ def summary_markdown(r: dict) -> str:
 
     def row(name, s):
         return (
-            f"| {name} | {s['pairs']} | {_pct(s['reached'])} | {num(s['length_ratio'])} | "
-            f"{_pct(s['shortest'])} | {s['decisions_per_pair']:.2f} | {s['early_per_pair']:.3f} | "
+            f"| {name} | {s['pairs']} | {pct(s['reached'])} | {num(s['length_ratio'])} | "
+            f"{pct(s['shortest'])} | {s['decisions_per_pair']:.2f} | {s['early_per_pair']:.3f} | "
             f"{s['seconds_per_pair'] * 1e3:.1f} ms |"
         )
 
@@ -304,14 +299,14 @@ def summary_markdown(r: dict) -> str:
         h = v["hierarchy"]
         lines.append(
             f"| {world} | hierarchy ({h['windows_per_plan']} windows x {h['sub_k']} sweeps + "
-            f"{h['sweeps_per_plan']:.1f} SMDP sweeps) | {_pct(h['reached'])} | "
-            f"{num(h['length_ratio'])} | {_pct(h['shortest'])} | {h['sub_k']} + "
+            f"{h['sweeps_per_plan']:.1f} SMDP sweeps) | {pct(h['reached'])} | "
+            f"{num(h['length_ratio'])} | {pct(h['shortest'])} | {h['sub_k']} + "
             f"{h['sweeps_per_plan']:.1f} | {h['seconds_per_pair'] * 1e3:.1f} ms |"
         )
         for f in v["flat"]:
             lines.append(
-                f"| {world} | {f['planner']} | {_pct(f['reached'])} | {num(f['length_ratio'])} | "
-                f"{_pct(f['shortest'])} | {f['sweeps_per_plan']} | "
+                f"| {world} | {f['planner']} | {pct(f['reached'])} | {num(f['length_ratio'])} | "
+                f"{pct(f['shortest'])} | {f['sweeps_per_plan']} | "
                 f"{f['seconds_per_pair'] * 1e3:.1f} ms |"
             )
     return "\n".join(lines) + "\n"

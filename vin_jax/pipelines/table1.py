@@ -38,7 +38,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from vin_jax import integrity, training
+from vin_jax import training
 from vin_jax.data import datasets
 from vin_jax.data import io as data_io
 from vin_jax.data import original as od
@@ -47,7 +47,7 @@ from vin_jax.data import table1 as t1
 from vin_jax.domains import block_maps, gridworld
 from vin_jax.models import cnn, reactive_cnn, vin
 from vin_jax.pipelines import checks
-from vin_jax.pipelines.common import num, run_metadata
+from vin_jax.pipelines.common import num, run_metadata, write_json
 from vin_jax.runs import pair_subset
 from vin_jax.runs import train_and_evaluate as train_run
 from vin_jax.training import config as training_config
@@ -381,7 +381,7 @@ def _merge(path: Path, name: str, row: dict, exp: Table1Config) -> dict:
     results = json.loads(path.read_text()) if path.exists() else {"runs": {}}
     results["runs"][name] = {**row, "experiment": dataclasses.asdict(exp)}
     results["jax"] = jax.__version__
-    integrity.write_atomic(path, integrity.dumps(results, indent=2))
+    write_json(path, results)
     return results
 
 

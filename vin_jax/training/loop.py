@@ -65,7 +65,8 @@ class TrainResult:
     def seconds(self) -> float:
         """Wall-clock seconds of training (the per-epoch evaluations included), summed over the
         metrics rows: a resumed run counts the epochs its earlier processes ran, so a finished
-        run resumed reports its training time, not the seconds of the resume."""
+        run resumed reports its training time, not the seconds of the resume (rows of runs from
+        before ``wall_seconds`` count their ``epoch_seconds``)."""
         return float(sum(m.get("wall_seconds", m.get("epoch_seconds", 0.0)) for m in self.metrics))
 
 

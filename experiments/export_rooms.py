@@ -6,7 +6,7 @@ Reads ``RUN/sub`` (its config and latest verified checkpoint) and ``RUN/results.
 held-out figures measured by the run, copied into the planner's metadata with the run's command,
 machine and date) and writes ``vin_jax/pretrained/NAME.{npz,json}``
 (:func:`vin_jax.pretrained.save`); :func:`vin_jax.pretrained.load` then returns a
-:class:`~vin_jax.hierarchy.rooms_planner.RoomsPlanner` that plans rooms worlds of any size.
+:class:`~vin_jax.planners.rooms.RoomsPlanner` that plans rooms worlds of any size.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import vin_jax
 from vin_jax import restore_run
-from vin_jax.hierarchy import rooms_planner
+from vin_jax.planners import rooms as rooms_planner
 
 
 def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Path:

@@ -3,9 +3,9 @@ rules), for every dataset builder's tests."""
 
 import numpy as np
 
+from vin_jax.core.moves import MOVES
 from vin_jax.data import datasets
 from vin_jax.domains.bfs import UNREACHABLE, numpy_bfs
-from vin_jax.domains.moves import MOVES
 
 
 def brute_optimal(obstacles, dist, r, c, corner_cutting):

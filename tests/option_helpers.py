@@ -3,9 +3,9 @@
 import jax
 import numpy as np
 
+from vin_jax.core.moves import MOVES
 from vin_jax.data import datasets
 from vin_jax.domains import bfs, gridworld
-from vin_jax.domains.moves import MOVES
 from vin_jax.options import grid_options as options
 
 

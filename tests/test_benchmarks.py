@@ -87,8 +87,8 @@ def test_planner_speed_puts_the_vin_and_mvprop_side_by_side_with_their_ratio():
 
 def test_planner_speed_batch_labels_are_the_experts_moves():
     from benchmarks import planner_speed
+    from vin_jax.core.moves import MOVES
     from vin_jax.domains import bfs
-    from vin_jax.domains.moves import MOVES
 
     obs, pos, label = planner_speed.batch(planner_speed.Case(8, 4))
     assert obs.shape == (4, 8, 8, 2) and pos.shape == (4, 2) and label.shape == (4,)

@@ -6,9 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from vin_jax.core.moves import MOVES, legal_moves, step
 from vin_jax.domains import bfs
 from vin_jax.domains.bfs import UNREACHABLE, numpy_bfs
-from vin_jax.domains.moves import MOVES, legal_moves, step
 
 
 def random_maps(seed, n, h, w):

@@ -13,11 +13,11 @@ import pytest
 import scipy.ndimage
 
 from experiments import vin_table1 as t1
+from vin_jax.core.moves import MOVES
 from vin_jax.data import original as od
 from vin_jax.data import table1 as lib
 from vin_jax.domains import bfs
 from vin_jax.domains import block_maps as bm
-from vin_jax.domains.moves import MOVES
 from vin_jax.pipelines import table1
 
 CFG = bm.BlockMapConfig()

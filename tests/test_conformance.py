@@ -10,9 +10,9 @@ import pytest
 import vin_jax
 from vin_jax import models, pretrained, testing
 from vin_jax.domains import four_rooms, gridworld
-from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.options.grid_options import GRID_OPTIONS
+from vin_jax.planners.rooms import RoomsPlanner
 
 # Compile-bound (small maps, many programs): 197 s optimised, 160 s without most optimisations.
 pytestmark = pytest.mark.usefixtures("fast_compiles")

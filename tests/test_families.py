@@ -12,13 +12,13 @@ import pytest
 import scipy.ndimage
 from dataset_helpers import check_dataset
 
+from vin_jax.core.moves import MOVES
 from vin_jax.data import datasets
 from vin_jax.data import families as family_data
 from vin_jax.data import io as dataset_io
 from vin_jax.domains import families as F
 from vin_jax.domains.bfs import UNREACHABLE, numpy_bfs
 from vin_jax.domains.gridworld import GridWorldConfig
-from vin_jax.domains.moves import MOVES
 
 CONFIGS = {
     "maze_dfs": F.MazeConfig(height=16, width=16, algorithm="dfs"),

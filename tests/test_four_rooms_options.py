@@ -7,7 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax.domains import bfs, moves
+from vin_jax.core import moves
+from vin_jax.domains import bfs
 from vin_jax.domains import four_rooms as fr
 from vin_jax.hierarchy import options as fo
 

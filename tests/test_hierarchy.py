@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from vin_jax import training
+from vin_jax.core.moves import MOVES
 from vin_jax.domains import bfs, gridworld
 from vin_jax.domains import four_rooms as fr
-from vin_jax.domains.moves import MOVES
 from vin_jax.hierarchy import cells as hc
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd

@@ -12,9 +12,27 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "vin_jax"
-SUBPACKAGES = (
-    "data", "domains", "evaluation", "hierarchy", "models", "options", "pipelines", "training",
-)  # fmt: skip
+# The layers, bottom up: a module may import its own layer's modules and those of the layers
+# below it, never one above. Every top-level module and subpackage of vin_jax is in exactly one.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("core",),  # types, moves, the option-set protocol, the one rollout engine (like mctx's base)
+    ("integrity", "keys", "progress"),  # file checksums, named PRNG streams, progress lines
+    ("domains",),  # pure JAX environments and the BFS expert
+    ("models", "plotting"),
+    ("data",),
+    ("evaluation",),
+    ("training",),
+    ("runs",),
+    ("options",),
+    ("hierarchy",),
+    ("planners",),
+    ("pretrained",),
+    ("pipelines",),
+    ("testing",),
+)
+SUBPACKAGES = tuple(
+    name for layer in LAYERS for name in layer if (ROOT / "vin_jax" / name).is_dir()
+)
 
 
 def _module_name(path: Path) -> str:
@@ -101,36 +119,73 @@ def test_the_cycle_finder_finds_a_cycle():
     assert _cycle({"a": {"b"}, "b": set()}) is None
 
 
-def _layer_violations(source: str, forbidden: tuple[str, ...]) -> list[str]:
+def _layer_of(module: str) -> int | None:
+    """The layer index of ``vin_jax.<name>...``; None for the package root itself."""
+    parts = module.split(".")
+    if len(parts) < 2:
+        return None
+    for k, layer in enumerate(LAYERS):
+        if parts[1] in layer:
+            return k
+    raise AssertionError(f"{module}: not in any of LAYERS; add it to the list")
+
+
+def _layer_violations(modules: dict[str, Path] | None = None) -> list[str]:
     bad = []
-    for m, path in _library_modules().items():
-        if not m.startswith(f"vin_jax.{source}"):
-            continue
-        for target, _, line in _imports(path):
-            if any(target == f or target.startswith(f + ".") for f in forbidden):
-                bad.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
+    for m, path in (modules or _library_modules()).items():
+        own = _layer_of(m)
+        if own is None:
+            continue  # vin_jax/__init__.py: the public API, above every layer
+        for target, names, line in _imports(path):
+            if not target.startswith("vin_jax"):
+                continue
+            # ``from vin_jax import models``: the subpackage (the root's names are all modules)
+            if target == "vin_jax":
+                targets = [f"vin_jax.{n}" for n in names if not n.startswith("__")]
+            else:
+                targets = [target]
+            for target in targets:
+                k = _layer_of(target)
+                if k is None or k > own:
+                    bad.append(
+                        f"{path.relative_to(ROOT)}:{line} ({LAYERS[own]}) imports {target}"
+                        f" ({'the package root' if k is None else LAYERS[k]})"
+                    )
     return bad
 
 
+def test_every_package_is_in_one_layer():
+    names = {p.stem for p in PACKAGE.glob("*.py") if p.stem != "__init__"}
+    names |= {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    listed = [n for layer in LAYERS for n in layer]
+    assert sorted(listed) == sorted(set(listed)), "a name appears in two layers"
+    assert names == set(listed)
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    assert _layer_violations() == []
+
+
+def test_the_layer_check_finds_an_upward_import():
+    """The check can fail: a core module importing the planners is reported."""
+    fake = ROOT / "vin_jax" / "core" / "_layer_check_probe.py"  # read, never imported
+    fake.write_text("from vin_jax.planners import plan\nfrom vin_jax.core import engine\n")
+    try:
+        bad = _layer_violations({"vin_jax.core.fake": fake})
+    finally:
+        fake.unlink()
+    assert len(bad) == 1 and "imports vin_jax.planners" in bad[0]
+
+
 def test_domains_are_pure_jax():
-    forbidden = tuple(f"vin_jax.{p}" for p in SUBPACKAGES if p != "domains") + (
-        "vin_jax.plotting",
-        "flax",
-        "optax",
-        "orbax",
-    )
-    assert _layer_violations("domains", forbidden) == []
-
-
-def test_models_do_not_import_training_data_or_evaluation():
-    forbidden = tuple(
-        f"vin_jax.{p}" for p in ("training", "evaluation", "data", "options", "hierarchy")
-    )
-    assert _layer_violations("models", forbidden) == []
-
-
-def test_data_does_not_import_training():
-    assert _layer_violations("data", ("vin_jax.training",)) == []
+    """No Flax, Optax or Orbax below the models."""
+    bad = []
+    for m, path in _library_modules().items():
+        if m.startswith(("vin_jax.domains", "vin_jax.core")):
+            for target, _, line in _imports(path):
+                if target.split(".")[0] in ("flax", "optax", "orbax"):
+                    bad.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
+    assert bad == []
 
 
 def test_no_private_name_is_imported_from_another_module():

@@ -1,4 +1,4 @@
-"""The move set, legal moves and the transition function (vin_jax.domains.moves), against plain Python."""
+"""The move set, legal moves and the transition function (vin_jax.core.moves), against plain Python."""
 
 import chex
 import jax
@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vin_jax.domains import moves
-from vin_jax.domains.moves import MOVES, OPPOSITE, legal_moves, step
+from vin_jax.core import moves
+from vin_jax.core.moves import MOVES, OPPOSITE, legal_moves, step
 
 
 def random_maps(seed, n, h, w, density):

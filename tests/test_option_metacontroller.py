@@ -11,8 +11,8 @@ import pytest
 from option_helpers import flat_dataset, random_maps
 
 from vin_jax import training
+from vin_jax.core.moves import MOVES
 from vin_jax.domains import bfs, gridworld
-from vin_jax.domains.moves import MOVES
 from vin_jax.models import vin
 from vin_jax.options import data as option_data
 from vin_jax.options import grid_options as options

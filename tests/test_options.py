@@ -10,11 +10,11 @@ import pytest
 from option_helpers import flat_dataset, py_move, py_option, random_maps
 
 from vin_jax import evaluation
+from vin_jax.core import option_set
+from vin_jax.core.moves import MOVES
 from vin_jax.domains import bfs
-from vin_jax.domains.moves import MOVES
 from vin_jax.options import data as option_data
 from vin_jax.options import grid_options as options
-from vin_jax.options import option_set
 from vin_jax.options import rollout as option_rollout
 
 # --- the options ---------------------------------------------------------------------------

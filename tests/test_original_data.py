@@ -13,12 +13,12 @@ import scipy.io
 import scipy.sparse
 import scipy.sparse.csgraph
 
+from vin_jax.core.moves import MOVES, step
 from vin_jax.data import io as dataset_io
 from vin_jax.data import original as od
 from vin_jax.data import original_files as of
 from vin_jax.data.datasets import FIELDS, Dataset
 from vin_jax.domains import bfs
-from vin_jax.domains.moves import MOVES, step
 
 SQRT2_COST = np.where(np.abs(MOVES).sum(1) == 2, np.sqrt(2), 1.0)
 

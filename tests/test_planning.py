@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import vin_jax
-from vin_jax.domains import gridworld, moves
+from vin_jax.core import moves
+from vin_jax.domains import gridworld
 from vin_jax.models import vin
 
 GRID = gridworld.GridWorldConfig(height=8, width=8, max_obstacles=10)

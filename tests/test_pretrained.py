@@ -15,9 +15,9 @@ from experiments import rooms as exp_rooms
 from vin_jax import pretrained
 from vin_jax.data import families as family_data
 from vin_jax.domains import families
-from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.models import gated_prop, vin
 from vin_jax.pipelines import rooms as rooms_pipeline
+from vin_jax.planners.rooms import RoomsPlanner
 
 
 def _tiny():

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from vin_jax import evaluation
+from vin_jax.core import engine
+from vin_jax.core.moves import MOVE_NAMES, MOVES
 from vin_jax.domains import bfs, gridworld
-from vin_jax.domains.moves import MOVE_NAMES, MOVES
-from vin_jax.evaluation import engine
+from vin_jax.evaluation import outcomes
 from vin_jax.options import grid_options as go
 
 N, SIZE = 32, 8
@@ -177,13 +178,13 @@ def test_model_rollouts_compile_once_per_static_budget():
     args = [np.asarray(x) for x in (m.obstacles, m.start, m.goal)]
     kw = dict(apply_fn=apply, include_agent=False, plan_once=True, executor=engine.MOVES_ONLY)
     for _ in range(2):  # the same static budget twice: one trace
-        tr = engine.model_rollouts({}, *args, max_steps=engine.bucket_budget(20), **kw)
+        tr = outcomes.model_rollouts({}, *args, max_steps=engine.bucket_budget(20), **kw)
     assert len(traces) == 1 and (np.asarray(tr.steps) == length).all()
-    engine.model_rollouts({}, *args, max_steps=engine.bucket_budget(4), **kw)
+    outcomes.model_rollouts({}, *args, max_steps=engine.bucket_budget(4), **kw)
     assert len(traces) == 2
     # model_outcomes: 4 chunks of 8 pairs sorted by budget, one trace per distinct bucketed budget.
     buckets = {engine.bucket_budget(2 * int(x)) for x in np.sort(length).reshape(4, 8).max(1)}
-    out = engine.model_outcomes(apply, {}, False, *args, 2 * length, chunk=8)
+    out = outcomes.model_outcomes(apply, {}, False, *args, 2 * length, chunk=8)
     assert len(traces) == 2 + len(buckets) and len(buckets) < 4
     np.testing.assert_array_equal(out.steps, length)
     assert out.reached.all() and out.positions is None

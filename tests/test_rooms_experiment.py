@@ -9,7 +9,7 @@ import pytest
 import vin_jax
 from experiments import export_rooms
 from experiments import rooms as exp_rooms
-from vin_jax.hierarchy.rooms_planner import RoomsPlanner
+from vin_jax.planners.rooms import RoomsPlanner
 
 # Compile-bound (tiny rooms, many programs): 63 s optimised, 49 s without most optimisations.
 pytestmark = pytest.mark.usefixtures("fast_compiles")

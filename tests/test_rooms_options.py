@@ -101,7 +101,7 @@ def test_door_options_plan_shortest_paths():
 
 
 def test_option_model_follows_the_action_map():
-    from vin_jax.domains.moves import MOVES
+    from vin_jax.core.moves import MOVES
 
     move = {tuple(d): a for a, d in enumerate(MOVES.tolist())}
     cfg = rw.RoomsConfig(1, 2, N, 2)

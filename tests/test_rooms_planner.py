@@ -1,4 +1,4 @@
-"""The rooms hierarchy as a planner (vin_jax.hierarchy.rooms_planner): the planner protocol's
+"""The rooms hierarchy as a planner (vin_jax.planners.rooms): the planner protocol's
 prepare / decide / executor / check_maps on rooms worlds of several sizes, and its errors."""
 
 import jax
@@ -6,11 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from vin_jax.core import engine
 from vin_jax.domains import bfs
 from vin_jax.domains import rooms as rw
-from vin_jax.evaluation import engine
 from vin_jax.hierarchy import rooms_controller as rc
-from vin_jax.hierarchy.rooms_planner import RoomsPlanner
+from vin_jax.planners.rooms import RoomsPlanner
 
 # Compile-bound (small maps, many programs): 96 s optimised, 66 s without most optimisations.
 pytestmark = pytest.mark.usefixtures("fast_compiles")

@@ -10,8 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from vin_jax.core.moves import MOVES
 from vin_jax.domains import bfs, gridworld
-from vin_jax.domains.moves import MOVES
 from vin_jax.models import vin
 from vin_jax.models.common import conv_same
 

@@ -13,13 +13,14 @@ import pytest
 
 from experiments import vin_table1 as t1
 from vin_jax import evaluation
+from vin_jax.core.moves import MOVES
 from vin_jax.data import datasets
 from vin_jax.data import original as od
 from vin_jax.data import original_files as of
 from vin_jax.data import table1 as lib
 from vin_jax.domains import bfs, gridworld
 from vin_jax.domains.gridworld import GridWorldConfig
-from vin_jax.domains.moves import MOVES
+from vin_jax.evaluation import table1 as lib_eval
 from vin_jax.pipelines import table1
 
 
@@ -63,7 +64,7 @@ def _oracle(with_agent: bool, perturb: bool = False):
 @pytest.mark.parametrize("n, with_agent", [(8, True), (28, False)])
 def test_perfect_policy_scores_full_success(n, with_agent):
     test = _test(n)
-    out = lib.evaluate_test(_oracle(with_agent), {}, with_agent, test)
+    out = lib_eval.evaluate_test(_oracle(with_agent), {}, with_agent, test)
     demo, short = np.asarray(test.demo_length), np.asarray(test.bfs_length)
     assert out["instances"] == 1000
     assert out["success"] == 1.0 and out["strict_success"] == 1.0 and out["hit_rate"] == 0.0
@@ -83,7 +84,7 @@ def test_map_policy_rollouts_reach_goal_in_bfs_steps():
     run = jax.vmap(lambda m, o, s, g: evaluation.rollout(evaluation.map_policy(m), o, s, g, 32))
     ro = run(labels, test.obstacles, test.start, test.goal)
     np.testing.assert_array_equal(ro.steps, test.bfs_length)
-    scored = lib.score(ro.steps, ro.reached, test.demo_length, test.bfs_length)
+    scored = lib_eval.score(ro.steps, ro.reached, test.demo_length, test.bfs_length)
     assert scored["success"] == 1.0 and scored["traj_diff_bfs"] == 0.0
 
 
@@ -91,13 +92,13 @@ def test_early_exit_rollouts_match_full_budget_rollouts():
     """An imperfect policy (hits, cycles, detours): early exit changes no outcome."""
     test = _test(16)
     idx = np.arange(0, 1000, 4)
-    got = lib.evaluate_test(_oracle(True, perturb=True), {}, True, test, idx)
+    got = lib_eval.evaluate_test(_oracle(True, perturb=True), {}, True, test, idx)
     o, s, g = (np.asarray(x)[idx] for x in (test.obstacles, test.start, test.goal))
     goal_mask = jax.vmap(lambda g: gridworld.one_hot_cell(g, 16, 16))(jnp.asarray(g))
     maps = _perturbed(jax.vmap(_bfs_action_map)(jnp.asarray(o), goal_mask))
     run = jax.vmap(lambda m, o, s, g: evaluation.rollout(evaluation.map_policy(m), o, s, g, 128))
     ro = run(maps, o, s, g)
-    want = lib.score(
+    want = lib_eval.score(
         ro.steps, ro.reached, np.asarray(test.demo_length)[idx], np.asarray(test.bfs_length)[idx]
     )
     assert 0.2 < want["success"] < 0.9  # a policy that fails often, in several ways
@@ -112,7 +113,7 @@ def test_score_budget_and_differences():
     reached = np.array([True, True, True, False, True])
     demo = np.array([3, 3, 3, 3, 4])
     short = np.array([3, 3, 3, 3, 3])
-    out = lib.score(steps, reached, demo, short)
+    out = lib_eval.score(steps, reached, demo, short)
     assert out["success"] == pytest.approx(3 / 5)  # 8 > 7 and the unreached fail
     assert out["traj_diff"] == pytest.approx((0 + 4 + 1) / 3)
     assert out["traj_diff_bfs"] == pytest.approx((0 + 4 + 2) / 3)
@@ -126,7 +127,7 @@ def test_failing_policy_fails():
         maps = jnp.zeros(obs.shape[:3] + (8,)).at[..., 0].set(1.0)
         return _Out(maps[jnp.arange(obs.shape[0]), position[:, 0], position[:, 1]], maps)
 
-    out = lib.evaluate_test(north, {}, True, test)
+    out = lib_eval.evaluate_test(north, {}, True, test)
     # Exactly the instances whose goal is straight north up a free column succeed.
     o, st, g = (np.asarray(x) for x in (test.obstacles, test.start, test.goal))
     ok = [

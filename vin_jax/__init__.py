@@ -28,6 +28,7 @@ from vin_jax import (
     pretrained,
     training,
 )
+from vin_jax.core.moves import MOVE_NAMES, MOVES, NUM_MOVES, legal_moves, step
 from vin_jax.data.datasets import Dataset, DatasetConfig
 from vin_jax.domains.bfs import (
     UNREACHABLE,
@@ -39,11 +40,10 @@ from vin_jax.domains.bfs import (
 )
 from vin_jax.domains.four_rooms import FourRoomsConfig, FourRoomsMap
 from vin_jax.domains.gridworld import GridMap, GridWorldConfig, observation
-from vin_jax.domains.moves import MOVE_NAMES, MOVES, NUM_MOVES, legal_moves, step
 from vin_jax.evaluation import Rollout, rollout
-from vin_jax.hierarchy.planner import HierarchyPlanner
 from vin_jax.models.vin import VINConfig, VINOutput
 from vin_jax.planners import BFSPlanner, Planner, PlanResult, expert_plan, plan, plan_fn
+from vin_jax.planners.hierarchy import HierarchyPlanner
 from vin_jax.runs import RestoredRun, RunResult, restore_run, train_and_evaluate
 from vin_jax.training import TrainConfig
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from vin_jax.domains.moves import MOVE_NAMES
+from vin_jax.core.moves import MOVE_NAMES
 
 
 def _ax(ax, size=(4.5, 4)):

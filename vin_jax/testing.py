@@ -21,9 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core.moves import MOVES
+from vin_jax.core.option_set import OptionSet
 from vin_jax.domains import gridworld
-from vin_jax.domains.moves import MOVES
-from vin_jax.options.option_set import OptionSet
 from vin_jax.planners import core, is_planner
 from vin_jax.planners.dispatch import as_planner
 

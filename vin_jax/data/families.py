@@ -25,9 +25,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core.moves import MOVES
 from vin_jax.data.datasets import FIELDS, Dataset, Splits, distinct_layouts, layout_key
 from vin_jax.domains import bfs, families, gridworld
-from vin_jax.domains.moves import MOVES
 from vin_jax.domains.prng import check_key
 from vin_jax.keys import SPLIT_TEST, SPLIT_TRAIN
 

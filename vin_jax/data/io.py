@@ -22,6 +22,7 @@ import zipfile
 
 import numpy as np
 
+from vin_jax.core.moves import MOVE_NAMES, MOVES
 from vin_jax.data.datasets import (
     FIELDS,
     Dataset,
@@ -32,7 +33,6 @@ from vin_jax.data.datasets import (
     layout_key,
 )
 from vin_jax.domains import bfs
-from vin_jax.domains.moves import MOVE_NAMES, MOVES
 from vin_jax.integrity import atomic_open, remove_stale_temporaries, write_json_atomic
 
 log = logging.getLogger(__name__)

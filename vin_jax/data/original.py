@@ -29,10 +29,10 @@ import numpy as np
 import scipy.io
 from flax import struct
 
+from vin_jax.core.moves import MOVES, NUM_MOVES
 from vin_jax.data.datasets import Dataset
 from vin_jax.data.original_files import ORIGINAL_REPOSITORY, locate
 from vin_jax.domains import bfs
-from vin_jax.domains.moves import MOVES, NUM_MOVES
 from vin_jax.integrity import atomic_open
 
 GOAL_VALUE: int = 10

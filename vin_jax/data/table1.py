@@ -6,8 +6,7 @@ BFS supervision for generated maps (:func:`densify`), 28x28 maps tiled from the 
 (:func:`tiled_maps`) or made of blocks (:func:`block_map_set`), the test files as Datasets
 (:func:`test_dataset`), and a validation split carved out of the training maps
 (:func:`carve_validation`: whole layouts held out, none a test layout; :func:`split_paths` and
-:func:`instances` make test-file-like instances of them, for the learning curves). Metrics: :func:`score` (the original test_network.m's success and
-trajectory difference, and our strict BFS success) of the rollouts of :func:`evaluate_test`.
+:func:`instances` make test-file-like instances of them, for the learning curves). The scoring lives above the data layer, in :mod:`vin_jax.evaluation.table1`.
 """
 
 from __future__ import annotations
@@ -15,12 +14,10 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from vin_jax import evaluation, models
+from vin_jax.core.moves import MOVES
 from vin_jax.data import original as od
 from vin_jax.data.datasets import Dataset, layout_key
 from vin_jax.domains import bfs, block_maps
-from vin_jax.domains.moves import MOVES
-from vin_jax.evaluation import engine, metrics
 
 # ---------------------------------------------------------------------------------------------
 # Data.
@@ -319,90 +316,3 @@ def test_dataset(test: od.TestSet) -> Dataset:
         optimal=opt[pair, pos[:, 0], pos[:, 1]],
         distance=dist[pair, pos[:, 0], pos[:, 1]].astype(np.int32),
     )
-
-
-# ---------------------------------------------------------------------------------------------
-# Evaluation.
-
-
-def score(steps, reached, demo_length, bfs_length) -> dict:
-    """Table 1's metrics from rollout outcomes (arrays [N]); see the module docstring."""
-    steps, reached = np.asarray(steps), np.asarray(reached, bool)
-    demo, short = np.asarray(demo_length), np.asarray(bfs_length)
-    success = metrics.demo_success(reached, steps, demo)
-    strict = metrics.strict(reached, steps, short)
-
-    def mean(x):
-        return float(x.mean()) if x.size else float("nan")
-
-    return {
-        "instances": int(steps.size),
-        "success": mean(success),
-        "traj_diff": mean((steps - demo)[success]),
-        "traj_diff_bfs": mean((steps - short)[success]),
-        "strict_success": mean(strict),
-        "budget": "2 * (demo_length + 1) - 1 moves",
-    }
-
-
-def evaluate_test(apply_fn, params, include_agent: bool, test: od.TestSet, idx=None) -> dict:
-    """Greedy rollouts of a model on the test instances ``idx`` (default all), scored by
-    :func:`score`: one plan per instance without the agent channel (vin_jax.evaluation), else
-    per-step rollouts with early exit.
-
-    With the agent channel a rollout ends at the goal, at a blocked move, after ``2 * demo + 1``
-    moves, or when it revisits a cell (:attr:`vin_jax.evaluation.engine.Executor.early_exit`: the
-    policy is a deterministic function of (map, cell, goal), so a revisit is a cycle that never
-    reaches the goal, the outcome of running out the budget, found much sooner), and a chunk
-    stops once all its rollouts are over. This makes the per-step CNN affordable; the VIN uses
-    one plan per instance instead."""
-    idx = np.arange(test.num_instances) if idx is None else np.asarray(idx)
-    get = lambda x: np.asarray(x)[idx]  # noqa: E731
-    demo, obstacles, start, goal = (
-        get(x) for x in (test.demo_length, test.obstacles, test.start, test.goal)
-    )
-    if include_agent:
-        tr = engine.model_outcomes(
-            apply_fn,
-            params,
-            True,
-            obstacles,
-            start,
-            goal,
-            2 * demo + 1,
-            executor=engine.Executor(early_exit=True),
-            chunk=64,
-            per_pair_budget=True,
-        )
-        steps, reached, hit = tr.steps, tr.reached, tr.hit
-    else:
-        m = evaluation.evaluate_rollouts(
-            apply_fn,
-            params,
-            False,
-            obstacles,
-            start,
-            goal,
-            get(test.bfs_length),
-            corner_cutting=True,
-            chunk=256,
-            budget=2 * demo + 1,  # Table 1's success needs at most 2 * demo + 1 moves
-        )
-        steps, reached, hit = m.steps, m.reached, m.hit
-    out = score(steps, reached, demo, get(test.bfs_length))
-    out["hit_rate"] = float(np.mean(hit))
-    return out
-
-
-def evaluate(
-    params, model_config, test: od.TestSet, test_ds: Dataset | None, idx=None, state_idx=None
-) -> dict:
-    """Rollout metrics on ``idx`` and, with ``test_ds``, per-state accuracy and prediction loss
-    (the paper's "prediction loss": cross-entropy to the demonstrated move) on ``state_idx``."""
-    apply = models.apply_fn(model_config)
-    out = evaluate_test(apply, params, model_config.include_agent, test, idx)
-    if test_ds is not None:
-        sel = idx if state_idx is None else state_idx
-        out.update(evaluation.state_accuracy(params, model_config, test_ds, sel, chunk=512))
-        out["state_instances"] = test.num_instances if sel is None else len(sel)
-    return out

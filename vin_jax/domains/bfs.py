@@ -1,6 +1,6 @@
 """The BFS shortest-path expert: distance maps, optimal actions, labels and paths (all jittable).
 
-Distances count primitive moves (unit cost, 8 moves, see :mod:`vin_jax.domains.moves`). Moves are symmetric
+Distances count primitive moves (unit cost, 8 moves, see :mod:`vin_jax.core.moves`). Moves are symmetric
 (a move is legal iff its opposite is legal from the cell it reaches), so the distance *from* a cell to
 the goal equals the distance from the goal to it, and one BFS from the goal labels every cell.
 
@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains.moves import MOVES, NUM_MOVES, check_obstacles, legal_moves, shift
+from vin_jax.core.moves import MOVES, NUM_MOVES, check_obstacles, legal_moves, shift
 
 UNREACHABLE: int = 2**30
 
@@ -217,7 +217,7 @@ def multi_source_distance(
     Args:
       obstacles: bool[H, W].
       targets: bool[H, W]; target cells on obstacles are ignored.
-      corner_cutting: static; see :mod:`vin_jax.domains.moves`.
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
       num_iters: static. ``None``: a ``lax.while_loop`` that stops when nothing changes (exact).
         An int: exactly that many sweeps (exact for distances <= num_iters; larger ones stay
         ``UNREACHABLE``). Cheap under ``vmap``, where a while loop runs until its slowest element.

@@ -61,7 +61,7 @@ class FourRoomsConfig:
       size: the grid is size x size (paper: 33); odd and >= 7 (so each room is at least 2 x 2).
       max_gaps: each of the 4 wall segments gets a number of gaps uniform in [0, max_gaps]
         (paper: 5); at most the segment length ``(size - 3) // 2``.
-      corner_cutting: allow diagonal moves past a blocked corner (see :mod:`vin_jax.domains.moves`).
+      corner_cutting: allow diagonal moves past a blocked corner (see :mod:`vin_jax.core.moves`).
     """
 
     size: int = 33

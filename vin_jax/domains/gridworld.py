@@ -10,8 +10,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from vin_jax.core.moves import check_obstacles
 from vin_jax.domains import bfs
-from vin_jax.domains.moves import check_obstacles
 from vin_jax.domains.prng import check_key, random_words
 
 # Channel order of the observation image (channels last).
@@ -26,7 +26,7 @@ class GridWorldConfig:
       height, width: grid size (paper: 20 x 20).
       max_obstacles: the number of single-cell obstacles is uniform in [0, max_obstacles]
         (paper: 50); at most height * width - 2.
-      corner_cutting: allow diagonal moves past a blocked corner (see :mod:`vin_jax.domains.moves`).
+      corner_cutting: allow diagonal moves past a blocked corner (see :mod:`vin_jax.core.moves`).
       wall_ring: the border cells are obstacles (as in the original VIN data); the random
         obstacles, and ``max_obstacles``, then count only the (height - 2) x (width - 2) inner
         cells.

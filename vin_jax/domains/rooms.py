@@ -55,7 +55,7 @@ class RoomsConfig:
       room_size: n, the side of each square room (>= 2; the report's rooms: 15).
       max_doors: each segment gets 0..max_doors doors (1..max_doors on the spanning tree);
         at most ``room_size``.
-      corner_cutting: allow diagonal moves past a blocked corner (see :mod:`vin_jax.domains.moves`).
+      corner_cutting: allow diagonal moves past a blocked corner (see :mod:`vin_jax.core.moves`).
     """
 
     rows: int = 2

@@ -1,10 +1,11 @@
 """Evaluation by full plan rollouts (paper section 2.8): the rollout engine
-(:mod:`vin_jax.evaluation.engine`), the paper's success metrics
+(:mod:`vin_jax.core.engine`), the paper's success metrics
 (:mod:`vin_jax.evaluation.metrics`) and a trained model scored on a
 dataset."""
 
-from vin_jax.evaluation import engine, metrics
-from vin_jax.evaluation.engine import Executor, Trace, bucket_budget
+from vin_jax.core import engine
+from vin_jax.core.engine import Executor, Trace, bucket_budget
+from vin_jax.evaluation import metrics
 from vin_jax.evaluation.rollout import (
     Rollout,
     RolloutMetrics,

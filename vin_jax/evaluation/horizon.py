@@ -32,9 +32,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax import models
+from vin_jax.core.moves import NUM_MOVES
 from vin_jax.domains import bfs
 from vin_jax.domains.gridworld import observation
-from vin_jax.domains.moves import NUM_MOVES
 from vin_jax.domains.prng import check_key
 
 MapPolicy: TypeAlias = Callable[[jax.Array, jax.Array], tuple[jax.Array, Any]]

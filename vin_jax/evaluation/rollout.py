@@ -1,7 +1,7 @@
 """Flat plan rollouts (primitive moves only) and the paper's success metrics (section 2.8).
 
 A rollout starts at the start cell and takes the policy's move each step until the goal is reached, a move
-hits an obstacle or the grid's edge, or the step budget runs out: :mod:`vin_jax.evaluation.engine` with
+hits an obstacle or the grid's edge, or the step budget runs out: :mod:`vin_jax.core.engine` with
 no options, a fixed-length ``lax.scan`` with a done mask, vmapped or batched over pairs.
 
 The metrics (strict, loose, length ratio, by-length bins) are :mod:`vin_jax.evaluation.metrics`'s.
@@ -18,10 +18,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax import models
+from vin_jax.core import engine
+from vin_jax.core.moves import NUM_MOVES
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains.gridworld import observation
-from vin_jax.domains.moves import NUM_MOVES
-from vin_jax.evaluation import engine, metrics
+from vin_jax.evaluation import metrics, outcomes
 from vin_jax.models import plan_jit
 
 Policy = engine.Policy
@@ -58,7 +59,7 @@ def rollout(
     Args:
       policy: see :data:`Policy`; an action outside [0, 8) is a hit.
       obstacles: bool[H, W]. start, goal: int32[2].
-      max_steps: static. corner_cutting: static, the corner rule of :mod:`vin_jax.domains.moves`.
+      max_steps: static. corner_cutting: static, the corner rule of :mod:`vin_jax.core.moves`.
     """
     executor = engine.Executor(corner_cutting=corner_cutting)
     tr = engine.rollout(policy, obstacles, start, goal, max_steps, executor)
@@ -112,7 +113,7 @@ def summarize(m: RolloutMetrics, bins: tuple[int, ...] = metrics.LENGTH_BINS) ->
 def model_policy(apply_fn: Callable, params, include_agent: bool) -> Policy:
     """A greedy policy from a model: ``apply_fn(params, obs[1,H,W,C], pos[1,2])`` -> output with
     ``.logits`` [1, A]. The first 8 logits are primitive moves (used as is for 8-action models)."""
-    greedy = engine.greedy_policy(apply_fn, params, include_agent, NUM_MOVES)
+    greedy = outcomes.greedy_policy(apply_fn, params, include_agent, NUM_MOVES)
     return lambda obstacles, position, goal: greedy(obstacles[None], position[None], goal[None])[0]
 
 
@@ -133,13 +134,13 @@ def evaluate_rollouts(
     moves int[P] ``budget``, at least that for the loose success to mean what it says).
 
     Pairs are processed in chunks sorted by length (each chunk's budget is
-    :func:`vin_jax.evaluation.engine.bucket_budget` of its longest, so few shapes compile).
+    :func:`vin_jax.core.engine.bucket_budget` of its longest, so few shapes compile).
     ``plan_once`` (default: when the model has no agent channel) runs one forward pass per pair
     and follows the resulting action map, instead of one pass per step.
     """
     plan_once = (not include_agent) if plan_once is None else plan_once
     length = np.asarray(length)
-    tr = engine.model_outcomes(
+    tr = outcomes.model_outcomes(
         apply_fn,
         params,
         include_agent,

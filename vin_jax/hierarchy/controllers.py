@@ -16,7 +16,7 @@
   ``vin.init``'s; :func:`meta_apply` equals ``vin.apply`` but runs large kernels' value iteration
   with FFTs (:func:`vin_jax.models.fast_vi.fft_value_iteration`), much cheaper than ``lax.conv`` for kernels this large.
 - :func:`hierarchical_rollout`: the metacontroller picks an available option, its sub-controller
-  moves until it terminates, repeat (the executor of :mod:`vin_jax.evaluation.engine` with the
+  moves until it terminates, repeat (the executor of :mod:`vin_jax.core.engine` with the
   plan as the options' context, :func:`four_rooms_executor`). An option terminates on one of its target cells (the paper:
   "a state with maximal value", which for a trained sub-controller are its targets; here they are
   read from the map, so a bad value image cannot end an option early), at the goal, or after
@@ -40,15 +40,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import engine
+from vin_jax.core.moves import MOVES
+from vin_jax.core.option_set import OptionSet
 from vin_jax.domains import four_rooms as fr
 from vin_jax.domains.gridworld import observation
-from vin_jax.domains.moves import MOVES
-from vin_jax.evaluation import engine
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
 from vin_jax.models import vin
 from vin_jax.models.fast_vi import fft_value_iteration  # noqa: F401  (part of this module's API)
-from vin_jax.options.option_set import OptionSet
 
 NEG = -1e9  # the logit of a masked option (finite: no NaN when everything is masked)
 

@@ -20,16 +20,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import engine
+from vin_jax.core.engine import bucket_budget
+from vin_jax.core.option_set import TabularOptions, tabular_options
 from vin_jax.domains.gridworld import observation
-from vin_jax.evaluation import engine, metrics
-from vin_jax.evaluation.engine import bucket_budget
+from vin_jax.evaluation import metrics
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import data as hd
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
 from vin_jax.hierarchy.train import padded_paths
 from vin_jax.models import vin
-from vin_jax.options.option_set import TabularOptions, tabular_options
 
 # Failure causes, in the order a failed rollout is attributed to the first that applies: a blocked
 # move; leaving the option's region; no available option; an option stopped by the cap; a

@@ -51,10 +51,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import engine
+from vin_jax.core.moves import MOVES, legal_moves, shift
 from vin_jax.domains import bfs
 from vin_jax.domains import rooms as rw
-from vin_jax.domains.moves import MOVES, legal_moves, shift
-from vin_jax.evaluation import engine
 from vin_jax.options.grid_options import OptionSet
 
 UNREACHABLE = bfs.UNREACHABLE

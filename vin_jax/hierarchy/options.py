@@ -52,6 +52,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core.moves import MOVES, shift
 from vin_jax.domains import bfs
 from vin_jax.domains.four_rooms import (
     NUM_SEGMENTS,
@@ -62,7 +63,6 @@ from vin_jax.domains.four_rooms import (
     room_masks,
     segment_cells,
 )
-from vin_jax.domains.moves import MOVES, shift
 
 UNREACHABLE = bfs.UNREACHABLE
 NUM_FOUR_ROOMS_OPTIONS: int = 9

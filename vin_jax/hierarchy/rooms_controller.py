@@ -24,9 +24,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core.moves import MOVES
 from vin_jax.domains import four_rooms as fr
 from vin_jax.domains import rooms as rw
-from vin_jax.domains.moves import MOVES
 from vin_jax.hierarchy import induced as ind
 from vin_jax.keys import ROOMS_FOUR_ROOMS_WINDOWS
 from vin_jax.models import vin

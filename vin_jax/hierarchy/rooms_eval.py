@@ -18,8 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import engine
 from vin_jax.domains import bfs
-from vin_jax.evaluation import engine
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
 

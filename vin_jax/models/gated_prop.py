@@ -54,7 +54,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains.moves import NUM_MOVES
+from vin_jax.core.moves import NUM_MOVES
 from vin_jax.models import mvprop
 from vin_jax.models.common import check_inputs, conv3x3, conv_init
 from vin_jax.models.mvprop import BIG, neighbour_values

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains.moves import MOVES, NUM_MOVES
+from vin_jax.core.moves import MOVES, NUM_MOVES
 from vin_jax.models.common import check_inputs, check_params, conv3x3, conv_init
 from vin_jax.models.vin import VINOutput
 

@@ -1,7 +1,7 @@
 """Options (temporally extended actions) and the 16 length-2 options of the grid world (paper 2.6-2.7).
 
-The grid options are an :class:`~vin_jax.options.option_set.OptionSet` (the option-set protocol,
-:mod:`vin_jax.options.option_set`) with no per-map context. :func:`vin_jax.options.rollout.rollout`
+The grid options are an :class:`~vin_jax.core.option_set.OptionSet` (the option-set protocol,
+:mod:`vin_jax.core.option_set`) with no per-map context. :func:`vin_jax.options.rollout.rollout`
 executes any option set; the metacontroller's actions are the 8 primitive moves followed by the O
 options.
 
@@ -19,7 +19,7 @@ the grid whenever the end cell is::
     moves   E E   W SW  E SE  SW SW S SW  S S   S SE  SE SE
 
 (action index = 8 + option index). An option is *feasible* at a cell where both moves are allowed
-(:func:`vin_jax.domains.moves.legal_moves`: obstacles, grid edges and the corner rule); executing it takes
+(:func:`vin_jax.core.moves.legal_moves`: obstacles, grid edges and the corner rule); executing it takes
 two primitive steps.
 
 The option-aware expert: at a cell at BFS distance d, a primitive move is optimal if it reaches
@@ -37,10 +37,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core.moves import MOVE_NAMES, MOVES, NUM_MOVES, check_obstacles, legal_moves, shift
+from vin_jax.core.option_set import OptionSet
 from vin_jax.domains import bfs
-from vin_jax.domains.moves import MOVE_NAMES, MOVES, NUM_MOVES, check_obstacles, legal_moves, shift
 from vin_jax.models import vin
-from vin_jax.options.option_set import OptionSet
 
 NUM_PRIMITIVES: int = NUM_MOVES
 NUM_GRID_OPTIONS: int = 16
@@ -58,7 +58,7 @@ def _move_index(delta) -> int:
 
 # int32[16, 2]: the (d_row, d_col) of each option's end cell.
 OPTION_OFFSETS: np.ndarray = _ring_offsets()
-# int32[16, 2]: each option's two primitive moves (indices into vin_jax.domains.moves.MOVES).
+# int32[16, 2]: each option's two primitive moves (indices into vin_jax.core.moves.MOVES).
 OPTION_MOVES: np.ndarray = np.array(
     [
         [_move_index(np.trunc(o / 2)), _move_index(o - np.trunc(o / 2).astype(np.int32))]
@@ -110,7 +110,7 @@ def option_feasible(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Ar
 
     Args:
       obstacles: bool[..., H, W].
-      corner_cutting: static; the corner rule of :mod:`vin_jax.domains.moves`.
+      corner_cutting: static; the corner rule of :mod:`vin_jax.core.moves`.
     """
     check_obstacles(obstacles, min_size=1)
     legal = legal_moves(obstacles, corner_cutting)

@@ -1,8 +1,8 @@
 """Option-aware plan rollouts of a metacontroller and their metrics (paper sections 2.7-2.8).
 
 The metacontroller's actions are ``num_primitives`` primitive moves (8, or 0 for an options-only
-metacontroller) followed by the options of an :class:`vin_jax.options.option_set.OptionSet`
-(default: the 16 two-step grid options). Rollouts are those of :mod:`vin_jax.evaluation.engine`: a
+metacontroller) followed by the options of an :class:`vin_jax.core.option_set.OptionSet`
+(default: the 16 two-step grid options). Rollouts are those of :mod:`vin_jax.core.engine`: a
 fixed-length ``lax.scan`` over *primitive* steps with a done mask; at a decision state the
 metacontroller picks an action, a primitive move is taken at once, an option runs its policy one
 primitive step at a time until its termination says so. The rollout ends at the goal (also in the
@@ -24,10 +24,11 @@ import jax
 import numpy as np
 
 from vin_jax import evaluation, models
-from vin_jax.evaluation import engine, metrics
+from vin_jax.core import engine
+from vin_jax.core.option_set import OptionSet
+from vin_jax.evaluation import metrics, outcomes
 from vin_jax.options import grid_options as options
 from vin_jax.options.grid_options import GRID_OPTIONS, NUM_PRIMITIVES
-from vin_jax.options.option_set import OptionSet
 
 # meta_policy(obstacles bool[H, W], position int32[2], goal int32[2]) -> action int32[]
 MetaPolicy = engine.Policy
@@ -54,13 +55,13 @@ def rollout(
     Args:
       meta_policy: see :data:`MetaPolicy`; actions ``[0, num_primitives)`` are moves, then options.
       obstacles: bool[H, W]. start, goal: int32[2].
-      corner_cutting: static; the corner rule of :mod:`vin_jax.domains.moves`.
+      corner_cutting: static; the corner rule of :mod:`vin_jax.core.moves`.
       option_set: static; the options (default: the 16 grid options).
       ctx: the option set's per-map context (a pytree; None for the grid options).
       num_primitives: static; 8, or 0 for a metacontroller that only chooses options.
 
     Returns:
-      The :class:`vin_jax.evaluation.engine.Trace` (positions, moves, choices, steps, decisions,
+      The :class:`vin_jax.core.engine.Trace` (positions, moves, choices, steps, decisions,
       option_choices, reached, hit, ...).
     """
     executor = engine.Executor(option_set, num_primitives, corner_cutting)
@@ -70,7 +71,7 @@ def rollout(
 def model_meta_policy(apply_fn: Callable, params, include_agent: bool) -> MetaPolicy:
     """The greedy metacontroller of a model (``apply_fn(params, obs[1,H,W,C], pos[1,2])`` with
     ``.logits`` [1, 24]): argmax over the 8 moves and 16 options."""
-    greedy = engine.greedy_policy(apply_fn, params, include_agent, options.NUM_ACTIONS)
+    greedy = outcomes.greedy_policy(apply_fn, params, include_agent, options.NUM_ACTIONS)
     return lambda obstacles, position, goal: greedy(obstacles[None], position[None], goal[None])[0]
 
 
@@ -97,11 +98,11 @@ def evaluate_option_rollouts(
     """Greedy option-aware rollouts of a 24-action model on P pairs, budget 2 x BFS length.
 
     Pairs run in chunks sorted by length, each with the budget
-    :func:`vin_jax.evaluation.engine.bucket_budget` of its longest (few compiled shapes).
+    :func:`vin_jax.core.engine.bucket_budget` of its longest (few compiled shapes).
     ``plan_once`` (default: when the model has no agent channel): one forward pass per pair, then
     follow its 24-action map."""
     length = np.asarray(length)
-    tr = engine.model_outcomes(
+    tr = outcomes.model_outcomes(
         apply_fn,
         params,
         include_agent,

@@ -158,7 +158,7 @@ def _picture(params, cfg, exp: RoomsHierarchyConfig, obstacles, start, goal, pat
     budget = 2 * length
     tr = re_.hierarchy_rollouts(
         plans, obstacles[None], start[None], goal[None], np.array([budget], np.int32), spec=spec,
-        executor=executor, max_steps=vin_jax.evaluation.engine.bucket_budget(budget),
+        executor=executor, max_steps=vin_jax.core.engine.bucket_budget(budget),
     )  # fmt: skip
     tr = jax.device_get(tr)
     pos, choices = np.asarray(tr.positions[0]), np.asarray(tr.choices[0])

@@ -45,6 +45,7 @@ from vin_jax.data import original as od
 from vin_jax.data import original_files as of
 from vin_jax.data import table1 as t1
 from vin_jax.domains import block_maps, gridworld
+from vin_jax.evaluation import table1 as t1_eval
 from vin_jax.models import cnn, reactive_cnn, vin
 from vin_jax.pipelines import checks
 from vin_jax.pipelines.common import num, run_metadata, write_json
@@ -315,7 +316,7 @@ def run_one(
 
     def per_epoch(params, cfg, ds, _cc, idx):  # the curve: Table 1's metrics on a subset of
         # the validation instances (the test instances without a validation split)
-        return t1.evaluate(params, cfg, curve_set, ds if model != "cnn" else None, idx)
+        return t1_eval.evaluate(params, cfg, curve_set, ds if model != "cnn" else None, idx)
 
     state_idx = None  # the CNN's per-state pass is costly: its state metrics use a subset
     if model == "cnn":
@@ -324,7 +325,7 @@ def run_one(
     final_idx = pair_subset(test.num_instances, exp.final_instances, exp.seed + 1)
 
     def final(params, cfg, _ds, _cc, _pairs):  # every instance's rollout (or final_instances)
-        return t1.evaluate(params, cfg, test, test_ds, final_idx, state_idx)
+        return t1_eval.evaluate(params, cfg, test, test_ds, final_idx, state_idx)
 
     res = train_run(
         model_cfg, train_cfg, train_ds, test_ds, run_dir=out_dir / f"{model}{size}",

@@ -1,4 +1,4 @@
-"""Planning with any planner of the protocol (:mod:`vin_jax.planners.protocol`): one jittable core
+"""Planning with any planner of the protocol (:mod:`vin_jax.core.protocol`): one jittable core
 and the host loop around it.
 
 - :func:`plan_fn` ``(planner, *, max_steps) -> f(obstacles, goal, start) -> PlanResult``: pure, on
@@ -9,55 +9,26 @@ and the host loop around it.
 
 Both run the same two steps: ``prepare`` (the planner's plan of each (map, goal) and the BFS
 distances) and ``follow`` (every rollout with the planner's executor, on the one rollout engine
-:mod:`vin_jax.evaluation.engine`).
+:mod:`vin_jax.core.engine`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import engine
+from vin_jax.core.protocol import PlanMaps, PlanResult
 from vin_jax.domains import bfs
-from vin_jax.evaluation import engine
 from vin_jax.planners.dispatch import as_planner
 from vin_jax.planners.flat import BFSPlanner
-from vin_jax.planners.protocol import PlanMaps
 from vin_jax.planners.rows import bucket, budget_bucket, check_rows, groups, pad
 
 log = logging.getLogger(__name__)
-
-
-class PlanResult(NamedTuple):
-    """B rollouts (NumPy arrays from :func:`plan`, JAX arrays from :func:`plan_fn`).
-
-    Attributes:
-      reached: bool[B], the goal reached within the row's budget without hitting anything.
-      steps: int32[B], primitive moves taken.
-      decisions: int32[B], the planner's own choices (options and moves; ``steps`` for a flat
-        planner).
-      path: int32[B, T + 1, 2], the cell after each primitive move (row 0: the start), the last
-        cell repeated after the end.
-      hit: bool[B], the rollout ended on a blocked move.
-      value: float32[B, H, W], the planner's value image for the row's (map, goal) (for a planner
-        that reads the agent's cell: at the start), or None for a planner without one.
-      length: int32[B], the BFS shortest-path length of each pair (``bfs.UNREACHABLE`` where the
-        goal cannot be reached: only :func:`plan_fn` lets such rows through).
-      option_choices: int32[B], how many of the decisions were options (0 for a flat planner).
-    """
-
-    reached: Any
-    steps: Any
-    decisions: Any
-    path: Any
-    hit: Any
-    value: Any
-    length: Any
-    option_choices: Any = None
 
 
 # --- the jittable core ----------------------------------------------------------------------------

@@ -7,13 +7,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from vin_jax.core.protocol import is_planner
 from vin_jax.planners.flat import Planner
-from vin_jax.planners.protocol import is_planner
 from vin_jax.runs import RestoredRun
 
 
 def as_planner(x: Any):
-    """``x`` as a planner of the protocol (:mod:`vin_jax.planners.protocol`).
+    """``x`` as a planner of the protocol (:mod:`vin_jax.core.protocol`).
 
     - a planner: itself;
     - a :class:`~vin_jax.runs.RestoredRun`: :meth:`Planner.from_run` (a metacontroller run plans
@@ -28,7 +28,7 @@ def as_planner(x: Any):
     if isinstance(x, (str, Path)):
         path = Path(x)
         if (path / "sub" / "config.json").is_file() and (path / "meta" / "config.json").is_file():
-            from vin_jax.hierarchy.planner import HierarchyPlanner  # imports the planners
+            from vin_jax.planners.hierarchy import HierarchyPlanner  # imports the planners
 
             return HierarchyPlanner.from_run(path)
         if not (path / "config.json").is_file():

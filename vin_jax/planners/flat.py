@@ -1,6 +1,6 @@
 """Planners of one network: a VIN, the CNN baselines, the max-propagation planner, and an options
 metacontroller over the 8 moves and the 16 two-step grid options (:class:`Planner`), and the BFS
-expert (:class:`BFSPlanner`). Both implement :mod:`vin_jax.planners.protocol`.
+expert (:class:`BFSPlanner`). Both implement :mod:`vin_jax.core.protocol`.
 
 A model without the agent channel plans once per (map, goal): one forward pass gives its action
 (the argmax of its logits) at every cell and its value image. A model that reads the agent's cell
@@ -20,14 +20,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax import models
+from vin_jax.core import engine
+from vin_jax.core.protocol import PlanMaps, register_planner
 from vin_jax.domains import bfs
 from vin_jax.domains.gridworld import observation
-from vin_jax.evaluation import engine
 from vin_jax.models.common import default_k
 from vin_jax.models.gated_prop import GatedPropConfig
 from vin_jax.models.mvprop import MVPropConfig
 from vin_jax.options.rollout import grid_executor
-from vin_jax.planners.protocol import PlanMaps, register_planner
 from vin_jax.runs import RestoredRun, restore_run, trained_shape
 
 log = logging.getLogger(__name__)

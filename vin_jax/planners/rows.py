@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vin_jax.evaluation import engine
+from vin_jax.core import engine
 
 
 def bucket(n: int, cap: int, least: int = 1) -> int:

@@ -33,15 +33,15 @@ import numpy as np
 from vin_jax import models
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import rooms_controller
-from vin_jax.hierarchy.planner import HierarchyPlanner
-from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.integrity import atomic_open, write_json_atomic
 from vin_jax.planners.flat import Planner
+from vin_jax.planners.hierarchy import HierarchyPlanner
+from vin_jax.planners.rooms import RoomsPlanner
 
 FOLDER = Path(__file__).resolve().parent
 FORMAT = 1
 HIERARCHY = "hierarchy"  # the json's "kind" of a HierarchyPlanner (absent: a Planner)
-ROOMS = "rooms"  # the json's "kind" of a RoomsPlanner (vin_jax.hierarchy.rooms_planner)
+ROOMS = "rooms"  # the json's "kind" of a RoomsPlanner (vin_jax.planners.rooms)
 LEVELS = ("sub", "meta")  # the hierarchy's parameter trees, each under "LEVEL/" in the npz
 
 

@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax import models
+from vin_jax.core.moves import NUM_MOVES
 from vin_jax.domains.gridworld import observation
-from vin_jax.domains.moves import NUM_MOVES
 from vin_jax.training.config import TrainConfig
 
 

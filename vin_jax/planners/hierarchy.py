@@ -1,4 +1,4 @@
-"""The four-rooms hierarchy as a planner of the protocol (:mod:`vin_jax.planners.protocol`).
+"""The four-rooms hierarchy as a planner of the protocol (:mod:`vin_jax.core.protocol`).
 
     planner = vin_jax.HierarchyPlanner.from_run("runs/four_rooms/quick")
     result = vin_jax.plan(planner, obstacles, goal, start)   # bool[B, 33, 33] four-rooms maps
@@ -22,14 +22,14 @@ from typing import Any
 import jax
 import numpy as np
 
+from vin_jax.core import engine
+from vin_jax.core.protocol import PlanMaps, register_planner
 from vin_jax.domains import four_rooms as fr
-from vin_jax.evaluation import engine
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
 from vin_jax.integrity import read_json
 from vin_jax.models import vin
-from vin_jax.planners.protocol import PlanMaps, register_planner
 from vin_jax.planners.rows import bucket, groups, pad
 from vin_jax.runs import restore_run
 

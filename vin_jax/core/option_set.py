@@ -1,6 +1,6 @@
 """The option-set protocol: O options (temporally extended actions) as pure, jittable functions of a
 per-map context ``ctx`` (any pytree), executed by the one rollout engine
-(:mod:`vin_jax.evaluation.engine`). The grid world's 16 two-step options
+(:mod:`vin_jax.core.engine`). The grid world's 16 two-step options
 (:mod:`vin_jax.options.grid_options`, no context) and the four-rooms options (the sub-controllers'
 action maps as :class:`TabularOptions`) are option sets.
 """

@@ -22,12 +22,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import engine
+from vin_jax.core.protocol import PlanMaps, register_planner
 from vin_jax.domains import rooms as rw
-from vin_jax.evaluation import engine
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
 from vin_jax.models import vin
-from vin_jax.planners.protocol import PlanMaps, register_planner
 
 
 @dataclasses.dataclass(frozen=True)

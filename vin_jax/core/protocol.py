@@ -4,7 +4,7 @@ metacontroller, the four-rooms hierarchy, the BFS expert) is to :func:`vin_jax.p
 A planner is a value: a frozen dataclass whose parameters are pytree leaves and whose other fields
 (configs, flags) are static, registered with :func:`register_planner`, so it can be passed through
 ``jax.jit`` and ``jax.vmap`` like any pytree. It plans a batch of (map, goal) rows at once and
-says which executor (:class:`vin_jax.evaluation.engine.Executor`) runs its actions:
+says which executor (:class:`vin_jax.core.engine.Executor`) runs its actions:
 
     maps = planner.prepare(obstacles, goal, corner_cutting=True)   # bool[U, H, W], int32[U, 2]
     actions = planner.decide(rows, obstacles, positions, goals)      # int32[B] (rows: maps gathered)
@@ -25,7 +25,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import jax
 import numpy as np
 
-from vin_jax.evaluation import engine
+from vin_jax.core import engine
 
 
 class PlanMaps(NamedTuple):
@@ -43,6 +43,34 @@ class PlanMaps(NamedTuple):
     value: jax.Array | None
     ctx: Any = None
     extra: Any = None
+
+
+class PlanResult(NamedTuple):
+    """B rollouts (NumPy arrays from :func:`plan`, JAX arrays from :func:`plan_fn`).
+
+    Attributes:
+      reached: bool[B], the goal reached within the row's budget without hitting anything.
+      steps: int32[B], primitive moves taken.
+      decisions: int32[B], the planner's own choices (options and moves; ``steps`` for a flat
+        planner).
+      path: int32[B, T + 1, 2], the cell after each primitive move (row 0: the start), the last
+        cell repeated after the end.
+      hit: bool[B], the rollout ended on a blocked move.
+      value: float32[B, H, W], the planner's value image for the row's (map, goal) (for a planner
+        that reads the agent's cell: at the start), or None for a planner without one.
+      length: int32[B], the BFS shortest-path length of each pair (``bfs.UNREACHABLE`` where the
+        goal cannot be reached: only :func:`plan_fn` lets such rows through).
+      option_choices: int32[B], how many of the decisions were options (0 for a flat planner).
+    """
+
+    reached: Any
+    steps: Any
+    decisions: Any
+    path: Any
+    hit: Any
+    value: Any
+    length: Any
+    option_choices: Any = None
 
 
 @runtime_checkable
@@ -115,4 +143,4 @@ def register_planner(cls: type, data_fields: tuple[str, ...]) -> type:
     return cls
 
 
-__all__ = ["PlanMaps", "PlannerProtocol", "is_planner", "register_planner"]
+__all__ = ["PlanMaps", "PlanResult", "PlannerProtocol", "is_planner", "register_planner"]

@@ -30,6 +30,7 @@ import vin_jax
 from benchmarks.results_io import RESULTS, write_results
 from benchmarks.vi_speed import machine
 from vin_jax import models, testing
+from vin_jax.domains import bfs
 from vin_jax.models import vin
 
 _COMPILES = [0]
@@ -45,7 +46,7 @@ jax.monitoring.register_event_duration_secs_listener(_count)
 
 def rows(key, n: int, size: int):
     """``n`` rows on about ``n / 4`` distinct maps of ``size`` (4 starts and goals a map)."""
-    obstacles, goal, start = testing.random_rows(key, (size, size), -(-n // 4))
+    obstacles, start, goal = testing.random_rows(key, (size, size), -(-n // 4))
     k = np.random.default_rng(int(jax.random.randint(key, (), 0, 2**31 - 1)))
     pick = np.repeat(np.arange(len(obstacles)), 4)[:n]
     o = obstacles[pick]
@@ -53,8 +54,8 @@ def rows(key, n: int, size: int):
     s = np.stack([c[k.integers(len(c))] for c in cells]).astype(np.int32)
     g = goal[pick]
     # a start cut off from its goal is replaced by the generator's (which always reaches it)
-    d = np.asarray(jax.vmap(vin_jax.distance_map)(o, g))
-    bad = d[np.arange(n), s[:, 0], s[:, 1]] >= vin_jax.UNREACHABLE
+    d = np.asarray(jax.vmap(bfs.distance_map)(o, g))
+    bad = d[np.arange(n), s[:, 0], s[:, 1]] >= bfs.UNREACHABLE
     s[bad] = start[pick][bad]
     return o, g, s
 
@@ -62,7 +63,7 @@ def rows(key, n: int, size: int):
 def timed(planner, o, g, s) -> tuple[float, int]:
     before = _COMPILES[0]
     t = time.perf_counter()
-    vin_jax.plan(planner, o, g, s)
+    vin_jax.plan(planner, o, start=s, goal=g)
     return time.perf_counter() - t, _COMPILES[0] - before
 
 

@@ -31,15 +31,15 @@ from vin_jax.pipelines import rooms
 PLANNERS = ("rooms_any", "vin20_2ch", "mvprop32", "gated32")
 
 
-def measure(planner, obstacles, goal, start, repeats: int) -> dict:
+def measure(planner, obstacles, *, start, goal, repeats: int) -> dict:
     """Seconds per call (median) and pairs per second of ``vin_jax.plan`` on these rows."""
     t = time.perf_counter()
-    r = vin_jax.plan(planner, obstacles, goal, start)  # compiles this shape
+    r = vin_jax.plan(planner, obstacles, start=start, goal=goal)  # compiles this shape
     first = time.perf_counter() - t
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        r = vin_jax.plan(planner, obstacles, goal, start)
+        r = vin_jax.plan(planner, obstacles, start=start, goal=goal)
         times.append(time.perf_counter() - t)
     median = statistics.median(times)
     return {
@@ -98,7 +98,13 @@ def main(argv=None) -> list[dict]:
     for r in opts.rooms:
         obstacles, start, goal = rooms.rooms_pairs(exp, r, opts.pairs, opts.seed)
         for name in opts.planners:
-            row = measure(vin_jax.pretrained.load(name), obstacles, goal, start, opts.repeats)
+            row = measure(
+                vin_jax.pretrained.load(name),
+                obstacles,
+                start=start,
+                goal=goal,
+                repeats=opts.repeats,
+            )
             row = {**meta, "world": f"{r}x{r}", "size": obstacles.shape[-1],
                    "pairs": opts.pairs, "planner": name, "loadavg": list(os.getloadavg()), **row}  # fmt: skip
             out.append(row)

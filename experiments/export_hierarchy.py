@@ -37,9 +37,9 @@ def data_config(data: dict) -> hd.DataConfig:
 
 
 def heldout_pairs(data: dict, pairs: int, seed: int):
-    """``pairs`` (map, goal, start) rows on fresh four-rooms layouts of the run's generator, one
+    """``pairs`` (map, start, goal) rows on fresh four-rooms layouts of the run's generator, one
     pair each, drawn from ``seed``, none equal to one of the run's training layouts:
-    (obstacles bool[P, H, W], goal int32[P, 2], start int32[P, 2], option-level optimum
+    (obstacles bool[P, H, W], start int32[P, 2], goal int32[P, 2], option-level optimum
     int32[P]). The training layouts are regenerated without their pairs
     (:func:`vin_jax.hierarchy.data.training_layouts`)."""
     cfg = dataclasses.replace(data_config(data), pairs_per_map=1, sub_starts=1)
@@ -47,17 +47,19 @@ def heldout_pairs(data: dict, pairs: int, seed: int):
     maps = test.maps
     return (
         np.asarray(maps.obstacles),
-        np.asarray(maps.goal, np.int32),
         np.asarray(maps.start, np.int32),
+        np.asarray(maps.goal, np.int32),
         np.asarray(test.smdp_cost, np.int32),
     )
 
 
-def measure(planner, obstacles, goal, start, smdp_cost=None) -> dict:
+def measure(planner, obstacles, *, start, goal, smdp_cost=None) -> dict:
     """Success (the goal within twice each pair's option-level optimum ``smdp_cost`` int[P];
     None: within :func:`vin_jax.plan`'s default budget), strict success (exactly the BFS length),
     the mean moves / BFS length over the successes and the options invoked per pair."""
-    r = vin_jax.plan(planner, obstacles, goal, start)  # budget >= 2 x every option-level optimum
+    r = vin_jax.plan(
+        planner, obstacles, start=start, goal=goal
+    )  # budget >= 2 x every option-level optimum
     # Loose success against the option-level optimum: within twice each pair's smdp_cost.
     ok = (
         r.reached if smdp_cost is None else metrics.loose(r.reached, r.steps, np.asarray(smdp_cost))
@@ -95,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         test_seed = json.loads(results.read_text()).get("experiment", {}).get("test_seed")
     if args.seed in (data["seed"], test_seed):
         p.error(f"--seed: {args.seed} is the run's own data or test seed; choose another")
-    obstacles, goal, start, cost = heldout_pairs(data, args.pairs, args.seed)
-    figure = measure(planner, obstacles, goal, start, cost)
+    obstacles, start, goal, cost = heldout_pairs(data, args.pairs, args.seed)
+    figure = measure(planner, obstacles, start=start, goal=goal, smdp_cost=cost)
     metadata = {
         "trained_by": args.trained_by,
         "exported_by": cli.command_line("experiments.export_hierarchy", argv),

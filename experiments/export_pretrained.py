@@ -116,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     planner = vin_jax.Planner(run.model_config, run.params, args.options)
     data = run.config.get("data")
     rows = heldout_rows(spec, data, args.pairs or None, args.seed)
-    figure = measure(planner, *rows)
+    obstacles, start, goal, demo = rows
+    figure = measure(planner, obstacles, start=start, goal=goal, demo_length=demo)
     if spec["source"] == "generated":
         spec["grid"] = data["grid"]
         shape = (data["grid"]["height"], data["grid"]["width"])

@@ -82,8 +82,11 @@ def test_the_kit_catches_a_planner_that_walks_into_walls():
 
     vin_jax.planners.register_planner(Reckless, ())
     rows = testing.random_rows(jax.random.key(2), (8, 8))
-    r = vin_jax.plan(Reckless(), *rows)
-    testing.check_paths(r, *rows)  # its paths stop before blocked moves: still legal
+    obstacles, start, goal = rows
+    r = vin_jax.plan(Reckless(), obstacles, start=start, goal=goal)
+    testing.check_paths(
+        r, obstacles, start=start, goal=goal
+    )  # its paths stop before blocked moves: still legal
     with pytest.raises(AssertionError, match="strict success"):
         testing.check_planner(Reckless(), rows, min_success=0.9)
 
@@ -92,6 +95,6 @@ def test_the_kit_catches_a_retracing_plan_fn():
     planner = vin_jax.BFSPlanner()
     rows = testing.random_rows(jax.random.key(2), (8, 8))
     f = testing.plan_fn_traced_once(planner, 16)
-    f(*rows)
+    f(rows[0], start=rows[1], goal=rows[2])
     with pytest.raises(AssertionError, match="traced"):
         f(*(x[:4] for x in rows))  # another shape: a second trace

@@ -381,7 +381,11 @@ def test_beyond_horizon_trains_each_planner_and_scores_every_test_set(
     assert planner.metadata["grid_shape"] == (exp.train_size,) * 2
     rows = export_pretrained.heldout_rows(held, planner.metadata["train_data"], 6, held["seed"])
     assert rows[0].shape == (6, 12, 12) and rows[3] is None
-    assert export_pretrained.measure(planner, *rows)["strict_success"] == held["strict_success"]
+    o, s, g, _ = rows
+    assert (
+        export_pretrained.measure(planner, o, start=s, goal=g)["strict_success"]
+        == (held["strict_success"])
+    )
     for argv, flag in (
         (base, "--heldout"),  # its config does not say its data: auto cannot choose
         ([*base, "--heldout", "random", "--size", str(exp.train_size)], "--size"),  # training size
@@ -489,9 +493,9 @@ def test_vin_table1_scores_the_three_models_on_the_original_8x8_data(tmp_path, m
     assert (held["source"], held["size"], held["pairs"]) == ("original", 8, 40)
     assert held["file"] == "gridworld_8_test.mat" and planner.metadata["grid_shape"] == (8, 8)
     assert 0 <= held["strict_success"] <= held["table1_success"] <= 1
-    obstacles, goal, start, demo = export_pretrained.heldout_rows(held, None, 40, held["seed"])
+    obstacles, start, goal, demo = export_pretrained.heldout_rows(held, None, 40, held["seed"])
     assert obstacles.shape == (40, 8, 8) and (demo >= 1).all()
-    again = export_pretrained.measure(planner, obstacles, goal, start, demo)
+    again = export_pretrained.measure(planner, obstacles, start=start, goal=goal, demo_length=demo)
     assert again == {k: held[k] for k in again}
     with pytest.raises(SystemExit) as e:  # Table 1 has no 12x12 file
         export_pretrained.main([*argv[:-6], "--size", "12", "--folder", str(tmp_path)])
@@ -585,11 +589,11 @@ def test_export_pretrained_measures_and_ships_a_run(gridworld_run, tmp_path, cap
     assert planner.metadata["trained_by"].startswith("python -m experiments.gridworld")
     assert planner.metadata["train_data"]["seed"] != held["seed"]
     # The figure is the planner's own: measuring again on the same pairs gives it back.
-    obstacles, goal, start = export_pretrained.heldout_pairs(
+    obstacles, start, goal = export_pretrained.heldout_pairs(
         planner.metadata["train_data"], 12, held["seed"]
     )
     assert held["source"] == "generated"
-    assert export_pretrained.measure(planner, obstacles, goal, start) == {
+    assert export_pretrained.measure(planner, obstacles, start=start, goal=goal) == {
         k: v for k, v in held.items() if k not in ("seed", "grid", "source")
     }
     assert "strict" in capsys.readouterr().out

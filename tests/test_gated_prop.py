@@ -160,7 +160,7 @@ def test_with_the_mask_gate_and_constant_costs_the_planner_is_exactly_bfs():
     reach = dist < bfs.UNREACHABLE
     np.testing.assert_array_equal(u[reach], -dist[reach].astype(np.float32))
     assert np.all(u[~reach] == -BIG)
-    r = vin_jax.plan(vin_jax.Planner(config, params), obstacles, goal, start)
+    r = vin_jax.plan(vin_jax.Planner(config, params), obstacles, start=start, goal=goal)
     assert r.reached.all() and np.array_equal(r.steps, r.length) and not r.hit.any()
     assert r.length.max() > 20  # long enough to mean something
 
@@ -183,7 +183,7 @@ def test_the_learned_gate_can_close_cells_exactly_and_then_no_plan_enters_them()
     )
     gate = np.asarray(gp.gate_image(params, obs, config))
     assert np.all((gate == 0) == obstacles)
-    r = vin_jax.plan(vin_jax.Planner(config, params), obstacles, goal, start)
+    r = vin_jax.plan(vin_jax.Planner(config, params), obstacles, start=start, goal=goal)
     assert r.reached.all() and not r.hit.any()
     # And so on every map: all 512 neighbourhoods, walls closed, free cells open.
     cert = gp.wall_certificate(params, config)

@@ -43,9 +43,9 @@ def test_a_model_jits_differentiates_and_batches_as_documented(config, batch):
     model = models.make(config)
     assert models.make(config) == model and hash(models.make(config)) == hash(model)
     params = model.init(jax.random.key(1), (8, 8))
-    obs = vin_jax.observation(batch.obstacles, batch.start, batch.goal, config.include_agent)
+    obs = gridworld.observation(batch.obstacles, batch.start, batch.goal, config.include_agent)
     assert obs.shape == (4, 8, 8, config.in_channels)  # observation takes a batch
-    one_obs = vin_jax.observation(batch.obstacles[0], batch.start[0], batch.goal[0],
+    one_obs = gridworld.observation(batch.obstacles[0], batch.start[0], batch.goal[0],
                                   config.include_agent)  # fmt: skip
     np.testing.assert_array_equal(obs[0], one_obs)
     out = jax.jit(model.apply)(params, obs, batch.start)  # no static arguments
@@ -76,11 +76,11 @@ def test_a_model_jits_differentiates_and_batches_as_documented(config, batch):
 
 
 def test_bool_and_int_maps_make_the_same_observation(batch):
-    a = vin_jax.observation(batch.obstacles, batch.start, batch.goal)
-    b = vin_jax.observation(batch.obstacles.astype(jnp.int32), batch.start, batch.goal)
+    a = gridworld.observation(batch.obstacles, batch.start, batch.goal)
+    b = gridworld.observation(batch.obstacles.astype(jnp.int32), batch.start, batch.goal)
     np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match=r"position: expected shape \(4, 2\)"):
-        vin_jax.observation(batch.obstacles, batch.start[0], batch.goal)
+        gridworld.observation(batch.obstacles, batch.start[0], batch.goal)
 
 
 def test_batches_are_key_deterministic_and_cover_an_epoch():

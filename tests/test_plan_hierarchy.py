@@ -119,7 +119,7 @@ def _check_paths(r, obstacles, goal, start):
 
 def test_exact_hierarchy_reaches_every_goal_in_legal_moves(rows):
     obstacles, goal, start = rows
-    r = vin_jax.plan(EXPERT, obstacles, goal, start, budget=BUDGET)
+    r = vin_jax.plan(EXPERT, obstacles, start=start, goal=goal, budget=BUDGET)
     assert r.reached.all(), r
     assert (r.steps >= r.length).all() and (r.steps <= 2 * r.length + 2 * SIZE).all()
     assert (r.decisions >= 2).any()  # some pairs cross a room
@@ -132,12 +132,17 @@ def test_learned_hierarchy_from_a_run_folder(run_dir, learned, rows):
     assert learned.size == SIZE and learned.option_cap == CAP
     assert learned.metadata["sub_epoch"] == 3 and learned.metadata["meta_epoch"] == 2
     obstacles, goal, start = rows
-    r = vin_jax.plan(learned, obstacles, goal, start, budget=BUDGET)
+    r = vin_jax.plan(learned, obstacles, start=start, goal=goal, budget=BUDGET)
     _check_paths(r, obstacles, goal, start)
     assert np.isfinite(r.value).all() and r.value.shape == (len(goal), SIZE, SIZE)
     # The exact sub-controllers under the learned metacontroller: their paths are legal too.
     mixed = dataclasses.replace(learned, sub_config=None, sub_params=None)
-    _check_paths(vin_jax.plan(mixed, obstacles, goal, start, budget=BUDGET), obstacles, goal, start)
+    _check_paths(
+        vin_jax.plan(mixed, obstacles, start=start, goal=goal, budget=BUDGET),
+        obstacles,
+        goal,
+        start,
+    )
 
 
 def test_one_plan_per_map_and_goal_and_the_same_result_as_one_at_a_time(learned, rows, monkeypatch):
@@ -153,10 +158,10 @@ def test_one_plan_per_map_and_goal_and_the_same_result_as_one_at_a_time(learned,
     monkeypatch.setattr(core, "_prepare_jit", counting)
     for planner in (learned, EXPERT):
         planned.clear()
-        many = vin_jax.plan(planner, obstacles[0], goal[0], starts, budget=BUDGET)
+        many = vin_jax.plan(planner, obstacles[0], start=starts, goal=goal[0], budget=BUDGET)
         assert planned == [1]  # one (map, goal): one plan for every start
         for j, s in enumerate(starts):
-            one = vin_jax.plan(planner, obstacles[0], goal[0], s, budget=BUDGET)
+            one = vin_jax.plan(planner, obstacles[0], start=s, goal=goal[0], budget=BUDGET)
             for field in ("reached", "steps", "decisions", "path", "hit", "value", "length"):
                 np.testing.assert_array_equal(getattr(many, field)[j], getattr(one, field)[0])
 
@@ -173,7 +178,10 @@ def test_save_and_load_round_trip(learned, rows, tmp_path):
             assert jax.tree.structure(a) == jax.tree.structure(b)
             for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
                 np.testing.assert_array_equal(np.asarray(x), y)
-        r1, r2 = (vin_jax.plan(p, obstacles, goal, start, budget=BUDGET) for p in (planner, back))
+        r1, r2 = (
+            vin_jax.plan(p, obstacles, start=start, goal=goal, budget=BUDGET)
+            for p in (planner, back)
+        )
         for x, y in zip(r1, r2, strict=True):
             np.testing.assert_array_equal(x, y)
     with pytest.raises(ValueError, match="grid_shape"):
@@ -184,19 +192,19 @@ def test_save_and_load_round_trip(learned, rows, tmp_path):
 def test_bad_inputs_name_the_argument(learned, rows):
     obstacles, goal, start = rows
     with pytest.raises(ValueError, match=r"obstacles: expected bool\[B, 9, 9\] four-rooms maps"):
-        vin_jax.plan(learned, np.zeros((1, 20, 20), bool), [5, 5], [1, 1])
+        vin_jax.plan(learned, np.zeros((1, 20, 20), bool), start=[1, 1], goal=[5, 5])
     with pytest.raises(ValueError, match="obstacles: expected bool"):
-        vin_jax.plan(learned, obstacles.astype(np.float32), goal, start)
+        vin_jax.plan(learned, obstacles.astype(np.float32), start=start, goal=goal)
     with pytest.raises(ValueError, match="start"):
-        vin_jax.plan(learned, obstacles[0], goal[0], [0, 0])  # on the outer wall
+        vin_jax.plan(learned, obstacles[0], start=[0, 0], goal=goal[0])  # on the outer wall
     other = obstacles[:1].copy()
     other[0, 1, 1] = True  # an obstacle inside a room
     with pytest.raises(ValueError, match="obstacles: row 0 is not a 9x9 four-rooms map"):
-        vin_jax.plan(learned, other, [2, 2], [3, 3])
+        vin_jax.plan(learned, other, start=[3, 3], goal=[2, 2])
     with pytest.raises(ValueError, match=r"goal: row 0 \(1, 4\) is a gap"):
-        vin_jax.plan(learned, obstacles[0], [1, 4], start[0])  # segment 1's open cell
+        vin_jax.plan(learned, obstacles[0], start=start[0], goal=[1, 4])  # segment 1's open cell
     with pytest.raises(ValueError, match="budget"):
-        vin_jax.plan(learned, obstacles, goal, start, budget=0)
+        vin_jax.plan(learned, obstacles, start=start, goal=goal, budget=0)
     with pytest.raises(ValueError, match="sub_config"):
         vin_jax.HierarchyPlanner(learned.sub_config, None, size=SIZE)
     with pytest.raises(ValueError, match="size"):

@@ -1,4 +1,4 @@
-"""One call to plan: ``vin_jax.plan`` and ``vin_jax.expert_plan`` on maps of one's own."""
+"""One call to plan: ``vin_jax.plan`` (with a learned planner or the BFS expert) on maps of one's own."""
 
 import dataclasses
 import warnings
@@ -38,7 +38,7 @@ def _legal_path(path, steps, obstacles):
 
 def test_expert_plan_takes_shortest_legal_paths(maps):
     obstacles, goal, start = maps
-    r = vin_jax.expert_plan(obstacles, goal, start)
+    r = vin_jax.plan(vin_jax.BFSPlanner(), obstacles, start=start, goal=goal)
     assert r.reached.all() and (r.steps == r.length).all() and (r.decisions == r.steps).all()
     for i in range(len(start)):
         _legal_path(r.path[i], r.steps[i], obstacles[i])
@@ -51,12 +51,14 @@ def test_expert_plan_takes_shortest_legal_paths(maps):
 def test_plan_of_a_batch_equals_planning_each_row_alone(maps, include_agent):
     obstacles, goal, start = maps
     planner = _planner(include_agent)
-    r = vin_jax.plan(planner, obstacles, goal, start)
+    r = vin_jax.plan(planner, obstacles, start=start, goal=goal)
     assert r.reached.dtype == bool and r.steps.dtype == np.int32 and r.path.shape[:2][0] == 24
     assert (r.decisions == r.steps).all()  # a flat planner decides every move
     assert r.value.shape == obstacles.shape and np.isfinite(r.value).all()
     for i in (0, 5, 17):
-        one = vin_jax.plan(planner, obstacles[i], goal[i], start[i])  # its own default budget
+        one = vin_jax.plan(
+            planner, obstacles[i], start=start[i], goal=goal[i]
+        )  # its own default budget
         assert one.steps[0] == r.steps[i] and one.reached[0] == r.reached[i]
         np.testing.assert_array_equal(one.path[0, : r.steps[i] + 1], r.path[i, : r.steps[i] + 1])
     for i in range(len(start)):
@@ -68,7 +70,7 @@ def test_many_starts_share_one_plan_per_map_and_goal(maps):
     obstacles, goal, start = maps
     planner = _planner()
     starts = np.asarray([s for s in zip(*np.nonzero(~obstacles[0]), strict=True)], np.int32)
-    r = vin_jax.plan(planner, obstacles[0], goal[0], starts)
+    r = vin_jax.plan(planner, obstacles[0], start=starts, goal=goal[0])
     assert len(r.steps) == len(starts)
     assert (r.value == r.value[0]).all()  # one value image: one (map, goal)
     at_goal = (starts == goal[0]).all(1)
@@ -77,7 +79,7 @@ def test_many_starts_share_one_plan_per_map_and_goal(maps):
 
 def test_an_options_planner_counts_decisions_and_primitive_steps(maps):
     obstacles, goal, start = maps
-    r = vin_jax.plan(_planner(options=True), obstacles, goal, start)
+    r = vin_jax.plan(_planner(options=True), obstacles, start=start, goal=goal)
     assert (r.decisions <= r.steps).all() and (r.decisions < r.steps).any()
 
 
@@ -98,13 +100,14 @@ def test_an_options_planner_counts_decisions_and_primitive_steps(maps):
 )
 def test_bad_inputs_are_clear_errors(maps, change, message):
     with pytest.raises(ValueError, match=message):
-        vin_jax.plan(_planner(), *change(*maps))
+        o, g, s = change(*maps)
+        vin_jax.plan(_planner(), o, start=s, goal=g)
 
 
 def test_int_maps_plan_as_bool_maps(maps):
     obstacles, goal, start = maps
-    a = vin_jax.plan(_planner(), obstacles, goal, start)
-    b = vin_jax.plan(_planner(), obstacles.astype(np.int8), goal, start)
+    a = vin_jax.plan(_planner(), obstacles, start=start, goal=goal)
+    b = vin_jax.plan(_planner(), obstacles.astype(np.int8), start=start, goal=goal)
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
 
@@ -119,13 +122,13 @@ def test_a_start_on_an_obstacle_or_cut_off_is_refused():
     obstacles = np.zeros((1, 6, 6), bool)
     obstacles[0, :, 3] = True  # a wall cuts the map in two
     with pytest.raises(ValueError, match=r"start: \(0, 3\) \(row 0\) is on an obstacle"):
-        vin_jax.expert_plan(obstacles, [[0, 0]], [[0, 3]])
+        vin_jax.plan(vin_jax.BFSPlanner(), obstacles, start=[[0, 3]], goal=[[0, 0]])
     with pytest.raises(ValueError, match=r"start: row 0 \(0, 5\) cannot reach its goal"):
-        vin_jax.plan(_planner(), obstacles, [[0, 0]], [[0, 5]])
+        vin_jax.plan(_planner(), obstacles, start=[[0, 5]], goal=[[0, 0]])
     with pytest.raises(ValueError, match="planner: 'vin' is not a run folder"):
-        vin_jax.plan("vin", obstacles, [[0, 0]], [[1, 0]])
+        vin_jax.plan("vin", obstacles, start=[[1, 0]], goal=[[0, 0]])
     with pytest.raises(ValueError, match="planner: expected a planner .* got int"):
-        vin_jax.plan(3, obstacles, [[0, 0]], [[1, 0]])
+        vin_jax.plan(3, obstacles, start=[[1, 0]], goal=[[0, 0]])
 
 
 def test_plan_takes_a_restored_run_and_a_run_folder(maps, tmp_path):
@@ -143,9 +146,9 @@ def test_plan_takes_a_restored_run_and_a_run_folder(maps, tmp_path):
     run = vin_jax.restore_run(tmp_path / "r")
     planner = vin_jax.Planner.from_run(tmp_path / "r")
     assert planner.metadata["grid_shape"] == (8, 8) and not planner.options
-    want = vin_jax.plan(planner, obstacles, goal, start)
+    want = vin_jax.plan(planner, obstacles, start=start, goal=goal)
     for p in (run, tmp_path / "r", str(tmp_path / "r")):
-        got = vin_jax.plan(p, obstacles, goal, start)
+        got = vin_jax.plan(p, obstacles, start=start, goal=goal)
         np.testing.assert_array_equal(got.steps, want.steps)
         np.testing.assert_array_equal(got.value, want.value)
     # A metacontroller run (its config says "actions": "options") plans with the grid options.
@@ -160,10 +163,10 @@ def test_plan_warns_when_the_paths_are_far_past_the_trained_horizon():
     planner = dataclasses.replace(_planner(), metadata={"grid_shape": (4, 4)})  # K rule: 6 moves
     obstacles = np.zeros((32, 32), bool)
     with pytest.warns(vin_jax.planners.HorizonWarning, match="paths of up to 31 moves"):
-        vin_jax.plan(planner, obstacles, [31, 31], [[0, 0], [31, 0]])
+        vin_jax.plan(planner, obstacles, start=[[0, 0], [31, 0]], goal=[31, 31])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        vin_jax.plan(planner, obstacles, [5, 5], [[0, 0], [1, 0]])  # 5 moves: no warning
+        vin_jax.plan(planner, obstacles, start=[[0, 0], [1, 0]], goal=[5, 5])  # 5 moves: no warning
 
 
 def test_a_planners_horizon_is_its_metadatas_integer():
@@ -181,8 +184,8 @@ def test_plan_compiles_a_handful_of_shapes_for_batches_of_many_sizes(maps):
 
     obstacles, goal, start = maps
     planner = _planner()
-    vin_jax.plan(planner, obstacles, goal, start, budget=16)
+    vin_jax.plan(planner, obstacles, start=start, goal=goal, budget=16)
     before = core.compiled_shapes()
     for n in (9, 11, 13, 15, 16):  # 9-16 rows, 9-16 (map, goal) groups: one bucket of 16
-        vin_jax.plan(planner, obstacles[:n], goal[:n], start[:n], budget=16)
+        vin_jax.plan(planner, obstacles[:n], start=start[:n], goal=goal[:n], budget=16)
     assert core.compiled_shapes() <= before + 2

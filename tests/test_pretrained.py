@@ -69,7 +69,7 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
     if isinstance(planner, RoomsPlanner):  # the rooms hierarchy: fresh 2x2-room worlds
         exp = dataclasses.replace(exp_rooms.PRESETS["quick"], room_size=planner.room_size)
         ob, st, go = rooms_pipeline.rooms_pairs(exp, 2, 100, heldout["seed"] + 1)
-        res = vin_jax.plan(planner, ob, go, st)
+        res = vin_jax.plan(planner, ob, start=st, goal=go)
         stated = heldout["rooms"]["2x2"]
         assert res.reached.mean() >= stated["reached"] - 0.015, (name, res.reached.mean())
         ratio = (res.steps[res.reached] / res.length[res.reached]).mean()
@@ -77,7 +77,8 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
         return
     if isinstance(planner, vin_jax.HierarchyPlanner):  # the four-rooms hierarchy
         rows = export_hierarchy.heldout_pairs(meta["train_data"], 300, heldout["seed"] + 1)
-        figure = export_hierarchy.measure(planner, *rows)
+        o, s, g, cost = rows
+        figure = export_hierarchy.measure(planner, o, start=s, goal=g, smdp_cost=cost)
         assert figure["success"] >= heldout["success"] - 0.015, (name, figure, heldout)
         assert figure["length_ratio_bfs"] <= heldout["length_ratio_bfs"] + 0.01, (name, figure)
         want = heldout["decisions_per_pair"]
@@ -87,7 +88,8 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
     # Other layouts than it was measured on (for a Table 1 planner: 500 of the 1000 test
     # instances it was measured on, the only held-out maps of their origin).
     rows = export_pretrained.heldout_rows(heldout, meta["train_data"], 500, heldout["seed"] + 1)
-    figure = export_pretrained.measure(planner, *rows)
+    o, s, g, demo = rows
+    figure = export_pretrained.measure(planner, o, start=s, goal=g, demo_length=demo)
     assert figure["strict_success"] >= stated - 0.015, (name, figure, stated)
     if "table1_success" in heldout:
         assert figure["table1_success"] >= heldout["table1_success"] - 0.015, (name, figure)
@@ -104,14 +106,14 @@ def _maze_rows(size: int, maps: int, seed: int):
     ds = family_data.build_family_dataset(jax.random.key(seed), cfg, maps, 1)
     return (
         np.asarray(ds.obstacles)[np.asarray(ds.pair_map)],
-        np.asarray(ds.goal),
         np.asarray(ds.start),
+        np.asarray(ds.goal),
     )
 
 
 def _long_horizon_rows(seed: int) -> list[tuple]:
     """Random 32x32 maps (up to 30% obstacles) and perfect mazes of 33 and 65 cells: one
-    (obstacles, goal, start) per map size."""
+    (obstacles, start, goal) per map size."""
     return [
         export_pretrained.random_rows(32, 0.3, 150, seed),
         _maze_rows(33, 60, seed + 1),
@@ -150,8 +152,9 @@ def test_the_gated_planner_never_enters_an_obstacle_nor_leaves_the_grid():
     no rollout ends on a blocked move, and the mazes meet their stated figure."""
     planner = pretrained.load("gated32")
     for rows in _long_horizon_rows(seed=71):
-        r = vin_jax.plan(planner, *rows)
-        vin_jax.testing.check_paths(r, *rows)
+        o, s, g = rows
+        r = vin_jax.plan(planner, o, start=s, goal=g)
+        vin_jax.testing.check_paths(r, o, start=s, goal=g)
         assert not r.hit.any(), f"{int(r.hit.sum())} rollouts walked into a wall"
         size = rows[0].shape[-1]
         if size == 65:
@@ -171,5 +174,5 @@ def test_the_gated_planner_with_constant_costs_is_exactly_bfs_where_its_gate_is_
         obs = np.stack([np.zeros_like(rows[0]), rows[0]], -1).astype(np.float32)
         gate = np.asarray(gated_prop.gate_image(planner.params, obs, cfg))
         assert np.array_equal(gate == 0, rows[0])
-        r = vin_jax.plan(vin_jax.Planner(cfg, planner.params), *rows)
+        r = vin_jax.plan(vin_jax.Planner(cfg, planner.params), rows[0], start=rows[1], goal=rows[2])
         assert r.reached.all() and np.array_equal(r.steps, r.length)

@@ -24,7 +24,7 @@ def test_readme_use_from_jax_example_trains_and_plans_under_jit_and_vmap():
     assert result.steps.shape == (2, 160) and result.value.shape == (2, 160, 8, 8)
     # The jitted, vmapped core equals vin_jax.plan on the same rows and budget.
     rows = [np.asarray(x) for x in ns["rows"]]
-    host = ns["vin_jax"].plan(ns["planner"], *rows, budget=32)
+    host = ns["vin_jax"].plan(ns["planner"], rows[0], start=rows[1], goal=rows[2], budget=32)
     np.testing.assert_array_equal(np.asarray(result.steps).reshape(-1), host.steps)
     np.testing.assert_array_equal(np.asarray(result.reached).reshape(-1), host.reached)
     assert float(np.mean(host.reached)) > 0.5  # four short epochs train a planner

@@ -103,9 +103,9 @@ def test_vin_jax_plan_rolls_it_out():
     m = _maps(2, 3, 5, 9)
     planner = RoomsPlanner.expert(room_size=N, door_slots=2)
     assert vin_jax.planners.is_planner(planner)
-    res = vin_jax.plan(planner, m.obstacles, m.goal, m.start)
+    res = vin_jax.plan(planner, m.obstacles, start=m.start, goal=m.goal)
     assert res.reached.all()
     np.testing.assert_array_equal(res.steps, res.length)
     assert (res.decisions >= 1).all() and res.path.shape[0] == 5
     with pytest.raises(ValueError, match="not a rooms world"):
-        vin_jax.plan(planner, np.zeros((12, 12), bool), (1, 1), (2, 2))
+        vin_jax.plan(planner, np.zeros((12, 12), bool), start=(2, 2), goal=(1, 1))

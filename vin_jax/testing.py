@@ -31,15 +31,16 @@ _STEPS = {tuple(m) for m in MOVES.tolist()}
 
 
 def random_rows(key: jax.Array, grid_shape: tuple[int, int], n: int = 16):
-    """``n`` fresh grid-world rows (obstacles bool[n, H, W], goal, start int32[n, 2]; up to 10%
-    of the cells blocked) from ``key``."""
+    """``n`` fresh grid-world rows ``(obstacles bool[n, H, W], start int32[n, 2], goal
+    int32[n, 2])`` (start before goal, as everywhere in vin_jax; up to 10% of the cells blocked)
+    from ``key``."""
     h, w = grid_shape
     cfg = gridworld.GridWorldConfig(height=h, width=w, max_obstacles=max(h * w // 10, 1))
     m = jax.vmap(lambda k: gridworld.generate(k, cfg))(jax.random.split(key, n))
-    return np.asarray(m.obstacles), np.asarray(m.goal), np.asarray(m.start)
+    return np.asarray(m.obstacles), np.asarray(m.start), np.asarray(m.goal)
 
 
-def check_paths(result: core.PlanResult, obstacles, goal, start) -> None:
+def check_paths(result: core.PlanResult, obstacles, *, start, goal) -> None:
     """Every rollout starts at its start, moves by one of the 8 moves into free cells of the grid
     (a rollout that ended on a blocked move counts that step in place), is frozen after its end,
     and a reached one ends at its goal in at least the BFS length."""
@@ -85,7 +86,7 @@ def check_planner(
 ) -> core.PlanResult:
     """Check ``planner`` against the protocol and :func:`vin_jax.plan`'s contracts.
 
-    On ``rows`` (obstacles, goal, start; default 16 fresh grid-world rows of ``grid_shape``, its
+    On ``rows`` (obstacles, start, goal; default 16 fresh grid-world rows of ``grid_shape``, its
     ``metadata["grid_shape"]`` or 8x8, from ``key``): the planner is a pytree of the protocol;
     ``plan`` returns the documented dtypes and shapes and legal paths; ``jax.jit(plan_fn)`` equals
     ``plan`` with the same budget and traces once for two calls; ``jax.vmap`` over a further
@@ -98,18 +99,20 @@ def check_planner(
     if rows is None:
         shape = grid_shape or tuple(getattr(planner, "metadata", {}).get("grid_shape", (8, 8)))
         rows = random_rows(jax.random.key(0) if key is None else key, shape)
-    obstacles, goal, start = (np.asarray(x) for x in rows)
+    obstacles, start, goal = (np.asarray(x) for x in rows)
     b = len(obstacles)
     assert b >= 2 and b % 2 == 0, "rows: expected an even number of rows, at least 2"
-    r = core.plan(planner, obstacles, goal, start, corner_cutting=corner_cutting)
+    r = core.plan(planner, obstacles, start=start, goal=goal, corner_cutting=corner_cutting)
     _dtypes(r, b, obstacles.shape[-2:])
-    check_paths(r, obstacles, goal, start)
+    check_paths(r, obstacles, start=start, goal=goal)
     steps = max_steps or core.budget_bucket(2 * int(r.length.max()))
 
     f = plan_fn_traced_once(planner, steps, corner_cutting)
-    jitted = f(obstacles, goal, start)
-    again = f(obstacles[::-1], goal[::-1], start[::-1])  # other values, the same shapes
-    host = core.plan(planner, obstacles, goal, start, budget=steps, corner_cutting=corner_cutting)
+    jitted = f(obstacles, start=start, goal=goal)
+    again = f(obstacles[::-1], start=start[::-1], goal=goal[::-1])  # other values, the same shapes
+    host = core.plan(
+        planner, obstacles, start=start, goal=goal, budget=steps, corner_cutting=corner_cutting
+    )
     for name in core.PlanResult._fields:
         a, h = getattr(jitted, name), getattr(host, name)
         assert (a is None) == (h is None), f"{name}: plan_fn and plan disagree on None"
@@ -122,7 +125,7 @@ def check_planner(
 
     split = lambda x: x.reshape(2, b // 2, *x.shape[1:])  # noqa: E731
     vm = jax.jit(jax.vmap(core.plan_fn(planner, max_steps=steps, corner_cutting=corner_cutting)))
-    out = vm(split(obstacles), split(goal), split(start))
+    out = vm(split(obstacles), start=split(start), goal=split(goal))
     for name in ("reached", "steps", "path", "hit"):
         np.testing.assert_array_equal(
             np.asarray(getattr(out, name)).reshape(getattr(host, name).shape),
@@ -130,7 +133,7 @@ def check_planner(
         )  # fmt: skip
 
     before = core.compiled_shapes()
-    core.plan(planner, obstacles[:-1], goal[:-1], start[:-1], budget=steps,
+    core.plan(planner, obstacles[:-1], start=start[:-1], goal=goal[:-1], budget=steps,
               corner_cutting=corner_cutting)  # fmt: skip
     after = core.compiled_shapes()
     assert after == before, (

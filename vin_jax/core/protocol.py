@@ -97,7 +97,7 @@ class PlannerProtocol(Protocol):
         ...
 
     def min_budget(
-        self, obstacles: np.ndarray, goal: np.ndarray, start: np.ndarray, corner_cutting: bool
+        self, obstacles: np.ndarray, *, start: np.ndarray, goal: np.ndarray, corner_cutting: bool
     ) -> np.ndarray | None:
         """Host-side: int[B] primitive moves the planner's own optimum needs (None: the BFS
         length); :func:`vin_jax.plan`'s default budget is twice the larger of the two."""

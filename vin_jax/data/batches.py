@@ -3,7 +3,7 @@ one's own training loop (the library's loop, :func:`vin_jax.training.train`, has
 with the curriculum and resumable passes).
 
     for batch in vin_jax.data.batches(ds, key, 128):
-        obs = vin_jax.observation(batch.obstacles, batch.position, batch.goal)
+        obs = vin_jax.domains.gridworld.observation(batch.obstacles, batch.position, batch.goal)
         loss, grads = jax.value_and_grad(loss_fn)(params, obs, batch.position, batch.label)
 """
 
@@ -53,7 +53,7 @@ def batches(
     last batch shorter than ``batch_size`` (one compiled shape); else yield it."""
     check_key(key)
     if not isinstance(dataset, Dataset):
-        raise ValueError(f"dataset: expected a vin_jax.Dataset, got {type(dataset).__name__}")
+        raise ValueError(f"dataset: expected a vin_jax.data.Dataset, got {type(dataset).__name__}")
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ValueError(f"batch_size: expected an int >= 1, got {batch_size!r}")
     n = dataset.num_samples

@@ -6,9 +6,9 @@
     out = jax.jit(model.apply)(params, obs, position)      # out.logits, out.value, out.reward, ...
     grads = jax.grad(lambda p: loss(model.apply(p, obs, position)))(params)
 
-The batching convention (the same for every model, :func:`vin_jax.observation` and the
+The batching convention (the same for every model, :func:`vin_jax.domains.gridworld.observation` and the
 generators): a function of one example takes unbatched arrays and is vmapped to batch (the
-generators and the BFS expert, as in gymnax); :func:`vin_jax.observation` and :meth:`Model.apply`
+generators and the BFS expert, as in gymnax); :func:`vin_jax.domains.gridworld.observation` and :meth:`Model.apply`
 also take a leading batch axis: ``observation`` obstacles bool[B, H, W] with cells int[B, 2] gives
 float32[B, H, W, C], and ``apply`` on obs [B, H, W, C] with positions int32[B, 2] gives outputs
 with a leading B; on one observation [H, W, C] with a position [2] it gives them without it. Maps

@@ -172,7 +172,7 @@ def score(planner: vin_jax.Planner, ds: datasets.Dataset) -> dict:
     """Strict success of full rollouts on every pair of ``ds``, overall and by BFS length
     (:func:`vin_jax.evaluation.metrics.summarize` over ``LENGTH_BINS``)."""
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
-    r = vin_jax.plan(planner, obstacles, np.asarray(ds.goal), np.asarray(ds.start))
+    r = vin_jax.plan(planner, obstacles, start=np.asarray(ds.start), goal=np.asarray(ds.goal))
     return {
         **metrics.summarize(r.reached, r.steps, r.length, hit=r.hit, bins=LENGTH_BINS),
         "mean_length": float(r.length.mean()),

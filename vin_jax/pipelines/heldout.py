@@ -23,45 +23,45 @@ TABLE1_SIZES = (8, 16, 28)  # the shipped original test files
 
 
 def heldout_pairs(data_config: dict, pairs: int, seed: int):
-    """``pairs`` (map, goal, start) rows on fresh layouts of the run's grid, none equal to one of
-    its training layouts: (obstacles bool[P, H, W], goal int[P, 2], start int[P, 2])."""
+    """``pairs`` (map, start, goal) rows on fresh layouts of the run's grid, none equal to one of
+    its training layouts: (obstacles bool[P, H, W], start int[P, 2], goal int[P, 2])."""
     cfg = datasets.DatasetConfig.from_dict(data_config)
     train = datasets.build_dataset(jax.random.key(cfg.seed), cfg)
     fresh = dataclasses.replace(cfg, num_maps=pairs, pairs_per_map=1, seed=seed)
     exclude = {datasets.layout_key(o) for o in np.asarray(train.obstacles)}
     ds = datasets.build_dataset(jax.random.key(seed), fresh, exclude=exclude)
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
-    return obstacles, np.asarray(ds.goal), np.asarray(ds.start)
+    return obstacles, np.asarray(ds.start), np.asarray(ds.goal)
 
 
 def original_rows(size: int, pairs: int | None, seed: int):
     """The original test file of ``size`` (the instances our BFS finds reachable), all of them or
-    ``pairs`` drawn from ``seed``: (obstacles, goal, start, demo_length)."""
+    ``pairs`` drawn from ``seed``: (obstacles, start, goal, demo_length)."""
     test = original.load_test(size)
     idx = np.flatnonzero(np.asarray(test.bfs_length) > 0)
     if pairs is not None and pairs < len(idx):
         idx = np.sort(np.random.default_rng(seed).choice(idx, pairs, replace=False))
     get = lambda x: np.asarray(x)[idx]  # noqa: E731
-    return get(test.obstacles), get(test.goal), get(test.start), get(test.demo_length)
+    return get(test.obstacles), get(test.start), get(test.goal), get(test.demo_length)
 
 
 def random_rows(size: int, density: float, pairs: int, seed: int):
     """``pairs`` fresh random-obstacle ``size`` x ``size`` maps (at most ``density`` x area
-    obstacles), one pair each: (obstacles, goal, start)."""
+    obstacles), one pair each: (obstacles, start, goal)."""
     grid = gridworld.GridWorldConfig(size, size, int(density * size * size))
     ds = datasets.build_dataset(
         jax.random.key(seed), datasets.DatasetConfig(grid, pairs, 1, seed=seed)
     )
     return (
         np.asarray(ds.obstacles)[np.asarray(ds.pair_map)],
-        np.asarray(ds.goal),
         np.asarray(ds.start),
+        np.asarray(ds.goal),
     )
 
 
 def heldout_rows(heldout: dict, train_data: dict | None, pairs: int, seed: int):
     """The rows a figure is measured on, from a planner's ``heldout`` metadata (its ``source``,
-    default ``generated``; ``size``, ``density``): (obstacles, goal, start, demo_length or None)."""
+    default ``generated``; ``size``, ``density``): (obstacles, start, goal, demo_length or None)."""
     source = heldout.get("source", "generated")
     if source == "generated":
         return (*heldout_pairs(train_data, pairs, seed), None)
@@ -72,13 +72,13 @@ def heldout_rows(heldout: dict, train_data: dict | None, pairs: int, seed: int):
     raise ValueError(f"heldout: unknown source {source!r}; expected one of {HELDOUT[1:]}")
 
 
-def measure(planner, obstacles, goal, start, demo_length=None) -> dict:
+def measure(planner, obstacles, *, start, goal, demo_length=None) -> dict:
     """Strict success (the goal in exactly the BFS number of moves), overall and on 16+ moves;
     with ``demo_length`` int[P] also Table 1's success (within ``2 * (demo + 1) - 1`` moves)."""
     budget = None if demo_length is None else int(2 * np.max(demo_length) + 1)
     import vin_jax  # the planners import the library's pipelines' dependencies
 
-    r = vin_jax.plan(planner, obstacles, goal, start, budget=budget)
+    r = vin_jax.plan(planner, obstacles, start=start, goal=goal, budget=budget)
     m = metrics.summarize(r.reached, r.steps, r.length, bins=(1, 16))
     long = m["strict_by_length"]["16+"]
     out = {

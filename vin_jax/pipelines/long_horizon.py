@@ -105,9 +105,9 @@ class LongHorizonConfig:
             raise ValueError(f"density: expected a number in [0, 1), got {self.density!r}")
 
 
-def score(planner, obstacles, goal, start, chunk: int) -> dict:
+def score(planner, obstacles, *, start, goal, chunk: int) -> dict:
     """Strict success overall and by BFS length (``LENGTH_BINS``), hits, mean / max length."""
-    r = vin_jax.plan(planner, obstacles, goal, start)
+    r = vin_jax.plan(planner, obstacles, start=start, goal=goal)
     strict = r.reached & (r.steps == r.length)
     m = evaluation.RolloutMetrics(strict, r.reached, r.steps, r.reached, r.hit, r.length)
     return {
@@ -159,8 +159,8 @@ def build_tests(exp: LongHorizonConfig) -> dict[str, datasets.Dataset]:
 def _rows(ds: datasets.Dataset):
     return (
         np.asarray(ds.obstacles)[np.asarray(ds.pair_map)],
-        np.asarray(ds.goal),
         np.asarray(ds.start),
+        np.asarray(ds.goal),
     )
 
 
@@ -205,7 +205,7 @@ def train_and_evaluate(exp: LongHorizonConfig, workdir: str | Path, command: str
     log.info("data: %d test sets (%.0fs)", len(tests), time.perf_counter() - t0)
     hcfg = families.FAMILIES["maze"](height=exp.horizon_size, width=exp.horizon_size)
     hds = _family_set(keys.stream(exp.seed, keys.HORIZON), hcfg, exp.horizon_maps)
-    h_obst, h_goal, _ = _rows(hds)
+    h_obst, _, h_goal = _rows(hds)
     results = {
         **run_metadata(command),
         "experiment": dataclasses.asdict(exp),
@@ -220,7 +220,8 @@ def train_and_evaluate(exp: LongHorizonConfig, workdir: str | Path, command: str
             )
         for test_name, ds in tests.items():
             t1 = time.perf_counter()
-            row["tests"][test_name] = score(planner, *_rows(ds), exp.chunk)
+            o, s, g = _rows(ds)
+            row["tests"][test_name] = score(planner, o, start=s, goal=g, chunk=exp.chunk)
             row["tests"][test_name]["seconds"] = time.perf_counter() - t1
             log.info(
                 "%s on %s: strict %.4f (%.0fs)", name, test_name,
@@ -271,7 +272,7 @@ def ship(exp: LongHorizonConfig, results: dict, folder: Path = pretrained.FOLDER
     # The figure tests/test_pretrained.py re-measures on fresh maps (vin_jax.pipelines.heldout's rows).
     spec = {"source": "random", "size": 64, "density": exp.density, "seed": exp.seed}
     rows = heldout.random_rows(64, exp.density, 500, exp.seed)
-    r = vin_jax.plan(planner, *rows)
+    r = vin_jax.plan(planner, rows[0], start=rows[1], goal=rows[2])
     strict = r.reached & (r.steps == r.length)
     long = r.length >= 16
     metadata["heldout"].update(

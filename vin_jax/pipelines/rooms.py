@@ -128,9 +128,9 @@ def rooms_pairs(exp: RoomsHierarchyConfig, r: int, n: int, seed: int):
 
 def _flat_row(name: str, obstacles, start, goal) -> dict:
     planner = vin_jax.pretrained.load(name)
-    vin_jax.plan(planner, obstacles[:1], goal[:1], start[:1])  # warm-up compile
+    vin_jax.plan(planner, obstacles[:1], start=start[:1], goal=goal[:1])  # warm-up compile
     t0 = time.perf_counter()
-    res = vin_jax.plan(planner, obstacles, goal, start)
+    res = vin_jax.plan(planner, obstacles, start=start, goal=goal)
     seconds = time.perf_counter() - t0
     reached = res.reached & (res.steps <= 2 * res.length)
     ratio = res.steps[reached] / np.maximum(res.length[reached], 1)
@@ -154,7 +154,7 @@ def _picture(params, cfg, exp: RoomsHierarchyConfig, obstacles, start, goal, pat
     spec = ind.OptionSpec.for_shape(obstacles.shape, exp.room_size, door_slots=exp.eval_doors)
     plans = re_.hierarchy_plans(params, obstacles[None], goal[None], config=cfg, spec=spec)
     executor = ind.rooms_executor("door", exp.eval_doors, exp.option_cap)
-    length = int(vin_jax.expert_plan(obstacles, goal, start).length[0])
+    length = int(vin_jax.plan(vin_jax.BFSPlanner(), obstacles, start=start, goal=goal).length[0])
     budget = 2 * length
     tr = re_.hierarchy_rollouts(
         plans, obstacles[None], start[None], goal[None], np.array([budget], np.int32), spec=spec,

@@ -1,22 +1,38 @@
-"""Planners: one protocol (:mod:`~vin_jax.core.protocol`), the planners of one network and the
-BFS expert (:mod:`~vin_jax.planners.flat`), and planning with any of them
-(:mod:`~vin_jax.planners.core`: :func:`plan` from Python, :func:`plan_fn` from JAX). The four-rooms
-hierarchy's planner lives with the hierarchy (:mod:`vin_jax.planners.hierarchy`)."""
+"""Planners of the one protocol (:mod:`vin_jax.core.protocol`) and planning with any of them.
 
-from vin_jax.core.protocol import PlanMaps, PlannerProtocol, is_planner, register_planner
-from vin_jax.planners.core import PlanResult, expert_plan, plan, plan_fn
+- :mod:`~vin_jax.planners.flat`: :class:`Planner` (one network: a VIN, a CNN, max-propagation,
+  the gated planner, an options metacontroller) and :class:`BFSPlanner` (the BFS expert);
+- :mod:`~vin_jax.planners.hierarchy`: :class:`HierarchyPlanner`, the report's four-rooms hierarchy;
+- :mod:`~vin_jax.planners.rooms`: :class:`RoomsPlanner`, the induced rooms hierarchy;
+- :mod:`~vin_jax.planners.core`: :func:`plan` from Python, :func:`plan_fn` from JAX;
+- :mod:`~vin_jax.planners.dispatch`: :func:`as_planner` (a planner, a run or a run folder).
+
+The BFS expert's shortest paths are ``plan(BFSPlanner(), obstacles, start=..., goal=...)``.
+"""
+
+from vin_jax.core.protocol import (
+    PlanMaps,
+    PlannerProtocol,
+    PlanResult,
+    is_planner,
+    register_planner,
+)
+from vin_jax.planners.core import plan, plan_fn
 from vin_jax.planners.dispatch import as_planner
 from vin_jax.planners.flat import BFSPlanner, HorizonWarning, Planner
+from vin_jax.planners.hierarchy import HierarchyPlanner
+from vin_jax.planners.rooms import RoomsPlanner
 
 __all__ = [
     "BFSPlanner",
+    "HierarchyPlanner",
     "HorizonWarning",
     "PlanMaps",
     "PlanResult",
     "Planner",
     "PlannerProtocol",
+    "RoomsPlanner",
     "as_planner",
-    "expert_plan",
     "is_planner",
     "plan",
     "plan_fn",

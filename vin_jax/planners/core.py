@@ -1,7 +1,7 @@
 """Planning with any planner of the protocol (:mod:`vin_jax.core.protocol`): one jittable core
 and the host loop around it.
 
-- :func:`plan_fn` ``(planner, *, max_steps) -> f(obstacles, goal, start) -> PlanResult``: pure, on
+- :func:`plan_fn` ``(planner, *, max_steps) -> f(obstacles, *, start, goal) -> PlanResult``: pure, on
   batched arrays; works under ``jax.jit``, inside ``jax.vmap`` and inside one's own ``lax.scan``.
 - :func:`plan`: from Python, on NumPy rows: checks the inputs, plans once per distinct (map, goal),
   pads the number of (map, goal) rows and of rollouts into power-of-two buckets (so calls of any
@@ -25,7 +25,6 @@ from vin_jax.core import engine
 from vin_jax.core.protocol import PlanMaps, PlanResult
 from vin_jax.domains import bfs
 from vin_jax.planners.dispatch import as_planner
-from vin_jax.planners.flat import BFSPlanner
 from vin_jax.planners.rows import bucket, budget_bucket, check_rows, groups, pad
 
 log = logging.getLogger(__name__)
@@ -76,19 +75,20 @@ def _check_max_steps(max_steps) -> int:
 
 
 def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True):
-    """A pure function ``f(obstacles, goal, start) -> PlanResult`` that rolls ``planner`` out.
+    """A pure function ``f(obstacles, *, start, goal) -> PlanResult`` that rolls ``planner`` out.
 
     ``obstacles`` bool[B, H, W], ``goal`` and ``start`` int32[B, 2]; every rollout runs at most
     ``max_steps`` (static) primitive moves. Under ``jax.jit``, ``jax.vmap`` (over a further
     leading axis) and ``lax.scan`` nothing is checked: rows must be on the grid and off the
     obstacles (:func:`plan` checks them), and a pair whose goal cannot be reached comes back with
     ``length == bfs.UNREACHABLE`` and ``reached`` False. Each row is planned on its own (no
-    de-duplication of (map, goal) rows under ``jit``). ``jax.jit(plan_fn(p, max_steps=m))(o, g,
-    s)`` equals ``vin_jax.plan(p, o, g, s, budget=m)``."""
+    de-duplication of (map, goal) rows under ``jit``). ``jax.jit(plan_fn(p, max_steps=m))(o,
+    start=s, goal=g)`` equals ``vin_jax.plan(p, o, start=s, goal=g, budget=m)``. ``start`` and
+    ``goal`` are keyword-only (moves are symmetric: a swapped pair would plan without error)."""
     planner = as_planner(planner)
     _check_max_steps(max_steps)
 
-    def f(obstacles, goal, start) -> PlanResult:
+    def f(obstacles, *, start, goal) -> PlanResult:
         obstacles = jnp.asarray(obstacles).astype(bool)
         goal, start = jnp.asarray(goal, jnp.int32), jnp.asarray(start, jnp.int32)
         _check_shapes(obstacles, goal, start)
@@ -142,16 +142,17 @@ def _check_budget(budget) -> None:
         raise ValueError(f"budget: expected None or an int >= 1, got {budget!r}")
 
 
-def plan(planner, obstacles, goal, start, *, budget: int | None = None,
+def plan(planner, obstacles, *, start, goal, budget: int | None = None,
          corner_cutting: bool = True) -> PlanResult:  # fmt: skip
-    """Roll ``planner`` out on B (map, goal, start) rows.
+    """Roll ``planner`` out on B (map, start, goal) rows.
 
     Args:
       planner: any planner of the protocol (:func:`vin_jax.pretrained.load`,
         :class:`vin_jax.Planner`, :class:`vin_jax.HierarchyPlanner`, :class:`vin_jax.BFSPlanner`),
         a :class:`vin_jax.RestoredRun` or a run folder (:func:`vin_jax.planners.as_planner`).
       obstacles: bool (or 0/1 int) [B, H, W], or [H, W] shared by every row.
-      goal, start: int[B, 2] (or [2]), on the grid and off the obstacles; each start must reach
+      start, goal: int[B, 2] (or [2]), keyword-only (a swapped pair would plan without error:
+        moves are symmetric), on the grid and off the obstacles; each start must reach
         its goal.
       budget: primitive moves allowed to every row; None (default): twice the row's own optimum,
         the BFS length (or the planner's own, :meth:`min_budget`, where larger), at least 1.
@@ -165,7 +166,7 @@ def plan(planner, obstacles, goal, start, *, budget: int | None = None,
     planner = as_planner(planner)
     if budget is not None:
         _check_budget(budget)
-    obstacles, goal, start = check_rows(obstacles, goal, start)
+    obstacles, goal, start = check_rows(obstacles, start=start, goal=goal)
     planner.check_maps(obstacles, goal)
     n, h, w = obstacles.shape
     first, inverse = groups(obstacles, goal)
@@ -199,7 +200,7 @@ def plan(planner, obstacles, goal, start, *, budget: int | None = None,
         warn(length, (h, w))
     if budget is None:
         need = length
-        own = planner.min_budget(obstacles, goal, start, corner_cutting)
+        own = planner.min_budget(obstacles, start=start, goal=goal, corner_cutting=corner_cutting)
         if own is not None:
             need = np.maximum(need, np.where(np.asarray(own) < bfs.UNREACHABLE, own, 0))
         row_budget = np.maximum(2 * need, 1).astype(np.int32)
@@ -239,10 +240,4 @@ def plan(planner, obstacles, goal, start, *, budget: int | None = None,
     )  # fmt: skip
 
 
-def expert_plan(obstacles, goal, start, *, corner_cutting: bool = True) -> PlanResult:
-    """The BFS expert's shortest paths on the same rows as :func:`plan` (``value`` is minus the
-    BFS distance, -inf where unreachable): ``plan(BFSPlanner(), ...)``."""
-    return plan(BFSPlanner(), obstacles, goal, start, corner_cutting=corner_cutting)
-
-
-__all__ = ["PlanResult", "compiled_shapes", "expert_plan", "plan", "plan_fn"]
+__all__ = ["PlanResult", "compiled_shapes", "plan", "plan_fn"]

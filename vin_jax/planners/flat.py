@@ -135,7 +135,7 @@ class Planner:
                 f"obstacles: {h}x{w} maps are smaller than the model's {eff}x{eff} kernel"
             )
 
-    def min_budget(self, obstacles, goal, start, corner_cutting):
+    def min_budget(self, obstacles, *, start, goal, corner_cutting):
         return None
 
     def horizon(self) -> int | None:
@@ -195,7 +195,7 @@ class BFSPlanner:
     def check_maps(self, obstacles, goal) -> None:
         return None
 
-    def min_budget(self, obstacles, goal, start, corner_cutting):
+    def min_budget(self, obstacles, *, start, goal, corner_cutting):
         return None
 
 

@@ -187,7 +187,7 @@ class HierarchyPlanner:
                 "cell (the goal option plans in the goal's room)"
             )
 
-    def min_budget(self, obstacles, goal, start, corner_cutting: bool) -> np.ndarray:
+    def min_budget(self, obstacles, *, start, goal, corner_cutting: bool) -> np.ndarray:
         """int[B]: the option-level optimum (the SMDP expert's primitive moves) of every row."""
         first, inverse = groups(obstacles, goal)
         u = bucket(len(first), 1 << 30)  # padded: one compiled shape for many counts

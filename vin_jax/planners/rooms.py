@@ -120,7 +120,7 @@ class RoomsPlanner:
     def executor(self, *, corner_cutting: bool = True) -> engine.Executor:
         return ind.rooms_executor(self.mode, self.door_slots, self.option_cap, corner_cutting)
 
-    def min_budget(self, obstacles, goal, start, corner_cutting: bool) -> None:
+    def min_budget(self, obstacles, *, start, goal, corner_cutting: bool) -> None:
         """None: the default budget is twice the BFS length (an option path of the door
         options is never longer than the shortest path)."""
         return None

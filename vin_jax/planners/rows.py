@@ -29,7 +29,7 @@ def pad(x: np.ndarray, n: int) -> np.ndarray:
     return np.concatenate([x, np.repeat(x[-1:], n - len(x), axis=0)]) if len(x) < n else x
 
 
-def check_rows(obstacles, goal, start) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def check_rows(obstacles, *, start, goal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(obstacles bool[B, H, W], goal int32[B, 2], start int32[B, 2])`` from maps bool or 0/1
     int[B, H, W] (or [H, W], shared) and cells int[B, 2] (or [2], shared), on the grid and off the
     obstacles; a ValueError names the argument and what was expected."""

@@ -81,8 +81,8 @@ def batch(case: Case, seed: int = 0):
 def measure(case: Case, name: str, mode: str, opts) -> dict:
     cfg = planner_config(name, case.size)
     obs, pos, label = batch(case)
-    params = models.init(jax.random.key(0), cfg, obs.shape[1:3])
-    apply = models.apply_fn(cfg)
+    params = models.make(cfg).init(jax.random.key(0), obs.shape[1:3])
+    apply = models.make(cfg).apply
     opt = optax.adam(1e-3)
 
     def plan(params, obs, pos):
@@ -276,7 +276,7 @@ def measure_scaling(kind: str, size: int, name: str, opts) -> dict:
     obs = jax.vmap(lambda o, g: gridworld.observation(o, g, g, False))(
         jnp.asarray(obstacles), jnp.asarray(goal)
     )
-    apply = models.apply_fn(cfg)
+    apply = models.make(cfg).apply
 
     def plan(params, obs, goal):
         out = apply(params, obs, goal)

@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 
 VARIANTS = gridworld.VARIANTS
 VIN_INPUTS = gridworld.VIN_INPUTS
-GridworldExperiment = gridworld.GridworldConfig
+GridworldExperiment = gridworld.GridExperimentConfig
 model_configs = gridworld.model_configs
 
 

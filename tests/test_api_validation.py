@@ -79,7 +79,7 @@ def _registry_apply_other_lh_under_jit():
     from vin_jax import models
 
     obs, pos = jnp.zeros((1, 6, 6, CFG.in_channels)), jnp.zeros((1, 2), jnp.int32)
-    jax.jit(models.apply_fn(CFG))(_other_lh_params(), obs, pos)
+    jax.jit(models.make(CFG).apply)(_other_lh_params(), obs, pos)
 
 
 def _apply_foreign_tree():

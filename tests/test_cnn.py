@@ -325,9 +325,9 @@ def test_every_model_config_has_the_protocol_properties():
         assert isinstance(c.include_agent, bool)
         assert c.in_channels == (3 if c.include_agent else 2)
         assert c.effective_kernel == 3
-        params = models.init(jax.random.key(i), c, (6, 6))
+        params = models.make(c).init(jax.random.key(i), (6, 6))
         obs = jnp.zeros((2, 6, 6, c.in_channels), jnp.float32)
-        out = models.apply_fn(c)(params, obs, _pos(2))
+        out = models.make(c).apply(params, obs, _pos(2))
         chex.assert_shape(out.logits, (2, c.num_actions))
         assert models.config_from_dict(models.config_to_dict(c)) == c
         assert models.is_vin(c) == isinstance(c, vin.VINConfig | MVPropConfig | GatedPropConfig)
@@ -336,4 +336,4 @@ def test_every_model_config_has_the_protocol_properties():
         with pytest.raises(ValueError, match=f"^obs: expected {c.in_channels} channels"):
             models.check_inputs(c, jnp.zeros((1, 6, 6, 4)), _pos(1))
     with pytest.raises(ValueError, match="^config:"):
-        models.init(jax.random.key(0), object(), (6, 6))
+        models.make(object()).init(jax.random.key(0), (6, 6))

@@ -132,7 +132,7 @@ def test_restore_run_reads_back_the_trained_parameters(gridworld_run):
         model_cfg, train_cfg = gridworld.model_configs(exp, name)
         assert run.model_config == model_cfg and run.train_config == train_cfg
         assert run.epoch == train_cfg.epochs and run.config["data"]["grid"]["height"] == exp.size
-        template = models.init(jax.random.key(0), model_cfg, (exp.size, exp.size))
+        template = models.make(model_cfg).init(jax.random.key(0), (exp.size, exp.size))
         assert jax.tree.structure(run.params) == jax.tree.structure(template)
         for got, want in zip(jax.tree.leaves(run.params), jax.tree.leaves(template), strict=True):
             assert got.shape == want.shape and got.dtype == want.dtype

@@ -142,9 +142,9 @@ def test_expert_hierarchy_scores_100_percent_at_the_option_level_cost_and_compil
         assert ro.reached.all() and not ro.hit.any() and not ro.strayed.any()
         assert (ro.capped == 0).all() and not ro.stuck.any()
         np.testing.assert_array_equal(ro.steps, path.cost)
-        np.testing.assert_array_equal(ro.num_decisions, path.length)
+        np.testing.assert_array_equal(ro.decisions, path.length)
         for i in range(N):
-            t = np.flatnonzero(ro.decisions[i])
+            t = np.flatnonzero(ro.choices[i] >= 0)
             # options start where the expert's options start: each ended on its target
             np.testing.assert_array_equal(ro.options[i][t], path.options[i][: path.length[i]])
             np.testing.assert_array_equal(ro.positions[i][t], path.cells[i][: path.length[i]])
@@ -156,11 +156,12 @@ def test_rollout_masks_unavailable_options():
     # The metacontroller prefers option 0 (room 1 -> room 2) everywhere, then random ones.
     noise = jax.random.normal(jax.random.key(0), plans.meta_logits.shape)
     plans = plans._replace(meta_logits=noise.at[..., 0].set(100.0))
-    ro = hier.batched_rollout(plans, maps, jnp.full(N, 40), 40, 10)
+    run = jax.vmap(lambda p, o, s, g: hier.hierarchical_rollout(p, o, s, g, 40, 10))
+    ro = jax.jit(run)(plans, maps.obstacles, maps.start, maps.goal)
     ro, avail = jax.device_get((ro, plans.available))
     chosen = 0
     for i in range(N):
-        for t in np.flatnonzero(ro.decisions[i]):
+        for t in np.flatnonzero(ro.choices[i] >= 0):
             r, c = ro.positions[i, t]
             assert avail[i, ro.options[i, t], r, c]
             chosen += 1
@@ -179,7 +180,7 @@ def test_option_stops_at_the_goal_on_its_way_to_a_gap():
     plan = _plan(fmap)
     plan = plan._replace(meta_logits=jnp.zeros_like(plan.meta_logits).at[..., 0].set(1.0))
     ro = _rollout(plan, fmap.obstacles, fmap.start, fmap.goal, 10, 8)
-    assert bool(ro.reached) and int(ro.steps) == 1 and int(ro.num_decisions) == 1
+    assert bool(ro.reached) and int(ro.steps) == 1 and int(ro.decisions) == 1
     assert int(ro.options[0]) == 0 and int(ro.options[1]) == -1
 
 
@@ -196,7 +197,7 @@ def test_step_cap_stops_an_option_and_is_counted():
     ro = _rollout(plan, fmap.obstacles, fmap.start, fmap.goal, 10, 3)
     assert int(ro.steps) == 10 and not bool(ro.reached) and not bool(ro.hit)
     assert int(ro.capped) == 3  # stopped after moves 3, 6 and 9
-    np.testing.assert_array_equal(np.flatnonzero(np.asarray(ro.decisions)), [0, 3, 6, 9])
+    np.testing.assert_array_equal(np.flatnonzero(np.asarray(ro.choices) >= 0), [0, 3, 6, 9])
     assert (np.asarray(ro.options) == 0).all()
 
 

@@ -138,7 +138,7 @@ def test_agent_channel_models_run_one_pass_per_cell():
         obs = jax.vmap(lambda o, p, g: observation(o, p, g, True))(
             jnp.asarray(maps[m]), pos, jnp.asarray(goal[m])
         )
-        out = models.apply_fn(config)(params, obs, pos)
+        out = models.make(config).apply(params, obs, pos)
         np.testing.assert_allclose(logits[m, r, c], out.logits, rtol=1e-4, atol=1e-5)
         if isinstance(config, VINConfig):
             want = out.value[np.arange(3), r, c]

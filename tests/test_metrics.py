@@ -1,5 +1,7 @@
 """vin_jax.evaluation.metrics on hand-made rollouts: each figure worked out by hand."""
 
+import types
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -107,13 +109,7 @@ def test_per_pair_metrics_run_under_jit_and_vmap():
 
 def test_rollout_summaries_are_the_metrics_modules():
     # evaluation.summarize and the options' summarize give the metrics module's figures.
-    ro = evaluation.Rollout(
-        positions=np.zeros((5, 1, 2), np.int32),
-        actions=np.zeros((5, 0), np.int32),
-        steps=STEPS,
-        reached=REACHED,
-        hit=~REACHED,
-    )
+    ro = types.SimpleNamespace(steps=STEPS, reached=REACHED, hit=~REACHED)
     m = evaluation.score_rollouts(ro, LENGTH)
     np.testing.assert_array_equal(m.strict, metrics.strict(REACHED, STEPS, LENGTH))
     # assert_equal: the empty bins' NaN count as equal.

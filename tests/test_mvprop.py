@@ -100,17 +100,17 @@ def test_the_model_protocol_registry_jit_and_vmap():
     config = mvprop.MVPropConfig(l_h=4)
     assert models.is_vin(config) and not config.include_agent and config.num_actions == 8
     assert models.config_from_dict(models.config_to_dict(config)) == config
-    params = models.init(jax.random.key(0), config, (6, 6))
+    params = models.make(config).init(jax.random.key(0), (6, 6))
     o = jnp.zeros((6, 6), bool).at[2, 2].set(True)
     obs = gridworld.observation(o, jnp.array([0, 0]), jnp.array([5, 5]), False)[None]
     pos = jnp.array([[0, 0]], jnp.int32)
-    out = jax.jit(models.apply_fn(config))(params, obs, pos)
+    out = jax.jit(models.make(config).apply)(params, obs, pos)
     assert out.logits.shape == (1, 8) and out.value.shape == (1, 6, 6)
     assert out.policy_logits.shape == (1, 6, 6, 8) and out.reward.shape == (1, 6, 6)
-    batched = jax.vmap(lambda x, p: models.apply_fn(config)(params, x[None], p[None]).logits[0])
+    batched = jax.vmap(lambda x, p: models.make(config).apply(params, x[None], p[None]).logits[0])
     np.testing.assert_allclose(batched(obs, pos), out.logits, rtol=1e-6)
     with pytest.raises(ValueError, match="channels"):
-        models.apply_fn(config)(params, jnp.zeros((1, 6, 6, 3)), pos)
+        models.make(config).apply(params, jnp.zeros((1, 6, 6, 3)), pos)
     for bad in ({"l_h": 0}, {"max_iterations": 0}, {"min_cost": 0.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             mvprop.MVPropConfig(**bad)

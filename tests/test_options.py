@@ -10,7 +10,7 @@ import pytest
 from option_helpers import flat_dataset, py_move, py_option, random_maps
 
 from vin_jax import evaluation
-from vin_jax.core import option_set
+from vin_jax.core import engine, option_set
 from vin_jax.core.moves import MOVES
 from vin_jax.domains import bfs
 from vin_jax.options import data as option_data
@@ -18,6 +18,14 @@ from vin_jax.options import grid_options as options
 from vin_jax.options import rollout as option_rollout
 
 # --- the options ---------------------------------------------------------------------------
+
+
+def _engine_rollout(policy, obstacles, start, goal, max_steps, corner_cutting=True, *,
+                    option_set=None, ctx=None, num_primitives=8):  # fmt: skip
+    """The one engine's rollout with an executor over ``option_set`` (default: the grid options)."""
+    opts = option_rollout.grid_executor().option_set if option_set is None else option_set
+    executor = engine.Executor(opts, num_primitives, corner_cutting)
+    return engine.rollout(policy, obstacles, start, goal, max_steps, executor, ctx)
 
 
 def test_options_are_the_distance_2_ring_in_row_major_order():
@@ -174,7 +182,7 @@ def const_policy(action):
 
 def _roll(obs, start, goal, action, corner_cutting=True, max_steps=6, **kw):
     run = jax.jit(
-        lambda o, s, g: option_rollout.rollout(
+        lambda o, s, g: _engine_rollout(
             const_policy(action), o, s, g, max_steps, corner_cutting, **kw
         )
     )
@@ -232,7 +240,7 @@ def test_expert_through_option_rollout_scores_100_percent(corner_cutting):
     def run(o, s, g):
         dist = bfs.distance_map(o, g, corner_cutting)
         labels = options.expert_labels(options.optimal_actions(o, dist, corner_cutting))
-        ro = option_rollout.rollout(evaluation.map_policy(labels), o, s, g, 48, corner_cutting)
+        ro = _engine_rollout(evaluation.map_policy(labels), o, s, g, 48, corner_cutting)
         return ro, dist[s[0], s[1]], options.expert_path(labels, s, 48).decisions
 
     ro, length, decisions = jax.jit(jax.vmap(run))(obstacles, start, goal)
@@ -276,7 +284,7 @@ def test_tabular_options_follow_their_tables_and_respect_initiation():
 
     def run(option_set):
         return jax.jit(
-            lambda s: option_rollout.rollout(
+            lambda s: _engine_rollout(
                 policy, jnp.asarray(obs), s, jnp.array(goal), 12, option_set=option_set, ctx=ctx
             )
         )(jnp.array([4, 0]))
@@ -294,12 +302,12 @@ def test_tabular_options_follow_their_tables_and_respect_initiation():
     assert tuple(np.asarray(capped.positions)[3]) == tuple(pos[2] + MOVES[1])
     # Outside its initiation set the option is refused: a hit, no move.
     ro = jax.jit(
-        lambda s: option_rollout.rollout(
+        lambda s: _engine_rollout(
             const_policy(8), jnp.asarray(obs), s, jnp.array(goal), 5, option_set=opts, ctx=ctx
         )
     )(jnp.array([4, 3]))
     assert bool(ro.hit) and (np.asarray(ro.positions) == (4, 3)).all()
     with pytest.raises(ValueError, match="num_primitives"):
-        option_rollout.rollout(const_policy(0), obs, (0, 0), goal, 3, num_primitives=4)
+        _engine_rollout(const_policy(0), obs, (0, 0), goal, 3, num_primitives=4)
     with pytest.raises(ValueError, match="max_steps"):
-        option_rollout.rollout(const_policy(0), obs, (0, 0), goal, 0)
+        _engine_rollout(const_policy(0), obs, (0, 0), goal, 0)

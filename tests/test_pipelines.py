@@ -43,7 +43,7 @@ def test_a_pipeline_refuses_another_pipelines_config(pipeline, other, tmp_path):
 
 
 def test_the_experiments_configs_are_the_pipelines():
-    assert gridworld.GridworldExperiment is gridworld_pipeline.GridworldConfig
+    assert gridworld.GridworldExperiment is gridworld_pipeline.GridExperimentConfig
     assert four_rooms.FourRoomsExperiment is hierarchy.HierarchyConfig
     assert gridworld_options.OptionsExperiment is options.OptionsConfig
     assert beyond_horizon.BeyondHorizonExperiment is beyond_horizon_pipeline.BeyondHorizonConfig

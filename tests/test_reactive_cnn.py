@@ -164,7 +164,7 @@ def test_trains_with_the_library_loop():
     )
     mc = ReactiveCNNConfig(filters=(16, 16, 32), pool_after=(0,))
     tc = training.TrainConfig(batch_size=32, epochs=30, learning_rate=3e-3, eval_pairs=0)
-    before = evaluation.state_accuracy(models.init(jax.random.key(0), mc, (6, 6)), mc, ds)
+    before = evaluation.state_accuracy(models.make(mc).init(jax.random.key(0), (6, 6)), mc, ds)
     res = training.train(mc, tc, ds, progress=False)
     after = evaluation.state_accuracy(res.params, mc, ds)
     assert after["optimal_accuracy"] > 0.8 > before["optimal_accuracy"] + 0.3

@@ -34,7 +34,7 @@ def test_one_step_lowers_loss_on_fixed_batch(tiny, include_agent):
     batch, stage = batcher.batch(0, 0, 0, 10)
     batch = {k: jnp.asarray(v) for k, v in batch.items()}
     opt = training.make_optimizer(tc, 10)
-    params = models.init(jax.random.key(0), mc, (6, 6))
+    params = models.make(mc).init(jax.random.key(0), (6, 6))
     state = training.TrainState(params, opt.init(params), jnp.int32(0))
     step = training.make_train_step(mc, tc, opt)
     loss_fn = losses.make_loss_fn(mc, tc)

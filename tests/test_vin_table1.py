@@ -13,6 +13,7 @@ import pytest
 
 from experiments import vin_table1 as t1
 from vin_jax import evaluation
+from vin_jax.core import engine
 from vin_jax.core.moves import MOVES
 from vin_jax.data import datasets
 from vin_jax.data import original as od
@@ -81,7 +82,7 @@ def test_map_policy_rollouts_reach_goal_in_bfs_steps():
         dist[np.arange(1000), test.start[:, 0], test.start[:, 1]], test.bfs_length
     )
     labels = jnp.asarray(np.where(opt.any(-1), opt.argmax(-1), 0), jnp.int32)
-    run = jax.vmap(lambda m, o, s, g: evaluation.rollout(evaluation.map_policy(m), o, s, g, 32))
+    run = jax.vmap(lambda m, o, s, g: engine.rollout(evaluation.map_policy(m), o, s, g, 32))
     ro = run(labels, test.obstacles, test.start, test.goal)
     np.testing.assert_array_equal(ro.steps, test.bfs_length)
     scored = lib_eval.score(ro.steps, ro.reached, test.demo_length, test.bfs_length)
@@ -96,7 +97,7 @@ def test_early_exit_rollouts_match_full_budget_rollouts():
     o, s, g = (np.asarray(x)[idx] for x in (test.obstacles, test.start, test.goal))
     goal_mask = jax.vmap(lambda g: gridworld.one_hot_cell(g, 16, 16))(jnp.asarray(g))
     maps = _perturbed(jax.vmap(_bfs_action_map)(jnp.asarray(o), goal_mask))
-    run = jax.vmap(lambda m, o, s, g: evaluation.rollout(evaluation.map_policy(m), o, s, g, 128))
+    run = jax.vmap(lambda m, o, s, g: engine.rollout(evaluation.map_policy(m), o, s, g, 128))
     ro = run(maps, o, s, g)
     want = lib_eval.score(
         ro.steps, ro.reached, np.asarray(test.demo_length)[idx], np.asarray(test.bfs_length)[idx]

@@ -198,7 +198,7 @@ def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
     model_config = models.config_from_dict(config["model"])
     train_config = training.TrainConfig(**config["train"])
     abstract = jax.eval_shape(
-        lambda: models.init(jax.random.key(0), model_config, _grid_shape(config))
+        lambda: models.make(model_config).init(jax.random.key(0), _grid_shape(config))
     )  # only the tree structure is used: the shapes come from the checkpoint
     if not ckpt_dir.is_dir():
         raise ValueError(f"run_dir: {run_dir} has no checkpoints folder")

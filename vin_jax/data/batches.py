@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import jax
 
+from vin_jax.core import checks
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains.prng import check_key
 
@@ -54,8 +55,7 @@ def batches(
     check_key(key)
     if not isinstance(dataset, Dataset):
         raise ValueError(f"dataset: expected a vin_jax.data.Dataset, got {type(dataset).__name__}")
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise ValueError(f"batch_size: expected an int >= 1, got {batch_size!r}")
+    checks.check_int(batch_size, "batch_size", 1)
     n = dataset.num_samples
     if drop_last and batch_size > n:
         raise ValueError(

@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import checks
 from vin_jax.core.moves import MOVES
 from vin_jax.data.datasets import FIELDS, Dataset, Splits, distinct_layouts, layout_key
 from vin_jax.domains import bfs, families, gridworld
@@ -93,8 +94,7 @@ def dataset_from_pairs(
     for name, a in (("start", start), ("goal", goal)):
         if a.shape != (p, 2) or not np.issubdtype(a.dtype, np.integer):
             raise ValueError(f"{name}: expected int[{p}, 2] (row, col), got {a.dtype}{a.shape}")
-    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise ValueError(f"chunk: expected an int >= 1, got {chunk!r}")
+    checks.check_int(chunk, "chunk", 1)
     start, goal, pair_map = start.astype(np.int32), goal.astype(np.int32), pair_map.astype(np.int32)
     parts = []
     for i in range(0, p, chunk):
@@ -164,8 +164,7 @@ def sample_pairs(
     """
     check_key(key)
     obstacles = _check_maps(obstacles)
-    if isinstance(pairs_per_map, bool) or not isinstance(pairs_per_map, int) or pairs_per_map < 1:
-        raise ValueError(f"pairs_per_map: expected an int >= 1, got {pairs_per_map!r}")
+    checks.check_int(pairs_per_map, "pairs_per_map", 1)
     if min(obstacles.shape[1:]) < 2:
         raise ValueError(f"obstacles: maps must be at least 2x2, got {obstacles.shape[1:]}")
     m = len(obstacles)
@@ -230,8 +229,7 @@ def _build_family(key, config, num_maps, pairs_per_map, exclude, unique, chunk_m
         ("pairs_per_map", pairs_per_map),
         ("chunk_maps", chunk_maps),
     ):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
+        checks.check_int(v, name, 1)
     exclude = set() if exclude is None else set(exclude)
     chunk_maps = min(chunk_maps, num_maps)  # one shape for every chunk of this call
     chunks, candidates = distinct_layouts(
@@ -256,8 +254,7 @@ def build_family_splits(
     """Train and test splits of a family from ``seed`` (train ``fold_in(key(seed), 0)``, test
     ``fold_in(key(seed), 1)``, as :func:`vin_jax.data.datasets.build_train_test`); no test layout
     equals a training one; ``dropped_*`` count the duplicate candidates each split skipped."""
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
+    checks.check_int(seed, "seed", 0)
     root = jax.random.key(seed)
     train, d_train = _build_family(
         jax.random.fold_in(root, SPLIT_TRAIN), config, num_maps, pairs_per_map, None, True, 256

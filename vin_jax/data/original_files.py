@@ -25,6 +25,7 @@ import urllib.request
 from pathlib import Path
 from typing import NamedTuple
 
+from vin_jax.core import checks
 from vin_jax.integrity import atomic_open, remove_stale_temporaries
 
 ENV_VAR: str = "VIN_JAX_TAMAR_DATA"  # a folder of the files, looked in first
@@ -241,6 +242,5 @@ def download_file(
 
 
 def _check_size(size) -> int:
-    if isinstance(size, bool) or not isinstance(size, int) or size < 3:
-        raise ValueError(f"size: expected an int grid size >= 3 (8, 16 or 28), got {size!r}")
+    checks.check_int(size, "size", 3)
     return size

@@ -14,6 +14,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
+from vin_jax.core import checks
 from vin_jax.core.moves import MOVES
 from vin_jax.data import original as od
 from vin_jax.data.datasets import Dataset, layout_key
@@ -80,8 +81,7 @@ def carve_validation(ds: Dataset, num_maps: int, seed: int, exclude=()) -> tuple
     files' maps, some of which recur in the 8x8 training file); every map of a drawn layout is
     held out, so no validation layout is a training or excluded one. Raises ValueError (naming
     ``val_maps``) unless at least one training layout would be left."""
-    if isinstance(num_maps, bool) or not isinstance(num_maps, int) or num_maps < 1:
-        raise ValueError(f"val_maps: expected an int >= 1, got {num_maps!r}")
+    checks.check_int(num_maps, "val_maps", 1)
     obstacles = np.asarray(ds.obstacles)
     keys = [layout_key(o) for o in obstacles]
     used = np.zeros(len(keys), bool)

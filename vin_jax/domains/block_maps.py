@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.ndimage
 
+from vin_jax.core import checks
 from vin_jax.domains.gridworld import GridMap, sample_pair
 from vin_jax.domains.prng import check_key, random_words
 
@@ -70,8 +71,7 @@ class BlockMapConfig:
     def __post_init__(self):
         def integer(name: str, low: int) -> int:
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ValueError(f"{name}: expected an int >= {low}, got {v!r}")
+            checks.check_int(v, name, low)
             return v
 
         h, w = integer("height", 3), integer("width", 3)
@@ -240,10 +240,8 @@ def generate_block_maps(
     GridMap of NumPy arrays: obstacles bool[N, H, W], start and goal int32[N, 2]."""
     check_key(key)
     _check_config(config)
-    if isinstance(num_maps, bool) or not isinstance(num_maps, int) or num_maps < 1:
-        raise ValueError(f"num_maps: expected an int >= 1, got {num_maps!r}")
-    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise ValueError(f"chunk: expected an int >= 1, got {chunk!r}")
+    checks.check_int(num_maps, "num_maps", 1)
+    checks.check_int(chunk, "chunk", 1)
     chunk = min(chunk, num_maps)
     parts = []
     for i in range(0, num_maps, chunk):

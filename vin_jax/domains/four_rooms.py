@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains import bfs
+from vin_jax.domains import bfs, cells
 from vin_jax.domains.prng import check_key
 
 NUM_ROOMS: int = 4
@@ -194,14 +194,6 @@ def wall_layout(gaps: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.A
     return obstacles, jnp.asarray(room), gap_segment, gaps.sum(-1).astype(jnp.int32)
 
 
-def _uniform_cell(key: jax.Array, mask: jax.Array) -> jax.Array:
-    """A uniformly random True cell of ``mask`` (bool[H, W]) as int32[2]; cell (0, 0) if none."""
-    w = mask.shape[1]
-    noise = jax.random.uniform(key, mask.shape)
-    flat = jnp.argmax(jnp.where(mask, noise, -1.0).reshape(-1))
-    return jnp.stack([flat // w, flat % w]).astype(jnp.int32)
-
-
 def sample_pair(
     key: jax.Array, obstacles: jax.Array, room: jax.Array, corner_cutting: bool = True
 ) -> tuple[jax.Array, jax.Array]:
@@ -216,9 +208,9 @@ def sample_pair(
         )
     k_goal, k_start = jax.random.split(key)
     in_room = room > 0
-    goal = _uniform_cell(k_goal, in_room)
+    goal = cells.uniform_cell_from_key(k_goal, in_room)
     dist = bfs.distance_map(obstacles, goal, corner_cutting)
-    start = _uniform_cell(k_start, in_room & (dist > 0) & (dist < bfs.UNREACHABLE))
+    start = cells.uniform_cell_from_key(k_start, in_room & (dist > 0) & (dist < bfs.UNREACHABLE))
     return start, goal
 
 

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax.core.moves import check_obstacles
-from vin_jax.domains import bfs
+from vin_jax.domains import bfs, cells
 from vin_jax.domains.prng import check_key, random_words
 
 # Channel order of the observation image (channels last).
@@ -96,18 +96,6 @@ def generate_obstacles(key: jax.Array, config: GridWorldConfig) -> jax.Array:
     return jnp.pad(inner, 1, constant_values=True) if ring else inner
 
 
-def _uniform_cell(bits: jax.Array, mask: jax.Array) -> jax.Array:
-    """A uniformly random True cell of ``mask`` (bool[H, W]) as int32[2], from one uniform
-    random uint32 ``bits`` (the k-th True cell, k = bits mod count; the modulo bias is below
-    H * W / 2**32); cell 0 if none."""
-    w = mask.shape[1]
-    flat = mask.reshape(-1)
-    count = flat.sum(dtype=jnp.uint32)
-    k = bits % jnp.maximum(count, jnp.uint32(1))
-    cell = jnp.argmax(jnp.cumsum(flat, dtype=jnp.uint32) > k)
-    return jnp.stack([cell // w, cell % w]).astype(jnp.int32)
-
-
 def sample_pair(
     key: jax.Array, obstacles: jax.Array, corner_cutting: bool = True
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -151,10 +139,10 @@ def sample_pair_with_distance(
     obstacles = jnp.where(has_pair, obstacles, fixed)
     movable = jnp.where(has_pair, movable, bfs.movable(obstacles, corner_cutting))
 
-    goal = _uniform_cell(bits[0], movable)
+    goal = cells.uniform_cell(bits[0], movable)
     dist = bfs.distance_map(obstacles, goal, corner_cutting)
     reachable = (dist < bfs.UNREACHABLE) & (dist > 0)
-    start = _uniform_cell(bits[1], reachable)
+    start = cells.uniform_cell(bits[1], reachable)
     return obstacles, start, goal, dist
 
 

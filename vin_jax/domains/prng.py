@@ -10,6 +10,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from vin_jax.core import checks
+
 
 def check_key(key: jax.Array, name: str = "key") -> None:
     """ValueError unless ``key`` is a JAX PRNG key: a typed key (``jax.random.key``) or a raw
@@ -36,8 +38,7 @@ def generate_many(generate: Callable, key: jax.Array, config: Any, n: int) -> An
     """``n`` instances of ``generate(key, config)`` (a domain's generator), one per key of
     ``jax.random.split(key, n)``, jitted and vmapped: a pytree with leading axis ``n``."""
     check_key(key)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"n: expected an int >= 1, got {n!r}")
+    checks.check_int(n, "n", 1)
     return _generate_many(generate, config, jax.random.split(key, n))
 
 

@@ -40,7 +40,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains import bfs
+from vin_jax.core import checks
+from vin_jax.domains import bfs, cells
 from vin_jax.domains.prng import check_key
 
 ROOM_SIZE: int = 15
@@ -67,8 +68,7 @@ class RoomsConfig:
     def __post_init__(self):
         for name, least in (("rows", 1), ("cols", 1), ("room_size", 2), ("max_doors", 1)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < least:
-                raise ValueError(f"{name}: expected an int >= {least}, got {v!r}")
+            checks.check_int(v, name, least)
         if self.max_doors > self.room_size:
             raise ValueError(
                 f"max_doors: expected at most room_size = {self.room_size}, got {self.max_doors}"
@@ -221,21 +221,15 @@ def wall_layout(doors: jax.Array, config: RoomsConfig):
     return obstacles, jnp.asarray(room), door, doors.sum(-1).astype(jnp.int32)
 
 
-def _uniform_cell(key: jax.Array, mask: jax.Array) -> jax.Array:
-    w = mask.shape[-1]
-    flat = jnp.argmax(jnp.where(mask, jax.random.uniform(key, mask.shape), -1.0).reshape(-1))
-    return jnp.stack([flat // w, flat % w]).astype(jnp.int32)
-
-
 def sample_pair(key: jax.Array, room: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(start, goal) int32[2] each: distinct room cells, uniform (the rooms are connected)."""
     check_key(key)
     k_goal, k_start = jax.random.split(key)
     in_room = room > 0
-    goal = _uniform_cell(k_goal, in_room)
+    goal = cells.uniform_cell_from_key(k_goal, in_room)
     h, w = room.shape
     at_goal = (jnp.arange(h)[:, None] == goal[0]) & (jnp.arange(w)[None, :] == goal[1])
-    return _uniform_cell(k_start, in_room & ~at_goal), goal
+    return cells.uniform_cell_from_key(k_start, in_room & ~at_goal), goal
 
 
 def _check_config(config) -> None:

@@ -7,14 +7,12 @@ from vin_jax.core import engine
 from vin_jax.core.engine import Executor, Trace, bucket_budget
 from vin_jax.evaluation import metrics
 from vin_jax.evaluation.rollout import (
-    Rollout,
     RolloutMetrics,
     evaluate,
     evaluate_rollouts,
     length_bins,
     map_policy,
     model_policy,
-    rollout,
     score_rollouts,
     state_accuracy,
     summarize,
@@ -22,7 +20,6 @@ from vin_jax.evaluation.rollout import (
 
 __all__ = [
     "Executor",
-    "Rollout",
     "RolloutMetrics",
     "Trace",
     "bucket_budget",
@@ -33,7 +30,6 @@ __all__ = [
     "map_policy",
     "metrics",
     "model_policy",
-    "rollout",
     "score_rollouts",
     "state_accuracy",
     "summarize",

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax import models
+from vin_jax.core import checks
 from vin_jax.core.moves import NUM_MOVES
 from vin_jax.domains import bfs
 from vin_jax.domains.gridworld import observation
@@ -129,9 +130,8 @@ def model_map_policy(
         raise ValueError(
             f"num_actions: {num_actions} moves read, but the model has {config.num_actions}"
         )
-    if isinstance(cell_chunk, bool) or not isinstance(cell_chunk, int) or cell_chunk < 1:
-        raise ValueError(f"cell_chunk: expected an int >= 1, got {cell_chunk!r}")
-    apply_fn = models.apply_fn(config)
+    checks.check_int(cell_chunk, "cell_chunk", 1)
+    apply_fn = models.make(config).apply
     if models.is_vin(config) and not config.include_agent:
         return functools.partial(_vin_maps, params, apply_fn=apply_fn, num_actions=num_actions)
     return functools.partial(
@@ -248,8 +248,7 @@ def diagnose(
       A :class:`HorizonResult`.
     """
     obstacles, goal = _check_inputs(obstacles, goal)
-    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise ValueError(f"chunk: expected an int >= 1, got {chunk!r}")
+    checks.check_int(chunk, "chunk", 1)
     if (
         isinstance(threshold, bool)
         or not isinstance(threshold, int | float)

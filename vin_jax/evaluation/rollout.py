@@ -1,8 +1,9 @@
-"""Flat plan rollouts (primitive moves only) and the paper's success metrics (section 2.8).
+"""A trained model scored by flat plan rollouts (primitive moves only) with the paper's success
+metrics (section 2.8).
 
-A rollout starts at the start cell and takes the policy's move each step until the goal is reached, a move
-hits an obstacle or the grid's edge, or the step budget runs out: :mod:`vin_jax.core.engine` with
-no options, a fixed-length ``lax.scan`` with a done mask, vmapped or batched over pairs.
+The rollouts are the one engine's (:func:`vin_jax.core.engine.rollout`, :func:`~vin_jax.core.engine.batched_rollout`):
+a fixed-length ``lax.scan`` with a done mask, from the start until the goal, a blocked move or
+the budget. This module gives their policies (:func:`map_policy`, :func:`model_policy`) and scores.
 
 The metrics (strict, loose, length ratio, by-length bins) are :mod:`vin_jax.evaluation.metrics`'s.
 """
@@ -28,44 +29,6 @@ from vin_jax.models import plan_jit
 Policy = engine.Policy
 
 
-class Rollout(NamedTuple):
-    """One rollout (add a leading batch axis under vmap).
-
-    Attributes:
-      positions: int32[T + 1, 2], the cells visited; frozen after the rollout ends.
-      actions: int32[T], the moves taken; -1 once the rollout has ended.
-      steps: int32[], moves taken until the goal, a hit, or the budget.
-      reached: bool[], the goal was reached.
-      hit: bool[], a move hit an obstacle or the edge (the rollout ended there).
-    """
-
-    positions: jax.Array
-    actions: jax.Array
-    steps: jax.Array
-    reached: jax.Array
-    hit: jax.Array
-
-
-def rollout(
-    policy: Policy,
-    obstacles: jax.Array,
-    start: jax.Array,
-    goal: jax.Array,
-    max_steps: int,
-    corner_cutting: bool = True,
-) -> Rollout:
-    """Roll ``policy`` out from ``start`` for at most ``max_steps`` (static) moves.
-
-    Args:
-      policy: see :data:`Policy`; an action outside [0, 8) is a hit.
-      obstacles: bool[H, W]. start, goal: int32[2].
-      max_steps: static. corner_cutting: static, the corner rule of :mod:`vin_jax.core.moves`.
-    """
-    executor = engine.Executor(corner_cutting=corner_cutting)
-    tr = engine.rollout(policy, obstacles, start, goal, max_steps, executor)
-    return Rollout(tr.positions, tr.choices, tr.steps, tr.reached, tr.hit)
-
-
 def map_policy(action_map: jax.Array) -> Policy:
     """A policy that reads a precomputed int32[H, W] action map (plan once, act many times)."""
 
@@ -86,9 +49,10 @@ class RolloutMetrics(NamedTuple):
     length: np.ndarray
 
 
-def score_rollouts(ro: Rollout, length: np.ndarray) -> RolloutMetrics:
+def score_rollouts(ro, length: np.ndarray) -> RolloutMetrics:
     """Strict and loose success (:mod:`vin_jax.evaluation.metrics`) of batched rollouts (budget
-    >= 2 * length) against BFS ``length``."""
+    >= 2 * length) against BFS ``length`` int[P]: ``ro`` has ``reached``, ``steps`` and ``hit``
+    [P] (a batched :class:`vin_jax.core.engine.Trace` or a :class:`vin_jax.PlanResult`)."""
     reached, steps, length = metrics.check(ro.reached, ro.steps, length)
     return RolloutMetrics(
         metrics.strict(reached, steps, length),
@@ -162,7 +126,7 @@ def evaluate_rollouts(
 def evaluate(params, model_config, ds: Dataset, corner_cutting: bool = True, pairs=None) -> dict:
     """A trained model on a dataset: rollout success (strict, loose, by length, length ratio) of
     ``ds``'s pairs (or the subset ``pairs``) and per-state accuracy on their samples; a flat dict."""
-    apply = models.apply_fn(model_config)
+    apply = models.make(model_config).apply
     pairs = np.arange(ds.num_pairs) if pairs is None else np.asarray(pairs)
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[pairs]]
     m = evaluate_rollouts(
@@ -183,7 +147,7 @@ def evaluate(params, model_config, ds: Dataset, corner_cutting: bool = True, pai
 def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4096) -> dict:
     """Per-state accuracy on the samples of ``pairs`` (greedy action == label; greedy action in the
     optimal set) and the mean cross-entropy to the label (``test_loss``), over all the model's actions."""
-    apply = models.apply_fn(model_config)
+    apply = models.make(model_config).apply
     include_agent = model_config.include_agent
     sel = np.arange(ds.num_samples)
     if pairs is not None:

@@ -88,7 +88,7 @@ def evaluate(
 ) -> dict:
     """Rollout metrics on ``idx`` and, with ``test_ds``, per-state accuracy and prediction loss
     (the paper's "prediction loss": cross-entropy to the demonstrated move) on ``state_idx``."""
-    apply = models.apply_fn(model_config)
+    apply = models.make(model_config).apply
     out = evaluate_test(apply, params, model_config.include_agent, test, idx)
     if test_ds is not None:
         sel = idx if state_idx is None else state_idx

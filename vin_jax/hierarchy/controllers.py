@@ -33,7 +33,6 @@ their fields can be mixed to test one learned level with the other exact.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import NamedTuple
 
 import jax
@@ -257,41 +256,6 @@ def meta_choice(plan: Plan, position: jax.Array) -> jax.Array:
     return jnp.argmax(logits).astype(jnp.int32)
 
 
-class HierarchyRollout(NamedTuple):
-    """One hierarchical rollout over a budget of T primitive steps (batch axis under vmap).
-
-    Attributes:
-      positions: int32[T + 1, 2], the cell after each step; frozen after the end.
-      options: int32[T], the option running at each step; -1 after the end.
-      decisions: bool[T], a new option was chosen at this step (at ``positions[t]``).
-      steps: int32[], primitive moves taken.
-      reached: bool[], reached the goal (without a hit).
-      hit: bool[], a move was blocked (obstacle, edge, corner rule).
-      strayed: bool[], the agent left the running option's region (its sub-controller's failure).
-      stuck: bool[], no option was available at a decision state.
-      capped: int32[], options stopped by ``option_cap``.
-      num_decisions: int32[], options chosen.
-    """
-
-    positions: jax.Array
-    options: jax.Array
-    decisions: jax.Array
-    steps: jax.Array
-    reached: jax.Array
-    hit: jax.Array
-    strayed: jax.Array
-    stuck: jax.Array
-    capped: jax.Array
-    num_decisions: jax.Array
-
-
-def _hierarchy_view(tr: engine.Trace) -> HierarchyRollout:
-    return HierarchyRollout(
-        tr.positions, tr.options, tr.choices >= 0, tr.steps, tr.reached, tr.hit, tr.strayed,
-        tr.stuck, tr.capped, tr.decisions,
-    )  # fmt: skip
-
-
 def hierarchical_rollout(
     plan: Plan,
     obstacles: jax.Array,
@@ -301,31 +265,14 @@ def hierarchical_rollout(
     option_cap: int,
     budget: jax.Array | None = None,
     corner_cutting: bool = True,
-) -> HierarchyRollout:
+) -> engine.Trace:
     """Run the hierarchy for at most ``max_steps`` (static) primitive moves, or ``budget`` (traced,
     <= max_steps) if given; options stop after ``option_cap`` (static) moves.
 
     The metacontroller picks the available option of highest logit (:func:`meta_choice`), its
-    sub-controller moves until it terminates, repeat (:func:`four_rooms_executor`)."""
+    sub-controller moves until it terminates, repeat (:func:`four_rooms_executor`). Returns the
+    engine's :class:`~vin_jax.core.engine.Trace` (``choices >= 0`` where an option was chosen,
+    ``decisions`` the options chosen, ``strayed``, ``stuck``, ``capped``)."""
     executor = four_rooms_executor(option_cap, corner_cutting)
     policy = lambda obstacles, position, goal: meta_choice(plan, position)  # noqa: E731
-    tr = engine.rollout(policy, obstacles, start, goal, max_steps, executor, plan, budget)
-    return _hierarchy_view(tr)
-
-
-@functools.partial(jax.jit, static_argnames=("max_steps", "option_cap", "corner_cutting"))
-def batched_rollout(
-    plan: Plan,
-    maps: fr.FourRoomsMap,
-    budget: jax.Array,
-    max_steps: int,
-    option_cap: int,
-    corner_cutting: bool = True,
-) -> HierarchyRollout:
-    """:func:`hierarchical_rollout` of a batch of plans and maps (budget int32[B]), jitted."""
-    executor = four_rooms_executor(option_cap, corner_cutting)
-    policy = lambda obstacles, positions, goals: jax.vmap(meta_choice)(plan, positions)  # noqa: E731
-    tr = engine.batched_rollout(
-        policy, maps.obstacles, maps.start, maps.goal, max_steps, executor, plan, budget
-    )
-    return _hierarchy_view(tr)
+    return engine.rollout(policy, obstacles, start, goal, max_steps, executor, plan, budget)

@@ -81,12 +81,6 @@ class DataConfig:
 # Generation (jitted, vmapped over a chunk of maps).
 
 
-def _uniform_cell(key: jax.Array, mask: jax.Array) -> jax.Array:
-    w = mask.shape[-1]
-    flat = jnp.argmax(jnp.where(mask, jax.random.uniform(key, mask.shape), -1.0).reshape(-1))
-    return jnp.stack([flat // w, flat % w]).astype(jnp.int32)
-
-
 def _expert_path(values: fo.SMDPValues, model: fo.OptionModel, start, max_options: int):
     """``four_rooms_options.smdp_expert`` from precomputed values (one SMDP solve, not two)."""
 
@@ -177,7 +171,7 @@ def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_start
 
         def one_option(k, o):
             def one_start(ks):
-                start = _uniform_cell(ks, model0.available[o])
+                start = cells.uniform_cell_from_key(ks, model0.available[o])
                 p = bfs.shortest_path(model0.labels[o], model0.distance[o], start, max_sub)
                 pos = p.positions[:-1]
                 opt, dst = _along(pos, model0.optimal[o], model0.distance[o])

@@ -79,11 +79,12 @@ def _evaluate_chunk(
         choices = model.available[:, pos[:, 0], pos[:, 1]].sum(0) > 1
         # Moves of the running option so far against its BFS distance from where it started.
         t = jnp.arange(max_steps)
-        began = jax.lax.cummax(jnp.where(ro.decisions, t, 0))
+        began = jax.lax.cummax(jnp.where(ro.choices >= 0, t, 0))
         from_cell = pos[began]
         cost = model.cost[oc, from_cell[:, 0], from_cell[:, 1]]
         detour = jnp.any((ro.options >= 0) & (t - began + 1 > cost))
-        return ro, ro.decisions & optimal, ro.decisions & choices, detour
+        chosen = ro.choices >= 0
+        return ro, chosen & optimal, chosen & choices, detour
 
     return jax.vmap(one)(maps, budget)
 
@@ -143,7 +144,7 @@ def evaluate_hierarchy(
             for name in ("steps", "reached", "hit", "strayed", "stuck", "capped"):
                 out[name].append(np.asarray(getattr(ro, name))[:k])
             out["detour"].append(detour[:k])
-            out["decisions"].append(ro.decisions[:k].sum(1))
+            out["decisions"].append((ro.choices[:k] >= 0).sum(1))
             out["optimal"].append(opt[:k].sum(1))
             out["choices"].append(cho[:k].sum(1))
             out["optimal_choices"].append((opt & cho)[:k].sum(1))

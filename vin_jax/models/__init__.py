@@ -1,7 +1,7 @@
 """The planners: the VIN (and its fast VI path), the tied-weight CNN baseline (and its fast path),
 the VIN paper's reactive CNN, their shared helpers (:mod:`vin_jax.models.common`), and one registry
-that dispatches ``init``/``apply`` on a model config (:data:`ModelConfig`), and models as values
-(:func:`make`: ``model.init(key, (H, W))``, ``model.apply(params, obs, position)``)."""
+that dispatches on a model config (:data:`ModelConfig`). One way to call a model:
+``model = make(config)``, ``model.init(key, (H, W))``, ``model.apply(params, obs, position)``."""
 
 from vin_jax.models.common import (
     PlannerConfig,
@@ -16,10 +16,8 @@ from vin_jax.models.registry import (
     ModelConfig,
     ModelOutput,
     Params,
-    apply_fn,
     config_from_dict,
     config_to_dict,
-    init,
     is_vin,
 )
 
@@ -30,13 +28,11 @@ __all__ = [
     "ModelOutput",
     "Params",
     "PlannerConfig",
-    "apply_fn",
     "check_inputs",
     "check_params",
     "config_from_dict",
     "config_to_dict",
     "default_k",
-    "init",
     "is_vin",
     "make",
     "plan_jit",

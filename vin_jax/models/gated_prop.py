@@ -54,6 +54,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import checks
 from vin_jax.core.moves import NUM_MOVES
 from vin_jax.models import mvprop
 from vin_jax.models.common import check_inputs, conv3x3, conv_init
@@ -105,8 +106,7 @@ class GatedPropConfig:
     def __post_init__(self):
         for name in ("l_h", "check_every"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
+            checks.check_int(v, name, 1)
         m = self.max_iterations
         if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 1):
             raise ValueError(f"max_iterations: expected None or an int >= 1, got {m!r}")

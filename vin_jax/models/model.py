@@ -17,13 +17,13 @@ may be bool or 0/1 numbers wherever they go in; observations may be bool or floa
 Forward-mode autodiff (``jax.jvp``, ``jax.jacfwd``): the fast paths of the VIN and the
 max-propagation planner have hand-written reverse-mode rules (``jax.custom_vjp``), which JAX cannot
 differentiate forward; :meth:`Model.apply` then raises an error that says what to use instead
-(``VINConfig(impl="reference")``, the same function and parameters, plain autodiff); so does
-:func:`vin_jax.models.apply_fn`.
+(``VINConfig(impl="reference")``, the same function and parameters, plain autodiff).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -67,7 +67,18 @@ class Model:
 
 
 def make(config: registry.ModelConfig) -> Model:
-    """The :class:`Model` of ``config`` (any registered config, :data:`vin_jax.models.MODELS`)."""
+    """The :class:`Model` of ``config`` (any registered config, :data:`vin_jax.models.MODELS`).
+
+    Equal configs give the same :class:`Model` object, so ``make(config).apply`` is one stable
+    callable: passed to ``jax.jit`` as a static argument, it compiles once per config."""
+    try:
+        return _make_cached(config)
+    except TypeError:  # an unhashable argument: Model's own check names it
+        return Model(config)
+
+
+@functools.lru_cache(maxsize=256)
+def _make_cached(config: registry.ModelConfig) -> Model:
     return Model(config)
 
 

@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vin_jax.core import checks
 from vin_jax.core.moves import MOVES, NUM_MOVES
 from vin_jax.models.common import check_inputs, check_params, conv3x3, conv_init
 from vin_jax.models.vin import VINOutput
@@ -60,8 +61,7 @@ class MVPropConfig:
     def __post_init__(self):
         for name in ("l_h",):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
+            checks.check_int(v, name, 1)
         m = self.max_iterations
         if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 1):
             raise ValueError(f"max_iterations: expected None or an int >= 1, got {m!r}")

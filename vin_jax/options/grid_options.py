@@ -1,7 +1,7 @@
 """Options (temporally extended actions) and the 16 length-2 options of the grid world (paper 2.6-2.7).
 
 The grid options are an :class:`~vin_jax.core.option_set.OptionSet` (the option-set protocol,
-:mod:`vin_jax.core.option_set`) with no per-map context. :func:`vin_jax.options.rollout.rollout`
+:mod:`vin_jax.core.option_set`) with no per-map context. :func:`vin_jax.core.engine.rollout` with :func:`vin_jax.options.rollout.grid_executor`
 executes any option set; the metacontroller's actions are the 8 primitive moves followed by the O
 options.
 

@@ -18,14 +18,12 @@ the fraction of the metacontroller's choices that are options: :mod:`vin_jax.eva
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
-import jax
 import numpy as np
 
 from vin_jax import evaluation, models
 from vin_jax.core import engine
-from vin_jax.core.option_set import OptionSet
 from vin_jax.evaluation import metrics, outcomes
 from vin_jax.options import grid_options as options
 from vin_jax.options.grid_options import GRID_OPTIONS, NUM_PRIMITIVES
@@ -37,35 +35,6 @@ MetaPolicy = engine.Policy
 def grid_executor(corner_cutting: bool = True) -> engine.Executor:
     """The executor of a metacontroller over the 8 moves and the 16 grid options."""
     return engine.Executor(GRID_OPTIONS, NUM_PRIMITIVES, corner_cutting)
-
-
-def rollout(
-    meta_policy: MetaPolicy,
-    obstacles: jax.Array,
-    start: jax.Array,
-    goal: jax.Array,
-    max_steps: int,
-    corner_cutting: bool = True,
-    option_set: OptionSet = GRID_OPTIONS,
-    ctx: Any = None,
-    num_primitives: int = NUM_PRIMITIVES,
-) -> engine.Trace:
-    """Roll the metacontroller out from ``start`` for at most ``max_steps`` (static) primitive steps.
-
-    Args:
-      meta_policy: see :data:`MetaPolicy`; actions ``[0, num_primitives)`` are moves, then options.
-      obstacles: bool[H, W]. start, goal: int32[2].
-      corner_cutting: static; the corner rule of :mod:`vin_jax.core.moves`.
-      option_set: static; the options (default: the 16 grid options).
-      ctx: the option set's per-map context (a pytree; None for the grid options).
-      num_primitives: static; 8, or 0 for a metacontroller that only chooses options.
-
-    Returns:
-      The :class:`vin_jax.core.engine.Trace` (positions, moves, choices, steps, decisions,
-      option_choices, reached, hit, ...).
-    """
-    executor = engine.Executor(option_set, num_primitives, corner_cutting)
-    return engine.rollout(meta_policy, obstacles, start, goal, max_steps, executor, ctx)
 
 
 def model_meta_policy(apply_fn: Callable, params, include_agent: bool) -> MetaPolicy:
@@ -139,7 +108,7 @@ def evaluate(params, model_config, ds, corner_cutting: bool = True, pairs=None) 
             f"model_config: expected num_actions={options.NUM_ACTIONS} (8 moves, 16 options), "
             f"got {model_config.num_actions}"
         )
-    apply = models.apply_fn(model_config)
+    apply = models.make(model_config).apply
     pairs = np.arange(ds.num_pairs) if pairs is None else np.asarray(pairs)
     m = evaluate_option_rollouts(
         apply,
@@ -164,6 +133,5 @@ __all__ = [
     "evaluate_option_rollouts",
     "grid_executor",
     "model_meta_policy",
-    "rollout",
     "summarize",
 ]

@@ -3,7 +3,7 @@ flax examples keep ``train.py`` beside a thin ``main.py``. The ``experiments`` p
 command lines (flags over these configs), presets and reports.
 
 - :mod:`vin_jax.pipelines.gridworld`: the flat planners on random grid worlds
-  (:class:`~vin_jax.pipelines.gridworld.GridworldConfig`);
+  (:class:`~vin_jax.pipelines.gridworld.GridExperimentConfig`);
 - :mod:`vin_jax.pipelines.options`: the options metacontroller;
 - :mod:`vin_jax.pipelines.hierarchy`: the four-rooms hierarchy against a flat VIN
   (:class:`~vin_jax.pipelines.hierarchy.HierarchyConfig`);

@@ -8,15 +8,13 @@ the flag, before any data is built.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Collection, Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any
 
+from vin_jax.core import checks
 
-def is_int(v: Any) -> bool:
-    """An int that is not a bool."""
-    return isinstance(v, int) and not isinstance(v, bool)
+is_int = checks.is_int
 
 
 def config_of(value: Any, cls: type, name: str = "exp") -> None:
@@ -28,39 +26,17 @@ def config_of(value: Any, cls: type, name: str = "exp") -> None:
 
 def integer(obj: Any, name: str, lo: int = 1, hi: int | None = None, none: str = "") -> None:
     """``obj.name`` is an int in ``[lo, hi]``; ``none``: None is allowed and means this."""
-    v = getattr(obj, name)
-    if none and v is None:
-        return
-    if not is_int(v) or v < lo or (hi is not None and v > hi):
-        want = f"an int >= {lo}" if hi is None else f"an int in [{lo}, {hi}]"
-        if none:
-            want += f" or none ({none})"
-        raise ValueError(f"{name}: expected {want}, got {v!r}")
+    checks.check_int(getattr(obj, name), name, lo, hi, none=none)
 
 
 def number(obj: Any, name: str, lo: float = 0.0, strict: bool = True, none: str = "") -> None:
     """``obj.name`` is a finite number ``> lo`` (``>= lo`` unless ``strict``)."""
-    v = getattr(obj, name)
-    if none and v is None:
-        return
-    ok = (
-        isinstance(v, int | float)
-        and not isinstance(v, bool)
-        and math.isfinite(v)
-        and (v > lo if strict else v >= lo)
-    )
-    if not ok:
-        want = f"a finite number {'>' if strict else '>='} {lo:g}"
-        if none:
-            want += f" or none ({none})"
-        raise ValueError(f"{name}: expected {want}, got {v!r}")
+    checks.check_number(getattr(obj, name), name, lo, strict=strict, none=none)
 
 
 def boolean(obj: Any, name: str) -> None:
     """``obj.name`` is a bool."""
-    v = getattr(obj, name)
-    if not isinstance(v, bool):
-        raise ValueError(f"{name}: expected true or false, got {v!r}")
+    checks.check_bool(getattr(obj, name), name)
 
 
 def folder(obj: Any, name: str, none: str = "") -> None:
@@ -75,10 +51,11 @@ def folder(obj: Any, name: str, none: str = "") -> None:
 
 
 def one_of(obj: Any, name: str, allowed: Collection) -> None:
-    """``obj.name`` is one of ``allowed``."""
+    """``obj.name`` is one of the strings ``allowed``."""
     v = getattr(obj, name)
-    if not isinstance(v, str) or v not in allowed:
+    if not isinstance(v, str):
         raise ValueError(f"{name}: expected one of {tuple(allowed)}, got {v!r}")
+    checks.check_choice(v, name, allowed)
 
 
 def as_tuple(obj: Any, name: str) -> tuple:

@@ -5,7 +5,7 @@ validation split (held-out layouts distinct from the training and test layouts),
 plan rollouts of each final model once on the held-out test set, the VIN on larger generated maps
 and the horizon diagnostic.
 
-    results = train_and_evaluate(GridworldConfig(size=8, maps=50, ...), "runs/gridworld/mine")
+    results = train_and_evaluate(GridExperimentConfig(size=8, maps=50, ...), "runs/gridworld/mine")
 
 Writes into ``workdir``: one folder per variant (config, metrics, checkpoints), ``results.json``
 and the pictures (curves, observation, reward, value, plan, kernels). ``experiments.gridworld`` is
@@ -23,6 +23,7 @@ import jax
 import numpy as np
 
 from vin_jax import evaluation, keys, models, plotting, runs, training
+from vin_jax.core import engine
 from vin_jax.data import datasets
 from vin_jax.domains import gridworld
 from vin_jax.evaluation import horizon
@@ -42,7 +43,7 @@ ALL_VARIANTS = ("cnn", "vin8", "vin8_curriculum", "vin_large", "vin_large_curric
 
 
 @dataclasses.dataclass(frozen=True)
-class GridworldConfig:
+class GridExperimentConfig:
     """One run of the comparison (``experiments.gridworld`` makes every field a flag,
     ``--field-name``)."""
 
@@ -154,17 +155,17 @@ _CNN_FIELDS = {
 }
 
 
-def scaled_obstacles(exp: GridworldConfig, size: int) -> int:
+def scaled_obstacles(exp: GridExperimentConfig, size: int) -> int:
     """``max_obstacles`` scaled from ``exp.size`` to ``size`` maps with the area."""
     return int(round(exp.max_obstacles * size * size / (exp.size * exp.size)))
 
 
-def generalise_grid(exp: GridworldConfig, size: int) -> gridworld.GridWorldConfig:
+def generalise_grid(exp: GridExperimentConfig, size: int) -> gridworld.GridWorldConfig:
     """The ``size`` x ``size`` generalisation maps: obstacles scaled with the area."""
     return gridworld.GridWorldConfig(size, size, scaled_obstacles(exp, size))
 
 
-def model_configs(exp: GridworldConfig, variant: str):
+def model_configs(exp: GridExperimentConfig, variant: str):
     """The model and training configs of one variant."""
     if variant not in VARIANTS:
         raise ValueError(f"variants: unknown variant {variant!r}; expected one of {VARIANTS}")
@@ -204,7 +205,7 @@ def model_configs(exp: GridworldConfig, variant: str):
     return model, train
 
 
-def generalisation(params, model_cfg, exp: GridworldConfig, size: int) -> dict:
+def generalisation(params, model_cfg, exp: GridExperimentConfig, size: int) -> dict:
     """Strict success of a trained VIN on freshly generated ``size`` x ``size`` maps (K scaled)."""
     grid = generalise_grid(exp, size)
     cfg = datasets.DatasetConfig(
@@ -219,7 +220,7 @@ def generalisation(params, model_cfg, exp: GridworldConfig, size: int) -> dict:
     return {"size": size, "k": scaled.k, "obstacles_max": grid.max_obstacles, **out}
 
 
-def horizon_rows(exp: GridworldConfig, vins: dict, out_dir: Path) -> dict:
+def horizon_rows(exp: GridExperimentConfig, vins: dict, out_dir: Path) -> dict:
     """The horizon diagnostic (:mod:`vin_jax.evaluation.horizon`) of each trained VIN on
     ``horizon_maps`` fresh maps of the largest ``generalise`` size (else ``size``), K by the paper's
     rule there: accuracy and value against BFS distance, a table each and (with ``pictures``) a
@@ -247,9 +248,9 @@ def pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str
     start, goal = np.asarray(test.start[i]), np.asarray(test.goal[i])
     obs = gridworld.observation(obstacles, start, goal, model_cfg.include_agent)[None]
     out = vin.apply(params, obs, np.asarray(start)[None].astype(np.int32), model_cfg)
-    apply = models.apply_fn(model_cfg)
+    apply = models.make(model_cfg).apply
     policy = evaluation.model_policy(apply, params, model_cfg.include_agent)
-    ro = jax.jit(lambda o, s, g: evaluation.rollout(policy, o, s, g, 2 * int(test.length[i])))(
+    ro = jax.jit(lambda o, s, g: engine.rollout(policy, o, s, g, 2 * int(test.length[i])))(
         obstacles, start.astype(np.int32), goal.astype(np.int32)
     )
     steps = int(ro.steps)
@@ -286,12 +287,12 @@ def pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str
 
 
 def train_and_evaluate(
-    exp: GridworldConfig, workdir: str | Path, *, resume: bool = False, command: str = ""
+    exp: GridExperimentConfig, workdir: str | Path, *, resume: bool = False, command: str = ""
 ) -> dict:
     """Build the data, train and evaluate every variant; ``results.json`` and the pictures in
     ``workdir`` (``resume``: continue killed trainings from their checkpoints; ``command``:
     recorded in the results). Returns the results."""
-    checks.config_of(exp, GridworldConfig)
+    checks.config_of(exp, GridExperimentConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -388,7 +389,7 @@ def variant_row(res: runs.RunResult, train_cfg, ds: datasets.Dataset, model_cfg)
 
 __all__ = [
     "VARIANTS",
-    "GridworldConfig",
+    "GridExperimentConfig",
     "generalisation",
     "generalise_grid",
     "horizon_rows",

@@ -210,7 +210,7 @@ def pictures(sub_params, sub_cfg, meta_params, meta_cfg, test: hd.MetaData, cap,
     )(plan, fmap)
     steps = int(ro.steps)
     pos = np.asarray(ro.positions)[: steps + 1]
-    bounds = np.flatnonzero(np.asarray(ro.decisions)[:steps])
+    bounds = np.flatnonzero(np.asarray(ro.choices)[:steps] >= 0)
     chosen = [fo.OPTION_NAMES[int(o)] for o in np.asarray(ro.options)[bounds]]
     obs = gridworld.observation(fmap.obstacles, fmap.goal, fmap.goal, False)[None]
     out = jax.jit(hier.meta_apply, static_argnums=2)(meta_params, obs, meta_cfg)

@@ -41,7 +41,7 @@ from vin_jax.evaluation import horizon
 from vin_jax.models import gated_prop
 from vin_jax.pipelines import checks, heldout
 from vin_jax.pipelines.common import run_metadata, score_row, write_results
-from vin_jax.pipelines.gridworld import GridworldConfig
+from vin_jax.pipelines.gridworld import GridExperimentConfig
 
 log = logging.getLogger(__name__)
 
@@ -125,7 +125,7 @@ def paper_test_set(maps: int = 5000, train_maps: int = 5000) -> datasets.Dataset
     """The test split of the paper preset's 20x20 data (``python -m experiments.gridworld
     --preset paper``: its seed, obstacles and 10 pairs a layout), ``maps`` layouts held out from
     its ``train_maps`` training layouts; read from the dataset cache where it was built."""
-    g = GridworldConfig()
+    g = GridExperimentConfig()
     grid = gridworld.GridWorldConfig(g.size, g.size, g.max_obstacles)
     cfg = datasets.DatasetConfig(grid, num_maps=train_maps, pairs_per_map=g.pairs, seed=g.seed)
     return data_io.load_or_build(cfg, None, num_test_maps=maps, progress=True)[1]

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax import evaluation, models, plotting, runs, training
+from vin_jax.core import engine
 from vin_jax.data import datasets
 from vin_jax.domains import gridworld
 from vin_jax.models import vin
@@ -205,12 +206,12 @@ def plan_pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name
     obs = gridworld.observation(obstacles, start, goal, model_cfg.include_agent)[None]
     out = vin.apply(params, obs, start[None], model_cfg)
     policy = option_rollout.model_meta_policy(
-        models.apply_fn(model_cfg), params, model_cfg.include_agent
+        models.make(model_cfg).apply, params, model_cfg.include_agent
     )
     budget = 2 * int(test.length[i])
-    ro = jax.jit(lambda o, s, g: option_rollout.rollout(policy, o, s, g, budget))(
-        jnp.asarray(obstacles), start, goal
-    )
+    ro = jax.jit(
+        lambda o, s, g: engine.rollout(policy, o, s, g, budget, option_rollout.grid_executor())
+    )(jnp.asarray(obstacles), start, goal)
     steps = int(ro.steps)
     boundaries = np.flatnonzero(np.asarray(ro.choices)[:steps] >= 0)
     n_opt = int(ro.option_choices)

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.core import engine
+from vin_jax.core import checks, engine
 from vin_jax.core.protocol import PlanMaps, PlanResult
 from vin_jax.domains import bfs
 from vin_jax.planners.dispatch import as_planner
@@ -69,8 +69,7 @@ def _result(tr: engine.Trace, value, length, budget) -> PlanResult:
 
 
 def _check_max_steps(max_steps) -> int:
-    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-        raise ValueError(f"max_steps: expected an int >= 1, got {max_steps!r}")
+    checks.check_int(max_steps, "max_steps", 1)
     return max_steps
 
 
@@ -138,8 +137,7 @@ _CELLS_PER_CALL = 1 << 22  # map cells a chunk of rollouts (or plans) holds at o
 
 
 def _check_budget(budget) -> None:
-    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
-        raise ValueError(f"budget: expected None or an int >= 1, got {budget!r}")
+    checks.check_int(budget, "budget", 1)
 
 
 def plan(planner, obstacles, *, start, goal, budget: int | None = None,

@@ -99,7 +99,7 @@ class Planner:
         return NUM_GRID_ACTIONS if self.options else 8
 
     def _apply(self, obs, positions):
-        return models.apply_fn(self.model_config)(self.params, obs, positions)
+        return models.make(self.model_config).apply(self.params, obs, positions)
 
     def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
         if self.model_config.include_agent:

@@ -187,7 +187,7 @@ def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
         return _load_hierarchy(spec, arrays, metadata, npz, spec_path)
     config = models.config_from_dict(spec["model"])
     template = jax.eval_shape(
-        lambda: models.init(jax.random.key(0), config, tuple(spec["grid_shape"]))
+        lambda: models.make(config).init(jax.random.key(0), tuple(spec["grid_shape"]))
     )
     params = _unflatten(template, arrays, "", npz, spec_path)
     return Planner(config, params, bool(spec["options"]), metadata)

@@ -412,7 +412,7 @@ def train(
     loss_fn = make_loss_fn(model_config, train_config)
 
     h, w = train_ds.obstacles.shape[1:]
-    params = models.init(jax.random.key(train_config.seed), model_config, (h, w))
+    params = models.make(model_config).init(jax.random.key(train_config.seed), (h, w))
     state = TrainState(params, optimizer.init(params), jnp.int32(0))
 
     def loss(params, obstacles, batch):

@@ -68,7 +68,7 @@ def make_loss_fn(model_config, train_config: TrainConfig) -> Callable:
     (see :class:`vin_jax.training.batching.Batcher`); states farther than ``max_distance`` from the goal are
     masked out (the curriculum). ``accuracy`` is the fraction of scored states whose greedy action
     is optimal."""
-    apply_fn = models.apply_fn(model_config)
+    apply_fn = models.make(model_config).apply
     include_agent = model_config.include_agent
 
     if uses_path_mode(model_config):

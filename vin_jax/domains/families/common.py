@@ -11,13 +11,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from vin_jax.core import checks
+
 
 def integer(config, name: str, low: int, high: int | None = None) -> int:
-    v = getattr(config, name)
-    if isinstance(v, bool) or not isinstance(v, int) or v < low or (high is not None and v > high):
-        bound = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise ValueError(f"{name}: expected an int {bound}, got {v!r}")
-    return v
+    return checks.check_int(getattr(config, name), name, low, high)
 
 
 def fraction(config, name: str, low: float = 0.0, high: float = 1.0) -> float:
@@ -28,13 +26,11 @@ def fraction(config, name: str, low: float = 0.0, high: float = 1.0) -> float:
 
 
 def flag(config, name: str) -> None:
-    if not isinstance(getattr(config, name), bool):
-        raise ValueError(f"{name}: expected a bool, got {getattr(config, name)!r}")
+    checks.check_bool(getattr(config, name), name)
 
 
 def choice(config, name: str, options: tuple[str, ...]) -> None:
-    if getattr(config, name) not in options:
-        raise ValueError(f"{name}: expected one of {options}, got {getattr(config, name)!r}")
+    checks.check_choice(getattr(config, name), name, options)
 
 
 def grid(config, min_region: int, family: str) -> tuple[int, int]:
@@ -74,15 +70,6 @@ def randint(bits: jax.Array, low, high) -> jax.Array:
 def unit(bits: jax.Array) -> jax.Array:
     """float32 uniform in [0, 1) from uint32 ``bits`` (their 24 high bits: exact)."""
     return (bits >> 8).astype(jnp.float32) * 2.0**-24
-
-
-def pick_cell(bits: jax.Array, mask: jax.Array) -> jax.Array:
-    """A uniformly random True cell of ``mask`` (bool[H, W]) as int32[2]; cell 0 if none."""
-    w = mask.shape[1]
-    flat = mask.reshape(-1)
-    k = bits % jnp.maximum(flat.sum(dtype=jnp.uint32), jnp.uint32(1))
-    cell = jnp.argmax(jnp.cumsum(flat, dtype=jnp.uint32) > k)
-    return jnp.stack([cell // w, cell % w]).astype(jnp.int32)
 
 
 def check_config(config, cls) -> None:

@@ -13,7 +13,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from vin_jax.domains.families import common
+from vin_jax.core import checks
+from vin_jax.domains import cells
 from vin_jax.domains.families.bug_trap import BugTrapConfig, render_trap, sample_trap, trap_pair
 from vin_jax.domains.families.mixture import (
     FamilyConfig,
@@ -77,7 +78,7 @@ def sample_component_pair(
     obstacles = jnp.where(movable.any(), obstacles, fixed)
     free = ~obstacles
     movable = free & _neighbours(free, corner_cutting)
-    goal = common.pick_cell(bits[0], movable)
+    goal = cells.uniform_cell(bits[0], movable)
     at_goal = (jnp.arange(h)[:, None] == goal[0]) & (jnp.arange(w)[None, :] == goal[1])
 
     def grow(carry):
@@ -86,7 +87,7 @@ def sample_component_pair(
         return new, jnp.any(new != reached)
 
     reached, _ = jax.lax.while_loop(lambda c: c[1], grow, (at_goal, jnp.bool_(True)))
-    start = common.pick_cell(bits[1], reached & ~at_goal)
+    start = cells.uniform_cell(bits[1], reached & ~at_goal)
     return obstacles, start, goal
 
 
@@ -110,8 +111,7 @@ def generate_pairs(key: jax.Array, config: FamilyConfig, num_pairs: int) -> Fami
     :func:`sample_component_pair`'s fallback clears a cell, which the returned layout shows."""
     check_key(key)
     check_family(config)
-    if isinstance(num_pairs, bool) or not isinstance(num_pairs, int) or num_pairs < 1:
-        raise ValueError(f"num_pairs: expected an int >= 1, got {num_pairs!r}")
+    checks.check_int(num_pairs, "num_pairs", 1)
     k_obs, k_pairs = jax.random.split(key)
     if isinstance(config, MixtureConfig):  # as generate: the member's layout from split(k_obs)[1]
         k_member = jax.random.split(k_obs)[1]

@@ -165,6 +165,38 @@ def summarize(
     return out
 
 
+def path_cost(path, steps, move_cost: str = "unit") -> np.ndarray:
+    """float64[P]: the cost of each rollout's first ``steps`` moves in ``move_cost`` (``"unit"``:
+    moves; ``"octile"``: a diagonal move sqrt 2), from ``path`` int[P, T + 1, 2] (as
+    :class:`vin_jax.PlanResult.path`), computed from exact move counts
+    (:func:`vin_jax.domains.shortest_path.path_cost` is the jittable one)."""
+    from vin_jax.domains.shortest_path import SQRT2, check_move_cost
+
+    check_move_cost(move_cost)
+    path, steps = np.asarray(path), np.asarray(steps)
+    if path.ndim != 3 or path.shape[-1] != 2 or steps.shape != path.shape[:1]:
+        raise ValueError(
+            f"path, steps: expected [P, T + 1, 2] and [P], got {path.shape}, {steps.shape}"
+        )
+    delta = np.abs(np.diff(path, axis=1)) > 0
+    counted = np.arange(delta.shape[1])[None] < steps[:, None]
+    moved = (delta[..., 0] | delta[..., 1]) & counted
+    if move_cost == "unit":
+        return moved.sum(1).astype(np.float64)
+    diagonal = (delta[..., 0] & delta[..., 1] & counted).sum(1)
+    return (moved.sum(1) - diagonal) + diagonal * SQRT2
+
+
+def suboptimality(reached, cost, optimal, where=None) -> float:
+    """Mean of path cost / optimal cost over the reached pairs (and ``where``), both in the
+    rule's cost (:func:`path_cost`; NaN with no such pair). 1.0: every reached path shortest."""
+    reached, cost, optimal = np.asarray(reached, bool), np.asarray(cost), np.asarray(optimal)
+    sel = reached & (optimal > 0)
+    if where is not None:
+        sel &= np.asarray(where, bool)
+    return _mean(cost[sel] / optimal[sel])
+
+
 __all__ = [
     "LENGTH_BINS",
     "LOOSE_FACTOR",
@@ -176,6 +208,8 @@ __all__ = [
     "length_ratio",
     "loose",
     "option_fraction",
+    "path_cost",
     "strict",
+    "suboptimality",
     "summarize",
 ]

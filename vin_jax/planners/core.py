@@ -28,6 +28,7 @@ from vin_jax.planners.dispatch import as_planner
 from vin_jax.planners.flat import BFSPlanner
 from vin_jax.planners.protocol import PlanMaps
 from vin_jax.planners.rows import bucket, budget_bucket, check_rows, groups, pad
+from vin_jax.planners.rules import check_rules
 
 log = logging.getLogger(__name__)
 
@@ -104,7 +105,7 @@ def _check_max_steps(max_steps) -> int:
     return max_steps
 
 
-def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True):
+def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True, move_cost: str = "unit"):
     """A pure function ``f(obstacles, goal, start) -> PlanResult`` that rolls ``planner`` out.
 
     ``obstacles`` bool[B, H, W], ``goal`` and ``start`` int32[B, 2]; every rollout runs at most
@@ -113,8 +114,9 @@ def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True):
     obstacles (:func:`plan` checks them), and a pair whose goal cannot be reached comes back with
     ``length == bfs.UNREACHABLE`` and ``reached`` False. Each row is planned on its own (no
     de-duplication of (map, goal) rows under ``jit``). ``jax.jit(plan_fn(p, max_steps=m))(o, g,
-    s)`` equals ``vin_jax.plan(p, o, g, s, budget=m)``."""
-    planner = as_planner(planner)
+    s)`` equals ``vin_jax.plan(p, o, g, s, budget=m)``. ``corner_cutting`` and ``move_cost``: as
+    :func:`plan` (a rule the planner was not trained for is a ValueError here, before tracing)."""
+    planner = check_rules(as_planner(planner), corner_cutting, move_cost)
     _check_max_steps(max_steps)
 
     def f(obstacles, goal, start) -> PlanResult:
@@ -172,7 +174,7 @@ def _check_budget(budget) -> None:
 
 
 def plan(planner, obstacles, goal, start, *, budget: int | None = None,
-         corner_cutting: bool = True) -> PlanResult:  # fmt: skip
+         corner_cutting: bool = True, move_cost: str = "unit") -> PlanResult:  # fmt: skip
     """Roll ``planner`` out on B (map, goal, start) rows.
 
     Args:
@@ -184,14 +186,19 @@ def plan(planner, obstacles, goal, start, *, budget: int | None = None,
         its goal.
       budget: primitive moves allowed to every row; None (default): twice the row's own optimum,
         the BFS length (or the planner's own, :meth:`min_budget`, where larger), at least 1.
-      corner_cutting: the moves' corner rule (as the planner was trained).
+      corner_cutting: the moves' corner rule, a bool (as the planner was trained).
+      move_cost: ``"unit"`` (every move 1) or ``"octile"`` (a diagonal sqrt 2): the cost the
+        planner's paths are to be shortest in. A (corner_cutting, move_cost) pair the planner
+        was not trained for is a ValueError naming the pairs it was
+        (:mod:`vin_jax.planners.rules`); the expert :class:`vin_jax.BFSPlanner` plans under all
+        four. ``length`` and the default budget stay in moves (the BFS length).
 
     Returns:
       A :class:`PlanResult` of NumPy arrays. The planner plans once per distinct (map, goal) and
     every rollout follows its row's plan; the number of (map, goal) plans and of rollouts are
     padded to powers of two, so calls of other sizes reuse a handful of compiled shapes.
     """
-    planner = as_planner(planner)
+    planner = check_rules(as_planner(planner), corner_cutting, move_cost)
     if budget is not None:
         _check_budget(budget)
     obstacles, goal, start = check_rows(obstacles, goal, start)
@@ -268,10 +275,14 @@ def plan(planner, obstacles, goal, start, *, budget: int | None = None,
     )  # fmt: skip
 
 
-def expert_plan(obstacles, goal, start, *, corner_cutting: bool = True) -> PlanResult:
-    """The BFS expert's shortest paths on the same rows as :func:`plan` (``value`` is minus the
-    BFS distance, -inf where unreachable): ``plan(BFSPlanner(), ...)``."""
-    return plan(BFSPlanner(), obstacles, goal, start, corner_cutting=corner_cutting)
+def expert_plan(
+    obstacles, goal, start, *, corner_cutting: bool = True, move_cost: str = "unit"
+) -> PlanResult:
+    """The expert's shortest paths (in ``move_cost``) on the same rows as :func:`plan` (``value``
+    is minus the path cost to the goal, -inf where unreachable): ``plan(BFSPlanner(), ...)``."""
+    return plan(
+        BFSPlanner(), obstacles, goal, start, corner_cutting=corner_cutting, move_cost=move_cost
+    )
 
 
 __all__ = ["PlanResult", "compiled_shapes", "expert_plan", "plan", "plan_fn"]

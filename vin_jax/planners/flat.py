@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax import models
-from vin_jax.domains import bfs
+from vin_jax.domains import bfs, shortest_path
 from vin_jax.domains.gridworld import observation
 from vin_jax.evaluation import engine
 from vin_jax.models.common import default_k
@@ -174,15 +174,44 @@ class Planner:
 
 @dataclasses.dataclass(frozen=True)
 class BFSPlanner:
-    """The BFS expert as a planner: its shortest-path move at every cell (the lowest-index optimal
-    move), value minus the BFS distance (-inf where the goal cannot be reached)."""
+    """The shortest-path expert as a planner: its optimal move at every cell (the lowest-index
+    optimal move), value minus the path cost to the goal (-inf where it cannot be reached).
+
+    Attributes:
+      move_cost: ``"unit"`` (the BFS: every move 1) or ``"octile"`` (a diagonal sqrt 2, exact:
+        :mod:`vin_jax.domains.shortest_path`). :func:`vin_jax.plan` sets it from its own
+        ``move_cost`` (:meth:`for_move_cost`); the expert plans under every corner rule.
+    """
+
+    move_cost: str = "unit"
+
+    def __post_init__(self):
+        shortest_path.check_move_cost(self.move_cost)
+
+    def supported_rules(self) -> tuple[tuple[bool, str], ...]:
+        """Every (corner_cutting, move_cost) pair."""
+        return tuple((cc, mc) for cc in (True, False) for mc in shortest_path.MOVE_COSTS)
+
+    def for_move_cost(self, move_cost: str) -> BFSPlanner:
+        """The expert of ``move_cost``."""
+        return self if move_cost == self.move_cost else BFSPlanner(move_cost)
 
     def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
-        def one(o, g):
-            dist = bfs.distance_map(o, g, corner_cutting)
-            optimal = bfs.optimal_actions(o, dist, corner_cutting)
-            act = jnp.where(optimal.any(-1), jnp.argmax(optimal, -1), 0).astype(jnp.int32)
-            return act, jnp.where(dist < bfs.UNREACHABLE, -dist.astype(jnp.float32), -jnp.inf)
+        if self.move_cost == "unit":
+
+            def one(o, g):
+                dist = bfs.distance_map(o, g, corner_cutting)
+                optimal = bfs.optimal_actions(o, dist, corner_cutting)
+                act = jnp.where(optimal.any(-1), jnp.argmax(optimal, -1), 0).astype(jnp.int32)
+                return act, jnp.where(dist < bfs.UNREACHABLE, -dist.astype(jnp.float32), -jnp.inf)
+
+        else:
+
+            def one(o, g):
+                cost = shortest_path.cost_map(o, g, corner_cutting, self.move_cost)
+                optimal = shortest_path.optimal_actions(o, cost, corner_cutting, self.move_cost)
+                act = jnp.where(optimal.any(-1), jnp.argmax(optimal, -1), 0).astype(jnp.int32)
+                return act, -cost.value()
 
         return PlanMaps(*jax.vmap(one)(obstacles, goal))
 

@@ -175,7 +175,7 @@ def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
         raise ValueError(f"{npz}: missing or changed (its SHA-256 differs from {spec_path})")
     with np.load(npz, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
-    metadata = {**spec["metadata"], "grid_shape": tuple(spec["grid_shape"])}
+    metadata = {**spec["metadata"], "grid_shape": tuple(spec["grid_shape"]), "pretrained": name}
     kind = spec.get("kind", "planner")
     if kind not in ("planner", HIERARCHY, ROOMS):
         raise ValueError(

@@ -14,6 +14,8 @@ command lines (flags over these configs), presets and reports.
 - :mod:`vin_jax.pipelines.rooms`: the rooms-world hierarchy of any size;
 - :mod:`vin_jax.pipelines.table1`: the VIN paper's Table 1 on its original data
   (:class:`~vin_jax.pipelines.table1.Table1Config`);
+- :mod:`vin_jax.pipelines.benchmark`: any planner on the grid benchmark's maps (MovingAI
+  ``.map`` / ``.scen``) under a (corner rule, move cost) pair;
 - :mod:`vin_jax.pipelines.checks`: the configs' field checks (errors that name the field);
 - :mod:`vin_jax.pipelines.common`: the run metadata and the atomic ``results.json``.
 

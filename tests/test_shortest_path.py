@@ -62,6 +62,23 @@ def test_cost_map_equals_dijkstra(corner_cutting, move_cost):
         np.testing.assert_array_equal(cost.ones, d)
 
 
+@pytest.mark.parametrize("p, q", [(1, 1), (3, 2), (2, 1)])
+def test_the_exact_pass_corrects_a_wrong_first_pass(monkeypatch, p, q):
+    # The first pass orders costs by ones * Q + roots * P; with a bad approximation of sqrt 2 it
+    # picks wrong paths, and the exact second pass must still end at the true costs.
+    monkeypatch.setattr(sp, "_P", p)
+    monkeypatch.setattr(sp, "_Q", q)
+    maps, goals = _random(11, 6, 10, 12)
+    f = jax.jit(jax.vmap(lambda o, g: sp.cost_map(o, g, False, "octile")))
+    cost = jax.device_get(f(maps, goals))
+    for i in range(len(maps)):
+        ref = sp.numpy_dijkstra(maps[i], goals[i], False, "octile")
+        got = sp.cost_value(cost.ones[i], cost.roots[i])
+        np.testing.assert_allclose(
+            np.where(np.isinf(got), -1, got), np.where(np.isinf(ref), -1, ref)
+        )
+
+
 def test_octile_differs_from_unit_and_corner_rule_matters():
     o = np.zeros((5, 5), bool)
     o[1, 2] = True

@@ -25,6 +25,7 @@ Dijkstra :func:`numpy_dijkstra` under all four (corner rule, move cost) pairs.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -123,38 +124,62 @@ def cost_less(a: Cost, b: Cost) -> jax.Array:
 # --- the distance map ------------------------------------------------------------------------------
 
 
+# A convergent of sqrt 2: ordering costs by the integer ``ones * Q + roots * P`` is exactly the
+# order of ``ones + roots * sqrt 2`` for every pair of paths of up to about 10,000 moves
+# (|P / Q - sqrt 2| = 1 / (Q (P + Q sqrt 2)) < 1 / ((1 + sqrt 2) N^2) for N < 15,000), and
+# int32 holds it for paths of up to 109,000 moves.
+_P, _Q = 19601, 13860
+
+
+def _relax_loop(legal, init, weights, less):
+    """Bellman-Ford from ``init`` = (reach, key, ones, roots) to its fixed point: every cell takes
+    its cheapest legal neighbour's (key + the move's weight, ones, roots) by ``less`` on keys."""
+
+    def relax(state):
+        reach, key, ones, roots = state
+        best = list(state)
+        for a, (dr, dc) in enumerate(MOVES.tolist()):
+            ok = legal[..., a] & shift(reach, dr, dc, False)
+            w_key, w_ones, w_roots = weights[a]
+            cand = jax.tree.map(lambda x, w: x + w, shift_tree(key, dr, dc), w_key)
+            better = ok & (~best[0] | less(cand, best[1]))
+            best[0] = best[0] | ok
+            best[1] = jax.tree.map(functools.partial(jnp.where, better), cand, best[1])
+            best[2] = jnp.where(better, shift(ones, dr, dc, 0) + w_ones, best[2])
+            best[3] = jnp.where(better, shift(roots, dr, dc, 0) + w_roots, best[3])
+        changed = jnp.any((best[2] != ones) | (best[3] != roots) | (best[0] != reach))
+        return tuple(best), changed
+
+    state, _ = jax.lax.while_loop(lambda c: c[1], lambda c: relax(c[0]), (init, jnp.array(True)))
+    return state
+
+
+def shift_tree(tree, dr: int, dc: int):
+    """:func:`vin_jax.domains.moves.shift` of every leaf (filled with 0)."""
+    return jax.tree.map(lambda x: shift(x, dr, dc, 0), tree)
+
+
 def _bellman_ford(
     obstacles: jax.Array, targets: jax.Array, corner_cutting: bool, move_cost: str
 ) -> Cost:
+    """The exact cost map in two passes. First Bellman-Ford on the integer key ``ones * Q + roots
+    * P`` (plain int32 comparisons; exact for paths of up to about 10,000 moves), carrying the
+    counts; then Bellman-Ford with the exact comparison (:func:`cost_less`) from that result:
+    every value of the first pass is the cost of a real walk to the goal, an upper bound, so the
+    second pass converges to the true costs whatever the first did, in one sweep where the first
+    was already exact."""
     legal = legal_moves(obstacles, corner_cutting)  # [H, W, 8]
     costs = move_costs(move_cost)
     start = targets & ~obstacles
     zero = jnp.zeros(obstacles.shape, jnp.int32)
-    init = (start, zero, zero)
+    keyed = [(int(o * _Q + r * _P), int(o), int(r)) for o, r in costs.tolist()]
+    reach, _, ones, roots = _relax_loop(legal, (start, zero, zero, zero), keyed, jnp.less)
+    exact = [((int(o), int(r)), int(o), int(r)) for o, r in costs.tolist()]
 
-    def relax(state):
-        reach, ones, roots = state
-        best_reach, best_ones, best_roots = reach, ones, roots
-        for a, (dr, dc) in enumerate(MOVES.tolist()):
-            ok = legal[..., a] & shift(reach, dr, dc, False)
-            c_ones = shift(ones, dr, dc, 0) + int(costs[a, 0])
-            c_roots = shift(roots, dr, dc, 0) + int(costs[a, 1])
-            better = ok & (
-                ~best_reach | cost_less(Cost(c_ones, c_roots), Cost(best_ones, best_roots))
-            )
-            best_reach = best_reach | ok
-            best_ones = jnp.where(better, c_ones, best_ones)
-            best_roots = jnp.where(better, c_roots, best_roots)
-        changed = jnp.any((best_ones != ones) | (best_roots != roots) | (best_reach != reach))
-        return (best_reach, best_ones, best_roots), changed
+    def less(a, b):
+        return cost_less(Cost(*a), Cost(*b))
 
-    def cond(carry):
-        return carry[1]
-
-    def body(carry):
-        return relax(carry[0])
-
-    (reach, ones, roots), _ = jax.lax.while_loop(cond, body, (init, jnp.array(True)))
+    reach, _, ones, roots = _relax_loop(legal, (reach, (ones, roots), ones, roots), exact, less)
     return Cost(jnp.where(reach, ones, UNREACHABLE), jnp.where(reach, roots, UNREACHABLE))
 
 

@@ -1,7 +1,8 @@
 """The BFS shortest-path expert: distance maps, optimal actions, labels and paths (all jittable).
 
-Distances count primitive moves (unit cost, 8 moves, see :mod:`vin_jax.domains.moves`). Moves are symmetric
-(a move is legal iff its opposite is legal from the cell it reaches), so the distance *from* a cell to
+Distances count primitive moves (unit cost, 8 moves, see :mod:`vin_jax.domains.moves`); octile
+costs (a diagonal sqrt 2, the grid benchmarks') are :mod:`vin_jax.domains.shortest_path`'s.
+Moves are symmetric (a move is legal iff its opposite is legal from the cell it reaches), so the distance *from* a cell to
 the goal equals the distance from the goal to it, and one BFS from the goal labels every cell.
 
 Unreachable cells and obstacles get ``UNREACHABLE`` (2**30: large enough that ``d + 1`` cannot

@@ -2,8 +2,9 @@
 
 Distances count primitive moves (unit cost, 8 moves, see :mod:`vin_jax.domains.moves`); octile
 costs (a diagonal sqrt 2, the grid benchmarks') are :mod:`vin_jax.domains.shortest_path`'s.
-Moves are symmetric (a move is legal iff its opposite is legal from the cell it reaches), so the distance *from* a cell to
-the goal equals the distance from the goal to it, and one BFS from the goal labels every cell.
+Moves are symmetric (a move is legal iff its opposite is legal from the cell it reaches), so the
+distance *from* a cell to the goal equals the distance from the goal to it, and one BFS from the
+goal labels every cell.
 
 Unreachable cells and obstacles get ``UNREACHABLE`` (2**30: large enough that ``d + 1`` cannot
 overflow int32 and every real distance is smaller).

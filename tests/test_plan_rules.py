@@ -102,3 +102,18 @@ def test_path_cost_and_suboptimality_metrics():
     np.testing.assert_allclose(metrics.path_cost(path, steps, "unit"), [2, 1])
     sub = metrics.suboptimality(np.array([True, False]), np.array([3.0, 9.0]), np.array([2.0, 1.0]))
     assert sub == 1.5
+
+
+def test_plan_fn_of_the_octile_expert_equals_plan():
+    import jax
+
+    o, g, s = _rows(seed=4, n=4)
+    host = vin_jax.plan(
+        vin_jax.BFSPlanner(), o, g, s, budget=32, corner_cutting=False, move_cost="octile"
+    )
+    f = jax.jit(vin_jax.plan_fn(vin_jax.BFSPlanner(), max_steps=32, corner_cutting=False,
+                                move_cost="octile"))  # fmt: skip
+    r = f(o, g, s)
+    for name in ("reached", "steps", "hit"):
+        np.testing.assert_array_equal(np.asarray(getattr(r, name)), getattr(host, name))
+    np.testing.assert_array_equal(np.asarray(r.path)[:, : host.path.shape[1]], host.path)

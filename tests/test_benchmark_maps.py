@@ -135,3 +135,20 @@ def test_sampled_queries_in_the_largest_component():
     d[0, 0] = d[1, 1] = d[1, 2] = False
     assert benchmark.largest_component(d, False).sum() == 2
     assert benchmark.largest_component(d, True).sum() == 3
+
+
+def test_scen_optimal_taken_as_given_without_verification(folder, tmp_path):
+    maps, scen = folder
+    doubled = movingai.Scenario(scen.bucket, scen.map_name, scen.map_shape, scen.start,
+                                scen.goal, 2 * scen.optimal)  # fmt: skip
+    movingai.write_scen(maps / "alpha.map.scen", doubled)
+    given = benchmark.run_benchmark(
+        benchmark.BenchmarkConfig(maps=str(maps), queries=3, verify_optimal=False), tmp_path / "a"
+    )["maps"]["alpha.map"]
+    assert given["optimal_from"] == "scen" and given["suboptimality"] == pytest.approx(0.5)
+    assert given["scen_optimal_max_error"] is None
+    checked = benchmark.run_benchmark(
+        benchmark.BenchmarkConfig(maps=str(maps), queries=3), tmp_path / "b"
+    )["maps"]["alpha.map"]
+    assert checked["optimal_from"] == "expert" and checked["suboptimality"] == pytest.approx(1.0)
+    assert checked["scen_optimal_max_error"] == pytest.approx(float(scen.optimal.max()), rel=1e-6)

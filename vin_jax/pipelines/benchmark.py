@@ -1,7 +1,8 @@
 """The grid path-planning benchmark (Sturtevant 2012, the MovingAI maps) for any planner: every
 ``.map`` of a folder, its ``.scen`` problems (or queries sampled in its largest connected
 component), planned by :func:`vin_jax.plan` under a (corner rule, move cost) pair, scored against
-the exact expert (:mod:`vin_jax.domains.shortest_path`) in the rule's cost
+the exact expert (:mod:`vin_jax.domains.shortest_path`; or, with ``verify_optimal=False`` under
+the benchmark's rule, the ``.scen``'s optimal lengths) in the rule's cost
 (:func:`run_benchmark`; the command line is ``experiments.benchmark``).
 
 Per map and per scenario bucket: the fraction of queries reached (the goal within
@@ -63,6 +64,9 @@ class BenchmarkConfig:
     corner_cutting: bool = False  # the corner rule (the benchmark's: no corner cutting)
     move_cost: str = "octile"  # 'octile' (the benchmark's: a diagonal sqrt 2) or 'unit'
     chunk: int = 64  # queries planned per vin_jax.plan call
+    # false: under the benchmark's rule, take a .scen's optimal lengths as given instead of
+    # computing them with the exact expert (0.7 s a query on a 256x256 random map, 2-core CPU)
+    verify_optimal: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.maps, str):
@@ -81,6 +85,8 @@ class BenchmarkConfig:
             raise ValueError(f"scen_limit: expected an int >= 0, got {self.scen_limit!r}")
         sp.check_corner_cutting(self.corner_cutting)
         sp.check_move_cost(self.move_cost)
+        if not isinstance(self.verify_optimal, bool):
+            raise ValueError(f"verify_optimal: expected True or False, got {self.verify_optimal!r}")
 
 
 def load_planner(name: str):
@@ -181,6 +187,28 @@ def optimal_costs(
     return cost, moves
 
 
+@functools.partial(jax.jit, static_argnames=("corner_cutting",))
+def _moves_at(obstacles, goals, starts, corner_cutting: bool):
+    return jax.vmap(lambda g, s: bfs.distance_map(obstacles, g, corner_cutting)[s[0], s[1]])(
+        goals, starts
+    )
+
+
+def bfs_moves(
+    obstacles: np.ndarray, start: np.ndarray, goal: np.ndarray, corner_cutting: bool, chunk=64
+) -> np.ndarray:
+    """int32[N]: the BFS number of moves of each (start, goal) (``bfs.UNREACHABLE`` where
+    unreachable), in chunks of ``chunk`` goals."""
+    n = len(start)
+    out = np.empty(n, np.int32)
+    for i in range(0, n, chunk):
+        g, s = goal[i : i + chunk], start[i : i + chunk]
+        m = len(g)
+        g, s = (np.concatenate([x, np.repeat(x[:1], chunk - m, 0)]) for x in (g, s))
+        out[i : i + m] = np.asarray(_moves_at(np.asarray(obstacles), g, s, corner_cutting))[:m]
+    return out
+
+
 # --- one map -------------------------------------------------------------------------------------------
 
 
@@ -232,13 +260,18 @@ def run_map(cfg: BenchmarkConfig, planner, map_path: Path, scen_dir: Path, on_ch
         bucket = None
         source = "sampled"
     t_read = time.perf_counter()
-    optimal, moves = optimal_costs(obstacles, start, goal, cfg.corner_cutting, cfg.move_cost)
+    field_rule = (cfg.corner_cutting, cfg.move_cost) == (False, "octile")
+    given = scen_optimal is not None and field_rule and not cfg.verify_optimal
+    if given:
+        moves = bfs_moves(obstacles, start, goal, cfg.corner_cutting)
+        optimal = np.where(moves < bfs.UNREACHABLE, scen_optimal, np.inf)
+    else:
+        optimal, moves = optimal_costs(obstacles, start, goal, cfg.corner_cutting, cfg.move_cost)
     t_ref = time.perf_counter()
     ok = np.isfinite(optimal) & np.any(start != goal, axis=1)
     skipped = int((~ok).sum())
-    field_rule = (cfg.corner_cutting, cfg.move_cost) == (False, "octile")
     scen_error = None
-    if scen_optimal is not None and field_rule:
+    if scen_optimal is not None and field_rule and not given:
         scen_error = float(np.max(np.abs(optimal[ok] - scen_optimal[ok]), initial=0.0))
     start, goal, optimal, moves = start[ok], goal[ok], optimal[ok], moves[ok]
     if bucket is None:
@@ -281,6 +314,7 @@ def run_map(cfg: BenchmarkConfig, planner, map_path: Path, scen_dir: Path, on_ch
         "map": map_path.name,
         "shape": list(obstacles.shape),
         "queries_from": source,
+        "optimal_from": "scen" if given else "expert",
         "queries": n,
         "skipped": skipped,  # unreachable under the rule, or start == goal
         "reached": _mean(reached),
@@ -445,6 +479,7 @@ __all__ = [
     "EXPERT",
     "BenchmarkConfig",
     "aggregate",
+    "bfs_moves",
     "largest_component",
     "load_planner",
     "optimal_costs",

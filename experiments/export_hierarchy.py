@@ -29,6 +29,7 @@ from vin_jax import pretrained
 from vin_jax.domains import four_rooms as fr
 from vin_jax.evaluation import metrics
 from vin_jax.hierarchy import data as hd
+from vin_jax.training import lock as run_lock
 
 
 def data_config(data: dict) -> hd.DataConfig:
@@ -87,7 +88,11 @@ def main(argv: list[str] | None = None) -> int:
                 f"run_dir: {args.run_dir} has no {level}/config.json; pass a four_rooms run "
                 "folder (python -m experiments.four_rooms --out RUN_DIR)"
             )
-    planner = vin_jax.HierarchyPlanner.from_run(args.run_dir)
+    with (
+        run_lock.hold(args.run_dir / "sub", "export"),
+        run_lock.hold(args.run_dir / "meta", "export"),
+    ):  # no training writes the runs meanwhile
+        planner = vin_jax.HierarchyPlanner.from_run(args.run_dir)
     data = planner.metadata["train_data"]
     results = args.run_dir / "results.json"
     test_seed = None

@@ -32,6 +32,7 @@ from experiments import cli
 from vin_jax import pretrained
 from vin_jax.data import original_files as of
 from vin_jax.pipelines import heldout
+from vin_jax.training import lock as run_lock
 
 HELDOUT = heldout.HELDOUT
 TABLE1_SIZES = heldout.TABLE1_SIZES
@@ -109,32 +110,34 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--pairs: expected >= 1 (or 0: a whole original test file), got {args.pairs}")
     if not (args.run_dir / "config.json").is_file():
         p.error(f"run_dir: {args.run_dir} has no config.json; pass a variant's run folder")
-    run = vin_jax.restore_run(args.run_dir)
-    spec = _heldout_spec(args, run.config, p)
-    if args.pairs == 0 and spec["source"] != "original":
-        p.error("--pairs: 0 (all) is for --heldout original; expected >= 1")
-    planner = vin_jax.Planner(run.model_config, run.params, args.options)
-    data = run.config.get("data")
-    rows = heldout_rows(spec, data, args.pairs or None, args.seed)
-    figure = measure(planner, *rows)
-    if spec["source"] == "generated":
-        spec["grid"] = data["grid"]
-        shape = (data["grid"]["height"], data["grid"]["width"])
-    elif spec["source"] == "original":
-        shape = (args.size, args.size)
-    else:
-        shape = (training_size(run.config),) * 2
-    metadata = {
-        "trained_by": args.trained_by,
-        "exported_by": cli.command_line("experiments.export_pretrained", argv),
-        "epoch": run.epoch,
-        "date": time.strftime("%Y-%m-%d", time.gmtime()),
-        "machine": cli.machine(),
-        "train_data": data if data is not None else {"train_size": run.config.get("train_size")},
-        "heldout": {**figure, **spec, "seed": args.seed},
-    }
-    out = pretrained.save(planner, args.name, shape, metadata, args.folder)
-    print(f"{out}: strict {figure['strict_success']:.4f} on {figure['pairs']} held-out pairs")
+    with run_lock.hold(args.run_dir, "export"):  # no training writes the run meanwhile
+        run = vin_jax.restore_run(args.run_dir)
+        spec = _heldout_spec(args, run.config, p)
+        if args.pairs == 0 and spec["source"] != "original":
+            p.error("--pairs: 0 (all) is for --heldout original; expected >= 1")
+        planner = vin_jax.Planner(run.model_config, run.params, args.options)
+        data = run.config.get("data")
+        rows = heldout_rows(spec, data, args.pairs or None, args.seed)
+        figure = measure(planner, *rows)
+        if spec["source"] == "generated":
+            spec["grid"] = data["grid"]
+            shape = (data["grid"]["height"], data["grid"]["width"])
+        elif spec["source"] == "original":
+            shape = (args.size, args.size)
+        else:
+            shape = (training_size(run.config),) * 2
+        train_data = data if data is not None else {"train_size": run.config.get("train_size")}
+        metadata = {
+            "trained_by": args.trained_by,
+            "exported_by": cli.command_line("experiments.export_pretrained", argv),
+            "epoch": run.epoch,
+            "date": time.strftime("%Y-%m-%d", time.gmtime()),
+            "machine": cli.machine(),
+            "train_data": train_data,
+            "heldout": {**figure, **spec, "seed": args.seed},
+        }
+        out = pretrained.save(planner, args.name, shape, metadata, args.folder)
+        print(f"{out}: strict {figure['strict_success']:.4f} on {figure['pairs']} held-out pairs")
     return 0
 
 

@@ -19,11 +19,13 @@ from pathlib import Path
 import vin_jax
 from vin_jax import restore_run
 from vin_jax.hierarchy import rooms_planner
+from vin_jax.training import lock as run_lock
 
 
 def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Path:
     results = json.loads((run / "results.json").read_text())
-    sub = restore_run(run / "sub")
+    with run_lock.hold(run / "sub", "export"):  # no training writes the run meanwhile
+        sub = restore_run(run / "sub")
     exp = results["experiment"]
     planner = rooms_planner.RoomsPlanner(
         sub.model_config, sub.params, exp["room_size"], "door", exp["door_slots"],

@@ -16,6 +16,7 @@ in :func:`vin_jax.evaluation.evaluate`. Progress goes to the ``logging`` logger 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
@@ -34,6 +35,7 @@ from vin_jax.data.datasets import Dataset
 from vin_jax.integrity import dumps, write_atomic
 from vin_jax.progress import status as progress_status
 from vin_jax.training import checkpoints
+from vin_jax.training import lock as run_lock
 from vin_jax.training.batching import Batcher
 from vin_jax.training.config import TrainConfig
 from vin_jax.training.losses import make_loss_fn, uses_path_mode
@@ -197,7 +199,10 @@ def fit(
       run_config: the run's full config, written as ``config.json`` and checked against a
         checkpoint's before resuming it (None: ``{"train": config}``).
       resume: continue from the latest checkpoint in ``run_dir``; without it a run folder that
-        holds checkpoints is refused.
+        holds checkpoints is refused. Either way the run folder's lock
+        (:mod:`vin_jax.training.lock`) is held while training: a second writer of the same folder
+        is refused with :class:`~vin_jax.training.lock.RunLocked` naming the holder's process id,
+        and the temporary folders of an interrupted orbax save are removed.
       progress: log progress at INFO level; ``name`` prefixes the messages and errors.
 
     Returns the final parameters and the metrics rows: ``epoch``, ``step``, ``loss``,
@@ -218,10 +223,18 @@ def fit(
     metrics: list[dict] = []
     start_epoch = 0
     manager = None
+    lock = contextlib.ExitStack()
     if run_dir is not None:
         run_dir = Path(run_dir)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        manager = checkpoints.Manager(run_dir / "checkpoints", run_config)
+        # One writer per run folder (released when this process ends, however it ends).
+        lock.enter_context(run_lock.hold(run_dir, name, jax.process_index()))
+        try:
+            if writer:
+                run_lock.clean_stale_tmp(run_dir / "checkpoints")
+            manager = checkpoints.Manager(run_dir / "checkpoints", run_config)
+        except BaseException:
+            lock.close()
+            raise
 
     try:
         if manager is not None:
@@ -297,8 +310,11 @@ def fit(
                     row["loss"], row["train_accuracy"], extra, elapsed,
                 )  # fmt: skip
     finally:
-        if manager is not None:
-            manager.close()
+        try:
+            if manager is not None:
+                manager.close()
+        finally:
+            lock.close()
     return TrainResult(jax.device_get(state.params), metrics, run_dir)
 
 

@@ -240,3 +240,35 @@ def test_a_run_whose_config_json_was_edited_is_refused_naming_the_change(full, t
     # What the message says to do restores the run.
     shutil.copy(run / "checkpoints" / "run_config.json", run / "config.json")
     assert _same(vin_jax.restore_run(run).params, full.params)
+
+
+@pytest.mark.parametrize(
+    ("epoch", "message"),
+    [
+        ("2", r"^epoch: expected an int \(a saved epoch\) or None \(the newest\), got '2' \(str\)"),
+        (2.0, r"^epoch: expected an int .*, got 2\.0 \(float\)"),
+        (True, r"^epoch: expected an int .*, got True \(bool\)"),
+        (99, r"^epoch: no checkpoint of epoch 99 in .*checkpoints; the saved epochs are \[1, 2\]$"),
+        (0, r"^epoch: no checkpoint of epoch 0 in .*; the saved epochs are \[1, 2\]$"),
+    ],
+    ids=["str", "float", "bool", "missing", "zero"],
+)
+def test_restore_run_names_a_bad_epoch_and_the_epochs_that_exist(full, epoch, message):
+    with pytest.raises(ValueError, match=message) as e:
+        vin_jax.restore_run(full.run_dir, epoch=epoch)
+    assert "delete" not in str(e.value)  # the checkpoints are fine: no advice to delete them
+
+
+def test_restore_run_takes_a_numpy_int_epoch(full):
+    assert vin_jax.restore_run(full.run_dir, epoch=np.int64(1)).epoch == 1
+
+
+def test_checkpoints_of_another_state_are_not_called_damaged(full):
+    other = {"w": jax.ShapeDtypeStruct((3,), jnp.float32)}
+    with pytest.raises(checkpoints.CheckpointError) as e:
+        checkpoints.restore_verified(full.run_dir / "checkpoints", other)
+    msg = str(e.value)
+    assert "holds other arrays than this state" in msg and "not damaged (keep them)" in msg
+    assert "rm -r" not in msg and "delete" not in msg
+    with pytest.raises(checkpoints.CheckpointError, match=r"epoch 1 in .* cannot be used.*\[2\]"):
+        checkpoints.restore_verified(full.run_dir / "checkpoints", other, epoch=1)

@@ -162,6 +162,37 @@ def test_two_processes_train_like_one_and_resume_from_their_checkpoint(data, tmp
     rows = [json.loads(r) for r in (run / "metrics.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in rows] == [1, 2]
 
+    # The 2-process folder reads back in this one process (saved replicated over 2 devices).
+    restored = vin_jax.restore_run(run)
+    assert restored.epoch == 2
+    assert _leaves(restored.params) == p0["leaves"]
+    assert _leaves(vin_jax.restore_run(run, epoch=1).params) != p0["leaves"]
+    resumed = training.train(
+        vin_jax.VINConfig(**MODEL), training.TrainConfig(**TRAIN), ds, run_dir=run, resume=True,
+        progress=False,
+    )  # fmt: skip
+    assert _leaves(resumed.params) == p0["leaves"]
+
+
+def test_a_one_process_checkpoint_resumes_in_two_processes(data, tmp_path):
+    ds, path = data
+    run = tmp_path / "one"
+    one = training.train(
+        vin_jax.VINConfig(**MODEL), training.TrainConfig(**TRAIN), ds, run_dir=run,
+        progress=False,
+    )  # fmt: skip
+    shutil.rmtree(run / "checkpoints" / "2")  # killed after epoch 1
+    rows = (run / "metrics.jsonl").read_text().splitlines()
+    (run / "metrics.jsonl").write_text(rows[0] + "\n")
+    r0, r1 = _pair(path, run, resume=True)
+    assert r0["leaves"] == r1["leaves"]
+    _close({"leaves": _leaves(one.params)}, r0)
+    assert vin_jax.restore_run(run).epoch == 2
+
+
+def _leaves(params) -> list:
+    return [np.asarray(x).ravel().tolist() for x in jax.tree.leaves(params)]
+
 
 def test_importing_vin_jax_and_the_experiments_starts_no_backend():
     code = (

@@ -181,12 +181,14 @@ def _check_config_unchanged(cfg_path: Path, ckpt_dir: Path) -> None:
 def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
     """The parameters and configs of a run folder written by :func:`vin_jax.training.train`.
 
-    Reads ``config.json`` and the checkpoint of ``epoch`` (default: the latest) under
-    ``run_dir/checkpoints``: the checkpoint's ``params`` arrays, by name, in the tree structure of
+    Reads ``config.json`` and the checkpoint of ``epoch`` (an int, one of the saved epochs;
+    default: the newest that verifies) under ``run_dir/checkpoints``, whatever number of
+    processes saved it (read on this process's first device): the checkpoint's ``params`` arrays, by name, in the tree structure of
     the model config's parameters (no optimizer is built). A checkpoint written by an older
     vin_jax (positional keys) is read by the order of its arrays (parameters first), with a
-    warning. Raises FileNotFoundError for a folder that is not a run and ValueError for a run
-    without a usable checkpoint or whose parameters are not the model config's. Reads only:
+    warning. Raises FileNotFoundError for a folder that is not a run and ValueError for an
+    ``epoch`` that is not an int or not saved (naming the saved epochs), for a run without a
+    usable checkpoint or whose parameters are not the model config's. Reads only:
     nothing under ``run_dir`` is written or changed; the checkpoint is verified by its checksum
     (a corrupt latest one falls back to the newest good one)."""
     run_dir = Path(run_dir)

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 from vin_jax.integrity import read_json, tree_digest, write_json_atomic
@@ -142,6 +143,8 @@ class Manager:
         when none does (each step's problem named). A format-1 step (positional keys) is read
         by the order of its arrays; the run's next steps are saved named."""
         saved = restore_verified(self.directory, jax.eval_shape(lambda: template), epoch)
+        # Host arrays: the caller places them on its own mesh, whatever topology saved them.
+        saved = saved._replace(tree=jax.tree.map(np.asarray, saved.tree))
         for bad in [s for s in saved_steps(self.directory) if s > saved.epoch]:
             try:
                 self._mngr.delete(bad)
@@ -171,7 +174,12 @@ class Saved(NamedTuple):
 
 
 class _Skip(Exception):
-    """A step that cannot be used (the message names it and why)."""
+    """A step that cannot be used (the message names it and why). ``damage``: the step is
+    damaged or half-written (training again fixes it), not a step of another state."""
+
+    def __init__(self, message: str, damage: bool = True):
+        super().__init__(message)
+        self.damage = damage
 
 
 def saved_steps(directory: str | Path) -> list[int]:
@@ -192,29 +200,60 @@ def restore_verified(
     written before checksums existed (no step has one) is read unverified, with a warning.
     Raises :class:`CheckpointError` when no step is usable or one is in a newer format."""
     directory = Path(directory).absolute()
-    steps = saved_steps(directory) if epoch is None else [epoch]
+    existing = saved_steps(directory)
+    if epoch is not None:
+        check_epoch(epoch, existing, directory)
+    steps = existing if epoch is None else [int(epoch)]
     if not steps:
         raise CheckpointError(f"checkpoint: no checkpoint in {directory}")
-    any_digest = any((directory / str(s) / DIGEST_FILE).exists() for s in steps)
-    failures = []
+    any_digest = any((directory / str(s) / DIGEST_FILE).exists() for s in existing)
+    failures: list[_Skip] = []
     for s in steps:
         where = directory / str(s)
         try:
             tree, fmt = _read_step(where, abstract, any_digest)
         except _Skip as e:
-            failures.append(str(e))
+            failures.append(e)
             continue
         for f in failures:
             log.warning("checkpoint skipped: %s", f)
         if failures:
             log.warning("checkpoint: using epoch %d, the newest that verifies (%s)", s, where)
         return Saved(tree, s, fmt)
+    reasons = "; ".join(str(f) for f in failures)
+    if epoch is not None:
+        others = [s for s in existing if s != epoch]
+        raise CheckpointError(
+            f"checkpoint: epoch {epoch} in {directory} cannot be used: {reasons}; the other "
+            f"saved epochs: {sorted(others) or 'none'} (epoch=None: the newest that verifies)"
+        )
+    if all(f.damage for f in failures):  # damaged or half-written: training again fixes it
+        raise CheckpointError(
+            f"checkpoint: no usable checkpoint in {directory}: {reasons}. To train the run "
+            f"again from scratch, delete {directory} (rm -r {directory}); or use another run "
+            "folder (--out)"
+        )
     raise CheckpointError(
-        f"checkpoint: no usable checkpoint in {directory}: "
-        + "; ".join(failures)
-        + f". To train the run again from scratch, delete {directory} (rm -r {directory}); "
-        "or use another run folder (--out)"
+        f"checkpoint: no checkpoint in {directory} fits: {reasons}. The checkpoints are not "
+        "damaged (keep them): read them with the vin_jax version and config that wrote them, "
+        "or train in another run folder (--out)"
     )
+
+
+def check_epoch(epoch: Any, existing: list[int], directory: Path) -> None:
+    """ValueError naming ``epoch`` unless it is an int (not a bool, str or float) that is one
+    of the ``existing`` saved epochs (the message lists them)."""
+    if isinstance(epoch, bool) or not isinstance(epoch, int | np.integer):
+        raise CheckpointError(
+            f"epoch: expected an int (a saved epoch) or None (the newest), got {epoch!r} "
+            f"({type(epoch).__name__})"
+        )
+    if int(epoch) not in existing:
+        saved = sorted(existing)
+        raise CheckpointError(
+            f"epoch: no checkpoint of epoch {int(epoch)} in {directory}; "
+            + (f"the saved epochs are {saved}" if saved else "it holds no checkpoint")
+        )
 
 
 def _read_step(where: Path, abstract: Any, any_digest: bool) -> tuple[dict, int]:
@@ -234,19 +273,22 @@ def _read_step(where: Path, abstract: Any, any_digest: bool) -> tuple[dict, int]
     else:
         recorded = FORMAT
     try:
-        names = _saved_names(where / "default")
+        saved_meta = _saved_metadata(where / "default")
     except Exception as e:  # orbax/tensorstore raise many types for a damaged step
         raise _Skip(f"{where}: unreadable ({_first_line(e)})") from None
+    names = _flat_names(saved_meta)
     fmt = LEGACY if names and all(_POSITIONAL.fullmatch(n) for n in names) else recorded
     if fmt > FORMAT:
         raise CheckpointError(
             f"checkpoint: {where} was written by a newer vin_jax (checkpoint format {fmt}; this "
             f"one reads formats up to {FORMAT}); read it with that version"
         )
-    target = None
     if abstract is not None:
         target = positional_tree(abstract) if fmt == LEGACY else named_tree(abstract)
         _check_names(where, fmt, names, _flat_names(target))
+    else:
+        target = saved_meta  # read as saved: the arrays' shapes and dtypes from the step
+    target = _on_this_process(target)
     _quiet_dead_loop_callbacks()
     try:
         with ocp.StandardCheckpointer() as reader, _quiet_orbax_metadata_errors():
@@ -313,15 +355,33 @@ def _quiet_orbax_metadata_errors():
         absl_log.removeFilter(f)
 
 
-def _saved_names(item_dir: Path) -> list[str]:
-    """The ``/``-joined names of the arrays saved in an orbax item folder (its metadata only)."""
+def _saved_metadata(item_dir: Path) -> Any:
+    """The tree of array metadata (shapes, dtypes) saved in an orbax item folder."""
     handler = ocp.StandardCheckpointHandler()
     try:
         with _quiet_orbax_metadata_errors():
             meta = handler.metadata(item_dir)
     finally:
         handler.close()
-    return _flat_names(getattr(meta, "tree", meta))
+    return getattr(meta, "tree", meta)
+
+
+def _saved_names(item_dir: Path) -> list[str]:
+    """The ``/``-joined names of the arrays saved in an orbax item folder (its metadata only)."""
+    return _flat_names(_saved_metadata(item_dir))
+
+
+def _on_this_process(tree: Any) -> Any:
+    """``tree``'s leaves (anything with ``shape`` and ``dtype``) as restore targets on this
+    process's first local device. A step keeps the shardings it was saved with (e.g. replicated
+    over the 2 devices of a 2-process job), which orbax refuses to read under another topology;
+    with explicit single-device targets a step saved by N processes restores in M (the training
+    loop then places the state on its own mesh), as orbax's restore-with-an-abstract-target
+    examples do."""
+    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+    return jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(tuple(x.shape), x.dtype, sharding=device), tree
+    )
 
 
 def _flat_names(tree: Any) -> list[str]:
@@ -336,12 +396,14 @@ def _check_names(where: Path, fmt: int, saved: list[str], wanted: list[str]) -> 
         raise _Skip(
             f'{where}: written by an older vin_jax with positional keys ("00000", ...) and its '
             f"{len(saved)} arrays do not fit this state's {len(wanted)}; train the run again in a "
-            f"new folder, or resume it with the vin_jax version that wrote it"
+            f"new folder, or resume it with the vin_jax version that wrote it",
+            damage=False,
         )
     missing, extra = sorted(set(wanted) - set(saved)), sorted(set(saved) - set(wanted))
     raise _Skip(
         f"{where}: holds other arrays than this state (missing {missing[:3]}, "
-        f"unexpected {extra[:3]})"
+        f"unexpected {extra[:3]})",
+        damage=False,
     )
 
 

@@ -1,6 +1,8 @@
 """Bad input at the functional API's boundary is a clear error naming the argument, or (under
 jit, where values are traced) the documented behaviour; never another cell's answer silently."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -150,3 +152,150 @@ def test_is_free_cell_is_the_jittable_form_of_check_cell():
     # The sentinel the jitted BFS gives for such a goal, which is_free_cell predicts.
     dist = jax.jit(bfs.distance_map)(jnp.asarray(obstacles), jnp.asarray([2, 3], jnp.int32))
     assert (np.asarray(dist) == bfs.UNREACHABLE).all()
+
+
+# --- planning's inputs (issue 40): plan_fn checks dtypes at trace time, values where concrete ---
+
+PCFG = vin.VINConfig(k=3, l_h=4, l_q=8, include_agent=False)
+
+
+@pytest.fixture(scope="module")
+def planner():
+    import vin_jax
+
+    return vin_jax.Planner(PCFG, vin_jax.models.make(PCFG).init(jax.random.key(0), (6, 6)))
+
+
+def _rows(b=2):
+    return np.zeros((b, 6, 6), bool), np.full((b, 2), 5, np.int32), np.zeros((b, 2), np.int32)
+
+
+def _jit_plan(planner, obstacles, goal, start):
+    import vin_jax
+
+    return jax.jit(vin_jax.plan_fn(planner, max_steps=8))(obstacles, goal, start)
+
+
+def _eager_plan(planner, obstacles, goal, start):
+    import vin_jax
+
+    return vin_jax.plan_fn(planner, max_steps=8)(obstacles, goal, start)
+
+
+def _nan_map():
+    o = np.zeros((2, 6, 6), np.float32)
+    o[1, 2, 3] = np.nan
+    return o
+
+
+def _twos_map():
+    o = np.zeros((2, 6, 6), np.float32)
+    o[0, 1, 1] = 2.0
+    return o
+
+
+def _plan(planner, obstacles, goal, start):
+    import vin_jax
+
+    return vin_jax.plan(planner, obstacles, goal, start)
+
+
+o, g, s = _rows()
+BAD_PLAN = [
+    (
+        "plan_fn jit, float goal",
+        _jit_plan,
+        (o, g.astype(np.float32), s),
+        r"goal: expected an integer",
+    ),
+    ("plan_fn jit, float start", _jit_plan, (o, g, s + 0.5), r"start: expected an integer dtype"),
+    ("plan_fn jit, bool start", _jit_plan, (o, g, s.astype(bool)), r"start: expected an integer"),
+    ("plan_fn jit, complex map", _jit_plan, (o.astype(np.complex64), g, s), r"obstacles: expected"),
+    ("plan_fn, NaN map cell", _eager_plan, (_nan_map(), g, s), r"obstacles: .* NaN at \(1, 2, 3\)"),
+    ("plan_fn, a 2 in the map", _eager_plan, (_twos_map(), g, s), r"obstacles: .* 2\.0 at \(0, 1"),
+    ("plan, NaN map cell", _plan, (_nan_map(), g, s), r"obstacles: .* NaN at \(1, 2, 3\)"),
+    ("plan, a 2 in the map", _plan, (_twos_map(), g, s), r"obstacles: .* 2\.0 at \(0, 1, 1\)"),
+    ("plan, float goal", _plan, (o, g.astype(float), s), r"goal: expected int\[2, 2\]"),
+]
+del o, g, s
+
+
+@pytest.mark.parametrize(
+    ("call", "args", "message"), [b[1:] for b in BAD_PLAN], ids=[b[0] for b in BAD_PLAN]
+)
+def test_a_bad_planning_input_is_a_value_error_naming_the_argument(planner, call, args, message):
+    with pytest.raises(ValueError, match=f"^{message}"):
+        call(planner, *args)
+
+
+@pytest.mark.filterwarnings("ignore::vin_jax.planners.HorizonWarning")
+def test_maps_of_0_1_numbers_plan_as_bool_maps(planner):
+    import vin_jax
+
+    o, g, s = _rows()
+    o[:, 2, 1:5] = True
+    want = vin_jax.plan(planner, o, g, s)
+    for dtype in (np.float32, np.int32, np.uint8):
+        got = vin_jax.plan(planner, o.astype(dtype), g, s)
+        np.testing.assert_array_equal(got.path, want.path)
+        jitted = _jit_plan(planner, jnp.asarray(o, dtype), g, s)
+        np.testing.assert_array_equal(np.asarray(jitted.steps), want.steps)
+    goal = jnp.asarray([5, 5], jnp.int32)
+    for dtype in (np.int32, np.float32):
+        np.testing.assert_array_equal(
+            np.asarray(bfs.distance_map(o[0].astype(dtype), goal)),
+            np.asarray(bfs.distance_map(o[0], goal)),
+        )
+    with pytest.raises(ValueError, match=r"^obstacles: .* 3 at \(0, 0\)"):
+        bfs.distance_map(np.full((4, 4), 3, np.int32), goal)
+
+
+def test_a_hand_built_planner_warns_past_its_configs_horizon(planner):
+    import warnings
+
+    import vin_jax
+
+    assert planner.metadata == {} and planner.horizon() == PCFG.k
+    with pytest.warns(vin_jax.planners.HorizonWarning, match=r"k=3 iterations.*about 3 moves"):
+        vin_jax.plan(planner, np.zeros((12, 12), bool), [11, 11], [0, 0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        vin_jax.plan(planner, np.zeros((12, 12), bool), [5, 5], [0, 0])  # 5 moves: no warning
+    free = vin_jax.Planner(
+        vin.VINConfig(l_h=4, l_q=8, include_agent=False), planner.params
+    )  # k None: the K rule of the planned maps
+    assert free.horizon() is None and free.horizon((12, 12)) == 17
+
+
+def _level_folder(tmp_path, key):
+    run = tmp_path / key
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"model": {}, "train": {}, key: 1}))
+    return run
+
+
+LEVELS = [
+    ("windows", r"a rooms sub-controller \(a room-window policy over 8 moves \+ STOP\)"),
+    ("supervision", r"the sub-controller of a four-rooms hierarchy"),
+    ("mask_unavailable", r"the metacontroller of a four-rooms hierarchy"),
+]
+
+
+@pytest.mark.parametrize(("key", "what"), LEVELS, ids=[k for k, _ in LEVELS])
+def test_a_hierarchy_level_folder_is_refused_as_a_planner_saying_what_it_is(tmp_path, key, what):
+    import vin_jax
+
+    run = _level_folder(tmp_path, key)
+    with pytest.raises(ValueError, match=f"^planner: {run} is {what}.*, not a planner; "):
+        vin_jax.plan(str(run), np.zeros((6, 6), bool), [5, 5], [0, 0])
+    with pytest.raises(ValueError, match=f"^planner: {run} is {what}"):
+        vin_jax.Planner.from_run(run)
+
+
+def test_a_rooms_run_folder_says_to_export_it(tmp_path):
+    import vin_jax
+
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "config.json").write_text("{}")
+    with pytest.raises(ValueError, match=r"^planner: .* is a rooms run .*export_rooms"):
+        vin_jax.plan(tmp_path, np.zeros((6, 6), bool), [5, 5], [0, 0])

@@ -351,6 +351,21 @@ def test_help_lists_the_choices(module, shown, capsys):
         assert choice in text, choice
 
 
+def test_help_says_zero_means_all_for_the_cnn_sample_flags(capsys):
+    from experiments import gridworld
+
+    with pytest.raises(SystemExit):
+        gridworld.parse_args(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for flag, meaning in (
+        ("--cnn-max-samples", "0 or none: all"),
+        ("--cnn-epoch-samples", "0 or none: a pass"),
+        ("--cnn-final-eval-pairs", "0 or none: all"),
+    ):
+        help_text = text.split(f"{flag} {flag[2:].upper().replace('-', '_')} ")[-1][:200]
+        assert meaning in help_text, (flag, help_text)
+
+
 # --- evaluate_run and gridworld_figure5: their own parsers -------------------------------------
 
 

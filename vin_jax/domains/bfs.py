@@ -24,7 +24,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains.moves import MOVES, NUM_MOVES, check_obstacles, legal_moves, shift
+from vin_jax.domains.moves import (
+    MOVES,
+    NUM_MOVES,
+    as_bool_map,
+    check_obstacles,
+    legal_moves,
+    shift,
+)
 
 UNREACHABLE: int = 2**30
 
@@ -240,7 +247,8 @@ def distance_map(
     corner_cutting: bool = True,
     num_iters: int | None = None,
 ) -> jax.Array:
-    """BFS distance from every cell to ``goal`` (int32[2] (row, col)): int32[H, W].
+    """BFS distance from every cell to ``goal`` (int32[2] (row, col)): int32[H, W]. ``obstacles``:
+    bool[H, W], or 0/1 numbers (:func:`vin_jax.domains.moves.as_bool_map`).
 
     ``UNREACHABLE`` on obstacles and cells cut off from the goal. See
     :func:`multi_source_distance` for ``num_iters``.
@@ -254,6 +262,7 @@ def distance_map(
     evaluation and :func:`vin_jax.plan`). ``jax.experimental.checkify`` is not used: its checks
     only raise under a ``checkify.checkify`` transform that every caller would have to add.
     """
+    obstacles = as_bool_map(obstacles)  # bool, or 0/1 numbers (checked where concrete)
     check_obstacles(obstacles, min_size=1)
     goal = check_cell(obstacles, goal, "goal")
     h, w = obstacles.shape[-2:]

@@ -15,6 +15,8 @@ same everywhere.
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -40,6 +42,36 @@ def check_obstacles(obstacles: jax.Array, name: str = "obstacles", min_size: int
     if min(obstacles.shape[-2:]) < min_size:
         raise ValueError(
             f"{name}: grid must be at least {min_size}x{min_size}, got {obstacles.shape[-2:]}"
+        )
+
+
+def as_bool_map(obstacles: Any, name: str = "obstacles") -> jax.Array:
+    """``obstacles`` as a bool array: bool, or 0/1 numbers (integers or floats; 1: an obstacle).
+
+    At trace time (under ``jit``/``vmap``) only the dtype is checked (bool, an integer or a float;
+    a traced number map is read as ``!= 0``, a NaN cell as an obstacle); a concrete map's values
+    are checked too: a NaN cell or a value other than 0 and 1 is a ValueError naming ``name``."""
+    if not hasattr(obstacles, "dtype"):
+        obstacles = np.asarray(obstacles)
+    dtype = np.dtype(obstacles.dtype)
+    if dtype == np.bool_:
+        return jnp.asarray(obstacles)
+    if not (np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)):
+        raise ValueError(f"{name}: expected bool (or 0/1 numbers), got dtype {dtype}")
+    if not isinstance(obstacles, jax.core.Tracer):
+        check_zero_one(np.asarray(obstacles), name)
+    return jnp.asarray(obstacles) != 0
+
+
+def check_zero_one(values: np.ndarray, name: str = "obstacles") -> None:
+    """ValueError naming ``name`` and the first cell that is NaN or not 0 or 1 (NumPy)."""
+    bad = ~np.isin(values, (0, 1))
+    if bad.any():
+        cell = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), values.shape))
+        what = "NaN" if np.isnan(values[cell]) else f"{values[cell].item()!r}"
+        raise ValueError(
+            f"{name}: expected bool (or 0/1 numbers), got {values.dtype}{values.shape} with "
+            f"{what} at {cell}"
         )
 
 

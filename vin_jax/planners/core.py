@@ -27,7 +27,14 @@ from vin_jax.evaluation import engine
 from vin_jax.planners.dispatch import as_planner
 from vin_jax.planners.flat import BFSPlanner
 from vin_jax.planners.protocol import PlanMaps
-from vin_jax.planners.rows import bucket, budget_bucket, check_rows, groups, pad
+from vin_jax.planners.rows import (
+    bucket,
+    budget_bucket,
+    check_rows,
+    check_traced_rows,
+    groups,
+    pad,
+)
 
 log = logging.getLogger(__name__)
 
@@ -107,10 +114,12 @@ def _check_max_steps(max_steps) -> int:
 def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True):
     """A pure function ``f(obstacles, goal, start) -> PlanResult`` that rolls ``planner`` out.
 
-    ``obstacles`` bool[B, H, W], ``goal`` and ``start`` int32[B, 2]; every rollout runs at most
-    ``max_steps`` (static) primitive moves. Under ``jax.jit``, ``jax.vmap`` (over a further
-    leading axis) and ``lax.scan`` nothing is checked: rows must be on the grid and off the
-    obstacles (:func:`plan` checks them), and a pair whose goal cannot be reached comes back with
+    ``obstacles`` bool[B, H, W] (or 0/1 numbers), ``goal`` and ``start`` int32[B, 2]; every
+    rollout runs at most ``max_steps`` (static) primitive moves. At trace time the dtypes are
+    checked (cells of an integer dtype, a float cell is a ValueError; maps bool or numbers) and
+    the shapes; a concrete number map's values too (0 and 1 only, no NaN). Under ``jax.jit``,
+    ``jax.vmap`` (over a further leading axis) and ``lax.scan`` the values are not checked (a
+    traced number map is read as ``!= 0``): rows must be on the grid and off the obstacles (:func:`plan` checks them), and a pair whose goal cannot be reached comes back with
     ``length == bfs.UNREACHABLE`` and ``reached`` False. Each row is planned on its own (no
     de-duplication of (map, goal) rows under ``jit``). ``jax.jit(plan_fn(p, max_steps=m))(o, g,
     s)`` equals ``vin_jax.plan(p, o, g, s, budget=m)``."""
@@ -118,6 +127,7 @@ def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True):
     _check_max_steps(max_steps)
 
     def f(obstacles, goal, start) -> PlanResult:
+        check_traced_rows(obstacles, goal, start)
         obstacles = jnp.asarray(obstacles).astype(bool)
         goal, start = jnp.asarray(goal, jnp.int32), jnp.asarray(start, jnp.int32)
         _check_shapes(obstacles, goal, start)

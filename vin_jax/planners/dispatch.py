@@ -31,6 +31,12 @@ def as_planner(x: Any):
             from vin_jax.hierarchy.planner import HierarchyPlanner  # imports the planners
 
             return HierarchyPlanner.from_run(path)
+        if (path / "sub" / "config.json").is_file() and not (path / "config.json").is_file():
+            raise ValueError(
+                f"planner: {str(x)!r} is a rooms run (a sub-controller in sub/, no meta/): "
+                "export it (python -m experiments.export_rooms --run RUN --name NAME) and plan "
+                "with vin_jax.pretrained.load(NAME)"
+            )
         if not (path / "config.json").is_file():
             raise ValueError(
                 f"planner: {str(x)!r} is not a run folder (no config.json, nor sub/ and meta/ "

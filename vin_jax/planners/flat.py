@@ -13,6 +13,7 @@ import dataclasses
 import logging
 import numbers
 import warnings
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -23,6 +24,7 @@ from vin_jax import models
 from vin_jax.domains import bfs
 from vin_jax.domains.gridworld import observation
 from vin_jax.evaluation import engine
+from vin_jax.integrity import read_json
 from vin_jax.models.common import default_k
 from vin_jax.models.gated_prop import GatedPropConfig
 from vin_jax.models.mvprop import MVPropConfig
@@ -83,8 +85,14 @@ class Planner:
         :func:`vin_jax.restore_run`) or a :class:`vin_jax.RestoredRun`. A metacontroller run
         (``experiments.gridworld_options``, ``"actions": "options"`` in its config) plans with
         the grid options."""
+        where = "the run"
         if not isinstance(run, RestoredRun):
+            where, cfg = str(run), Path(run) / "config.json"
+            if cfg.is_file():  # a hierarchy's level is refused before its checkpoint is read
+                _check_not_a_level(read_json(cfg, "run config"), where)
             run = restore_run(run, epoch)
+        _check_not_a_level(run.config, where)
+        _check_flat_actions(run, where)
         options = run.config.get("actions") == "options"
         metadata = {"run_epoch": run.epoch, "train_data": run.config.get("data")}
         shape = trained_shape(run.config)
@@ -138,12 +146,15 @@ class Planner:
     def min_budget(self, obstacles, goal, start, corner_cutting):
         return None
 
-    def horizon(self) -> int | None:
+    def horizon(self, grid_shape: tuple[int, int] | None = None) -> int | None:
         """The longest BFS length this planner is known to plan (``metadata["horizon"]``), else,
-        for a planner of a fixed depth trained on a known grid, the paper's K of that grid (the
-        longest paths it saw); None for a planner run to its fixed point (no horizon).
-        ``metadata["horizon"]`` must be an integer (a horizon diagnostic's summary goes under
-        ``metadata["horizon_diagnostic"]``); ValueError otherwise."""
+        for a planner of a fixed depth trained on a known grid (``metadata["grid_shape"]``), the
+        paper's K of that grid (the longest paths it saw); else, for a hand-built planner without
+        metadata, its config's recurrence depth ``k`` (a VIN's or a CNN's K; ``k`` None: the K
+        rule of ``grid_shape``, the maps it plans, when given). None for a planner run to its
+        fixed point or without a depth (no horizon). ``metadata["horizon"]`` must be an integer
+        (a horizon diagnostic's summary goes under ``metadata["horizon_diagnostic"]``);
+        ValueError otherwise."""
         if "horizon" in self.metadata:
             h = self.metadata["horizon"]
             if isinstance(h, bool) or not isinstance(h, numbers.Integral):
@@ -156,20 +167,73 @@ class Planner:
         if isinstance(self.model_config, MVPropConfig | GatedPropConfig):
             return None
         shape = self.metadata.get("grid_shape")
-        return None if shape is None else default_k(*shape)
+        if shape is not None:
+            return default_k(*shape)
+        if not hasattr(self.model_config, "k"):
+            return None  # a reactive network: no recurrence depth
+        k = self.model_config.k
+        if k is None:
+            return None if grid_shape is None else default_k(*grid_shape)
+        return int(k)
 
     def warn_horizon(self, length: np.ndarray, grid_shape: tuple[int, int]) -> None:
         """A :class:`HorizonWarning` when some BFS length is over twice :meth:`horizon`."""
-        horizon = self.horizon()
+        horizon = self.horizon(grid_shape)
         if horizon is not None and int(length.max()) > 2 * horizon:
+            trained, source = self.metadata.get("grid_shape"), ""
+            if trained is not None:
+                source = f"was trained on {tuple(trained)} maps and "
+            elif "horizon" not in self.metadata:
+                source = f"(a depth of k={horizon} iterations) "
             warnings.warn(
                 f"planner: paths of up to {int(length.max())} moves on {grid_shape[0]}x"
-                f"{grid_shape[1]} maps, but this planner was trained on "
-                f"{tuple(self.metadata.get('grid_shape', ()))} maps and is known to plan about "
+                f"{grid_shape[1]} maps, but this planner {source}is known to plan about "
                 f"{horizon} moves; expect failures on the longer paths",
                 HorizonWarning,
                 stacklevel=4,
             )
+
+
+# A run folder of a hierarchy's level is not a planner of its own: (config key, what it is,
+# what to plan with instead).
+_NOT_PLANNERS = (
+    (
+        "windows",
+        "a rooms sub-controller (a room-window policy over 8 moves + STOP)",
+        "export the rooms run above it (python -m experiments.export_rooms --run RUN --name "
+        "NAME) and plan with vin_jax.pretrained.load(NAME)",
+    ),
+    (
+        "supervision",
+        "the sub-controller of a four-rooms hierarchy (its options' policies)",
+        "pass the four-rooms run folder above it (holding sub/ and meta/)",
+    ),
+    (
+        "mask_unavailable",
+        "the metacontroller of a four-rooms hierarchy (it chooses options, not moves)",
+        "pass the four-rooms run folder above it (holding sub/ and meta/)",
+    ),
+)
+
+
+def _check_not_a_level(config: dict, where: str) -> None:
+    """ValueError when a run's ``config`` is a hierarchy's level (not a flat or options
+    planner), saying what it is and what to plan with."""
+    for key, what, instead in _NOT_PLANNERS:
+        if isinstance(config, dict) and key in config:
+            raise ValueError(f"planner: {where} is {what}, not a planner; {instead}")
+
+
+def _check_flat_actions(run: RestoredRun, where: str) -> None:
+    """ValueError when ``run``'s model's actions are not a flat planner's 8 moves (or a
+    metacontroller's 24)."""
+    options = run.config.get("actions") == "options"
+    need = NUM_GRID_ACTIONS if options else 8
+    if run.model_config.num_actions != need:
+        raise ValueError(
+            f"planner: {where} is a model of {run.model_config.num_actions} actions, not a "
+            f"{'metacontroller (8 moves + 16 options)' if options else 'flat planner (8 moves)'}"
+        )
 
 
 @dataclasses.dataclass(frozen=True)

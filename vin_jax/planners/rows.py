@@ -3,8 +3,11 @@ the buckets that keep the number of compiled shapes small."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from vin_jax.domains.moves import as_bool_map, check_zero_one
 from vin_jax.evaluation import engine
 
 
@@ -31,7 +34,7 @@ def pad(x: np.ndarray, n: int) -> np.ndarray:
 
 def check_rows(obstacles, goal, start) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(obstacles bool[B, H, W], goal int32[B, 2], start int32[B, 2])`` from maps bool or 0/1
-    int[B, H, W] (or [H, W], shared) and cells int[B, 2] (or [2], shared), on the grid and off the
+    numbers (integers or floats, no NaN) [B, H, W] (or [H, W], shared) and cells int[B, 2] (or [2], shared), on the grid and off the
     obstacles; a ValueError names the argument and what was expected."""
     obstacles = np.asarray(obstacles)
     if obstacles.ndim in (3, 4) and obstacles.shape[-1] == 1:
@@ -46,13 +49,12 @@ def check_rows(obstacles, goal, start) -> tuple[np.ndarray, np.ndarray, np.ndarr
             f"obstacles: expected bool[B, H, W] or [H, W], got {obstacles.dtype}{obstacles.shape}"
         )
     if obstacles.dtype != np.bool_:
-        ok = np.issubdtype(obstacles.dtype, np.integer) and np.isin(obstacles, (0, 1)).all()
-        if not ok:
+        if obstacles.dtype.kind not in "iuf":
             raise ValueError(
-                f"obstacles: expected bool[B, H, W] (or 0/1 integers), got {obstacles.dtype}"
+                f"obstacles: expected bool[B, H, W] (or 0/1 numbers), got {obstacles.dtype}"
                 f"{obstacles.shape}"
-                + ("" if obstacles.dtype.kind in "fc" else " with other values")
             )
+        check_zero_one(obstacles)  # a NaN cell or another value: named
         obstacles = obstacles.astype(bool)
     goal, start = np.asarray(goal), np.asarray(start)
     goal, start = (x[None] if x.ndim == 1 else x for x in (goal, start))
@@ -73,6 +75,21 @@ def check_rows(obstacles, goal, start) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return tuple(
         np.ascontiguousarray(x) for x in (obstacles, goal.astype(np.int32), start.astype(np.int32))
     )
+
+
+def check_traced_rows(obstacles: Any, goal: Any, start: Any) -> None:
+    """:func:`vin_jax.plan_fn`'s checks of its arguments, at trace time (under ``jit``, ``vmap``
+    and ``scan``): ``goal`` and ``start`` of an integer dtype (a float cell would be truncated to
+    another cell), ``obstacles`` bool or numbers; a concrete number map (outside ``jit``) must
+    hold only 0 and 1 (no NaN). A ValueError names the argument."""
+    for name, a in (("goal", goal), ("start", start)):
+        dtype = np.dtype(a.dtype if hasattr(a, "dtype") else np.asarray(a).dtype)
+        if not np.issubdtype(dtype, np.integer):
+            raise ValueError(
+                f"{name}: expected an integer dtype (int32 (row, col) cells), got {dtype}; "
+                "cast the cells yourself (e.g. jnp.round(x).astype(jnp.int32))"
+            )
+    as_bool_map(obstacles)  # bool or numbers; a concrete map's values checked too
 
 
 def _check_cells(obstacles: np.ndarray, cells: np.ndarray, name: str) -> None:
@@ -103,4 +120,4 @@ def groups(obstacles: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndar
     return first, inverse.reshape(-1)
 
 
-__all__ = ["bucket", "budget_bucket", "check_rows", "groups", "pad"]
+__all__ = ["bucket", "budget_bucket", "check_rows", "check_traced_rows", "groups", "pad"]

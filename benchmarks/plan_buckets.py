@@ -12,7 +12,13 @@ rows changes too) is planned; XLA compilations are counted by JAX's monitoring e
 planner plans one size repeatedly. Steady-state time per pair: the median over the calls that
 compiled nothing. The machine is shared: compare the two phases' ratio, measured in one run.
 
-Writes a JSON line per phase to ``benchmarks/results/plan_buckets.jsonl`` and the run's table to
+Before them, the issue-40 ladder: one call per batch size B = 3, 5, 7, 8, 9, 17 on fresh random
+16x16 maps with the default budget (twice each row's optimum), then the same calls with
+``budget=40``, each from cold caches: the shapes ``vin_jax.planners.core.compiled_shapes()`` adds
+over the calls, the XLA compilations (plan's, the rows drawn beforehand), and each call's
+rollout length (``PlanResult.path``'s axis 1, minus 1).
+
+Writes a JSON line per phase to ``benchmarks/results/plan_buckets.jsonl`` and the run's tables to
 ``benchmarks/results/plan_buckets.md``.
 """
 
@@ -90,6 +96,50 @@ def run(calls: int, min_rows: int, max_rows: int, size: int, l_h: int, seed: int
     return out
 
 
+LADDER = (3, 5, 7, 8, 9, 17)  # the batch sizes of the issue's default-budget measurement
+
+
+def ladder(batches: tuple[int, ...] = LADDER, size: int = 16, l_h: int = 8, seed: int = 0,
+           budget: int | None = None) -> dict:  # fmt: skip
+    """One call of ``vin_jax.plan`` per batch size in ``batches`` (fresh random maps of ``size``
+    each, so each call's longest path differs), with the default budget (``budget`` None) or a
+    fixed one: the shapes :func:`vin_jax.planners.core.compiled_shapes` adds over the calls, the
+    XLA compilations, and the rollout length (``path``'s axis 1) of each call."""
+    from vin_jax.planners import core
+
+    cfg = vin.VINConfig(k=vin.default_k(size, size), l_h=l_h, include_agent=False)
+    planner = vin_jax.Planner(cfg, models.make(cfg).init(jax.random.key(seed), (size, size)))
+    keys = jax.random.split(jax.random.key(seed + 7), len(batches))
+    calls = [testing.random_rows(k, (size, size), b) for k, b in zip(keys, batches, strict=True)]
+    for jitted in (core._prepare_jit, core._follow_jit, core._lengths_at):
+        jitted.clear_cache()  # from cold: every shape these calls need is counted
+    shapes0, comps0, lengths = core.compiled_shapes(), _COMPILES[0], []  # plan's own, from here
+    for obstacles, goal, start in calls:
+        res = vin_jax.plan(planner, obstacles, goal, start, budget=budget)
+        lengths.append(int(res.path.shape[1]) - 1)
+    return {
+        "phase": f"B = {', '.join(map(str, batches))}, budget {budget or 'default'}",
+        "calls": len(batches), "size": size, "l_h": l_h, "rows": list(batches),
+        "budget": budget, "compiled_shapes": core.compiled_shapes() - shapes0,
+        "compilations": _COMPILES[0] - comps0, "path_steps": lengths,
+    }  # fmt: skip
+
+
+def ladder_table(records: list[dict]) -> str:
+    lines = [
+        "| calls (batch sizes, maps) | budget | plan's compiled shapes | XLA compilations | "
+        "path steps (T) per call |",
+        "|---|---|---|---|---|",
+    ]
+    for r in records:
+        lines.append(
+            f"| {', '.join(map(str, r['rows']))} ({r['size']}x{r['size']}) | "
+            f"{r['budget'] or 'default'} | {r['compiled_shapes']} | {r['compilations']} | "
+            f"{', '.join(map(str, r['path_steps']))} |"
+        )
+    return "\n".join(lines)
+
+
 def table(records: list[dict]) -> str:
     lines = [
         "| phase | calls | rows per call | XLA compilations | calls that compiled | "
@@ -115,6 +165,8 @@ def parse(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> None:
     args = parse(argv)
+    # The default-budget ladder, then the same calls with a fixed budget, each from cold caches.
+    ladders = [ladder(), ladder(budget=40)]
     if args.quick:
         records = run(6, 8, 64, 8, 8)
     else:
@@ -124,9 +176,12 @@ def main(argv=None) -> None:
     text = (
         f"# plan_buckets ({meta['date'][:16]} UTC, {meta['machine']['device_kind']}, "
         f"{meta['machine']['cpu_count']} cores; `python -m benchmarks.plan_buckets"
-        f"{' --quick' if args.quick else ''}`)\n\n{table(records)}\n"
+        f"{' --quick' if args.quick else ''}`)\n\n{table(records)}\n\n"
+        f"The default budget over calls of several batch sizes (16x16 random maps, one call "
+        f"each):\n\n{ladder_table(ladders)}\n"
     )
-    write_results(args.out, "plan_buckets", [{**meta, **r} for r in records], text)
+    rows = [{**meta, **r} for r in records + ladders]
+    write_results(args.out, "plan_buckets", rows, text)
 
 
 if __name__ == "__main__":

@@ -186,3 +186,24 @@ def test_plan_compiles_a_handful_of_shapes_for_batches_of_many_sizes(maps):
     for n in (9, 11, 13, 15, 16):  # 9-16 rows, 9-16 (map, goal) groups: one bucket of 16
         vin_jax.plan(planner, obstacles[:n], goal[:n], start[:n], budget=16)
     assert core.compiled_shapes() <= before + 2
+
+
+def test_the_rollout_length_is_bucketed_in_powers_of_two():
+    from vin_jax.planners import rows
+
+    ns = (0, 1, 8, 9, 16, 17, 33, 64, 65, 100, 1000)
+    assert [rows.budget_bucket(n) for n in ns] == [8, 8, 8, 16, 16, 32, 64, 64, 128, 128, 1024]
+
+
+def test_the_default_budget_compiles_one_rollout_per_octave_of_path_lengths():
+    from vin_jax.planners import core
+
+    planner = _planner()
+    obstacles = np.zeros((16, 16), bool)
+    r = vin_jax.plan(planner, obstacles, [0, 9], [0, 0])  # 9 moves: budget 18, T = 32
+    assert r.path.shape == (1, 33, 2)
+    before = core.compiled_shapes()
+    for d in range(10, 16):  # budgets 20-30: a new longest path each call, the same T
+        r = vin_jax.plan(planner, obstacles, [0, d], [0, 0])
+        assert r.path.shape == (1, 33, 2) and r.length[0] == d
+    assert core.compiled_shapes() == before

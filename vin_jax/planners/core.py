@@ -48,7 +48,11 @@ class PlanResult(NamedTuple):
       decisions: int32[B], the planner's own choices (options and moves; ``steps`` for a flat
         planner).
       path: int32[B, T + 1, 2], the cell after each primitive move (row 0: the start), the last
-        cell repeated after the end.
+        cell repeated after the end. From :func:`plan`, ``T`` is the power of two >= the largest
+        row budget, at least 8 (:func:`vin_jax.planners.rows.budget_bucket`: with the default
+        budget, twice the longest optimum rounded up; with ``budget=m``, ``m`` rounded up), so a
+        handful of lengths compile; from :func:`plan_fn`, ``T`` is ``max_steps``. Steps past a
+        row's own budget repeat its last cell.
       hit: bool[B], the rollout ended on a blocked move.
       value: float32[B, H, W], the planner's value image for the row's (map, goal) (for a planner
         that reads the agent's cell: at the start), or None for a planner without one.

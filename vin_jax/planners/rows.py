@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 
 from vin_jax.domains.moves import as_bool_map, check_zero_one
-from vin_jax.evaluation import engine
 
 
 def bucket(n: int, cap: int, least: int = 1) -> int:
@@ -17,14 +16,12 @@ def bucket(n: int, cap: int, least: int = 1) -> int:
 
 
 def budget_bucket(n: int) -> int:
-    """The static step budget for ``n`` steps: a multiple of 8 up to 64, then four per octave
-    (80, 96, 112, 128, 160, ...): few compiled scans, at most 25% of steps past ``n``, and the
-    rollouts skip the steps after they have all ended."""
-    n = max(int(n), 1)
-    if n <= 64:
-        return engine.bucket_budget(n)
-    q = 1 << (n.bit_length() - 3)
-    return -(-n // q) * q
+    """The static step budget for ``n`` steps: the power of two >= ``n``, at least 8 (8, 16, 32,
+    64, ...), as the batch is bucketed: a new longest path reuses the compiled rollout of its
+    octave, so calls of any size compile a handful of rollout lengths. The rollouts skip the
+    steps after they have all ended, so the padding costs memory (``PlanResult.path``), not
+    steps."""
+    return bucket(max(int(n), 1), cap=1 << 30, least=8)
 
 
 def pad(x: np.ndarray, n: int) -> np.ndarray:

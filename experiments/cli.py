@@ -211,6 +211,20 @@ def add_distributed_flags(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--process-id", type=int, default=None, help="this process's index")
 
 
+def check_host_port(addr: str) -> None:
+    """ValueError naming ``--coordinator-address`` unless ``addr`` is ``HOST:PORT`` (a host name
+    or address, ``[IPv6]`` in brackets, and a port in 1..65535)."""
+    host, sep, port = str(addr).rpartition(":")
+    ok = bool(sep and host and port.isdigit() and 0 < int(port) < 65536)
+    if ok and ":" in host:  # IPv6: in brackets, as in [::1]:1234
+        ok = host.startswith("[") and host.endswith("]")
+    if not ok:
+        raise ValueError(
+            f"--coordinator-address: expected HOST:PORT (e.g. localhost:1234 or 10.0.0.1:1234, "
+            f"the port in 1..65535), got {addr!r}"
+        )
+
+
 def initialize_distributed(args: argparse.Namespace) -> bool:
     """Call ``jax.distributed.initialize`` when a coordinator is given; True if it was called.
 
@@ -220,6 +234,7 @@ def initialize_distributed(args: argparse.Namespace) -> bool:
         if getattr(args, "num_processes", None) or getattr(args, "process_id", None) is not None:
             raise ValueError("--num-processes/--process-id: need --coordinator-address as well")
         return False
+    check_host_port(addr)
     if args.num_processes is None or args.process_id is None:
         raise ValueError("--coordinator-address: needs --num-processes and --process-id")
     if not 0 <= args.process_id < args.num_processes:

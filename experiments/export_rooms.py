@@ -22,8 +22,37 @@ from vin_jax.hierarchy import rooms_planner
 from vin_jax.training import lock as run_lock
 
 
-def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Path:
+def check_rooms_run(run: Path) -> dict:
+    """The ``results.json`` of the ``experiments.rooms`` run folder ``run``; a ValueError naming
+    ``run`` says what else it is (a four-rooms hierarchy, an unfinished run, not a run)."""
+    run = Path(run)
+    if (run / "meta" / "config.json").is_file():
+        raise ValueError(
+            f"run: {run} is a four-rooms hierarchy run (sub/ and meta/), not an experiments.rooms "
+            f"run; export it with python -m experiments.export_hierarchy {run} --name NAME "
+            f"--trained-by COMMAND"
+        )
+    if not (run / "sub" / "config.json").is_file():
+        raise ValueError(f"run: {run} has no sub/config.json; expected an experiments.rooms run")
+    if not (run / "results.json").is_file():
+        raise ValueError(
+            f"run: {run} has no results.json; finish the run first (python -m experiments.rooms "
+            f"--out {run} --resume)"
+        )
     results = json.loads((run / "results.json").read_text())
+    exp = results.get("experiment") if isinstance(results, dict) else None
+    need = ("room_size", "door_slots", "option_cap", "seed", "train_rooms")
+    missing = [k for k in need if not isinstance(exp, dict) or k not in exp]
+    if missing:
+        raise ValueError(
+            f"run: {run / 'results.json'} is not an experiments.rooms run's (its experiment "
+            f"lacks {missing})"
+        )
+    return results
+
+
+def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Path:
+    results = check_rooms_run(run)
     with run_lock.hold(run / "sub", "export"):  # no training writes the run meanwhile
         sub = restore_run(run / "sub")
     exp = results["experiment"]
@@ -56,6 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if "rooms" not in args.name:
         parser.error(f"--name: expected a name containing 'rooms', got {args.name!r}")
+    try:
+        check_rooms_run(args.run)
+    except ValueError as e:
+        parser.error(str(e).replace("run: ", "--run: ", 1))
     print(export(args.run, args.name))
     return 0
 

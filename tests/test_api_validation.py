@@ -123,7 +123,25 @@ BAD_API = [
         r"goal: \(2, 3\) \(row 1\) is on an obstacle",
     ),
     ("pretrained.load of a path", _pretrained_path, r"name: expected a planner's name"),
+    ("model.init, a 0x0 grid", lambda: _init(jax.random.key(0), (0, 0)), r"grid_shape: expected"),
+    ("model.init, a float size", lambda: _init(jax.random.key(0), (8, 8.5)), r"grid_shape: .*8\.5"),
+    ("model.init, one size", lambda: _init(jax.random.key(0), (8,)), r"grid_shape: expected \(H"),
+    ("model.init, an int key", lambda: _init(0, (8, 8)), r"key: expected a JAX PRNG key.*int 0"),
+    ("model.init, a float key", lambda: _init(jnp.zeros(2), (8, 8)), r"key: expected a JAX PRNG"),
+    ("models.init, an int key", lambda: _models_init(0), r"key: expected a JAX PRNG key"),
 ]
+
+
+def _init(key, grid_shape):
+    from vin_jax import models
+
+    models.make(CFG).init(key, grid_shape)
+
+
+def _models_init(key):
+    from vin_jax import models
+
+    models.init(key, CFG, (8, 8))
 
 
 @pytest.mark.parametrize(("call", "message"), [b[1:] for b in BAD_API], ids=[b[0] for b in BAD_API])
@@ -299,3 +317,33 @@ def test_a_rooms_run_folder_says_to_export_it(tmp_path):
     (tmp_path / "sub" / "config.json").write_text("{}")
     with pytest.raises(ValueError, match=r"^planner: .* is a rooms run .*export_rooms"):
         vin_jax.plan(tmp_path, np.zeros((6, 6), bool), [5, 5], [0, 0])
+
+
+def test_model_init_takes_both_kinds_of_jax_keys():
+    from vin_jax import models
+
+    a = models.make(CFG).init(jax.random.key(0), (6, 6))
+    b = models.make(CFG).init(jax.random.PRNGKey(0), np.array([6, 6]))
+    assert jax.tree.structure(a) == jax.tree.structure(b)
+
+
+def _four_rooms_run(tmp_path):
+    for level in ("sub", "meta"):
+        (tmp_path / level).mkdir()
+        (tmp_path / level / "config.json").write_text("{}")
+    (tmp_path / "results.json").write_text('{"experiment": {"size": 9}}')
+    return tmp_path
+
+
+def test_export_rooms_of_a_four_rooms_run_says_what_it_is(tmp_path, capsys):
+    from experiments import export_rooms
+
+    run = _four_rooms_run(tmp_path)
+    with pytest.raises(ValueError, match=r"^run: .* is a four-rooms hierarchy run .*export_hier"):
+        export_rooms.export(run, "x_rooms")
+    with pytest.raises(SystemExit):
+        export_rooms.main(["--run", str(run), "--name", "x_rooms"])
+    assert "--run: " in capsys.readouterr().err
+    (run / "meta" / "config.json").unlink()
+    with pytest.raises(ValueError, match=r"^run: .*results\.json is not an experiments\.rooms"):
+        export_rooms.export(run, "x_rooms")

@@ -63,6 +63,10 @@ def test_optional_fields_take_none_and_values():
         (["--size", "0"], "size: expected >= 1"),
         (["--coordinator-address", "h:1"], "needs --num-processes and --process-id"),
         (["--process-id", "0"], "need --coordinator-address"),
+        (["--coordinator-address", "nohostport"], "--coordinator-address: expected HOST:PORT"),
+        (["--coordinator-address", "h:0"], "--coordinator-address: expected HOST:PORT"),
+        (["--coordinator-address", ":1234"], "--coordinator-address: expected HOST:PORT"),
+        (["--coordinator-address", "::1:80"], "--coordinator-address: expected HOST:PORT"),
     ],
 )
 def test_bad_flags_are_usage_errors(argv, message, capsys):

@@ -4,12 +4,14 @@ every shipped planner, the generators and the option sets; and the kit itself ca
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import vin_jax
 from vin_jax import models, pretrained, testing
 from vin_jax.domains import four_rooms, gridworld
+from vin_jax.domains.moves import MOVES
 from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.options.grid_options import GRID_OPTIONS
@@ -36,13 +38,13 @@ def test_every_registered_model_has_a_config_here():
 def test_every_registered_model_is_a_conformant_planner(name):
     cfg = CONFIGS[name]
     params = models.make(cfg).init(jax.random.key(0), (8, 8))
-    testing.check_planner(vin_jax.Planner(cfg, params))
+    testing.check_planner(vin_jax.Planner(cfg, params), allow_hits=True)  # untrained
 
 
 def test_an_options_metacontroller_and_the_bfs_expert_conform():
     cfg = vin.VINConfig(k=6, l_h=4, l_q=24, num_actions=24, include_agent=False)
     params = models.make(cfg).init(jax.random.key(0), (8, 8))
-    r = testing.check_planner(vin_jax.Planner(cfg, params, options=True))
+    r = testing.check_planner(vin_jax.Planner(cfg, params, options=True), allow_hits=True)
     assert (r.option_choices <= r.decisions).all()
     testing.check_planner(vin_jax.BFSPlanner(), min_success=1.0)
 
@@ -74,18 +76,77 @@ def test_the_generators_and_option_sets_conform():
     testing.check_option_set(GRID_OPTIONS, None, np.zeros((6, 6), bool))
 
 
-def test_the_kit_catches_a_planner_that_walks_into_walls():
-    @dataclasses.dataclass(frozen=True)
-    class Reckless(vin_jax.BFSPlanner):
-        def decide(self, maps, obstacles, positions, goals):  # always east
-            return 0 * positions[:, 0] + 2
+@dataclasses.dataclass(frozen=True)
+class North(vin_jax.BFSPlanner):
+    """Always moves north."""
 
-    vin_jax.planners.register_planner(Reckless, ())
-    rows = testing.random_rows(jax.random.key(2), (8, 8))
-    r = vin_jax.plan(Reckless(), *rows)
+    def decide(self, maps, obstacles, positions, goals):
+        return jnp.zeros(positions.shape[0], jnp.int32)
+
+
+@dataclasses.dataclass(frozen=True)
+class IntoWalls(vin_jax.BFSPlanner):
+    """The BFS move, except next to a wall (or the grid's edge): a move into it."""
+
+    def decide(self, maps, obstacles, positions, goals):
+        b, (h, w) = positions.shape[0], obstacles.shape[-2:]
+        nxt = positions[:, None, :] + jnp.asarray(MOVES)[None]
+        off = (nxt < 0).any(-1) | (nxt[..., 0] >= h) | (nxt[..., 1] >= w)
+        r, c = jnp.clip(nxt[..., 0], 0, h - 1), jnp.clip(nxt[..., 1], 0, w - 1)
+        blocked = off | obstacles[jnp.arange(b)[:, None], r, c]
+        best = super().decide(maps, obstacles, positions, goals)
+        return jnp.where(blocked.any(-1), jnp.argmax(blocked, -1), best).astype(jnp.int32)
+
+
+@dataclasses.dataclass(frozen=True)
+class Nine(vin_jax.BFSPlanner):
+    """Emits action 9 (the executor runs 0..7)."""
+
+    def decide(self, maps, obstacles, positions, goals):
+        return jnp.full(positions.shape[0], 9, jnp.int32)
+
+
+@dataclasses.dataclass(frozen=True)
+class Unregistered(vin_jax.BFSPlanner):
+    """A planner of the protocol never registered as a pytree."""
+
+
+for _cls in (North, IntoWalls, Nine):
+    vin_jax.planners.register_planner(_cls, ())
+
+BROKEN = [
+    (North, r"^hit: \d+ of 16 rollouts end on a blocked move"),
+    (IntoWalls, r"^hit: \d+ of 16 rollouts end on a blocked move"),
+    (Nine, r"^actions: the planner emits action 9 at .* executor runs actions 0\.\.7"),
+]
+
+
+@pytest.mark.parametrize(("cls", "message"), BROKEN, ids=[c.__name__ for c, _ in BROKEN])
+def test_the_kit_fails_a_broken_planner_whatever_min_success(cls, message):
+    rows = testing.hard_rows(jax.random.key(2), (16, 16))
+    r = vin_jax.plan(cls(), *rows)
     testing.check_paths(r, *rows)  # its paths stop before blocked moves: still legal
-    with pytest.raises(AssertionError, match="strict success"):
-        testing.check_planner(Reckless(), rows, min_success=0.9)
+    for min_success in (None, 0.0):
+        with pytest.raises(AssertionError, match=message):
+            testing.check_planner(cls(), rows, min_success=min_success)
+    with pytest.raises(AssertionError, match=message):
+        testing.check_planner(cls())  # the default (harder) rows
+
+
+def test_the_kits_default_rows_are_long_paths_on_larger_maps():
+    rows = testing.hard_rows(jax.random.key(0), testing.DEFAULT_GRID)
+    assert rows[0].shape == (16, 16, 16)
+    longest = vin_jax.expert_plan(*rows).length
+    every = vin_jax.expert_plan(*testing.random_rows(jax.random.key(0), (16, 16), 64)).length
+    assert longest.min() >= np.median(every)
+
+
+def test_an_unregistered_planner_dataclass_is_told_to_register():
+    rows = testing.random_rows(jax.random.key(2), (8, 8), 2)
+    with pytest.raises(AssertionError, match=r"^planner: Unregistered .*register_planner"):
+        testing.check_planner(Unregistered(), rows)
+    with pytest.raises(ValueError, match=r"^planner: Unregistered .*not a registered pytree"):
+        vin_jax.plan(Unregistered(), *rows)
 
 
 def test_the_kit_catches_a_retracing_plan_fn():

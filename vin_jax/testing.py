@@ -3,7 +3,8 @@ contracts, for the library's own tests and for one's own planners (as jumanji an
 tests every environment must pass).
 
     from vin_jax import testing
-    testing.check_planner(my_planner)                       # jit, vmap, retraces, dtypes, legality
+    testing.check_planner(my_planner)                       # jit, vmap, retraces, dtypes, legality,
+                                                            # no wall hits, actions in range
     testing.check_planner(trained, min_success=0.95)        # ... and optimality against BFS
     testing.check_generator(gridworld.generate, GridWorldConfig(height=8, width=8))
     testing.check_option_set(GRID_OPTIONS, None, obstacles)
@@ -26,6 +27,7 @@ from vin_jax.domains.moves import MOVES
 from vin_jax.options.option_set import OptionSet
 from vin_jax.planners import core, is_planner
 from vin_jax.planners.dispatch import as_planner
+from vin_jax.planners.protocol import check_registered
 
 _STEPS = {tuple(m) for m in MOVES.tolist()}
 
@@ -73,6 +75,22 @@ def _dtypes(r: core.PlanResult, b: int, grid_shape) -> None:
         assert v.dtype == np.float32 and v.shape == (b, *grid_shape), f"value: {v.dtype}{v.shape}"
 
 
+DEFAULT_GRID = (16, 16)  # check_planner's default map size (a planner without grid_shape)
+DEFAULT_ROWS = 16  # its default rows: the longest paths of 4x as many fresh rows
+
+
+def hard_rows(key: jax.Array, grid_shape: tuple[int, int], n: int = DEFAULT_ROWS):
+    """The ``n`` rows with the longest BFS paths of ``4 * n`` fresh grid-world rows
+    (:func:`random_rows`) of ``grid_shape`` from ``key``."""
+    from vin_jax.domains import bfs
+
+    obstacles, goal, start = random_rows(key, grid_shape, 4 * n)
+    dist = np.asarray(jax.vmap(bfs.distance_map)(jnp.asarray(obstacles), jnp.asarray(goal)))
+    length = dist[np.arange(len(start)), start[:, 0], start[:, 1]]
+    keep = np.sort(np.argsort(-length, kind="stable")[:n])
+    return obstacles[keep], goal[keep], start[keep]
+
+
 def check_planner(
     planner: Any,
     rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
@@ -82,28 +100,46 @@ def check_planner(
     max_steps: int | None = None,
     min_success: float | None = None,
     corner_cutting: bool = True,
+    allow_hits: bool = False,
 ) -> core.PlanResult:
     """Check ``planner`` against the protocol and :func:`vin_jax.plan`'s contracts.
 
-    On ``rows`` (obstacles, goal, start; default 16 fresh grid-world rows of ``grid_shape``, its
-    ``metadata["grid_shape"]`` or 8x8, from ``key``): the planner is a pytree of the protocol;
-    ``plan`` returns the documented dtypes and shapes and legal paths; ``jax.jit(plan_fn)`` equals
+    On ``rows`` (obstacles, goal, start; default :func:`hard_rows`: the 16 longest paths of 64
+    fresh grid-world rows of ``grid_shape``, its ``metadata["grid_shape"]`` or 16x16, from
+    ``key``): the planner is a registered pytree of the protocol; ``plan`` returns the documented
+    dtypes and shapes and legal paths; no rollout ends on a blocked move (walking into a wall or
+    off the grid), whatever ``min_success``, unless ``allow_hits`` (an untrained network's random
+    moves: the protocol's checks only); the planner's actions (at every start, and at every cell
+    a flat planner's rollouts visit) are in the executor's range; ``jax.jit(plan_fn)`` equals
     ``plan`` with the same budget and traces once for two calls; ``jax.vmap`` over a further
     leading axis equals the flat call; ``plan`` of another batch size in the same bucket compiles
     nothing new. ``min_success``: also the fraction of rows reached in exactly the BFS length
     (strict success) is at least this. Returns ``plan``'s result."""
+    if is_planner(planner):
+        try:
+            check_registered(planner)
+        except ValueError as e:
+            raise AssertionError(str(e)) from None
     planner = as_planner(planner)
     assert is_planner(planner), f"planner: {type(planner).__name__} is not of the protocol"
-    jax.tree.flatten(planner)  # a pytree
     if rows is None:
-        shape = grid_shape or tuple(getattr(planner, "metadata", {}).get("grid_shape", (8, 8)))
-        rows = random_rows(jax.random.key(0) if key is None else key, shape)
+        shape = grid_shape or tuple(
+            getattr(planner, "metadata", {}).get("grid_shape", DEFAULT_GRID)
+        )
+        rows = hard_rows(jax.random.key(0) if key is None else key, shape)
     obstacles, goal, start = (np.asarray(x) for x in rows)
     b = len(obstacles)
     assert b >= 2 and b % 2 == 0, "rows: expected an even number of rows, at least 2"
     r = core.plan(planner, obstacles, goal, start, corner_cutting=corner_cutting)
     _dtypes(r, b, obstacles.shape[-2:])
+    check_actions(planner, r, obstacles, goal, start, corner_cutting)
     check_paths(r, obstacles, goal, start)
+    hits = np.flatnonzero(np.asarray(r.hit))
+    assert allow_hits or not len(hits), (
+        f"hit: {len(hits)} of {b} rollouts end on a blocked move (a wall or the grid's edge; "
+        f"rows {hits[:8].tolist()}); a planner must not walk into walls (allow_hits=True: an "
+        f"untrained network, the protocol's checks only)"
+    )
     steps = max_steps or core.budget_bucket(2 * int(r.length.max()))
 
     f = plan_fn_traced_once(planner, steps, corner_cutting)
@@ -141,6 +177,38 @@ def check_planner(
         strict = float(np.mean(r.reached & (r.steps == r.length)))
         assert strict >= min_success, f"strict success {strict:.3f} < {min_success}"
     return r
+
+
+def check_actions(
+    planner, result: core.PlanResult, obstacles, goal, start, corner_cutting: bool = True
+) -> None:
+    """The planner's actions are in its executor's range ``[0, num_actions)``: at every start
+    (a decision of every planner) and, for a planner without options (every step a decision),
+    at every cell its rollouts visit. An action outside is executed as a blocked move, so
+    without this check it reads as a wall hit."""
+    executor = planner.executor(corner_cutting=corner_cutting)
+    n_actions = executor.num_actions
+    b = len(obstacles)
+    if executor.num_options == 0:
+        path = np.asarray(result.path)
+        cells = np.unique(
+            np.concatenate([np.repeat(np.arange(b), path.shape[1])[:, None],
+                            path.reshape(-1, 2)], 1), axis=0,
+        )  # fmt: skip
+        row, cells = cells[:, 0], cells[:, 1:]
+    else:
+        row, cells = np.arange(b), np.asarray(start)
+    o, g = jnp.asarray(obstacles), jnp.asarray(goal, jnp.int32)
+    maps = planner.prepare(o, g, corner_cutting=corner_cutting)
+    for i in range(0, len(row), 256):  # chunks: a planner may run its network at each cell
+        rr = row[i : i + 256]
+        picked = jax.tree.map(lambda x, rr=rr: x[rr], maps)
+        act = np.asarray(planner.decide(picked, o[rr], jnp.asarray(cells[i : i + 256]), g[rr]))
+        bad = np.flatnonzero((act < 0) | (act >= n_actions))
+        assert not len(bad), (
+            f"actions: the planner emits action {int(act[bad[0]])} at {tuple(cells[i + bad[0]])} "
+            f"(row {int(rr[bad[0]])}); its executor runs actions 0..{n_actions - 1}"
+        )
 
 
 def plan_fn_traced_once(planner, max_steps: int, corner_cutting: bool = True) -> Callable:
@@ -207,4 +275,12 @@ def check_option_set(option_set: OptionSet, ctx: Any, obstacles: np.ndarray) -> 
     np.testing.assert_array_equal(np.asarray(ends[0]), np.asarray(e_ends))
 
 
-__all__ = ["check_generator", "check_option_set", "check_paths", "check_planner", "random_rows"]
+__all__ = [
+    "check_actions",
+    "check_generator",
+    "check_option_set",
+    "check_paths",
+    "check_planner",
+    "hard_rows",
+    "random_rows",
+]

@@ -41,9 +41,9 @@ class Model:
         registry.model_module(self.config)  # a registered config, else a ValueError
 
     def init(self, key: jax.Array, grid_shape: tuple[int, int]) -> registry.Params:
-        """Parameters for H x W maps (``grid_shape`` = (H, W))."""
-        if len(tuple(grid_shape)) != 2:
-            raise ValueError(f"grid_shape: expected (H, W), got {grid_shape!r}")
+        """Parameters for H x W maps (``grid_shape`` = (H, W), two ints >= 1) from ``key`` (a
+        JAX PRNG key); a ValueError names the argument otherwise."""
+        registry.check_init_args(key, grid_shape)
         return registry.init(key, self.config, tuple(grid_shape))
 
     def apply(self, params: registry.Params, obs: jax.Array, position: jax.Array):

@@ -15,6 +15,7 @@ from types import ModuleType
 from typing import Any, TypeAlias
 
 import jax
+import numpy as np
 
 from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.models.cnn import CNNConfig, CNNOutput
@@ -51,9 +52,32 @@ def is_vin(config: ModelConfig) -> bool:
 
 
 def init(key: jax.Array, config: ModelConfig, grid_shape: tuple[int, int]) -> Params:
-    """Parameters of ``config``'s model for H x W grids (observations of ``config.in_channels``)."""
+    """Parameters of ``config``'s model for H x W grids (observations of ``config.in_channels``).
+    ``key``: a JAX PRNG key (``jax.random.key`` or ``jax.random.PRNGKey``); ``grid_shape``: two
+    ints >= 1. A ValueError names the argument otherwise."""
+    check_init_args(key, grid_shape)
     h, w = grid_shape
     return model_module(config).init(key, config, (h, w, config.in_channels))
+
+
+def check_init_args(key: Any, grid_shape: Any) -> None:
+    """ValueError naming ``key`` unless it is a JAX PRNG key (a typed key array, or a raw
+    uint32[2] one), and ``grid_shape`` unless it is (H, W), two ints >= 1."""
+    dtype = getattr(key, "dtype", None)
+    typed = dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key)
+    raw = dtype == np.uint32 and tuple(getattr(key, "shape", ()))[-1:] == (2,)
+    if not (typed or raw):
+        got = f"{type(key).__name__} {key!r}" if dtype is None else f"{dtype}{tuple(key.shape)}"
+        raise ValueError(f"key: expected a JAX PRNG key (jax.random.key(seed)), got {got[:80]}")
+    try:
+        h, w = grid_shape
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"grid_shape: expected (H, W), two ints >= 1, got {grid_shape!r}"
+        ) from None
+    ok = all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1 for n in (h, w))
+    if not ok:
+        raise ValueError(f"grid_shape: expected (H, W), two ints >= 1, got {grid_shape!r}")
 
 
 @functools.lru_cache(maxsize=64)

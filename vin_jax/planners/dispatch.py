@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from vin_jax.planners.flat import Planner
-from vin_jax.planners.protocol import is_planner
+from vin_jax.planners.protocol import check_registered, is_planner
 from vin_jax.runs import RestoredRun
 
 
@@ -22,6 +22,7 @@ def as_planner(x: Any):
       :meth:`vin_jax.HierarchyPlanner.from_run`, else :meth:`Planner.from_run`.
     """
     if is_planner(x):
+        check_registered(x)
         return x
     if isinstance(x, RestoredRun):
         return Planner.from_run(x)

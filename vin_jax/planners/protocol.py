@@ -81,6 +81,18 @@ def is_planner(x: Any) -> bool:
     return isinstance(x, PlannerProtocol) and dataclasses.is_dataclass(x)
 
 
+def check_registered(x: Any) -> None:
+    """ValueError naming :func:`register_planner` when the planner ``x`` (a dataclass of the
+    protocol) is not a registered pytree: ``jax.jit`` could not take it as an argument."""
+    if jax.tree_util.all_leaves([x]):
+        name = type(x).__name__
+        raise ValueError(
+            f"planner: {name} is a dataclass of the planner protocol but not a registered "
+            f"pytree; register it once with vin_jax.planners.register_planner({name}, "
+            f"data_fields) (data_fields: its parameter fields, () for none)"
+        )
+
+
 def _copy(obj, **changes):
     """A copy of the frozen dataclass ``obj`` with ``changes``, without ``__post_init__`` (its
     checks ran when ``obj`` was made; JAX unflattens with tracers and placeholders)."""
@@ -115,4 +127,4 @@ def register_planner(cls: type, data_fields: tuple[str, ...]) -> type:
     return cls
 
 
-__all__ = ["PlanMaps", "PlannerProtocol", "is_planner", "register_planner"]
+__all__ = ["PlanMaps", "PlannerProtocol", "check_registered", "is_planner", "register_planner"]

@@ -91,8 +91,9 @@ def test_an_options_planner_counts_decisions_and_primitive_steps(maps):
             r"start: \(8, 0\) \(row 3\) is off the 8x8 grid",
         ),
         (lambda o, g, s: (o, _set(g, 2, (0, -1)), s), r"goal: \(0, -1\) \(row 2\) is off"),
-        (lambda o, g, s: (o.astype(np.float32), g, s), r"obstacles: expected bool\[B, H, W\]"),
-        (lambda o, g, s: (2 * o.astype(np.int32), g, s), r"0/1 integers\), got int32.* other val"),
+        (lambda o, g, s: (o.astype(np.float32) / 2, g, s), r"obstacles: .*numbers\).* 0\.5 at"),
+        (lambda o, g, s: (o.astype(np.complex64), g, s), r"obstacles: expected bool\[B, H, W\]"),
+        (lambda o, g, s: (2 * o.astype(np.int32), g, s), r"0/1 numbers\), got int32.* 2 at"),
         (lambda o, g, s: (o[..., None], g, s), r"obstacles: .*a trailing channel axis of 1\?"),
         (lambda o, g, s: (o, g[:5], s), r"goal: a batch of 5 rows, expected 1 or 24"),
         (lambda o, g, s: (o, g.astype(np.float32), s), r"goal: expected int\[24, 2\]"),
@@ -189,3 +190,24 @@ def test_plan_compiles_a_handful_of_shapes_for_batches_of_many_sizes(maps):
     for n in (9, 11, 13, 15, 16):  # 9-16 rows, 9-16 (map, goal) groups: one bucket of 16
         vin_jax.plan(planner, obstacles[:n], start=start[:n], goal=goal[:n], budget=16)
     assert core.compiled_shapes() <= before + 2
+
+
+def test_the_rollout_length_is_bucketed_in_powers_of_two():
+    from vin_jax.planners import rows
+
+    ns = (0, 1, 8, 9, 16, 17, 33, 64, 65, 100, 1000)
+    assert [rows.budget_bucket(n) for n in ns] == [8, 8, 8, 16, 16, 32, 64, 64, 128, 128, 1024]
+
+
+def test_the_default_budget_compiles_one_rollout_per_octave_of_path_lengths():
+    from vin_jax.planners import core
+
+    planner = _planner()
+    obstacles = np.zeros((16, 16), bool)
+    r = vin_jax.plan(planner, obstacles, start=[0, 0], goal=[0, 9])  # 9 moves: budget 18, T = 32
+    assert r.path.shape == (1, 33, 2)
+    before = core.compiled_shapes()
+    for d in range(10, 16):  # budgets 20-30: a new longest path each call, the same T
+        r = vin_jax.plan(planner, obstacles, start=[0, 0], goal=[0, d])
+        assert r.path.shape == (1, 33, 2) and r.length[0] == d
+    assert core.compiled_shapes() == before

@@ -54,7 +54,11 @@ class PlanResult(NamedTuple):
       decisions: int32[B], the planner's own choices (options and moves; ``steps`` for a flat
         planner).
       path: int32[B, T + 1, 2], the cell after each primitive move (row 0: the start), the last
-        cell repeated after the end.
+        cell repeated after the end. From :func:`vin_jax.plan`, ``T`` is the power of two >= the
+        largest row budget, at least 8 (:func:`vin_jax.planners.rows.budget_bucket`: with the
+        default budget, twice the longest optimum rounded up; with ``budget=m``, ``m`` rounded
+        up), so a handful of lengths compile; from :func:`vin_jax.plan_fn`, ``T`` is
+        ``max_steps``. Steps past a row's own budget repeat its last cell.
       hit: bool[B], the rollout ended on a blocked move.
       value: float32[B, H, W], the planner's value image for the row's (map, goal) (for a planner
         that reads the agent's cell: at the start), or None for a planner without one.
@@ -109,6 +113,18 @@ def is_planner(x: Any) -> bool:
     return isinstance(x, PlannerProtocol) and dataclasses.is_dataclass(x)
 
 
+def check_registered(x: Any) -> None:
+    """ValueError naming :func:`register_planner` when the planner ``x`` (a dataclass of the
+    protocol) is not a registered pytree: ``jax.jit`` could not take it as an argument."""
+    if jax.tree_util.all_leaves([x]):
+        name = type(x).__name__
+        raise ValueError(
+            f"planner: {name} is a dataclass of the planner protocol but not a registered "
+            f"pytree; register it once with vin_jax.planners.register_planner({name}, "
+            f"data_fields) (data_fields: its parameter fields, () for none)"
+        )
+
+
 def _copy(obj, **changes):
     """A copy of the frozen dataclass ``obj`` with ``changes``, without ``__post_init__`` (its
     checks ran when ``obj`` was made; JAX unflattens with tracers and placeholders)."""
@@ -143,4 +159,11 @@ def register_planner(cls: type, data_fields: tuple[str, ...]) -> type:
     return cls
 
 
-__all__ = ["PlanMaps", "PlanResult", "PlannerProtocol", "is_planner", "register_planner"]
+__all__ = [
+    "PlanMaps",
+    "PlanResult",
+    "PlannerProtocol",
+    "check_registered",
+    "is_planner",
+    "register_planner",
+]

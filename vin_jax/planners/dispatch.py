@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from vin_jax.core.protocol import is_planner
+from vin_jax.core.protocol import check_registered, is_planner
 from vin_jax.planners.flat import Planner
 from vin_jax.runs import RestoredRun
 
@@ -22,6 +22,7 @@ def as_planner(x: Any):
       :meth:`vin_jax.HierarchyPlanner.from_run`, else :meth:`Planner.from_run`.
     """
     if is_planner(x):
+        check_registered(x)
         return x
     if isinstance(x, RestoredRun):
         return Planner.from_run(x)
@@ -31,6 +32,12 @@ def as_planner(x: Any):
             from vin_jax.planners.hierarchy import HierarchyPlanner  # imports the planners
 
             return HierarchyPlanner.from_run(path)
+        if (path / "sub" / "config.json").is_file() and not (path / "config.json").is_file():
+            raise ValueError(
+                f"planner: {str(x)!r} is a rooms run (a sub-controller in sub/, no meta/): "
+                "export it (python -m experiments.export_rooms --run RUN --name NAME) and plan "
+                "with vin_jax.pretrained.load(NAME)"
+            )
         if not (path / "config.json").is_file():
             raise ValueError(
                 f"planner: {str(x)!r} is not a run folder (no config.json, nor sub/ and meta/ "

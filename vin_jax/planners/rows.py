@@ -3,9 +3,11 @@ the buckets that keep the number of compiled shapes small."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from vin_jax.core import engine
+from vin_jax.core.moves import as_bool_map, check_zero_one
 
 
 def bucket(n: int, cap: int, least: int = 1) -> int:
@@ -14,14 +16,12 @@ def bucket(n: int, cap: int, least: int = 1) -> int:
 
 
 def budget_bucket(n: int) -> int:
-    """The static step budget for ``n`` steps: a multiple of 8 up to 64, then four per octave
-    (80, 96, 112, 128, 160, ...): few compiled scans, at most 25% of steps past ``n``, and the
-    rollouts skip the steps after they have all ended."""
-    n = max(int(n), 1)
-    if n <= 64:
-        return engine.bucket_budget(n)
-    q = 1 << (n.bit_length() - 3)
-    return -(-n // q) * q
+    """The static step budget for ``n`` steps: the power of two >= ``n``, at least 8 (8, 16, 32,
+    64, ...), as the batch is bucketed: a new longest path reuses the compiled rollout of its
+    octave, so calls of any size compile a handful of rollout lengths. The rollouts skip the
+    steps after they have all ended, so the padding costs memory (``PlanResult.path``), not
+    steps."""
+    return bucket(max(int(n), 1), cap=1 << 30, least=8)
 
 
 def pad(x: np.ndarray, n: int) -> np.ndarray:
@@ -31,7 +31,7 @@ def pad(x: np.ndarray, n: int) -> np.ndarray:
 
 def check_rows(obstacles, *, start, goal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(obstacles bool[B, H, W], goal int32[B, 2], start int32[B, 2])`` from maps bool or 0/1
-    int[B, H, W] (or [H, W], shared) and cells int[B, 2] (or [2], shared), on the grid and off the
+    numbers (integers or floats, no NaN) [B, H, W] (or [H, W], shared) and cells int[B, 2] (or [2], shared), on the grid and off the
     obstacles; a ValueError names the argument and what was expected."""
     obstacles = np.asarray(obstacles)
     if obstacles.ndim in (3, 4) and obstacles.shape[-1] == 1:
@@ -46,13 +46,12 @@ def check_rows(obstacles, *, start, goal) -> tuple[np.ndarray, np.ndarray, np.nd
             f"obstacles: expected bool[B, H, W] or [H, W], got {obstacles.dtype}{obstacles.shape}"
         )
     if obstacles.dtype != np.bool_:
-        ok = np.issubdtype(obstacles.dtype, np.integer) and np.isin(obstacles, (0, 1)).all()
-        if not ok:
+        if obstacles.dtype.kind not in "iuf":
             raise ValueError(
-                f"obstacles: expected bool[B, H, W] (or 0/1 integers), got {obstacles.dtype}"
+                f"obstacles: expected bool[B, H, W] (or 0/1 numbers), got {obstacles.dtype}"
                 f"{obstacles.shape}"
-                + ("" if obstacles.dtype.kind in "fc" else " with other values")
             )
+        check_zero_one(obstacles)  # a NaN cell or another value: named
         obstacles = obstacles.astype(bool)
     goal, start = np.asarray(goal), np.asarray(start)
     goal, start = (x[None] if x.ndim == 1 else x for x in (goal, start))
@@ -73,6 +72,21 @@ def check_rows(obstacles, *, start, goal) -> tuple[np.ndarray, np.ndarray, np.nd
     return tuple(
         np.ascontiguousarray(x) for x in (obstacles, goal.astype(np.int32), start.astype(np.int32))
     )
+
+
+def check_traced_rows(obstacles: Any, *, start: Any, goal: Any) -> None:
+    """:func:`vin_jax.plan_fn`'s checks of its arguments, at trace time (under ``jit``, ``vmap``
+    and ``scan``): ``goal`` and ``start`` of an integer dtype (a float cell would be truncated to
+    another cell), ``obstacles`` bool or numbers; a concrete number map (outside ``jit``) must
+    hold only 0 and 1 (no NaN). A ValueError names the argument."""
+    for name, a in (("goal", goal), ("start", start)):
+        dtype = np.dtype(a.dtype if hasattr(a, "dtype") else np.asarray(a).dtype)
+        if not np.issubdtype(dtype, np.integer):
+            raise ValueError(
+                f"{name}: expected an integer dtype (int32 (row, col) cells), got {dtype}; "
+                "cast the cells yourself (e.g. jnp.round(x).astype(jnp.int32))"
+            )
+    as_bool_map(obstacles)  # bool or numbers; a concrete map's values checked too
 
 
 def _check_cells(obstacles: np.ndarray, cells: np.ndarray, name: str) -> None:
@@ -103,4 +117,4 @@ def groups(obstacles: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndar
     return first, inverse.reshape(-1)
 
 
-__all__ = ["bucket", "budget_bucket", "check_rows", "groups", "pad"]
+__all__ = ["bucket", "budget_bucket", "check_rows", "check_traced_rows", "groups", "pad"]

@@ -29,7 +29,7 @@ import numpy as np
 
 from benchmarks.results_io import RESULTS, write_results
 from vin_jax import DatasetConfig, GridWorldConfig
-from vin_jax.data import datasets
+from vin_jax.data import building, views
 from vin_jax.domains import bfs, gridworld
 
 
@@ -81,19 +81,19 @@ def bench_bfs(grid: GridWorldConfig, num_maps: int, repeats: int) -> dict:
 
 def bench_build(config: DatasetConfig, num_test_maps: int, repeats: int, chunk_maps: int) -> dict:
     t = time.perf_counter()
-    s = datasets.build_train_test(config, num_test_maps, chunk_maps=chunk_maps)
+    s = building.build_train_test(config, num_test_maps, chunk_maps=chunk_maps)
     cold = time.perf_counter() - t
     warm = []
     for i in range(repeats):
         cfg = DatasetConfig(config.grid, config.num_maps, config.pairs_per_map, config.seed + 1 + i)
         t = time.perf_counter()
-        datasets.build_train_test(cfg, num_test_maps, chunk_maps=chunk_maps)
+        building.build_train_test(cfg, num_test_maps, chunk_maps=chunk_maps)
         warm.append(time.perf_counter() - t)
     return {
         "cold_s": cold,
         "warm": _stats(warm) if warm else None,
-        "train": datasets.summary(s.train) | {"dropped": s.dropped_train},
-        "test": datasets.summary(s.test) | {"dropped": s.dropped_test},
+        "train": views.summary(s.train) | {"dropped": s.dropped_train},
+        "test": views.summary(s.test) | {"dropped": s.dropped_test},
     }
 
 

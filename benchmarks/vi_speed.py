@@ -49,7 +49,7 @@ import optax
 from benchmarks.results_io import RESULTS, write_results
 from benchmarks.vi_speed_report import line, plot, table, target_table
 from vin_jax import DatasetConfig, GridWorldConfig, training
-from vin_jax.data import datasets
+from vin_jax.data import building
 from vin_jax.models import plan_jit, vin
 from vin_jax.training import TrainConfig, TrainState, batching, make_optimizer, make_train_step
 
@@ -186,7 +186,7 @@ def path_batch(case: Case, seed: int = 0):
     """(obstacles bool[M, S, S], a path-mode batch of ``case.batch`` pairs, states in it)."""
     grid = GridWorldConfig(case.size, case.size, max_obstacles=case.size * case.size // 8)
     maps = max(1, case.batch // 4)
-    ds = datasets.build_dataset(
+    ds = building.build_dataset(
         jax.random.key(seed), DatasetConfig(grid, num_maps=maps, pairs_per_map=4)
     )
     batcher = batching.Batcher(ds, True, TrainConfig(batch_size=case.batch, seed=seed))

@@ -4,7 +4,7 @@ import jax
 import numpy as np
 
 from vin_jax.core.moves import MOVES
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets
 from vin_jax.domains import bfs, gridworld
 from vin_jax.options import grid_options as options
 
@@ -52,4 +52,4 @@ def random_maps(seed, n, size, max_obstacles, corner_cutting=True):
 def flat_dataset():
     """A small flat dataset: 12 maps of 7 x 7 with 4 pairs each."""
     cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(7, 7, 10), num_maps=12, pairs_per_map=4)
-    return datasets.build_dataset(jax.random.key(3), cfg)
+    return building.build_dataset(jax.random.key(3), cfg)

@@ -20,7 +20,7 @@ import pytest
 
 import vin_jax
 from vin_jax import training
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets
 from vin_jax.domains import gridworld
 from vin_jax.integrity import tree_digest, write_json_atomic
 from vin_jax.training import checkpoints
@@ -32,7 +32,7 @@ TC = training.TrainConfig(batch_size=4, epochs=2, eval_pairs=0, learning_rate=1e
 @pytest.fixture(scope="module")
 def ds():
     cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(5, 5, 3), num_maps=4, pairs_per_map=2)
-    return datasets.build_dataset(jax.random.key(0), cfg)
+    return building.build_dataset(jax.random.key(0), cfg)
 
 
 def _train(ds, run_dir: Path, resume: bool = False):

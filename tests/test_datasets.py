@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from dataset_helpers import check_dataset
 
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets, views
 from vin_jax.data import io as dataset_io
 from vin_jax.data.datasets import DatasetConfig
 from vin_jax.domains.gridworld import GridWorldConfig
@@ -23,7 +23,7 @@ CONFIG = DatasetConfig(grid=GRID, num_maps=30, pairs_per_map=4, seed=3)
 
 @pytest.fixture(scope="module")
 def splits():
-    return datasets.build_train_test(CONFIG, num_test_maps=20, chunk_maps=16)
+    return building.build_train_test(CONFIG, num_test_maps=20, chunk_maps=16)
 
 
 def _check_dataset(ds, config):
@@ -33,7 +33,7 @@ def _check_dataset(ds, config):
 
 def test_every_sample_is_on_an_optimal_path(splits):
     _check_dataset(splits.train, CONFIG)
-    _check_dataset(splits.test, datasets.held_out_config(CONFIG, 20))
+    _check_dataset(splits.test, building.held_out_config(CONFIG, 20))
 
 
 def test_dtypes_match_the_layout(splits):
@@ -53,14 +53,14 @@ def test_duplicates_are_dropped_and_counted():
     # 3x3 with <= 2 obstacles: 46 layouts, a third of the candidates empty.
     grid = GridWorldConfig(height=3, width=3, max_obstacles=2)
     cfg = DatasetConfig(grid=grid, num_maps=12, pairs_per_map=1, seed=0)
-    s = datasets.build_train_test(cfg, num_test_maps=12, chunk_maps=16)
+    s = building.build_train_test(cfg, num_test_maps=12, chunk_maps=16)
     train = [datasets.layout_key(o) for o in s.train.obstacles]
     test = [datasets.layout_key(o) for o in s.test.obstacles]
     assert len(set(train)) == 12 and len(set(test)) == 12 and not set(train) & set(test)
     assert s.dropped_train > 0 and s.dropped_test > 0
     # The kept maps are the first distinct candidates: regenerate the candidates independently.
     key = jax.random.fold_in(jax.random.key(0), 0)
-    loose = datasets.build_dataset(
+    loose = building.build_dataset(
         key, dataclasses.replace(cfg, num_maps=12 + s.dropped_train), unique=False, chunk_maps=16
     )
     firsts = list(dict.fromkeys(datasets.layout_key(o) for o in loose.obstacles))
@@ -71,13 +71,13 @@ def test_too_few_layouts_raises():
     grid = GridWorldConfig(height=3, width=3, max_obstacles=2)  # 46 layouts
     cfg = DatasetConfig(grid=grid, num_maps=47, pairs_per_map=1)
     with pytest.raises(ValueError, match="distinct layouts"):
-        datasets.build_dataset(jax.random.key(0), cfg, chunk_maps=16)
+        building.build_dataset(jax.random.key(0), cfg, chunk_maps=16)
 
 
 def test_deterministic_and_independent_of_chunk_size(splits):
     # Map i comes from fold_in(key, i): a shorter build is a prefix, whatever the chunking.
     key = jax.random.fold_in(jax.random.key(CONFIG.seed), 0)
-    short = datasets.build_dataset(
+    short = building.build_dataset(
         key, dataclasses.replace(CONFIG, num_maps=9), unique=False, chunk_maps=16
     )
     firsts = list(dict.fromkeys(datasets.layout_key(o) for o in short.obstacles))
@@ -85,17 +85,17 @@ def test_deterministic_and_independent_of_chunk_size(splits):
     assert train[: len(firsts)] == firsts
     first_map = splits.train.pair_map < 1
     np.testing.assert_array_equal(short.start[:4], splits.train.start[first_map])
-    again = datasets.build_train_test(CONFIG, num_test_maps=20, chunk_maps=16)
+    again = building.build_train_test(CONFIG, num_test_maps=20, chunk_maps=16)
     for f in datasets.FIELDS:
         np.testing.assert_array_equal(getattr(again.train, f), getattr(splits.train, f))
         np.testing.assert_array_equal(getattr(again.test, f), getattr(splits.test, f))
-    other = datasets.build_train_test(dataclasses.replace(CONFIG, seed=4), 20, chunk_maps=16)
+    other = building.build_train_test(dataclasses.replace(CONFIG, seed=4), 20, chunk_maps=16)
     assert not np.array_equal(other.train.obstacles, splits.train.obstacles)
 
 
 def test_pair_paths(splits):
     ds = splits.train
-    positions, labels, optimal, mask = datasets.pair_paths(ds)
+    positions, labels, optimal, mask = views.pair_paths(ds)
     p, L = mask.shape
     assert p == ds.num_pairs and L == ds.length.max()
     assert positions.dtype == np.int32 and labels.dtype == np.int32
@@ -114,7 +114,7 @@ def test_pair_paths(splits):
 def test_select_pairs_keeps_each_pairs_samples_and_subsample_stays_within_n(splits):
     train = splits[0]
     pairs = np.array([7, 2, 11])
-    sub = datasets.select_pairs(train, pairs)
+    sub = views.select_pairs(train, pairs)
     assert sub.num_pairs == 3
     for new, old in enumerate(np.sort(pairs)):
         want = np.flatnonzero(np.asarray(train.sample_pair) == old)
@@ -126,18 +126,18 @@ def test_select_pairs_keeps_each_pairs_samples_and_subsample_stays_within_n(spli
         assert int(sub.pair_map[new]) == int(train.pair_map[old])
         np.testing.assert_array_equal(sub.goal[new], train.goal[old])
     n = train.num_samples // 3
-    small = datasets.subsample_pairs(train, n, seed=0)
+    small = views.subsample_pairs(train, n, seed=0)
     assert 0 < small.num_samples <= n
     counts = np.bincount(np.asarray(small.sample_pair), minlength=small.num_pairs)
     np.testing.assert_array_equal(counts, np.asarray(small.length))  # whole paths kept
-    assert datasets.subsample_pairs(train, None, seed=0) is train
-    again = datasets.subsample_pairs(train, n, seed=0)
+    assert views.subsample_pairs(train, None, seed=0) is train
+    again = views.subsample_pairs(train, n, seed=0)
     np.testing.assert_array_equal(np.asarray(again.start), np.asarray(small.start))
 
 
 def test_summary(splits):
     ds = splits.train
-    s = datasets.summary(ds)
+    s = views.summary(ds)
     counts = ds.obstacles.sum((1, 2))
     assert (s["maps"], s["pairs"], s["samples"]) == (30, 120, ds.length.sum())
     assert s["max_length"] == ds.length.max()
@@ -148,7 +148,7 @@ def test_summary(splits):
 
 
 def test_to_jax(splits):
-    ds = datasets.to_jax(splits.train)
+    ds = views.to_jax(splits.train)
     assert isinstance(ds.label, jax.Array)
     np.testing.assert_array_equal(np.asarray(ds.position), splits.train.position)
 
@@ -163,9 +163,9 @@ def test_config_validation():
     with pytest.raises(ValueError, match="grid"):
         DatasetConfig(grid={"height": 20})
     with pytest.raises(ValueError, match="num_test_maps"):
-        datasets.held_out_config(CONFIG, 0)
+        building.held_out_config(CONFIG, 0)
     with pytest.raises(ValueError, match="key"):
-        datasets.build_dataset(0, CONFIG)
+        building.build_dataset(0, CONFIG)
     assert DatasetConfig.from_dict(CONFIG.to_dict()) == CONFIG
     with pytest.raises(ValueError, match="config"):
         DatasetConfig.from_dict({"num_maps": 3})
@@ -265,14 +265,14 @@ def test_load_rejects_not_a_zip(tmp_path):
 def test_progress_goes_to_the_logger_not_stderr(caplog, capsys):
     cfg = dataclasses.replace(CONFIG, num_maps=4)
     with caplog.at_level(logging.INFO, logger="vin_jax.data.datasets"):
-        datasets.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=True)
+        building.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=True)
     messages = [r.getMessage() for r in caplog.records if r.name == "vin_jax.data.datasets"]
     assert any(m.startswith("train: 4/4 (100%), ") and "maps/s" in m for m in messages), messages
     assert any(m.startswith("test: 3/3 (100%), ") for m in messages), messages
     assert capsys.readouterr().err == ""
     caplog.clear()
     with caplog.at_level(logging.INFO, logger="vin_jax.data.datasets"):
-        datasets.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=False)
+        building.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=False)
     assert not [r for r in caplog.records if r.name == "vin_jax.data.datasets"]
 
 

@@ -529,11 +529,11 @@ def test_every_experiment_has_a_tiny_preset_and_its_config_validates():
 def test_train_and_evaluate_scores_the_final_parameters_on_the_given_pairs(tmp_path):
     """The final evaluation runs ``final_evaluate_fn`` on ``final_pairs``; the result's final
     metrics are its; the run folder reads back to the same parameters."""
-    from vin_jax.data import datasets
+    from vin_jax.data import building, datasets
     from vin_jax.domains import gridworld as gw
 
     cfg = datasets.DatasetConfig(gw.GridWorldConfig(5, 5, 3), num_maps=6, pairs_per_map=2)
-    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    ds = building.build_dataset(jax.random.key(0), cfg)
     calls = []
 
     def final_fn(params, model_config, test_ds, corner_cutting, pairs):

@@ -13,7 +13,7 @@ import scipy.ndimage
 from dataset_helpers import check_dataset
 
 from vin_jax.core.moves import MOVES
-from vin_jax.data import datasets
+from vin_jax.data import datasets, views
 from vin_jax.data import families as family_data
 from vin_jax.data import io as dataset_io
 from vin_jax.domains import families as F
@@ -365,7 +365,7 @@ def test_family_datasets_pass_the_dataset_invariants(name, tmp_path):
     back = dataset_io.load_dataset(tmp_path / "d.npz")  # the content checks included
     for f in datasets.FIELDS:
         np.testing.assert_array_equal(getattr(back, f), getattr(ds, f))
-    positions, labels, optimal, mask = datasets.pair_paths(ds)
+    positions, labels, optimal, mask = views.pair_paths(ds)
     assert mask.sum() == ds.num_samples
 
 

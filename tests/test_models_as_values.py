@@ -84,10 +84,10 @@ def test_bool_and_int_maps_make_the_same_observation(batch):
 
 
 def test_batches_are_key_deterministic_and_cover_an_epoch():
-    from vin_jax.data import datasets
+    from vin_jax.data import building, datasets
 
     cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(6, 6, 3), num_maps=4, pairs_per_map=2)
-    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    ds = building.build_dataset(jax.random.key(0), cfg)
     a = list(vin_jax.data.batches(ds, jax.random.key(3), 8))
     b = list(vin_jax.data.batches(ds, jax.random.key(3), 8))
     c = list(vin_jax.data.batches(ds, jax.random.key(4), 8))

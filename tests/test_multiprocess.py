@@ -23,7 +23,7 @@ import pytest
 
 import vin_jax
 from vin_jax import training
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains import gridworld
 
@@ -61,7 +61,7 @@ WORKER = textwrap.dedent(
 def data(tmp_path_factory) -> tuple[Dataset, Path]:
     """A tiny dataset, built once and handed to the workers as a plain .npz."""
     cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(5, 5, 4), num_maps=4, pairs_per_map=4)
-    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    ds = building.build_dataset(jax.random.key(0), cfg)
     path = tmp_path_factory.mktemp("data") / "ds.npz"
     np.savez(path, **{f: np.asarray(getattr(ds, f)) for f in datasets.FIELDS})
     return ds, path

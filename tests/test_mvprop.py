@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vin_jax import models, training
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets
 from vin_jax.domains import bfs, gridworld
 from vin_jax.models import mvprop
 
@@ -118,7 +118,7 @@ def test_the_model_protocol_registry_jit_and_vmap():
 
 def test_path_mode_training_learns_that_obstacles_cost_more():
     cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(8, 8, 16), 40, 3, seed=0)
-    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    ds = building.build_dataset(jax.random.key(0), cfg)
     config = mvprop.MVPropConfig(l_h=4)
     tc = training.TrainConfig(
         batch_size=16, epochs=3, loss="optimal_set", eval_pairs=0, learning_rate=3e-2

@@ -12,7 +12,7 @@ from option_helpers import flat_dataset
 
 import vin_jax
 from vin_jax import training
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets
 from vin_jax.data import io as data_io
 from vin_jax.domains import gridworld
 from vin_jax.models import vin
@@ -128,7 +128,7 @@ def test_validation_layouts_are_distinct_from_train_and_test_and_reproducible(tm
     keys = lambda ds: {datasets.layout_key(o) for o in np.asarray(ds.obstacles)}  # noqa: E731
     assert len(keys(val)) == val.num_maps == 25
     assert not keys(val) & (keys(train) | keys(test))
-    again = datasets.build_validation(config, 25, keys(train) | keys(test))
+    again = building.build_validation(config, 25, keys(train) | keys(test))
     np.testing.assert_array_equal(again.obstacles, val.obstacles)
     np.testing.assert_array_equal(again.start, val.start)
     # Cached: a second call reads the file; a changed file is detected and rebuilt.

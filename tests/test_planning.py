@@ -133,10 +133,10 @@ def test_a_start_on_an_obstacle_or_cut_off_is_refused():
 
 
 def test_plan_takes_a_restored_run_and_a_run_folder(maps, tmp_path):
-    from vin_jax.data import datasets
+    from vin_jax.data import building, datasets
 
     cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(8, 8, 6), num_maps=4, pairs_per_map=2)
-    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    ds = building.build_dataset(jax.random.key(0), cfg)
     model = vin.VINConfig(k=6, l_h=4, include_agent=False)
     train = vin_jax.TrainConfig(batch_size=4, epochs=1, eval_pairs=0)
     vin_jax.train_and_evaluate(

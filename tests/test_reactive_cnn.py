@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vin_jax import evaluation, models, training
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets
 from vin_jax.domains import gridworld
 from vin_jax.models import reactive_cnn
 from vin_jax.models.reactive_cnn import ReactiveCNNConfig
@@ -159,7 +159,7 @@ def test_config_round_trips_through_models():
 def test_trains_with_the_library_loop():
     """training.train runs it like the other planners and it learns a tiny dataset."""
     grid = gridworld.GridWorldConfig(6, 6, 4)
-    ds = datasets.build_dataset(
+    ds = building.build_dataset(
         jax.random.key(0), datasets.DatasetConfig(grid=grid, num_maps=30, pairs_per_map=4, seed=0)
     )
     mc = ReactiveCNNConfig(filters=(16, 16, 32), pool_after=(0,))

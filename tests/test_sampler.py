@@ -69,17 +69,17 @@ def test_the_data_splits_are_drawn_from_the_named_split_keys_of_the_seed():
     import jax
 
     from vin_jax import keys
-    from vin_jax.data import datasets
+    from vin_jax.data import building, datasets
     from vin_jax.domains import gridworld
 
     cfg = datasets.DatasetConfig(gridworld.GridWorldConfig(6, 6, 4), 4, 2, seed=3)
-    splits = datasets.build_train_test(cfg, 3)
-    val = datasets.build_validation(cfg, 2, exclude=())
+    splits = building.build_train_test(cfg, 3)
+    val = building.build_validation(cfg, 2, exclude=())
     root = jax.random.key(3)
     for got, name, n in ((splits.train, keys.SPLIT_TRAIN, 4), (splits.test, keys.SPLIT_TEST, 3),
                          (val, keys.SPLIT_VALIDATION, 2)):  # fmt: skip
-        want = datasets.build_dataset(
-            jax.random.fold_in(root, name), datasets.held_out_config(cfg, n)
+        want = building.build_dataset(
+            jax.random.fold_in(root, name), building.held_out_config(cfg, n)
         )
         np.testing.assert_array_equal(got.obstacles, want.obstacles)
         np.testing.assert_array_equal(got.goal, want.goal)

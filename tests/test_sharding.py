@@ -15,12 +15,13 @@ SCRIPT = textwrap.dedent(
     import json, sys
     import jax, numpy as np
     from vin_jax.data import datasets
+from vin_jax.data import building
     from vin_jax.domains import gridworld
     from vin_jax import training
     from vin_jax.models import vin
     cfg = datasets.DatasetConfig(grid=gridworld.GridWorldConfig(6, 6, 6), num_maps=20,
                                  pairs_per_map=4, seed=0)
-    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    ds = building.build_dataset(jax.random.key(0), cfg)
     mc = vin.VINConfig(k=6, l_h=8, impl="reference")
     bs = int(sys.argv[1])
     tc = training.TrainConfig(batch_size=bs, epochs=2, eval_pairs=0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from vin_jax import evaluation, models, training
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets
 from vin_jax.domains import gridworld
 from vin_jax.models import vin
 from vin_jax.training import batching, checkpoints, losses
@@ -19,7 +19,7 @@ GRID = gridworld.GridWorldConfig(6, 6, 6)
 @pytest.fixture(scope="module")
 def tiny():
     cfg = datasets.DatasetConfig(grid=GRID, num_maps=40, pairs_per_map=4, seed=0)
-    return datasets.build_dataset(jax.random.key(0), cfg)
+    return building.build_dataset(jax.random.key(0), cfg)
 
 
 def _vin(include_agent=True, **kw):

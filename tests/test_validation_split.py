@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from experiments import four_rooms, gridworld, gridworld_options, vin_table1
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets
 from vin_jax.data import io as data_io
 from vin_jax.data import original as od
 from vin_jax.data import table1 as t1
@@ -99,7 +99,7 @@ def test_four_rooms_training_layouts_and_a_heldout_split_without_building_the_tr
 
 def _maps_with_a_repeated_layout() -> datasets.Dataset:
     cfg = datasets.DatasetConfig(gw.GridWorldConfig(6, 6, 6), num_maps=10, pairs_per_map=2)
-    ds = datasets.build_dataset(jax.random.key(0), cfg)
+    ds = building.build_dataset(jax.random.key(0), cfg)
     obstacles = np.asarray(ds.obstacles).copy()
     obstacles[7] = obstacles[2]  # maps recur in the original files: a layout is held out whole
     return ds.replace(obstacles=obstacles)
@@ -137,7 +137,7 @@ def test_table1_validation_instances_score_like_the_test_files():
     cfg = datasets.DatasetConfig(
         gw.GridWorldConfig(8, 8, 10, wall_ring=True), num_maps=6, pairs_per_map=1
     )
-    maps = datasets.build_dataset(jax.random.key(1), cfg)
+    maps = building.build_dataset(jax.random.key(1), cfg)
     paths = t1.split_paths(t1.goal_paths(maps, starts=3, seed=0))  # 3 BFS paths to each goal
     assert paths.num_pairs == 6 * 3
     inst = t1.instances(paths)

@@ -15,7 +15,7 @@ from experiments import vin_table1 as t1
 from vin_jax import evaluation
 from vin_jax.core import engine
 from vin_jax.core.moves import MOVES
-from vin_jax.data import datasets
+from vin_jax.data import building
 from vin_jax.data import original as od
 from vin_jax.data import original_files as of
 from vin_jax.data import table1 as lib
@@ -185,7 +185,7 @@ def test_generated_dataset_has_ring_and_dense_labels():
     cfg = dataclasses.replace(
         table1.generated_config(exp), grid=GridWorldConfig(10, 10, 40, wall_ring=True)
     )
-    ds = datasets.build_dataset(jax.random.key(1), cfg)
+    ds = building.build_dataset(jax.random.key(1), cfg)
     assert (
         np.asarray(ds.obstacles)[:, [0, -1]].all() and np.asarray(ds.obstacles)[:, :, [0, -1]].all()
     )
@@ -209,7 +209,7 @@ def test_goal_paths_follow_the_expert_to_the_goal():
         grid=GridWorldConfig(10, 10, 40, wall_ring=True),
         num_maps=12,
     )
-    ds = datasets.build_dataset(jax.random.key(2), cfg)
+    ds = building.build_dataset(jax.random.key(2), cfg)
     gp = lib.goal_paths(ds, starts=3, seed=0)
     assert gp.num_pairs == 12 and (np.bincount(gp.sample_pair) == gp.length).all()
     pos, sp = np.asarray(gp.position), np.asarray(gp.sample_pair)

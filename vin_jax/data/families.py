@@ -9,7 +9,7 @@ evaluation read them unchanged.
   (:func:`vin_jax.domains.gridworld.sample_pair`), then their samples.
 * :func:`build_family_dataset`: maps and pairs of a family (map ``i`` from ``fold_in(key, i)``,
   its pairs placed as the family defines them), distinct layouts as
-  :func:`vin_jax.data.datasets.build_dataset` keeps them; :func:`build_family_splits`: train and
+  :func:`vin_jax.data.building.build_dataset` keeps them; :func:`build_family_splits`: train and
   test splits that share no layout.
 
 Distances and optimal moves come from :func:`vin_jax.domains.bfs.goal_maps` (jitted, vmapped, in
@@ -27,7 +27,8 @@ import numpy as np
 
 from vin_jax.core import checks
 from vin_jax.core.moves import MOVES
-from vin_jax.data.datasets import FIELDS, Dataset, Splits, distinct_layouts, layout_key
+from vin_jax.data.building import Splits, distinct_layouts
+from vin_jax.data.datasets import FIELDS, Dataset, layout_key
 from vin_jax.domains import bfs, families, gridworld
 from vin_jax.domains.prng import check_key
 from vin_jax.keys import SPLIT_TEST, SPLIT_TRAIN
@@ -213,7 +214,7 @@ def build_family_dataset(
     Candidate map ``i`` is ``families.generate_pairs(fold_in(key, i), config, pairs_per_map)``;
     with ``unique`` a candidate equal to an earlier layout or to one in ``exclude``
     (:func:`vin_jax.data.datasets.layout_key`) is dropped and generation goes on with the next
-    index, as :func:`vin_jax.data.datasets.build_dataset` does (the result does not depend on
+    index, as :func:`vin_jax.data.building.build_dataset` does (the result does not depend on
     ``chunk_maps``). A ValueError if ``100 * num_maps + 10000`` candidates give too few layouts.
     """
     return _build_family(key, config, num_maps, pairs_per_map, exclude, unique, chunk_maps)[0]
@@ -252,7 +253,7 @@ def build_family_splits(
     seed: int = 0,
 ) -> Splits:
     """Train and test splits of a family from ``seed`` (train ``fold_in(key(seed), 0)``, test
-    ``fold_in(key(seed), 1)``, as :func:`vin_jax.data.datasets.build_train_test`); no test layout
+    ``fold_in(key(seed), 1)``, as :func:`vin_jax.data.building.build_train_test`); no test layout
     equals a training one; ``dropped_*`` count the duplicate candidates each split skipped."""
     checks.check_int(seed, "seed", 0)
     root = jax.random.key(seed)

@@ -23,15 +23,8 @@ import zipfile
 import numpy as np
 
 from vin_jax.core.moves import MOVE_NAMES, MOVES
-from vin_jax.data.datasets import (
-    FIELDS,
-    Dataset,
-    DatasetConfig,
-    build_train_test,
-    build_validation,
-    held_out_config,
-    layout_key,
-)
+from vin_jax.data.building import build_train_test, build_validation, held_out_config
+from vin_jax.data.datasets import FIELDS, Dataset, DatasetConfig, layout_key
 from vin_jax.domains import bfs
 from vin_jax.integrity import atomic_open, remove_stale_temporaries, write_json_atomic
 
@@ -397,7 +390,7 @@ def load_or_build(
 
     ``cache_dir`` defaults to :func:`default_cache_dir` (``$VIN_JAX_CACHE_DIR`` or
     ``.cache/datasets``). ``num_test_maps`` defaults to ``config.num_maps``; ``progress``: log the
-    build's progress (``logging.INFO``, see :func:`vin_jax.data.datasets.build_dataset`). The
+    build's progress (``logging.INFO``, see :func:`vin_jax.data.building.build_dataset`). The
     entry's two files are checked against the SHA-256 digests written when it was built (a file
     changed since, even a well-formed re-save, does not match); an unusable entry is logged as
     a warning and rebuilt. Temporary files of killed writes are removed."""
@@ -437,7 +430,7 @@ def load_or_build_validation(
     progress: bool = True,
     chunk_maps: int = 500,
 ) -> Dataset:
-    """The validation split (:func:`vin_jax.data.datasets.build_validation`) of the cache entry
+    """The validation split (:func:`vin_jax.data.building.build_validation`) of the cache entry
     :func:`load_or_build` makes for ``(config, num_test_maps)``, with ``num_maps`` layouts distinct
     from its training and test layouts; cached beside it and checked the same way."""
     val_cfg = held_out_config(config, num_maps)

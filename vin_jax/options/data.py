@@ -27,7 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.data.datasets import Dataset, pair_paths
+from vin_jax.data.datasets import Dataset
+from vin_jax.data.views import pair_paths
 from vin_jax.domains import bfs
 from vin_jax.options import grid_options as options
 

@@ -29,7 +29,7 @@ import numpy as np
 
 import vin_jax
 from vin_jax import keys, training
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets, views
 from vin_jax.data import families as family_data
 from vin_jax.domains import families, gridworld
 from vin_jax.evaluation import horizon, metrics
@@ -109,7 +109,7 @@ def random_config(exp: BeyondHorizonConfig, size: int) -> gridworld.GridWorldCon
 
 def _random_set(key, exp, size: int, maps: int, pairs: int, exclude) -> datasets.Dataset:
     cfg = datasets.DatasetConfig(random_config(exp, size), maps, pairs, seed=exp.seed)
-    return datasets.build_dataset(key, cfg, exclude=exclude)
+    return building.build_dataset(key, cfg, exclude=exclude)
 
 
 def _family_config(name: str, size: int):
@@ -141,7 +141,7 @@ def build_training(exp: BeyondHorizonConfig) -> tuple[datasets.Dataset, datasets
             )
         train.append(tr)
         val.append(va)
-    return datasets.concatenate(train), datasets.concatenate(val)
+    return views.concatenate(train), views.concatenate(val)
 
 
 def build_tests(exp: BeyondHorizonConfig, exclude: set[bytes]) -> dict[str, datasets.Dataset]:
@@ -207,9 +207,9 @@ def train_and_evaluate(
         **run_metadata(command),
         "experiment": dataclasses.asdict(exp),
         "data": {
-            "train": datasets.summary(train),
-            "validation": datasets.summary(val),
-            "tests": {name: datasets.summary(ds) for name, ds in tests.items()},
+            "train": views.summary(train),
+            "validation": views.summary(val),
+            "tests": {name: views.summary(ds) for name, ds in tests.items()},
         },
         "planners": {},
     }

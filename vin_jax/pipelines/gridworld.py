@@ -24,7 +24,7 @@ import numpy as np
 
 from vin_jax import evaluation, keys, models, plotting, runs, training
 from vin_jax.core import engine
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets, views
 from vin_jax.domains import gridworld
 from vin_jax.evaluation import horizon
 from vin_jax.models import cnn, vin
@@ -218,7 +218,7 @@ def generalisation(params, model_cfg, exp: GridExperimentConfig, size: int) -> d
         pairs_per_map=exp.pairs,
         seed=exp.seed,
     )
-    ds = datasets.build_dataset(keys.stream(exp.seed, keys.GENERALISATION, size), cfg)
+    ds = building.build_dataset(keys.stream(exp.seed, keys.GENERALISATION, size), cfg)
     scaled = dataclasses.replace(model_cfg, k=vin.default_k(size, size))
     out = evaluation.evaluate(params, scaled, ds)
     return {"size": size, "k": scaled.k, "obstacles_max": grid.max_obstacles, **out}
@@ -315,9 +315,9 @@ def train_and_evaluate(
         **common.run_metadata(command),
         "experiment": dataclasses.asdict(exp),
         "data": {
-            "train": datasets.summary(train_ds),
-            "test": datasets.summary(test_ds),
-            "validation": None if val_ds is None else datasets.summary(val_ds),
+            "train": views.summary(train_ds),
+            "test": views.summary(test_ds),
+            "validation": None if val_ds is None else views.summary(val_ds),
         },
         "curves_split": curves_split,
         "variants": {},
@@ -328,7 +328,7 @@ def train_and_evaluate(
         ds = train_ds
         final_pairs = None
         if variant.startswith("cnn"):
-            ds = datasets.subsample_pairs(train_ds, exp.cnn_max_samples, exp.seed)
+            ds = views.subsample_pairs(train_ds, exp.cnn_max_samples, exp.seed)
             final_pairs = runs.pair_subset(test_ds.num_pairs, exp.cnn_final_eval_pairs, exp.seed)
         log.info("== %s: %s %d samples", variant, type(model_cfg).__name__, ds.num_samples)
         res = runs.train_and_evaluate(

@@ -14,7 +14,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from vin_jax.data import datasets, original
+from vin_jax.data import building, datasets, original
 from vin_jax.domains import gridworld
 from vin_jax.evaluation import metrics
 
@@ -26,10 +26,10 @@ def heldout_pairs(data_config: dict, pairs: int, seed: int):
     """``pairs`` (map, start, goal) rows on fresh layouts of the run's grid, none equal to one of
     its training layouts: (obstacles bool[P, H, W], start int[P, 2], goal int[P, 2])."""
     cfg = datasets.DatasetConfig.from_dict(data_config)
-    train = datasets.build_dataset(jax.random.key(cfg.seed), cfg)
+    train = building.build_dataset(jax.random.key(cfg.seed), cfg)
     fresh = dataclasses.replace(cfg, num_maps=pairs, pairs_per_map=1, seed=seed)
     exclude = {datasets.layout_key(o) for o in np.asarray(train.obstacles)}
-    ds = datasets.build_dataset(jax.random.key(seed), fresh, exclude=exclude)
+    ds = building.build_dataset(jax.random.key(seed), fresh, exclude=exclude)
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
     return obstacles, np.asarray(ds.start), np.asarray(ds.goal)
 
@@ -49,7 +49,7 @@ def random_rows(size: int, density: float, pairs: int, seed: int):
     """``pairs`` fresh random-obstacle ``size`` x ``size`` maps (at most ``density`` x area
     obstacles), one pair each: (obstacles, start, goal)."""
     grid = gridworld.GridWorldConfig(size, size, int(density * size * size))
-    ds = datasets.build_dataset(
+    ds = building.build_dataset(
         jax.random.key(seed), datasets.DatasetConfig(grid, pairs, 1, seed=seed)
     )
     return (

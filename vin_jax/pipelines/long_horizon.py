@@ -33,7 +33,7 @@ import numpy as np
 
 import vin_jax
 from vin_jax import evaluation, keys, models, pretrained
-from vin_jax.data import datasets
+from vin_jax.data import building, datasets, views
 from vin_jax.data import families as family_data
 from vin_jax.data import io as data_io
 from vin_jax.domains import families, gridworld
@@ -144,7 +144,7 @@ def build_tests(exp: LongHorizonConfig) -> dict[str, datasets.Dataset]:
             gridworld.GridWorldConfig(s, s, int(exp.density * s * s)), exp.random_maps, 1,
             seed=exp.seed,
         )  # fmt: skip
-        tests[f"random_{s}"] = datasets.build_dataset(keys.stream(exp.seed, keys.TEST, 1), cfg)
+        tests[f"random_{s}"] = building.build_dataset(keys.stream(exp.seed, keys.TEST, 1), cfg)
     if exp.family_size:
         s = exp.family_size
         for j, name in enumerate(FAMILY_NAMES):
@@ -209,7 +209,7 @@ def train_and_evaluate(exp: LongHorizonConfig, workdir: str | Path, command: str
     results = {
         **run_metadata(command),
         "experiment": dataclasses.asdict(exp),
-        "tests": {name: datasets.summary(ds) for name, ds in tests.items()},
+        "tests": {name: views.summary(ds) for name, ds in tests.items()},
         "planners": {},
     }
     for name, planner in planners(exp).items():

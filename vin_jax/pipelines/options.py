@@ -26,7 +26,7 @@ import numpy as np
 
 from vin_jax import evaluation, models, plotting, runs, training
 from vin_jax.core import engine
-from vin_jax.data import datasets
+from vin_jax.data import datasets, views
 from vin_jax.domains import gridworld
 from vin_jax.models import vin
 from vin_jax.options import data as option_data
@@ -270,9 +270,9 @@ def train_and_evaluate(
         **common.run_metadata(command),
         "experiment": dataclasses.asdict(exp),
         "data": {
-            "train": datasets.summary(flat_train),
-            "test": datasets.summary(flat_test),
-            "validation": flat_val and datasets.summary(flat_val),
+            "train": views.summary(flat_train),
+            "test": views.summary(flat_test),
+            "validation": flat_val and views.summary(flat_val),
             "train_options": option_data.option_summary(opt_train),
             "test_options": option_data.option_summary(opt_test),
         },

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vin_jax.data.datasets import Dataset, pair_paths
+from vin_jax.data.datasets import Dataset
+from vin_jax.data.views import pair_paths
 from vin_jax.training.config import TrainConfig
 
 

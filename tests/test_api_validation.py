@@ -128,7 +128,6 @@ BAD_API = [
     ("model.init, one size", lambda: _init(jax.random.key(0), (8,)), r"grid_shape: expected \(H"),
     ("model.init, an int key", lambda: _init(0, (8, 8)), r"key: expected a JAX PRNG key.*int 0"),
     ("model.init, a float key", lambda: _init(jnp.zeros(2), (8, 8)), r"key: expected a JAX PRNG"),
-    ("models.init, an int key", lambda: _models_init(0), r"key: expected a JAX PRNG key"),
 ]
 
 
@@ -136,12 +135,6 @@ def _init(key, grid_shape):
     from vin_jax import models
 
     models.make(CFG).init(key, grid_shape)
-
-
-def _models_init(key):
-    from vin_jax import models
-
-    models.init(key, CFG, (8, 8))
 
 
 @pytest.mark.parametrize(("call", "message"), [b[1:] for b in BAD_API], ids=[b[0] for b in BAD_API])

@@ -22,7 +22,7 @@ import pytest
 
 from vin_jax import integrity, training
 from vin_jax.training import checkpoints
-from vin_jax.training import loop as training_loop
+from vin_jax.training import guard as training_guard
 
 TC = training.TrainConfig(batch_size=8, epochs=3, learning_rate=1e-1, schedule="constant")
 STEPS = 5
@@ -202,7 +202,7 @@ def test_divergence_stops_within_a_few_steps_and_keeps_the_good_checkpoint(tmp_p
     with pytest.raises(FloatingPointError, match=r"^lin: diverged at step 44: loss .* running "
                        r"level .*\(epoch 2\); last good checkpoint: epoch 1 \("):  # fmt: skip
         training.fit(state, _loss, opt, batches, steps, tc, run_dir=run, progress=False, name="lin")
-    assert len(calls) <= steps + 4 + training_loop.CHECK_EVERY  # stopped within a check interval
+    assert len(calls) <= steps + 4 + training_guard.CHECK_EVERY  # stopped within a check interval
     rows = (run / "metrics.jsonl").read_text().splitlines()
     assert [json.loads(r)["epoch"] for r in rows] == [1]
 
@@ -213,7 +213,7 @@ def test_a_non_finite_loss_mid_epoch_stops_before_the_epoch_ends(tmp_path):
     state, opt = _state(tc)
     with pytest.raises(FloatingPointError, match=r"non-finite loss at step 3 \(epoch 1\)"):
         training.fit(state, _loss, opt, _batches({(0, 2): np.nan}, calls), 100, tc, progress=False)
-    assert len(calls) <= training_loop.CHECK_EVERY
+    assert len(calls) <= training_guard.CHECK_EVERY
 
 
 def test_an_ordinary_run_is_not_stopped_by_the_guard(uninterrupted):

@@ -35,8 +35,8 @@ from vin_jax.data import building
         sys.path.insert(0, sys.argv[3])
         import test_training_loop as t
         from vin_jax.hierarchy import train as ht
-        from vin_jax.training import loop
-        real = loop.shard_batch
+        from vin_jax.training import sharding
+        real = sharding.shard_batch
 
         def recording(batch, mesh, axis=0):  # is every batch leaf split over all devices?
             out = real(batch, mesh, axis)
@@ -44,7 +44,7 @@ from vin_jax.data import building
                          == x.shape[axis] for x in jax.tree.leaves(out) if x.ndim > axis)
             return out
 
-        loop.shard_batch = recording
+        sharding.shard_batch = recording
         htc = training.TrainConfig(batch_size=4, epochs=1)
         trees.append(ht.train_subcontrollers(t.SUB_CFG, htc, t.synthetic_sub_data(), "cells",
                                              progress=False).params)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import logging
 import time
 from collections.abc import Callable
@@ -34,7 +33,8 @@ from vin_jax import evaluation, models
 from vin_jax.data.datasets import Dataset
 from vin_jax.integrity import dumps, write_atomic
 from vin_jax.progress import status as progress_status
-from vin_jax.training import checkpoints
+from vin_jax.training import checkpoints, metrics_files, sharding
+from vin_jax.training import guard as guard_lib
 from vin_jax.training import lock as run_lock
 from vin_jax.training.batching import Batcher
 from vin_jax.training.config import TrainConfig
@@ -43,8 +43,6 @@ from vin_jax.training.losses import make_loss_fn, uses_path_mode
 log = logging.getLogger(__name__)
 
 PROGRESS_SECONDS = 30.0  # the least time between two in-epoch progress messages
-CHECK_EVERY = 8  # steps between two divergence checks (each check waits for the device)
-DIVERGENCE_FACTOR = 1e3  # a loss this many times its running level (EMA, at least 1) diverged
 
 
 class TrainState(NamedTuple):
@@ -115,45 +113,6 @@ def make_run_config(model_config, train_config: TrainConfig, extra: dict | None 
 
 
 # ---------------------------------------------------------------------------------------------
-# Devices.
-
-
-def _mesh() -> jax.sharding.Mesh:
-    return jax.sharding.Mesh(np.array(jax.devices()), ("data",))
-
-
-def _replicated(mesh: jax.sharding.Mesh) -> jax.sharding.NamedSharding:
-    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-
-
-def shard_batch(batch: Any, mesh: jax.sharding.Mesh, axis: int = 0) -> Any:
-    """Place a host batch (a pytree of arrays) on the devices of ``mesh``: each leaf with an axis
-    ``axis`` is split along it over the ``data`` mesh axis, the others (e.g. 0-d scalars of the
-    step) are replicated.
-
-    Every process computes the same global batch (batching is deterministic) and contributes the
-    block of rows that belongs to its own devices, so the code is the same on 1 device, on many,
-    and on many hosts."""
-    P = jax.sharding.PartitionSpec
-    n_proc, i = jax.process_count(), jax.process_index()
-
-    def put(x):
-        x = np.asarray(x)
-        if x.ndim <= axis:
-            sharding = _replicated(mesh)
-            local = x
-        else:
-            sharding = jax.sharding.NamedSharding(mesh, P(*([None] * axis), "data"))
-            rows = x.shape[axis] // n_proc
-            local = x if n_proc == 1 else np.take(x, np.arange(i * rows, (i + 1) * rows), axis)
-        if n_proc == 1:
-            return jax.device_put(x, sharding)
-        return jax.make_array_from_process_local_data(sharding, local, x.shape)
-
-    return jax.tree.map(put, batch)
-
-
-# ---------------------------------------------------------------------------------------------
 # The loop.
 
 
@@ -214,8 +173,8 @@ def fit(
         raise ValueError(f"batch_size: {config.batch_size} is not divisible by the {n_dev} devices")
     if not isinstance(steps_per_epoch, int) or steps_per_epoch < 1:
         raise ValueError(f"steps_per_epoch: expected an int >= 1, got {steps_per_epoch!r}")
-    mesh = _mesh()
-    replicated = _replicated(mesh)
+    mesh = sharding.data_mesh()
+    replicated = sharding.replicated(mesh)
     update = make_update(loss_fn, optimizer)
     step_fn = jax.jit(jax.vmap(update) if stacked else update)
     run_config = {"train": dataclasses.asdict(config)} if run_config is None else run_config
@@ -245,15 +204,15 @@ def fit(
                         f"(--resume) to continue it, or choose another folder"
                     )
                 state, start_epoch = manager.restore(state)
-                metrics = read_metrics(run_dir / "metrics.jsonl", start_epoch)
+                metrics = metrics_files.read_metrics(run_dir / "metrics.jsonl", start_epoch)
                 if progress:
                     log.info("%s: resumed from epoch %d (%s)", name, start_epoch, run_dir)
             if writer:
                 write_atomic(run_dir / "config.json", dumps(run_config, indent=2))
-                write_metrics(run_dir / "metrics.jsonl", metrics)
+                metrics_files.write_metrics(run_dir / "metrics.jsonl", metrics)
         state = jax.device_put(state, replicated)
         consts = None
-        guard = _DivergenceGuard(metrics[-1]["loss"] if metrics else None)
+        guard = guard_lib.DivergenceGuard(metrics[-1]["loss"] if metrics else None)
         run_t0 = time.perf_counter()
         for epoch in range(start_epoch, config.epochs):
             if consts is None and inputs is not None:
@@ -262,11 +221,11 @@ def fit(
             losses, accs = [], []
             guard.checked = 0
             for i in range(steps_per_epoch):
-                batch = shard_batch(batches(epoch, i), mesh, 1 if stacked else 0)
+                batch = sharding.shard_batch(batches(epoch, i), mesh, 1 if stacked else 0)
                 state, loss, acc = step_fn(state, consts, batch)
                 losses.append(loss)
                 accs.append(acc)
-                if (i + 1) % CHECK_EVERY == 0 or i + 1 == steps_per_epoch:
+                if (i + 1) % guard_lib.CHECK_EVERY == 0 or i + 1 == steps_per_epoch:
                     guard.check(losses, epoch, steps_per_epoch, manager, name)
                 now = time.perf_counter()
                 if progress and now - last_log >= PROGRESS_SECONDS:
@@ -297,7 +256,7 @@ def fit(
             if manager is not None:
                 # Metrics first: a kill between the two leaves a metrics row that resume drops.
                 if writer:
-                    write_metrics(run_dir / "metrics.jsonl", metrics)
+                    metrics_files.write_metrics(run_dir / "metrics.jsonl", metrics)
                 manager.save(epoch + 1, state)
             if progress:
                 extra = ""
@@ -316,83 +275,6 @@ def fit(
         finally:
             lock.close()
     return TrainResult(jax.device_get(state.params), metrics, run_dir)
-
-
-class _DivergenceGuard:
-    """Stops a run within ``CHECK_EVERY`` steps of a non-finite loss or of a loss
-    ``DIVERGENCE_FACTOR`` times its running level (an exponential moving average of the step
-    losses, seeded by the last finished epoch's mean on resume), naming the step and the newest
-    good checkpoint."""
-
-    def __init__(self, level: float | None):
-        self.level = level
-        self.checked = 0  # losses of the current epoch already checked
-
-    def check(self, losses: list, epoch: int, steps_per_epoch: int, manager, name: str) -> None:
-        new = np.asarray(jax.device_get(losses[self.checked :]), np.float64)
-        new = new.reshape(len(new), -1)
-        for j, row in enumerate(new):
-            step = epoch * steps_per_epoch + self.checked + j + 1
-            if not np.isfinite(row).all():
-                _stop(f"non-finite loss at step {step}", epoch, manager, name)
-            value = float(row.max())
-            if self.level is not None and value > DIVERGENCE_FACTOR * max(self.level, 1.0):
-                _stop(
-                    f"diverged at step {step}: loss {value:.3g} is over {DIVERGENCE_FACTOR:g} "
-                    f"times its running level {self.level:.3g} (lower the learning rate)",
-                    epoch,
-                    manager,
-                    name,
-                )
-            self.level = value if self.level is None else 0.9 * self.level + 0.1 * value
-        self.checked = len(losses)
-
-
-def _stop(what: str, epoch: int, manager, name: str):
-    """Raise FloatingPointError saying what happened, where the newest good checkpoint is and
-    what to do; the run folder records the divergence (so it accepts a lower learning rate)."""
-    advice = "lower the learning rate and run again"
-    if manager is None:
-        where = "none (no run_dir)"
-    else:
-        record = manager.record_divergence(f"{name}: {what}", epoch + 1)
-        last = manager.latest_epoch()
-        where = (
-            f"none yet in {manager.directory}"
-            if last is None
-            else f"epoch {last} ({manager.directory / str(last)})"
-        )
-        advice += f" in the same folder: it starts over (the divergence is recorded in {record})"
-    raise FloatingPointError(
-        f"{name}: {what} (epoch {epoch + 1}); last good checkpoint: {where}; {advice}"
-    )
-
-
-def write_metrics(path: Path, metrics: list[dict]) -> None:
-    """Write the metrics rows as JSON lines, atomically (a temporary file, then a rename)."""
-    write_atomic(path, "".join(dumps(m) + "\n" for m in metrics))
-
-
-def read_metrics(path: Path, upto_epoch: int) -> list[dict]:
-    """The metrics rows of ``path`` up to epoch ``upto_epoch`` (none if the file is missing).
-
-    A damaged file is a ValueError naming the file and the line."""
-    if not path.exists():
-        return []
-    rows = []
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-            int(row["epoch"])
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
-            raise ValueError(
-                f"metrics: {path} line {n} is damaged ({e}); delete the damaged lines (the "
-                f"checkpoints are intact) or start the run again in a new folder"
-            ) from None
-        rows.append(row)
-    return [r for r in rows if r["epoch"] <= upto_epoch]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -476,8 +358,5 @@ __all__ = [
     "make_run_config",
     "make_train_step",
     "make_update",
-    "read_metrics",
-    "shard_batch",
     "train",
-    "write_metrics",
 ]

@@ -127,7 +127,9 @@ def test_agent_channel_models_run_one_pass_per_cell():
         ReactiveCNNConfig(filters=(4, 4), pool_after=(0,)),
     ):
         # Random parameters of the model's shapes (eval_shape: no compile of its init).
-        shapes = jax.eval_shape(functools.partial(models.init, jax.random.key(0), config, (8, 8)))
+        shapes = jax.eval_shape(
+            functools.partial(models.make(config).init, jax.random.key(0), (8, 8))
+        )
         params = jax.tree.map(_random_array, shapes)
         policy = H.model_map_policy(config, params, cell_chunk=24)  # 64 cells: a padded chunk
         logits, value = policy(jnp.asarray(maps), jnp.asarray(goal))

@@ -84,18 +84,28 @@ def _check_max_steps(max_steps) -> int:
 def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True, move_cost: str = "unit"):
     """A pure function ``f(obstacles, *, start, goal) -> PlanResult`` that rolls ``planner`` out.
 
-    ``obstacles`` bool[B, H, W] (or 0/1 numbers), ``goal`` and ``start`` int32[B, 2]; every
-    rollout runs at most ``max_steps`` (static) primitive moves. At trace time the dtypes are
-    checked (cells of an integer dtype, a float cell is a ValueError; maps bool or numbers) and
-    the shapes; a concrete number map's values too (0 and 1 only, no NaN). Under ``jax.jit``,
-    ``jax.vmap`` (over a further leading axis) and ``lax.scan`` the values are not checked (a
-    traced number map is read as ``!= 0``): rows must be on the grid and off the obstacles (:func:`plan` checks them), and a pair whose goal cannot be reached comes back with
-    ``length == bfs.UNREACHABLE`` and ``reached`` False. Each row is planned on its own (no
-    de-duplication of (map, goal) rows under ``jit``). ``jax.jit(plan_fn(p, max_steps=m))(o,
-    start=s, goal=g)`` equals ``vin_jax.plan(p, o, start=s, goal=g, budget=m)``. ``start`` and
-    ``goal`` are keyword-only (moves are symmetric: a swapped pair would plan without error).
-    ``corner_cutting`` and ``move_cost``: as :func:`plan` (a rule the planner was not trained for
-    is a ValueError here, before tracing)."""
+    ``jax.jit(plan_fn(p, max_steps=m))(o, start=s, goal=g)`` equals ``vin_jax.plan(p, o, start=s,
+    goal=g, budget=m)``; ``f`` works under ``jax.jit``, inside ``jax.vmap`` (over a further leading
+    axis) and inside one's own ``lax.scan``. Each row is planned on its own (no de-duplication of
+    (map, goal) rows under ``jit``).
+
+    Args:
+      planner: any planner of the protocol, a :class:`vin_jax.RestoredRun` or a run folder.
+      max_steps: static; the primitive moves every rollout may take (``PlanResult.path`` has
+        ``max_steps + 1`` cells).
+      corner_cutting, move_cost: the moves' rule, as :func:`plan`; a rule the planner was not
+        trained for is a ValueError here, before tracing.
+
+    Returns:
+      ``f(obstacles, *, start, goal) -> PlanResult`` of JAX arrays, with ``obstacles`` bool[B, H,
+      W] (or 0/1 numbers), ``start`` and ``goal`` int32[B, 2], keyword-only (moves are symmetric:
+      a swapped pair would plan without error). At trace time the dtypes and shapes are checked
+      (a float cell is a ValueError: it would be truncated to another cell), and a concrete
+      number map's values (0 and 1 only, no NaN); traced values are not (a traced number map is
+      read as ``!= 0``): rows must be on the grid and off the obstacles (:func:`plan` checks
+      them), and a pair whose goal cannot be reached comes back with ``length ==
+      bfs.UNREACHABLE`` and ``reached`` False.
+    """
     planner = check_rules(as_planner(planner), corner_cutting, move_cost)
     _check_max_steps(max_steps)
 

@@ -212,7 +212,7 @@ def _load_hierarchy(spec: dict, arrays: dict, metadata: dict, npz, spec_path) ->
                 hier.init_subcontrollers, config=config, size=size, init="random"
             )
         else:
-            init = functools.partial(models.init, config=config, grid_shape=(size, size))
+            init = functools.partial(models.make(config).init, grid_shape=(size, size))
         template = jax.eval_shape(lambda init=init: init(jax.random.key(0)))
         params = _unflatten(template, arrays, f"{level}/", npz, spec_path)
         levels[level] = (config, params)

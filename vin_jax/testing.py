@@ -100,7 +100,7 @@ def check_planner(
     max_steps: int | None = None,
     min_success: float | None = None,
     corner_cutting: bool = True,
-    allow_hits: bool = False,
+    max_hits: float = 0.0,
 ) -> core.PlanResult:
     """Check ``planner`` against the protocol and :func:`vin_jax.plan`'s contracts.
 
@@ -108,8 +108,8 @@ def check_planner(
     fresh grid-world rows of ``grid_shape``, its ``metadata["grid_shape"]`` or 16x16, from
     ``key``): the planner is a registered pytree of the protocol; ``plan`` returns the documented
     dtypes and shapes and legal paths; no rollout ends on a blocked move (walking into a wall or
-    off the grid), whatever ``min_success``, unless ``allow_hits`` (an untrained network's random
-    moves: the protocol's checks only); the planner's actions (at every start, and at every cell
+    off the grid), whatever ``min_success`` (``max_hits``: the fraction of rows that may, e.g.
+    1.0 for an untrained network's random moves: the protocol's checks only); the planner's actions (at every start, and at every cell
     a flat planner's rollouts visit) are in the executor's range; ``jax.jit(plan_fn)`` equals
     ``plan`` with the same budget and traces once for two calls; ``jax.vmap`` over a further
     leading axis equals the flat call; ``plan`` of another batch size in the same bucket compiles
@@ -135,10 +135,10 @@ def check_planner(
     check_actions(planner, r, obstacles, goal, start, corner_cutting)
     check_paths(r, obstacles, goal, start)
     hits = np.flatnonzero(np.asarray(r.hit))
-    assert allow_hits or not len(hits), (
+    assert len(hits) <= max_hits * b, (
         f"hit: {len(hits)} of {b} rollouts end on a blocked move (a wall or the grid's edge; "
-        f"rows {hits[:8].tolist()}); a planner must not walk into walls (allow_hits=True: an "
-        f"untrained network, the protocol's checks only)"
+        f"rows {hits[:8].tolist()}); a planner must not walk into walls (max_hits: the fraction "
+        f"allowed, {max_hits:g})"
     )
     steps = max_steps or core.budget_bucket(2 * int(r.length.max()))
 

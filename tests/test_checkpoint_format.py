@@ -272,3 +272,29 @@ def test_checkpoints_of_another_state_are_not_called_damaged(full):
     assert "rm -r" not in msg and "delete" not in msg
     with pytest.raises(checkpoints.CheckpointError, match=r"epoch 1 in .* cannot be used.*\[2\]"):
         checkpoints.restore_verified(full.run_dir / "checkpoints", other, epoch=1)
+
+
+def test_restore_run_falls_back_from_random_bytes_without_event_loop_noise(full, tmp_path):
+    """A VIN's parameters read alone (restore_run, in a fresh process) from a step whose array
+    files are random bytes: one warning line, no "Event loop is closed" tracebacks (30 before)."""
+    import os
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    shutil.copytree(full.run_dir, run)
+    rng = np.random.default_rng(3)
+    data = [p for p in (run / "checkpoints" / "2").rglob("*") if p.parent.name == "d"]
+    assert data
+    for f in data:
+        f.write_bytes(rng.integers(0, 256, 300, np.uint8).tobytes())
+    repo = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "PYTHONPATH": str(repo) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    code = f"import vin_jax; print(vin_jax.restore_run({str(run)!r}).epoch)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "1"
+    assert "Event loop is closed" not in out.stderr and "Traceback" not in out.stderr, out.stderr
+    assert "checkpoint skipped" in out.stderr

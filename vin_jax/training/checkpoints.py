@@ -17,6 +17,7 @@ warning), a step in a format newer than :data:`FORMAT` is refused.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import logging
@@ -273,7 +274,8 @@ def _read_step(where: Path, abstract: Any, any_digest: bool) -> tuple[dict, int]
     else:
         recorded = FORMAT
     try:
-        saved_meta = _saved_metadata(where / "default")
+        with _lenient_event_loops():
+            saved_meta = _saved_metadata(where / "default")
     except Exception as e:  # orbax/tensorstore raise many types for a damaged step
         raise _Skip(f"{where}: unreadable ({_first_line(e)})") from None
     names = _flat_names(saved_meta)
@@ -291,7 +293,11 @@ def _read_step(where: Path, abstract: Any, any_digest: bool) -> tuple[dict, int]
     target = _on_this_process(target)
     _quiet_dead_loop_callbacks()
     try:
-        with ocp.StandardCheckpointer() as reader, _quiet_orbax_metadata_errors():
+        with (
+            _lenient_event_loops(),
+            ocp.StandardCheckpointer() as reader,
+            _quiet_orbax_metadata_errors(),
+        ):
             tree = reader.restore(where / "default", target)
     except Exception as e:  # orbax/tensorstore raise many types for a damaged step
         raise _Skip(f"{where}: unreadable ({_first_line(e)})") from None
@@ -310,31 +316,74 @@ def _read_step(where: Path, abstract: Any, any_digest: bool) -> tuple[dict, int]
 # already reported and skipped. Only that exact exception, raised by asyncio's closed-loop check,
 # is dropped (logged at DEBUG); every other unraisable exception goes to the previous hook.
 def _is_dead_loop_callback(unraisable) -> bool:
-    if (
-        unraisable.exc_type is not RuntimeError
-        or str(unraisable.exc_value) != "Event loop is closed"
-    ):
+    return _is_dead_loop_error(unraisable.exc_type, unraisable.exc_value, unraisable.exc_traceback)
+
+
+def _is_dead_loop_error(exc_type, exc_value, tb) -> bool:
+    if exc_type is not RuntimeError or str(exc_value) != "Event loop is closed":
         return False
-    tb = unraisable.exc_traceback
     while tb is not None and tb.tb_next is not None:
         tb = tb.tb_next
     return tb is not None and tb.tb_frame.f_code.co_name == "_check_closed"
 
 
 def _quiet_dead_loop_callbacks() -> None:
-    """Install (once) the ``sys.unraisablehook`` filter described above."""
+    """Install (once) the ``sys.unraisablehook`` filter described above, and the same filter on
+    ``sys.excepthook``: tensorstore's callback threads print such an error with ``PyErr_Print``
+    (which calls ``sys.excepthook``) when the read of a restored step that was skipped ends
+    after orbax closed its loop (about 15 tracebacks for a VIN's parameters read alone by
+    :func:`vin_jax.restore_run`)."""
     previous = sys.unraisablehook
-    if getattr(previous, "_vin_jax_dead_loop_filter", False):
-        return
+    if not getattr(previous, "_vin_jax_dead_loop_filter", False):
 
-    def hook(unraisable):
-        if _is_dead_loop_callback(unraisable):
+        def hook(unraisable):
+            if _is_dead_loop_callback(unraisable):
+                log.debug("dropped a tensorstore callback into orbax's closed event loop")
+                return
+            previous(unraisable)
+
+        hook._vin_jax_dead_loop_filter = True  # type: ignore[attr-defined]
+        sys.unraisablehook = hook
+    previous_except = sys.excepthook
+    if not getattr(previous_except, "_vin_jax_dead_loop_filter", False):
+
+        def excepthook(exc_type, exc_value, tb):
+            if _is_dead_loop_error(exc_type, exc_value, tb):
+                log.debug("dropped a tensorstore callback into orbax's closed event loop")
+                return
+            previous_except(exc_type, exc_value, tb)
+
+        excepthook._vin_jax_dead_loop_filter = True  # type: ignore[attr-defined]
+        sys.excepthook = excepthook
+
+
+class _LenientLoop(asyncio.SelectorEventLoop):
+    """An event loop that drops a thread's callback once it is closed: tensorstore's reads of a
+    damaged step still in flight when orbax's restore fails and closes its loop call back into
+    it from C++ threads, which print each ``RuntimeError("Event loop is closed")`` themselves
+    (no Python hook sees them)."""
+
+    def call_soon_threadsafe(self, callback, *args, context=None):
+        if self.is_closed():
             log.debug("dropped a tensorstore callback into orbax's closed event loop")
-            return
-        previous(unraisable)
+            return None
+        return super().call_soon_threadsafe(callback, *args, context=context)
 
-    hook._vin_jax_dead_loop_filter = True  # type: ignore[attr-defined]
-    sys.unraisablehook = hook
+
+class _LenientPolicy(asyncio.DefaultEventLoopPolicy):
+    def new_event_loop(self) -> asyncio.AbstractEventLoop:
+        return _LenientLoop()
+
+
+@contextlib.contextmanager
+def _lenient_event_loops():
+    r"""The loops orbax makes while the block runs are :class:`_LenientLoop`\ s."""
+    previous = asyncio.get_event_loop_policy()
+    asyncio.set_event_loop_policy(_LenientPolicy())
+    try:
+        yield
+    finally:
+        asyncio.set_event_loop_policy(previous)
 
 
 class _DropOrbaxMetadataErrors(logging.Filter):

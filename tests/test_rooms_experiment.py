@@ -44,6 +44,12 @@ def test_tiny_run_end_to_end(tmp_path):
     sub = vin_jax.restore_run(tmp_path / "sub")
     for a, b in zip(jax.tree.leaves(planner.sub_params), jax.tree.leaves(sub.params), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # Its sub-controller folder (8 moves + STOP) is not a flat planner, nor the run itself.
+    free = np.zeros((9, 9), bool)
+    with pytest.raises(ValueError, match=r"^planner: .*sub is a rooms sub-controller"):
+        vin_jax.plan(str(tmp_path / "sub"), free, [8, 8], [0, 0])
+    with pytest.raises(ValueError, match=r"^planner: .* is a rooms run .*export_rooms"):
+        vin_jax.plan(tmp_path, free, [8, 8], [0, 0])
     with pytest.raises(SystemExit) as e:  # a name the package would not list as a rooms planner
         export_rooms.main(["--run", str(tmp_path), "--name", "tiny"])
     assert e.value.code == 2

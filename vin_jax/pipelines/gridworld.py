@@ -62,13 +62,13 @@ class GridworldConfig:
     cnn_mlp_hidden: int = 1024  # width of the CNN's MLP head (the paper does not give it)
     epochs: int = 30  # VIN epochs
     cnn_epochs: int = 10  # CNN epochs (it costs ~100x a VIN per state)
-    cnn_max_samples: int | None = None  # a fixed subset of the CNN's training samples (0 or none: all)
+    cnn_max_samples: int | None = None  # a fixed subset of the CNN's samples (0 or none: all)
     cnn_epoch_samples: int | None = None  # CNN states per epoch from a stream (0 or none: a pass)
     batch_size: int = 128  # samples (VIN no_agent: pairs) per step
     cnn_batch_size: int = 128  # the CNN's samples per step
     cnn_learning_rate: float = 1e-3  # the CNN's own learning rate
     cnn_eval_pairs: int = 200  # test pairs rolled out per CNN epoch (one forward per step: costly)
-    cnn_final_eval_pairs: int | None = 1000  # test pairs of the CNN's final rollouts (0 or none: all)
+    cnn_final_eval_pairs: int | None = 1000  # test pairs of the CNN's last rollouts (0 or none: all)
     learning_rate: float = 3e-3  # the VINs' peak learning rate (cosine decay)
     optimizer: str = "adam"  # adam or rmsprop
     loss: str = "label"  # "label" or "optimal_set"

@@ -68,7 +68,7 @@ class GridworldConfig:
     cnn_batch_size: int = 128  # the CNN's samples per step
     cnn_learning_rate: float = 1e-3  # the CNN's own learning rate
     cnn_eval_pairs: int = 200  # test pairs rolled out per CNN epoch (one forward per step: costly)
-    cnn_final_eval_pairs: int | None = 1000  # test pairs of the CNN's last rollouts (0 or none: all)
+    cnn_final_eval_pairs: int | None = 1000  # pairs of the CNN's final rollouts (0 or none: all)
     learning_rate: float = 3e-3  # the VINs' peak learning rate (cosine decay)
     optimizer: str = "adam"  # adam or rmsprop
     loss: str = "label"  # "label" or "optimal_set"

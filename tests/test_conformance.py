@@ -54,7 +54,7 @@ def test_an_options_metacontroller_and_the_bfs_expert_conform():
 def _four_rooms_rows(size, n=8):
     cfg = four_rooms.FourRoomsConfig(size=size)
     m = jax.vmap(lambda k: four_rooms.generate(k, cfg))(jax.random.split(jax.random.key(5), n))
-    return np.asarray(m.obstacles), np.asarray(m.goal), np.asarray(m.start)
+    return np.asarray(m.obstacles), np.asarray(m.start), np.asarray(m.goal)
 
 
 @pytest.mark.parametrize("name", pretrained.names())

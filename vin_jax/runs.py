@@ -80,14 +80,29 @@ def train_and_evaluate(
 ) -> RunResult:
     """Train ``model_config``'s planner on ``train_ds``, then score it on ``test_ds``.
 
-    ``evaluate_fn`` (default :func:`vin_jax.evaluation.evaluate`; e.g.
-    :func:`vin_jax.options.rollout.evaluate` for option-aware rollouts) scores the model after each
-    epoch on ``train_config.eval_pairs`` test pairs; ``final_evaluate_fn`` (default: the same)
-    scores the final parameters on ``final_pairs`` (default: every test pair). Both take
-    ``(params, model_config, test_ds, corner_cutting, pairs)``. With ``run_dir`` the training loop
-    writes its config, metrics and checkpoints there (``resume`` continues from the latest).
-    With ``validation_ds`` the per-epoch curves are measured on it instead (config.json records
-    ``"curves_split"``), so the test split is read once, by the final evaluation."""
+    Args:
+      model_config: any registered model config (:data:`vin_jax.models.MODELS`).
+      train_config: the optimiser, epochs, batch size, curriculum and seed.
+      train_ds, test_ds: :class:`vin_jax.data.datasets.Dataset` of maps bool[N, H, W], pairs
+        int32[P, 2] and path samples; ``test_ds`` is read once, by the final evaluation, when
+        ``validation_ds`` is given.
+      run_dir: where the loop writes config.json, metrics.jsonl and checkpoints (None: nowhere);
+        one writer at a time (a second is refused, naming the holder's process id).
+      resume: continue from the newest good checkpoint of ``run_dir``.
+      corner_cutting: the moves' corner rule of the rollouts.
+      evaluate_fn: ``(params, model_config, ds, corner_cutting, pairs) -> dict``, after each epoch
+        on ``train_config.eval_pairs`` pairs (default :func:`vin_jax.evaluation.evaluate`; e.g.
+        :func:`vin_jax.options.rollout.evaluate` for option-aware rollouts).
+      final_evaluate_fn: the same for the final parameters (default: ``evaluate_fn``).
+      final_pairs: int[F] test pairs of the final evaluation (default: every one).
+      extra_config: more keys for config.json.
+      progress: log progress lines with an ETA.
+      validation_ds: measure the per-epoch curves on it instead (config.json records
+        ``"curves_split"``).
+
+    Returns:
+      A :class:`RunResult`: the trained parameters, the metrics rows and the final scores.
+    """
     evaluate_fn = evaluate_fn or evaluation.evaluate
     final_evaluate_fn = final_evaluate_fn or evaluate_fn
     curves_split = "test" if validation_ds is None else "validation"
@@ -181,16 +196,25 @@ def _check_config_unchanged(cfg_path: Path, ckpt_dir: Path) -> None:
 def restore_run(run_dir: str | Path, epoch: int | None = None) -> RestoredRun:
     """The parameters and configs of a run folder written by :func:`vin_jax.training.train`.
 
-    Reads ``config.json`` and the checkpoint of ``epoch`` (an int, one of the saved epochs;
-    default: the newest that verifies) under ``run_dir/checkpoints``, whatever number of
-    processes saved it (read on this process's first device): the checkpoint's ``params`` arrays, by name, in the tree structure of
-    the model config's parameters (no optimizer is built). A checkpoint written by an older
-    vin_jax (positional keys) is read by the order of its arrays (parameters first), with a
-    warning. Raises FileNotFoundError for a folder that is not a run and ValueError for an
-    ``epoch`` that is not an int or not saved (naming the saved epochs), for a run without a
-    usable checkpoint or whose parameters are not the model config's. Reads only:
-    nothing under ``run_dir`` is written or changed; the checkpoint is verified by its checksum
-    (a corrupt latest one falls back to the newest good one)."""
+    Reads only (nothing under ``run_dir`` is written or changed); the checkpoint is verified by
+    its checksum, a corrupt latest one falling back to the newest good one. Whatever number of
+    processes saved it, it is read on this process's first device, by array name, in the tree
+    structure of the model config's parameters (no optimizer is built); a checkpoint of an older
+    vin_jax (positional keys) is read by the order of its arrays, with a warning.
+
+    Args:
+      run_dir: the run folder (``config.json`` and ``checkpoints/``).
+      epoch: an int, one of the saved epochs; None: the newest that verifies.
+
+    Returns:
+      A :class:`RestoredRun` (``params``, ``model_config``, ``train_config``, ``config``,
+      ``epoch``).
+
+    Raises:
+      FileNotFoundError: ``run_dir`` is not a run folder.
+      ValueError: ``epoch`` is not an int or not saved (the saved epochs named); no usable
+        checkpoint; parameters that are not the model config's.
+    """
     run_dir = Path(run_dir)
     cfg_path, ckpt_dir = run_dir / "config.json", run_dir / "checkpoints"
     if not cfg_path.is_file():

@@ -135,10 +135,19 @@ def _copy(obj, **changes):
 
 
 def register_planner(cls: type, data_fields: tuple[str, ...]) -> type:
-    """Register the frozen dataclass ``cls`` as a pytree: ``data_fields`` (parameter pytrees, or
-    None) are its children, every other field static. Two planners that differ only in their
-    parameters (and in fields declared ``compare=False``, such as metadata) share a tree
-    structure, so a jitted function compiles once for both."""
+    """Register the frozen dataclass ``cls`` as a pytree (a planner of the protocol).
+
+    Two planners that differ only in their parameters (and in fields declared ``compare=False``,
+    such as metadata) share a tree structure, so a jitted function compiles once for both.
+
+    Args:
+      cls: a frozen dataclass implementing :class:`PlannerProtocol`.
+      data_fields: the fields holding parameter pytrees (or None): the pytree's children; every
+        other field is static (hashed, compared).
+
+    Returns:
+      ``cls``, registered (usable as a decorator's result).
+    """
     if not dataclasses.is_dataclass(cls):
         raise ValueError(f"cls: expected a dataclass, got {cls!r}")
     names = {f.name for f in dataclasses.fields(cls)}

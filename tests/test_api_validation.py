@@ -184,13 +184,13 @@ def _rows(b=2):
 def _jit_plan(planner, obstacles, goal, start):
     import vin_jax
 
-    return jax.jit(vin_jax.plan_fn(planner, max_steps=8))(obstacles, goal, start)
+    return jax.jit(vin_jax.plan_fn(planner, max_steps=8))(obstacles, start=start, goal=goal)
 
 
 def _eager_plan(planner, obstacles, goal, start):
     import vin_jax
 
-    return vin_jax.plan_fn(planner, max_steps=8)(obstacles, goal, start)
+    return vin_jax.plan_fn(planner, max_steps=8)(obstacles, start=start, goal=goal)
 
 
 def _nan_map():

@@ -264,16 +264,16 @@ def test_load_rejects_not_a_zip(tmp_path):
 
 def test_progress_goes_to_the_logger_not_stderr(caplog, capsys):
     cfg = dataclasses.replace(CONFIG, num_maps=4)
-    with caplog.at_level(logging.INFO, logger="vin_jax.data.datasets"):
+    with caplog.at_level(logging.INFO, logger="vin_jax.data.building"):
         building.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=True)
-    messages = [r.getMessage() for r in caplog.records if r.name == "vin_jax.data.datasets"]
+    messages = [r.getMessage() for r in caplog.records if r.name == "vin_jax.data.building"]
     assert any(m.startswith("train: 4/4 (100%), ") and "maps/s" in m for m in messages), messages
     assert any(m.startswith("test: 3/3 (100%), ") for m in messages), messages
     assert capsys.readouterr().err == ""
     caplog.clear()
-    with caplog.at_level(logging.INFO, logger="vin_jax.data.datasets"):
+    with caplog.at_level(logging.INFO, logger="vin_jax.data.building"):
         building.build_train_test(cfg, num_test_maps=3, chunk_maps=16, progress=False)
-    assert not [r for r in caplog.records if r.name == "vin_jax.data.datasets"]
+    assert not [r for r in caplog.records if r.name == "vin_jax.data.building"]
 
 
 def test_load_or_build_caches(tmp_path, monkeypatch, splits, caplog):

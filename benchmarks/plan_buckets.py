@@ -14,7 +14,7 @@ compiled nothing. The machine is shared: compare the two phases' ratio, measured
 
 Before them, the issue-40 ladder: one call per batch size B = 3, 5, 7, 8, 9, 17 on fresh random
 16x16 maps with the default budget (twice each row's optimum), then the same calls with
-``budget=40``, each from cold caches: the shapes ``vin_jax.planners.core.compiled_shapes()`` adds
+``budget=40``, each from cold caches: the shapes ``vin_jax.planners.compiled_shapes()`` adds
 over the calls, the XLA compilations (plan's, the rows drawn beforehand), and each call's
 rollout length (``PlanResult.path``'s axis 1, minus 1).
 
@@ -35,7 +35,7 @@ import numpy as np
 import vin_jax
 from benchmarks.results_io import RESULTS, write_results
 from benchmarks.vi_speed import machine
-from vin_jax import models, testing
+from vin_jax import models, planners, testing
 from vin_jax.models import vin
 
 _COMPILES = [0]
@@ -103,24 +103,21 @@ def ladder(batches: tuple[int, ...] = LADDER, size: int = 16, l_h: int = 8, seed
            budget: int | None = None) -> dict:  # fmt: skip
     """One call of ``vin_jax.plan`` per batch size in ``batches`` (fresh random maps of ``size``
     each, so each call's longest path differs), with the default budget (``budget`` None) or a
-    fixed one: the shapes :func:`vin_jax.planners.core.compiled_shapes` adds over the calls, the
+    fixed one: the shapes :func:`vin_jax.planners.compiled_shapes` adds over the calls, the
     XLA compilations, and the rollout length (``path``'s axis 1) of each call."""
-    from vin_jax.planners import core
-
     cfg = vin.VINConfig(k=vin.default_k(size, size), l_h=l_h, include_agent=False)
     planner = vin_jax.Planner(cfg, models.make(cfg).init(jax.random.key(seed), (size, size)))
     keys = jax.random.split(jax.random.key(seed + 7), len(batches))
     calls = [testing.random_rows(k, (size, size), b) for k, b in zip(keys, batches, strict=True)]
-    for jitted in (core._prepare_jit, core._follow_jit, core._lengths_at):
-        jitted.clear_cache()  # from cold: every shape these calls need is counted
-    shapes0, comps0, lengths = core.compiled_shapes(), _COMPILES[0], []  # plan's own, from here
+    planners.clear_compiled()  # from cold: every shape these calls need is counted
+    shapes0, comps0, lengths = planners.compiled_shapes(), _COMPILES[0], []  # plan's, from here
     for obstacles, goal, start in calls:
         res = vin_jax.plan(planner, obstacles, goal, start, budget=budget)
         lengths.append(int(res.path.shape[1]) - 1)
     return {
         "phase": f"B = {', '.join(map(str, batches))}, budget {budget or 'default'}",
         "calls": len(batches), "size": size, "l_h": l_h, "rows": list(batches),
-        "budget": budget, "compiled_shapes": core.compiled_shapes() - shapes0,
+        "budget": budget, "compiled_shapes": planners.compiled_shapes() - shapes0,
         "compilations": _COMPILES[0] - comps0, "path_steps": lengths,
     }  # fmt: skip
 

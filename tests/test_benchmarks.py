@@ -223,3 +223,16 @@ def test_every_benchmark_writes_its_files_through_results_io():
         and ("open(" in p.read_text() or ".write_text(" in p.read_text())
     ]
     assert by_hand == []
+
+
+def test_plan_buckets_ladder_counts_plans_compiles_from_cold_and_its_table():
+    from benchmarks import plan_buckets
+
+    record = plan_buckets.ladder(batches=(3, 5), size=8, l_h=4)
+    assert record["rows"] == [3, 5] and record["budget"] is None
+    assert record["compiled_shapes"] >= 2 and record["compilations"] >= record["compiled_shapes"]
+    assert all(t >= 8 and t & (t - 1) == 0 for t in record["path_steps"])  # powers of two
+    again = plan_buckets.ladder(batches=(3, 5), size=8, l_h=4)  # cold again: the same count
+    assert again["compiled_shapes"] == record["compiled_shapes"]
+    table = plan_buckets.ladder_table([record]).splitlines()
+    assert table[2].startswith("| 3, 5 (8x8) | default | ")

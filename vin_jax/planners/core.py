@@ -175,6 +175,13 @@ def _lengths_at(dist, local, start):
     return dist[local, start[:, 0], start[:, 1]]
 
 
+def clear_compiled() -> None:
+    """Drop what :func:`plan`'s jitted steps compiled in this process (a diagnostic: a series of
+    calls measured from cold, as ``benchmarks.plan_buckets`` does)."""
+    for jitted in (_prepare_jit, _follow_jit, _lengths_at):
+        jitted.clear_cache()
+
+
 # --- the host loop --------------------------------------------------------------------------------
 
 _CELLS_PER_CALL = 1 << 22  # map cells a chunk of rollouts (or plans) holds at once
@@ -288,4 +295,4 @@ def expert_plan(obstacles, goal, start, *, corner_cutting: bool = True) -> PlanR
     return plan(BFSPlanner(), obstacles, goal, start, corner_cutting=corner_cutting)
 
 
-__all__ = ["PlanResult", "compiled_shapes", "expert_plan", "plan", "plan_fn"]
+__all__ = ["PlanResult", "clear_compiled", "compiled_shapes", "expert_plan", "plan", "plan_fn"]

@@ -123,7 +123,8 @@ def plan_fn(planner, *, max_steps: int, corner_cutting: bool = True):
     checked (cells of an integer dtype, a float cell is a ValueError; maps bool or numbers) and
     the shapes; a concrete number map's values too (0 and 1 only, no NaN). Under ``jax.jit``,
     ``jax.vmap`` (over a further leading axis) and ``lax.scan`` the values are not checked (a
-    traced number map is read as ``!= 0``): rows must be on the grid and off the obstacles (:func:`plan` checks them), and a pair whose goal cannot be reached comes back with
+    traced number map is read as ``!= 0``): rows must be on the grid and off the obstacles
+    (:func:`plan` checks them), and a pair whose goal cannot be reached comes back with
     ``length == bfs.UNREACHABLE`` and ``reached`` False. Each row is planned on its own (no
     de-duplication of (map, goal) rows under ``jit``). ``jax.jit(plan_fn(p, max_steps=m))(o, g,
     s)`` equals ``vin_jax.plan(p, o, g, s, budget=m)``."""

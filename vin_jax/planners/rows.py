@@ -31,8 +31,9 @@ def pad(x: np.ndarray, n: int) -> np.ndarray:
 
 def check_rows(obstacles, goal, start) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(obstacles bool[B, H, W], goal int32[B, 2], start int32[B, 2])`` from maps bool or 0/1
-    numbers (integers or floats, no NaN) [B, H, W] (or [H, W], shared) and cells int[B, 2] (or [2], shared), on the grid and off the
-    obstacles; a ValueError names the argument and what was expected."""
+    numbers (integers or floats, no NaN) [B, H, W] (or [H, W], shared) and cells int[B, 2] (or
+    [2], shared), on the grid and off the obstacles; a ValueError names the argument and what was
+    expected."""
     obstacles = np.asarray(obstacles)
     if obstacles.ndim in (3, 4) and obstacles.shape[-1] == 1:
         raise ValueError(

@@ -89,8 +89,8 @@ def main(argv: list[str] | None = None) -> int:
                 "folder (python -m experiments.four_rooms --out RUN_DIR)"
             )
     with (
-        run_lock.hold(args.run_dir / "sub", "export"),
-        run_lock.hold(args.run_dir / "meta", "export"),
+        run_lock.hold(args.run_dir / "sub", "export", reader=True),
+        run_lock.hold(args.run_dir / "meta", "export", reader=True),
     ):  # no training writes the runs meanwhile
         planner = vin_jax.HierarchyPlanner.from_run(args.run_dir)
     data = planner.metadata["train_data"]

@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--pairs: expected >= 1 (or 0: a whole original test file), got {args.pairs}")
     if not (args.run_dir / "config.json").is_file():
         p.error(f"run_dir: {args.run_dir} has no config.json; pass a variant's run folder")
-    with run_lock.hold(args.run_dir, "export"):  # no training writes the run meanwhile
+    with run_lock.hold(args.run_dir, "export", reader=True):  # no training writes it meanwhile
         run = vin_jax.restore_run(args.run_dir)
         spec = _heldout_spec(args, run.config, p)
         if args.pairs == 0 and spec["source"] != "original":

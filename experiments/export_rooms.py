@@ -53,7 +53,7 @@ def check_rooms_run(run: Path) -> dict:
 
 def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Path:
     results = check_rooms_run(run)
-    with run_lock.hold(run / "sub", "export"):  # no training writes the run meanwhile
+    with run_lock.hold(run / "sub", "export", reader=True):  # no training writes the run meanwhile
         sub = restore_run(run / "sub")
     exp = results["experiment"]
     planner = rooms_planner.RoomsPlanner(

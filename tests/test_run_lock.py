@@ -122,3 +122,11 @@ def test_a_stale_orbax_tmp_folder_is_removed_on_the_next_start(tmp_path, caplog)
     assert "interrupted save" in caplog.text and str(stale) in caplog.text
     assert [m["epoch"] for m in res.metrics] == [1, 2]
     assert sorted(p.name for p in (run / "checkpoints").iterdir() if p.is_dir()) == ["1", "2"]
+
+
+def test_a_reader_of_a_folder_it_cannot_write_reads_without_a_lock(tmp_path, monkeypatch):
+    monkeypatch.setattr(lock.os, "access", lambda path, mode: False)  # as if read-only
+    with lock.hold(tmp_path, "export", reader=True) as path:
+        assert path is None and not (tmp_path / lock.LOCK_FILE).exists()
+    with lock.hold(tmp_path, "training") as path:  # a writer still locks (and then fails)
+        assert path == tmp_path / lock.LOCK_FILE

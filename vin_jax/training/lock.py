@@ -3,8 +3,10 @@
 :func:`hold` takes an exclusive ``fcntl.flock`` on ``LOCK_FILE`` inside the run folder and writes
 the holder's process id, host and purpose into it. The kernel releases the lock when the holder
 closes it or dies (``kill -9`` included), so a lock file left by a dead process is free: no stale
-lock needs deleting by hand (a holder that exits normally removes the file). A second writer is refused at once with :class:`RunLocked`, naming
-the holder's process id.
+lock needs deleting by hand (a holder that exits normally removes the file). A second writer is
+refused at once with :class:`RunLocked`, naming the holder's process id. An export holds the lock
+as a reader (``reader=True``): it keeps training out while it reads, and reads a folder it cannot
+write to without one.
 
 In a multi-process JAX job every process locks its own file (``LOCK_FILE`` for process 0,
 ``LOCK_FILE.<index>`` for the others): the processes of one job do not refuse each other, while a
@@ -55,17 +57,25 @@ def holder(path: str | Path) -> dict:
 
 
 @contextlib.contextmanager
-def hold(run_dir: str | Path, what: str = "training", process_index: int = 0) -> Iterator[Path]:
+def hold(
+    run_dir: str | Path, what: str = "training", process_index: int = 0, *, reader: bool = False
+) -> Iterator[Path | None]:
     """Hold the lock of ``run_dir`` (created if missing) for the ``with`` block.
 
     Args:
       run_dir: the run folder.
       what: the holder's purpose, written into the lock file (e.g. ``"training"``, ``"export"``).
       process_index: this process's index in its JAX job (``jax.process_index()``).
+      reader: the holder only reads the run (an export): a folder this process cannot write to
+        (read-only, so no one trains there through it) is read without a lock (yields None).
 
     Yields the lock file's path. Raises :class:`RunLocked` naming the holder's process id when a
     live process holds it (this one included, through another ``hold``)."""
     run_dir = Path(run_dir)
+    if reader and run_dir.is_dir() and not os.access(run_dir, os.W_OK):
+        log.debug("%s: not writable; read without a lock", run_dir)
+        yield None
+        return
     run_dir.mkdir(parents=True, exist_ok=True)
     path = lock_path(run_dir, process_index)
     fd = _acquire(path, run_dir)

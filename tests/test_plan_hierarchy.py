@@ -185,8 +185,8 @@ def test_bad_inputs_name_the_argument(learned, rows):
     obstacles, goal, start = rows
     with pytest.raises(ValueError, match=r"obstacles: expected bool\[B, 9, 9\] four-rooms maps"):
         vin_jax.plan(learned, np.zeros((1, 20, 20), bool), [5, 5], [1, 1])
-    with pytest.raises(ValueError, match="obstacles: expected bool"):
-        vin_jax.plan(learned, obstacles.astype(np.float32), goal, start)
+    with pytest.raises(ValueError, match=r"obstacles: expected bool .* 0\.5 at"):
+        vin_jax.plan(learned, obstacles.astype(np.float32) / 2, goal, start)  # 0/1 maps plan
     with pytest.raises(ValueError, match="start"):
         vin_jax.plan(learned, obstacles[0], goal[0], [0, 0])  # on the outer wall
     other = obstacles[:1].copy()

@@ -232,8 +232,14 @@ def test_input_validation():
         bfs.distance_map(obstacles, jnp.array([1, 2, 3]))
     with pytest.raises(ValueError, match="goal: expected an integer dtype"):
         bfs.distance_map(obstacles, jnp.array([1.0, 2.0]))
-    with pytest.raises(ValueError, match="obstacles: expected dtype bool"):
-        bfs.distance_map(obstacles.astype(jnp.int32), jnp.array([0, 0]))
+    with pytest.raises(ValueError, match=r"obstacles: expected bool \(or 0/1 numbers\).* 2 at"):
+        bfs.distance_map(obstacles.astype(jnp.int32) * 2, jnp.array([0, 0]))
+    with pytest.raises(ValueError, match=r"obstacles: expected bool \(or 0/1 numbers\)"):
+        bfs.distance_map(obstacles.astype(jnp.complex64), jnp.array([0, 0]))
+    np.testing.assert_array_equal(  # 0/1 numbers are maps too
+        np.asarray(bfs.distance_map(obstacles.astype(jnp.int32), jnp.array([0, 0]))),
+        np.asarray(bfs.distance_map(obstacles, jnp.array([0, 0]))),
+    )
     with pytest.raises(ValueError, match="targets"):
         bfs.multi_source_distance(obstacles, jnp.zeros((4, 4), bool))
     with pytest.raises(ValueError, match="targets"):

@@ -17,7 +17,7 @@ from vin_jax.core.protocol import (
     is_planner,
     register_planner,
 )
-from vin_jax.planners.core import plan, plan_fn
+from vin_jax.planners.core import clear_compiled, compiled_shapes, plan, plan_fn
 from vin_jax.planners.dispatch import as_planner
 from vin_jax.planners.flat import BFSPlanner, HorizonWarning, Planner
 from vin_jax.planners.hierarchy import HierarchyPlanner
@@ -33,6 +33,8 @@ __all__ = [
     "PlannerProtocol",
     "RoomsPlanner",
     "as_planner",
+    "clear_compiled",
+    "compiled_shapes",
     "is_planner",
     "plan",
     "plan_fn",

@@ -154,6 +154,13 @@ def _lengths_at(dist, local, start):
     return dist[local, start[:, 0], start[:, 1]]
 
 
+def clear_compiled() -> None:
+    """Drop what :func:`plan`'s jitted steps compiled in this process (a diagnostic: a series of
+    calls measured from cold, as ``benchmarks.plan_buckets`` does)."""
+    for jitted in (_prepare_jit, _follow_jit, _lengths_at):
+        jitted.clear_cache()
+
+
 # --- the host loop --------------------------------------------------------------------------------
 
 _CELLS_PER_CALL = 1 << 22  # map cells a chunk of rollouts (or plans) holds at once
@@ -266,4 +273,4 @@ def plan(planner, obstacles, *, start, goal, budget: int | None = None,
     )  # fmt: skip
 
 
-__all__ = ["PlanResult", "compiled_shapes", "plan", "plan_fn"]
+__all__ = ["PlanResult", "clear_compiled", "compiled_shapes", "plan", "plan_fn"]

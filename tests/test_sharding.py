@@ -15,7 +15,7 @@ SCRIPT = textwrap.dedent(
     import json, sys
     import jax, numpy as np
     from vin_jax.data import datasets
-from vin_jax.data import building
+    from vin_jax.data import building
     from vin_jax.domains import gridworld
     from vin_jax import training
     from vin_jax.models import vin

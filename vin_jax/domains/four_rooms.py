@@ -39,7 +39,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.domains import bfs, cells
+from vin_jax.domains import bfs
+from vin_jax.domains import cells as sampler
 from vin_jax.domains.prng import check_key
 
 NUM_ROOMS: int = 4
@@ -208,9 +209,9 @@ def sample_pair(
         )
     k_goal, k_start = jax.random.split(key)
     in_room = room > 0
-    goal = cells.uniform_cell_from_key(k_goal, in_room)
+    goal = sampler.uniform_cell_from_key(k_goal, in_room)
     dist = bfs.distance_map(obstacles, goal, corner_cutting)
-    start = cells.uniform_cell_from_key(k_start, in_room & (dist > 0) & (dist < bfs.UNREACHABLE))
+    start = sampler.uniform_cell_from_key(k_start, in_room & (dist > 0) & (dist < bfs.UNREACHABLE))
     return start, goal
 
 

@@ -11,7 +11,8 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax.core.moves import check_obstacles
-from vin_jax.domains import bfs, cells
+from vin_jax.domains import bfs
+from vin_jax.domains import cells as sampler
 from vin_jax.domains.prng import check_key, random_words
 
 # Channel order of the observation image (channels last).
@@ -139,10 +140,10 @@ def sample_pair_with_distance(
     obstacles = jnp.where(has_pair, obstacles, fixed)
     movable = jnp.where(has_pair, movable, bfs.movable(obstacles, corner_cutting))
 
-    goal = cells.uniform_cell(bits[0], movable)
+    goal = sampler.uniform_cell(bits[0], movable)
     dist = bfs.distance_map(obstacles, goal, corner_cutting)
     reachable = (dist < bfs.UNREACHABLE) & (dist > 0)
-    start = cells.uniform_cell(bits[1], reachable)
+    start = sampler.uniform_cell(bits[1], reachable)
     return obstacles, start, goal, dist
 
 

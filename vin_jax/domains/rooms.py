@@ -41,7 +41,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.core import checks
-from vin_jax.domains import bfs, cells
+from vin_jax.domains import bfs
+from vin_jax.domains import cells as sampler
 from vin_jax.domains.prng import check_key
 
 ROOM_SIZE: int = 15
@@ -226,10 +227,10 @@ def sample_pair(key: jax.Array, room: jax.Array) -> tuple[jax.Array, jax.Array]:
     check_key(key)
     k_goal, k_start = jax.random.split(key)
     in_room = room > 0
-    goal = cells.uniform_cell_from_key(k_goal, in_room)
+    goal = sampler.uniform_cell_from_key(k_goal, in_room)
     h, w = room.shape
     at_goal = (jnp.arange(h)[:, None] == goal[0]) & (jnp.arange(w)[None, :] == goal[1])
-    return cells.uniform_cell_from_key(k_start, in_room & ~at_goal), goal
+    return sampler.uniform_cell_from_key(k_start, in_room & ~at_goal), goal
 
 
 def _check_config(config) -> None:

@@ -36,6 +36,7 @@ import numpy as np
 from vin_jax.data import datasets
 from vin_jax.data.datasets import Dataset
 from vin_jax.domains import bfs
+from vin_jax.domains import cells as sampler
 from vin_jax.domains import four_rooms as fr
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import windows as hw
@@ -171,7 +172,7 @@ def _solve_chunk(key, indices, config: fr.FourRoomsConfig, pairs: int, sub_start
 
         def one_option(k, o):
             def one_start(ks):
-                start = cells.uniform_cell_from_key(ks, model0.available[o])
+                start = sampler.uniform_cell_from_key(ks, model0.available[o])
                 p = bfs.shortest_path(model0.labels[o], model0.distance[o], start, max_sub)
                 pos = p.positions[:-1]
                 opt, dst = _along(pos, model0.optimal[o], model0.distance[o])

@@ -12,7 +12,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from vin_jax.domains import cells
+from vin_jax.domains import cells as sampler
 from vin_jax.domains.families import common
 from vin_jax.domains.prng import check_key, random_words
 
@@ -158,7 +158,7 @@ def trap_pair(
     common.check_config(config, BugTrapConfig)
     inside, behind = trap_cells(trap, config)
     bits = random_words(key, 2)
-    trapped, outer = cells.uniform_cell(bits[0], inside), cells.uniform_cell(bits[1], behind)
+    trapped, outer = sampler.uniform_cell(bits[0], inside), sampler.uniform_cell(bits[1], behind)
     return (outer, trapped) if config.around == "goal" else (trapped, outer)
 
 

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax.core import checks
-from vin_jax.domains import cells
+from vin_jax.domains import cells as sampler
 from vin_jax.domains.families.bug_trap import BugTrapConfig, render_trap, sample_trap, trap_pair
 from vin_jax.domains.families.mixture import (
     FamilyConfig,
@@ -78,7 +78,7 @@ def sample_component_pair(
     obstacles = jnp.where(movable.any(), obstacles, fixed)
     free = ~obstacles
     movable = free & _neighbours(free, corner_cutting)
-    goal = cells.uniform_cell(bits[0], movable)
+    goal = sampler.uniform_cell(bits[0], movable)
     at_goal = (jnp.arange(h)[:, None] == goal[0]) & (jnp.arange(w)[None, :] == goal[1])
 
     def grow(carry):
@@ -87,7 +87,7 @@ def sample_component_pair(
         return new, jnp.any(new != reached)
 
     reached, _ = jax.lax.while_loop(lambda c: c[1], grow, (at_goal, jnp.bool_(True)))
-    start = cells.uniform_cell(bits[1], reached & ~at_goal)
+    start = sampler.uniform_cell(bits[1], reached & ~at_goal)
     return obstacles, start, goal
 
 

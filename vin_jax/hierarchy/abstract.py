@@ -1,0 +1,332 @@
+"""The per-map cache of the any-map hierarchy and its queries: pure, jittable, vmappable.
+
+Once per map (:func:`prepare_map`): the learned cost image of the map (the trained gated
+propagation's ``cost_image``, goal channel blank), the cluster entrances
+(:mod:`vin_jax.hierarchy.clusters`), and for every entrance node its *option model*: the learned
+cost-to-go from every cell of its cluster to it, the gated propagation's fixed point
+(``gated_prop.propagate``'s iteration) run on the cluster's ``C x C`` window with every cell outside
+closed. The windows share the network's weights by translation; the abstract graph's intra-cluster
+edge costs are read off those fields.
+
+Per query (:func:`query`): the goal's option (the propagation on the goal's one window), value
+iteration (min-plus) over the abstract graph from the goal's cluster to every node, and
+:func:`rollout`: at each cell the hierarchy picks the best of (go to the goal in its window, go to
+node p of the cell's cluster, cross from the node at the cell to its partner), then takes the
+option field's greedy move. Every choice lowers ``W(x) = min_p field_p(x) + V(p)`` by at least
+the cell's learned cost, so the rollout cannot cycle. Queries in the goal's own cluster are the
+same: the in-window path competes with paths that leave the cluster.
+
+Costs are paid on leaving a cell, as in ``gated_prop.step`` (``u(s) = max(u0, max u(s + a) -
+cost(s))``): a crossing from node p costs ``cost(p)``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vin_jax.domains.moves import MOVES
+from vin_jax.hierarchy.clusters import ClusterConfig, Layout, cluster_nodes, pad_map
+from vin_jax.hierarchy.clusters import partner_index, windows
+from vin_jax.models import gated_prop
+from vin_jax.models.gated_prop import GatedPropConfig
+from vin_jax.models.mvprop import BIG
+
+
+class MapCache(NamedTuple):
+    """Everything a query reads about one map (N = clusters, P = node slots, C = cluster side).
+
+    Attributes:
+      cost: float32[Hp, Wp], the learned cost of leaving each cell (BIG: closed or padding).
+      free: bool[Hp, Wp], the map's free cells (padding blocked).
+      node_cell: int32[N, P, 2], each entrance node's cell.
+      node_valid: bool[N, P].
+      node_cost: float32[N, P], the learned cost at each node (the crossing's cost).
+      field: float32[N, P, C, C], option models: learned cost from each cell of the cluster to
+        the node inside the cluster (BIG where it cannot be reached so).
+      dist: float32[N, P, P], ``dist[c, p, q]``: learned cost from node p to node q in cluster c.
+      dropped: int32[], transitions dropped for want of slots (0: the graph keeps every one).
+      sweeps: int32[], the sub-controller's propagation iterations (all windows at once).
+    """
+
+    cost: jax.Array
+    free: jax.Array
+    node_cell: jax.Array
+    node_valid: jax.Array
+    node_cost: jax.Array
+    field: jax.Array
+    dist: jax.Array
+    dropped: jax.Array
+    sweeps: jax.Array
+
+
+class Query(NamedTuple):
+    """One goal's abstract values on a map.
+
+    Attributes:
+      goal: int32[2].
+      goal_cluster: int32[].
+      goal_field: float32[C, C], learned cost to the goal inside its cluster.
+      value: float32[N, P], learned cost from each node to the goal (through the abstract graph).
+      sweeps: int32[], abstract value-iteration sweeps.
+      goal_sweeps: int32[], the sub-controller's iterations on the goal's window.
+    """
+
+    goal: jax.Array
+    goal_cluster: jax.Array
+    goal_field: jax.Array
+    value: jax.Array
+    sweeps: jax.Array
+    goal_sweeps: jax.Array
+
+
+def _window_fixed_point(
+    u0: jax.Array, cost: jax.Array, size: int, model: GatedPropConfig
+) -> tuple[jax.Array, jax.Array]:
+    """(field, iterations): the gated propagation's fixed point on [..., C, C] windows, as a
+    cost-to-go (``-u``, capped at BIG)."""
+    u, t = gated_prop.fixed_point(u0, cost, size * size, model.check_every, model.schedule)
+    return jnp.minimum(-u, BIG), t
+
+
+def prepare_map(
+    params: dict, model: GatedPropConfig, config: ClusterConfig, obstacles: jax.Array
+) -> MapCache:
+    """The per-map cache (pure; jit it with ``model`` and ``config`` static).
+
+    Args:
+      params: the gated propagation's parameters (e.g. ``vin_jax.pretrained.load("gated32")``).
+      model: its config.
+      config: the cluster decomposition.
+      obstacles: bool[H, W].
+
+    Returns:
+      A :class:`MapCache` (a pytree: reusable across jitted query calls).
+    """
+    chex.assert_rank(obstacles, 2)
+    h, w = obstacles.shape
+    layout = Layout(h, w, config)
+    c = config.size
+    obs = jnp.stack([jnp.zeros((h, w)), obstacles.astype(jnp.float32)], -1)[None]
+    cost = gated_prop.cost_image(params, obs, model)[0]
+    hp, wp = layout.padded
+    cost = jnp.pad(cost, ((0, hp - h), (0, wp - w)), constant_values=BIG)
+    free = ~pad_map(obstacles, layout)
+    nodes = cluster_nodes(free, layout)
+    n, p = layout.clusters, config.nodes
+    origin = _origins(layout)  # [N, 2]
+    local = nodes.cell - origin[:, None, :]  # [N, P, 2]
+    onehot = (jnp.arange(c)[None, None, :, None] == local[..., 0, None, None]) & (
+        jnp.arange(c)[None, None, None, :] == local[..., 1, None, None]
+    )
+    u0 = jnp.where(onehot & nodes.valid[..., None, None], 0.0, -BIG)
+    cost_w = windows(cost, layout)  # [N, C, C]
+    field, sweeps = _window_fixed_point(u0, cost_w[:, None], c, model)
+    chex.assert_shape(field, (n, p, c, c))
+    # dist[c, p, q] = field[c, q] at node p's cell
+    at = jax.vmap(lambda f, loc: f[:, loc[:, 0], loc[:, 1]])(field, local)  # [N, Q, P]
+    dist = jnp.swapaxes(at, 1, 2)
+    node_cost = cost[nodes.cell[..., 0], nodes.cell[..., 1]]
+    return MapCache(
+        cost, free, nodes.cell, nodes.valid, node_cost, field, dist, nodes.dropped, sweeps
+    )
+
+
+def _origins(layout: Layout) -> jax.Array:
+    c = layout.config.size
+    i, j = np.divmod(np.arange(layout.clusters), layout.cols)
+    return jnp.asarray(np.stack([i * c, j * c], -1), jnp.int32)
+
+
+def _cluster_of(cell: jax.Array, layout: Layout) -> jax.Array:
+    c = layout.config.size
+    return (cell[0] // c) * layout.cols + cell[1] // c
+
+
+def query(
+    cache: MapCache, goal: jax.Array, model: GatedPropConfig, max_sweeps: int | None = None
+) -> Query:
+    """The abstract values of one goal (pure; ``jax.vmap`` it over goals).
+
+    Args:
+      cache: a map's :class:`MapCache`.
+      goal: int32[2], a free cell.
+      model: the gated propagation's config (its schedule).
+      max_sweeps: cap on the abstract sweeps (None: every node, enough for any map).
+
+    Returns:
+      A :class:`Query`.
+    """
+    chex.assert_shape(goal, (2,))
+    n, p, c, _ = cache.field.shape
+    hp, wp = cache.cost.shape
+    layout = Layout(hp, wp, ClusterConfig(size=c, slots=(p - 4) // 4, piece=c))
+    origin = _origins(layout)
+    cg = _cluster_of(goal, layout)
+    og = origin[cg]
+    gl = goal - og
+    cost_g = jax.lax.dynamic_slice(cache.cost, (og[0], og[1]), (c, c))
+    u0 = jnp.full((c, c), -BIG).at[gl[0], gl[1]].set(0.0)
+    gfield, gsweeps = _window_fixed_point(u0, cost_g, c, model)
+    local = cache.node_cell - origin[:, None, :]
+    in_goal = (jnp.arange(n) == cg)[:, None] & cache.node_valid
+    lr, lc = jnp.clip(local[..., 0], 0, c - 1), jnp.clip(local[..., 1], 0, c - 1)
+    v_init = jnp.where(in_goal, gfield[lr, lc], BIG)
+    partner = jnp.asarray(partner_index(layout))
+    has = (partner >= 0) & cache.node_valid
+    cap = max_sweeps or n * p
+
+    def relax(v):
+        vx = jnp.where(has, cache.node_cost + v.reshape(-1)[jnp.maximum(partner, 0)], BIG)
+        via = jnp.min(cache.dist + vx[:, None, :], axis=-1)
+        return jnp.minimum(jnp.minimum(v_init, jnp.minimum(vx, via)), BIG)
+
+    def cond(carry):
+        v, prev, t = carry
+        return (t < cap) & jnp.any(v != prev)
+
+    def body(carry):
+        v, _, t = carry
+        return relax(v), v, t + 1
+
+    v1 = relax(v_init)
+    v, _, t = jax.lax.while_loop(cond, body, (v1, v_init, jnp.int32(1)))
+    return Query(goal, cg, gfield, v, t, gsweeps)
+
+
+def value_at(cache: MapCache, q: Query, pos: jax.Array) -> jax.Array:
+    """float32[]: ``W(pos)``, the hierarchy's learned cost from ``pos`` to the goal: the best of
+    the goal's option (in the goal's cluster), the options to the nodes of ``pos``'s cluster and
+    the crossing from a node at ``pos`` (BIG: none; ``pos`` off the padded map reads BIG)."""
+    n, p, c, _ = cache.field.shape
+    hp, wp = cache.cost.shape
+    on = (pos[0] >= 0) & (pos[0] < hp) & (pos[1] >= 0) & (pos[1] < wp)
+    pos = jnp.clip(pos, 0, jnp.array([hp - 1, wp - 1]))
+    cols = wp // c
+    cl = (pos[0] // c) * cols + pos[1] // c
+    loc = pos % c
+    f = cache.field[cl][:, loc[0], loc[1]]  # [P]
+    valid = cache.node_valid[cl]
+    at_node = jnp.all(cache.node_cell[cl] == pos, -1) & valid
+    v = q.value[cl]
+    opt = jnp.min(jnp.where(valid & ~at_node, f + v, BIG))
+    partner = _partner(cache)[cl]
+    vx = cache.node_cost[cl] + q.value.reshape(-1)[jnp.maximum(partner, 0)]
+    cross = jnp.min(jnp.where(at_node & (partner >= 0), vx, BIG))
+    goal_v = jnp.where(cl == q.goal_cluster, q.goal_field[loc[0], loc[1]], BIG)
+    best = jnp.minimum(jnp.minimum(goal_v, jnp.minimum(opt, cross)), BIG)
+    return jnp.where(on, best, BIG)
+
+
+def _partner(cache: MapCache) -> jax.Array:
+    n, p, c, _ = cache.field.shape
+    hp, wp = cache.cost.shape
+    layout = Layout(hp, wp, ClusterConfig(size=c, slots=(p - 4) // 4, piece=c))
+    return jnp.asarray(partner_index(layout))
+
+
+def choose(cache: MapCache, q: Query, pos: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The hierarchy's move at ``pos``: the neighbour of least ``W`` (:func:`value_at`).
+
+    Following the option the abstract values pick at ``pos`` (towards the node of least
+    ``field_p(pos) + V(p)``, or across from the node at ``pos``) lowers ``W`` by the cell's
+    learned cost; the least neighbour does at least as well and may cut a corner across a
+    border between two entrances.
+
+    Args:
+      cache: the map's :class:`MapCache`.
+      q: the goal's :class:`Query`.
+      pos: int32[2], the current cell.
+
+    Returns:
+      ``(move, value)``: int32[] the index of the move (into :data:`vin_jax.domains.moves.MOVES`)
+      and float32[] ``W`` of the cell it leads to (BIG: no way to the goal).
+    """
+    nbr = pos[None] + jnp.asarray(MOVES)
+    w = jax.vmap(lambda y: value_at(cache, q, y))(nbr)
+    move = jnp.argmin(w).astype(jnp.int32)
+    return move, w[move]
+
+
+class Rollout(NamedTuple):
+    """One query's rollout (the engine's conventions: a blocked move counts a step in place).
+
+    Attributes:
+      path: int32[T + 1, 2], the cell after each move, the last repeated after the end.
+      steps: int32[], moves taken.
+      reached: bool[], at the goal within the budget without a blocked move.
+      hit: bool[], ended on a blocked move.
+    """
+
+    path: jax.Array
+    steps: jax.Array
+    reached: jax.Array
+    hit: jax.Array
+
+
+def rollout(
+    cache: MapCache, q: Query, start: jax.Array, budget: jax.Array, max_steps: int
+) -> Rollout:
+    """Follow the hierarchy from ``start`` to ``q.goal`` for at most ``budget`` moves.
+
+    Args:
+      cache: the map's :class:`MapCache`.
+      q: the goal's :class:`Query`.
+      start: int32[2].
+      budget: int32[], at most ``max_steps``.
+      max_steps: static, the path buffer's length.
+
+    Returns:
+      A :class:`Rollout`.
+    """
+    chex.assert_shape(start, (2,))
+    hp, wp = cache.free.shape
+    moves = jnp.asarray(MOVES)
+    path = jnp.broadcast_to(start, (max_steps + 1, 2)).astype(jnp.int32)
+
+    def cond(carry):
+        _, _, _, done, _ = carry
+        return ~done
+
+    def body(carry):
+        t, pos, path, _, hit = carry
+        move, _ = choose(cache, q, pos)
+        new = pos + moves[move]
+        ok = jnp.all((new >= 0) & (new < jnp.array([hp, wp]))) & cache.free[
+            jnp.clip(new[0], 0, hp - 1), jnp.clip(new[1], 0, wp - 1)
+        ]
+        pos = jnp.where(ok, new, pos)
+        t = t + 1
+        path = path.at[t].set(pos)
+        hit = ~ok
+        done = hit | jnp.all(pos == q.goal) | (t >= budget)
+        return t, pos, path, done, hit
+
+    done0 = jnp.all(start == q.goal) | (budget <= 0)
+    init = (jnp.int32(0), start.astype(jnp.int32), path, done0, jnp.array(False))
+    t, pos, path, _, hit = jax.lax.while_loop(cond, body, init)
+    path = jnp.where(jnp.arange(max_steps + 1)[:, None] > t, pos, path)  # frozen after the end
+    return Rollout(path, t, jnp.all(pos == q.goal) & ~hit & (t <= budget), hit)
+
+
+def solve(
+    cache: MapCache,
+    model: GatedPropConfig,
+    start: jax.Array,
+    goal: jax.Array,
+    budget: jax.Array,
+    max_steps: int,
+) -> tuple[Rollout, Query]:
+    """B queries on one map: ``start``, ``goal`` int32[B, 2], ``budget`` int32[B] (vmapped
+    :func:`query` then :func:`rollout`)."""
+    chex.assert_rank([start, goal, budget], [2, 2, 1])
+    q = jax.vmap(lambda g: query(cache, g, model))(goal)
+    r = jax.vmap(lambda qq, s, b: rollout(cache, qq, s, b, max_steps))(q, start, budget)
+    return r, q
+
+
+__all__ = ["MapCache", "Query", "Rollout", "choose", "prepare_map", "query", "rollout", "solve"]

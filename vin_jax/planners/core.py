@@ -196,6 +196,9 @@ def plan(planner, obstacles, goal, start, *, budget: int | None = None,
         _check_budget(budget)
     obstacles, goal, start = check_rows(obstacles, goal, start)
     planner.check_maps(obstacles, goal)
+    own = getattr(planner, "plan_rows", None)
+    if own is not None:  # a planner with its own host path (the any-map hierarchy's map cache)
+        return own(obstacles, goal, start, budget=budget, corner_cutting=corner_cutting)
     n, h, w = obstacles.shape
     first, inverse = groups(obstacles, goal)
     u = len(first)

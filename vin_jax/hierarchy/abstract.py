@@ -30,8 +30,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.domains.moves import MOVES
-from vin_jax.hierarchy.clusters import ClusterConfig, Layout, cluster_nodes, pad_map
-from vin_jax.hierarchy.clusters import partner_index, windows
+from vin_jax.hierarchy.clusters import (
+    ClusterConfig,
+    Layout,
+    cluster_nodes,
+    pad_map,
+    partner_index,
+    windows,
+)
 from vin_jax.models import gated_prop
 from vin_jax.models.gated_prop import GatedPropConfig
 from vin_jax.models.mvprop import BIG
@@ -198,6 +204,60 @@ def query(
     return Query(goal, cg, gfield, v, t, gsweeps)
 
 
+def query_batch(
+    cache: MapCache, goal: jax.Array, model: GatedPropConfig, max_sweeps: int | None = None
+) -> Query:
+    """:func:`query` for B goals int32[B, 2] at once (a :class:`Query` with leading axis B).
+
+    The same values as ``jax.vmap(query)``; the abstract sweeps run on values laid out
+    [N, P, B] (the goals the minor axis, so the min-plus product vectorizes over them) and stop
+    when every goal's values have converged (``sweeps`` is that shared count)."""
+    chex.assert_rank(goal, 2)
+    n, p, c, _ = cache.field.shape
+    b = goal.shape[0]
+    hp, wp = cache.cost.shape
+    layout = Layout(hp, wp, ClusterConfig(size=c, slots=(p - 4) // 4, piece=c))
+    origin = _origins(layout)
+    local = cache.node_cell - origin[:, None, :]
+    lr, lc = jnp.clip(local[..., 0], 0, c - 1), jnp.clip(local[..., 1], 0, c - 1)
+
+    def goal_side(g):
+        cg = _cluster_of(g, layout)
+        og = origin[cg]
+        gl = g - og
+        cost_g = jax.lax.dynamic_slice(cache.cost, (og[0], og[1]), (c, c))
+        u0 = jnp.full((c, c), -BIG).at[gl[0], gl[1]].set(0.0)
+        gfield, gsweeps = _window_fixed_point(u0, cost_g, c, model)
+        in_goal = (jnp.arange(n) == cg)[:, None] & cache.node_valid
+        return cg, gfield, gsweeps, jnp.where(in_goal, gfield[lr, lc], BIG)
+
+    cg, gfield, gsweeps, v_init = jax.vmap(goal_side)(goal)
+    v_init = jnp.moveaxis(v_init, 0, -1)  # [N, P, B]
+    partner = jnp.asarray(partner_index(layout))
+    has = ((partner >= 0) & cache.node_valid)[..., None]
+    pflat = jnp.maximum(partner, 0).reshape(-1)
+    cap = max_sweeps or n * p
+
+    def relax(v):
+        across = v.reshape(n * p, b)[pflat].reshape(n, p, b)
+        vx = jnp.where(has, cache.node_cost[..., None] + across, BIG)
+        via = jnp.min(cache.dist[..., None] + vx[:, None, :, :], axis=2)
+        return jnp.minimum(jnp.minimum(v_init, jnp.minimum(vx, via)), BIG)
+
+    def cond(carry):
+        v, prev, t = carry
+        return (t < cap) & jnp.any(v != prev)
+
+    def body(carry):
+        v, _, t = carry
+        return relax(v), v, t + 1
+
+    v1 = relax(v_init)
+    v, _, t = jax.lax.while_loop(cond, body, (v1, v_init, jnp.int32(1)))
+    value = jnp.moveaxis(v, -1, 0)
+    return Query(goal, cg, gfield, value, jnp.full(b, t), gsweeps)
+
+
 def value_at(cache: MapCache, q: Query, pos: jax.Array) -> jax.Array:
     """float32[]: ``W(pos)``, the hierarchy's learned cost from ``pos`` to the goal: the best of
     the goal's option (in the goal's cluster), the options to the nodes of ``pos``'s cluster and
@@ -209,7 +269,7 @@ def value_at(cache: MapCache, q: Query, pos: jax.Array) -> jax.Array:
     cols = wp // c
     cl = (pos[0] // c) * cols + pos[1] // c
     loc = pos % c
-    f = cache.field[cl][:, loc[0], loc[1]]  # [P]
+    f = cache.field[cl, :, loc[0], loc[1]]  # [P], one gather
     valid = cache.node_valid[cl]
     at_node = jnp.all(cache.node_cell[cl] == pos, -1) & valid
     v = q.value[cl]
@@ -296,9 +356,10 @@ def rollout(
         t, pos, path, _, hit = carry
         move, _ = choose(cache, q, pos)
         new = pos + moves[move]
-        ok = jnp.all((new >= 0) & (new < jnp.array([hp, wp]))) & cache.free[
-            jnp.clip(new[0], 0, hp - 1), jnp.clip(new[1], 0, wp - 1)
-        ]
+        ok = (
+            jnp.all((new >= 0) & (new < jnp.array([hp, wp])))
+            & cache.free[jnp.clip(new[0], 0, hp - 1), jnp.clip(new[1], 0, wp - 1)]
+        )
         pos = jnp.where(ok, new, pos)
         t = t + 1
         path = path.at[t].set(pos)
@@ -321,12 +382,23 @@ def solve(
     budget: jax.Array,
     max_steps: int,
 ) -> tuple[Rollout, Query]:
-    """B queries on one map: ``start``, ``goal`` int32[B, 2], ``budget`` int32[B] (vmapped
-    :func:`query` then :func:`rollout`)."""
+    """B queries on one map: ``start``, ``goal`` int32[B, 2], ``budget`` int32[B]
+    (:func:`query_batch`, then :func:`rollout` vmapped)."""
     chex.assert_rank([start, goal, budget], [2, 2, 1])
-    q = jax.vmap(lambda g: query(cache, g, model))(goal)
+    q = query_batch(cache, goal, model)
     r = jax.vmap(lambda qq, s, b: rollout(cache, qq, s, b, max_steps))(q, start, budget)
     return r, q
 
 
-__all__ = ["MapCache", "Query", "Rollout", "choose", "prepare_map", "query", "rollout", "solve"]
+__all__ = [
+    "MapCache",
+    "Query",
+    "Rollout",
+    "choose",
+    "prepare_map",
+    "query",
+    "query_batch",
+    "rollout",
+    "solve",
+    "value_at",
+]

@@ -39,9 +39,9 @@ class ClusterConfig:
       piece: one transition per this many columns of a pair of runs (<= size).
     """
 
-    size: int = 16
-    slots: int = 8
-    piece: int = 8
+    size: int = 32
+    slots: int = 16
+    piece: int = 16
 
     def __post_init__(self):
         for name in ("size", "slots", "piece"):
@@ -86,7 +86,9 @@ class Layout:
 def pad_map(obstacles: jax.Array, layout: Layout) -> jax.Array:
     """bool[Hp, Wp]: ``obstacles`` bool[H, W] padded with obstacles to whole clusters."""
     hp, wp = layout.padded
-    return jnp.pad(obstacles, ((0, hp - layout.height), (0, wp - layout.width)), constant_values=True)
+    return jnp.pad(
+        obstacles, ((0, hp - layout.height), (0, wp - layout.width)), constant_values=True
+    )
 
 
 def windows(image: jax.Array, layout: Layout) -> jax.Array:
@@ -170,6 +172,7 @@ def partner_index(layout: Layout) -> np.ndarray:
     r, k, s = layout.rows, layout.cols, layout.config.slots
     p = layout.config.nodes
     out = -np.ones((r, k, p), np.int64)
+
     def flat(i, j, slot):
         return (i * k + j) * p + slot
 

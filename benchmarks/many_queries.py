@@ -1,0 +1,332 @@
+"""Many queries on one map: the any-map hierarchy (:mod:`vin_jax.hierarchy.any_map`, its per-map
+cache computed once) against the flat learned planner ``gated32`` and the jitted BFS expert.
+
+    python -m benchmarks.many_queries                        # sides 129, 257, 513
+    python -m benchmarks.many_queries --sides 129 --queries 1,64 --no-multi   # a quick run
+    python -m benchmarks.many_queries --quality --sides 129,257              # quality check
+
+Speed (default): for each side S, random-obstacle maps (20% of the cells blocked, i.i.d.), Q
+queries (start, goal drawn from the map's largest 8-connected component) on one map for each Q
+of ``--queries``, and 16 maps x 64 queries (``--no-multi`` skips it). Each planner's own query
+path is timed, jitted, after a warm-up call on the same shapes (compile excluded), once:
+
+* ``hierarchy``: ``prepare_map`` once per map (the precompute: cluster entrances and the learned
+  option fields of every entrance, the trained gated propagation on every cluster window), then
+  every query vmapped on the cache (the goal's window, min-plus value iteration on the abstract
+  graph, the rollout);
+* ``gated32``: its ``prepare`` (a forward pass to the fixed point, on the whole map, per query)
+  and the engine's rollout, i.e. ``plan_fn`` without its BFS lengths;
+* ``bfs``: the BFS expert (``BFSPlanner``: a bit-packed BFS from each goal, then its moves), the
+  same way.
+
+A flat planner with more than ``--flat-cap`` queries per map is timed on the first ``flat-cap``
+of them and its queries/s reported from that subset (the table says so; ``timed`` column).
+Cell updates: sub-controller iterations x window cells (all windows), plus per query the goal
+window's iterations x C^2 and abstract sweeps x nodes; flat: iterations x map cells (BFS: its
+sweeps, the goal's eccentricity + 1).
+
+Quality (``--quality``): random maps of 0-25% obstacles, DFS perfect mazes and rooms worlds of
+each side; on the same connected queries, reached %, mean steps / BFS length and obstacle hits
+for the hierarchy and gated32 (through ``vin_jax.plan``).
+
+Writes ``many_queries.jsonl`` / ``many_queries.md`` (or ``many_queries_quality.*``) to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks.results_io import RESULTS, write_results
+from benchmarks.vi_speed import machine
+from vin_jax import pretrained
+from vin_jax.domains import bfs, families, rooms
+from vin_jax.hierarchy import any_map
+from vin_jax.hierarchy.clusters import ClusterConfig
+from vin_jax.models import gated_prop
+from vin_jax.planners import core
+from vin_jax.planners.flat import BFSPlanner
+from vin_jax.planners.rows import budget_bucket
+
+DENSITY = 0.2
+
+
+def _components(obstacles: np.ndarray) -> np.ndarray:
+    """int32[H, W]: the 8-connected component of each free cell (-1 on obstacles)."""
+    from scipy import ndimage
+
+    lab, _ = ndimage.label(~obstacles, structure=np.ones((3, 3)))
+    return lab - 1
+
+
+def random_map(rng: np.random.Generator, side: int, density: float) -> np.ndarray:
+    return rng.random((side, side)) < density
+
+
+def queries(rng: np.random.Generator, obstacles: np.ndarray, q: int) -> tuple[np.ndarray, ...]:
+    """``q`` (start, goal) pairs int32[q, 2] in the largest component of ``obstacles``."""
+    lab = _components(obstacles)
+    big = np.bincount(lab[lab >= 0]).argmax()
+    cells = np.argwhere(lab == big)
+    s = cells[rng.integers(len(cells), size=q)]
+    g = cells[rng.integers(len(cells), size=q)]
+    return s.astype(np.int32), g.astype(np.int32)
+
+
+def _timed(f, *args):
+    jax.block_until_ready(f(*args))  # warm-up (compile)
+    t = time.perf_counter()
+    out = jax.block_until_ready(f(*args))
+    return time.perf_counter() - t, out
+
+
+def _lengths(obstacles, start, goal) -> np.ndarray:
+    f = jax.jit(jax.vmap(lambda g, s: bfs.distance_map(obstacles, g)[s[0], s[1]]))
+    out = [np.asarray(f(jnp.asarray(goal[i : i + 64]), jnp.asarray(start[i : i + 64])))
+           for i in range(0, len(goal), 64)]  # fmt: skip
+    return np.concatenate(out)
+
+
+def _flat_fn(planner, max_steps: int):
+    """Jitted: a flat planner's own path (prepare, then the engine's rollout) on B queries of
+    one map; returns (steps, reached, hit, iterations proxy)."""
+
+    def f(obstacles, start, goal):
+        b = start.shape[0]
+        obs = jnp.broadcast_to(obstacles, (b, *obstacles.shape))
+        maps = planner.prepare(obs, goal, corner_cutting=True)
+        budget = jnp.full(b, max_steps, jnp.int32)
+        res = core._follow(planner, maps, jnp.arange(b), obs, start, goal, budget, max_steps, True)
+        return res.steps, res.reached, res.hit
+
+    return jax.jit(f)
+
+
+def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    obstacles = [random_map(rng, side, DENSITY) for _ in range(maps)]
+    qs = [queries(rng, o, q) for o in obstacles]
+    lengths = [_lengths(jnp.asarray(o), s, g) for o, (s, g) in zip(obstacles, qs, strict=True)]
+    max_steps = budget_bucket(2 * int(max(x.max() for x in lengths)) + 2)
+    rows = []
+    cfg = hier.clusters
+    # --- hierarchy -------------------------------------------------------------------------------
+    prep = jax.jit(lambda p, o: p.prepare_map(o))
+    solve = jax.jit(lambda p, c, s, g, b: p.solve(c, s, g, b, max_steps))
+    pre_s = qry_s = 0.0
+    steps = reached = hit = 0
+    updates_pre = updates_q = 0.0
+    ratio_num = ratio_den = 0
+    for o, (s, g), ln in zip(obstacles, qs, lengths, strict=True):
+        o = jnp.asarray(o)
+        t, cache = _timed(prep, hier, o)
+        pre_s += t
+        budget = jnp.full(q, max_steps, jnp.int32)
+        t, (ro, qq) = _timed(solve, hier, cache, jnp.asarray(s), jnp.asarray(g), budget)
+        qry_s += t
+        n, p, c, _ = cache.field.shape
+        updates_pre += float(cache.sweeps) * n * p * c * c
+        updates_q += float(
+            np.sum(np.asarray(qq.goal_sweeps) * c * c + np.asarray(qq.sweeps) * n * p)
+        )
+        r = np.asarray(ro.reached)
+        reached += int(r.sum())
+        hit += int(np.asarray(ro.hit).sum())
+        ratio_num += int(np.asarray(ro.steps)[r].sum())
+        ratio_den += int(ln[r].sum())
+        steps += 1
+        dropped = int(cache.dropped)
+    total = maps * q
+    base = {"side": side, "maps": maps, "queries_per_map": q, "density": DENSITY,
+            "cluster": cfg.size, "slots": cfg.slots, "piece": cfg.piece}  # fmt: skip
+    rows.append({
+        **base, "planner": "hierarchy", "timed_queries": total, "precompute_s": pre_s,
+        "query_s": qry_s, "queries_per_s": total / (pre_s + qry_s),
+        "query_only_per_s": total / qry_s, "cell_updates": updates_pre + updates_q,
+        "cell_updates_precompute": updates_pre, "reached": reached / total, "hits": hit,
+        "length_ratio": ratio_num / max(ratio_den, 1), "dropped_transitions_last_map": dropped,
+    })  # fmt: skip
+    # --- flat planners -------------------------------------------------------------------------
+    for name, planner in (("gated32", gated), ("bfs", BFSPlanner())):
+        cap = min(q, opts.flat_cap) if name == "gated32" else min(q, opts.bfs_cap)
+        f = _flat_fn(planner, max_steps)
+        secs, reached, hit, updates, num, den = 0.0, 0, 0, 0.0, 0, 0
+        for o, (s, g), ln in zip(obstacles, qs, lengths, strict=True):
+            t, (st, r, h) = _timed(f, jnp.asarray(o), jnp.asarray(s[:cap]), jnp.asarray(g[:cap]))
+            secs += t
+            r = np.asarray(r)
+            reached += int(r.sum())
+            hit += int(np.asarray(h).sum())
+            num += int(np.asarray(st)[r].sum())
+            den += int(ln[:cap][r].sum())
+            if name == "gated32":
+                obs = jax.vmap(lambda gg, o=o: _obs(o, gg))(jnp.asarray(g[:cap]))
+                it = [int(gated_prop.iterations(planner.params, obs[i : i + 1],
+                                                planner.model_config))
+                      for i in range(min(cap, 8))]  # fmt: skip
+                updates += np.mean(it) * cap * side * side
+            else:
+                ecc = []
+                for gg in g[: min(cap, 8)]:
+                    d = np.asarray(bfs.distance_map(jnp.asarray(o), jnp.asarray(gg)))
+                    ecc.append(int(d[d < bfs.UNREACHABLE].max()) + 1)
+                updates += np.mean(ecc) * cap * side * side
+        timed = maps * cap
+        rows.append({
+            **base, "planner": name, "timed_queries": timed, "precompute_s": 0.0,
+            "query_s": secs, "queries_per_s": timed / secs, "query_only_per_s": timed / secs,
+            "cell_updates": updates * total / timed, "cell_updates_precompute": 0.0,
+            "reached": reached / timed, "hits": hit, "length_ratio": num / max(den, 1),
+        })  # fmt: skip
+    for r in rows:
+        print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
+    return rows
+
+
+def _obs(o, g):
+    h, w = o.shape
+    goal = (jnp.arange(h)[:, None] == g[0]) & (jnp.arange(w)[None] == g[1])
+    return jnp.stack([goal, jnp.asarray(o)], -1).astype(jnp.float32)
+
+
+def speed_table(rows: list[dict]) -> str:
+    out = [
+        "| side | maps x queries | planner | timed queries | precompute s | query s | "
+        "queries/s (incl. precompute) | x gated32 | x bfs | cell updates | reached | "
+        "steps/BFS |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    key = lambda r: (r["side"], r["maps"], r["queries_per_map"])  # noqa: E731
+    by = {}
+    for r in rows:
+        by.setdefault(key(r), {})[r["planner"]] = r
+    for k in sorted(by):
+        g = by[k]
+        for name in ("hierarchy", "gated32", "bfs"):
+            if name not in g:
+                continue
+            r = g[name]
+            xg = r["queries_per_s"] / g["gated32"]["queries_per_s"] if "gated32" in g else None
+            xb = r["queries_per_s"] / g["bfs"]["queries_per_s"] if "bfs" in g else None
+            total = r["maps"] * r["queries_per_map"]
+            timed = f"{r['timed_queries']}" + ("" if r["timed_queries"] == total else
+                                               f" of {total}")  # fmt: skip
+            out.append(
+                f"| {r['side']} | {r['maps']} x {r['queries_per_map']} | {name} | {timed} | "
+                f"{r['precompute_s']:.2f} | {r['query_s']:.2f} | {r['queries_per_s']:.1f} | "
+                f"{xg:.1f} | {xb:.2f} | {r['cell_updates']:.3g} | {100 * r['reached']:.1f}% | "
+                f"{r['length_ratio']:.4f} |"
+            )
+    return "\n".join(out) + "\n"
+
+
+# --- quality ----------------------------------------------------------------------------------
+
+
+def family_maps(name: str, side: int, n: int, seed: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    keys = jax.random.split(jax.random.key(seed), n)
+    if name == "random":
+        return [random_map(rng, side, d) for d in np.linspace(0.0, 0.25, n)]
+    if name == "maze":
+        cfg = families.MazeConfig(height=side, width=side, algorithm="dfs")
+        return [np.asarray(families.generate_maze(k, cfg)) for k in keys]
+    if name == "rooms":
+        k = (side - 1) // 16
+        cfg = rooms.RoomsConfig(rows=k, cols=k, room_size=15, max_doors=3)
+        assert cfg.shape == (side, side), cfg.shape
+        return [np.asarray(rooms.generate(kk, cfg).obstacles) for kk in keys]
+    raise ValueError(f"family: {name!r}")
+
+
+def quality(opts, hier, gated) -> list[dict]:
+    rows = []
+    for side in opts.sides:
+        for fam in ("random", "maze", "rooms"):
+            maps = family_maps(fam, side, opts.quality_maps, opts.seed + side)
+            rng = np.random.default_rng(opts.seed)
+            obs, st, go = [], [], []
+            for o in maps:
+                s, g = queries(rng, o, opts.quality_queries)
+                obs.append(np.broadcast_to(o, (len(s), side, side)))
+                st.append(s)
+                go.append(g)
+            obs, st, go = np.concatenate(obs), np.concatenate(st), np.concatenate(go)
+            keep = np.any(st != go, -1)
+            obs, st, go = obs[keep], st[keep], go[keep]
+            for name, planner in (("hierarchy", hier), ("gated32", gated)):
+                t = time.perf_counter()
+                r = core.plan(planner, obs, go, st)
+                secs = time.perf_counter() - t
+                ok = r.reached
+                row = {
+                    "side": side, "family": fam, "planner": name, "pairs": int(len(st)),
+                    "maps": len(maps), "reached": float(ok.mean()), "hits": int(r.hit.sum()),
+                    "length_ratio": float(r.steps[ok].sum() / max(r.length[ok].sum(), 1)),
+                    "worst_ratio": float((r.steps[ok] / np.maximum(r.length[ok], 1)).max()),
+                    "mean_bfs_length": float(r.length.mean()), "seconds": secs,
+                }  # fmt: skip
+                print(row, flush=True)
+                rows.append(row)
+    return rows
+
+
+def quality_table(rows: list[dict]) -> str:
+    out = [
+        "| side | family | planner | pairs | reached | steps / BFS (sum) | worst ratio | "
+        "obstacle hits | mean BFS length |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        out.append(
+            f"| {r['side']} | {r['family']} | {r['planner']} | {r['pairs']} | "
+            f"{100 * r['reached']:.2f}% | {r['length_ratio']:.4f} | {r['worst_ratio']:.3f} | "
+            f"{r['hits']} | {r['mean_bfs_length']:.1f} |"
+        )
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None) -> None:
+    ints = lambda s: [int(x) for x in s.split(",")]  # noqa: E731
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--sides", type=ints, default=[129, 257, 513])
+    p.add_argument("--queries", type=ints, default=[1, 64, 1024], help="queries on one map")
+    p.add_argument("--no-multi", action="store_true", help="skip the 16 maps x 64 queries case")
+    p.add_argument("--flat-cap", type=int, default=64, help="gated32: queries timed per map")
+    p.add_argument("--bfs-cap", type=int, default=1024, help="bfs: queries timed per map")
+    p.add_argument("--cluster", type=int, default=32)
+    p.add_argument("--slots", type=int, default=16)
+    p.add_argument("--piece", type=int, default=16)
+    p.add_argument("--quality", action="store_true")
+    p.add_argument("--quality-maps", type=int, default=4)
+    p.add_argument("--quality-queries", type=int, default=64)
+    p.add_argument("--seed", type=int, default=38)
+    p.add_argument("--out", default=RESULTS)
+    opts = p.parse_args(argv)
+    gated = pretrained.load("gated32")
+    hier = any_map.AnyMapPlanner.from_planner(
+        gated, ClusterConfig(size=opts.cluster, slots=opts.slots, piece=opts.piece)
+    )
+    run_id = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    meta = {"run": run_id, "machine": machine()}
+    if opts.quality:
+        rows = [{**r, **meta} for r in quality(opts, hier, gated)]
+        write_results(opts.out, "many_queries_quality", rows, quality_table(rows))
+        return
+    rows = []
+    for side in opts.sides:
+        for q in opts.queries:
+            rows += speed_case(opts, hier, gated, side, 1, q, opts.seed + q)
+        if not opts.no_multi:
+            rows += speed_case(opts, hier, gated, side, 16, 64, opts.seed + 7)
+    rows = [{**r, **meta} for r in rows]
+    write_results(opts.out, "many_queries", rows, speed_table(rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -164,18 +164,12 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
             hit += int(np.asarray(h).sum())
             num += int(np.asarray(st)[r].sum())
             den += int(ln[:cap][r].sum())
+            sample = jnp.asarray(g[: min(cap, 8)])  # the work per query, from 8 of them
             if name == "gated32":
-                obs = jax.vmap(lambda gg, o=o: _obs(o, gg))(jnp.asarray(g[:cap]))
-                it = [int(gated_prop.iterations(planner.params, obs[i : i + 1],
-                                                planner.model_config))
-                      for i in range(min(cap, 8))]  # fmt: skip
-                updates += np.mean(it) * cap * side * side
+                it = np.asarray(_gated_iterations(planner, jnp.asarray(o), sample))
             else:
-                ecc = []
-                for gg in g[: min(cap, 8)]:
-                    d = np.asarray(bfs.distance_map(jnp.asarray(o), jnp.asarray(gg)))
-                    ecc.append(int(d[d < bfs.UNREACHABLE].max()) + 1)
-                updates += np.mean(ecc) * cap * side * side
+                it = np.asarray(_bfs_sweeps(jnp.asarray(o), sample))
+            updates += float(it.mean()) * cap * side * side
         timed = maps * cap
         rows.append({
             **base, "planner": name, "timed_queries": timed, "precompute_s": 0.0,
@@ -186,6 +180,32 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
     for r in rows:
         print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
     return rows
+
+
+@jax.jit
+def _gated_iterations(planner, obstacles, goals):
+    """int32[G]: the propagation's iterations to its fixed point for each goal."""
+
+    def one(g):
+        obs = _obs(obstacles, g)[None]
+        cfg = planner.model_config
+        cost = gated_prop.cost_image(planner.params, obs, cfg)
+        u0 = jnp.where(obs[..., 0] > 0, 0.0, -gated_prop.BIG)
+        k = cfg.resolved_k(*obstacles.shape)
+        return gated_prop.fixed_point(u0, cost, k, cfg.check_every, cfg.schedule)[1]
+
+    return jax.lax.map(one, goals)
+
+
+@jax.jit
+def _bfs_sweeps(obstacles, goals):
+    """int32[G]: the BFS's sweeps from each goal (its eccentricity + 1)."""
+
+    def one(g):
+        d = bfs.distance_map(obstacles, g)
+        return jnp.max(jnp.where(d < bfs.UNREACHABLE, d, 0)) + 1
+
+    return jax.lax.map(one, goals)
 
 
 def _obs(o, g):

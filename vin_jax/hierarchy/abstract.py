@@ -374,6 +374,9 @@ def rollout(
     return Rollout(path, t, jnp.all(pos == q.goal) & ~hit & (t <= budget), hit)
 
 
+CHUNK = 128  # queries a solve runs at once (the min-plus product holds N * P * P * CHUNK)
+
+
 def solve(
     cache: MapCache,
     model: GatedPropConfig,
@@ -381,13 +384,43 @@ def solve(
     goal: jax.Array,
     budget: jax.Array,
     max_steps: int,
+    chunk: int = CHUNK,
 ) -> tuple[Rollout, Query]:
-    """B queries on one map: ``start``, ``goal`` int32[B, 2], ``budget`` int32[B]
-    (:func:`query_batch`, then :func:`rollout` vmapped)."""
+    """B queries on one map (:func:`query_batch`, then :func:`rollout` vmapped), ``chunk``
+    queries at a time (``lax.map`` over chunks; the last padded).
+
+    Args:
+      cache: the map's :class:`MapCache`.
+      model: the gated propagation's config.
+      start, goal: int32[B, 2].
+      budget: int32[B], each at most ``max_steps``.
+      max_steps: static, the paths' length.
+      chunk: static, queries per chunk.
+
+    Returns:
+      ``(Rollout, Query)`` with leading axis B.
+    """
     chex.assert_rank([start, goal, budget], [2, 2, 1])
-    q = query_batch(cache, goal, model)
-    r = jax.vmap(lambda qq, s, b: rollout(cache, qq, s, b, max_steps))(q, start, budget)
-    return r, q
+    b = start.shape[0]
+    chex.assert_shape([goal, budget], [(b, 2), (b,)])
+
+    def one(args):
+        s, g, bud = args
+        q = query_batch(cache, g, model)
+        r = jax.vmap(lambda qq, ss, bb: rollout(cache, qq, ss, bb, max_steps))(q, s, bud)
+        return r, q
+
+    if b <= chunk:
+        return one((start, goal, budget))
+    k = -(-b // chunk)
+    padded = k * chunk
+
+    def split(x):
+        x = jnp.concatenate([x, jnp.repeat(x[-1:], padded - b, axis=0)])
+        return x.reshape(k, chunk, *x.shape[1:])
+
+    out = jax.lax.map(one, (split(start), split(goal), split(budget)))
+    return jax.tree.map(lambda x: x.reshape(padded, *x.shape[2:])[:b], out)
 
 
 __all__ = [

@@ -33,6 +33,8 @@ import numpy as np
 from vin_jax import models
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import rooms_controller
+from vin_jax.hierarchy.any_map import AnyMapPlanner
+from vin_jax.hierarchy.clusters import ClusterConfig
 from vin_jax.hierarchy.planner import HierarchyPlanner
 from vin_jax.hierarchy.rooms_planner import RoomsPlanner
 from vin_jax.integrity import atomic_open, write_json_atomic
@@ -42,6 +44,7 @@ FOLDER = Path(__file__).resolve().parent
 FORMAT = 1
 HIERARCHY = "hierarchy"  # the json's "kind" of a HierarchyPlanner (absent: a Planner)
 ROOMS = "rooms"  # the json's "kind" of a RoomsPlanner (vin_jax.hierarchy.rooms_planner)
+ANY_MAP = "any_map"  # the json's "kind" of an AnyMapPlanner (vin_jax.hierarchy.any_map)
 LEVELS = ("sub", "meta")  # the hierarchy's parameter trees, each under "LEVEL/" in the npz
 
 
@@ -104,6 +107,16 @@ def save(
             "mode": planner.mode,
             "door_slots": planner.door_slots,
             "option_cap": planner.option_cap,
+        }
+    elif isinstance(planner, AnyMapPlanner):  # the sub-controller's params + the clusters
+        if grid_shape is None:
+            raise ValueError("grid_shape: expected the grid its sub-controller was trained on")
+        arrays = _flat(planner.params)
+        cl = planner.clusters
+        head = {
+            "kind": ANY_MAP,
+            "model": models.config_to_dict(planner.model_config),
+            "clusters": {"size": cl.size, "slots": cl.slots, "piece": cl.piece},
         }
     elif isinstance(planner, Planner):
         if grid_shape is None:
@@ -177,9 +190,10 @@ def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
         arrays = {k: z[k] for k in z.files}
     metadata = {**spec["metadata"], "grid_shape": tuple(spec["grid_shape"])}
     kind = spec.get("kind", "planner")
-    if kind not in ("planner", HIERARCHY, ROOMS):
+    if kind not in ("planner", HIERARCHY, ROOMS, ANY_MAP):
         raise ValueError(
-            f"{spec_path}: kind {kind!r}; this code reads 'planner', {HIERARCHY!r} and {ROOMS!r}"
+            f"{spec_path}: kind {kind!r}; this code reads 'planner', {HIERARCHY!r}, {ROOMS!r} "
+            f"and {ANY_MAP!r}"
         )
     if kind == ROOMS:
         return _load_rooms(spec, arrays, metadata, npz, spec_path)
@@ -190,6 +204,8 @@ def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
         lambda: models.init(jax.random.key(0), config, tuple(spec["grid_shape"]))
     )
     params = _unflatten(template, arrays, "", npz, spec_path)
+    if kind == ANY_MAP:
+        return AnyMapPlanner(config, params, ClusterConfig(**spec["clusters"]), metadata)
     return Planner(config, params, bool(spec["options"]), metadata)
 
 
@@ -237,4 +253,4 @@ def _load_rooms(spec: dict, arrays: dict, metadata: dict, npz, spec_path) -> Roo
     )  # fmt: skip
 
 
-__all__ = ["FOLDER", "HIERARCHY", "LEVELS", "ROOMS", "load", "names", "save"]
+__all__ = ["ANY_MAP", "FOLDER", "HIERARCHY", "LEVELS", "ROOMS", "load", "names", "save"]

@@ -22,7 +22,7 @@ path is timed, jitted, after a warm-up call on the same shapes (compile excluded
 A flat planner with more than ``--flat-cap`` queries per map is timed on the first ``flat-cap``
 of them and its queries/s reported from that subset (the table says so; ``timed`` column).
 Cell updates: sub-controller iterations x window cells (all windows), plus per query the goal
-window's iterations x C^2 and abstract sweeps x nodes; flat: iterations x map cells (BFS: its
+window's iterations x its (C + 2 margin)^2 cells and abstract sweeps x nodes; flat: iterations x map cells (BFS: its
 sweeps, the goal's eccentricity + 1).
 
 Quality (``--quality``): random maps of 0-25% obstacles, DFS perfect mazes and rooms worlds of
@@ -132,7 +132,10 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
         n, p, c, _ = cache.field.shape
         updates_pre += float(cache.sweeps) * n * p * c * c
         updates_q += float(
-            np.sum(np.asarray(qq.goal_sweeps) * c * c + np.asarray(qq.sweeps) * n * p)
+            np.sum(
+                np.asarray(qq.goal_sweeps) * qq.goal_field.shape[-1] ** 2
+                + np.asarray(qq.sweeps) * n * p
+            )
         )
         r = np.asarray(ro.reached)
         reached += int(r.sum())
@@ -143,7 +146,8 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
         dropped = int(cache.dropped)
     total = maps * q
     base = {"side": side, "maps": maps, "queries_per_map": q, "density": DENSITY,
-            "cluster": cfg.size, "slots": cfg.slots, "piece": cfg.piece}  # fmt: skip
+            "cluster": cfg.size, "slots": cfg.slots, "piece": cfg.piece,
+            "margin": cfg.margin}  # fmt: skip
     rows.append({
         **base, "planner": "hierarchy", "timed_queries": total, "precompute_s": pre_s,
         "query_s": qry_s, "queries_per_s": total / (pre_s + qry_s),
@@ -267,7 +271,7 @@ def family_maps(name: str, side: int, n: int, seed: int) -> list[np.ndarray]:
 def quality(opts, hier, gated) -> list[dict]:
     rows = []
     for side in opts.sides:
-        for fam in ("random", "maze", "rooms"):
+        for fam in opts.families:
             maps = family_maps(fam, side, opts.quality_maps, opts.seed + side)
             rng = np.random.default_rng(opts.seed)
             obs, st, go = [], [], []
@@ -322,15 +326,18 @@ def main(argv=None) -> None:
     p.add_argument("--cluster", type=int, default=32)
     p.add_argument("--slots", type=int, default=16)
     p.add_argument("--piece", type=int, default=16)
+    p.add_argument("--margin", type=int, default=16, help="goal window margin (cells)")
     p.add_argument("--quality", action="store_true")
     p.add_argument("--quality-maps", type=int, default=4)
+    p.add_argument("--families", type=lambda s: s.split(","), default=["random", "maze", "rooms"])
     p.add_argument("--quality-queries", type=int, default=64)
     p.add_argument("--seed", type=int, default=38)
     p.add_argument("--out", default=RESULTS)
     opts = p.parse_args(argv)
     gated = pretrained.load("gated32")
     hier = any_map.AnyMapPlanner.from_planner(
-        gated, ClusterConfig(size=opts.cluster, slots=opts.slots, piece=opts.piece)
+        gated,
+        ClusterConfig(size=opts.cluster, slots=opts.slots, piece=opts.piece, margin=opts.margin),
     )
     run_id = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     meta = {"run": run_id, "machine": machine()}

@@ -16,7 +16,7 @@ from vin_jax.hierarchy import abstract, any_map, clusters
 from vin_jax.hierarchy.any_map import AnyMapPlanner
 from vin_jax.hierarchy.clusters import ClusterConfig
 
-SMALL = ClusterConfig(size=8, slots=4, piece=4)
+SMALL = ClusterConfig(size=8, slots=4, piece=4, margin=4)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,7 @@ def test_cluster_nodes_are_free_and_partners_one_move_apart():
     o = _random_map(0, 0.25)
     layout = clusters.Layout(32, 32, SMALL)
     free = ~clusters.pad_map(jnp.asarray(o), layout)
-    nodes = clusters.cluster_nodes(free, layout)
+    nodes = jax.jit(clusters.cluster_nodes, static_argnums=1)(free, layout)
     cell, valid = np.asarray(nodes.cell), np.asarray(nodes.valid)
     partner = clusters.partner_index(layout)
     assert valid.sum() > 0
@@ -100,7 +100,9 @@ def test_cache_computed_once_and_reused_under_jit(planner):
         maps = np.stack([np.asarray(o)] * 8 + [_random_map(2)] * 8)
         s1, g1 = _connected_rows(rng, maps[0], 8)
         s2, g2 = _connected_rows(rng, maps[8], 8)
-        r = vin_jax.plan(planner, maps, np.concatenate([g1, g2]), np.concatenate([s1, s2]))
+        r = vin_jax.plan(
+            planner, maps, np.concatenate([g1, g2]), np.concatenate([s1, s2]), budget=64
+        )
     finally:
         any_map._prepare_map_jit = real
     assert len(calls) == 2
@@ -113,7 +115,7 @@ def test_paths_legal_reached_and_near_shortest(planner, density):
     o = _random_map(3, density)
     s, g = _connected_rows(rng, o, 48)
     maps = np.broadcast_to(o, (48, 32, 32)).copy()
-    r = vin_jax.plan(planner, maps, g, s)
+    r = vin_jax.plan(planner, maps, g, s, budget=64)
     testing.check_paths(r, maps, g, s)
     assert r.reached.all(), f"{(~r.reached).sum()} connected pairs not reached"
     assert not r.hit.any()
@@ -122,14 +124,25 @@ def test_paths_legal_reached_and_near_shortest(planner, density):
     assert (r.steps <= np.maximum(1.5 * r.length, r.length + 2)).all()
 
 
-def test_same_cluster_leaves_the_cluster_when_shorter(planner):
+def test_same_cluster_without_an_inside_path_goes_round(planner):
     o = np.zeros((32, 32), bool)
     o[0:8, 4] = True  # splits cluster (0, 0): the two sides meet only below it
     start, goal = np.array([[2, 2]], np.int32), np.array([[2, 6]], np.int32)
-    r = vin_jax.plan(planner, o, goal, start)
-    assert r.reached.all() and r.length[0] == 6
-    assert r.steps[0] <= r.length[0] + 1, (r.steps, r.length)
+    r = vin_jax.plan(planner, o, goal, start, budget=64)
+    assert r.reached.all() and r.length[0] == 12
+    assert r.steps[0] <= r.length[0] + 2, (r.steps, r.length)
     assert r.path[0, : r.steps[0] + 1, 0].max() >= 8  # it went through the cluster below
+
+
+def test_same_cluster_leaves_the_cluster_when_shorter(planner):
+    o = np.zeros((32, 32), bool)
+    o[8:15, 12] = True  # a wall in cluster (1, 1), open at its bottom row only
+    start, goal = np.array([[8, 11]], np.int32), np.array([[8, 13]], np.int32)
+    r = vin_jax.plan(planner, o, goal, start, budget=64)
+    assert r.reached.all() and r.length[0] == 2  # over the wall's top, through cluster (0, 1)
+    inside = 14  # the way round the wall's foot, inside the cluster
+    assert r.steps[0] <= 5 < inside, (r.steps, r.path[0, : r.steps[0] + 1])
+    assert r.path[0, : r.steps[0] + 1, 0].min() <= 7  # it left the cluster
 
 
 def test_same_cluster_and_entrance_cells(planner):
@@ -148,7 +161,7 @@ def test_same_cluster_and_entrance_cells(planner):
                   for ss, gg in zip(start, goal, strict=True)])  # fmt: skip
     keep = d < bfs.UNREACHABLE
     start, goal = start[keep], goal[keep]
-    r = vin_jax.plan(planner, o, goal, start)
+    r = vin_jax.plan(planner, o, goal, start, budget=64)
     testing.check_paths(r, np.broadcast_to(o, (len(start), 32, 32)), goal, start)
     assert r.reached.all()
     assert (r.steps <= np.maximum(1.5 * r.length, r.length + 2)).all()
@@ -158,14 +171,13 @@ def test_unreachable_goal_gives_big_value_and_no_hit(planner):
     o = np.zeros((32, 32), bool)
     o[:, 15] = True  # two halves (a full wall)
     cache = jax.jit(planner.prepare_map)(jnp.asarray(o))
-    ro, q = planner.solve(
-        cache, jnp.array([[3, 3]], jnp.int32), jnp.array([[3, 20]], jnp.int32),
+    ro, q = any_map._solve_jit(
+        planner, cache, jnp.array([[3, 3]], jnp.int32), jnp.array([[3, 20]], jnp.int32),
         jnp.array([40], jnp.int32), 40,
     )  # fmt: skip
     assert not bool(ro.reached[0])
-    assert (
-        float(abstract.value_at(cache, jax.tree.map(lambda x: x[0], q), jnp.array([3, 3]))) >= 1e8
-    )
+    w = jax.jit(abstract.value_at)(cache, jax.tree.map(lambda x: x[0], q), jnp.array([3, 3]))
+    assert float(w) >= 1e8
 
 
 # --- the planner: protocol and validation ------------------------------------------------------

@@ -75,15 +75,17 @@ class Query(NamedTuple):
 
     Attributes:
       goal: int32[2].
-      goal_cluster: int32[].
-      goal_field: float32[C, C], learned cost to the goal inside its cluster.
+      goal_origin: int32[2], the top-left cell (padded map) of the goal's window: its cluster
+        grown by ``margin`` cells on every side.
+      goal_field: float32[C + 2 margin, C + 2 margin], learned cost to the goal inside that
+        window (the sub-controller on it).
       value: float32[N, P], learned cost from each node to the goal (through the abstract graph).
       sweeps: int32[], abstract value-iteration sweeps.
       goal_sweeps: int32[], the sub-controller's iterations on the goal's window.
     """
 
     goal: jax.Array
-    goal_cluster: jax.Array
+    goal_origin: jax.Array
     goal_field: jax.Array
     value: jax.Array
     sweeps: jax.Array
@@ -154,84 +156,67 @@ def _cluster_of(cell: jax.Array, layout: Layout) -> jax.Array:
 
 
 def query(
-    cache: MapCache, goal: jax.Array, model: GatedPropConfig, max_sweeps: int | None = None
+    cache: MapCache,
+    goal: jax.Array,
+    model: GatedPropConfig,
+    margin: int = 0,
+    max_sweeps: int | None = None,
 ) -> Query:
-    """The abstract values of one goal (pure; ``jax.vmap`` it over goals).
-
-    Args:
-      cache: a map's :class:`MapCache`.
-      goal: int32[2], a free cell.
-      model: the gated propagation's config (its schedule).
-      max_sweeps: cap on the abstract sweeps (None: every node, enough for any map).
-
-    Returns:
-      A :class:`Query`.
-    """
+    """The abstract values of one goal int32[2] (:func:`query_batch` of one goal)."""
     chex.assert_shape(goal, (2,))
-    n, p, c, _ = cache.field.shape
-    hp, wp = cache.cost.shape
-    layout = Layout(hp, wp, ClusterConfig(size=c, slots=(p - 4) // 4, piece=c))
-    origin = _origins(layout)
-    cg = _cluster_of(goal, layout)
-    og = origin[cg]
-    gl = goal - og
-    cost_g = jax.lax.dynamic_slice(cache.cost, (og[0], og[1]), (c, c))
-    u0 = jnp.full((c, c), -BIG).at[gl[0], gl[1]].set(0.0)
-    gfield, gsweeps = _window_fixed_point(u0, cost_g, c, model)
-    local = cache.node_cell - origin[:, None, :]
-    in_goal = (jnp.arange(n) == cg)[:, None] & cache.node_valid
-    lr, lc = jnp.clip(local[..., 0], 0, c - 1), jnp.clip(local[..., 1], 0, c - 1)
-    v_init = jnp.where(in_goal, gfield[lr, lc], BIG)
-    partner = jnp.asarray(partner_index(layout))
-    has = (partner >= 0) & cache.node_valid
-    cap = max_sweeps or n * p
-
-    def relax(v):
-        vx = jnp.where(has, cache.node_cost + v.reshape(-1)[jnp.maximum(partner, 0)], BIG)
-        via = jnp.min(cache.dist + vx[:, None, :], axis=-1)
-        return jnp.minimum(jnp.minimum(v_init, jnp.minimum(vx, via)), BIG)
-
-    def cond(carry):
-        v, prev, t = carry
-        return (t < cap) & jnp.any(v != prev)
-
-    def body(carry):
-        v, _, t = carry
-        return relax(v), v, t + 1
-
-    v1 = relax(v_init)
-    v, _, t = jax.lax.while_loop(cond, body, (v1, v_init, jnp.int32(1)))
-    return Query(goal, cg, gfield, v, t, gsweeps)
+    q = query_batch(cache, goal[None], model, margin, max_sweeps)
+    return jax.tree.map(lambda x: x[0], q)
 
 
 def query_batch(
-    cache: MapCache, goal: jax.Array, model: GatedPropConfig, max_sweeps: int | None = None
+    cache: MapCache,
+    goal: jax.Array,
+    model: GatedPropConfig,
+    margin: int = 0,
+    max_sweeps: int | None = None,
 ) -> Query:
-    """:func:`query` for B goals int32[B, 2] at once (a :class:`Query` with leading axis B).
+    """The abstract values of B goals int32[B, 2] (a :class:`Query` with leading axis B).
 
-    The same values as ``jax.vmap(query)``; the abstract sweeps run on values laid out
-    [N, P, B] (the goals the minor axis, so the min-plus product vectorizes over them) and stop
-    when every goal's values have converged (``sweeps`` is that shared count)."""
+    The goal's option: the sub-controller on the goal's cluster grown by ``margin`` cells on
+    every side (so a start near the goal, across a border, is reached without going through
+    an entrance); every node inside that window starts from its cost there. Then min-plus
+    value iteration over the abstract graph, on values laid out [N, P, B] (the goals the minor
+    axis, so the product vectorizes over them), until every goal's values have converged
+    (``sweeps``: that shared count).
+
+    Args:
+      cache: a map's :class:`MapCache`.
+      goal: int32[B, 2], free cells.
+      model: the gated propagation's config (its schedule).
+      margin: static, cells added to each side of the goal's window.
+      max_sweeps: cap on the abstract sweeps (None: every node, enough for any map).
+
+    Returns:
+      A :class:`Query` with leading axis B.
+    """
     chex.assert_rank(goal, 2)
     n, p, c, _ = cache.field.shape
     b = goal.shape[0]
     hp, wp = cache.cost.shape
     layout = Layout(hp, wp, ClusterConfig(size=c, slots=(p - 4) // 4, piece=c))
     origin = _origins(layout)
-    local = cache.node_cell - origin[:, None, :]
-    lr, lc = jnp.clip(local[..., 0], 0, c - 1), jnp.clip(local[..., 1], 0, c - 1)
+    m = int(margin)
+    side = c + 2 * m
+    cost_p = jnp.pad(cache.cost, m, constant_values=BIG)  # window origins shift by m
 
     def goal_side(g):
         cg = _cluster_of(g, layout)
-        og = origin[cg]
+        og = origin[cg] - m  # on the padded map (may be negative: cost_p's padding)
         gl = g - og
-        cost_g = jax.lax.dynamic_slice(cache.cost, (og[0], og[1]), (c, c))
-        u0 = jnp.full((c, c), -BIG).at[gl[0], gl[1]].set(0.0)
-        gfield, gsweeps = _window_fixed_point(u0, cost_g, c, model)
-        in_goal = (jnp.arange(n) == cg)[:, None] & cache.node_valid
-        return cg, gfield, gsweeps, jnp.where(in_goal, gfield[lr, lc], BIG)
+        cost_g = jax.lax.dynamic_slice(cost_p, (og[0] + m, og[1] + m), (side, side))
+        u0 = jnp.full((side, side), -BIG).at[gl[0], gl[1]].set(0.0)
+        gfield, gsweeps = _window_fixed_point(u0, cost_g, side, model)
+        loc = cache.node_cell - og
+        inside = jnp.all((loc >= 0) & (loc < side), -1) & cache.node_valid
+        lr, lc = jnp.clip(loc[..., 0], 0, side - 1), jnp.clip(loc[..., 1], 0, side - 1)
+        return og, gfield, gsweeps, jnp.where(inside, gfield[lr, lc], BIG)
 
-    cg, gfield, gsweeps, v_init = jax.vmap(goal_side)(goal)
+    og, gfield, gsweeps, v_init = jax.vmap(goal_side)(goal)
     v_init = jnp.moveaxis(v_init, 0, -1)  # [N, P, B]
     partner = jnp.asarray(partner_index(layout))
     has = ((partner >= 0) & cache.node_valid)[..., None]
@@ -255,7 +240,7 @@ def query_batch(
     v1 = relax(v_init)
     v, _, t = jax.lax.while_loop(cond, body, (v1, v_init, jnp.int32(1)))
     value = jnp.moveaxis(v, -1, 0)
-    return Query(goal, cg, gfield, value, jnp.full(b, t), gsweeps)
+    return Query(goal, og, gfield, value, jnp.full(b, t), gsweeps)
 
 
 def value_at(cache: MapCache, q: Query, pos: jax.Array) -> jax.Array:
@@ -277,7 +262,11 @@ def value_at(cache: MapCache, q: Query, pos: jax.Array) -> jax.Array:
     partner = _partner(cache)[cl]
     vx = cache.node_cost[cl] + q.value.reshape(-1)[jnp.maximum(partner, 0)]
     cross = jnp.min(jnp.where(at_node & (partner >= 0), vx, BIG))
-    goal_v = jnp.where(cl == q.goal_cluster, q.goal_field[loc[0], loc[1]], BIG)
+    side = q.goal_field.shape[-1]
+    gl = pos - q.goal_origin
+    in_goal = jnp.all((gl >= 0) & (gl < side))
+    gl = jnp.clip(gl, 0, side - 1)
+    goal_v = jnp.where(in_goal, q.goal_field[gl[0], gl[1]], BIG)
     best = jnp.minimum(jnp.minimum(goal_v, jnp.minimum(opt, cross)), BIG)
     return jnp.where(on, best, BIG)
 
@@ -384,6 +373,7 @@ def solve(
     goal: jax.Array,
     budget: jax.Array,
     max_steps: int,
+    margin: int = 0,
     chunk: int = CHUNK,
 ) -> tuple[Rollout, Query]:
     """B queries on one map (:func:`query_batch`, then :func:`rollout` vmapped), ``chunk``
@@ -395,6 +385,7 @@ def solve(
       start, goal: int32[B, 2].
       budget: int32[B], each at most ``max_steps``.
       max_steps: static, the paths' length.
+      margin: static, the goal window's margin (:func:`query_batch`).
       chunk: static, queries per chunk.
 
     Returns:
@@ -406,7 +397,7 @@ def solve(
 
     def one(args):
         s, g, bud = args
-        q = query_batch(cache, g, model)
+        q = query_batch(cache, g, model, margin)
         r = jax.vmap(lambda qq, ss, bb: rollout(cache, qq, ss, bb, max_steps))(q, s, bud)
         return r, q
 

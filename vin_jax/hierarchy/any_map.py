@@ -86,7 +86,9 @@ class AnyMapPlanner:
 
     def solve(self, cache: abstract.MapCache, start, goal, budget, max_steps: int):
         """B queries on one map's cache: (:class:`abstract.Rollout`, :class:`abstract.Query`)."""
-        return abstract.solve(cache, self.model_config, start, goal, budget, max_steps)
+        return abstract.solve(
+            cache, self.model_config, start, goal, budget, max_steps, self.clusters.margin
+        )
 
     # --- the protocol -----------------------------------------------------------------------------
 
@@ -98,7 +100,7 @@ class AnyMapPlanner:
 
         def one(o, g):
             cache = self.prepare_map(o)
-            q = abstract.query(cache, g, self.model_config)
+            q = abstract.query(cache, g, self.model_config, self.clusters.margin)
             moves = jax.vmap(lambda x: abstract.choose(cache, q, x)[0])(cells)
             return moves.reshape(h, w)
 

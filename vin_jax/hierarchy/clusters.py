@@ -37,17 +37,22 @@ class ClusterConfig:
       size: the cluster side C (cells).
       slots: the most transitions a border segment keeps (node slots per cluster side).
       piece: one transition per this many columns of a pair of runs (<= size).
+      margin: the goal's window is its cluster grown by this many cells on every side (a
+        query's own sub-controller run; 0: the cluster itself).
     """
 
     size: int = 32
     slots: int = 16
     piece: int = 16
+    margin: int = 16
 
     def __post_init__(self):
         for name in ("size", "slots", "piece"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
+        if isinstance(self.margin, bool) or not isinstance(self.margin, int) or self.margin < 0:
+            raise ValueError(f"margin: expected an int >= 0, got {self.margin!r}")
         if self.size < 2:
             raise ValueError(f"size: expected an int >= 2, got {self.size}")
 

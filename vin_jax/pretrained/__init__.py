@@ -116,7 +116,12 @@ def save(
         head = {
             "kind": ANY_MAP,
             "model": models.config_to_dict(planner.model_config),
-            "clusters": {"size": cl.size, "slots": cl.slots, "piece": cl.piece},
+            "clusters": {
+                "size": cl.size,
+                "slots": cl.slots,
+                "piece": cl.piece,
+                "margin": cl.margin,
+            },
         }
     elif isinstance(planner, Planner):
         if grid_shape is None:

@@ -284,6 +284,8 @@ def quality(opts, hier, gated) -> list[dict]:
             keep = np.any(st != go, -1)
             obs, st, go = obs[keep], st[keep], go[keep]
             for name, planner in (("hierarchy", hier), ("gated32", gated)):
+                if name not in opts.quality_planners:
+                    continue
                 t = time.perf_counter()
                 r = core.plan(planner, obs, go, st)
                 secs = time.perf_counter() - t
@@ -331,6 +333,9 @@ def main(argv=None) -> None:
     p.add_argument("--quality-maps", type=int, default=4)
     p.add_argument("--families", type=lambda s: s.split(","), default=["random", "maze", "rooms"])
     p.add_argument("--quality-queries", type=int, default=64)
+    p.add_argument(
+        "--quality-planners", type=lambda s: s.split(","), default=["hierarchy", "gated32"]
+    )
     p.add_argument("--seed", type=int, default=38)
     p.add_argument("--out", default=RESULTS)
     opts = p.parse_args(argv)

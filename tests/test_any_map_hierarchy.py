@@ -213,3 +213,12 @@ def test_invalid_inputs_refused(planner):
     wall[:, 15] = True
     with pytest.raises(ValueError, match="start"):
         vin_jax.plan(planner, wall, [3, 20], [3, 3])
+
+
+def test_saved_and_loaded_back_as_a_pretrained_planner(planner, tmp_path):
+    path = vin_jax.pretrained.save(planner, "anymap_tiny", (32, 32), {"date": "test"}, tmp_path)
+    back = vin_jax.pretrained.load("anymap_tiny", tmp_path)
+    assert isinstance(back, AnyMapPlanner) and path.exists()
+    assert back.clusters == planner.clusters and back.model_config == planner.model_config
+    for a, b in zip(jax.tree.leaves(back.params), jax.tree.leaves(planner.params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -35,6 +35,7 @@ Writes ``many_queries.jsonl`` / ``many_queries.md`` (or ``many_queries_quality.*
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import time
 
@@ -42,16 +43,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import vin_jax
 from benchmarks.results_io import RESULTS, write_results
 from benchmarks.vi_speed import machine
 from vin_jax import pretrained
 from vin_jax.domains import bfs, families, rooms
+from vin_jax.evaluation import engine
 from vin_jax.hierarchy import any_map
-from vin_jax.hierarchy.clusters import ClusterConfig
 from vin_jax.models import gated_prop
-from vin_jax.planners import core
-from vin_jax.planners.flat import BFSPlanner
-from vin_jax.planners.rows import budget_bucket
 
 DENSITY = 0.2
 
@@ -94,15 +93,21 @@ def _lengths(obstacles, start, goal) -> np.ndarray:
 
 def _flat_fn(planner, max_steps: int):
     """Jitted: a flat planner's own path (prepare, then the engine's rollout) on B queries of
-    one map; returns (steps, reached, hit, iterations proxy)."""
+    one map, as ``plan_fn`` follows a plan (its BFS lengths left out); returns (steps, reached,
+    hit)."""
 
     def f(obstacles, start, goal):
         b = start.shape[0]
         obs = jnp.broadcast_to(obstacles, (b, *obstacles.shape))
         maps = planner.prepare(obs, goal, corner_cutting=True)
         budget = jnp.full(b, max_steps, jnp.int32)
-        res = core._follow(planner, maps, jnp.arange(b), obs, start, goal, budget, max_steps, True)
-        return res.steps, res.reached, res.hit
+        ex = dataclasses.replace(planner.executor(corner_cutting=True), early_exit=True)
+
+        def policy(o, positions, goals):
+            return planner.decide(maps, o, positions, goals)
+
+        tr = engine.batched_rollout(policy, obs, start, goal, max_steps, ex, maps.ctx, budget)
+        return tr.steps, tr.reached & (tr.steps <= budget), tr.hit
 
     return jax.jit(f)
 
@@ -112,7 +117,7 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
     obstacles = [random_map(rng, side, DENSITY) for _ in range(maps)]
     qs = [queries(rng, o, q) for o in obstacles]
     lengths = [_lengths(jnp.asarray(o), s, g) for o, (s, g) in zip(obstacles, qs, strict=True)]
-    max_steps = budget_bucket(2 * int(max(x.max() for x in lengths)) + 2)
+    max_steps = -(-(2 * int(max(x.max() for x in lengths)) + 2) // 8) * 8
     rows = []
     cfg = hier.clusters
     # --- hierarchy -------------------------------------------------------------------------------
@@ -156,7 +161,7 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
         "length_ratio": ratio_num / max(ratio_den, 1), "dropped_transitions_last_map": dropped,
     })  # fmt: skip
     # --- flat planners -------------------------------------------------------------------------
-    for name, planner in (("gated32", gated), ("bfs", BFSPlanner())):
+    for name, planner in (("gated32", gated), ("bfs", vin_jax.BFSPlanner())):
         cap = min(q, opts.flat_cap) if name == "gated32" else min(q, opts.bfs_cap)
         f = _flat_fn(planner, max_steps)
         secs, reached, hit, updates, num, den = 0.0, 0, 0, 0.0, 0, 0
@@ -287,7 +292,7 @@ def quality(opts, hier, gated) -> list[dict]:
                 if name not in opts.quality_planners:
                     continue
                 t = time.perf_counter()
-                r = core.plan(planner, obs, go, st)
+                r = vin_jax.plan(planner, obs, go, st)
                 secs = time.perf_counter() - t
                 ok = r.reached
                 row = {
@@ -342,7 +347,9 @@ def main(argv=None) -> None:
     gated = pretrained.load("gated32")
     hier = any_map.AnyMapPlanner.from_planner(
         gated,
-        ClusterConfig(size=opts.cluster, slots=opts.slots, piece=opts.piece, margin=opts.margin),
+        any_map.ClusterConfig(
+            size=opts.cluster, slots=opts.slots, piece=opts.piece, margin=opts.margin
+        ),
     )
     run_id = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     meta = {"run": run_id, "machine": machine()}

@@ -12,8 +12,9 @@ import pytest
 import vin_jax
 from vin_jax import testing
 from vin_jax.domains import bfs
-from vin_jax.hierarchy import abstract, any_map, clusters
+from vin_jax.hierarchy import abstract, clusters
 from vin_jax.hierarchy.clusters import ClusterConfig
+from vin_jax.planners import any_map
 from vin_jax.planners.any_map import AnyMapPlanner
 
 SMALL = ClusterConfig(size=8, slots=4, piece=4, margin=4)

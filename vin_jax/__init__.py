@@ -40,7 +40,15 @@ from vin_jax.core import PlanMaps, PlannerProtocol, PlanResult, register_planner
 from vin_jax.data.datasets import DatasetConfig
 from vin_jax.domains.gridworld import GridWorldConfig
 from vin_jax.models.vin import VINConfig
-from vin_jax.planners import BFSPlanner, HierarchyPlanner, Planner, RoomsPlanner, plan, plan_fn
+from vin_jax.planners import (
+    AnyMapPlanner,
+    BFSPlanner,
+    HierarchyPlanner,
+    Planner,
+    RoomsPlanner,
+    plan,
+    plan_fn,
+)
 from vin_jax.runs import RestoredRun, restore_run, train_and_evaluate
 from vin_jax.training import TrainConfig
 
@@ -48,6 +56,7 @@ from vin_jax.training import TrainConfig
 __version__ = "0.3.0"
 
 __all__ = [
+    "AnyMapPlanner",
     "BFSPlanner",
     "DatasetConfig",
     "GridWorldConfig",

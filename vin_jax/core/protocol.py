@@ -10,6 +10,10 @@ says which executor (:class:`vin_jax.core.engine.Executor`) runs its actions:
     actions = planner.decide(rows, obstacles, positions, goals)      # int32[B] (rows: maps gathered)
     executor = planner.executor(corner_cutting=True)
 
+A planner may add ``plan_rows(obstacles, *, start, goal, budget, corner_cutting) -> PlanResult``,
+a host path of its own that :func:`vin_jax.plan` hands the checked rows to (the any-map
+hierarchy: one cache of option models per distinct map, shared by every query on it).
+
 ``prepare`` runs once per distinct (map, goal) and may compute everything the rollout reads (a
 VIN without the agent channel: its action map at every cell; the hierarchy: its metacontroller's
 choices and every option's moves); ``decide`` is called at every step of the rollout on the rows

@@ -4,6 +4,8 @@
   the gated planner, an options metacontroller) and :class:`BFSPlanner` (the BFS expert);
 - :mod:`~vin_jax.planners.hierarchy`: :class:`HierarchyPlanner`, the report's four-rooms hierarchy;
 - :mod:`~vin_jax.planners.rooms`: :class:`RoomsPlanner`, the induced rooms hierarchy;
+- :mod:`~vin_jax.planners.any_map`: :class:`AnyMapPlanner`, the HPA*-style hierarchy on any map
+  (clusters, entrances, learned option models computed once per map);
 - :mod:`~vin_jax.planners.core`: :func:`plan` from Python, :func:`plan_fn` from JAX;
 - :mod:`~vin_jax.planners.dispatch`: :func:`as_planner` (a planner, a run or a run folder).
 
@@ -17,6 +19,7 @@ from vin_jax.core.protocol import (
     is_planner,
     register_planner,
 )
+from vin_jax.planners.any_map import AnyMapPlanner
 from vin_jax.planners.core import clear_compiled, compiled_shapes, plan, plan_fn
 from vin_jax.planners.dispatch import as_planner
 from vin_jax.planners.flat import BFSPlanner, HorizonWarning, Planner
@@ -24,6 +27,7 @@ from vin_jax.planners.hierarchy import HierarchyPlanner
 from vin_jax.planners.rooms import RoomsPlanner
 
 __all__ = [
+    "AnyMapPlanner",
     "BFSPlanner",
     "HierarchyPlanner",
     "HorizonWarning",

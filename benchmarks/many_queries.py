@@ -322,6 +322,27 @@ def quality_table(rows: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+def picture(opts, hier) -> None:
+    """The clusters, entrance nodes and the longest of 64 plans on one fresh random map."""
+    from vin_jax import plotting
+
+    side = opts.sides[0]
+    rng = np.random.default_rng(opts.seed)
+    obstacles = random_map(rng, side, 0.2)
+    start, goal = queries(rng, obstacles, 64)
+    r = vin_jax.plan(hier, obstacles, start=start, goal=goal)
+    i = int(np.argmax(np.where(r.reached, r.length, -1)))
+    cache = jax.jit(hier.prepare_map)(jnp.asarray(obstacles))
+    nodes = np.asarray(cache.node_cell)[np.asarray(cache.node_valid)]
+    path = r.path[i, : int(r.steps[i]) + 1]
+    title = (
+        f"{side}x{side}: {opts.cluster}x{opts.cluster} clusters, one plan of {int(r.steps[i])} "
+        f"moves (shortest {int(r.length[i])})"
+    )
+    fig = plotting.plot_clusters(obstacles, opts.cluster, nodes, path, title=title)
+    print(plotting.save(fig, opts.picture))
+
+
 def main(argv=None) -> None:
     ints = lambda s: [int(x) for x in s.split(",")]  # noqa: E731
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -343,6 +364,9 @@ def main(argv=None) -> None:
     )
     p.add_argument("--seed", type=int, default=38)
     p.add_argument("--out", default=RESULTS)
+    p.add_argument("--picture", default=None, metavar="PNG",
+                   help="instead: draw the clusters, entrances and one plan on a fresh map of the "
+                   "first --sides side (20%% obstacles) to PNG")  # fmt: skip
     opts = p.parse_args(argv)
     gated = pretrained.load("gated32")
     hier = any_map.AnyMapPlanner.from_planner(
@@ -353,6 +377,9 @@ def main(argv=None) -> None:
     )
     run_id = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     meta = {"run": run_id, "machine": machine()}
+    if opts.picture:
+        picture(opts, hier)
+        return
     if opts.quality:
         rows = [{**r, **meta} for r in quality(opts, hier, gated)]
         write_results(opts.out, "many_queries_quality", rows, quality_table(rows))

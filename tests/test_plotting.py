@@ -65,3 +65,17 @@ def test_curves_use_the_given_x_values_and_check_their_length():
     np.testing.assert_allclose(fig.axes[0].lines[0].get_xdata(), [0.5, 1.0])
     with pytest.raises(ValueError, match=r"x\['a'\]: expected 2 values"):
         plotting.plot_curves({"a": [0.1, 0.2]}, "s", x={"a": [1.0]})
+
+
+def test_clusters_draw_the_grid_the_entrances_on_the_map_and_the_plan():
+    obstacles = np.zeros((20, 20), bool)
+    nodes = np.array([[3, 7], [7, 3], [25, 25]])  # the last one in the padding: not drawn
+    path = np.array([[0, 0], [1, 1], [2, 2]])
+    fig = plotting.plot_clusters(obstacles, 8, nodes, path, title="c")
+    ax = fig.axes[0]
+    grid = [ln for ln in ax.lines if ln.get_color() == "tab:blue"]
+    assert len(grid) == 4  # at 8 and 16, in both directions
+    entrances = ax.collections[0].get_offsets()
+    np.testing.assert_array_equal(np.asarray(entrances), [[7, 3], [3, 7]])  # (x, y) = (col, row)
+    plan = [ln for ln in ax.lines if ln.get_color() == "tab:red"][0]
+    np.testing.assert_array_equal(plan.get_xdata(), path[:, 1])

@@ -82,6 +82,33 @@ def plot_plan(obstacles, positions, start, goal, ax=None, title: str = "plan", b
     return fig
 
 
+def plot_clusters(obstacles, cluster_size: int, nodes, path, ax=None, title: str = "clusters"):
+    """An HPA*-style decomposition over the map: the cluster grid every ``cluster_size`` cells,
+    the entrance nodes int[M, 2] (dots) and one rolled-out path int[T, 2] (its start and goal
+    marked)."""
+    fig, ax = _ax(ax, size=(8, 8))
+    obstacles = np.asarray(obstacles)
+    h, w = obstacles.shape
+    ax.imshow(np.where(obstacles, 0.15, 1.0), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    for k in range(cluster_size, max(h, w), cluster_size):
+        if k < w:
+            ax.axvline(k - 0.5, color="tab:blue", linewidth=0.6, alpha=0.7)
+        if k < h:
+            ax.axhline(k - 0.5, color="tab:blue", linewidth=0.6, alpha=0.7)
+    n = np.asarray(nodes).reshape(-1, 2)
+    n = n[(n[:, 0] < h) & (n[:, 1] < w)]
+    ax.scatter(n[:, 1], n[:, 0], s=4, color="tab:green", label=f"{len(n)} entrances")
+    pth = np.asarray(path)
+    ax.plot(pth[:, 1], pth[:, 0], "-", color="tab:red", linewidth=1.2, label="plan")
+    ax.scatter([pth[0, 1], pth[-1, 1]], [pth[0, 0], pth[-1, 0]], s=40, color="tab:red",
+               marker="o", zorder=3)  # fmt: skip
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(title)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return fig
+
+
 def plot_kernels(kernel_r, kernel_v, names: Sequence[str] | None = None):
     """The learned transition kernels: one column per Q channel, rows W_r (on R) and W_v (on V).
 

@@ -27,7 +27,7 @@ from vin_jax.domains import bfs
 from vin_jax.hierarchy import abstract
 from vin_jax.hierarchy.clusters import ClusterConfig
 from vin_jax.models.gated_prop import GatedPropConfig
-from vin_jax.planners.rows import bucket, budget_bucket, pad
+from vin_jax.planners.rows import bucket, budget_bucket, check_reachable, pad
 
 
 def _check_corner_cutting(corner_cutting: bool) -> None:
@@ -141,13 +141,7 @@ class AnyMapPlanner:
                 idx = pad(part, bucket(len(part), 64, least=8))
                 out = _bfs_lengths(o, jnp.asarray(goal[idx]), jnp.asarray(start[idx]))
                 length[part] = np.asarray(out)[: len(part)]
-        bad = length >= bfs.UNREACHABLE
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(
-                f"start: row {i} {tuple(start[i].tolist())} cannot reach its goal "
-                f"{tuple(goal[i].tolist())} (an unreachable pair)"
-            )
+        check_reachable(length, start=start, goal=goal)
         if budget is None:
             row_budget = np.maximum(2 * length, 1).astype(np.int32)
         else:

@@ -28,6 +28,7 @@ from vin_jax.planners.dispatch import as_planner
 from vin_jax.planners.rows import (
     bucket,
     budget_bucket,
+    check_reachable,
     check_rows,
     check_traced_rows,
     groups,
@@ -224,13 +225,7 @@ def plan(planner, obstacles, *, start, goal, budget: int | None = None,
             idx = pad(rows, bucket(len(rows), 1 << 30, least=8))
             length[rows] = np.asarray(_lengths_at(dist, inverse[idx] - i, start[idx]))[: len(rows)]
         chunks.append((i, maps, rows))
-    bad = length >= bfs.UNREACHABLE
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise ValueError(
-            f"start: row {i} {tuple(start[i].tolist())} cannot reach its goal "
-            f"{tuple(goal[i].tolist())} (an unreachable pair)"
-        )
+    check_reachable(length, start=start, goal=goal)
     warn = getattr(planner, "warn_horizon", None)
     if warn is not None:
         warn(length, (h, w))

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from vin_jax.core.moves import as_bool_map, check_zero_one
+from vin_jax.domains.bfs import UNREACHABLE
 
 
 def bucket(n: int, cap: int, least: int = 1) -> int:
@@ -75,6 +76,18 @@ def check_rows(obstacles, *, start, goal) -> tuple[np.ndarray, np.ndarray, np.nd
     )
 
 
+def check_reachable(length: np.ndarray, *, start: np.ndarray, goal: np.ndarray) -> None:
+    """ValueError naming the first row whose BFS ``length`` int[B] says its start int[B, 2]
+    cannot reach its goal int[B, 2]."""
+    bad = np.asarray(length) >= UNREACHABLE
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"start: row {i} {tuple(start[i].tolist())} cannot reach its goal "
+            f"{tuple(goal[i].tolist())} (an unreachable pair)"
+        )
+
+
 def check_traced_rows(obstacles: Any, *, start: Any, goal: Any) -> None:
     """:func:`vin_jax.plan_fn`'s checks of its arguments, at trace time (under ``jit``, ``vmap``
     and ``scan``): ``goal`` and ``start`` of an integer dtype (a float cell would be truncated to
@@ -118,4 +131,12 @@ def groups(obstacles: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndar
     return first, inverse.reshape(-1)
 
 
-__all__ = ["bucket", "budget_bucket", "check_rows", "check_traced_rows", "groups", "pad"]
+__all__ = [
+    "bucket",
+    "budget_bucket",
+    "check_reachable",
+    "check_rows",
+    "check_traced_rows",
+    "groups",
+    "pad",
+]

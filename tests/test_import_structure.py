@@ -119,6 +119,11 @@ def test_the_cycle_finder_finds_a_cycle():
     assert _cycle({"a": {"b"}, "b": set()}) is None
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the repository where it is inside it."""
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
 def _layer_of(module: str) -> int | None:
     """The layer index of ``vin_jax.<name>...``; None for the package root itself."""
     parts = module.split(".")
@@ -148,7 +153,7 @@ def _layer_violations(modules: dict[str, Path] | None = None) -> list[str]:
                 k = _layer_of(target)
                 if k is None or k > own:
                     bad.append(
-                        f"{path.relative_to(ROOT)}:{line} ({LAYERS[own]}) imports {target}"
+                        f"{_shown(path)}:{line} ({LAYERS[own]}) imports {target}"
                         f" ({'the package root' if k is None else LAYERS[k]})"
                     )
     return bad
@@ -166,14 +171,11 @@ def test_no_module_imports_a_layer_above_its_own():
     assert _layer_violations() == []
 
 
-def test_the_layer_check_finds_an_upward_import():
+def test_the_layer_check_finds_an_upward_import(tmp_path):
     """The check can fail: a core module importing the planners is reported."""
-    fake = ROOT / "vin_jax" / "core" / "_layer_check_probe.py"  # read, never imported
+    fake = tmp_path / "fake.py"  # read as if it were vin_jax.core.fake, never imported
     fake.write_text("from vin_jax.planners import plan\nfrom vin_jax.core import engine\n")
-    try:
-        bad = _layer_violations({"vin_jax.core.fake": fake})
-    finally:
-        fake.unlink()
+    bad = _layer_violations({"vin_jax.core.fake": fake})
     assert len(bad) == 1 and "imports vin_jax.planners" in bad[0]
 
 

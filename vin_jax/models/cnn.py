@@ -36,6 +36,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from vin_jax.core import checks
 from vin_jax.models import cnn_fast
 from vin_jax.models.common import (
     AgentChannelInput,
@@ -76,11 +77,11 @@ class CNNConfig(AgentChannelInput):
     chunk: int = 2
 
     def __post_init__(self):
-        if self.k is not None and (not _is_int(self.k) or self.k < 1):
+        if self.k is not None and (not checks.is_int(self.k) or self.k < 1):
             raise ValueError(f"k: expected an int >= 1 or None, got {self.k!r}")
         for name in ("channels", "num_actions", "mlp_hidden", "chunk"):
             v = getattr(self, name)
-            if not _is_int(v) or v < 1:
+            if not checks.is_int(v) or v < 1:
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
         for name in ("concat_obs", "remat"):
             if not isinstance(getattr(self, name), bool):
@@ -96,10 +97,6 @@ class CNNConfig(AgentChannelInput):
         if self.impl != "auto":
             return self.impl
         return "fast" if jax.default_backend() == "cpu" else "reference"
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
 
 
 class CNNOutput(NamedTuple):

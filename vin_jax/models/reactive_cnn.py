@@ -33,6 +33,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from vin_jax.core import checks
 from vin_jax.models.common import (
     AgentChannelInput,
     check_inputs,
@@ -62,18 +63,18 @@ class ReactiveCNNConfig(AgentChannelInput):
                 raise ValueError(f"{name}: expected a tuple of ints, got {getattr(self, name)!r}")
             # JSON round trips (checkpoints' config.json) give lists.
             object.__setattr__(self, name, tuple(getattr(self, name)))
-        if not self.filters or not all(_is_int(f) and f >= 1 for f in self.filters):
+        if not self.filters or not all(checks.is_int(f) and f >= 1 for f in self.filters):
             raise ValueError(
                 f"filters: expected a non-empty tuple of ints >= 1, got {self.filters}"
             )
         n = len(self.filters)
-        if not all(_is_int(i) and 0 <= i < n for i in self.pool_after) or len(
+        if not all(checks.is_int(i) and 0 <= i < n for i in self.pool_after) or len(
             set(self.pool_after)
         ) != len(self.pool_after):
             raise ValueError(
                 f"pool_after: expected distinct layer indices in [0, {n}), got {self.pool_after}"
             )
-        if not _is_int(self.num_actions) or self.num_actions < 1:
+        if not checks.is_int(self.num_actions) or self.num_actions < 1:
             raise ValueError(f"num_actions: expected an int >= 1, got {self.num_actions!r}")
 
     def feature_shape(self, height: int, width: int) -> tuple[int, int, int]:
@@ -82,10 +83,6 @@ class ReactiveCNNConfig(AgentChannelInput):
             if i in self.pool_after:
                 height, width = -(-height // 2), -(-width // 2)
         return height, width, self.filters[-1]
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
 
 
 class ReactiveCNNOutput(NamedTuple):

@@ -14,8 +14,6 @@ from typing import Any
 
 from vin_jax.core import checks
 
-is_int = checks.is_int
-
 
 def config_of(value: Any, cls: type, name: str = "exp") -> None:
     """A pipeline's argument ``name`` is a ``cls`` (not another pipeline's config)."""
@@ -97,7 +95,7 @@ def integers(
     else:
         count = f"{'zero' if empty_ok else 'one'} or more ints >= {lo}"
     bad_len = (length is not None and len(v) != length) or (not v and not empty_ok)
-    if bad_len or any(not is_int(x) or x < lo for x in v):
+    if bad_len or any(not checks.is_int(x) or x < lo for x in v):
         raise ValueError(f"{name}: expected {count}, got {v!r}")
     if distinct and len(set(v)) != len(v):
         raise ValueError(f"{name}: expected distinct values, got {v!r}")

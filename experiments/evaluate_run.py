@@ -23,6 +23,7 @@ import numpy as np
 import vin_jax
 from experiments import checks, cli
 from vin_jax import evaluation
+from vin_jax.core import checks as core_checks
 from vin_jax.data import datasets
 from vin_jax.data import io as data_io
 from vin_jax.pipelines import common
@@ -43,8 +44,7 @@ def evaluate_run(
     ``$VIN_JAX_CACHE_DIR`` or ``.cache/datasets``); ``data_from``: a grid-world run folder whose
     data config (and so test set) to use instead of the run's own."""
     for name, v in (("test_maps", test_maps), ("pairs", pairs)):
-        if v is not None and (not checks.is_int(v) or v < 1):
-            raise ValueError(f"{name}: expected an int >= 1 or None (all), got {v!r}")
+        core_checks.check_int(v, name, 1, none="all")
     run = vin_jax.restore_run(run_dir)
     source = (
         run.config if data_from is None else json.loads((data_from / "config.json").read_text())

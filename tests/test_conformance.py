@@ -11,9 +11,10 @@ import pytest
 import vin_jax
 from vin_jax import models, pretrained, testing
 from vin_jax.core.moves import MOVES
-from vin_jax.domains import four_rooms, gridworld
+from vin_jax.domains import bfs, four_rooms, gridworld
 from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.options.grid_options import GRID_OPTIONS
+from vin_jax.planners import rules
 from vin_jax.planners.rooms import RoomsPlanner
 
 # Compile-bound (small maps, many programs): 197 s optimised, 160 s without most optimisations.
@@ -68,6 +69,15 @@ def test_every_shipped_planner_conforms_and_plans_optimally(name):
         rows = _four_rooms_rows(planner.size)
         r = testing.check_planner(planner, rows)
         assert r.reached.mean() >= 0.75
+    elif rules.supported_rules(planner) != (rules.DEFAULT_RULE,):  # under its own rule
+        ((corner_cutting, move_cost),) = rules.supported_rules(planner)
+        o, s, g = testing.random_rows(jax.random.key(11), planner.metadata["grid_shape"], n=24)
+        d = jax.vmap(lambda o, g, s: bfs.distance_map(o, g, corner_cutting)[s[0], s[1]])(o, g, s)
+        keep = np.flatnonzero(np.asarray(d) < bfs.UNREACHABLE)[:16]  # joined under the rule
+        testing.check_planner(
+            planner, (o[keep], s[keep], g[keep]), min_success=0.75,
+            corner_cutting=corner_cutting, move_cost=move_cost,
+        )  # fmt: skip
     else:  # 16 fresh rows (not the kit's harder default rows: the longest of 64), no wall hit
         rows = testing.random_rows(jax.random.key(11), planner.metadata["grid_shape"])
         testing.check_planner(planner, rows, min_success=0.75)

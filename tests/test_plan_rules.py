@@ -49,7 +49,14 @@ def test_gated32_refuses_a_rule_it_was_not_trained_for(gated32, corner_cutting, 
 
 def test_every_shipped_planner_states_its_rule():
     for name in vin_jax.pretrained.names():
-        assert rules.supported_rules(vin_jax.pretrained.load(name)) == ((True, "unit"),), name
+        planner = vin_jax.pretrained.load(name)
+        # gated32_octile (experiments.field_rules) was trained for the benchmarks' rule, the
+        # rest with corner cutting and unit moves.
+        want = (False, "octile") if name == "gated32_octile" else (True, "unit")
+        assert rules.supported_rules(planner) == (want,), name
+        if name == "gated32_octile":  # its metadata and its model say the same
+            assert planner.model_config.rule == want
+            assert planner.metadata["rules"] == [list(want)]
 
 
 @pytest.mark.parametrize("bad", ["no", None, 0, 1])

@@ -16,7 +16,9 @@ from vin_jax import pretrained
 from vin_jax.data import families as family_data
 from vin_jax.domains import families
 from vin_jax.models import gated_prop, vin
+from vin_jax.pipelines import field_rules as field_rules_pipeline
 from vin_jax.pipelines import rooms as rooms_pipeline
+from vin_jax.planners import rules
 from vin_jax.planners.rooms import RoomsPlanner
 
 
@@ -84,6 +86,18 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
         want = heldout["decisions_per_pair"]
         assert abs(figure["decisions_per_pair"] - want) <= 0.1 * want, (name, figure, want)
         return
+    if rules.supported_rules(planner) != (rules.DEFAULT_RULE,):  # field_rules: its own rule
+        (rule,) = rules.supported_rules(planner)
+        stated = heldout["tests"]["random_64"]
+        o, s, g = export_pretrained.random_rows(64, 0.2, 200, heldout["seed"] + 1)
+        ds = family_data.with_rule(
+            family_data.dataset_from_pairs(o, np.arange(len(o)), s, g), *rule
+        )
+        figure = field_rules_pipeline.score(planner, ds, rule)
+        assert figure["hits"] == 0, (name, figure)
+        assert figure["reached"] >= stated["reached"] - 0.015, (name, figure, stated)
+        assert figure["suboptimality"] <= stated["suboptimality"] + 0.01, (name, figure, stated)
+        return
     stated = heldout["strict_success"]
     # Other layouts than it was measured on (for a Table 1 planner: 500 of the 1000 test
     # instances it was measured on, the only held-out maps of their origin).
@@ -130,11 +144,31 @@ def test_the_gated_planner_can_enter_no_wall_on_any_map():
     # The shipped certificate is this one: counts exactly, costs to float32 rounding (XLA may
     # sum in another order on another machine or optimisation level).
     shipped = planner.metadata["wall_certificate"]
+    assert cert.pop("enterable_detour_moves") is None  # added after gated32 shipped
     assert set(shipped) == set(cert)
     for key, value in cert.items():
         assert shipped[key] == (
             pytest.approx(value, rel=1e-6) if isinstance(value, float) else value
         )
+
+
+def test_the_octile_planner_states_its_wall_certificate_under_its_rule():
+    """gated32_octile's certificate, recomputed under its rule (no corner cutting, octile
+    costs), is the one its metadata states; under the rule its gate closes every free cell's
+    way and leaves at most the stated patterns unproved."""
+    planner = pretrained.load("gated32_octile")
+    assert planner.model_config.rule == (False, "octile")
+    cert = gated_prop.wall_certificate(planner.params, planner.model_config)
+    shipped = planner.metadata["wall_certificate"]
+    assert set(shipped) == set(cert) and cert["free_closed"] == 0
+    for key, value in cert.items():
+        assert shipped[key] == (
+            pytest.approx(value, rel=1e-6) if isinstance(value, float) else value
+        )
+    # Under corner cutting the same weights leave no wall enterable: the rule is what the
+    # certificate is computed for, not a label.
+    cc = dataclasses.replace(planner.model_config, corner_cutting=True, move_cost="unit")
+    assert gated_prop.wall_certificate(planner.params, cc)["walls_enterable"] == 0
 
 
 def test_the_gated_planner_states_its_horizon_as_an_integer():

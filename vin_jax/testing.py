@@ -102,6 +102,7 @@ def check_planner(
     min_success: float | None = None,
     corner_cutting: bool = True,
     max_hits: float = 0.0,
+    move_cost: str = "unit",
 ) -> core.PlanResult:
     """Check ``planner`` against the protocol and :func:`vin_jax.plan`'s contracts.
 
@@ -115,7 +116,9 @@ def check_planner(
     ``plan`` with the same budget and traces once for two calls; ``jax.vmap`` over a further
     leading axis equals the flat call; ``plan`` of another batch size in the same bucket compiles
     nothing new. ``min_success``: also the fraction of rows reached in exactly the BFS length
-    (strict success) is at least this. Returns ``plan``'s result."""
+    (strict success; under ``move_cost="octile"``, at exactly the optimal octile cost) is at
+    least this. ``corner_cutting``, ``move_cost``: the rule every plan is asked for. Returns
+    ``plan``'s result."""
     if is_planner(planner):
         try:
             check_registered(planner)
@@ -131,7 +134,8 @@ def check_planner(
     obstacles, start, goal = (np.asarray(x) for x in rows)
     b = len(obstacles)
     assert b >= 2 and b % 2 == 0, "rows: expected an even number of rows, at least 2"
-    r = core.plan(planner, obstacles, start=start, goal=goal, corner_cutting=corner_cutting)
+    rule = {"corner_cutting": corner_cutting, "move_cost": move_cost}
+    r = core.plan(planner, obstacles, start=start, goal=goal, **rule)
     _dtypes(r, b, obstacles.shape[-2:])
     check_actions(planner, r, obstacles, start=start, goal=goal, corner_cutting=corner_cutting)
     check_paths(r, obstacles, start=start, goal=goal)
@@ -143,12 +147,10 @@ def check_planner(
     )
     steps = max_steps or core.budget_bucket(2 * int(r.length.max()))
 
-    f = plan_fn_traced_once(planner, steps, corner_cutting)
+    f = plan_fn_traced_once(planner, steps, corner_cutting, move_cost)
     jitted = f(obstacles, start=start, goal=goal)
     again = f(obstacles[::-1], start=start[::-1], goal=goal[::-1])  # other values, the same shapes
-    host = core.plan(
-        planner, obstacles, start=start, goal=goal, budget=steps, corner_cutting=corner_cutting
-    )
+    host = core.plan(planner, obstacles, start=start, goal=goal, budget=steps, **rule)
     for name in core.PlanResult._fields:
         a, h = getattr(jitted, name), getattr(host, name)
         assert (a is None) == (h is None), f"{name}: plan_fn and plan disagree on None"
@@ -160,7 +162,7 @@ def check_planner(
     np.testing.assert_array_equal(np.asarray(again.steps), host.steps[::-1], err_msg="again")
 
     split = lambda x: x.reshape(2, b // 2, *x.shape[1:])  # noqa: E731
-    vm = jax.jit(jax.vmap(core.plan_fn(planner, max_steps=steps, corner_cutting=corner_cutting)))
+    vm = jax.jit(jax.vmap(core.plan_fn(planner, max_steps=steps, **rule)))
     out = vm(split(obstacles), start=split(start), goal=split(goal))
     for name in ("reached", "steps", "path", "hit"):
         np.testing.assert_array_equal(
@@ -169,15 +171,18 @@ def check_planner(
         )  # fmt: skip
 
     before = core.compiled_shapes()
-    core.plan(planner, obstacles[:-1], start=start[:-1], goal=goal[:-1], budget=steps,
-              corner_cutting=corner_cutting)  # fmt: skip
+    core.plan(planner, obstacles[:-1], start=start[:-1], goal=goal[:-1], budget=steps, **rule)
     after = core.compiled_shapes()
     assert after == before, (
         f"plan: a batch of {b - 1} after {b} compiled again ({before} -> {after})"
     )
 
     if min_success is not None:
-        strict = float(np.mean(r.reached & (r.steps == r.length)))
+        if move_cost == "unit":
+            exact = r.steps == r.length
+        else:
+            exact = _octile_optimal(r, obstacles, goal, corner_cutting)
+        strict = float(np.mean(r.reached & exact))
         assert strict >= min_success, f"strict success {strict:.3f} < {min_success}"
     return r
 
@@ -214,13 +219,30 @@ def check_actions(
         )
 
 
-def plan_fn_traced_once(planner, max_steps: int, corner_cutting: bool = True) -> Callable:
+def _octile_optimal(r: core.PlanResult, obstacles, goal, corner_cutting: bool) -> np.ndarray:
+    """bool[B]: each rollout's path costs exactly its pair's optimal octile cost."""
+    from vin_jax.domains import shortest_path as sp
+    from vin_jax.evaluation import metrics
+
+    cost = metrics.path_cost(r.path, r.steps, "octile")
+    out = []
+    for i, o in enumerate(obstacles):
+        c = sp.cost_map(o, goal[i], corner_cutting, "octile")
+        s = tuple(np.asarray(r.path)[i, 0])
+        out.append(abs(cost[i] - sp.cost_value(c.ones[s], c.roots[s])) <= 1e-9 * cost[i])
+    return np.asarray(out)
+
+
+def plan_fn_traced_once(
+    planner, max_steps: int, corner_cutting: bool = True, move_cost: str = "unit"
+) -> Callable:
     """``jax.jit(plan_fn(planner))`` that fails (chex) if it traces more than once. (chex counts
     the traces of a function by its code, shared by every ``plan_fn``: the count starts again.)"""
     chex.clear_trace_counter()
     return jax.jit(
         chex.assert_max_traces(core.plan_fn(planner, max_steps=max_steps,
-                                            corner_cutting=corner_cutting), n=1)
+                                            corner_cutting=corner_cutting,
+                                            move_cost=move_cost), n=1)
     )  # fmt: skip
 
 

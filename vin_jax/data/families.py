@@ -29,7 +29,7 @@ from vin_jax.core import checks
 from vin_jax.core.moves import MOVES
 from vin_jax.data.building import Splits, distinct_layouts
 from vin_jax.data.datasets import FIELDS, Dataset, layout_key
-from vin_jax.domains import bfs, families, gridworld
+from vin_jax.domains import bfs, families, gridworld, shortest_path
 from vin_jax.domains.prng import check_key
 from vin_jax.keys import SPLIT_TEST, SPLIT_TRAIN
 
@@ -71,6 +71,7 @@ def dataset_from_pairs(
     goal,
     *,
     corner_cutting: bool = True,
+    move_cost: str = "unit",
     chunk: int = 4096,
 ) -> Dataset:
     """The Dataset of given pairs: every state on the expert's path from each start to its goal.
@@ -80,6 +81,11 @@ def dataset_from_pairs(
       pair_map: int[P], each pair's map (sorted, as the Dataset layout has it).
       start, goal: int[P, 2], free cells; each start distinct from and reaching its goal.
       corner_cutting: the moves' corner rule.
+      move_cost: ``"unit"`` (the BFS expert) or ``"octile"`` (the exact shortest-path expert of
+        :mod:`vin_jax.domains.shortest_path`: ``optimal`` holds the moves of least octile cost,
+        ``label`` the lowest-index one, ``length`` and ``distance`` count the moves of an
+        octile-optimal path, the same for every one: two costs ``ones + roots sqrt 2`` are
+        equal only when their counts are).
       chunk: pairs labelled at a time (memory only; the data does not depend on it).
 
     Returns:
@@ -96,6 +102,8 @@ def dataset_from_pairs(
         if a.shape != (p, 2) or not np.issubdtype(a.dtype, np.integer):
             raise ValueError(f"{name}: expected int[{p}, 2] (row, col), got {a.dtype}{a.shape}")
     checks.check_int(chunk, "chunk", 1)
+    shortest_path.check_move_cost(move_cost)
+    shortest_path.check_corner_cutting(corner_cutting)
     start, goal, pair_map = start.astype(np.int32), goal.astype(np.int32), pair_map.astype(np.int32)
     parts = []
     for i in range(0, p, chunk):
@@ -106,7 +114,10 @@ def dataset_from_pairs(
                 bfs.check_cell(maps, a[sl], name)
             except ValueError as e:  # name the row in the whole batch
                 raise ValueError(f"{e} (pairs from row {i})") from None
-        dist, optimal = bfs.goal_maps(maps, goal[sl], corner_cutting)
+        if move_cost == "unit":
+            dist, optimal = bfs.goal_maps(maps, goal[sl], corner_cutting)
+        else:
+            dist, optimal = _octile_goal_maps(maps, goal[sl], corner_cutting)
         rows = np.arange(sl.stop - sl.start)
         s = start[sl]
         length = dist[rows, s[:, 0], s[:, 1]]
@@ -134,6 +145,50 @@ def dataset_from_pairs(
             for k in FIELDS
         }
     )
+
+
+@functools.partial(jax.jit, static_argnames=("corner_cutting",))
+def _octile_maps(obstacles, goal, corner_cutting: bool):
+    def one(o, g):
+        cost = shortest_path.cost_map(o, g, corner_cutting, "octile")
+        moves = jnp.where(cost.ones < bfs.UNREACHABLE, cost.ones + cost.roots, bfs.UNREACHABLE)
+        return moves, shortest_path.optimal_actions(o, cost, corner_cutting, "octile")
+
+    return jax.vmap(one)(obstacles, goal)
+
+
+def _octile_goal_maps(obstacles, goal, corner_cutting: bool, chunk: int = 256):
+    """(int32[N, H, W] moves of an octile-optimal path, bool[N, H, W, 8] its optimal moves), as
+    :func:`vin_jax.domains.bfs.goal_maps` for octile costs (host arrays, jitted chunks)."""
+    dists, opts = [], []
+    for i in range(0, len(obstacles), chunk):
+        o, g = obstacles[i : i + chunk], goal[i : i + chunk].astype(np.int32)
+        n = len(o)
+        if n < chunk and len(obstacles) > chunk:  # one compiled shape
+            o = np.concatenate([o, np.repeat(o[:1], chunk - n, 0)])
+            g = np.concatenate([g, np.repeat(g[:1], chunk - n, 0)])
+        d, opt = jax.device_get(_octile_maps(o, g, corner_cutting))
+        dists.append(d[:n])
+        opts.append(opt[:n])
+    return np.concatenate(dists), np.concatenate(opts)
+
+
+def with_rule(ds: Dataset, corner_cutting: bool, move_cost: str) -> Dataset:
+    """``ds``'s pairs relabelled by the expert of the rule ``(corner_cutting, move_cost)``
+    (:func:`dataset_from_pairs`); pairs whose start cannot reach its goal under the rule (joined
+    only through a cut corner) are dropped."""
+    obstacles = np.asarray(ds.obstacles)
+    pair_map, start, goal = (np.asarray(x) for x in (ds.pair_map, ds.start, ds.goal))
+    reach = np.asarray(
+        jax.vmap(lambda o, g, s: bfs.distance_map(o, g, corner_cutting)[s[0], s[1]])(
+            jnp.asarray(obstacles[pair_map]), jnp.asarray(goal), jnp.asarray(start)
+        )
+    )
+    keep = (reach >= 1) & (reach < bfs.UNREACHABLE)
+    return dataset_from_pairs(
+        obstacles, pair_map[keep], start[keep], goal[keep],
+        corner_cutting=corner_cutting, move_cost=move_cost,
+    )  # fmt: skip
 
 
 @functools.partial(jax.jit, static_argnames=("pairs_per_map", "corner_cutting"))

@@ -55,10 +55,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.core import checks
-from vin_jax.core.moves import NUM_MOVES
+from vin_jax.core.moves import MOVES, NUM_MOVES
 from vin_jax.models import mvprop
 from vin_jax.models.common import check_inputs, conv3x3, conv_init
-from vin_jax.models.mvprop import BIG, neighbour_values
+from vin_jax.models.mvprop import BIG, _shift, neighbour_values
 from vin_jax.models.vin import VINOutput
 
 COST_GAIN = mvprop.COST_GAIN
@@ -72,6 +72,8 @@ GATES = ("learned", "mask")
 GATE_INPUTS = ("map", "all")
 COSTS = ("learned", "constant")
 SCHEDULE_NAMES = ("jacobi", "sweep")
+MOVE_COSTS = ("unit", "octile")
+DEFAULT_RULE = (True, "unit")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +94,10 @@ class GatedPropConfig:
       schedule: "jacobi" (one 8-move step an iteration) or "sweep" (the step, then directional
         max-plus scans along every row and column); the same fixed point, different speed.
       min_cost: the least free-cell cost (> 0, so the propagation converges).
+      corner_cutting: the moves' corner rule the propagation follows (False: a diagonal move
+        needs both orthogonal cells open, the grid benchmarks' rule).
+      move_cost: "unit" (every move pays the cell's cost) or "octile" (a diagonal move pays
+        sqrt 2 times it).
     """
 
     l_h: int = 16
@@ -102,6 +108,8 @@ class GatedPropConfig:
     check_every: int = 8
     schedule: str = "jacobi"
     min_cost: float = 1e-2
+    corner_cutting: bool = True
+    move_cost: str = "unit"
 
     def __post_init__(self):
         for name in ("l_h", "check_every"):
@@ -124,6 +132,13 @@ class GatedPropConfig:
             and self.min_cost > 0
         ):
             raise ValueError(f"min_cost: expected a number > 0, got {self.min_cost!r}")
+        checks.check_bool(self.corner_cutting, "corner_cutting")
+        checks.check_choice(self.move_cost, "move_cost", MOVE_COSTS)
+
+    @property
+    def rule(self) -> tuple[bool, str]:
+        """(corner_cutting, move_cost): the moves' rule the propagation plans under."""
+        return (self.corner_cutting, self.move_cost)
 
     @property
     def num_actions(self) -> int:
@@ -187,17 +202,82 @@ def sweep(u0: jax.Array, cost: jax.Array, u: jax.Array) -> jax.Array:
 SCHEDULES = {"jacobi": step, "sweep": sweep}
 
 
+def move_weights(move_cost: str) -> np.ndarray:
+    """float32[8]: each move's length in the move order of :data:`vin_jax.core.moves.MOVES` (1,
+    or sqrt 2 for a diagonal move under ``"octile"``): a move out of ``s`` pays it times
+    ``cost(s)``."""
+    diagonal = np.abs(MOVES).sum(-1) == 2
+    return np.where(diagonal & (move_cost == "octile"), np.sqrt(2.0), 1.0).astype(np.float32)
+
+
+def move_cost_image(cost: jax.Array, corner_cutting: bool, move_cost: str) -> jax.Array:
+    """float32[B, H, W, 8]: what each move out of each cell pays, ``>= BIG`` where it is closed.
+
+    A move out of ``s`` pays its length ``w_a`` (:func:`move_weights`) times ``cost(s)``. Without
+    corner cutting a diagonal move passes its two corner cells, so it pays ``w_a`` times the
+    largest of the three cells' costs: a closed corner (``BIG``, or off the grid) closes the
+    move, and an expensive corner (a wall the gate left open) makes it expensive, with the
+    gradient reaching that corner's gate (a hard legality mask would give it none)."""
+    w = move_weights(move_cost)
+    out = []
+    for a, (dr, dc) in enumerate(MOVES.tolist()):
+        c = cost
+        if not corner_cutting and dr != 0 and dc != 0:
+            c = jnp.maximum(c, jnp.maximum(_shift(cost, (dr, 0), BIG), _shift(cost, (0, dc), BIG)))
+        out.append(c * w[a] if w[a] != 1.0 else c)
+    return jnp.stack(out, axis=-1)
+
+
+def rule_q(u: jax.Array, cost: jax.Array, corner_cutting: bool, move_cost: str) -> jax.Array:
+    """float32[B, H, W, 8]: ``u(s + a)`` minus what move ``a`` pays (:func:`move_cost_image`),
+    ``-BIG`` where the move is closed."""
+    paid = move_cost_image(cost, corner_cutting, move_cost)
+    return jnp.where(paid >= BIG, -BIG, neighbour_values(u) - paid)
+
+
+def _rule_step(corner_cutting: bool, move_cost: str, schedule: str):
+    """The iteration ``(u0, paid, u) -> u'`` of ``schedule`` under the rule: :func:`step` or
+    :func:`sweep` on ``cost`` for (corner cutting, unit), else the 8-move step on ``paid`` (the
+    :func:`move_cost_image`; then, for ``"sweep"``, the straight scans, which follow cardinal
+    moves: of length 1, and legal, under every rule)."""
+    if (corner_cutting, move_cost) == DEFAULT_RULE:
+        return SCHEDULES[schedule]
+
+    def general(u0, paid, u):
+        return jnp.maximum(u0, jnp.max(neighbour_values(u) - paid, axis=-1))
+
+    if schedule == "jacobi":
+        return general
+
+    def scanned(u0, paid, u):
+        u = general(u0, paid, u)
+        b = -paid[..., 0]  # a cardinal move pays cost(s)
+        for axis in (-1, -2):
+            for reverse in (False, True):
+                u = jax.lax.associative_scan(_combine, (u, b), reverse=reverse, axis=u.ndim + axis)[
+                    0
+                ]
+        return u
+
+    return scanned
+
+
 def fixed_point(
     u0: jax.Array,
     cost: jax.Array,
     max_iterations: int,
     check_every: int = 8,
     schedule: str = "jacobi",
+    corner_cutting: bool = True,
+    move_cost: str = "unit",
 ) -> tuple[jax.Array, jax.Array]:
     """(u* float32[B, H, W], iterations int32): ``schedule``'s iteration (:func:`step` or
-    :func:`sweep`) from ``u0`` to its fixed point, tested every ``check_every`` iterations (so
-    the count is a multiple of it, or the cap)."""
-    step = SCHEDULES[schedule]
+    :func:`sweep`, under the rule ``(corner_cutting, move_cost)``) from ``u0`` to its fixed
+    point, tested every ``check_every`` iterations (so the count is a multiple of it, or the
+    cap)."""
+    step = _rule_step(corner_cutting, move_cost, schedule)
+    if (corner_cutting, move_cost) != DEFAULT_RULE:
+        cost = move_cost_image(cost, corner_cutting, move_cost)
 
     def cond(carry):
         u, prev, t = carry
@@ -214,31 +294,46 @@ def fixed_point(
     return u, t
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3, 4))
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3, 4, 5, 6))
 def propagate(
     u0: jax.Array,
     cost: jax.Array,
     max_iterations: int,
     check_every: int = 8,
     schedule: str = "jacobi",
+    corner_cutting: bool = True,
+    move_cost: str = "unit",
 ) -> jax.Array:
-    """float32[B, H, W]: the fixed point of ``u <- max(u0, -cost + max over 8 moves of u)``.
+    """float32[B, H, W]: the fixed point of ``u <- max(u0, max over moves a of u(s + a) -
+    paid(s, a))``, ``paid`` the :func:`move_cost_image` of ``cost`` under the rule (for corner
+    cutting and unit moves simply ``cost(s)``).
 
     ``u0``: 0 at the goal, -BIG elsewhere; ``cost`` float32[B, H, W] > 0, ``BIG`` on a closed
-    cell. Differentiable in ``cost`` exactly (mvprop's VJP down the greedy chains), not in u0."""
-    return fixed_point(u0, cost, max_iterations, check_every, schedule)[0]
+    cell. Differentiable in ``cost`` exactly (mvprop's VJP down the greedy chains, then through
+    what each cell's greedy move pays), not in u0."""
+    return fixed_point(u0, cost, max_iterations, check_every, schedule, corner_cutting, move_cost)[
+        0
+    ]
 
 
-def _propagate_fwd(u0, cost, max_iterations, check_every, schedule):
-    u = fixed_point(u0, cost, max_iterations, check_every, schedule)[0]
-    q = neighbour_values(u)
-    has_parent = jnp.max(q, axis=-1) - cost > u0
+def _propagate_fwd(u0, cost, max_iterations, check_every, schedule, corner_cutting, move_cost):
+    u = fixed_point(u0, cost, max_iterations, check_every, schedule, corner_cutting, move_cost)[0]
+    q = rule_q(u, cost, corner_cutting, move_cost)
+    has_parent = jnp.max(q, axis=-1) > u0
     parent = jnp.where(has_parent, jnp.argmax(q, axis=-1), -1)
-    return u, (parent, jnp.zeros_like(u0))
+    return u, (parent, jnp.zeros_like(u0), cost)
 
 
-def _propagate_bwd(max_iterations, check_every, schedule, res, g):
-    return mvprop.propagate_bwd(max_iterations, res, g)
+def _propagate_bwd(max_iterations, check_every, schedule, corner_cutting, move_cost, res, g):
+    parent, zeros, cost = res
+    # mvprop's VJP: minus each cell's cotangent summed down the greedy chains (0 at a cell
+    # without a parent), the cotangent of what the cell's greedy move pays.
+    d_u0, d_paid = mvprop.propagate_bwd(max_iterations, (parent, zeros), g)
+    if (corner_cutting, move_cost) == DEFAULT_RULE:
+        return d_u0, d_paid
+    chosen = jax.nn.one_hot(parent, NUM_MOVES, dtype=d_paid.dtype) * d_paid[..., None]
+    _, pull = jax.vjp(lambda c: move_cost_image(c, corner_cutting, move_cost), cost)
+    return d_u0, pull(chosen)[0]
 
 
 propagate.defvjp(_propagate_fwd, _propagate_bwd)
@@ -292,18 +387,24 @@ def _patterns() -> np.ndarray:
     return ((np.arange(512)[:, None] >> np.arange(9)) & 1).reshape(512, 3, 3).astype(np.float32)
 
 
-def _ring_detour(pattern: np.ndarray) -> int | None:
-    """The most king moves between two free cells of a wall's ring (its 8 neighbours) through free
-    ring cells only, or None if some two are not connected so (corner cutting allowed)."""
+def _ring_detour(
+    pattern: np.ndarray, corner_cutting: bool = True, target: tuple[int, int] | None = None
+) -> int | None:
+    """The most moves between two free cells of a wall's ring (its 8 neighbours) through free
+    ring cells only, or None if some two are not connected so: king moves with corner cutting;
+    without it cardinal moves only (every diagonal move between two ring cells passes the wall
+    at the centre). ``target``: a free ring cell; the most moves from any free ring cell to it
+    instead (None if one cannot reach it so)."""
+    near = (lambda dr, dc: max(dr, dc) == 1) if corner_cutting else (lambda dr, dc: dr + dc == 1)
     free = [rc for rc in _RING if pattern[rc] == 0]
     worst = 0
-    for src in free:
+    for src in free if target is None else [target]:
         dist, frontier = {src: 0}, [src]
         while frontier:
             nxt = []
             for r, c in frontier:
                 for q in free:
-                    if q not in dist and max(abs(q[0] - r), abs(q[1] - c)) == 1:
+                    if q not in dist and near(abs(q[0] - r), abs(q[1] - c)):
                         dist[q] = dist[(r, c)] + 1
                         nxt.append(q)
             frontier = nxt
@@ -324,11 +425,30 @@ def wall_certificate(params: dict, config: GatedPropConfig) -> dict:
       whatever lies beyond the 3x3, its free ring cells are connected through each other within
       ``D`` king moves, and its least cost (over goal positions) exceeds ``(D - 1)`` times the
       largest free-cell cost: the next ring cell towards ``s``'s best neighbour is then worth more
-      than ``s``. 0: no plan on any map, at any path length, enters an obstacle;
+      than ``s``. Under another rule than (corner cutting, unit moves) (``config.rule``) the
+      ring's moves are those of the rule (cardinal only without corner cutting) and the bound is
+      ``D`` times the longest ring move's length times the largest free-cell cost (the first
+      move out of the neighbour may be longer than the one into ``s``), checked for each goal
+      position in the 3x3 with the wall's cost there (a goal on a ring cell: ``D`` is the most
+      moves from a free ring cell to it, as it is then ``s``'s best neighbour); without corner cutting a
+      diagonal move past an open wall (a blocked move) is never taken either when that wall's
+      least cost times sqrt 2 (octile; 1 for unit moves) exceeds twice the largest free-cell
+      cost (the two cardinal moves round the other, free, corner are cheaper; a walled other
+      corner is closed, as the ring's other walls are). 0: no plan on any map, at any path
+      length, enters an obstacle;
+    - ``enterable_detour_moves``: for those, the moves (at the largest free-cell cost, each of
+      the longest length) a way round the wall must exceed before a path through it can be
+      cheaper (None when no wall is enterable);
     - ``free_closed``: patterns with a free centre that the gate closes (cells no plan reaches);
     - ``max_free_cost`` and ``min_open_wall_cost`` (over every pattern and goal position)."""
     if config.gate == "mask":
-        return {"patterns": 512, "walls_open": 0, "walls_enterable": 0, "free_closed": 0}
+        return {
+            "patterns": 512,
+            "walls_open": 0,
+            "walls_enterable": 0,
+            "free_closed": 0,
+            "enterable_detour_moves": None,
+        }
     if config.gate_input != "map":
         raise ValueError(
             "config: gate_input='all' makes the gate depend on the goal as well; the 512 map "
@@ -360,16 +480,41 @@ def wall_certificate(params: dict, config: GatedPropConfig) -> dict:
                 return False
         return True
 
+    corner_cutting, move_cost = config.rule
+    diagonal = float(move_weights(move_cost).max())
+    ring_move = diagonal if corner_cutting else 1.0  # the longest move along the ring
+
+    def cheap_enough(detour: int, cost: float) -> bool:
+        if config.rule == DEFAULT_RULE:
+            return cost > max(detour - 1, 0) * free_cost
+        corners_safe = corner_cutting or diagonal * cost > 2 * free_cost
+        return corners_safe and cost > detour * ring_move * free_cost
+
+    def ways_round(p: np.ndarray, i: int) -> bool:
+        if config.rule == DEFAULT_RULE:
+            detour = _ring_detour(p, corner_cutting)
+            return detour is not None and cheap_enough(detour, wall_cost[i])
+        # Per goal position: the wall's cost with the goal there, against the detour to the
+        # goal (on a ring cell: the goal is s's best neighbour) or across the ring (no goal in
+        # the 3x3).
+        for g in np.flatnonzero(legal[:, i]):
+            target = None if g == 0 else divmod(int(g) - 1, 3)
+            detour = _ring_detour(p, corner_cutting, target)
+            if detour is None or not cheap_enough(detour, cost[g, i]):
+                return False
+        return True
+
     enterable = 0
+    enterable_cost = np.inf
     for i in open_walls:
         p = maps[i]
-        detour = _ring_detour(p)
-        safe = (
-            detour is not None
-            and all(always_closed(p, rc) for rc in _RING if p[rc] > 0)
-            and wall_cost[i] > max(detour - 1, 0) * free_cost
-        )
+        safe = all(always_closed(p, rc) for rc in _RING if p[rc] > 0) and ways_round(p, i)
         enterable += not safe
+        if not safe:
+            enterable_cost = min(enterable_cost, float(wall_cost[i]))
+    # A path through an enterable wall pays at least its cost, a move at most diagonal *
+    # free_cost: the wall is preferred only to ways round it that many moves longer.
+    detour = int(enterable_cost // (diagonal * free_cost)) if enterable else None
     return {
         "patterns": 512,
         "walls_open": int(len(open_walls)),
@@ -377,6 +522,7 @@ def wall_certificate(params: dict, config: GatedPropConfig) -> dict:
         "free_closed": int(((gate == 0) & ~wall).sum()),
         "max_free_cost": float(free_cost),
         "min_open_wall_cost": float(wall_cost[open_walls].min()) if len(open_walls) else None,
+        "enterable_detour_moves": detour,
     }
 
 
@@ -409,9 +555,12 @@ def apply(params: dict, obs: jax.Array, position: jax.Array, config: GatedPropCo
     b, h, w, _ = obs.shape
     cost = cost_image(params, obs, config)
     u = propagate(
-        _initial_values(obs), cost, config.resolved_k(h, w), config.check_every, config.schedule
-    )
-    q = neighbour_values(u)
+        _initial_values(obs), cost, config.resolved_k(h, w), config.check_every, config.schedule,
+        config.corner_cutting, config.move_cost,
+    )  # fmt: skip
+    # Under the default rule q is the neighbour values (every move pays the same cost(s));
+    # under another rule each move's own cost and legality enter: u(s + a) - w_a cost(s).
+    q = neighbour_values(u) if config.rule == DEFAULT_RULE else rule_q(u, cost, *config.rule)
     best = jax.lax.stop_gradient(jnp.max(q, axis=-1, keepdims=True))
     # In units of the cell's own cost: scaling every cost (or closing every gate a little) no
     # longer sharpens the policy, so training cannot use the gate as a temperature.
@@ -429,7 +578,9 @@ def iterations(params: dict, obs: jax.Array, config: GatedPropConfig) -> np.ndar
     cost = cost_image(params, obs, config)
     u0 = _initial_values(obs)
     k = config.resolved_k(h, w)
-    return np.asarray(fixed_point(u0, cost, k, config.check_every, config.schedule)[1])
+    return np.asarray(
+        fixed_point(u0, cost, k, config.check_every, config.schedule, *config.rule)[1]
+    )
 
 
 __all__ = [

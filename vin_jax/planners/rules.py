@@ -11,7 +11,9 @@ failure.
 
 A planner's rules: its ``supported_rules()`` method where it has one (the expert,
 :class:`vin_jax.BFSPlanner`, supports all four); else its ``metadata``: ``metadata["rules"]`` (a
-list of ``[corner_cutting, move_cost]`` pairs), else the ``corner_cutting`` its training data's
+list of ``[corner_cutting, move_cost]`` pairs), else its model config's ``rule`` where that is
+not the default (:class:`vin_jax.models.gated_prop.GatedPropConfig`), else the ``corner_cutting``
+its training data's
 config records (``metadata["train_data"]``, any depth) and ``metadata.get("move_cost",
 "unit")``; a planner whose metadata says nothing was trained as every shipped planner: with corner
 cutting and unit costs.
@@ -57,6 +59,9 @@ def supported_rules(planner: Any) -> tuple[Rule, ...]:
             (check_corner_cutting(cc), check_move_cost(mc)) for cc, mc in metadata["rules"]
         )
         return tuple(sorted(set(rules), key=lambda r: (not r[0], MOVE_COSTS.index(r[1]))))
+    rule = getattr(getattr(planner, "model_config", None), "rule", None)
+    if rule is not None and tuple(rule) != DEFAULT_RULE:  # a model built for another rule
+        return ((check_corner_cutting(rule[0]), check_move_cost(rule[1])),)
     found = {v for v in _find(metadata.get("train_data"), "corner_cutting") if isinstance(v, bool)}
     corner = found.pop() if len(found) == 1 else DEFAULT_RULE[0]
     return ((corner, check_move_cost(metadata.get("move_cost", DEFAULT_RULE[1]))),)

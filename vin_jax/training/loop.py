@@ -292,9 +292,14 @@ def train(
     progress: bool = True,
     extra_config: dict | None = None,
     evaluate_fn: Callable | None = None,
+    init_params: Any = None,
+    frozen: tuple[str, ...] = (),
 ) -> TrainResult:
     """Train ``model_config``'s model on ``train_ds`` through :func:`fit`; evaluate on
-    ``test_ds`` after each epoch.
+    ``test_ds`` after each epoch. ``init_params``: the parameters to start from (fine-tuning,
+    e.g. a shipped planner's; the same tree as the model's init), else a fresh init from
+    ``train_config.seed``; ``frozen``: top-level parameter groups the optimiser leaves as they
+    start (e.g. a gate certified on every wall pattern, kept while the costs are fine-tuned).
 
     Path mode (a VIN without the agent channel) or sample mode, with the curriculum
     (``train_config.curriculum``; the row's ``curriculum_stage`` is the largest distance allowed
@@ -311,6 +316,28 @@ def train(
 
     h, w = train_ds.obstacles.shape[1:]
     params = models.make(model_config).init(jax.random.key(train_config.seed), (h, w))
+    if init_params is not None:
+        want, got = jax.tree.structure(params), jax.tree.structure(init_params)
+        if want != got or any(
+            np.shape(a) != np.shape(b)
+            for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(init_params), strict=True)
+        ):
+            raise ValueError(
+                f"init_params: expected the parameters of {type(model_config).__name__} "
+                f"(tree {want}), got {got}"
+            )
+        params = jax.tree.map(lambda a, b: jnp.asarray(b, a.dtype), params, init_params)
+    if frozen:
+        unknown = sorted(set(frozen) - set(params))
+        if not isinstance(params, dict) or unknown:
+            raise ValueError(
+                f"frozen: expected top-level parameter groups of {sorted(params)}, got {unknown}"
+            )
+        labels = {k: "frozen" if k in frozen else "train" for k in params}
+        optimizer = optax.multi_transform(
+            {"train": optimizer, "frozen": optax.set_to_zero()},
+            {k: jax.tree.map(lambda _, v=v: v, params[k]) for k, v in labels.items()},
+        )
     state = TrainState(params, optimizer.init(params), jnp.int32(0))
 
     def loss(params, obstacles, batch):

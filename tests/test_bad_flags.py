@@ -19,7 +19,7 @@ from vin_jax import plotting
 from vin_jax.data import io as data_io
 from vin_jax.hierarchy import data as hierarchy_data
 
-CONFIG_ENTRY_POINTS = ("gridworld", "gridworld_options", "four_rooms", "vin_table1")
+CONFIG_ENTRY_POINTS = ("gridworld", "gridworld_options", "four_rooms", "vin_table1", "field_rules")
 
 # (entry point, argv, the flag the error must name); each on the entry point's quick preset.
 BAD = [
@@ -270,6 +270,12 @@ BAD_VALUES = [
     ("vin_table1", "sizes", (8, 8)),
     ("vin_table1", "group_by_goal", 0),
     ("vin_table1", "reactive_max_samples", (0, 0, -1)),
+    ("field_rules", "train_size", 64),  # the bound: maps of at most 32x32
+    ("field_rules", "move_cost", "euclidean"),
+    ("field_rules", "corner_cutting", "no"),
+    ("field_rules", "frozen", ("h", "head")),
+    ("field_rules", "init", "gated64"),
+    ("field_rules", "ship", "a name"),
 ]
 
 

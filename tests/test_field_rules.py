@@ -208,3 +208,13 @@ def test_field_rules_fine_tunes_chooses_on_validation_and_ships(tmp_path, monkey
     )
     assert r.path.shape[-1] == 2
     assert "| validation | fine_tuned |" in (tmp_path / "out" / "summary.md").read_text()
+
+
+def test_the_kits_hard_rows_follow_the_corner_rule():
+    from vin_jax import testing
+    from vin_jax.domains import bfs
+
+    o, s, g = testing.hard_rows(jax.random.key(3), (10, 10), n=8, corner_cutting=False)
+    d = jax.vmap(lambda o, g: bfs.distance_map(o, g, False))(jnp.asarray(o), jnp.asarray(g))
+    length = np.asarray(d)[np.arange(8), s[:, 0], s[:, 1]]
+    assert len(o) == 8 and np.all((length >= 1) & (length < bfs.UNREACHABLE))

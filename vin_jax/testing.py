@@ -80,14 +80,23 @@ DEFAULT_GRID = (16, 16)  # check_planner's default map size (a planner without g
 DEFAULT_ROWS = 16  # its default rows: the longest paths of 4x as many fresh rows
 
 
-def hard_rows(key: jax.Array, grid_shape: tuple[int, int], n: int = DEFAULT_ROWS):
+def hard_rows(
+    key: jax.Array, grid_shape: tuple[int, int], n: int = DEFAULT_ROWS, corner_cutting: bool = True
+):
     """The ``n`` rows with the longest BFS paths of ``4 * n`` fresh grid-world rows
-    (:func:`random_rows`) of ``grid_shape`` from ``key``: (obstacles, start, goal)."""
+    (:func:`random_rows`) of ``grid_shape`` from ``key``: (obstacles, start, goal). Under
+    ``corner_cutting=False`` the lengths are the rule's and a row whose start reaches its goal
+    only through a cut corner is never kept."""
     from vin_jax.domains import bfs
 
     obstacles, start, goal = random_rows(key, grid_shape, 4 * n)
-    dist = np.asarray(jax.vmap(bfs.distance_map)(jnp.asarray(obstacles), jnp.asarray(goal)))
+    dist = np.asarray(
+        jax.vmap(lambda o, g: bfs.distance_map(o, g, corner_cutting))(
+            jnp.asarray(obstacles), jnp.asarray(goal)
+        )
+    )
     length = dist[np.arange(len(start)), start[:, 0], start[:, 1]]
+    length = np.where(length >= bfs.UNREACHABLE, -1, length)
     keep = np.sort(np.argsort(-length, kind="stable")[:n])
     return obstacles[keep], start[keep], goal[keep]
 
@@ -130,7 +139,9 @@ def check_planner(
         shape = grid_shape or tuple(
             getattr(planner, "metadata", {}).get("grid_shape", DEFAULT_GRID)
         )
-        rows = hard_rows(jax.random.key(0) if key is None else key, shape)
+        rows = hard_rows(
+            jax.random.key(0) if key is None else key, shape, corner_cutting=corner_cutting
+        )
     obstacles, start, goal = (np.asarray(x) for x in rows)
     b = len(obstacles)
     assert b >= 2 and b % 2 == 0, "rows: expected an even number of rows, at least 2"

@@ -41,8 +41,17 @@ Two variants, for ablations (static config, the same parameters):
 Speed (issue 28): the fixed point needs about as many iterations as the longest path. One
 iteration here is a separable 3x3 max filter (4 shifted maxima, not mvprop's 8-way stack) and
 ``check_every`` iterations run between convergence tests; the loop stops at the fixed point
-(``max_iterations`` caps it). Moves follow the corner-cutting rule: train and plan with
-``corner_cutting=True``.
+(``max_iterations`` caps it).
+
+Rules (issue 39): the config's ``corner_cutting`` and ``move_cost`` say which moves' rule the
+propagation plans under (a planner is refused at plan time under any other,
+:mod:`vin_jax.planners.rules`). The default, corner cutting with unit moves, is the iteration
+above. Otherwise a move out of ``s`` pays its length ``w_a`` (1, or sqrt 2 diagonally under
+``"octile"``) times ``cost(s)``, and without corner cutting a diagonal move pays ``w_a`` times the
+largest of ``s``'s and its two corner cells' costs (:func:`move_cost_image`): a closed corner
+closes the move, and a wall the gate left open makes it expensive, with a gradient to that
+corner's gate. With the mask gate and constant costs the fixed point is then minus the exact
+shortest-path cost of the rule (tested against :mod:`vin_jax.domains.shortest_path`).
 """
 
 from __future__ import annotations

@@ -91,6 +91,8 @@ class FieldRulesConfig:
             raise ValueError(f"density: expected a number in [0, 1), got {self.density!r}")
         if self.ship and not self.ship.replace("_", "").isalnum():
             raise ValueError(f"ship: expected letters, digits and _, got {self.ship!r}")
+        if self.ship_folder and not Path(self.ship_folder).is_dir():  # before any training
+            raise ValueError(f"ship_folder: expected an existing folder, got {self.ship_folder!r}")
 
     @property
     def rule(self) -> tuple[bool, str]:

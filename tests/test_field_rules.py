@@ -218,3 +218,11 @@ def test_the_kits_hard_rows_follow_the_corner_rule():
     d = jax.vmap(lambda o, g: bfs.distance_map(o, g, False))(jnp.asarray(o), jnp.asarray(g))
     length = np.asarray(d)[np.arange(8), s[:, 0], s[:, 1]]
     assert len(o) == 8 and np.all((length >= 1) & (length < bfs.UNREACHABLE))
+
+
+def test_the_any_map_hierarchy_refuses_a_sub_controller_of_another_rule():
+    from vin_jax.planners.any_map import AnyMapPlanner
+
+    octile = vin_jax.pretrained.load("gated32_octile")
+    with pytest.raises(ValueError, match=r"^planner: its gated propagation plans under"):
+        AnyMapPlanner.from_planner(octile)

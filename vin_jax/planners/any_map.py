@@ -75,6 +75,12 @@ class AnyMapPlanner:
                 f"planner: expected a gated-propagation Planner (e.g. pretrained 'gated32'), got "
                 f"{type(cfg).__name__ if cfg is not None else type(planner).__name__}"
             )
+        if cfg.rule != (True, "unit"):
+            raise ValueError(
+                f"planner: its gated propagation plans under (corner_cutting={cfg.rule[0]}, "
+                f"move_cost={cfg.rule[1]!r}); the any-map hierarchy's entrances and option "
+                f"fields assume corner cutting and unit moves (e.g. pretrained 'gated32')"
+            )
         meta = {"sub_controller": dict(getattr(planner, "metadata", {})).get("name", "gated")}
         return cls(cfg, planner.params, clusters or ClusterConfig(), meta)
 

@@ -2,6 +2,7 @@
 data relabelled under a rule, fine-tuning from given parameters, and the field_rules experiment
 (issue 39, item 3)."""
 
+import dataclasses
 import itertools
 import json
 
@@ -226,3 +227,31 @@ def test_the_any_map_hierarchy_refuses_a_sub_controller_of_another_rule():
     octile = vin_jax.pretrained.load("gated32_octile")
     with pytest.raises(ValueError, match=r"^planner: its gated propagation plans under"):
         AnyMapPlanner.from_planner(octile)
+
+
+@pytest.mark.parametrize("corner_cutting", [True, False])
+def test_an_octile_dataset_config_builds_the_relabelled_data_and_round_trips(
+    corner_cutting, tmp_path
+):
+    from vin_jax.data import building, datasets, io
+    from vin_jax.domains.gridworld import GridWorldConfig
+
+    grid = GridWorldConfig(10, 10, 25, corner_cutting=corner_cutting)
+    unit = datasets.DatasetConfig(grid, 6, 3, seed=4)
+    octile = dataclasses.replace(unit, move_cost="octile")
+    key = jax.random.key(4)
+    built = building.build_dataset(key, octile)
+    relabelled = family_data.with_rule(building.build_dataset(key, unit), corner_cutting, "octile")
+    for f in datasets.FIELDS:
+        np.testing.assert_array_equal(getattr(built, f), getattr(relabelled, f), err_msg=f)
+    assert unit.to_dict() == {k: v for k, v in octile.to_dict().items() if k != "move_cost"}
+    assert datasets.DatasetConfig.from_dict(octile.to_dict()) == octile
+    path = tmp_path / "octile.npz"
+    io.save_dataset(path, built, octile)
+    back = io.load_dataset(path, octile)
+    np.testing.assert_array_equal(back.optimal, built.optimal)
+    with pytest.raises(ValueError, match=r"^move_cost: 'unit', but config.move_cost is 'octile'"):
+        io.save_dataset(tmp_path / "x.npz", built, octile, move_cost="unit")
+    if not np.array_equal(built.distance, building.build_dataset(key, unit).distance):
+        with pytest.raises(ValueError, match="distance"):  # checked against the unit expert
+            io.save_dataset(tmp_path / "y.npz", built, move_cost="unit")

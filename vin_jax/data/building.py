@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.data.datasets import FIELDS, Dataset, DatasetConfig, layout_key
-from vin_jax.domains import bfs, gridworld
+from vin_jax.domains import bfs, gridworld, shortest_path
 from vin_jax.domains.gridworld import GridWorldConfig
 from vin_jax.domains.prng import check_key
 from vin_jax.keys import SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION
@@ -32,8 +32,8 @@ log = logging.getLogger(__name__)
 # of 16 so that only a few shapes compile).
 
 
-@functools.partial(jax.jit, static_argnames=("grid", "pairs_per_map"))
-def _phase1(key, indices, grid: GridWorldConfig, pairs_per_map: int):
+@functools.partial(jax.jit, static_argnames=("grid", "pairs_per_map", "move_cost"))
+def _phase1(key, indices, grid: GridWorldConfig, pairs_per_map: int, move_cost: str = "unit"):
     def one_map(i):
         keys = jax.random.split(jax.random.fold_in(key, i), pairs_per_map + 1)
         obstacles = gridworld.generate_obstacles(keys[0], grid)
@@ -43,7 +43,20 @@ def _phase1(key, indices, grid: GridWorldConfig, pairs_per_map: int):
         obs, start, goal, dist = jax.vmap(
             lambda k: gridworld.sample_pair_with_distance(k, obstacles, grid.corner_cutting)
         )(pair_keys)
-        optimal = jax.vmap(lambda o, d: bfs.optimal_actions(o, d, grid.corner_cutting))(obs, dist)
+        if move_cost == "unit":
+            optimal = jax.vmap(lambda o, d: bfs.optimal_actions(o, d, grid.corner_cutting))(
+                obs, dist
+            )
+        else:  # the exact octile expert; dist: the moves of an octile-optimal path
+
+            def exact(o, g):
+                cost = shortest_path.cost_map(o, g, grid.corner_cutting, move_cost)
+                moves = jnp.where(
+                    cost.ones < bfs.UNREACHABLE, cost.ones + cost.roots, bfs.UNREACHABLE
+                )
+                return moves, shortest_path.optimal_actions(o, cost, grid.corner_cutting, move_cost)
+
+            dist, optimal = jax.vmap(exact)(obs, goal)
         labels = bfs.expert_labels(optimal)
         length = jax.vmap(lambda d, s: d[s[0], s[1]])(dist, start)
         return obs[0], start, goal, length, dist, labels, optimal
@@ -162,7 +175,7 @@ def _build(
             )  # fmt: skip
 
     chunks, candidates = distinct_layouts(
-        lambda idx: _phase1(key, idx, grid, m), lambda out: np.asarray(out[0]),
+        lambda idx: _phase1(key, idx, grid, m, config.move_cost), lambda out: np.asarray(out[0]),
         config.num_maps, chunk_maps, exclude, unique, f"grid {config.grid}", report,
     )  # fmt: skip
     parts = [_extract(sel, out) for out, sel in chunks]

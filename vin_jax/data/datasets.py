@@ -91,12 +91,16 @@ class DatasetConfig:
       num_maps: obstacle layouts (paper: 5000 per split).
       pairs_per_map: (start, goal) pairs per layout (paper: 10).
       seed: the root seed; train uses ``fold_in(key(seed), 0)``, test ``fold_in(key(seed), 1)``.
+      move_cost: the costs the expert is exact for: ``"unit"`` (the BFS) or ``"octile"`` (a
+        diagonal sqrt 2, :mod:`vin_jax.domains.shortest_path`; ``distance`` and ``length`` then
+        count the moves of an octile-optimal path). The corner rule is ``grid.corner_cutting``.
     """
 
     grid: GridWorldConfig = GridWorldConfig()
     num_maps: int = 5000
     pairs_per_map: int = 10
     seed: int = 0
+    move_cost: str = "unit"
 
     def __post_init__(self):
         if not isinstance(self.grid, GridWorldConfig):
@@ -107,9 +111,16 @@ class DatasetConfig:
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ValueError(f"seed: expected an int >= 0, got {self.seed!r}")
+        if self.move_cost not in ("unit", "octile"):
+            raise ValueError(f"move_cost: expected 'unit' or 'octile', got {self.move_cost!r}")
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The fields as a dict; ``move_cost`` only when not ``"unit"``, so the cache keys and
+        run configs of unit-cost data written before the field existed are unchanged."""
+        d = dataclasses.asdict(self)
+        if d["move_cost"] == "unit":
+            del d["move_cost"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> DatasetConfig:

@@ -114,10 +114,7 @@ def dataset_from_pairs(
                 bfs.check_cell(maps, a[sl], name)
             except ValueError as e:  # name the row in the whole batch
                 raise ValueError(f"{e} (pairs from row {i})") from None
-        if move_cost == "unit":
-            dist, optimal = bfs.goal_maps(maps, goal[sl], corner_cutting)
-        else:
-            dist, optimal = _octile_goal_maps(maps, goal[sl], corner_cutting)
+        dist, optimal = shortest_path.goal_maps(maps, goal[sl], corner_cutting, move_cost)
         rows = np.arange(sl.stop - sl.start)
         s = start[sl]
         length = dist[rows, s[:, 0], s[:, 1]]
@@ -145,32 +142,6 @@ def dataset_from_pairs(
             for k in FIELDS
         }
     )
-
-
-@functools.partial(jax.jit, static_argnames=("corner_cutting",))
-def _octile_maps(obstacles, goal, corner_cutting: bool):
-    def one(o, g):
-        cost = shortest_path.cost_map(o, g, corner_cutting, "octile")
-        moves = jnp.where(cost.ones < bfs.UNREACHABLE, cost.ones + cost.roots, bfs.UNREACHABLE)
-        return moves, shortest_path.optimal_actions(o, cost, corner_cutting, "octile")
-
-    return jax.vmap(one)(obstacles, goal)
-
-
-def _octile_goal_maps(obstacles, goal, corner_cutting: bool, chunk: int = 256):
-    """(int32[N, H, W] moves of an octile-optimal path, bool[N, H, W, 8] its optimal moves), as
-    :func:`vin_jax.domains.bfs.goal_maps` for octile costs (host arrays, jitted chunks)."""
-    dists, opts = [], []
-    for i in range(0, len(obstacles), chunk):
-        o, g = obstacles[i : i + chunk], goal[i : i + chunk].astype(np.int32)
-        n = len(o)
-        if n < chunk and len(obstacles) > chunk:  # one compiled shape
-            o = np.concatenate([o, np.repeat(o[:1], chunk - n, 0)])
-            g = np.concatenate([g, np.repeat(g[:1], chunk - n, 0)])
-        d, opt = jax.device_get(_octile_maps(o, g, corner_cutting))
-        dists.append(d[:n])
-        opts.append(opt[:n])
-    return np.concatenate(dists), np.concatenate(opts)
 
 
 def with_rule(ds: Dataset, corner_cutting: bool, move_cost: str) -> Dataset:

@@ -26,6 +26,7 @@ from vin_jax.core.moves import MOVE_NAMES, MOVES
 from vin_jax.data.building import build_train_test, build_validation, held_out_config
 from vin_jax.data.datasets import FIELDS, Dataset, DatasetConfig, layout_key
 from vin_jax.domains import bfs
+from vin_jax.domains import shortest_path as sp
 from vin_jax.integrity import atomic_open, remove_stale_temporaries, write_json_atomic
 
 log = logging.getLogger(__name__)
@@ -63,6 +64,7 @@ def save_dataset(
     *,
     corner_cutting: bool | None = None,
     labels: str = "expert",
+    move_cost: str | None = None,
 ) -> None:
     """Write ``ds`` to ``path`` (``.npz``, uncompressed), atomically (a temp file, then rename),
     after checking its content with :func:`verify_dataset`.
@@ -70,8 +72,11 @@ def save_dataset(
     ``config`` is the generating config (stored as JSON; ``load_dataset`` can check it).
     ``corner_cutting``: the move rule of the data (default: ``config.grid.corner_cutting``, or
     True without a config); ``labels``: ``"expert"`` (the BFS expert's lowest-index optimal move)
-    or ``"demonstration"`` (another expert's legal moves, e.g. the original VIN data's). Both are
-    stored in the meta and checked again at every load."""
+    or ``"demonstration"`` (another expert's legal moves, e.g. the original VIN data's);
+    ``move_cost``: the costs its expert was exact for (default: ``config.move_cost``, or
+    ``"unit"``; ``"octile"`` data comes from
+    :func:`vin_jax.data.families.with_rule` or a config's ``move_cost``). All three are stored in
+    the meta and checked again at every load."""
     if not isinstance(ds, Dataset):
         raise ValueError(f"ds: expected a Dataset, got {type(ds).__name__}")
     if config is not None and not isinstance(config, DatasetConfig):
@@ -87,10 +92,17 @@ def save_dataset(
         )
     if corner_cutting is None:
         corner_cutting = True if config is None else config.grid.corner_cutting
+    if move_cost is not None:
+        sp.check_move_cost(move_cost)
+    if config is not None and move_cost not in (None, config.move_cost):
+        raise ValueError(f"move_cost: {move_cost!r}, but config.move_cost is {config.move_cost!r}")
+    if move_cost is None:
+        move_cost = "unit" if config is None else config.move_cost
     arrays = {f: np.asarray(getattr(ds, f)) for f in FIELDS}
     _check_arrays(arrays, "ds")
-    verify_dataset(arrays, corner_cutting, labels, "ds")
+    verify_dataset(arrays, corner_cutting, labels, "ds", move_cost=move_cost)
     meta = {
+        "move_cost": move_cost,
         "config": None if config is None else config.to_dict(),
         "split": split,
         "dropped": int(dropped),
@@ -151,7 +163,10 @@ def _read(path, expected_config) -> tuple[Dataset, dict]:
         raise ValueError(f"{path}: bad meta JSON: {e}") from None
     _check_arrays(data, path)
     corner_cutting, labels = _data_rules(meta, stored, path)
-    verify_dataset(data, corner_cutting, labels, path)
+    move_cost = meta.get("move_cost", "unit" if stored is None else stored.move_cost)
+    if move_cost not in sp.MOVE_COSTS or (stored is not None and move_cost != stored.move_cost):
+        raise ValueError(f"{path}: bad meta: move_cost {move_cost!r} (or not its config's)")
+    verify_dataset(data, corner_cutting, labels, path, move_cost=move_cost)
     if expected_config is not None:
         if stored != expected_config:
             raise ValueError(
@@ -225,9 +240,13 @@ def verify_dataset(
     corner_cutting: bool = True,
     labels: str = "expert",
     where: str = "ds",
+    *,
+    move_cost: str = "unit",
 ) -> None:
     """Check a dataset's content against its maps; ValueError naming ``where``, the field and
-    the first bad row.
+    the first bad row. ``move_cost``: the costs the expert was exact for (``"octile"``:
+    ``distance`` and ``length`` count the moves of an octile-optimal path, ``optimal`` its
+    optimal moves, :func:`vin_jax.domains.shortest_path.goal_maps`).
 
     Every path starts at its pair's start and follows its labels, with legal moves (under
     ``corner_cutting``), through its samples' positions to the goal; every sample's ``distance``
@@ -298,7 +317,7 @@ def verify_dataset(
     true_opt = np.empty(a["optimal"].shape, bool)
     for c0 in range(0, len(combos), _VERIFY_PAIRS):
         chunk = combos[c0 : c0 + _VERIFY_PAIRS]
-        dist, opt = bfs.goal_maps(obstacles[chunk[:, 0]], chunk[:, 1:], corner_cutting)
+        dist, opt = sp.goal_maps(obstacles[chunk[:, 0]], chunk[:, 1:], corner_cutting, move_cost)
         lo, hi = np.searchsorted(sorted_combo, [c0, c0 + len(chunk)])
         rows = order[lo:hi]
         local, pos = sample_combo[rows] - c0, position[rows]

@@ -273,6 +273,47 @@ def optimal_actions(
     return jnp.stack(out, axis=-1)
 
 
+@functools.partial(jax.jit, static_argnames=("corner_cutting", "move_cost"))
+def _moves_and_optimal(obstacles, goal, corner_cutting: bool, move_cost: str):
+    def one(o, g):
+        cost = cost_map(o, g, corner_cutting, move_cost)
+        moves = jnp.where(cost.ones < UNREACHABLE, cost.ones + cost.roots, UNREACHABLE)
+        return moves, optimal_actions(o, cost, corner_cutting, move_cost)
+
+    return jax.vmap(one)(obstacles, goal)
+
+
+def goal_maps(
+    obstacles, goal, corner_cutting: bool = True, move_cost: str = "unit", chunk: int = 256
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`vin_jax.domains.bfs.goal_maps` under either move cost, on the host: ``obstacles``
+    bool[N, H, W], ``goal`` int[N, 2] -> (int32[N, H, W] the moves of an optimal path from each
+    cell, ``UNREACHABLE`` where none; bool[N, H, W, 8] the optimal moves). Under ``"octile"``
+    every optimal path from a cell has the same moves (``ones + roots``: two costs are equal only
+    when their counts are). Jitted chunks of ``chunk`` maps, the last padded."""
+    check_move_cost(move_cost)
+    if move_cost == "unit":
+        return bfs.goal_maps(obstacles, goal, corner_cutting)
+    obstacles, goal = np.asarray(obstacles), np.asarray(goal)
+    if obstacles.ndim != 3 or obstacles.dtype != bool or goal.shape != (len(obstacles), 2):
+        raise ValueError(
+            f"obstacles, goal: expected bool[N, H, W] and int[N, 2], got "
+            f"{obstacles.dtype}{list(obstacles.shape)} and {list(goal.shape)}"
+        )
+    bfs.check_cell(obstacles, goal, "goal")
+    dists, opts = [], []
+    for i in range(0, len(obstacles), chunk):
+        o, g = obstacles[i : i + chunk], goal[i : i + chunk].astype(np.int32)
+        n = len(o)
+        if n < chunk and len(obstacles) > chunk:  # one compiled shape
+            o = np.concatenate([o, np.repeat(o[:1], chunk - n, 0)])
+            g = np.concatenate([g, np.repeat(g[:1], chunk - n, 0)])
+        d, opt = jax.device_get(_moves_and_optimal(o, g, bool(corner_cutting), move_cost))
+        dists.append(d[:n])
+        opts.append(opt[:n])
+    return np.concatenate(dists), np.concatenate(opts)
+
+
 def path_cost(path: jax.Array, steps: jax.Array, move_cost: str = "unit") -> Cost:
     """The exact cost of the first ``steps`` moves of ``path``.
 

@@ -64,10 +64,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.core import checks
-from vin_jax.core.moves import MOVES, NUM_MOVES
+from vin_jax.core.moves import MOVES, NUM_MOVES, shift
 from vin_jax.models import mvprop
 from vin_jax.models.common import check_inputs, conv3x3, conv_init
-from vin_jax.models.mvprop import BIG, _shift, neighbour_values
+from vin_jax.models.mvprop import BIG, neighbour_values
 from vin_jax.models.vin import VINOutput
 
 COST_GAIN = mvprop.COST_GAIN
@@ -232,7 +232,7 @@ def move_cost_image(cost: jax.Array, corner_cutting: bool, move_cost: str) -> ja
     for a, (dr, dc) in enumerate(MOVES.tolist()):
         c = cost
         if not corner_cutting and dr != 0 and dc != 0:
-            c = jnp.maximum(c, jnp.maximum(_shift(cost, (dr, 0), BIG), _shift(cost, (0, dc), BIG)))
+            c = jnp.maximum(c, jnp.maximum(shift(cost, dr, 0, BIG), shift(cost, 0, dc, BIG)))
         out.append(c * w[a] if w[a] != 1.0 else c)
     return jnp.stack(out, axis=-1)
 

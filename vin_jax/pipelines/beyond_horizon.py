@@ -120,7 +120,8 @@ def _family_config(name: str, size: int):
     )
 
 
-def _layouts(ds: datasets.Dataset) -> set[bytes]:
+def layouts(ds: datasets.Dataset) -> set[bytes]:
+    """The layout keys of ``ds``'s maps (to keep other splits' layouts apart)."""
     return {datasets.layout_key(o) for o in np.asarray(ds.obstacles)}
 
 
@@ -132,12 +133,12 @@ def build_training(exp: BeyondHorizonConfig) -> tuple[datasets.Dataset, datasets
         k_val = keys.stream(exp.seed, keys.VALIDATION, i)
         if source == "random":
             tr = _random_set(k_train, exp, exp.train_size, exp.maps, exp.pairs, None)
-            va = _random_set(k_val, exp, exp.train_size, exp.val_maps, exp.pairs, _layouts(tr))
+            va = _random_set(k_val, exp, exp.train_size, exp.val_maps, exp.pairs, layouts(tr))
         else:
             cfg = _family_config(source, exp.train_size)
             tr = family_data.build_family_dataset(k_train, cfg, exp.maps, exp.pairs)
             va = family_data.build_family_dataset(
-                k_val, cfg, exp.val_maps, exp.pairs, exclude=_layouts(tr)
+                k_val, cfg, exp.val_maps, exp.pairs, exclude=layouts(tr)
             )
         train.append(tr)
         val.append(va)
@@ -191,7 +192,7 @@ def train_and_evaluate(
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     train, val = build_training(exp)
-    tests = build_tests(exp, _layouts(train) | _layouts(val))
+    tests = build_tests(exp, layouts(train) | layouts(val))
     log.info(
         "data: %d train pairs, %d validation pairs, %d test sets (%.0fs)",
         train.num_pairs, val.num_pairs, len(tests), time.perf_counter() - t0,

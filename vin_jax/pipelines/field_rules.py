@@ -159,7 +159,7 @@ def train_and_evaluate(
     t0 = time.perf_counter()
     source = _source_config(exp)
     train, val = beyond_horizon.build_training(source)
-    layouts = beyond_horizon._layouts(train) | beyond_horizon._layouts(val)
+    layouts = beyond_horizon.layouts(train) | beyond_horizon.layouts(val)
     tests = beyond_horizon.build_tests(source, layouts)
     train, val = (family_data.with_rule(d, *exp.rule) for d in (train, val))
     tests = {k: family_data.with_rule(d, *exp.rule) for k, d in tests.items()}

@@ -4,6 +4,8 @@ cache computed once) against the flat learned planner ``gated32`` and the jitted
     python -m benchmarks.many_queries                        # sides 129, 257, 513
     python -m benchmarks.many_queries --sides 129 --queries 1,64 --no-multi   # a quick run
     python -m benchmarks.many_queries --quality --sides 129,257              # quality check
+    python -m benchmarks.many_queries --quality --sides 128 --quality-planners hierarchy \
+        --families family/maze,family/forest --ship any_gated32  # ship, its figures in its json
 
 Speed (default): for each side S, random-obstacle maps (20% of the cells blocked, i.i.d.), Q
 queries (start, goal drawn from the map's largest 8-connected component) on one map for each Q
@@ -26,8 +28,15 @@ window's iterations x its (C + 2 margin)^2 cells and abstract sweeps x nodes; fl
 sweeps, the goal's eccentricity + 1).
 
 Quality (``--quality``): random maps of 0-25% obstacles, DFS perfect mazes and rooms worlds of
-each side; on the same connected queries, reached %, mean steps / BFS length and obstacle hits
-for the hierarchy and gated32 (through ``vin_jax.plan``).
+each side, and the repo's map families (``family/NAME``, NAME of
+:data:`vin_jax.domains.families.FAMILIES`, their own pairs: a bug trap's goal inside its trap);
+on the same connected queries, reached %, steps / BFS length (summed, per pair, worst) and
+obstacle hits for the hierarchy and gated32 (through ``vin_jax.plan``, its default budget).
+
+Ship (``--quality --ship NAME``): write the hierarchy as the pretrained planner ``NAME``
+(:func:`vin_jax.pretrained.save`: gated32's parameters and the cluster config) with the
+hierarchy's quality rows of this run, and of the earlier runs' ``--ship-rows`` jsonl files
+(each row names its command), as its held-out figures in ``metadata["heldout"]``.
 
 Writes ``many_queries.jsonl`` / ``many_queries.md`` (or ``many_queries_quality.*``) to ``--out``.
 """
@@ -37,7 +46,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import json
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -257,7 +269,51 @@ def speed_table(rows: list[dict]) -> str:
 # --- quality ----------------------------------------------------------------------------------
 
 
+FAMILY = "family/"  # a family name's prefix for the repo's map families
+
+
+def family_rows(
+    name: str, side: int, n: int, q: int, seed: int, query_seed: int
+) -> tuple[np.ndarray, ...]:
+    """``n`` maps of family ``name`` (from ``seed``) and ``q`` pairs on each (from
+    ``query_seed``): (obstacles bool[M, S, S], start, goal int32[M, 2]), start != goal, M <= n q.
+
+    ``random`` (densities 0-25%), ``maze`` (DFS), ``rooms`` (15x15 rooms) and ``family/NAME`` (the
+    repo's family NAME with its own pair placement, :func:`families.generate_pairs`); the pairs
+    of the first three drawn in each map's largest component."""
+    if name.startswith(FAMILY):
+        fam = name[len(FAMILY) :]
+        if fam not in families.FAMILIES:
+            raise ValueError(
+                f"family: {name!r}, expected {FAMILY}NAME of {list(families.FAMILIES)}"
+            )
+        cls = families.FAMILIES[fam]
+        cfg = cls.of_size(side, side) if fam == "mixture" else cls(height=side, width=side)
+        gen = jax.jit(lambda k: families.generate_pairs(k, cfg, q))
+        keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), query_seed), n)
+        obs, st, go = [], [], []
+        for k in keys:
+            p = gen(k)
+            o = np.asarray(p.obstacles)
+            obs.append(np.broadcast_to(o, (q, side, side)))
+            st.append(np.asarray(p.start, np.int32))
+            go.append(np.asarray(p.goal, np.int32))
+    else:
+        maps = family_maps(name, side, n, seed)
+        rng = np.random.default_rng(query_seed)
+        obs, st, go = [], [], []
+        for o in maps:
+            s, g = queries(rng, o, q)
+            obs.append(np.broadcast_to(o, (len(s), side, side)))
+            st.append(s)
+            go.append(g)
+    obs, st, go = np.concatenate(obs), np.concatenate(st), np.concatenate(go)
+    keep = np.any(st != go, -1)
+    return obs[keep], st[keep], go[keep]
+
+
 def family_maps(name: str, side: int, n: int, seed: int) -> list[np.ndarray]:
+    """``n`` maps bool[S, S] of ``random`` (0-25% obstacles), ``maze`` or ``rooms``."""
     rng = np.random.default_rng(seed)
     keys = jax.random.split(jax.random.key(seed), n)
     if name == "random":
@@ -277,17 +333,10 @@ def quality(opts, hier, gated) -> list[dict]:
     rows = []
     for side in opts.sides:
         for fam in opts.families:
-            maps = family_maps(fam, side, opts.quality_maps, opts.seed + side)
-            rng = np.random.default_rng(opts.seed)
-            obs, st, go = [], [], []
-            for o in maps:
-                s, g = queries(rng, o, opts.quality_queries)
-                obs.append(np.broadcast_to(o, (len(s), side, side)))
-                st.append(s)
-                go.append(g)
-            obs, st, go = np.concatenate(obs), np.concatenate(st), np.concatenate(go)
-            keep = np.any(st != go, -1)
-            obs, st, go = obs[keep], st[keep], go[keep]
+            seed = opts.seed + side
+            obs, st, go = family_rows(
+                fam, side, opts.quality_maps, opts.quality_queries, seed, opts.seed
+            )
             for name, planner in (("hierarchy", hier), ("gated32", gated)):
                 if name not in opts.quality_planners:
                     continue
@@ -295,11 +344,16 @@ def quality(opts, hier, gated) -> list[dict]:
                 r = vin_jax.plan(planner, obs, start=st, goal=go)
                 secs = time.perf_counter() - t
                 ok = r.reached
+                pair = r.steps[ok] / np.maximum(r.length[ok], 1)
                 row = {
                     "side": side, "family": fam, "planner": name, "pairs": int(len(st)),
-                    "maps": len(maps), "reached": float(ok.mean()), "hits": int(r.hit.sum()),
+                    "maps": opts.quality_maps, "seed": seed, "query_seed": opts.seed,
+                    "reached": float(ok.mean()),
+                    "hits": int(r.hit.sum()),
                     "length_ratio": float(r.steps[ok].sum() / max(r.length[ok].sum(), 1)),
-                    "worst_ratio": float((r.steps[ok] / np.maximum(r.length[ok], 1)).max()),
+                    "mean_pair_ratio": float(pair.mean()) if len(pair) else float("nan"),
+                    "worst_ratio": float(pair.max()) if len(pair) else float("nan"),
+                    "steps_sum": int(r.steps[ok].sum()), "bfs_sum": int(r.length[ok].sum()),
                     "mean_bfs_length": float(r.length.mean()), "seconds": secs,
                 }  # fmt: skip
                 print(row, flush=True)
@@ -309,17 +363,73 @@ def quality(opts, hier, gated) -> list[dict]:
 
 def quality_table(rows: list[dict]) -> str:
     out = [
-        "| side | family | planner | pairs | reached | steps / BFS (sum) | worst ratio | "
-        "obstacle hits | mean BFS length |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| side | family | planner | pairs | reached | steps / BFS (sum) | steps / BFS (mean of "
+        "pairs) | worst ratio | obstacle hits | mean BFS length |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        pair = r.get("mean_pair_ratio")
         out.append(
             f"| {r['side']} | {r['family']} | {r['planner']} | {r['pairs']} | "
-            f"{100 * r['reached']:.2f}% | {r['length_ratio']:.4f} | {r['worst_ratio']:.3f} | "
+            f"{100 * r['reached']:.2f}% | {r['length_ratio']:.4f} | "
+            f"{'' if pair is None else f'{pair:.4f}'} | {r['worst_ratio']:.3f} | "
             f"{r['hits']} | {r['mean_bfs_length']:.1f} |"
         )
     return "\n".join(out) + "\n"
+
+
+def heldout_figures(rows: list[dict]) -> dict:
+    """The shipped metadata's ``heldout``: the hierarchy's quality ``rows`` (each with its
+    command), their totals, and gated32's rows on the same queries where measured."""
+    mine = [r for r in rows if r["planner"] == "hierarchy"]
+    if not mine:
+        raise ValueError("rows: no hierarchy quality row to ship (--quality-planners hierarchy)")
+    pairs = sum(r["pairs"] for r in mine)
+    keep = ("side", "family", "pairs", "maps", "seed", "reached", "hits", "length_ratio",
+            "mean_pair_ratio", "worst_ratio", "steps_sum", "bfs_sum", "mean_bfs_length",
+            "run", "command")  # fmt: skip
+    row = lambda r: {k: r[k] for k in keep if k in r}  # noqa: E731
+    return {
+        "pairs": pairs,
+        "reached": sum(r["reached"] * r["pairs"] for r in mine) / pairs,
+        "length_ratio": sum(r["steps_sum"] for r in mine) / max(sum(r["bfs_sum"] for r in mine), 1),
+        "mean_pair_ratio": sum(r["mean_pair_ratio"] * r["reached"] * r["pairs"] for r in mine)
+        / max(sum(r["reached"] * r["pairs"] for r in mine), 1),
+        "worst_ratio": max(r["worst_ratio"] for r in mine),
+        "hits": sum(r["hits"] for r in mine),
+        "sides": sorted({r["side"] for r in mine}),
+        "families": sorted({r["family"] for r in mine}),
+        "seeds": sorted({r["seed"] for r in mine}),
+        "budget": "vin_jax.plan's default: twice the BFS length",
+        "commands": sorted({r["command"] for r in mine}),
+        "rows": [row(r) for r in mine],
+        "gated32_rows": [row(r) for r in rows if r["planner"] == "gated32"],
+    }
+
+
+def ship(opts, hier, gated, rows: list[dict], command: str) -> Path:
+    """Save ``hier`` as the pretrained ``opts.ship`` with ``rows`` (+ ``--ship-rows``) as its
+    held-out figures; returns the json's path."""
+    for path in opts.ship_rows:
+        with open(path) as f:
+            rows = rows + [json.loads(line) for line in f if line.strip()]
+    key = lambda r: (r.get("run"), r.get("command"), r["side"], r["family"], r["planner"])  # noqa: E731
+    rows = list({key(r): r for r in rows}.values())  # a row read back from this run's --out once
+    meta = gated.metadata
+    metadata = {
+        "trained_by": "not trained itself: the sub-controller is gated32 with its parameters "
+        f"unchanged (gated32: {meta['trained_by']})",
+        "sub_controller": meta.get("pretrained", "gated32"),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "exported_by": command,
+        "machine": machine(),
+        "train_data": meta["train_data"],
+        "rules": [[True, "unit"]],
+        "heldout": heldout_figures(rows),
+    }
+    out = pretrained.save(hier, opts.ship, meta["grid_shape"], metadata, opts.ship_folder)
+    print(f"shipped {opts.ship}: {out}", flush=True)
+    return out
 
 
 def picture(opts, hier) -> None:
@@ -362,12 +472,23 @@ def main(argv=None) -> None:
     p.add_argument(
         "--quality-planners", type=lambda s: s.split(","), default=["hierarchy", "gated32"]
     )
+    p.add_argument("--ship", default=None, metavar="NAME",
+                   help="with --quality: save the hierarchy as pretrained NAME, its quality rows "
+                   "as its held-out figures")  # fmt: skip
+    p.add_argument("--ship-rows", type=lambda s: s.split(","), default=[], metavar="JSONL",
+                   help="with --ship: earlier quality runs' rows (many_queries_quality.jsonl) "
+                   "to ship too")  # fmt: skip
+    p.add_argument("--ship-folder", default=str(pretrained.FOLDER))
     p.add_argument("--seed", type=int, default=38)
     p.add_argument("--out", default=RESULTS)
     p.add_argument("--picture", default=None, metavar="PNG",
                    help="instead: draw the clusters, entrances and one plan on a fresh map of the "
                    "first --sides side (20%% obstacles) to PNG")  # fmt: skip
     opts = p.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = " ".join(["python -m benchmarks.many_queries", *argv])
+    if opts.ship and not opts.quality:
+        p.error("--ship: with --quality (the figures it ships)")
     gated = pretrained.load("gated32")
     hier = any_map.AnyMapPlanner.from_planner(
         gated,
@@ -376,13 +497,15 @@ def main(argv=None) -> None:
         ),
     )
     run_id = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    meta = {"run": run_id, "machine": machine()}
+    meta = {"run": run_id, "machine": machine(), "command": command}
     if opts.picture:
         picture(opts, hier)
         return
     if opts.quality:
         rows = [{**r, **meta} for r in quality(opts, hier, gated)]
         write_results(opts.out, "many_queries_quality", rows, quality_table(rows))
+        if opts.ship:
+            ship(opts, hier, gated, rows, command)
         return
     rows = []
     for side in opts.sides:

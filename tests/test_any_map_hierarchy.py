@@ -3,6 +3,8 @@ the planner through ``vin_jax.plan`` and the protocol. Small maps (32x32, 8x8 cl
 
 from __future__ import annotations
 
+import json
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -14,7 +16,7 @@ from vin_jax import testing
 from vin_jax.domains import bfs
 from vin_jax.hierarchy import abstract, clusters
 from vin_jax.hierarchy.clusters import ClusterConfig
-from vin_jax.planners import any_map
+from vin_jax.planners import any_map, rules
 from vin_jax.planners.any_map import AnyMapPlanner
 
 SMALL = ClusterConfig(size=8, slots=4, piece=4, margin=4)
@@ -223,3 +225,63 @@ def test_saved_and_loaded_back_as_a_pretrained_planner(planner, tmp_path):
     assert back.clusters == planner.clusters and back.model_config == planner.model_config
     for a, b in zip(jax.tree.leaves(back.params), jax.tree.leaves(planner.params), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+# --- shipping: the quality run's figures in the pretrained planner's metadata ------------------
+
+
+def test_the_quality_run_ships_a_pretrained_planner_with_its_figures(tmp_path):
+    from benchmarks import many_queries
+
+    argv = ["--quality", "--sides", "24", "--families", "random,family/bug_trap",
+            "--quality-maps", "2", "--quality-queries", "8", "--quality-planners", "hierarchy",
+            "--cluster", "8", "--slots", "4", "--piece", "4", "--margin", "4",
+            "--out", str(tmp_path / "q"), "--ship", "tiny_any", "--ship-folder", str(tmp_path)]  # fmt: skip
+    many_queries.main(argv)
+    back = vin_jax.pretrained.load("tiny_any", tmp_path)
+    assert isinstance(back, AnyMapPlanner) and back.clusters == SMALL
+    assert rules.supported_rules(back) == ((True, "unit"),)
+    held = back.metadata["heldout"]
+    lines = (tmp_path / "q" / "many_queries_quality.jsonl").read_text().splitlines()
+    rows = [json.loads(line) for line in lines]
+    assert [r["family"] for r in rows] == ["random", "family/bug_trap"]
+    assert held["pairs"] == sum(r["pairs"] for r in rows) > 0
+    assert held["families"] == ["family/bug_trap", "random"] and held["sides"] == [24]
+    assert held["commands"] == [" ".join(["python -m benchmarks.many_queries", *argv])]
+    for mine, row in zip(held["rows"], rows, strict=True):
+        for key in ("pairs", "reached", "length_ratio", "worst_ratio", "hits", "seed"):
+            assert mine[key] == row[key], key
+    assert held["hits"] == sum(r["hits"] for r in rows)
+    assert held["length_ratio"] == sum(r["steps_sum"] for r in rows) / sum(
+        r["bfs_sum"] for r in rows
+    )
+    # the loaded planner plans a fresh map through vin_jax.plan
+    o = _random_map(9, 0.15)
+    s, g = _connected_rows(np.random.default_rng(9), o, 16)
+    r = vin_jax.plan(back, o, start=s, goal=g)
+    testing.check_paths(r, np.broadcast_to(o, (16, 32, 32)), start=s, goal=g)
+    assert r.reached.all() and not r.hit.any()
+    # --ship-rows: an earlier run's rows are shipped too
+    many_queries.main([*argv[:-4], "--ship", "twice", "--ship-folder", str(tmp_path),
+                       "--ship-rows", str(tmp_path / "q" / "many_queries_quality.jsonl")])  # fmt: skip
+    again = vin_jax.pretrained.load("twice", tmp_path).metadata["heldout"]
+    # this run's rows (appended to the same file: counted once) and the first run's
+    assert again["pairs"] == 2 * held["pairs"] and len(again["commands"]) == 2
+    with pytest.raises(SystemExit):
+        many_queries.main(["--ship", "x"])  # --ship without --quality
+    with pytest.raises(ValueError, match="no hierarchy quality row"):
+        many_queries.heldout_figures([{**rows[0], "planner": "gated32"}])
+
+
+def test_the_repo_families_quality_rows_are_connected_distinct_pairs():
+    from benchmarks import many_queries
+
+    for fam in ("family/bug_trap", "family/mixture"):
+        o, s, g = many_queries.family_rows(fam, 24, 2, 4, 3, 4)
+        assert o.shape[1:] == (24, 24) and len(o) == len(s) == len(g) > 0
+        assert np.any(s != g, -1).all()
+        for i in range(len(o)):
+            d = np.asarray(bfs.distance_map(jnp.asarray(o[i]), jnp.asarray(g[i])))
+            assert d[s[i, 0], s[i, 1]] < bfs.UNREACHABLE
+    with pytest.raises(ValueError, match="family"):
+        many_queries.family_rows("family/nope", 24, 1, 4, 3, 4)

@@ -14,6 +14,7 @@ from vin_jax.core.moves import MOVES
 from vin_jax.domains import four_rooms, gridworld
 from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.options.grid_options import GRID_OPTIONS
+from vin_jax.planners.any_map import AnyMapPlanner
 from vin_jax.planners.rooms import RoomsPlanner
 
 # Compile-bound (small maps, many programs): 197 s optimised, 160 s without most optimisations.
@@ -68,6 +69,11 @@ def test_every_shipped_planner_conforms_and_plans_optimally(name):
         rows = _four_rooms_rows(planner.size)
         r = testing.check_planner(planner, rows)
         assert r.reached.mean() >= 0.75
+    elif isinstance(planner, AnyMapPlanner):  # any map: 16 fresh rows of 2x2 clusters
+        side = 3 * planner.clusters.size // 2  # padded to 2x2 clusters: borders crossed
+        rows = testing.random_rows(jax.random.key(11), (side, side))
+        r = testing.check_planner(planner, rows, min_success=0.75)
+        assert r.reached.all() and not r.hit.any()
     else:  # 16 fresh rows (not the kit's harder default rows: the longest of 64), no wall hit
         rows = testing.random_rows(jax.random.key(11), planner.metadata["grid_shape"])
         testing.check_planner(planner, rows, min_success=0.75)

@@ -17,6 +17,7 @@ from vin_jax.data import families as family_data
 from vin_jax.domains import families
 from vin_jax.models import gated_prop, vin
 from vin_jax.pipelines import rooms as rooms_pipeline
+from vin_jax.planners.any_map import AnyMapPlanner
 from vin_jax.planners.rooms import RoomsPlanner
 
 
@@ -66,6 +67,9 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
     for key in ("trained_by", "date", "heldout", "train_data"):
         assert key in meta, key
     heldout = meta["heldout"]
+    if isinstance(planner, AnyMapPlanner):  # the any-map hierarchy: fresh 64x64 random maps
+        _meets_its_any_map_figures(planner, heldout)
+        return
     if isinstance(planner, RoomsPlanner):  # the rooms hierarchy: fresh 2x2-room worlds
         exp = dataclasses.replace(exp_rooms.PRESETS["quick"], room_size=planner.room_size)
         ob, st, go = rooms_pipeline.rooms_pairs(exp, 2, 100, heldout["seed"] + 1)
@@ -98,6 +102,57 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
         assert abs(figure["decisions_per_step"] - want) <= 0.1 * want, (name, figure, want)
     else:
         assert figure["decisions_per_step"] == 1.0
+
+
+def _connected_random_rows(side: int, maps: int, pairs: int, seed: int):
+    """``maps`` fresh random ``side`` x ``side`` maps (0-25% obstacles) with ``pairs`` (start,
+    goal) pairs of distinct cells of one connected component each: (obstacles, start, goal)."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(seed)
+    obs, st, go = [], [], []
+    for density in np.linspace(0.0, 0.25, maps):
+        o = rng.random((side, side)) < density
+        label, _ = ndimage.label(~o, structure=np.ones((3, 3)))
+        cells = np.argwhere(label == np.bincount(label[label > 0]).argmax())
+        i = rng.integers(len(cells), size=pairs)
+        j = (i + rng.integers(1, len(cells), size=pairs)) % len(cells)  # another cell
+        obs.append(np.broadcast_to(o, (pairs, side, side)))
+        st.append(cells[i])
+        go.append(cells[j])
+    return (
+        np.concatenate(obs),
+        np.concatenate(st).astype(np.int32),
+        np.concatenate(go).astype(np.int32),
+    )
+
+
+def _meets_its_any_map_figures(planner, heldout: dict) -> None:
+    """The shipped any-map hierarchy: its figures are stated per side and family (with their
+    commands) and totalled, on 1000+ pairs; on fresh random maps of 2x2 clusters it meets its
+    smallest random row's figures (or its totals), with no obstacle entered."""
+    rows = heldout["rows"]
+    assert rows and heldout["pairs"] == sum(r["pairs"] for r in rows) >= 1000, heldout["pairs"]
+    for key in ("reached", "length_ratio", "worst_ratio", "hits", "sides", "families", "seeds"):
+        assert key in heldout, key
+    for r in rows:
+        assert {"side", "family", "pairs", "reached", "length_ratio", "worst_ratio", "hits",
+                "seed", "run", "command"} <= set(r), r  # fmt: skip
+        assert r["command"].startswith("python -m benchmarks.many_queries --quality"), r
+    assert heldout["reached"] == pytest.approx(
+        sum(r["reached"] * r["pairs"] for r in rows) / heldout["pairs"]
+    )
+    assert heldout["hits"] == sum(r["hits"] for r in rows) == 0
+    assert heldout["families"] == sorted({r["family"] for r in rows})
+    random = [r for r in rows if r["family"] == "random"]  # else the totals
+    stated = min(random, key=lambda r: r["side"]) if random else heldout
+    o, s, g = _connected_random_rows(2 * planner.clusters.size, 4, 16, heldout["seeds"][0] + 1)
+    res = vin_jax.plan(planner, o, start=s, goal=g)
+    vin_jax.testing.check_paths(res, o, start=s, goal=g)
+    assert not res.hit.any(), f"{int(res.hit.sum())} plans entered an obstacle"
+    assert res.reached.mean() >= stated["reached"] - 0.015, (res.reached.mean(), stated)
+    ratio = res.steps[res.reached].sum() / res.length[res.reached].sum()
+    assert ratio <= stated["length_ratio"] + 0.01, (ratio, stated)
 
 
 def _maze_rows(size: int, maps: int, seed: int):

@@ -75,7 +75,8 @@ class AnyMapPlanner:
                 f"planner: expected a gated-propagation Planner (e.g. pretrained 'gated32'), got "
                 f"{type(cfg).__name__ if cfg is not None else type(planner).__name__}"
             )
-        meta = {"sub_controller": dict(getattr(planner, "metadata", {})).get("name", "gated")}
+        known = dict(getattr(planner, "metadata", None) or {})
+        meta = {"sub_controller": known.get("pretrained", known.get("name", "gated"))}
         return cls(cfg, planner.params, clusters or ClusterConfig(), meta)
 
     # --- the cache and the queries ----------------------------------------------------------------

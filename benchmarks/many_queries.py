@@ -61,6 +61,7 @@ from benchmarks.vi_speed import machine
 from vin_jax import pretrained
 from vin_jax.core import engine
 from vin_jax.domains import bfs, families, rooms
+from vin_jax.hierarchy import abstract
 from vin_jax.models import gated_prop
 from vin_jax.planners import any_map
 
@@ -139,6 +140,7 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
     steps = reached = hit = 0
     updates_pre = updates_q = 0.0
     ratio_num = ratio_den = 0
+    abstract_s, sweeps = 0.0, []
     for o, (s, g), ln in zip(obstacles, qs, lengths, strict=True):
         o = jnp.asarray(o)
         t, cache = _timed(prep, hier, o)
@@ -154,6 +156,10 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
                 + np.asarray(qq.sweeps) * n * p
             )
         )
+        if opts.split:  # the goal windows + abstract value iteration alone (no rollout)
+            t, (sw, _, _) = _timed(_abstract_part(hier), cache, jnp.asarray(g))
+            abstract_s += t
+            sweeps.append(np.asarray(sw))
         r = np.asarray(ro.reached)
         reached += int(r.sum())
         hit += int(np.asarray(ro.hit).sum())
@@ -161,6 +167,7 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
         ratio_den += int(ln[r].sum())
         steps += 1
         dropped = int(cache.dropped)
+        nodes = int(np.asarray(cache.node_valid).sum())
     total = maps * q
     base = {"side": side, "maps": maps, "queries_per_map": q, "density": DENSITY,
             "cluster": cfg.size, "slots": cfg.slots, "piece": cfg.piece,
@@ -171,7 +178,14 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
         "query_only_per_s": total / qry_s, "cell_updates": updates_pre + updates_q,
         "cell_updates_precompute": updates_pre, "reached": reached / total, "hits": hit,
         "length_ratio": ratio_num / max(ratio_den, 1), "dropped_transitions_last_map": dropped,
+        "nodes_last_map": nodes,
     })  # fmt: skip
+    if opts.split:
+        rows[-1]["abstract_s"] = abstract_s  # of query_s: the part a second level could cut
+        rows[-1]["abstract_sweeps_mean"] = float(np.concatenate(sweeps).mean())
+    if opts.hierarchy_only:
+        print(rows[-1], flush=True)
+        return rows
     # --- flat planners -------------------------------------------------------------------------
     for name, planner in (("gated32", gated), ("bfs", vin_jax.BFSPlanner())):
         cap = min(q, opts.flat_cap) if name == "gated32" else min(q, opts.bfs_cap)
@@ -201,6 +215,26 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
     for r in rows:
         print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
     return rows
+
+
+def _abstract_part(hier):
+    """Jitted: :func:`abstract.query_batch` on B goals in ``solve``'s chunks (goal windows and
+    the abstract value iteration, no rollout); returns (int32[B] each goal's abstract sweeps,
+    and each goal's least node value and goal-window value, so that nothing is left out)."""
+
+    def f(cache, goal):
+        b = goal.shape[0]
+        chunk = min(b, abstract.CHUNK)  # as solve: one chunk of b when b <= CHUNK
+        k = -(-b // chunk)
+        g = jnp.concatenate([goal, jnp.repeat(goal[-1:], k * chunk - b, axis=0)])
+
+        def one(gg):
+            q = abstract.query_batch(cache, gg, hier.model_config, hier.clusters.margin)
+            return q.sweeps, q.value.min(axis=(1, 2)), q.goal_field.min(axis=(1, 2))
+
+        return jax.tree.map(lambda x: x.reshape(-1)[:b], jax.lax.map(one, g.reshape(k, chunk, 2)))
+
+    return jax.jit(f)
 
 
 @jax.jit
@@ -260,7 +294,8 @@ def speed_table(rows: list[dict]) -> str:
             out.append(
                 f"| {r['side']} | {r['maps']} x {r['queries_per_map']} | {name} | {timed} | "
                 f"{r['precompute_s']:.2f} | {r['query_s']:.2f} | {r['queries_per_s']:.1f} | "
-                f"{xg:.1f} | {xb:.2f} | {r['cell_updates']:.3g} | {100 * r['reached']:.1f}% | "
+                f"{'' if xg is None else f'{xg:.1f}'} | {'' if xb is None else f'{xb:.2f}'} | "
+                f"{r['cell_updates']:.3g} | {100 * r['reached']:.1f}% | "
                 f"{r['length_ratio']:.4f} |"
             )
     return "\n".join(out) + "\n"
@@ -459,6 +494,9 @@ def main(argv=None) -> None:
     p.add_argument("--sides", type=ints, default=[129, 257, 513])
     p.add_argument("--queries", type=ints, default=[1, 64, 1024], help="queries on one map")
     p.add_argument("--no-multi", action="store_true", help="skip the 16 maps x 64 queries case")
+    p.add_argument("--split", action="store_true",
+                   help="also time the hierarchy's goal windows + abstract value iteration alone")  # fmt: skip
+    p.add_argument("--hierarchy-only", action="store_true", help="time the hierarchy only")
     p.add_argument("--flat-cap", type=int, default=64, help="gated32: queries timed per map")
     p.add_argument("--bfs-cap", type=int, default=1024, help="bfs: queries timed per map")
     p.add_argument("--cluster", type=int, default=32)

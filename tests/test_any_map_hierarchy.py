@@ -285,3 +285,16 @@ def test_the_repo_families_quality_rows_are_connected_distinct_pairs():
             assert d[s[i, 0], s[i, 1]] < bfs.UNREACHABLE
     with pytest.raises(ValueError, match="family"):
         many_queries.family_rows("family/nope", 24, 1, 4, 3, 4)
+
+
+def test_the_speed_run_splits_the_abstract_part_for_the_hierarchy_alone(tmp_path):
+    from benchmarks import many_queries
+
+    many_queries.main(["--sides", "24", "--queries", "8", "--no-multi", "--hierarchy-only",
+                       "--split", "--cluster", "8", "--slots", "4", "--piece", "4", "--margin",
+                       "4", "--out", str(tmp_path)])  # fmt: skip
+    lines = (tmp_path / "many_queries.jsonl").read_text().splitlines()
+    (row,) = [json.loads(line) for line in lines]  # no flat planner timed
+    assert row["planner"] == "hierarchy" and row["reached"] == 1.0 and row["hits"] == 0
+    assert row["abstract_s"] > 0 and row["abstract_sweeps_mean"] >= 1 and row["nodes_last_map"] > 0
+    assert "| 24 | 1 x 8 | hierarchy | 8 |" in (tmp_path / "many_queries.md").read_text()

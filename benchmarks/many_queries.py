@@ -4,6 +4,8 @@ cache computed once) against the flat learned planner ``gated32`` and the jitted
     python -m benchmarks.many_queries                        # sides 129, 257, 513
     python -m benchmarks.many_queries --sides 129 --queries 1,64 --no-multi   # a quick run
     python -m benchmarks.many_queries --quality --sides 129,257              # quality check
+    python -m benchmarks.many_queries --quality --sides 128 --quality-planners hierarchy \
+        --families family/maze,family/forest --ship any_gated32  # ship, its figures in its json
 
 Speed (default): for each side S, random-obstacle maps (20% of the cells blocked, i.i.d.), Q
 queries (start, goal drawn from the map's largest 8-connected component) on one map for each Q
@@ -26,8 +28,15 @@ window's iterations x its (C + 2 margin)^2 cells and abstract sweeps x nodes; fl
 sweeps, the goal's eccentricity + 1).
 
 Quality (``--quality``): random maps of 0-25% obstacles, DFS perfect mazes and rooms worlds of
-each side; on the same connected queries, reached %, mean steps / BFS length and obstacle hits
-for the hierarchy and gated32 (through ``vin_jax.plan``).
+each side, and the repo's map families (``family/NAME``, NAME of
+:data:`vin_jax.domains.families.FAMILIES`, their own pairs: a bug trap's goal inside its trap);
+on the same connected queries, reached %, steps / BFS length (summed, per pair, worst) and
+obstacle hits for the hierarchy and gated32 (through ``vin_jax.plan``, its default budget).
+
+Ship (``--quality --ship NAME``): write the hierarchy as the pretrained planner ``NAME``
+(:func:`vin_jax.pretrained.save`: gated32's parameters and the cluster config) with the
+hierarchy's quality rows of this run, and of the earlier runs' ``--ship-rows`` jsonl files
+(each row names its command), as its held-out figures in ``metadata["heldout"]``.
 
 Writes ``many_queries.jsonl`` / ``many_queries.md`` (or ``many_queries_quality.*``) to ``--out``.
 """
@@ -37,7 +46,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import json
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -49,6 +61,7 @@ from benchmarks.vi_speed import machine
 from vin_jax import pretrained
 from vin_jax.core import engine
 from vin_jax.domains import bfs, families, rooms
+from vin_jax.hierarchy import abstract
 from vin_jax.models import gated_prop
 from vin_jax.planners import any_map
 
@@ -127,6 +140,7 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
     steps = reached = hit = 0
     updates_pre = updates_q = 0.0
     ratio_num = ratio_den = 0
+    abstract_s, sweeps = 0.0, []
     for o, (s, g), ln in zip(obstacles, qs, lengths, strict=True):
         o = jnp.asarray(o)
         t, cache = _timed(prep, hier, o)
@@ -142,6 +156,10 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
                 + np.asarray(qq.sweeps) * n * p
             )
         )
+        if opts.split:  # the goal windows + abstract value iteration alone (no rollout)
+            t, (sw, _, _) = _timed(_abstract_part(hier), cache, jnp.asarray(g))
+            abstract_s += t
+            sweeps.append(np.asarray(sw))
         r = np.asarray(ro.reached)
         reached += int(r.sum())
         hit += int(np.asarray(ro.hit).sum())
@@ -149,6 +167,7 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
         ratio_den += int(ln[r].sum())
         steps += 1
         dropped = int(cache.dropped)
+        nodes = int(np.asarray(cache.node_valid).sum())
     total = maps * q
     base = {"side": side, "maps": maps, "queries_per_map": q, "density": DENSITY,
             "cluster": cfg.size, "slots": cfg.slots, "piece": cfg.piece,
@@ -159,7 +178,14 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
         "query_only_per_s": total / qry_s, "cell_updates": updates_pre + updates_q,
         "cell_updates_precompute": updates_pre, "reached": reached / total, "hits": hit,
         "length_ratio": ratio_num / max(ratio_den, 1), "dropped_transitions_last_map": dropped,
+        "nodes_last_map": nodes,
     })  # fmt: skip
+    if opts.split:
+        rows[-1]["abstract_s"] = abstract_s  # of query_s: the part a second level could cut
+        rows[-1]["abstract_sweeps_mean"] = float(np.concatenate(sweeps).mean())
+    if opts.hierarchy_only:
+        print(rows[-1], flush=True)
+        return rows
     # --- flat planners -------------------------------------------------------------------------
     for name, planner in (("gated32", gated), ("bfs", vin_jax.BFSPlanner())):
         cap = min(q, opts.flat_cap) if name == "gated32" else min(q, opts.bfs_cap)
@@ -189,6 +215,26 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
     for r in rows:
         print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
     return rows
+
+
+def _abstract_part(hier):
+    """Jitted: :func:`abstract.query_batch` on B goals in ``solve``'s chunks (goal windows and
+    the abstract value iteration, no rollout); returns (int32[B] each goal's abstract sweeps,
+    and each goal's least node value and goal-window value, so that nothing is left out)."""
+
+    def f(cache, goal):
+        b = goal.shape[0]
+        chunk = min(b, abstract.CHUNK)  # as solve: one chunk of b when b <= CHUNK
+        k = -(-b // chunk)
+        g = jnp.concatenate([goal, jnp.repeat(goal[-1:], k * chunk - b, axis=0)])
+
+        def one(gg):
+            q = abstract.query_batch(cache, gg, hier.model_config, hier.clusters.margin)
+            return q.sweeps, q.value.min(axis=(1, 2)), q.goal_field.min(axis=(1, 2))
+
+        return jax.tree.map(lambda x: x.reshape(-1)[:b], jax.lax.map(one, g.reshape(k, chunk, 2)))
+
+    return jax.jit(f)
 
 
 @jax.jit
@@ -248,7 +294,8 @@ def speed_table(rows: list[dict]) -> str:
             out.append(
                 f"| {r['side']} | {r['maps']} x {r['queries_per_map']} | {name} | {timed} | "
                 f"{r['precompute_s']:.2f} | {r['query_s']:.2f} | {r['queries_per_s']:.1f} | "
-                f"{xg:.1f} | {xb:.2f} | {r['cell_updates']:.3g} | {100 * r['reached']:.1f}% | "
+                f"{'' if xg is None else f'{xg:.1f}'} | {'' if xb is None else f'{xb:.2f}'} | "
+                f"{r['cell_updates']:.3g} | {100 * r['reached']:.1f}% | "
                 f"{r['length_ratio']:.4f} |"
             )
     return "\n".join(out) + "\n"
@@ -257,7 +304,51 @@ def speed_table(rows: list[dict]) -> str:
 # --- quality ----------------------------------------------------------------------------------
 
 
+FAMILY = "family/"  # a family name's prefix for the repo's map families
+
+
+def family_rows(
+    name: str, side: int, n: int, q: int, seed: int, query_seed: int
+) -> tuple[np.ndarray, ...]:
+    """``n`` maps of family ``name`` (from ``seed``) and ``q`` pairs on each (from
+    ``query_seed``): (obstacles bool[M, S, S], start, goal int32[M, 2]), start != goal, M <= n q.
+
+    ``random`` (densities 0-25%), ``maze`` (DFS), ``rooms`` (15x15 rooms) and ``family/NAME`` (the
+    repo's family NAME with its own pair placement, :func:`families.generate_pairs`); the pairs
+    of the first three drawn in each map's largest component."""
+    if name.startswith(FAMILY):
+        fam = name[len(FAMILY) :]
+        if fam not in families.FAMILIES:
+            raise ValueError(
+                f"family: {name!r}, expected {FAMILY}NAME of {list(families.FAMILIES)}"
+            )
+        cls = families.FAMILIES[fam]
+        cfg = cls.of_size(side, side) if fam == "mixture" else cls(height=side, width=side)
+        gen = jax.jit(lambda k: families.generate_pairs(k, cfg, q))
+        keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), query_seed), n)
+        obs, st, go = [], [], []
+        for k in keys:
+            p = gen(k)
+            o = np.asarray(p.obstacles)
+            obs.append(np.broadcast_to(o, (q, side, side)))
+            st.append(np.asarray(p.start, np.int32))
+            go.append(np.asarray(p.goal, np.int32))
+    else:
+        maps = family_maps(name, side, n, seed)
+        rng = np.random.default_rng(query_seed)
+        obs, st, go = [], [], []
+        for o in maps:
+            s, g = queries(rng, o, q)
+            obs.append(np.broadcast_to(o, (len(s), side, side)))
+            st.append(s)
+            go.append(g)
+    obs, st, go = np.concatenate(obs), np.concatenate(st), np.concatenate(go)
+    keep = np.any(st != go, -1)
+    return obs[keep], st[keep], go[keep]
+
+
 def family_maps(name: str, side: int, n: int, seed: int) -> list[np.ndarray]:
+    """``n`` maps bool[S, S] of ``random`` (0-25% obstacles), ``maze`` or ``rooms``."""
     rng = np.random.default_rng(seed)
     keys = jax.random.split(jax.random.key(seed), n)
     if name == "random":
@@ -277,17 +368,10 @@ def quality(opts, hier, gated) -> list[dict]:
     rows = []
     for side in opts.sides:
         for fam in opts.families:
-            maps = family_maps(fam, side, opts.quality_maps, opts.seed + side)
-            rng = np.random.default_rng(opts.seed)
-            obs, st, go = [], [], []
-            for o in maps:
-                s, g = queries(rng, o, opts.quality_queries)
-                obs.append(np.broadcast_to(o, (len(s), side, side)))
-                st.append(s)
-                go.append(g)
-            obs, st, go = np.concatenate(obs), np.concatenate(st), np.concatenate(go)
-            keep = np.any(st != go, -1)
-            obs, st, go = obs[keep], st[keep], go[keep]
+            seed = opts.seed + side
+            obs, st, go = family_rows(
+                fam, side, opts.quality_maps, opts.quality_queries, seed, opts.seed
+            )
             for name, planner in (("hierarchy", hier), ("gated32", gated)):
                 if name not in opts.quality_planners:
                     continue
@@ -295,11 +379,16 @@ def quality(opts, hier, gated) -> list[dict]:
                 r = vin_jax.plan(planner, obs, start=st, goal=go)
                 secs = time.perf_counter() - t
                 ok = r.reached
+                pair = r.steps[ok] / np.maximum(r.length[ok], 1)
                 row = {
                     "side": side, "family": fam, "planner": name, "pairs": int(len(st)),
-                    "maps": len(maps), "reached": float(ok.mean()), "hits": int(r.hit.sum()),
+                    "maps": opts.quality_maps, "seed": seed, "query_seed": opts.seed,
+                    "reached": float(ok.mean()),
+                    "hits": int(r.hit.sum()),
                     "length_ratio": float(r.steps[ok].sum() / max(r.length[ok].sum(), 1)),
-                    "worst_ratio": float((r.steps[ok] / np.maximum(r.length[ok], 1)).max()),
+                    "mean_pair_ratio": float(pair.mean()) if len(pair) else float("nan"),
+                    "worst_ratio": float(pair.max()) if len(pair) else float("nan"),
+                    "steps_sum": int(r.steps[ok].sum()), "bfs_sum": int(r.length[ok].sum()),
                     "mean_bfs_length": float(r.length.mean()), "seconds": secs,
                 }  # fmt: skip
                 print(row, flush=True)
@@ -309,17 +398,73 @@ def quality(opts, hier, gated) -> list[dict]:
 
 def quality_table(rows: list[dict]) -> str:
     out = [
-        "| side | family | planner | pairs | reached | steps / BFS (sum) | worst ratio | "
-        "obstacle hits | mean BFS length |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| side | family | planner | pairs | reached | steps / BFS (sum) | steps / BFS (mean of "
+        "pairs) | worst ratio | obstacle hits | mean BFS length |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        pair = r.get("mean_pair_ratio")
         out.append(
             f"| {r['side']} | {r['family']} | {r['planner']} | {r['pairs']} | "
-            f"{100 * r['reached']:.2f}% | {r['length_ratio']:.4f} | {r['worst_ratio']:.3f} | "
+            f"{100 * r['reached']:.2f}% | {r['length_ratio']:.4f} | "
+            f"{'' if pair is None else f'{pair:.4f}'} | {r['worst_ratio']:.3f} | "
             f"{r['hits']} | {r['mean_bfs_length']:.1f} |"
         )
     return "\n".join(out) + "\n"
+
+
+def heldout_figures(rows: list[dict]) -> dict:
+    """The shipped metadata's ``heldout``: the hierarchy's quality ``rows`` (each with its
+    command), their totals, and gated32's rows on the same queries where measured."""
+    mine = [r for r in rows if r["planner"] == "hierarchy"]
+    if not mine:
+        raise ValueError("rows: no hierarchy quality row to ship (--quality-planners hierarchy)")
+    pairs = sum(r["pairs"] for r in mine)
+    keep = ("side", "family", "pairs", "maps", "seed", "reached", "hits", "length_ratio",
+            "mean_pair_ratio", "worst_ratio", "steps_sum", "bfs_sum", "mean_bfs_length",
+            "run", "command")  # fmt: skip
+    row = lambda r: {k: r[k] for k in keep if k in r}  # noqa: E731
+    return {
+        "pairs": pairs,
+        "reached": sum(r["reached"] * r["pairs"] for r in mine) / pairs,
+        "length_ratio": sum(r["steps_sum"] for r in mine) / max(sum(r["bfs_sum"] for r in mine), 1),
+        "mean_pair_ratio": sum(r["mean_pair_ratio"] * r["reached"] * r["pairs"] for r in mine)
+        / max(sum(r["reached"] * r["pairs"] for r in mine), 1),
+        "worst_ratio": max(r["worst_ratio"] for r in mine),
+        "hits": sum(r["hits"] for r in mine),
+        "sides": sorted({r["side"] for r in mine}),
+        "families": sorted({r["family"] for r in mine}),
+        "seeds": sorted({r["seed"] for r in mine}),
+        "budget": "vin_jax.plan's default: twice the BFS length",
+        "commands": sorted({r["command"] for r in mine}),
+        "rows": [row(r) for r in mine],
+        "gated32_rows": [row(r) for r in rows if r["planner"] == "gated32"],
+    }
+
+
+def ship(opts, hier, gated, rows: list[dict], command: str) -> Path:
+    """Save ``hier`` as the pretrained ``opts.ship`` with ``rows`` (+ ``--ship-rows``) as its
+    held-out figures; returns the json's path."""
+    for path in opts.ship_rows:
+        with open(path) as f:
+            rows = rows + [json.loads(line) for line in f if line.strip()]
+    key = lambda r: (r.get("run"), r.get("command"), r["side"], r["family"], r["planner"])  # noqa: E731
+    rows = list({key(r): r for r in rows}.values())  # a row read back from this run's --out once
+    meta = gated.metadata
+    metadata = {
+        "trained_by": "not trained itself: the sub-controller is gated32 with its parameters "
+        f"unchanged (gated32: {meta['trained_by']})",
+        "sub_controller": meta.get("pretrained", "gated32"),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "exported_by": command,
+        "machine": machine(),
+        "train_data": meta["train_data"],
+        "rules": [[True, "unit"]],
+        "heldout": heldout_figures(rows),
+    }
+    out = pretrained.save(hier, opts.ship, meta["grid_shape"], metadata, opts.ship_folder)
+    print(f"shipped {opts.ship}: {out}", flush=True)
+    return out
 
 
 def picture(opts, hier) -> None:
@@ -349,6 +494,9 @@ def main(argv=None) -> None:
     p.add_argument("--sides", type=ints, default=[129, 257, 513])
     p.add_argument("--queries", type=ints, default=[1, 64, 1024], help="queries on one map")
     p.add_argument("--no-multi", action="store_true", help="skip the 16 maps x 64 queries case")
+    p.add_argument("--split", action="store_true",
+                   help="also time the hierarchy's goal windows + abstract value iteration alone")  # fmt: skip
+    p.add_argument("--hierarchy-only", action="store_true", help="time the hierarchy only")
     p.add_argument("--flat-cap", type=int, default=64, help="gated32: queries timed per map")
     p.add_argument("--bfs-cap", type=int, default=1024, help="bfs: queries timed per map")
     p.add_argument("--cluster", type=int, default=32)
@@ -362,12 +510,23 @@ def main(argv=None) -> None:
     p.add_argument(
         "--quality-planners", type=lambda s: s.split(","), default=["hierarchy", "gated32"]
     )
+    p.add_argument("--ship", default=None, metavar="NAME",
+                   help="with --quality: save the hierarchy as pretrained NAME, its quality rows "
+                   "as its held-out figures")  # fmt: skip
+    p.add_argument("--ship-rows", type=lambda s: s.split(","), default=[], metavar="JSONL",
+                   help="with --ship: earlier quality runs' rows (many_queries_quality.jsonl) "
+                   "to ship too")  # fmt: skip
+    p.add_argument("--ship-folder", default=str(pretrained.FOLDER))
     p.add_argument("--seed", type=int, default=38)
     p.add_argument("--out", default=RESULTS)
     p.add_argument("--picture", default=None, metavar="PNG",
                    help="instead: draw the clusters, entrances and one plan on a fresh map of the "
                    "first --sides side (20%% obstacles) to PNG")  # fmt: skip
     opts = p.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = " ".join(["python -m benchmarks.many_queries", *argv])
+    if opts.ship and not opts.quality:
+        p.error("--ship: with --quality (the figures it ships)")
     gated = pretrained.load("gated32")
     hier = any_map.AnyMapPlanner.from_planner(
         gated,
@@ -376,13 +535,15 @@ def main(argv=None) -> None:
         ),
     )
     run_id = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    meta = {"run": run_id, "machine": machine()}
+    meta = {"run": run_id, "machine": machine(), "command": command}
     if opts.picture:
         picture(opts, hier)
         return
     if opts.quality:
         rows = [{**r, **meta} for r in quality(opts, hier, gated)]
         write_results(opts.out, "many_queries_quality", rows, quality_table(rows))
+        if opts.ship:
+            ship(opts, hier, gated, rows, command)
         return
     rows = []
     for side in opts.sides:

@@ -81,7 +81,8 @@ class AnyMapPlanner:
                 f"move_cost={cfg.rule[1]!r}); the any-map hierarchy's entrances and option "
                 f"fields assume corner cutting and unit moves (e.g. pretrained 'gated32')"
             )
-        meta = {"sub_controller": dict(getattr(planner, "metadata", {})).get("name", "gated")}
+        known = dict(getattr(planner, "metadata", None) or {})
+        meta = {"sub_controller": known.get("pretrained", known.get("name", "gated"))}
         return cls(cfg, planner.params, clusters or ClusterConfig(), meta)
 
     # --- the cache and the queries ----------------------------------------------------------------

@@ -46,7 +46,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -56,6 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import vin_jax
+from benchmarks import results_io
 from benchmarks.results_io import RESULTS, write_results
 from benchmarks.vi_speed import machine
 from vin_jax import pretrained
@@ -445,9 +446,11 @@ def heldout_figures(rows: list[dict]) -> dict:
 def ship(opts, hier, gated, rows: list[dict], command: str) -> Path:
     """Save ``hier`` as the pretrained ``opts.ship`` with ``rows`` (+ ``--ship-rows``) as its
     held-out figures; returns the json's path."""
-    for path in opts.ship_rows:
-        with open(path) as f:
-            rows = rows + [json.loads(line) for line in f if line.strip()]
+    for path in opts.ship_rows:  # a .jsonl of rows, read as results_io reads its own
+        if not (str(path).endswith(".jsonl") and os.path.isfile(path)):
+            raise ValueError(f"--ship-rows: {path} is not a .jsonl file of quality rows")
+        folder, name = os.path.split(os.path.splitext(path)[0])
+        rows = rows + results_io.read_rows(folder or ".", name)
     key = lambda r: (r.get("run"), r.get("command"), r["side"], r["family"], r["planner"])  # noqa: E731
     rows = list({key(r): r for r in rows}.values())  # a row read back from this run's --out once
     meta = gated.metadata

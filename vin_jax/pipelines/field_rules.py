@@ -109,13 +109,12 @@ def _source_config(exp: FieldRulesConfig) -> beyond_horizon.BeyondHorizonConfig:
 
 
 def optimal_costs(ds: datasets.Dataset, move_cost: str) -> np.ndarray:
-    """float64[P]: each pair's optimal path cost, the cost of its expert path in ``ds``."""
-    from vin_jax.core.moves import MOVES
-
-    w = np.where(np.abs(MOVES).sum(-1) == 2, np.sqrt(2.0) if move_cost == "octile" else 1.0, 1.0)
-    out = np.zeros(ds.num_pairs)
-    np.add.at(out, np.asarray(ds.sample_pair), w[np.asarray(ds.label)])
-    return out
+    """float64[P]: each pair's optimal path cost, the cost of its expert path in ``ds``
+    (summed as exact counts, ``ones + roots * sqrt 2``)."""
+    counts = shortest_path.move_costs(move_cost)[np.asarray(ds.label)]  # int[S, 2]
+    pair = np.asarray(ds.sample_pair)
+    ones, roots = (np.bincount(pair, counts[:, k], ds.num_pairs) for k in (0, 1))
+    return ones + roots * np.sqrt(2.0)
 
 
 def score(planner, ds: datasets.Dataset, rule: tuple[bool, str]) -> dict:

@@ -17,6 +17,7 @@ from vin_jax.core.moves import MOVES, legal_moves
 from vin_jax.data import families as family_data
 from vin_jax.domains import shortest_path as sp
 from vin_jax.evaluation import metrics
+from vin_jax.models import gate_certificate
 from vin_jax.models import gated_prop as gp
 from vin_jax.training import TrainConfig
 
@@ -132,13 +133,16 @@ def test_the_two_schedules_reach_the_same_fixed_point_under_every_rule(corner_cu
 def test_the_ring_detour_follows_the_corner_rule():
     lone = np.zeros((3, 3), np.float32)
     lone[1, 1] = 1
-    assert gp._ring_detour(lone, True) == 3 and gp._ring_detour(lone, False) == 4
+    assert (
+        gate_certificate._ring_detour(lone, True) == 3
+        and gate_certificate._ring_detour(lone, False) == 4
+    )
     split = lone.copy()
     split[0, 1] = split[2, 0] = 1  # north and south-west walls
     # With corner cutting the west cell reaches the south cell diagonally; without, the only
     # way between the ring's two halves is through the centre.
-    assert gp._ring_detour(split, True) is not None
-    assert gp._ring_detour(split, False) is None
+    assert gate_certificate._ring_detour(split, True) is not None
+    assert gate_certificate._ring_detour(split, False) is None
 
 
 def test_relabelled_pairs_follow_the_rules_optimal_paths():

@@ -14,6 +14,7 @@ from vin_jax import models
 from vin_jax.domains import bfs, gridworld
 from vin_jax.domains.families import maze
 from vin_jax.domains.gridworld import observation
+from vin_jax.models import gate_certificate
 from vin_jax.models import gated_prop as gp
 from vin_jax.models.mvprop import BIG
 
@@ -186,7 +187,7 @@ def test_the_learned_gate_can_close_cells_exactly_and_then_no_plan_enters_them()
     r = vin_jax.plan(vin_jax.Planner(config, params), obstacles, start=start, goal=goal)
     assert r.reached.all() and not r.hit.any()
     # And so on every map: all 512 neighbourhoods, walls closed, free cells open.
-    cert = gp.wall_certificate(params, config)
+    cert = gate_certificate.wall_certificate(params, config)
     assert (cert["walls_open"], cert["walls_enterable"], cert["free_closed"]) == (0, 0, 0)
 
 
@@ -197,13 +198,13 @@ def test_the_wall_certificate_finds_every_open_wall_pattern():
     detour round it; a goal-dependent gate cannot be certified."""
     config = gp.GatedPropConfig(l_h=2)
     params = jax.tree.map(np.array, gp.init(jax.random.key(1), config, (9, 9, 2)))
-    assert gp.wall_certificate(params, config)["walls_open"] == 256
+    assert gate_certificate.wall_certificate(params, config)["walls_open"] == 256
     params["h"]["kernel"][:] = 0.0
     params["h"]["kernel"][:, :, 1, 0] = 1.0  # hidden 0 = obstacles in the 3x3 neighbourhood
     params["h"]["bias"][:] = 0.0
     params["gate"]["kernel"][0, 0, :, 0] = [-1.0, 0.0]
     params["gate"]["bias"][:] = 4.0  # z = 4 - 3 * (#obstacles): open iff at most one obstacle
-    cert = gp.wall_certificate(params, config)
+    cert = gate_certificate.wall_certificate(params, config)
     assert cert["walls_open"] == 1 and cert["free_closed"] == 256 - 9
     assert cert["walls_enterable"] == 1  # it costs 1 / tanh(1): less than a 2-move detour
     # The centre alone closes walls; the ring count only nudges: the isolated wall stays open
@@ -214,13 +215,13 @@ def test_the_wall_certificate_finds_every_open_wall_pattern():
     params["h"]["kernel"][1, 1, 1, 1] = 0.0  # ... of the ring
     params["gate"]["kernel"][0, 0, :, 0] = [-1.0, -0.01]
     params["gate"]["bias"][:] = 3.02
-    cert = gp.wall_certificate(params, config)
+    cert = gate_certificate.wall_certificate(params, config)
     assert cert["walls_open"] == 1 and cert["free_closed"] == 0
     assert cert["walls_enterable"] == 0 and cert["min_open_wall_cost"] > 10 * cert["max_free_cost"]
     with pytest.raises(ValueError, match="gate_input"):
-        gp.wall_certificate(params, dataclasses.replace(config, gate_input="all"))
+        gate_certificate.wall_certificate(params, dataclasses.replace(config, gate_input="all"))
     mask = dataclasses.replace(config, gate="mask")
-    assert gp.wall_certificate(params, mask)["walls_enterable"] == 0
+    assert gate_certificate.wall_certificate(params, mask)["walls_enterable"] == 0
 
 
 def test_the_config_is_checked_and_registered():

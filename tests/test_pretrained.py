@@ -15,7 +15,7 @@ from experiments import rooms as exp_rooms
 from vin_jax import pretrained
 from vin_jax.data import families as family_data
 from vin_jax.domains import families
-from vin_jax.models import gated_prop, vin
+from vin_jax.models import gate_certificate, gated_prop, vin
 from vin_jax.pipelines import field_rules as field_rules_pipeline
 from vin_jax.pipelines import rooms as rooms_pipeline
 from vin_jax.planners import rules
@@ -194,7 +194,7 @@ def test_the_gated_planner_can_enter_no_wall_on_any_map():
     """gated32's learned gate, checked on all 512 3x3 obstacle neighbourhoods (all it reads):
     no wall a plan can enter, no free cell closed; as its metadata states."""
     planner = pretrained.load("gated32")
-    cert = gated_prop.wall_certificate(planner.params, planner.model_config)
+    cert = gate_certificate.wall_certificate(planner.params, planner.model_config)
     assert cert["walls_enterable"] == 0 and cert["free_closed"] == 0, cert
     # The shipped certificate is this one: counts exactly, costs to float32 rounding (XLA may
     # sum in another order on another machine or optimisation level).
@@ -213,7 +213,7 @@ def test_the_octile_planner_states_its_wall_certificate_under_its_rule():
     way and leaves at most the stated patterns unproved."""
     planner = pretrained.load("gated32_octile")
     assert planner.model_config.rule == (False, "octile")
-    cert = gated_prop.wall_certificate(planner.params, planner.model_config)
+    cert = gate_certificate.wall_certificate(planner.params, planner.model_config)
     shipped = planner.metadata["wall_certificate"]
     assert set(shipped) == set(cert) and cert["free_closed"] == 0
     for key, value in cert.items():
@@ -223,7 +223,7 @@ def test_the_octile_planner_states_its_wall_certificate_under_its_rule():
     # Under corner cutting the same weights leave no wall enterable: the rule is what the
     # certificate is computed for, not a label.
     cc = dataclasses.replace(planner.model_config, corner_cutting=True, move_cost="unit")
-    assert gated_prop.wall_certificate(planner.params, cc)["walls_enterable"] == 0
+    assert gate_certificate.wall_certificate(planner.params, cc)["walls_enterable"] == 0
 
 
 def test_the_gated_planner_states_its_horizon_as_an_integer():

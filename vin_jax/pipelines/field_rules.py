@@ -35,7 +35,7 @@ from vin_jax.data import datasets, views
 from vin_jax.data import families as family_data
 from vin_jax.domains import shortest_path
 from vin_jax.evaluation import metrics
-from vin_jax.models import gated_prop
+from vin_jax.models import gate_certificate, gated_prop
 from vin_jax.pipelines import beyond_horizon, checks
 from vin_jax.pipelines.common import num, pct, run_metadata, write_results
 from vin_jax.training import config as training_config
@@ -187,7 +187,9 @@ def train_and_evaluate(
         "fine_tuned": vin_jax.Planner(cfg, res.params),
     }
     validation = {k: score(p, val, exp.rule) for k, p in candidates.items()}
-    certificates = {k: gated_prop.wall_certificate(p.params, cfg) for k, p in candidates.items()}
+    certificates = {
+        k: gate_certificate.wall_certificate(p.params, cfg) for k, p in candidates.items()
+    }
     for k in candidates:
         validation[k]["walls_enterable"] = certificates[k]["walls_enterable"]
     rank = {k: _rank(validation[k], certificates[k]) for k in candidates}

@@ -38,7 +38,7 @@ from vin_jax.data import families as family_data
 from vin_jax.data import io as data_io
 from vin_jax.domains import families, gridworld
 from vin_jax.evaluation import horizon
-from vin_jax.models import gated_prop
+from vin_jax.models import gate_certificate, gated_prop
 from vin_jax.pipelines import checks, heldout
 from vin_jax.pipelines.common import run_metadata, score_row, write_results
 from vin_jax.pipelines.gridworld import GridExperimentConfig
@@ -215,7 +215,7 @@ def train_and_evaluate(exp: LongHorizonConfig, workdir: str | Path, command: str
     for name, planner in planners(exp).items():
         row = {"model": models.config_to_dict(planner.model_config), "tests": {}}
         if _certifiable(planner):
-            row["wall_certificate"] = gated_prop.wall_certificate(
+            row["wall_certificate"] = gate_certificate.wall_certificate(
                 planner.params, planner.model_config
             )
         for test_name, ds in tests.items():

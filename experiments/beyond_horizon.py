@@ -4,7 +4,7 @@ training horizon).
 
     python -m experiments.beyond_horizon                        # quick preset (minutes on a CPU)
     python -m experiments.beyond_horizon --preset paper         # 32x32 training, tests to 100x100
-    python -m experiments.beyond_horizon --preset tiny          # seconds: every step on 8x8 maps
+    python -m experiments.beyond_horizon --preset tiny          # seconds: every step on 8x8 maps (a plumbing check; too small to learn)
     python -m experiments.beyond_horizon --planners mvprop --epochs 3 --test-sizes 32 64 100
     python -m experiments.beyond_horizon --preset gated         # the gated planner (issue 28)
 

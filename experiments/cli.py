@@ -567,7 +567,10 @@ def parse_experiment(
         "--preset",
         choices=sorted(presets),
         default="quick",
-        help="the settings the other flags start from (default: quick)",
+        help="the settings the other flags start from (default: quick). tiny: a plumbing check "
+        "the tests run (every step in seconds, on maps and data too small to learn from: its "
+        "scores mean nothing); quick: the smallest run that learns (minutes on a CPU); paper: "
+        "the report's scale",
     )
     parser.add_argument(
         "--out", type=Path, default=None, help=f"output folder (runs/{name}/<preset>)"

@@ -3,7 +3,7 @@ cutting (issue 39).
 
     python -m experiments.field_rules                          # quick preset (minutes on a CPU)
     python -m experiments.field_rules --preset paper --ship gated32_octile
-    python -m experiments.field_rules --preset tiny            # seconds: every step on 8x8 maps
+    python -m experiments.field_rules --preset tiny            # seconds: every step on 8x8 maps (a plumbing check; too small to learn)
 
 Fine-tunes a shipped gated propagation planner (``--init``, default ``gated32``) to the rule
 ``--corner-cutting/--move-cost`` on maps of at most 32x32 labelled by the exact shortest-path

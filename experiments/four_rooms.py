@@ -2,7 +2,7 @@
 
     python -m experiments.four_rooms                     # quick preset (minutes on a laptop CPU)
     python -m experiments.four_rooms --preset paper      # 33x33, 5000 x 10 pairs, 20x20 kernels
-    python -m experiments.four_rooms --preset tiny       # about a minute: every step on 9x9 maps
+    python -m experiments.four_rooms --preset tiny       # about a minute: every step on 9x9 maps (a plumbing check; too small to learn)
     python -m experiments.four_rooms --preset e2e        # quick, then both levels fine-tuned together
     python -m experiments.four_rooms --meta-kernel 31 --meta-epochs 20 --resume
 

@@ -2,7 +2,7 @@
 
     python -m experiments.gridworld                      # quick preset (minutes on a laptop CPU)
     python -m experiments.gridworld --preset paper       # 20x20, 5000 x 10 pairs per split
-    python -m experiments.gridworld --preset tiny        # seconds: every step on 6x6 maps
+    python -m experiments.gridworld --preset tiny        # seconds: every step on 6x6 maps (a plumbing check; too small to learn)
     python -m experiments.gridworld --variants vin8 --k 30 --epochs 20 --resume
 
 Trains the paper's comparison (CNN baseline; VIN with A_bar = 8; VIN with a larger A_bar; each with and

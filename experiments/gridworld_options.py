@@ -2,7 +2,7 @@
 
     python -m experiments.gridworld_options                    # quick preset (minutes on a CPU)
     python -m experiments.gridworld_options --preset paper     # 20x20, 5000 x 10 pairs per split
-    python -m experiments.gridworld_options --preset tiny      # seconds: every step on 6x6 maps
+    python -m experiments.gridworld_options --preset tiny      # seconds: every step on 6x6 maps (a plumbing check; too small to learn)
     python -m experiments.gridworld_options --kernels 5x5 --k 12 --epochs 20 --sweep-k 6 12 29
 
 A VIN with >= 24 Q channels (8 moves, 16 length-2 options: :mod:`vin_jax.options.grid_options`) imitates the

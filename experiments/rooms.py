@@ -2,7 +2,7 @@
 
     python -m experiments.rooms                      # quick preset (tens of minutes, 2-core CPU)
     python -m experiments.rooms --preset paper       # more maps, pairs and epochs
-    python -m experiments.rooms --preset tiny        # seconds: every step on 3x3-cell rooms
+    python -m experiments.rooms --preset tiny        # seconds: every step on 3x3-cell rooms (a plumbing check; too small to learn)
 
 Trains one sub-controller VIN on room windows of small rooms worlds and evaluates the hierarchy
 that plans over the options induced from each map, beside the shipped flat planners

@@ -2,7 +2,7 @@
 
     python -m experiments.vin_table1                       # quick preset (a few minutes on a CPU)
     python -m experiments.vin_table1 --preset paper        # 8/16/28, VIN and the two CNNs
-    python -m experiments.vin_table1 --preset tiny         # about a minute: every step on 8x8
+    python -m experiments.vin_table1 --preset tiny         # about a minute: every step on 8x8 (a plumbing check; too small to learn)
     python -m experiments.vin_table1 --preset paper --sizes 28 --models vin --resume
 
 Trains the VIN, the report's tied-weight CNN and the VIN paper's reactive CNN on the original

@@ -453,3 +453,15 @@ def test_a_batch_larger_than_the_training_pairs_is_refused(capsys):
         gridworld.parse_args(["--batch-size", "100000"])
     assert e.value.code == 2
     assert "--batch-size: 100000 is more than the 5000 training pairs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("module", CONFIG_ENTRY_POINTS)
+def test_help_says_the_tiny_preset_is_a_plumbing_check(module, capsys):
+    """The tiny preset scores about 0% (too small to learn): its help says so, not 'a run'."""
+    mod = importlib.import_module(f"experiments.{module}")
+    with pytest.raises(SystemExit):
+        mod.parse_args(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    preset_help = text.split("--preset {")[-1][:400]
+    assert "tiny: a plumbing check" in preset_help, preset_help
+    assert "scores mean nothing" in preset_help, preset_help

@@ -40,7 +40,7 @@ import jax
 import jax.numpy as jnp
 
 from vin_jax.core.moves import NUM_MOVES, step
-from vin_jax.core.option_set import OptionSet
+from vin_jax.core.option_set import OptionSet, tabular_options, tabular_region
 
 # policy(obstacles bool[H, W], position int32[2], goal int32[2]) -> action int32[]
 Policy = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
@@ -101,6 +101,36 @@ class Executor:
 
 
 MOVES_ONLY = Executor()  # the 8 primitive moves, corner cutting allowed
+
+
+@functools.cache
+def tabular_executor(
+    num_options: int,
+    max_steps: int | None,
+    names: tuple[str, ...] = (),
+    corner_cutting: bool = True,
+    strays: bool = False,
+) -> Executor:
+    """The one executor of every hierarchy: O options read from a tabular context
+    (:class:`~vin_jax.core.option_set.TabularOptions`: where each option may start, its move and
+    its termination at every cell), chosen by the policy (no primitive moves).
+
+    Args:
+      num_options: O.
+      max_steps: moves before a running option is stopped (its cap), or None.
+      names: one name per option, or ().
+      corner_cutting: the corner rule of the moves.
+      strays: a running option that leaves its ``region`` ends the rollout (``strayed``).
+
+    Returns:
+      The :class:`Executor` (cached: equal arguments give the same, hashable, executor).
+    """
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
+    ):
+        raise ValueError(f"option_cap: expected an int >= 1, got {max_steps!r}")
+    options = tabular_options(num_options, tuple(names), max_steps)
+    return Executor(options, 0, corner_cutting, region=tabular_region if strays else None)
 
 
 class Trace(NamedTuple):
@@ -336,4 +366,5 @@ __all__ = [
     "batched_rollout",
     "bucket_budget",
     "rollout",
+    "tabular_executor",
 ]

@@ -56,17 +56,23 @@ class OptionSet:
 
 
 class TabularOptions(NamedTuple):
-    """The context of :data:`TABULAR_OPTIONS`: state-based options on one H x W map.
+    """The context of :func:`tabular_options`: state-based options on one H x W map, the one
+    form every hierarchy's options take (the four-rooms options, the rooms worlds' induced
+    options). Any pytree with these attributes serves (a plan may carry more fields).
 
     Attributes:
       initiation: bool[O, H, W], where each option may start.
-      policy: int32[O, H, W], its primitive move at each cell (e.g. a sub-controller's greedy map).
+      policy: int[O, H, W] (int8 or int32), its primitive move at each cell (e.g. a
+        sub-controller's greedy map); a value outside [0, 8) is a hit.
       termination: bool[O, H, W], the cells where it ends (e.g. its targets).
+      region: bool[O, H, W], where it may move (read by an executor made with
+        ``strays=True``: leaving it ends the rollout, ``strayed``); None: anywhere.
     """
 
     initiation: jax.Array
     policy: jax.Array
     termination: jax.Array
+    region: jax.Array | None = None
 
 
 def _tab_initiation(ctx: TabularOptions, position):
@@ -74,16 +80,42 @@ def _tab_initiation(ctx: TabularOptions, position):
 
 
 def _tab_policy(ctx: TabularOptions, option, position, t):
-    return ctx.policy[option, position[0], position[1]]
+    return ctx.policy[option, position[0], position[1]].astype(jax.numpy.int32)
 
 
 def _tab_termination(ctx: TabularOptions, option, position, t):
     return ctx.termination[option, position[0], position[1]]
 
 
-def tabular_options(num_options: int, names: tuple[str, ...] = ()) -> OptionSet:
-    """Options read from :class:`TabularOptions` arrays (e.g. the four-rooms sub-controllers)."""
-    return OptionSet(num_options, None, _tab_initiation, _tab_policy, _tab_termination, names)
+def tabular_region(ctx: TabularOptions, option: jax.Array, position: jax.Array) -> jax.Array:
+    """Whether ``position`` int32[2] is in the region of ``option`` int32[] (an executor's
+    ``region``).
+
+    Args:
+      ctx: a :class:`TabularOptions` (or a pytree with its attributes) whose ``region`` is set.
+      option: int32[], the running option.
+      position: int32[2], the cell it moved to.
+
+    Returns:
+      bool[], True inside the option's region.
+    """
+    return ctx.region[option, position[0], position[1]]
 
 
-__all__ = ["OptionSet", "TabularOptions", "tabular_options"]
+def tabular_options(
+    num_options: int, names: tuple[str, ...] = (), max_steps: int | None = None
+) -> OptionSet:
+    """Options read from :class:`TabularOptions` arrays.
+
+    Args:
+      num_options: O.
+      names: one name per option, or ().
+      max_steps: the cap on an option's primitive steps (None: none).
+
+    Returns:
+      The :class:`OptionSet`.
+    """
+    return OptionSet(num_options, max_steps, _tab_initiation, _tab_policy, _tab_termination, names)
+
+
+__all__ = ["OptionSet", "TabularOptions", "tabular_options", "tabular_region"]

@@ -41,7 +41,6 @@ import numpy as np
 
 from vin_jax.core import engine
 from vin_jax.core.moves import MOVES
-from vin_jax.core.option_set import OptionSet
 from vin_jax.domains import four_rooms as fr
 from vin_jax.domains.gridworld import observation
 from vin_jax.hierarchy import options as fo
@@ -150,7 +149,10 @@ def sub_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOut
 
 
 class Plan(NamedTuple):
-    """What a hierarchical rollout reads on one map (add a leading batch axis under vmap).
+    """What a hierarchical rollout reads on one map (add a leading batch axis under vmap): the
+    metacontroller's logits and the options in the tabular form of the one executor
+    (:func:`vin_jax.core.engine.tabular_executor`; ``initiation``, ``policy``, ``termination``
+    and ``region`` name the fields it reads).
 
     Attributes:
       meta_logits: float32[H, W, 9], the metacontroller's option logits at every cell.
@@ -165,6 +167,22 @@ class Plan(NamedTuple):
     targets: jax.Array
     available: jax.Array
     regions: jax.Array
+
+    @property
+    def initiation(self) -> jax.Array:
+        return self.available
+
+    @property
+    def policy(self) -> jax.Array:
+        return self.sub_actions
+
+    @property
+    def termination(self) -> jax.Array:
+        return self.targets
+
+    @property
+    def region(self) -> jax.Array:
+        return self.regions
 
 
 def sub_action_maps(params: dict, config: vin.VINConfig, fmap: fr.FourRoomsMap) -> jax.Array:
@@ -213,40 +231,27 @@ def expert_plan(fmap: fr.FourRoomsMap, corner_cutting: bool = True) -> Plan:
 
 
 # ---------------------------------------------------------------------------------------------
-# The rollout: the engine's executor with the plan as the options' context.
-
-
-def _plan_initiation(plan: Plan, position):
-    return plan.available[:, position[0], position[1]]
-
-
-def _plan_policy(plan: Plan, option, position, t):
-    return plan.sub_actions[option, position[0], position[1]]
-
-
-def _plan_termination(plan: Plan, option, position, t):
-    return plan.targets[option, position[0], position[1]]
-
-
-def _plan_region(plan: Plan, option, position):
-    return plan.regions[option, position[0], position[1]]
+# The rollout: the one executor of the hierarchies, with the plan as the options' context.
 
 
 def four_rooms_executor(option_cap: int, corner_cutting: bool = True) -> engine.Executor:
-    """The executor of the hierarchy (context: a :class:`Plan`): 9 options and no primitive
-    moves; an option runs its sub-controller's moves until one of its targets, or ``option_cap``
-    moves (counted as capped); leaving its region ends the rollout (strayed)."""
+    """The executor of the hierarchy (context: a :class:`Plan`): the one tabular executor
+    (:func:`vin_jax.core.engine.tabular_executor`) over the 9 options, no primitive moves; an
+    option runs its sub-controller's moves until one of its targets, or ``option_cap`` moves
+    (counted as capped); leaving its region ends the rollout (strayed).
+
+    Args:
+      option_cap: int >= 1, moves before a running option is stopped.
+      corner_cutting: the corner rule of the moves.
+
+    Returns:
+      The :class:`~vin_jax.core.engine.Executor`.
+    """
     if not isinstance(option_cap, int) or isinstance(option_cap, bool) or option_cap < 1:
         raise ValueError(f"option_cap: expected an int >= 1, got {option_cap!r}")
-    options = OptionSet(
-        fo.NUM_FOUR_ROOMS_OPTIONS,
-        option_cap,
-        _plan_initiation,
-        _plan_policy,
-        _plan_termination,
-        fo.OPTION_NAMES,
+    return engine.tabular_executor(
+        fo.NUM_FOUR_ROOMS_OPTIONS, option_cap, fo.OPTION_NAMES, corner_cutting, strays=True
     )
-    return engine.Executor(options, 0, corner_cutting, region=_plan_region)
 
 
 def meta_choice(plan: Plan, position: jax.Array) -> jax.Array:

@@ -55,7 +55,6 @@ from vin_jax.core import engine
 from vin_jax.core.moves import MOVES, legal_moves, shift
 from vin_jax.domains import bfs
 from vin_jax.domains import rooms as rw
-from vin_jax.options.grid_options import OptionSet
 
 UNREACHABLE = bfs.UNREACHABLE
 STOP: int = 8  # the sub-controller's "terminate here" action, after the 8 moves
@@ -408,55 +407,40 @@ def expert_actions(win: RoomWindows, corner_cutting: bool = True) -> jax.Array:
 
 
 # ---------------------------------------------------------------------------------------------
-# The executor.
+# The executor: the one tabular executor of the hierarchies (vin_jax.core.engine).
 
 
-class _Ctx(NamedTuple):
-    plan: RoomsPlan
-    room: jax.Array  # int32[H, W]
-    side_room: jax.Array  # int32[H, W, 2]
-    origin: jax.Array  # int32[RC, 2]
+class RoomsContext(NamedTuple):
+    """What a rollout of the induced hierarchy reads on one map (leading axis U under vmap): the
+    options in the tabular form of :func:`vin_jax.core.engine.tabular_executor` (engine option
+    ``side * K + slot``; O = 2 K) and the plan's choice.
 
+    Attributes:
+      initiation: bool[O, H, W], where each option may start: its sub-controller moves there
+        (not ``STOP``), and side 1 only at a doorway.
+      policy: int8[O, H, W], its move at each cell (-1: none, or ``STOP``).
+      termination: bool[O, H, W], where it ends: every doorway, and where it says ``STOP``.
+      choice: int32[H, W], the plan's option at each cell (:attr:`RoomsPlan.choice`).
+      value: int32[H, W], the plan's option-level cost-to-go.
+    """
 
-def _lookup(ctx: _Ctx, side, position):
-    """(room index 0-based or -1, window row, window col) of ``position`` seen from ``side``."""
-    r, c = position[0], position[1]
-    rm = jnp.where(ctx.room[r, c] > 0, ctx.room[r, c], ctx.side_room[r, c, side]) - 1
-    o = ctx.origin[jnp.maximum(rm, 0)]
-    return rm, r - o[0], c - o[1]
-
-
-def _num_slots(ctx: _Ctx) -> int:
-    return ctx.plan.exists.shape[-1]
-
-
-def _action(ctx: _Ctx, option, position):
-    k = _num_slots(ctx)
-    rm, wr, wc = _lookup(ctx, option // k, position)
-    a = ctx.plan.actions[jnp.maximum(rm, 0), option % k, wr, wc].astype(jnp.int32)
-    ok = (rm >= 0) & ctx.plan.exists[jnp.maximum(rm, 0), option % k]
-    return jnp.where(ok, a, -1)
-
-
-def _initiation(ctx: _Ctx, position):
-    o = jnp.arange(2 * _num_slots(ctx))
-    a = jax.vmap(lambda oo: _action(ctx, oo, position))(o)
-    at_door = ctx.side_room[position[0], position[1], 0] > 0
-    side_ok = (o < _num_slots(ctx)) | at_door
-    return side_ok & (a >= 0) & (a < STOP)
-
-
-def _policy(ctx: _Ctx, option, position, t):
-    a = _action(ctx, option, position)
-    return jnp.where(a == STOP, -1, a)
-
-
-def _termination(ctx: _Ctx, option, position, t):
-    at_door = ctx.side_room[position[0], position[1], 0] > 0
-    return at_door | (_action(ctx, option, position) == STOP)
+    initiation: jax.Array
+    policy: jax.Array
+    termination: jax.Array
+    choice: jax.Array
+    value: jax.Array
 
 
 def option_names(mode: str, door_slots: int) -> tuple[str, ...]:
+    """The engine options' names, ``"nw:N0"`` ... ``"se:goal"``.
+
+    Args:
+      mode: "door" or "segment".
+      door_slots: doorways per wall with an option of their own (mode "door").
+
+    Returns:
+      2 K names, side 0 ("nw") then side 1 ("se").
+    """
     per = door_slots if mode == "door" else 1
     slots = [f"{d}{i}" if mode == "door" else f"{d}" for d in DIRECTIONS for i in range(per)] + [
         "goal"
@@ -464,25 +448,62 @@ def option_names(mode: str, door_slots: int) -> tuple[str, ...]:
     return tuple(f"{s}:{name}" for s in ("nw", "se") for name in slots)
 
 
-@functools.cache
 def rooms_executor(
     mode: str = "door", door_slots: int = 5, option_cap: int = 64, corner_cutting: bool = True
 ) -> engine.Executor:
-    """The engine executor of the induced options (context: :func:`rollout_context`)."""
-    options = OptionSet(
-        num_options(mode, door_slots), option_cap, _initiation, _policy, _termination,
-        option_names(mode, door_slots),
-    )  # fmt: skip
-    return engine.Executor(options, 0, corner_cutting)
+    """The executor of the induced options (context: :func:`rollout_context`): the one tabular
+    executor over the 2 K engine options.
+
+    Args:
+      mode, door_slots: the option set (:class:`OptionSpec`).
+      option_cap: int >= 1, moves before a running option is stopped.
+      corner_cutting: the corner rule of the moves.
+
+    Returns:
+      The :class:`~vin_jax.core.engine.Executor`.
+    """
+    names = option_names(mode, door_slots)
+    return engine.tabular_executor(len(names), option_cap, names, corner_cutting)
 
 
-def rollout_context(plan: RoomsPlan, spec: OptionSpec) -> _Ctx:
-    """The executor's context of one plan (the layout's static maps added)."""
-    origin, _, room, side_room, _ = geometry(spec)
-    return _Ctx(plan, jnp.asarray(room), jnp.asarray(side_room), jnp.asarray(origin))
+def rollout_context(plan: RoomsPlan, spec: OptionSpec) -> RoomsContext:
+    """The tabular options of one plan: each (room, slot) window's action map read at every
+    grid cell for both sides of the doorways.
+
+    Args:
+      plan: the :class:`RoomsPlan` of one map.
+      spec: its static option shape.
+
+    Returns:
+      The :class:`RoomsContext` (O = 2 K options on the H x W grid).
+    """
+    _, _, room, side_room, cell_window = geometry(spec)
+    k = spec.num_slots
+    # A room cell is seen in its room's window from both sides; a doorway from each side's room.
+    cw = np.where((room > 0)[..., None, None], cell_window[:, :, :1], cell_window)  # [H, W, 2, 3]
+    has = cw[..., 0] >= 0
+    cw = np.maximum(cw, 0)
+    a = plan.actions[cw[..., 0], :, cw[..., 1], cw[..., 2]].astype(jnp.int32)  # [H, W, 2, K]
+    ok = has[..., None] & plan.exists[cw[..., 0]]
+    a = jnp.where(ok, a, -1)
+    a = jnp.moveaxis(a.reshape(a.shape[:2] + (2 * k,)), -1, 0)  # [2K, H, W], side * K + slot
+    at_door = jnp.asarray(side_room[..., 0] > 0)
+    side_ok = (jnp.arange(2 * k) < k)[:, None, None] | at_door
+    initiation = side_ok & (a >= 0) & (a < STOP)
+    policy = jnp.where(a == STOP, -1, a).astype(jnp.int8)
+    termination = at_door | (a == STOP)
+    return RoomsContext(initiation, policy, termination, plan.choice, plan.value)
 
 
-def plan_choice(plan: RoomsPlan, positions: jax.Array) -> jax.Array:
-    """int32[B]: the plan's option at each row's cell (plan with leading axis B)."""
+def plan_choice(context: RoomsContext, positions: jax.Array) -> jax.Array:
+    """The plan's option at each row's cell.
+
+    Args:
+      context: :class:`RoomsContext` (or :class:`RoomsPlan`) with leading axis B.
+      positions: int32[B, 2].
+
+    Returns:
+      int32[B], the engine option (-1 where none).
+    """
     b = jnp.arange(positions.shape[0])
-    return plan.choice[b, positions[:, 0], positions[:, 1]]
+    return context.choice[b, positions[:, 0], positions[:, 1]]

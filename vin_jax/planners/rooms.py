@@ -109,13 +109,13 @@ class RoomsPlanner:
             return ind.rollout_context(plan, spec)
 
         ctx = jax.vmap(one)(obstacles, goal)
-        cost = ctx.plan.value
+        cost = ctx.value
         value = jnp.where(cost < ind.UNREACHABLE, -cost.astype(jnp.float32), -jnp.inf)
         return PlanMaps(None, value, ctx)
 
     def decide(self, maps, obstacles, positions, goals) -> jax.Array:
         """int32[B]: the plan's option at each row's cell."""
-        return ind.plan_choice(maps.ctx.plan, positions)
+        return ind.plan_choice(maps.ctx, positions)
 
     def executor(self, *, corner_cutting: bool = True) -> engine.Executor:
         return ind.rooms_executor(self.mode, self.door_slots, self.option_cap, corner_cutting)

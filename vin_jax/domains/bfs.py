@@ -43,9 +43,23 @@ def _is_concrete(x) -> bool:
 
 
 def check_cell(obstacles: jax.Array, cell, name: str = "cell") -> jax.Array:
-    """``cell`` as int32[..., 2], checked on the grid and off the obstacles when it is concrete
-    (not traced). Batched cells (int[B, 2] with obstacles bool[B, H, W] or [H, W]) are checked
-    row by row; the error names the first bad row."""
+    """``cell`` as int32[..., 2], checked on the grid and off the obstacles when it is concrete.
+
+    Traced cells are only checked for shape and dtype. Batched cells (int[B, 2] with obstacles
+    bool[B, H, W] or [H, W]) are checked row by row; the error names the first bad row.
+
+    Args:
+      obstacles: bool[H, W] or bool[B, H, W], the map(s) the cell must be free on.
+      cell: int[..., 2], (row, col) of each cell.
+      name: the argument's name in the error message.
+
+    Returns:
+      int32[..., 2], ``cell`` cast to int32.
+
+    Raises:
+      ValueError: a shape other than [..., 2], a non-integer dtype, or (concrete) a cell off the
+        grid or on an obstacle.
+    """
     cell = jnp.asarray(cell)
     if cell.shape[-1:] != (2,):
         raise ValueError(f"{name}: expected (row, col) with shape [..., 2], got {cell.shape}")
@@ -75,9 +89,17 @@ def check_cell(obstacles: jax.Array, cell, name: str = "cell") -> jax.Array:
 
 
 def is_free_cell(obstacles: jax.Array, cell: jax.Array) -> jax.Array:
-    """bool[...]: whether ``cell`` (int[..., 2]) is on the grid and off the obstacles of
-    ``obstacles`` (bool[..., H, W], batch dims matching ``cell``'s); jittable, the condition
-    :func:`check_cell` raises on for concrete cells."""
+    """Whether ``cell`` is on the grid and off the obstacles; jittable.
+
+    The condition :func:`check_cell` raises on for concrete cells.
+
+    Args:
+      obstacles: bool[..., H, W], batch dims matching ``cell``'s.
+      cell: int[..., 2], (row, col) of each cell.
+
+    Returns:
+      bool[...], True where the cell is on the grid and free.
+    """
     check_obstacles(obstacles, min_size=1)
     cell = jnp.asarray(cell)
     h, w = obstacles.shape[-2:]
@@ -169,8 +191,15 @@ def _expand(reached: jax.Array, free: jax.Array, corner_cutting: bool) -> jax.Ar
 
 
 def movable(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Array:
-    """bool[..., H, W]: the free cells with at least one legal move (``legal_moves(...).any(-1)``,
-    cheaper)."""
+    """The free cells with at least one legal move (``legal_moves(...).any(-1)``, cheaper).
+
+    Args:
+      obstacles: bool[..., H, W].
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+
+    Returns:
+      bool[..., H, W], True at free cells from which some move is legal.
+    """
     check_obstacles(obstacles, min_size=1)
     free = _pack(~obstacles)
     bits = _unpack_bits(_neighbours(free, free, corner_cutting), obstacles.shape[-1])
@@ -230,6 +259,10 @@ def multi_source_distance(
       num_iters: static. ``None``: a ``lax.while_loop`` that stops when nothing changes (exact).
         An int: exactly that many sweeps (exact for distances <= num_iters; larger ones stay
         ``UNREACHABLE``). Cheap under ``vmap``, where a while loop runs until its slowest element.
+
+    Returns:
+      int32[H, W], the number of moves to the nearest target; ``UNREACHABLE`` on obstacles and
+      cells cut off from every target.
     """
     check_obstacles(obstacles, min_size=1)
     targets = jnp.asarray(targets)
@@ -249,11 +282,7 @@ def distance_map(
     corner_cutting: bool = True,
     num_iters: int | None = None,
 ) -> jax.Array:
-    """BFS distance from every cell to ``goal`` (int32[2] (row, col)): int32[H, W]. ``obstacles``:
-    bool[H, W], or 0/1 numbers (:func:`vin_jax.core.moves.as_bool_map`).
-
-    ``UNREACHABLE`` on obstacles and cells cut off from the goal. See
-    :func:`multi_source_distance` for ``num_iters``.
+    """BFS distance from every cell to ``goal``: int32[H, W].
 
     The goal's contract. A concrete goal off the grid or on an obstacle is a ValueError. A
     traced goal (under ``jit``/``vmap``) has no value to check and a jitted function cannot
@@ -263,6 +292,16 @@ def distance_map(
     its goals first with :func:`check_cell`: :func:`goal_maps` (and so the datasets, the
     evaluation and :func:`vin_jax.plan`). ``jax.experimental.checkify`` is not used: its checks
     only raise under a ``checkify.checkify`` transform that every caller would have to add.
+
+    Args:
+      obstacles: bool[H, W], or 0/1 numbers (:func:`vin_jax.core.moves.as_bool_map`).
+      goal: int[2], (row, col) of the goal.
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+      num_iters: static; see :func:`multi_source_distance`.
+
+    Returns:
+      int32[H, W], the moves from each cell to the goal; ``UNREACHABLE`` on obstacles and cells
+      cut off from the goal.
     """
     obstacles = as_bool_map(obstacles)  # bool, or 0/1 numbers (checked where concrete)
     check_obstacles(obstacles, min_size=1)
@@ -275,9 +314,17 @@ def distance_map(
 def optimal_actions(
     obstacles: jax.Array, dist: jax.Array, corner_cutting: bool = True
 ) -> jax.Array:
-    """bool[H, W, 8]: move a is optimal at p iff it is legal and ends one step closer.
+    """The optimal moves: move a is optimal at p iff it is legal and ends one step closer.
 
-    All False at targets, obstacles and unreachable cells."""
+    Args:
+      obstacles: bool[H, W].
+      dist: int32[H, W], a distance map (:func:`distance_map`).
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+
+    Returns:
+      bool[H, W, 8], in the move order of :mod:`vin_jax.core.moves`; all False at targets,
+      obstacles and unreachable cells.
+    """
     check_obstacles(obstacles, min_size=1)
     if dist.shape != obstacles.shape:
         raise ValueError(f"dist: expected shape {obstacles.shape}, got {dist.shape}")
@@ -301,12 +348,25 @@ def _goal_maps_chunk(obstacles, goal, corner_cutting):
 def goal_maps(
     obstacles, goal, corner_cutting: bool = True, chunk: int = 512
 ) -> tuple[np.ndarray, np.ndarray]:
-    """BFS from each of N goals, on the host: ``obstacles`` bool[N, H, W], ``goal`` int[N, 2] ->
-    (int32[N, H, W] distances, bool[N, H, W, 8] optimal moves) as numpy arrays.
+    """BFS from each of N goals, on the host, as numpy arrays.
 
     Runs in jitted chunks of ``chunk`` maps (the last one padded with a copy of the first map),
-    so it compiles once per grid size however many maps there are. A goal off the grid or on its
-    map's obstacle is a ValueError naming its row."""
+    so it compiles once per grid size however many maps there are.
+
+    Args:
+      obstacles: bool[N, H, W], N >= 1.
+      goal: int[N, 2], (row, col) of each map's goal.
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+      chunk: the number of maps per jitted call.
+
+    Returns:
+      A tuple ``(dist, optimal)``: int32[N, H, W] distances (:func:`distance_map`) and
+      bool[N, H, W, 8] optimal moves (:func:`optimal_actions`).
+
+    Raises:
+      ValueError: bad shapes or dtypes, no maps, or a goal off the grid or on its map's obstacle
+        (naming its row).
+    """
     obstacles, goal = np.asarray(obstacles), np.asarray(goal)
     if obstacles.ndim != 3 or obstacles.dtype != bool:
         raise ValueError(
@@ -338,7 +398,14 @@ def goal_maps(
 
 
 def expert_labels(optimal: jax.Array) -> jax.Array:
-    """int32[H, W]: the lowest-index optimal move, or -1 where no move is optimal."""
+    """The expert's label: the lowest-index optimal move, or -1 where no move is optimal.
+
+    Args:
+      optimal: bool[..., 8], the optimal moves (:func:`optimal_actions`).
+
+    Returns:
+      int32[...], a move index in [0, 8) or -1.
+    """
     if optimal.shape[-1:] != (NUM_MOVES,) or optimal.dtype != jnp.bool_:
         raise ValueError(f"optimal: expected bool[..., 8], got {optimal.dtype}{optimal.shape}")
     return jnp.where(optimal.any(-1), jnp.argmax(optimal, axis=-1), -1).astype(jnp.int32)
@@ -360,7 +427,18 @@ class Path(NamedTuple):
 
 
 def shortest_path(labels: jax.Array, dist: jax.Array, start: jax.Array, max_len: int) -> Path:
-    """Follow the expert's labels (int32[H, W]) from ``start`` for at most ``max_len`` moves."""
+    """Follow the expert's labels from ``start`` for at most ``max_len`` moves.
+
+    Args:
+      labels: int32[H, W], the expert's labels (:func:`expert_labels`).
+      dist: int32[H, W], the distance map the labels come from.
+      start: int[2], (row, col) of the start.
+      max_len: static int >= 1, the most moves followed.
+
+    Returns:
+      A :class:`Path`: ``positions`` int32[max_len + 1, 2], ``actions`` int32[max_len] and
+      ``length`` int32[] (-1 if the start is unreachable or farther than ``max_len``).
+    """
     if labels.shape != dist.shape or labels.ndim != 2:
         raise ValueError(
             f"labels, dist: expected equal [H, W] shapes, got {labels.shape}, {dist.shape}"
@@ -385,7 +463,16 @@ def shortest_path(labels: jax.Array, dist: jax.Array, start: jax.Array, max_len:
 
 
 def numpy_bfs(obstacles: np.ndarray, goal, corner_cutting: bool = True) -> np.ndarray:
-    """A plain-Python deque BFS from ``goal``: the reference the jitted BFS is tested against."""
+    """A plain-Python deque BFS from ``goal``: the reference the jitted BFS is tested against.
+
+    Args:
+      obstacles: bool[H, W] (or anything ``np.asarray(..., bool)`` takes).
+      goal: (row, col) of the goal.
+      corner_cutting: see :mod:`vin_jax.core.moves`.
+
+    Returns:
+      int32[H, W], as :func:`distance_map`; ``UNREACHABLE`` everywhere if the goal is an obstacle.
+    """
     from collections import deque
 
     obstacles = np.asarray(obstacles, bool)

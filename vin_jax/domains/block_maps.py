@@ -116,6 +116,11 @@ class BlockMapConfig:
         return math.floor(self.max_density * self.inner_cells + 1e-9)
 
     def to_dict(self) -> dict:
+        """The configuration as a plain dict (``dataclasses.asdict``).
+
+        Returns:
+          dict of field name to value.
+        """
         return dataclasses.asdict(self)
 
 
@@ -171,7 +176,15 @@ def _check_config(config) -> None:
 
 
 def sample_blocks(key: jax.Array, config: BlockMapConfig = BlockMapConfig()) -> Blocks:
-    """Draw one map's obstacles (see :class:`BlockMapConfig`); ``B = config.max_blocks`` slots."""
+    """Draw one map's obstacles (see :class:`BlockMapConfig`).
+
+    Args:
+      key: a PRNG key.
+      config: static; the generator's configuration.
+
+    Returns:
+      :class:`Blocks` of ``B = config.max_blocks`` slots (arrays [B]); the active ones are a prefix.
+    """
     check_key(key)
     _check_config(config)
     b = config.max_blocks
@@ -204,7 +217,16 @@ def sample_blocks(key: jax.Array, config: BlockMapConfig = BlockMapConfig()) -> 
 
 
 def render_blocks(blocks: Blocks, height: int, width: int) -> jax.Array:
-    """bool[H, W]: the wall ring and every active block (clipped to the grid)."""
+    """The wall ring and every active block, clipped to the grid.
+
+    Args:
+      blocks: :class:`Blocks`, from :func:`sample_blocks`.
+      height: static int, the grid's height (wall ring included).
+      width: static int, the grid's width (wall ring included).
+
+    Returns:
+      bool[H, W], True where blocked.
+    """
     masks = _masks(blocks, height, width) & blocks.active[:, None, None]
     return _ring(height, width) | masks.any(0)
 
@@ -212,15 +234,34 @@ def render_blocks(blocks: Blocks, height: int, width: int) -> jax.Array:
 def generate_block_obstacles(
     key: jax.Array, config: BlockMapConfig = BlockMapConfig()
 ) -> jax.Array:
-    """A random obstacle layout: bool[H, W], True where blocked; the border is a wall ring."""
+    """A random obstacle layout; the border is a wall ring.
+
+    Args:
+      key: a PRNG key.
+      config: static; the generator's configuration.
+
+    Returns:
+      bool[H, W] with ``(H, W) = (config.height, config.width)``, True where blocked.
+    """
     check_key(key)
     return render_blocks(sample_blocks(key, config), config.height, config.width)
 
 
 def generate_block_map(key: jax.Array, config: BlockMapConfig = BlockMapConfig()) -> GridMap:
-    """A random block layout and a (start, goal) pair on it, reachable by construction
-    (:func:`vin_jax.domains.gridworld.sample_pair`: the start is reachable from the goal). Should no free
-    cell have a legal move (a nearly full grid), sample_pair clears a cell to make a pair."""
+    """A random block layout and a (start, goal) pair on it, reachable by construction.
+
+    The pair comes from :func:`vin_jax.domains.gridworld.sample_pair` (the start is reachable from
+    the goal). Should no free cell have a legal move (a nearly full grid), sample_pair clears a
+    cell to make a pair.
+
+    Args:
+      key: a PRNG key.
+      config: static; the generator's configuration (``corner_cutting`` rules the pair's moves).
+
+    Returns:
+      :class:`vin_jax.domains.gridworld.GridMap`: ``obstacles`` bool[H, W], ``start`` and ``goal``
+      int32[2].
+    """
     check_key(key)
     k_obs, k_pair = jax.random.split(key)
     obstacles = generate_block_obstacles(k_obs, config)
@@ -236,8 +277,18 @@ def _map_chunk(key: jax.Array, indices: jax.Array, config: BlockMapConfig) -> Gr
 def generate_block_maps(
     key: jax.Array, config: BlockMapConfig, num_maps: int, chunk: int = 512
 ) -> GridMap:
-    """``num_maps`` maps, map ``i`` from ``fold_in(key, i)`` (so independent of ``chunk``), as a
-    GridMap of NumPy arrays: obstacles bool[N, H, W], start and goal int32[N, 2]."""
+    """``num_maps`` maps, map ``i`` from ``fold_in(key, i)`` (so independent of ``chunk``).
+
+    Args:
+      key: a PRNG key.
+      config: the generator's configuration.
+      num_maps: int >= 1, the number of maps N.
+      chunk: int >= 1, the maps per jitted call.
+
+    Returns:
+      :class:`vin_jax.domains.gridworld.GridMap` of NumPy arrays: ``obstacles`` bool[N, H, W],
+      ``start`` and ``goal`` int32[N, 2].
+    """
     check_key(key)
     _check_config(config)
     checks.check_int(num_maps, "num_maps", 1)
@@ -251,14 +302,19 @@ def generate_block_maps(
 
 
 def obstacle_statistics(obstacles: np.ndarray) -> dict:
-    """Host-side statistics of maps with a wall ring (bool[N, H, W]), over the inner cells only.
+    """Host-side statistics of maps with a wall ring, over the inner cells only.
 
-    Returns a dict: ``maps``; ``ring_blocked`` (every border cell of every map is an obstacle);
-    the inner density's ``density_mean``, ``density_sd``, ``density_quantiles`` (0, 10, 50, 90,
-    100%); ``components_per_map`` (4-connected obstacle components, mean); ``component_size_mean``
-    and ``component_size_quantiles`` (50, 90, 99%); ``size_fractions`` (the fraction of components
-    of 1..8 cells, and of more); ``rectangle_fraction`` (components that fill their bounding box);
-    ``rectangle_shapes`` (the fraction of those with each sorted bounding box ``"hxw"``, top 8).
+    Args:
+      obstacles: bool[N, H, W], H, W >= 3.
+
+    Returns:
+      A dict: ``maps``; ``ring_blocked`` (every border cell of every map is an obstacle); the
+      inner density's ``density_mean``, ``density_sd``, ``density_quantiles`` (0, 10, 50, 90,
+      100%); ``components_per_map`` (4-connected obstacle components, mean);
+      ``component_size_mean`` and ``component_size_quantiles`` (50, 90, 99%); ``size_fractions``
+      (the fraction of components of 1..8 cells, and of more); ``rectangle_fraction`` (components
+      that fill their bounding box); ``rectangle_shapes`` (the fraction of those with each sorted
+      bounding box ``"hxw"``, top 8).
     """
     obstacles = np.asarray(obstacles, bool)
     if obstacles.ndim != 3 or min(obstacles.shape[1:]) < 3:

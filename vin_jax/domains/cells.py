@@ -17,7 +17,15 @@ import jax.numpy as jnp
 
 
 def uniform_cell(bits: jax.Array, mask: jax.Array) -> jax.Array:
-    """int32[2]: the ``bits mod count``-th True cell of ``mask`` bool[H, W] (row-major)."""
+    """The ``bits mod count``-th True cell of ``mask`` (row-major).
+
+    Args:
+      bits: uint32[], uniform random bits.
+      mask: bool[H, W], the cells to choose from.
+
+    Returns:
+      int32[2], (row, col) of the cell; (0, 0) if ``mask`` has no True cell.
+    """
     w = mask.shape[-1]
     flat = mask.reshape(-1)
     k = bits % jnp.maximum(flat.sum(dtype=jnp.uint32), jnp.uint32(1))
@@ -26,7 +34,15 @@ def uniform_cell(bits: jax.Array, mask: jax.Array) -> jax.Array:
 
 
 def uniform_cell_from_key(key: jax.Array, mask: jax.Array) -> jax.Array:
-    """int32[2]: the True cell of ``mask`` bool[H, W] with the highest uniform noise from ``key``."""
+    """The True cell of ``mask`` with the highest uniform noise from ``key``.
+
+    Args:
+      key: a PRNG key.
+      mask: bool[H, W], the cells to choose from.
+
+    Returns:
+      int32[2], (row, col) of the cell; (0, 0) if ``mask`` has no True cell.
+    """
     w = mask.shape[-1]
     noise = jax.random.uniform(key, mask.shape)
     flat = jnp.argmax(jnp.where(mask, noise, -1.0).reshape(-1))

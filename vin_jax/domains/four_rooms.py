@@ -139,7 +139,14 @@ def _layout(size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def segment_cells(size: int) -> np.ndarray:
-    """int32[4, L, 2]: the (row, col) of each candidate gap cell; row s - 1 is segment s."""
+    """The (row, col) of each candidate gap cell; row s - 1 is segment s.
+
+    Args:
+      size: the grid's size (odd, >= 7).
+
+    Returns:
+      int32[4, L, 2] (read-only NumPy), ``L = (size - 3) // 2``.
+    """
     FourRoomsConfig(size=size, max_gaps=0)
     return _layout(size)[2]
 
@@ -155,7 +162,15 @@ def _check_gaps(gaps) -> int:
 
 
 def check_map(fmap, name: str = "fmap") -> None:
-    """Raise ValueError unless ``fmap`` is one (unbatched) FourRoomsMap."""
+    """Raise ValueError unless ``fmap`` is one (unbatched) FourRoomsMap.
+
+    Args:
+      fmap: the value to check.
+      name: the argument's name in the error message.
+
+    Raises:
+      ValueError: not a :class:`FourRoomsMap`, or a batched or non-square one.
+    """
     if not isinstance(fmap, FourRoomsMap):
         raise ValueError(f"{name}: expected a FourRoomsMap, got {type(fmap).__name__}")
     if fmap.obstacles.ndim != 2 or fmap.obstacles.shape[0] != fmap.obstacles.shape[1]:
@@ -166,7 +181,15 @@ def check_map(fmap, name: str = "fmap") -> None:
 
 
 def sample_gaps(key: jax.Array, config: FourRoomsConfig) -> jax.Array:
-    """bool[4, L]: which cells of each segment are gaps (uniform count, distinct positions)."""
+    """Which cells of each segment are gaps (uniform count, distinct positions).
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`FourRoomsConfig`.
+
+    Returns:
+      bool[4, L], row s - 1 the gaps of segment s (``L = config.segment_length``).
+    """
     check_key(key)
     seg = config.segment_length
     k_count, k_perm = jax.random.split(key)
@@ -178,7 +201,10 @@ def sample_gaps(key: jax.Array, config: FourRoomsConfig) -> jax.Array:
 
 
 def wall_layout(gaps: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-    """The walls with the given gaps (bool[4, L], size = 2L + 3).
+    """The walls with the given gaps.
+
+    Args:
+      gaps: bool[4, L], the gaps of each segment (size = 2L + 3).
 
     Returns:
       ``(obstacles bool[H, W], room int32[H, W], gap_segment int32[H, W], num_gaps int32[4])``.
@@ -198,10 +224,20 @@ def wall_layout(gaps: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.A
 def sample_pair(
     key: jax.Array, obstacles: jax.Array, room: jax.Array, corner_cutting: bool = True
 ) -> tuple[jax.Array, jax.Array]:
-    """Sample a connected (start, goal) pair of distinct room cells: ``(start, goal)`` int32[2].
+    """Sample a connected (start, goal) pair of distinct room cells.
 
     The goal is uniform over room cells (``room > 0``), the start uniform over the other room
-    cells reachable from it (every room has at least 4 cells, so one always exists)."""
+    cells reachable from it (every room has at least 4 cells, so one always exists).
+
+    Args:
+      key: a PRNG key.
+      obstacles: bool[H, W].
+      room: int32[H, W], 1..4 on room cells, 0 elsewhere (:func:`wall_layout`).
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+
+    Returns:
+      ``(start, goal)``, int32[2] each.
+    """
     check_key(key)
     if obstacles.ndim != 2 or room.shape != obstacles.shape:
         raise ValueError(
@@ -216,10 +252,19 @@ def sample_pair(
 
 
 def make_map(gaps: jax.Array, start: jax.Array, goal: jax.Array) -> FourRoomsMap:
-    """Build a map from explicit gaps (bool[4, L]) and a (start, goal) pair (int32[2] each).
+    """Build a map from explicit gaps and a (start, goal) pair.
 
     For hand-made maps (tests, figures). Start and goal should be room cells; when they are
-    concrete this is checked (not their connectivity: see :func:`sample_pair`)."""
+    concrete this is checked (not their connectivity: see :func:`sample_pair`).
+
+    Args:
+      gaps: bool[4, L], the gaps of each segment (size = 2L + 3).
+      start: int[2], (row, col) of the start.
+      goal: int[2], (row, col) of the goal.
+
+    Returns:
+      :class:`FourRoomsMap` of size ``2L + 3``.
+    """
     obstacles, room, gap_segment, num_gaps = wall_layout(gaps)
     start, goal = jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32)
     size = obstacles.shape[0]
@@ -234,7 +279,16 @@ def make_map(gaps: jax.Array, start: jax.Array, goal: jax.Array) -> FourRoomsMap
 
 
 def generate(key: jax.Array, config: FourRoomsConfig = FourRoomsConfig()) -> FourRoomsMap:
-    """Sample one four-rooms map: gaps, then a connected (start, goal) pair of room cells."""
+    """Sample one four-rooms map: gaps, then a connected (start, goal) pair of room cells.
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`FourRoomsConfig`.
+
+    Returns:
+      :class:`FourRoomsMap` (``obstacles`` bool[H, W], ``start``/``goal`` int32[2], ``room``,
+      ``gap_segment`` int32[H, W], ``num_gaps`` int32[4]), H = W = ``config.size``.
+    """
     check_key(key)
     if not isinstance(config, FourRoomsConfig):
         raise ValueError(f"config: expected a FourRoomsConfig, got {type(config).__name__}")
@@ -245,14 +299,30 @@ def generate(key: jax.Array, config: FourRoomsConfig = FourRoomsConfig()) -> Fou
 
 
 def resample_pair(key: jax.Array, fmap: FourRoomsMap, corner_cutting: bool = True) -> FourRoomsMap:
-    """The same walls with a new (start, goal) pair (the paper's several pairs per map)."""
+    """The same walls with a new (start, goal) pair (the paper's several pairs per map).
+
+    Args:
+      key: a PRNG key.
+      fmap: one (unbatched) :class:`FourRoomsMap`.
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+
+    Returns:
+      :class:`FourRoomsMap`, ``fmap`` with a new ``start`` and ``goal``.
+    """
     check_map(fmap)
     start, goal = sample_pair(key, fmap.obstacles, fmap.room, corner_cutting)
     return dataclasses.replace(fmap, start=start, goal=goal)
 
 
 def room_masks(fmap: FourRoomsMap) -> jax.Array:
-    """bool[4, H, W]: row r - 1 is room r's cells, its room cells plus the gaps of its segments."""
+    """Each room's cells: its room cells plus the gaps of its segments.
+
+    Args:
+      fmap: one (unbatched) :class:`FourRoomsMap`.
+
+    Returns:
+      bool[4, H, W], row r - 1 room r's cells.
+    """
     check_map(fmap)
     return jnp.stack(
         [
@@ -265,8 +335,15 @@ def room_masks(fmap: FourRoomsMap) -> jax.Array:
 
 
 def rooms_at(fmap: FourRoomsMap, position: jax.Array) -> jax.Array:
-    """bool[4]: the rooms ``position`` (int32[2]) belongs to (one for a room cell, two for a gap,
-    none for a wall)."""
+    """The rooms ``position`` belongs to (one for a room cell, two for a gap, none for a wall).
+
+    Args:
+      fmap: one (unbatched) :class:`FourRoomsMap`.
+      position: int[2], (row, col).
+
+    Returns:
+      bool[4], index r - 1 True if ``position`` is in room r.
+    """
     position = jnp.asarray(position, jnp.int32)
     if position.shape != (2,):
         raise ValueError(f"position: expected shape (2,) (row, col), got {position.shape}")
@@ -274,7 +351,14 @@ def rooms_at(fmap: FourRoomsMap, position: jax.Array) -> jax.Array:
 
 
 def gap_rooms(fmap: FourRoomsMap) -> jax.Array:
-    """int32[H, W, 2]: the two rooms (ascending) each gap cell joins; 0 on non-gap cells."""
+    """The two rooms (ascending) each gap cell joins; 0 on non-gap cells.
+
+    Args:
+      fmap: one (unbatched) :class:`FourRoomsMap`.
+
+    Returns:
+      int32[H, W, 2].
+    """
     check_map(fmap)
     table = np.concatenate([np.zeros((1, 2), np.int32), np.sort(SEGMENT_ROOMS, axis=1)])
     return jnp.asarray(table)[fmap.gap_segment]

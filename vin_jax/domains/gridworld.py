@@ -80,11 +80,20 @@ class GridMap:
 
 
 def generate_obstacles(key: jax.Array, config: GridWorldConfig) -> jax.Array:
-    """Sample an obstacle layout: bool[H, W] with a uniform count in [0, max_obstacles].
+    """Sample an obstacle layout with a uniform count in [0, max_obstacles].
 
     The obstacle cells are the ``n`` cells of lowest random priority (a random permutation, no
     replacement). One draw of random words serves count and priorities: a single threefry call
-    compiles much faster than randint + permutation."""
+    compiles much faster than randint + permutation.
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`GridWorldConfig`; with ``wall_ring`` the border is blocked and the
+        random obstacles are inner cells.
+
+    Returns:
+      bool[H, W] with ``(H, W) = (config.height, config.width)``, True where blocked.
+    """
     check_key(key)
     ring = config.wall_ring  # then the random cells are the inner ones, the border is padded on
     h, w = config.height - 2 * ring, config.width - 2 * ring
@@ -107,6 +116,11 @@ def sample_pair(
     (possible only on tiny, nearly full grids) the cell below (or above) the first free cell is
     cleared to make a pair, so the returned obstacles may differ from the input there.
 
+    Args:
+      key: a PRNG key.
+      obstacles: bool[H, W] (one map; vmap to batch).
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+
     Returns:
       ``(obstacles bool[H, W], start int32[2], goal int32[2])``.
     """
@@ -121,8 +135,19 @@ def sample_pair(
 def sample_pair_with_distance(
     key: jax.Array, obstacles: jax.Array, corner_cutting: bool = True
 ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-    """:func:`sample_pair` that also returns the BFS distance map to the goal (int32[H, W]),
-    which it computes anyway (the dataset builder reuses it instead of a second BFS)."""
+    """:func:`sample_pair` that also returns the BFS distance map to the goal.
+
+    It computes the map anyway (the dataset builder reuses it instead of a second BFS).
+
+    Args:
+      key: a PRNG key.
+      obstacles: bool[H, W] (one map; vmap to batch).
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+
+    Returns:
+      ``(obstacles bool[H, W], start int32[2], goal int32[2], dist int32[H, W])``, ``dist`` the
+      BFS distance to the goal (:func:`vin_jax.domains.bfs.distance_map`).
+    """
     check_key(key)
     check_obstacles(obstacles)
     if obstacles.ndim != 2:
@@ -148,7 +173,15 @@ def sample_pair_with_distance(
 
 
 def generate(key: jax.Array, config: GridWorldConfig = GridWorldConfig()) -> GridMap:
-    """Sample one grid world: obstacles, then a reachable (start, goal) pair."""
+    """Sample one grid world: obstacles, then a reachable (start, goal) pair.
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`GridWorldConfig`.
+
+    Returns:
+      :class:`GridMap`: ``obstacles`` bool[H, W], ``start`` and ``goal`` int32[2].
+    """
     check_key(key)
     if not isinstance(config, GridWorldConfig):
         raise TypeError(f"config: expected a GridWorldConfig, got {type(config).__name__}")
@@ -159,7 +192,16 @@ def generate(key: jax.Array, config: GridWorldConfig = GridWorldConfig()) -> Gri
 
 
 def one_hot_cell(cell: jax.Array, height: int, width: int) -> jax.Array:
-    """bool[H, W], True only at ``cell`` (int32[2])."""
+    """A map that is True only at ``cell``.
+
+    Args:
+      cell: int32[2], (row, col).
+      height: static int, the grid's height H.
+      width: static int, the grid's width W.
+
+    Returns:
+      bool[H, W].
+    """
     return (jnp.arange(height)[:, None] == cell[0]) & (jnp.arange(width)[None, :] == cell[1])
 
 

@@ -92,7 +92,16 @@ class RoomsConfig:
 
 
 def grid_shape(rows: int, cols: int, room_size: int = ROOM_SIZE) -> tuple[int, int]:
-    """(H, W) = ((n + 1) R + 1, (n + 1) C + 1)."""
+    """The grid's size: (H, W) = ((n + 1) R + 1, (n + 1) C + 1).
+
+    Args:
+      rows: R, the rooms per column.
+      cols: C, the rooms per row.
+      room_size: n, the side of each square room.
+
+    Returns:
+      ``(H, W)``, a tuple of ints.
+    """
     return (room_size + 1) * rows + 1, (room_size + 1) * cols + 1
 
 
@@ -119,8 +128,18 @@ class RoomsMap:
 
 @functools.cache
 def base_layout(rows: int, cols: int, n: int):
-    """Static numpy arrays: walls bool[H, W] (no doors), room int32[H, W], segment cells
-    int32[S, n, 2] and the two rooms (1-based) of each segment int32[S, 2]."""
+    """The static layout of ``rows x cols`` rooms of ``n x n`` cells, with no doors (cached).
+
+    Args:
+      rows: R, the rooms per column.
+      cols: C, the rooms per row.
+      n: the side of each square room.
+
+    Returns:
+      Read-only NumPy arrays ``(walls bool[H, W], room int32[H, W], cells int32[S, n, 2],
+      ends int32[S, 2])``: the walls, the room (1..R*C) of each room cell, each segment's cells
+      and the two rooms (1-based) each segment joins.
+    """
     h, w = grid_shape(rows, cols, n)
     walls = np.zeros((h, w), bool)
     walls[:: n + 1, :] = True
@@ -150,19 +169,38 @@ def base_layout(rows: int, cols: int, n: int):
 
 
 def segment_cells(config: RoomsConfig) -> np.ndarray:
-    """int32[S, n, 2]: the (row, col) of each candidate door cell; row s - 1 is segment s."""
+    """The (row, col) of each candidate door cell; row s - 1 is segment s.
+
+    Args:
+      config: :class:`RoomsConfig`.
+
+    Returns:
+      int32[S, n, 2] (read-only NumPy), n = ``config.room_size``.
+    """
     return base_layout(config.rows, config.cols, config.room_size)[2]
 
 
 def segment_rooms(config: RoomsConfig) -> np.ndarray:
-    """int32[S, 2]: the two rooms (1-based, ascending) each segment joins."""
+    """The two rooms (1-based, ascending) each segment joins.
+
+    Args:
+      config: :class:`RoomsConfig`.
+
+    Returns:
+      int32[S, 2] (read-only NumPy).
+    """
     return base_layout(config.rows, config.cols, config.room_size)[3]
 
 
 def four_rooms_segments() -> np.ndarray:
-    """int32[4]: the segment here (1-based) of four-rooms segment s = 1..4 (its 1|2, 2|3, 3|4 and
-    4|1 walls; four-rooms numbers its rooms clockwise, so its rooms 1, 2, 3, 4 are rooms 1, 2, 4,
-    3 here). The cells of each are in the same order."""
+    """The segment here (1-based) of each four-rooms segment s = 1..4.
+
+    These are its 1|2, 2|3, 3|4 and 4|1 walls; four-rooms numbers its rooms clockwise, so its
+    rooms 1, 2, 3, 4 are rooms 1, 2, 4, 3 here. The cells of each are in the same order.
+
+    Returns:
+      int32[4], index s - 1 the segment here of four-rooms segment s.
+    """
     # here: 1 = rooms 1|2 (top vertical), 2 = 3|4 (bottom vertical), 3 = 1|3 (left horizontal),
     # 4 = 2|4 (right horizontal).
     return np.array([1, 4, 2, 3], np.int32)
@@ -188,7 +226,15 @@ def _spanning_tree(key: jax.Array, ends: np.ndarray, num_rooms: int) -> jax.Arra
 
 
 def sample_doors(key: jax.Array, config: RoomsConfig) -> jax.Array:
-    """bool[S, n]: which cells of each segment are doors (see the module docstring)."""
+    """Which cells of each segment are doors (see the module docstring).
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`RoomsConfig`.
+
+    Returns:
+      bool[S, n], row s - 1 the doors of segment s; the rooms are connected.
+    """
     check_key(key)
     _, _, cells, ends = base_layout(config.rows, config.cols, config.room_size)
     s, n = cells.shape[:2]
@@ -202,7 +248,11 @@ def sample_doors(key: jax.Array, config: RoomsConfig) -> jax.Array:
 
 
 def wall_layout(doors: jax.Array, config: RoomsConfig):
-    """The walls with the given doors (bool[S, n]).
+    """The walls with the given doors.
+
+    Args:
+      doors: bool[S, n], the doors of each segment.
+      config: static :class:`RoomsConfig` the doors are laid out for.
 
     Returns:
       ``(obstacles bool[H, W], room int32[H, W], door int32[H, W], num_doors int32[S])``.
@@ -223,7 +273,15 @@ def wall_layout(doors: jax.Array, config: RoomsConfig):
 
 
 def sample_pair(key: jax.Array, room: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(start, goal) int32[2] each: distinct room cells, uniform (the rooms are connected)."""
+    """A uniform pair of distinct room cells (the rooms are connected).
+
+    Args:
+      key: a PRNG key.
+      room: int32[H, W], 1..R*C on room cells, 0 on walls and doors.
+
+    Returns:
+      ``(start, goal)``, int32[2] each.
+    """
     check_key(key)
     k_goal, k_start = jax.random.split(key)
     in_room = room > 0
@@ -239,7 +297,16 @@ def _check_config(config) -> None:
 
 
 def generate(key: jax.Array, config: RoomsConfig = RoomsConfig()) -> RoomsMap:
-    """Sample one rooms world: doors (connected rooms), then a (start, goal) pair of room cells."""
+    """Sample one rooms world: doors (connected rooms), then a (start, goal) pair of room cells.
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`RoomsConfig`.
+
+    Returns:
+      :class:`RoomsMap` (``obstacles`` bool[H, W], ``start``/``goal`` int32[2], ``room`` and
+      ``door`` int32[H, W], ``num_doors`` int32[S]), (H, W) = ``config.shape``.
+    """
     check_key(key)
     _check_config(config)
     k_doors, k_pair = jax.random.split(key)
@@ -249,13 +316,31 @@ def generate(key: jax.Array, config: RoomsConfig = RoomsConfig()) -> RoomsMap:
 
 
 def resample_pair(key: jax.Array, rmap: RoomsMap) -> RoomsMap:
-    """The same walls with a new (start, goal) pair."""
+    """The same walls with a new (start, goal) pair.
+
+    Args:
+      key: a PRNG key.
+      rmap: one (unbatched) :class:`RoomsMap`.
+
+    Returns:
+      :class:`RoomsMap`, ``rmap`` with a new ``start`` and ``goal``.
+    """
     start, goal = sample_pair(key, rmap.room)
     return dataclasses.replace(rmap, start=start, goal=goal)
 
 
 def make_map(doors, start, goal, config: RoomsConfig) -> RoomsMap:
-    """A map from explicit doors (bool[S, n]) and a (start, goal) pair (for tests and figures)."""
+    """A map from explicit doors and a (start, goal) pair (for tests and figures).
+
+    Args:
+      doors: bool[S, n], the doors of each segment.
+      start: int[2], (row, col) of the start (not checked).
+      goal: int[2], (row, col) of the goal (not checked).
+      config: :class:`RoomsConfig` the doors are laid out for.
+
+    Returns:
+      :class:`RoomsMap`.
+    """
     _check_config(config)
     obstacles, room, door, num_doors = wall_layout(jnp.asarray(doors), config)
     return RoomsMap(
@@ -269,7 +354,15 @@ def make_map(doors, start, goal, config: RoomsConfig) -> RoomsMap:
 
 
 def rooms_shape(shape: tuple[int, ...], room_size: int = ROOM_SIZE) -> tuple[int, int] | None:
-    """(R, C) of a grid of ``shape`` [..., H, W] laid out in rooms of ``room_size``, else None."""
+    """(R, C) of a grid of ``shape`` laid out in rooms of ``room_size``, else None.
+
+    Args:
+      shape: ``[..., H, W]``, the grid's shape.
+      room_size: n, the side of each square room.
+
+    Returns:
+      ``(R, C)``, or None if no rooms world of ``room_size`` rooms has that shape.
+    """
     h, w = shape[-2:]
     p = room_size + 1
     if h < p + 1 or w < p + 1 or (h - 1) % p or (w - 1) % p:
@@ -278,7 +371,16 @@ def rooms_shape(shape: tuple[int, ...], room_size: int = ROOM_SIZE) -> tuple[int
 
 
 def config_for(shape: tuple[int, ...], room_size: int = ROOM_SIZE, **kw) -> RoomsConfig:
-    """The RoomsConfig of grids of ``shape`` [..., H, W]; ValueError if no rooms world has it."""
+    """The RoomsConfig of grids of ``shape``; ValueError if no rooms world has it.
+
+    Args:
+      shape: ``[..., H, W]``, the grid's shape.
+      room_size: n, the side of each square room.
+      **kw: further :class:`RoomsConfig` fields (e.g. ``corner_cutting``; not ``max_doors``).
+
+    Returns:
+      :class:`RoomsConfig` with ``rows``, ``cols``, ``room_size`` and ``max_doors=1``.
+    """
     rc = rooms_shape(shape, room_size)
     if rc is None:
         raise ValueError(
@@ -289,9 +391,18 @@ def config_for(shape: tuple[int, ...], room_size: int = ROOM_SIZE, **kw) -> Room
 
 
 def parse(obstacles: jax.Array, config: RoomsConfig) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """``(room int32[H, W], door int32[H, W], num_doors int32[S])`` of a rooms world's obstacles
-    (its doors are the free cells of its segments; jittable, no checks: see
-    :func:`check_rooms_world`)."""
+    """The rooms and doors of a rooms world's obstacles.
+
+    Its doors are the free cells of its segments; jittable, no checks: see
+    :func:`check_rooms_world`.
+
+    Args:
+      obstacles: bool[H, W], (H, W) = ``config.shape``.
+      config: static :class:`RoomsConfig`.
+
+    Returns:
+      ``(room int32[H, W], door int32[H, W], num_doors int32[S])``, as :func:`wall_layout`.
+    """
     walls, room, cells, _ = base_layout(config.rows, config.cols, config.room_size)
     doors = ~obstacles[cells[..., 0], cells[..., 1]]
     _, room, door, num = wall_layout(doors, config)
@@ -304,10 +415,20 @@ def check_rooms_world(
     name: str = "obstacles",
     connected: bool = False,
 ):
-    """Host-side: raise ValueError unless every map of ``obstacles`` (bool[B, H, W] or [H, W]) is
-    a rooms world (the layout's walls, doors only on segment cells, rooms obstacle-free; with
-    ``connected``, also every room reachable from every other, as :func:`generate` makes them;
-    the report's four rooms may seal a room off). Returns its RoomsConfig."""
+    """Host-side: raise ValueError unless every map of ``obstacles`` is a rooms world.
+
+    A rooms world has the layout's walls, doors only on segment cells and obstacle-free rooms.
+
+    Args:
+      obstacles: bool[B, H, W] or bool[H, W].
+      room_size: n, the side of each square room.
+      name: the argument's name in the error message.
+      connected: also require every room reachable from every other, as :func:`generate` makes
+        them (the report's four rooms may seal a room off).
+
+    Returns:
+      :class:`RoomsConfig` of the maps' grid (``max_doors=1``).
+    """
     obstacles = np.asarray(obstacles)
     if obstacles.dtype != np.bool_ or obstacles.ndim not in (2, 3):
         raise ValueError(f"{name}: expected bool[B, H, W], got {obstacles.dtype}{obstacles.shape}")

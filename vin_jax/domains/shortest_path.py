@@ -43,14 +43,28 @@ _DIAGONAL: np.ndarray = (MOVES[:, 0] != 0) & (MOVES[:, 1] != 0)  # bool[8]
 
 
 def check_move_cost(move_cost) -> str:
-    """``move_cost`` if it is ``"unit"`` or ``"octile"``, else a ValueError."""
+    """``move_cost`` if it is ``"unit"`` or ``"octile"``, else a ValueError.
+
+    Args:
+      move_cost: the value to check.
+
+    Returns:
+      str, ``move_cost`` unchanged.
+    """
     if not isinstance(move_cost, str) or move_cost not in MOVE_COSTS:
         raise ValueError(f"move_cost: expected 'unit' or 'octile', got {move_cost!r}")
     return move_cost
 
 
 def check_corner_cutting(corner_cutting) -> bool:
-    """``corner_cutting`` if it is a real bool (not ``"no"``, None, 0 or 1), else a ValueError."""
+    """``corner_cutting`` if it is a real bool (not ``"no"``, None, 0 or 1), else a ValueError.
+
+    Args:
+      corner_cutting: the value to check (a Python or NumPy bool).
+
+    Returns:
+      bool, ``corner_cutting`` as a Python bool.
+    """
     if not isinstance(corner_cutting, bool | np.bool_):
         raise ValueError(f"corner_cutting: expected True or False, got {corner_cutting!r}")
     return bool(corner_cutting)
@@ -68,15 +82,24 @@ class Cost(NamedTuple):
     roots: jax.Array
 
     def value(self) -> jax.Array:
-        """float32[...] ``ones + roots * sqrt 2`` (inf where unreachable): for display and
-        ratios, not for comparisons."""
+        """The cost as a float, for display and ratios, not for comparisons.
+
+        Returns:
+          float32[...], ``ones + roots * sqrt 2``; inf where unreachable.
+        """
         reach = self.ones < UNREACHABLE
         return jnp.where(reach, self.ones + self.roots * jnp.float32(SQRT2), jnp.inf)
 
 
 def move_costs(move_cost: str) -> np.ndarray:
-    """int32[8, 2]: each move's exact cost as (ones, roots), in the move order of
-    :mod:`vin_jax.core.moves`."""
+    """Each move's exact cost as (ones, roots), in the move order of :mod:`vin_jax.core.moves`.
+
+    Args:
+      move_cost: ``"unit"`` or ``"octile"``.
+
+    Returns:
+      int32[8, 2] (NumPy), row a the (ones, roots) of move a.
+    """
     check_move_cost(move_cost)
     if move_cost == "unit":
         return np.tile(np.array([[1, 0]], np.int32), (8, 1))
@@ -117,7 +140,15 @@ def _sign(x: jax.Array, y: jax.Array) -> jax.Array:
 
 
 def cost_less(a: Cost, b: Cost) -> jax.Array:
-    """bool[...]: cost ``a`` < cost ``b``, exactly (both reachable: counts < ``UNREACHABLE``)."""
+    """Whether cost ``a`` < cost ``b``, exactly.
+
+    Args:
+      a: :class:`Cost` of int32[...] counts, reachable (counts < ``UNREACHABLE``).
+      b: :class:`Cost` of the same (or a broadcastable) shape, reachable.
+
+    Returns:
+      bool[...].
+    """
     return _sign(a.ones - b.ones, a.roots - b.roots) < 0
 
 
@@ -155,7 +186,16 @@ def _relax_loop(legal, init, weights, less):
 
 
 def shift_tree(tree, dr: int, dc: int):
-    """:func:`vin_jax.core.moves.shift` of every leaf (filled with 0)."""
+    """:func:`vin_jax.core.moves.shift` of every leaf (filled with 0).
+
+    Args:
+      tree: a pytree of [..., H, W] arrays.
+      dr: static int, the row offset.
+      dc: static int, the column offset.
+
+    Returns:
+      The pytree of shifted leaves, same shapes.
+    """
     return jax.tree.map(lambda x: shift(x, dr, dc, 0), tree)
 
 
@@ -286,11 +326,22 @@ def _moves_and_optimal(obstacles, goal, corner_cutting: bool, move_cost: str):
 def goal_maps(
     obstacles, goal, corner_cutting: bool = True, move_cost: str = "unit", chunk: int = 256
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`vin_jax.domains.bfs.goal_maps` under either move cost, on the host: ``obstacles``
-    bool[N, H, W], ``goal`` int[N, 2] -> (int32[N, H, W] the moves of an optimal path from each
-    cell, ``UNREACHABLE`` where none; bool[N, H, W, 8] the optimal moves). Under ``"octile"``
-    every optimal path from a cell has the same moves (``ones + roots``: two costs are equal only
-    when their counts are). Jitted chunks of ``chunk`` maps, the last padded."""
+    """:func:`vin_jax.domains.bfs.goal_maps` under either move cost, on the host.
+
+    Under ``"octile"`` every optimal path from a cell has the same moves (``ones + roots``: two
+    costs are equal only when their counts are). Jitted chunks of ``chunk`` maps, the last padded.
+
+    Args:
+      obstacles: bool[N, H, W].
+      goal: int[N, 2], (row, col) of each map's goal.
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
+      move_cost: static, ``"unit"`` or ``"octile"``.
+      chunk: the maps per jitted call (``"octile"`` only; ``"unit"`` uses the BFS's default).
+
+    Returns:
+      A tuple ``(moves, optimal)`` of NumPy arrays: int32[N, H, W] the moves of an optimal path
+      from each cell (``UNREACHABLE`` where none) and bool[N, H, W, 8] the optimal moves.
+    """
     check_move_cost(move_cost)
     if move_cost == "unit":
         return bfs.goal_maps(obstacles, goal, corner_cutting)
@@ -342,7 +393,15 @@ def path_cost(path: jax.Array, steps: jax.Array, move_cost: str = "unit") -> Cos
 
 
 def cost_value(ones, roots) -> np.ndarray:
-    """float64 ``ones + roots * sqrt 2`` on the host (inf where ``ones >= UNREACHABLE``)."""
+    """The cost ``ones + roots * sqrt 2`` as float64, on the host.
+
+    Args:
+      ones: int[...], the moves that cost 1.
+      roots: int[...], the moves that cost sqrt 2.
+
+    Returns:
+      float64[...] (NumPy); inf where ``ones >= UNREACHABLE``.
+    """
     ones, roots = np.asarray(ones, np.int64), np.asarray(roots, np.int64)
     return np.where(ones < UNREACHABLE, ones + roots * SQRT2, np.inf)
 
@@ -350,8 +409,18 @@ def cost_value(ones, roots) -> np.ndarray:
 def numpy_dijkstra(
     obstacles: np.ndarray, goal, corner_cutting: bool = True, move_cost: str = "unit"
 ) -> np.ndarray:
-    """A plain-Python heapq Dijkstra from ``goal`` in float64 (inf where unreachable): the
-    reference the jitted expert is tested against."""
+    """A plain-Python heapq Dijkstra from ``goal``, the reference the jitted expert is tested on.
+
+    Args:
+      obstacles: bool[H, W] (or anything ``np.asarray(..., bool)`` takes).
+      goal: (row, col) of the goal.
+      corner_cutting: see :mod:`vin_jax.core.moves`.
+      move_cost: ``"unit"`` or ``"octile"``.
+
+    Returns:
+      float64[H, W], the cost from each cell to the goal; inf where unreachable (everywhere if the
+      goal is an obstacle).
+    """
     import heapq
 
     obstacles = np.asarray(obstacles, bool)

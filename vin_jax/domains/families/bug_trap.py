@@ -78,7 +78,16 @@ class Trap:
 
 
 def sample_trap(key: jax.Array, config: BugTrapConfig = BugTrapConfig()) -> Trap:
-    """Draw one trap: its opening, size and place (see :class:`BugTrapConfig`)."""
+    """Draw one trap: its opening, size and place (see :class:`BugTrapConfig`).
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`BugTrapConfig`.
+
+    Returns:
+      :class:`Trap` of int32 scalars (the box ``top``, ``left``, ``bottom``, ``right`` and the
+      ``opening`` side), in grid coordinates.
+    """
     check_key(key)
     common.check_config(config, BugTrapConfig)
     rh, rw, off = common.region(config)
@@ -135,15 +144,32 @@ def _trap_masks(trap: Trap, height: int, width: int) -> tuple[jax.Array, jax.Arr
 
 
 def render_trap(trap: Trap, config: BugTrapConfig = BugTrapConfig()) -> jax.Array:
-    """bool[H, W]: the wall ring (if any) and the trap's U."""
+    """The wall ring (if any) and the trap's U.
+
+    Args:
+      trap: :class:`Trap`, from :func:`sample_trap`.
+      config: static :class:`BugTrapConfig` the trap was drawn with.
+
+    Returns:
+      bool[H, W], True where blocked.
+    """
     walls, _, _ = _trap_masks(trap, config.height, config.width)
     ring = common.finish(jnp.zeros(common.region(config)[:2], bool), config)
     return ring | walls
 
 
 def trap_cells(trap: Trap, config: BugTrapConfig = BugTrapConfig()) -> tuple[jax.Array, jax.Array]:
-    """bool[H, W] (inside, behind): the cells inside the trap, and those behind its base (within
-    the region), where :func:`trap_pair` draws the two ends."""
+    """The cells inside the trap, and those behind its base (within the region).
+
+    These are where :func:`trap_pair` draws the two ends.
+
+    Args:
+      trap: :class:`Trap`, from :func:`sample_trap`.
+      config: static :class:`BugTrapConfig` the trap was drawn with.
+
+    Returns:
+      ``(inside, behind)``, bool[H, W] each.
+    """
     _, inside, behind = _trap_masks(trap, config.height, config.width)
     ring = common.finish(jnp.zeros(common.region(config)[:2], bool), config)
     return inside & ~ring, behind & ~ring
@@ -152,8 +178,18 @@ def trap_cells(trap: Trap, config: BugTrapConfig = BugTrapConfig()) -> tuple[jax
 def trap_pair(
     key: jax.Array, trap: Trap, config: BugTrapConfig = BugTrapConfig()
 ) -> tuple[jax.Array, jax.Array]:
-    """(start int32[2], goal int32[2]): the ``config.around`` end uniform inside the trap, the
-    other uniform behind its base."""
+    """A (start, goal) pair: the ``config.around`` end inside the trap, the other behind its base.
+
+    Each end is uniform over its cells.
+
+    Args:
+      key: a PRNG key.
+      trap: :class:`Trap`, from :func:`sample_trap`.
+      config: static :class:`BugTrapConfig` the trap was drawn with.
+
+    Returns:
+      ``(start, goal)``, int32[2] each.
+    """
     check_key(key)
     common.check_config(config, BugTrapConfig)
     inside, behind = trap_cells(trap, config)
@@ -163,5 +199,13 @@ def trap_pair(
 
 
 def generate_bug_trap(key: jax.Array, config: BugTrapConfig = BugTrapConfig()) -> jax.Array:
-    """A bug-trap layout: obstacles bool[H, W] (``render_trap(sample_trap(key, config))``)."""
+    """A bug-trap layout (``render_trap(sample_trap(key, config))``).
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`BugTrapConfig`.
+
+    Returns:
+      bool[H, W], the obstacles.
+    """
     return render_trap(sample_trap(key, config), config)

@@ -94,7 +94,15 @@ class ForestConfig:
 
 
 def generate_forest(key: jax.Array, config: ForestConfig = ForestConfig()) -> jax.Array:
-    """A forest: obstacles bool[H, W] (see :class:`ForestConfig`)."""
+    """A forest (see :class:`ForestConfig`): trees, then saplings up to the map's target count.
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`ForestConfig`.
+
+    Returns:
+      bool[H, W], the obstacles, with (H, W) = ``(config.height, config.width)``.
+    """
     check_key(key)
     common.check_config(config, ForestConfig)
     h, w, _ = common.region(config)

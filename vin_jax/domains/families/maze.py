@@ -128,7 +128,15 @@ def _lattice_free(rows: int, cols: int) -> jax.Array:
 
 
 def generate_maze(key: jax.Array, config: MazeConfig = MazeConfig()) -> jax.Array:
-    """A perfect maze: obstacles bool[H, W] (see :class:`MazeConfig`)."""
+    """A perfect maze (see :class:`MazeConfig`).
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`MazeConfig`.
+
+    Returns:
+      bool[H, W], the obstacles (the walls), with (H, W) = ``(config.height, config.width)``.
+    """
     check_key(key)
     common.check_config(config, MazeConfig)
     rows, cols = config.lattice

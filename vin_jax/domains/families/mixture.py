@@ -71,7 +71,17 @@ class MixtureConfig:
     def of_size(
         cls, height: int, width: int, wall_ring: bool = False, corner_cutting: bool = True
     ) -> MixtureConfig:
-        """The four families with their default settings, uniformly, at one grid size."""
+        """The four families with their default settings, uniformly, at one grid size.
+
+        Args:
+          height: the grid's height.
+          width: the grid's width.
+          wall_ring: the border cells are obstacles.
+          corner_cutting: the moves' corner rule.
+
+        Returns:
+          :class:`MixtureConfig` of the four single-family configs, ``weights`` None (uniform).
+        """
         kw = dict(height=height, width=width, wall_ring=wall_ring, corner_cutting=corner_cutting)
         return cls(tuple(c(**kw) for c in SINGLE_FAMILIES))
 
@@ -110,7 +120,15 @@ FAMILIES: dict[str, type] = {
 
 
 def family_index(key: jax.Array, config: MixtureConfig) -> jax.Array:
-    """int32[]: the member of ``config.families`` that :func:`generate` draws for ``key``."""
+    """The member of ``config.families`` that :func:`generate` draws for ``key``.
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`MixtureConfig`.
+
+    Returns:
+      int32[], an index into ``config.families`` (drawn by ``config.probabilities``).
+    """
     check_key(key)
     common.check_config(config, MixtureConfig)
     u = common.unit(random_words(jax.random.split(key)[0], 1)[0])
@@ -127,7 +145,11 @@ _GENERATORS = {
 
 
 def check_family(config: object) -> None:
-    """A ValueError naming ``config`` unless it is one of the families' configs."""
+    """A ValueError naming ``config`` unless it is one of the families' configs.
+
+    Args:
+      config: the value to check (a config class of ``FAMILIES``).
+    """
     if not isinstance(config, tuple(FAMILIES.values())):
         raise ValueError(
             f"config: expected one of {[c.__name__ for c in FAMILIES.values()]}, "
@@ -136,10 +158,18 @@ def check_family(config: object) -> None:
 
 
 def generate(key: jax.Array, config: FamilyConfig) -> jax.Array:
-    """One map of ``config``'s family: obstacles bool[H, W].
+    """One map of ``config``'s family.
 
     A mixture draws its member with :func:`family_index` and the member's map from
-    ``jax.random.split(key)[1]``."""
+    ``jax.random.split(key)[1]``.
+
+    Args:
+      key: a PRNG key.
+      config: static; a single family's config or a :class:`MixtureConfig`.
+
+    Returns:
+      bool[H, W], the obstacles, with (H, W) = ``(config.height, config.width)``.
+    """
     check_key(key)
     check_family(config)
     if isinstance(config, MixtureConfig):

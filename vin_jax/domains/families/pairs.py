@@ -56,10 +56,17 @@ def _neighbours(mask: jax.Array, corner_cutting: bool) -> jax.Array:
 def sample_component_pair(
     key: jax.Array, obstacles: jax.Array, corner_cutting: bool = True
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """:func:`vin_jax.domains.gridworld.sample_pair` by flood fill: the same pair for the same key
-    and layout (the goal uniform over free cells with a legal move, the start uniform over the
-    other cells of its component), and the same fallback (no free cell with a legal move: the cell
-    below, or above, the first free cell is cleared). Cheap to compile: no distance map.
+    """:func:`vin_jax.domains.gridworld.sample_pair` by flood fill.
+
+    The same pair for the same key and layout (the goal uniform over free cells with a legal move,
+    the start uniform over the other cells of its component), and the same fallback (no free cell
+    with a legal move: the cell below, or above, the first free cell is cleared). Cheap to compile:
+    no distance map.
+
+    Args:
+      key: a PRNG key.
+      obstacles: bool[H, W] (one layout).
+      corner_cutting: static; see :mod:`vin_jax.core.moves`.
 
     Returns:
       ``(obstacles bool[H, W], start int32[2], goal int32[2])``.
@@ -104,11 +111,21 @@ def _layout(k_obs: jax.Array, k_pairs: jax.Array, config: SingleFamilyConfig, nu
 
 
 def generate_pairs(key: jax.Array, config: FamilyConfig, num_pairs: int) -> FamilyPairs:
-    """A layout, ``generate(split(key)[0], config)``, and ``num_pairs`` pairs on it placed as its
-    family defines them (see the module docstring), pair ``j`` from ``split(split(key)[1], P)[j]``.
+    """A layout and ``num_pairs`` pairs on it, placed as its family defines them.
 
-    Should a layout have no free cell with a legal move (only a very dense forest could),
-    :func:`sample_component_pair`'s fallback clears a cell, which the returned layout shows."""
+    The layout is ``generate(split(key)[0], config)`` and pair ``j`` comes from
+    ``split(split(key)[1], P)[j]`` (see the module docstring). Should a layout have no free cell
+    with a legal move (only a very dense forest could), :func:`sample_component_pair`'s fallback
+    clears a cell, which the returned layout shows.
+
+    Args:
+      key: a PRNG key.
+      config: static; a single family's config or a :class:`MixtureConfig`.
+      num_pairs: static int >= 1, the number of pairs P.
+
+    Returns:
+      :class:`FamilyPairs`: ``obstacles`` bool[H, W], ``start`` and ``goal`` int32[P, 2].
+    """
     check_key(key)
     check_family(config)
     checks.check_int(num_pairs, "num_pairs", 1)
@@ -136,7 +153,15 @@ def generate_pairs(key: jax.Array, config: FamilyConfig, num_pairs: int) -> Fami
 
 
 def generate_map(key: jax.Array, config: FamilyConfig) -> GridMap:
-    """One layout and one pair, as the grid world's :class:`~vin_jax.domains.gridworld.GridMap`
-    (``generate_pairs(key, config, 1)``)."""
+    """One layout and one pair (``generate_pairs(key, config, 1)``).
+
+    Args:
+      key: a PRNG key.
+      config: static; a single family's config or a :class:`MixtureConfig`.
+
+    Returns:
+      :class:`~vin_jax.domains.gridworld.GridMap`: ``obstacles`` bool[H, W], ``start`` and
+      ``goal`` int32[2].
+    """
     p = generate_pairs(key, config, 1)
     return GridMap(obstacles=p.obstacles, start=p.start[0], goal=p.goal[0])

@@ -95,7 +95,16 @@ class Walls:
 
 
 def sample_walls(key: jax.Array, config: WallsConfig = WallsConfig()) -> Walls:
-    """Draw one map's walls and gaps (see :class:`WallsConfig`)."""
+    """Draw one map's walls and gaps (see :class:`WallsConfig`).
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`WallsConfig`.
+
+    Returns:
+      :class:`Walls` of ``M = config.max_walls`` slots: ``vertical`` bool[], ``active`` bool[M]
+      (a prefix), ``position`` int32[M] and ``gap`` bool[M, max(H, W)].
+    """
     check_key(key)
     common.check_config(config, WallsConfig)
     rh, rw, off = common.region(config)
@@ -131,7 +140,15 @@ def sample_walls(key: jax.Array, config: WallsConfig = WallsConfig()) -> Walls:
 
 
 def render_walls(walls: Walls, config: WallsConfig = WallsConfig()) -> jax.Array:
-    """bool[H, W]: the wall ring (if any) and the walls less their gaps."""
+    """The wall ring (if any) and the walls less their gaps.
+
+    Args:
+      walls: :class:`Walls`, from :func:`sample_walls`.
+      config: static :class:`WallsConfig` the walls were drawn with.
+
+    Returns:
+      bool[H, W], True where blocked.
+    """
     h, w = config.height, config.width
     r = jnp.arange(h)[None, :, None]
     c = jnp.arange(w)[None, None, :]
@@ -144,5 +161,13 @@ def render_walls(walls: Walls, config: WallsConfig = WallsConfig()) -> jax.Array
 
 
 def generate_walls(key: jax.Array, config: WallsConfig = WallsConfig()) -> jax.Array:
-    """A walls-with-gaps layout: obstacles bool[H, W] (``render_walls(sample_walls(...))``)."""
+    """A walls-with-gaps layout (``render_walls(sample_walls(key, config), config)``).
+
+    Args:
+      key: a PRNG key.
+      config: static :class:`WallsConfig`.
+
+    Returns:
+      bool[H, W], the obstacles.
+    """
     return render_walls(sample_walls(key, config), config)

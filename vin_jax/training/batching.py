@@ -60,6 +60,11 @@ class IndexSampler:
             )
 
     def steps_per_epoch(self) -> int:
+        """The steps of one epoch: its rows (``epoch_samples``, else ``epoch_rows``) per batch.
+
+        Returns:
+          int >= 1.
+        """
         per_epoch = self.config.epoch_samples or self.epoch_rows
         return max(per_epoch // self.config.batch_size, 1)
 
@@ -73,13 +78,34 @@ class IndexSampler:
         return self._orders[p]
 
     def stage(self, step: int, total_steps: int) -> int:
-        """The curriculum's largest allowed distance at ``step`` (without it: the largest)."""
+        """The curriculum's largest allowed distance at ``step`` (without it: the largest).
+
+        Args:
+          step: the global step (0-based).
+          total_steps: the run's number of steps; the curriculum adds a distance every
+            ``total_steps / max_distance`` steps.
+
+        Returns:
+          int in [1, max_distance] under the curriculum; else ``max_distance`` (0 without
+          distances).
+        """
         if not self.config.curriculum:
             return getattr(self, "max_distance", 0)
         per_stage = total_steps / self.max_distance
         return min(self.max_distance, 1 + int(step // per_stage))
 
     def indices(self, epoch: int, i: int, step: int = 0, total_steps: int = 1) -> np.ndarray:
+        """Which rows step ``i`` of ``epoch`` reads.
+
+        Args:
+          epoch: the epoch (0-based).
+          i: the step within the epoch (0-based, < :meth:`steps_per_epoch`).
+          step: the global step (the curriculum's only input, with ``total_steps``).
+          total_steps: the run's number of steps (for the curriculum's stage).
+
+        Returns:
+          int64[B] (NumPy), B = ``config.batch_size``, indices into the ``n`` rows.
+        """
         bs = self.config.batch_size
         if self.config.curriculum:
             rng = np.random.default_rng([self.config.seed, *self.stream, 1, step])
@@ -148,19 +174,52 @@ class Batcher:
         )
 
     def steps_per_epoch(self) -> int:
+        """The steps of one epoch (:meth:`IndexSampler.steps_per_epoch`).
+
+        Returns:
+          int >= 1.
+        """
         return self.sampler.steps_per_epoch()
 
     def stage(self, step: int, total_steps: int) -> int:
-        """The curriculum's largest allowed distance at ``step``."""
+        """The curriculum's largest allowed distance at ``step``.
+
+        Args:
+          step: the global step (0-based).
+          total_steps: the run's number of steps.
+
+        Returns:
+          int, as :meth:`IndexSampler.stage`.
+        """
         return self.sampler.stage(step, total_steps)
 
     def batch(self, epoch: int, i: int, step: int, total_steps: int) -> tuple[dict, int]:
+        """The batch of step ``i`` of ``epoch``.
+
+        Args:
+          epoch: the epoch (0-based).
+          i: the step within the epoch (0-based).
+          step: the global step (for the curriculum).
+          total_steps: the run's number of steps (for the curriculum).
+
+        Returns:
+          ``(batch, max_distance)``: ``batch`` a dict of NumPy arrays of B rows (see the class
+          docstring for its keys and shapes) and ``max_distance`` the curriculum's stage (an int).
+        """
         idx = self.sampler.indices(epoch, i, step, total_steps)
         return {k: v[idx] for k, v in self.arrays.items()}, self.stage(step, total_steps)
 
 
 def path_distances(ds: Dataset, max_len: int) -> np.ndarray:
-    """int32[P, L]: the BFS distance of each state on each pair's path (padded with 0)."""
+    """The BFS distance of each state on each pair's path (padded with 0).
+
+    Args:
+      ds: the :class:`vin_jax.data.datasets.Dataset`, its samples grouped by pair in path order.
+      max_len: L, the padded path length (at least the most samples of any pair).
+
+    Returns:
+      int32[P, L] (NumPy), P = ``ds.num_pairs``.
+    """
     pair = np.asarray(ds.sample_pair)
     first = np.searchsorted(pair, np.arange(ds.num_pairs))
     offset = np.arange(len(pair)) - first[pair]

@@ -107,8 +107,17 @@ class Manager:
             write_json_atomic(self.directory / RUN_CONFIG, self.config)
 
     def record_divergence(self, what: str, epoch: int) -> Path:
-        """Append ``what`` (the stop's message) to :data:`DIVERGED_FILE` with the run's learning
-        rate: the folder then accepts a rerun with a lower one. Returns the file."""
+        """Append ``what`` (the stop's message) and the learning rate to :data:`DIVERGED_FILE`.
+
+        The folder then accepts a rerun with a lower one. Only process 0 writes.
+
+        Args:
+          what: the stop's message.
+          epoch: the epoch (1-based) the run stopped in.
+
+        Returns:
+          Path of the divergence record (:data:`DIVERGED_FILE` in the checkpoints folder).
+        """
         path = self.directory / DIVERGED_FILE
         if jax.process_index() == 0:
             events = read_json(path, "divergence record") if path.exists() else []
@@ -120,11 +129,20 @@ class Manager:
         return path
 
     def latest_epoch(self) -> int | None:
+        """The newest saved step orbax lists, or None if there is none.
+
+        Returns:
+          int (an epoch, 1-based) or None.
+        """
         return self._mngr.latest_step()
 
     def save(self, epoch: int, state: Any) -> None:
-        """Save ``state`` as step ``epoch`` (a :func:`named_tree`) and its format and content
-        checksum beside it."""
+        """Save ``state`` as step ``epoch`` (a :func:`named_tree`), with its format and checksum.
+
+        Args:
+          epoch: the step's number, the epochs done (1-based).
+          state: the pytree to save (a ``TrainState``).
+        """
         tree = named_tree(state)
         self._mngr.save(epoch, args=ocp.args.StandardSave(tree))
         self._mngr.wait_until_finished()
@@ -139,10 +157,21 @@ class Manager:
     def restore(self, template: Any, epoch: int | None = None) -> tuple[Any, int]:
         """Restore into the structure of ``template`` (shapes and dtypes via ``jax.eval_shape``).
 
-        ``epoch`` None: the newest step that reads and verifies; steps after it (corrupt ones)
-        are deleted so the run continues from the good one. Raises :class:`CheckpointError`
-        when none does (each step's problem named). A format-1 step (positional keys) is read
-        by the order of its arrays; the run's next steps are saved named."""
+        Steps after the one restored (corrupt ones) are deleted so the run continues from the good
+        one. A format-1 step (positional keys) is read by the order of its arrays; the run's next
+        steps are saved named.
+
+        Args:
+          template: a pytree of the saved state's structure (e.g. the initial ``TrainState``).
+          epoch: the step to restore; None: the newest step that reads and verifies.
+
+        Returns:
+          ``(state, epoch)``: ``template``'s structure with host (NumPy) leaves, and the restored
+          step's epoch.
+
+        Raises:
+          CheckpointError: no step reads and verifies (each step's problem named).
+        """
         saved = restore_verified(self.directory, jax.eval_shape(lambda: template), epoch)
         # Host arrays: the caller places them on its own mesh, whatever topology saved them.
         saved = saved._replace(tree=jax.tree.map(np.asarray, saved.tree))
@@ -184,7 +213,14 @@ class _Skip(Exception):
 
 
 def saved_steps(directory: str | Path) -> list[int]:
-    """The step folders under ``directory`` (finished or not), newest first."""
+    """The step folders under ``directory`` (finished or not), newest first.
+
+    Args:
+      directory: the checkpoints folder.
+
+    Returns:
+      list of int step numbers, descending (empty if ``directory`` is not a folder).
+    """
     directory = Path(directory)
     if not directory.is_dir():
         return []
@@ -194,12 +230,25 @@ def saved_steps(directory: str | Path) -> list[int]:
 def restore_verified(
     directory: str | Path, abstract: Any = None, epoch: int | None = None
 ) -> Saved:
-    """The newest step under ``directory`` (or step ``epoch``) whose arrays read and match their
-    saved checksum, as saved: a :func:`named_tree` (format 2) or a dict of positional keys
-    (format 1). ``abstract``: the live state's structure with shapes and dtypes (e.g. from
-    ``jax.eval_shape``), or None (read as saved). Reads only (nothing is written). A folder
-    written before checksums existed (no step has one) is read unverified, with a warning.
-    Raises :class:`CheckpointError` when no step is usable or one is in a newer format."""
+    """The newest step under ``directory`` (or step ``epoch``) whose arrays match their checksum.
+
+    Reads only (nothing is written). A folder written before checksums existed (no step has one)
+    is read unverified, with a warning.
+
+    Args:
+      directory: the checkpoints folder.
+      abstract: the live state's structure with shapes and dtypes (e.g. from ``jax.eval_shape``);
+        None: read as saved.
+      epoch: the step to read (a saved epoch); None: the newest that verifies.
+
+    Returns:
+      :class:`Saved`: ``tree`` as saved (a :func:`named_tree` for format 2, a dict of positional
+      keys for format 1), ``epoch`` and ``format``.
+
+    Raises:
+      CheckpointError: no step is usable, ``epoch`` is not a saved one, or a step is in a newer
+        format.
+    """
     directory = Path(directory).absolute()
     existing = saved_steps(directory)
     if epoch is not None:
@@ -242,8 +291,16 @@ def restore_verified(
 
 
 def check_epoch(epoch: Any, existing: list[int], directory: Path) -> None:
-    """ValueError naming ``epoch`` unless it is an int (not a bool, str or float) that is one
-    of the ``existing`` saved epochs (the message lists them)."""
+    """Refuse ``epoch`` unless it is an int (not a bool, str or float) among the saved epochs.
+
+    Args:
+      epoch: the epoch asked for.
+      existing: the saved epochs (:func:`saved_steps`).
+      directory: the checkpoints folder, named in the message.
+
+    Raises:
+      CheckpointError: (a ValueError) naming ``epoch`` and listing the saved epochs.
+    """
     if isinstance(epoch, bool) or not isinstance(epoch, int | np.integer):
         raise CheckpointError(
             f"epoch: expected an int (a saved epoch) or None (the newest), got {epoch!r} "
@@ -479,10 +536,21 @@ def _key_name(key: Any) -> str:
 
 
 def named_tree(state: Any) -> dict:
-    """``state`` as a nested dict whose keys are its pytree path names (dict keys, NamedTuple
-    and dataclass fields, sequence indices as strings); subtrees without leaves are left out.
-    Raises ValueError for a leaf at the root, an empty, ``.`` or ``/`` name, or two paths with
-    the same names."""
+    """``state`` as a nested dict whose keys are its pytree path names.
+
+    Path names are dict keys, NamedTuple and dataclass fields, and sequence indices as strings;
+    subtrees without leaves are left out.
+
+    Args:
+      state: any pytree (a ``TrainState``).
+
+    Returns:
+      A nested dict of str keys with ``state``'s leaves.
+
+    Raises:
+      ValueError: a leaf at the root, an empty, ``.`` or ``/`` name, or two paths with the same
+        names.
+    """
     out: dict = {}
     for path, leaf in _flatten(state):
         names = [_key_name(k) for k in path]
@@ -501,8 +569,18 @@ def named_tree(state: Any) -> dict:
 
 def from_named_tree(template: Any, tree: dict) -> Any:
     """The leaves of a :func:`named_tree` put back into the structure of ``template``.
-    Raises :class:`CheckpointError` when ``tree`` lacks an array of ``template`` or holds one
-    that ``template`` has not (naming the first few)."""
+
+    Args:
+      template: a pytree of the wanted structure (its leaves are not read).
+      tree: a nested dict from :func:`named_tree` (e.g. a restored step).
+
+    Returns:
+      ``template``'s structure with ``tree``'s leaves.
+
+    Raises:
+      CheckpointError: ``tree`` lacks an array of ``template`` or holds one that ``template`` has
+        not (naming the first few).
+    """
     paths, treedef = jax.tree_util.tree_flatten_with_path(template)
     wanted = ["/".join(_key_name(k) for k in path) for path, _ in paths]
     saved = _flat_names(tree)
@@ -522,20 +600,45 @@ def from_named_tree(template: Any, tree: dict) -> Any:
 
 
 def positional_tree(state: Any) -> dict:
-    """Format 1: ``state``'s leaves under the keys ``"00000"``, ``"00001"``, ... in order."""
+    """Format 1: ``state``'s leaves under the keys ``"00000"``, ``"00001"``, ... in order.
+
+    Args:
+      state: any pytree.
+
+    Returns:
+      A flat dict of five-digit str keys, in leaf order.
+    """
     return {f"{i:05d}": leaf for i, leaf in enumerate(jax.tree.leaves(state))}
 
 
 def from_positional_tree(template: Any, tree: dict) -> Any:
-    """A format-1 tree put back into the structure of ``template`` (its leaves in key order)."""
+    """A format-1 tree put back into the structure of ``template`` (its leaves in key order).
+
+    Args:
+      template: a pytree of the wanted structure (its leaves are not read).
+      tree: a flat dict of positional keys (:func:`positional_tree`), as many as ``template``'s
+        leaves.
+
+    Returns:
+      ``template``'s structure with ``tree``'s leaves.
+    """
     treedef = jax.tree.structure(template)
     return jax.tree.unflatten(treedef, [tree[k] for k in sorted(tree)])
 
 
 def config_difference(saved: dict, new: dict) -> str | None:
-    """The first difference (``"key.sub: old != new"``) between a run's saved config and
-    ``new``, or None. A key ``saved`` lacks whose new value is None (a field added later, at its
-    "off" default) is not a difference."""
+    """The first difference between a run's saved config and ``new``, or None.
+
+    A key ``saved`` lacks whose new value is None (a field added later, at its "off" default) is
+    not a difference.
+
+    Args:
+      saved: the config the run folder holds (JSON dicts).
+      new: the config to compare (made JSON-able first).
+
+    Returns:
+      ``"key.sub: old != new"`` for the first differing key, or None if they agree.
+    """
     new = _strip_new_nones(json.loads(json.dumps(new)), saved)
     return None if new == saved else _diff(saved, new)
 

@@ -21,6 +21,20 @@ class DivergenceGuard:
         self.checked = 0  # losses of the current epoch already checked
 
     def check(self, losses: list, epoch: int, steps_per_epoch: int, manager, name: str) -> None:
+        """Check the epoch's step losses not yet checked; :func:`stop` the run on a diverged one.
+
+        Args:
+          losses: the epoch's step losses so far, device arrays (scalars or [k] per step); those
+            before the last call's length are skipped.
+          epoch: the epoch (0-based).
+          steps_per_epoch: the steps of an epoch (to name the global step).
+          manager: the run's :class:`vin_jax.training.checkpoints.Manager`, or None without a run
+            folder.
+          name: the run's name in the message.
+
+        Raises:
+          FloatingPointError: a non-finite loss or one over ``DIVERGENCE_FACTOR`` times its level.
+        """
         new = np.asarray(jax.device_get(losses[self.checked :]), np.float64)
         new = new.reshape(len(new), -1)
         for j, row in enumerate(new):
@@ -41,8 +55,21 @@ class DivergenceGuard:
 
 
 def stop(what: str, epoch: int, manager, name: str):
-    """Raise FloatingPointError saying what happened, where the newest good checkpoint is and
-    what to do; the run folder records the divergence (so it accepts a lower learning rate)."""
+    """Raise FloatingPointError saying what happened and where the newest good checkpoint is.
+
+    It also says what to do. The run folder records the divergence (so it accepts a lower
+    learning rate).
+
+    Args:
+      what: what happened (e.g. ``"non-finite loss at step 12"``).
+      epoch: the epoch it happened in (0-based).
+      manager: the run's :class:`vin_jax.training.checkpoints.Manager`, or None without a run
+        folder.
+      name: the run's name in the message.
+
+    Raises:
+      FloatingPointError: always.
+    """
     advice = "lower the learning rate and run again"
     if manager is None:
         where = "none (no run_dir)"

@@ -41,14 +41,29 @@ class RunLocked(RuntimeError):
 
 
 def lock_path(run_dir: str | Path, process_index: int = 0) -> Path:
-    """The lock file of process ``process_index`` of a job writing ``run_dir``."""
+    """The lock file of process ``process_index`` of a job writing ``run_dir``.
+
+    Args:
+      run_dir: the run folder.
+      process_index: the process's index in its JAX job (``jax.process_index()``).
+
+    Returns:
+      Path, ``run_dir / LOCK_FILE`` for process 0, ``run_dir / f"{LOCK_FILE}.{i}"`` for process i.
+    """
     name = LOCK_FILE if process_index == 0 else f"{LOCK_FILE}.{process_index}"
     return Path(run_dir) / name
 
 
 def holder(path: str | Path) -> dict:
-    """What the lock file ``path`` says about its holder (``pid``, ``host``, ``what``,
-    ``since``); an empty dict when it says nothing readable."""
+    """What the lock file ``path`` says about its holder.
+
+    Args:
+      path: the lock file (:func:`lock_path`).
+
+    Returns:
+      dict with ``pid``, ``host``, ``what`` and ``since``; empty when the file says nothing
+      readable (or is missing).
+    """
     try:
         info = json.loads(Path(path).read_text() or "{}")
     except (OSError, ValueError):
@@ -69,8 +84,13 @@ def hold(
       reader: the holder only reads the run (an export): a folder this process cannot write to
         (read-only, so no one trains there through it) is read without a lock (yields None).
 
-    Yields the lock file's path. Raises :class:`RunLocked` naming the holder's process id when a
-    live process holds it (this one included, through another ``hold``)."""
+    Yields:
+      The lock file's Path, or None for a reader of a read-only folder.
+
+    Raises:
+      RunLocked: a live process holds the lock (this one included, through another ``hold``),
+        naming the holder's process id.
+    """
     run_dir = Path(run_dir)
     if reader and run_dir.is_dir() and not os.access(run_dir, os.W_OK):
         log.debug("%s: not writable; read without a lock", run_dir)
@@ -133,9 +153,17 @@ def _refusal(path: Path, run_dir: Path) -> str:
 
 
 def clean_stale_tmp(checkpoint_dir: str | Path) -> list[Path]:
-    """Remove the ``*.orbax-checkpoint-tmp*`` folders (and files) an interrupted orbax save left
-    in ``checkpoint_dir`` or one level below it, logging each; returns what was removed. Call it
-    only while holding the run's lock (no save can be under way)."""
+    """Remove the temporary folders (and files) an interrupted orbax save left, logging each.
+
+    Call it only while holding the run's lock (no save can be under way).
+
+    Args:
+      checkpoint_dir: the checkpoints folder; ``*.orbax-checkpoint-tmp*`` entries in it or one
+        level below it are removed.
+
+    Returns:
+      list of the Paths removed (empty if ``checkpoint_dir`` is not a folder).
+    """
     checkpoint_dir = Path(checkpoint_dir)
     if not checkpoint_dir.is_dir():
         return []

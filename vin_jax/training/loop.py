@@ -71,7 +71,17 @@ class TrainResult:
 
 
 def make_optimizer(config: TrainConfig, total_steps: int) -> optax.GradientTransformation:
-    """The optax optimiser with its learning-rate schedule (and clipping)."""
+    """The optax optimiser with its learning-rate schedule (and clipping).
+
+    Args:
+      config: the run's :class:`TrainConfig` (``optimizer``, ``learning_rate``, ``schedule``,
+        ``grad_clip``).
+      total_steps: the run's optimiser steps (the cosine schedule's decay length).
+
+    Returns:
+      ``optax.GradientTransformation``: Adam or RMSProp, after global-norm clipping if
+      ``config.grad_clip`` is set.
+    """
     if config.schedule == "cosine":
         lr = optax.cosine_decay_schedule(config.learning_rate, max(total_steps, 1))
     else:
@@ -83,8 +93,16 @@ def make_optimizer(config: TrainConfig, total_steps: int) -> optax.GradientTrans
 
 
 def make_update(loss_fn: Callable, optimizer: optax.GradientTransformation) -> Callable:
-    """``update(state, *args) -> (state, loss, accuracy)``: one optimiser step on
-    ``loss_fn(params, *args) -> (loss, accuracy)``. Pure and not jitted (jit or vmap it)."""
+    """One optimiser step on a loss, pure and not jitted (jit or vmap it).
+
+    Args:
+      loss_fn: ``loss_fn(params, *args) -> (loss, accuracy)``, pure, scalar loss.
+      optimizer: the optax optimiser ``state.opt_state`` belongs to.
+
+    Returns:
+      ``update(state, *args) -> (state, loss, accuracy)``, ``state`` a :class:`TrainState` with
+      ``step`` advanced by one.
+    """
 
     def update(state: TrainState, *args):
         (loss, acc), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, *args)
@@ -98,13 +116,30 @@ def make_update(loss_fn: Callable, optimizer: optax.GradientTransformation) -> C
 def make_train_step(
     model_config, train_config: TrainConfig, optimizer: optax.GradientTransformation
 ) -> Callable:
-    """``train_step(state, obstacles, batch, max_distance) -> (state, loss, accuracy)``, jitted:
-    :func:`make_update` on :func:`vin_jax.training.losses.make_loss_fn`."""
+    """A jitted step: :func:`make_update` on :func:`vin_jax.training.losses.make_loss_fn`.
+
+    Args:
+      model_config: the model's config.
+      train_config: the run's :class:`TrainConfig` (its ``loss``).
+      optimizer: the optax optimiser of the state.
+
+    Returns:
+      ``train_step(state, obstacles, batch, max_distance) -> (state, loss, accuracy)``, jitted.
+    """
     return jax.jit(make_update(make_loss_fn(model_config, train_config), optimizer))
 
 
 def make_run_config(model_config, train_config: TrainConfig, extra: dict | None = None) -> dict:
-    """The run's full config as JSON-able dicts: ``model``, ``train`` and the ``extra`` keys."""
+    """The run's full config as JSON-able dicts: ``model``, ``train`` and the ``extra`` keys.
+
+    Args:
+      model_config: the model's config (:func:`vin_jax.models.config_to_dict`).
+      train_config: the run's :class:`TrainConfig`.
+      extra: further top-level keys; None: none.
+
+    Returns:
+      dict with ``model``, ``train`` and ``extra``'s keys.
+    """
     return {
         "model": models.config_to_dict(model_config),
         "train": dataclasses.asdict(train_config),
@@ -136,14 +171,14 @@ def fit(
     """Train ``state`` for ``config.epochs`` epochs of ``steps_per_epoch`` optimiser steps.
 
     Args:
-      state: the initial state (also the template a checkpoint is restored into).
+      state: the initial :class:`TrainState` (also the template a checkpoint is restored into).
       loss_fn: ``loss_fn(params, inputs, batch) -> (loss, accuracy)``, pure, scalars.
       optimizer: the optax optimiser ``state.opt_state`` belongs to.
       batches: ``batches(epoch, i) -> batch``, the host batch (a pytree of NumPy arrays) of step
         ``i`` of ``epoch`` (both 0-based), deterministic in its arguments (resume relies on it).
         Leaves with a batch axis are split over the devices (``config.batch_size`` rows must
         divide by the device count); 0-d leaves are replicated.
-      steps_per_epoch: optimiser steps per epoch.
+      steps_per_epoch: int >= 1, optimiser steps per epoch.
       config: the run's TrainConfig (``epochs``, ``batch_size``).
       inputs: ``inputs() -> pytree``, arrays every step reads (e.g. the training maps), called
         once at the first step of the run (a finished run resumed never builds them) and
@@ -153,7 +188,7 @@ def fit(
         axis, split over the devices, is axis 1. Rows then also hold ``loss_per_model`` and
         ``train_accuracy_per_model``.
       evaluate: ``evaluate(params, epoch) -> dict``, a closure called after each epoch (``epoch``
-        1-based) whose keys are added to that epoch's metrics row.
+        1-based) whose keys are added to that epoch's metrics row; None: no evaluation.
       run_dir: the run folder (None: nothing written, no resume).
       run_config: the run's full config, written as ``config.json`` and checked against a
         checkpoint's before resuming it (None: ``{"train": config}``).
@@ -162,11 +197,17 @@ def fit(
         (:mod:`vin_jax.training.lock`) is held while training: a second writer of the same folder
         is refused with :class:`~vin_jax.training.lock.RunLocked` naming the holder's process id,
         and the temporary folders of an interrupted orbax save are removed.
-      progress: log progress at INFO level; ``name`` prefixes the messages and errors.
+      progress: log progress at INFO level.
+      name: the prefix of the progress messages and errors (and the lock's purpose).
 
-    Returns the final parameters and the metrics rows: ``epoch``, ``step``, ``loss``,
-    ``train_accuracy`` (the epoch's means), ``epoch_seconds`` (training only), ``wall_seconds``
-    (training and ``evaluate``), ``samples_per_second`` (batch rows), plus ``evaluate``'s keys.
+    Returns:
+      :class:`TrainResult`: ``params`` (the final parameters, on the host), ``metrics`` (one row
+      per epoch: ``epoch``, ``step``, ``loss``, ``train_accuracy`` (the epoch's means),
+      ``epoch_seconds`` (training only), ``wall_seconds`` (training and ``evaluate``),
+      ``samples_per_second`` (batch rows), plus ``evaluate``'s keys) and ``run_dir``.
+
+    Raises:
+      FloatingPointError: a non-finite or diverged loss (:mod:`vin_jax.training.guard`).
     """
     n_dev = jax.device_count()
     if config.batch_size % n_dev:
@@ -295,19 +336,35 @@ def train(
     init_params: Any = None,
     frozen: tuple[str, ...] = (),
 ) -> TrainResult:
-    """Train ``model_config``'s model on ``train_ds`` through :func:`fit`; evaluate on
-    ``test_ds`` after each epoch. ``init_params``: the parameters to start from (fine-tuning,
-    e.g. a shipped planner's; the same tree as the model's init), else a fresh init from
-    ``train_config.seed``; ``frozen``: top-level parameter groups the optimiser leaves as they
-    start (e.g. a gate certified on every wall pattern, kept while the costs are fine-tuned).
+    """Train ``model_config``'s model on ``train_ds`` through :func:`fit`, evaluating each epoch.
 
     Path mode (a VIN without the agent channel) or sample mode, with the curriculum
     (``train_config.curriculum``; the row's ``curriculum_stage`` is the largest distance allowed
-    at the epoch's last step). ``evaluate_fn``: the per-epoch evaluation on
-    ``train_config.eval_pairs`` test pairs, with the signature of
-    :func:`vin_jax.evaluation.evaluate` (the default), e.g. ``vin_jax.options.rollout.evaluate``
-    for option-aware rollouts. Returns the final parameters and the per-epoch metrics (also
-    written under ``run_dir``)."""
+    at the epoch's last step).
+
+    Args:
+      model_config: the model's config (any of :mod:`vin_jax.models`).
+      train_config: the run's :class:`TrainConfig`.
+      train_ds: the training :class:`~vin_jax.data.datasets.Dataset` (obstacles bool[M, H, W]).
+      test_ds: the dataset evaluated on ``train_config.eval_pairs`` of its pairs after each
+        epoch; None: no evaluation.
+      run_dir: the run folder (None: nothing written, no resume); see :func:`fit`.
+      resume: continue from the latest checkpoint in ``run_dir`` (see :func:`fit`).
+      corner_cutting: the moves' corner rule of the evaluation's rollouts.
+      progress: log progress at INFO level.
+      extra_config: further top-level keys of the run's ``config.json``; None: none.
+      evaluate_fn: the per-epoch evaluation, with the signature of
+        :func:`vin_jax.evaluation.evaluate` (None: that function), e.g.
+        ``vin_jax.options.rollout.evaluate`` for option-aware rollouts.
+      init_params: the parameters to start from (fine-tuning, e.g. a shipped planner's; the same
+        tree as the model's init); None: a fresh init from ``train_config.seed``.
+      frozen: top-level parameter groups the optimiser leaves as they start (e.g. a gate
+        certified on every wall pattern, kept while the costs are fine-tuned).
+
+    Returns:
+      :class:`TrainResult`: the final parameters and the per-epoch metrics (also written under
+      ``run_dir``), as :func:`fit`.
+    """
     batcher = Batcher(train_ds, uses_path_mode(model_config), train_config)
     steps_per_epoch = batcher.steps_per_epoch()
     total_steps = steps_per_epoch * train_config.epochs

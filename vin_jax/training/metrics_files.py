@@ -10,14 +10,28 @@ from vin_jax.integrity import dumps, write_atomic
 
 
 def write_metrics(path: Path, metrics: list[dict]) -> None:
-    """Write the metrics rows as JSON lines, atomically (a temporary file, then a rename)."""
+    """Write the metrics rows as JSON lines, atomically (a temporary file, then a rename).
+
+    Args:
+      path: the file to write (a run's ``metrics.jsonl``).
+      metrics: one dict per finished epoch, JSON-serialisable.
+    """
     write_atomic(path, "".join(dumps(m) + "\n" for m in metrics))
 
 
 def read_metrics(path: Path, upto_epoch: int) -> list[dict]:
     """The metrics rows of ``path`` up to epoch ``upto_epoch`` (none if the file is missing).
 
-    A damaged file is a ValueError naming the file and the line."""
+    Args:
+      path: the file to read (a run's ``metrics.jsonl``).
+      upto_epoch: the last epoch kept (rows with ``epoch <= upto_epoch``).
+
+    Returns:
+      list of dicts, one a line, in file order.
+
+    Raises:
+      ValueError: a damaged line (not JSON, or no int ``epoch``), naming the file and the line.
+    """
     if not path.exists():
         return []
     rows = []

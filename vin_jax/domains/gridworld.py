@@ -222,6 +222,7 @@ def observation(
       include_agent: static. True: 3 channels (agent, goal, obstacles), the paper's input.
         False: 2 channels (goal, obstacles), the original VIN's input, from which one forward pass
         gives the policy at every cell.
+      dtype: static; the image's dtype (float32 by default).
 
     Returns:
       dtype[H, W, 3] (or [H, W, 2]).

@@ -49,9 +49,22 @@ def _gather(ds: Dataset, idx: jax.Array) -> Batch:
 def batches(
     dataset: Dataset, key: jax.Array, batch_size: int, *, drop_last: bool = True
 ) -> Iterator[Batch]:
-    """One epoch over ``dataset``'s samples in the order of ``jax.random.permutation(key, N)``, in
-    :class:`Batch` es of ``batch_size`` (the same key, the same batches). ``drop_last``: skip a
-    last batch shorter than ``batch_size`` (one compiled shape); else yield it."""
+    """One epoch over ``dataset``'s samples in the order of ``jax.random.permutation(key, N)``.
+
+    The same key gives the same batches.
+
+    Args:
+      dataset: the :class:`~vin_jax.data.datasets.Dataset` to iterate over (N samples).
+      key: a JAX PRNG key; it fixes the order of the samples.
+      batch_size: int >= 1, the samples per batch.
+      drop_last: skip a last batch shorter than ``batch_size`` (one compiled shape); else yield it.
+        True with ``batch_size > N`` is a ValueError.
+
+    Yields:
+      :class:`Batch` es of ``batch_size`` states (JAX arrays): ``obstacles`` bool[B, H, W],
+      ``goal`` and ``position`` int32[B, 2], ``label`` int32[B], ``optimal`` bool[B, A],
+      ``distance`` int32[B]; the last one shorter when ``drop_last`` is False.
+    """
     check_key(key)
     if not isinstance(dataset, Dataset):
         raise ValueError(f"dataset: expected a vin_jax.data.Dataset, got {type(dataset).__name__}")

@@ -115,15 +115,26 @@ def distinct_layouts(
     what: str,
     on_chunk: Callable[[int, int], None] | None = None,
 ) -> tuple[list[tuple[Any, np.ndarray]], int]:
-    """Draw candidate maps in chunks until ``num_maps`` are kept, dropping (with ``unique``) a
-    layout seen before or in ``exclude``: the one dedup loop of every dataset builder.
+    """Draw candidate maps in chunks until ``num_maps`` are kept: every builder's one dedup loop.
 
-    ``draw(indices uint32[C]) -> chunk`` makes candidates ``indices`` (map ``i`` from its own
-    key, so the result does not depend on ``chunk_maps``), ``layouts(chunk) -> bool[C, H, W]``
-    reads their obstacles; ``on_chunk(kept, candidates)`` is called after each chunk. Returns
-    the chunks with the indices kept in each (in order) and the number of candidates drawn.
-    Raises ValueError (``what`` has too few distinct layouts) after ``100 * num_maps + 10000``
-    candidates."""
+    With ``unique``, a layout seen before or in ``exclude`` is dropped. Map ``i`` comes from its own
+    key, so the result does not depend on ``chunk_maps``.
+
+    Args:
+      draw: ``draw(indices uint32[C]) -> chunk``, makes the candidates ``indices``.
+      layouts: ``layouts(chunk) -> bool[C, H, W]``, reads a chunk's obstacles.
+      num_maps: int, the layouts to keep.
+      chunk_maps: int, the candidates ``C`` per ``draw`` call.
+      exclude: layout keys (:func:`~vin_jax.data.datasets.layout_key`) to drop; None: none.
+      unique: drop a repeated (or excluded) layout; False keeps every candidate.
+      what: names the source in the error message.
+      on_chunk: ``on_chunk(kept, candidates)``, called after each chunk; None: not called.
+
+    Returns:
+      ``(chunks, candidates)``: a list of ``(chunk, kept int64[K])``, each chunk with the indices
+      kept in it (in order), and the number of candidates drawn. Raises ValueError (``what`` has
+      too few distinct layouts) after ``100 * num_maps + 10000`` candidates.
+    """
     seen: set[bytes] = set()
     parts: list[tuple[Any, np.ndarray]] = []
     kept = candidates = 0
@@ -207,10 +218,14 @@ def build_dataset(
       key: the PRNG key (``config.seed`` is not used here; see :func:`build_train_test`).
       config: what to generate.
       exclude: layout keys (:func:`layout_key`) that must not occur (the training layouts, for a
-        test split).
+        test split); None: none.
       unique: drop a candidate layout equal to an earlier one (or to one in ``exclude``).
       chunk_maps: maps per jitted call (memory/speed only; the data does not depend on it).
       progress: log a progress line (``logging.INFO`` on this module's logger) per chunk.
+
+    Returns:
+      The :class:`~vin_jax.data.datasets.Dataset` (NumPy arrays): ``obstacles`` bool[N, H, W],
+      ``start``/``goal`` int32[P, 2] with ``P = N * pairs_per_map``, and the S path samples.
     """
     return _build_checked(key, config, exclude, unique, chunk_maps, progress, "build").dataset
 
@@ -235,7 +250,15 @@ class Splits(NamedTuple):
 
 
 def held_out_config(config: DatasetConfig, num_test_maps: int | None = None) -> DatasetConfig:
-    """The config of the test split: ``config`` with ``num_test_maps`` maps (default: the same)."""
+    """The config of the test split: ``config`` with ``num_test_maps`` maps.
+
+    Args:
+      config: the training split's :class:`~vin_jax.data.datasets.DatasetConfig`.
+      num_test_maps: int >= 1, the test split's maps; None: the same as ``config.num_maps``.
+
+    Returns:
+      The test split's :class:`~vin_jax.data.datasets.DatasetConfig` (``config`` itself for None).
+    """
     if num_test_maps is not None and (
         not isinstance(num_test_maps, int) or isinstance(num_test_maps, bool) or num_test_maps < 1
     ):
@@ -252,7 +275,16 @@ def build_train_test(
 ) -> Splits:
     """Train and test splits from ``config.seed``; no test layout equals a training layout.
 
-    ``progress``: log progress lines (``logging.INFO``), see :func:`build_dataset`."""
+    Args:
+      config: the :class:`~vin_jax.data.datasets.DatasetConfig` of both splits.
+      num_test_maps: int >= 1, the test split's maps; None: ``config.num_maps``.
+      chunk_maps: maps per jitted call (memory/speed only), see :func:`build_dataset`.
+      progress: log progress lines (``logging.INFO``), see :func:`build_dataset`.
+
+    Returns:
+      :class:`Splits`: ``train`` and ``test`` datasets, and ``dropped_train`` / ``dropped_test``,
+      the duplicate candidate layouts each split dropped.
+    """
     if not isinstance(config, DatasetConfig):
         raise ValueError(f"config: expected a DatasetConfig, got {type(config).__name__}")
     root = jax.random.key(config.seed)
@@ -280,10 +312,21 @@ def build_validation(
     chunk_maps: int = 500,
     progress: bool = False,
 ) -> Dataset:
-    """The validation split of ``config``: ``num_maps`` layouts drawn like the others (from
-    ``config.seed``, a stream of its own), none equal to a layout in ``exclude`` (the training and
-    test layouts' :func:`layout_key`), used to choose settings and epochs so that the test split
-    is read once per final model."""
+    """The validation split of ``config``, none of its layouts in ``exclude``.
+
+    Drawn like the others (from ``config.seed``, a stream of its own), used to choose settings and
+    epochs so that the test split is read once per final model.
+
+    Args:
+      config: the :class:`~vin_jax.data.datasets.DatasetConfig` of the splits.
+      num_maps: int >= 1, the validation layouts.
+      exclude: layout keys to avoid (the training and test layouts' :func:`layout_key`).
+      chunk_maps: maps per jitted call (memory/speed only), see :func:`build_dataset`.
+      progress: log progress lines (``logging.INFO``), see :func:`build_dataset`.
+
+    Returns:
+      The validation :class:`~vin_jax.data.datasets.Dataset` (NumPy arrays).
+    """
     if not isinstance(config, DatasetConfig):
         raise ValueError(f"config: expected a DatasetConfig, got {type(config).__name__}")
     val_cfg = held_out_config(config, num_maps)

@@ -115,8 +115,14 @@ class DatasetConfig:
             raise ValueError(f"move_cost: expected 'unit' or 'octile', got {self.move_cost!r}")
 
     def to_dict(self) -> dict:
-        """The fields as a dict; ``move_cost`` only when not ``"unit"``, so the cache keys and
-        run configs of unit-cost data written before the field existed are unchanged."""
+        """The fields as a dict; ``move_cost`` only when not ``"unit"``.
+
+        So the cache keys and run configs of unit-cost data written before the field existed are
+        unchanged.
+
+        Returns:
+          dict of the fields (``grid`` a nested dict of the :class:`GridWorldConfig`).
+        """
         d = dataclasses.asdict(self)
         if d["move_cost"] == "unit":
             del d["move_cost"]
@@ -124,7 +130,14 @@ class DatasetConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> DatasetConfig:
-        """Inverse of :meth:`to_dict`; raises ValueError on unknown or missing fields."""
+        """Inverse of :meth:`to_dict`; raises ValueError on unknown or missing fields.
+
+        Args:
+          d: a dict as :meth:`to_dict` writes it (``grid`` a nested dict).
+
+        Returns:
+          The :class:`DatasetConfig`.
+        """
         try:
             d = dict(d)
             grid = GridWorldConfig(**d.pop("grid"))
@@ -134,7 +147,14 @@ class DatasetConfig:
 
 
 def layout_key(obstacles: np.ndarray) -> bytes:
-    """An exact, hashable key of one layout (bool[H, W]): its packed bits."""
+    """An exact, hashable key of one layout: its packed bits.
+
+    Args:
+      obstacles: bool[H, W] (or 0/1 numbers), one layout.
+
+    Returns:
+      bytes, the layout's packed bits (equal keys for equal layouts of one shape).
+    """
     return np.packbits(np.asarray(obstacles, bool)).tobytes()
 
 

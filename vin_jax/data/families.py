@@ -145,9 +145,19 @@ def dataset_from_pairs(
 
 
 def with_rule(ds: Dataset, corner_cutting: bool, move_cost: str) -> Dataset:
-    """``ds``'s pairs relabelled by the expert of the rule ``(corner_cutting, move_cost)``
-    (:func:`dataset_from_pairs`); pairs whose start cannot reach its goal under the rule (joined
-    only through a cut corner) are dropped."""
+    """``ds``'s pairs relabelled by the expert of the rule ``(corner_cutting, move_cost)``.
+
+    Relabelled by :func:`dataset_from_pairs`; pairs whose start cannot reach its goal under the rule
+    (joined only through a cut corner) are dropped.
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset` whose maps and pairs are relabelled.
+      corner_cutting: the new rule's corner rule.
+      move_cost: ``"unit"`` or ``"octile"``, the new rule's move costs.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays (the same maps, P' <= P pairs).
+    """
     obstacles = np.asarray(ds.obstacles)
     pair_map, start, goal = (np.asarray(x) for x in (ds.pair_map, ds.start, ds.goal))
     reach = np.asarray(
@@ -180,9 +190,17 @@ def sample_pairs(
     corner_cutting: bool = True,
     chunk: int = 256,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Random reachable pairs on given maps: map ``i``'s from ``fold_in(key, i)``
-    (:func:`vin_jax.domains.gridworld.sample_pair`: the goal uniform over free cells with a legal
-    move, the start uniform over the cells that reach it).
+    """Random reachable pairs on given maps: map ``i``'s from ``fold_in(key, i)``.
+
+    As :func:`vin_jax.domains.gridworld.sample_pair`: the goal uniform over free cells with a legal
+    move, the start uniform over the cells that reach it.
+
+    Args:
+      key: a JAX PRNG key.
+      obstacles: bool[M, H, W], the maps (at least 2 x 2).
+      pairs_per_map: int >= 1, the pairs drawn on each map.
+      corner_cutting: the moves' corner rule.
+      chunk: maps sampled per jitted call (memory only; the pairs do not depend on it).
 
     Returns:
       ``(obstacles bool[M, H, W], pair_map int32[P], start int32[P, 2], goal int32[P, 2])``,
@@ -211,7 +229,17 @@ def sample_pairs(
 def dataset_from_obstacles(
     key: jax.Array, obstacles, pairs_per_map: int = 10, *, corner_cutting: bool = True
 ) -> Dataset:
-    """A Dataset on given maps bool[M, H, W]: :func:`sample_pairs`, then :func:`dataset_from_pairs`."""
+    """A Dataset on given maps: :func:`sample_pairs`, then :func:`dataset_from_pairs`.
+
+    Args:
+      key: a JAX PRNG key (the pairs of map ``i`` from ``fold_in(key, i)``).
+      obstacles: bool[M, H, W], the maps.
+      pairs_per_map: int >= 1, the pairs per map.
+      corner_cutting: the moves' corner rule (the BFS expert's, unit costs).
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays with P = M * pairs_per_map pairs.
+    """
     obs, pair_map, start, goal = sample_pairs(
         key, obstacles, pairs_per_map, corner_cutting=corner_cutting
     )
@@ -242,6 +270,20 @@ def build_family_dataset(
     (:func:`vin_jax.data.datasets.layout_key`) is dropped and generation goes on with the next
     index, as :func:`vin_jax.data.building.build_dataset` does (the result does not depend on
     ``chunk_maps``). A ValueError if ``100 * num_maps + 10000`` candidates give too few layouts.
+
+    Args:
+      key: a JAX PRNG key.
+      config: a family config of :mod:`vin_jax.domains.families` (its ``corner_cutting`` is the
+        expert's rule).
+      num_maps: int >= 1, the layouts to keep.
+      pairs_per_map: int >= 1, the pairs per layout.
+      exclude: layout keys that must not occur; None: none.
+      unique: drop repeated (or excluded) layouts; False keeps every candidate.
+      chunk_maps: int >= 1, candidates per jitted call (memory/speed only).
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays: ``obstacles`` bool[num_maps, H, W],
+      ``num_maps * pairs_per_map`` pairs and their path samples.
     """
     return _build_family(key, config, num_maps, pairs_per_map, exclude, unique, chunk_maps)[0]
 
@@ -278,9 +320,22 @@ def build_family_splits(
     pairs_per_map: int = 10,
     seed: int = 0,
 ) -> Splits:
-    """Train and test splits of a family from ``seed`` (train ``fold_in(key(seed), 0)``, test
-    ``fold_in(key(seed), 1)``, as :func:`vin_jax.data.building.build_train_test`); no test layout
-    equals a training one; ``dropped_*`` count the duplicate candidates each split skipped."""
+    """Train and test splits of a family from ``seed``; no test layout equals a training one.
+
+    Train from ``fold_in(key(seed), 0)``, test from ``fold_in(key(seed), 1)``, as
+    :func:`vin_jax.data.building.build_train_test`.
+
+    Args:
+      config: a family config of :mod:`vin_jax.domains.families`.
+      num_maps: int >= 1, the training layouts.
+      num_test_maps: int >= 1, the test layouts; None: ``num_maps``.
+      pairs_per_map: int >= 1, the pairs per layout.
+      seed: int >= 0, the root seed.
+
+    Returns:
+      :class:`~vin_jax.data.building.Splits`: ``train`` and ``test`` datasets; ``dropped_train``
+      and ``dropped_test`` count the duplicate candidates each split skipped.
+    """
     checks.check_int(seed, "seed", 0)
     root = jax.random.key(seed)
     train, d_train = _build_family(

@@ -107,8 +107,17 @@ def read_map(path: str | Path) -> np.ndarray:
 
 
 def write_map(path: str | Path, obstacles: np.ndarray) -> Path:
-    """Write ``obstacles`` (bool[H, W]) as a ``.map`` file (``@`` blocked, ``.`` free); returns
-    the path. :func:`read_map` reads it back equal."""
+    """Write ``obstacles`` as a ``.map`` file (``@`` blocked, ``.`` free).
+
+    :func:`read_map` reads it back equal.
+
+    Args:
+      path: the file to write.
+      obstacles: bool[H, W], True where a cell is blocked.
+
+    Returns:
+      The :class:`pathlib.Path` written.
+    """
     obstacles = np.asarray(obstacles)
     if obstacles.ndim != 2 or obstacles.dtype != bool or min(obstacles.shape) < 1:
         raise ValueError(f"obstacles: expected bool[H, W], got {obstacles.dtype}{obstacles.shape}")
@@ -216,9 +225,18 @@ def read_scen(path: str | Path) -> Scenario:
 
 
 def write_scen(path: str | Path, scen: Scenario) -> Path:
-    """Write ``scen`` as a ``.scen`` file (``version 1``, tab-separated, optimal lengths with 8
-    decimals, as the benchmark's files); returns the path. :func:`read_scen` reads it back equal
-    (optimal lengths to 1e-8)."""
+    """Write ``scen`` as a ``.scen`` file (``version 1``, tab-separated, as the benchmark's files).
+
+    Optimal lengths are written with 8 decimals; :func:`read_scen` reads it back equal (optimal
+    lengths to 1e-8).
+
+    Args:
+      path: the file to write.
+      scen: the :class:`Scenario` (N problems).
+
+    Returns:
+      The :class:`pathlib.Path` written.
+    """
     rows = ["version 1"]
     for k in range(len(scen)):
         (h, w), (sr, sc), (gr, gc) = scen.map_shape[k], scen.start[k], scen.goal[k]

@@ -207,6 +207,9 @@ def load_train(
       data_dir: the only folder to look in; by default :func:`locate` finds the file (and
         downloads it into the cache if it is nowhere).
       url: the base URL of that download; see :func:`base_url`.
+
+    Returns:
+      The :class:`~vin_jax.data.datasets.Dataset` (JAX arrays) with the fields above.
     """
     path, size = _resolve(path_or_size, data_dir, "train", url)
     raw = _read_mat(path, TRAIN_KEYS, TEST_KEYS, "test")
@@ -281,6 +284,11 @@ def load_test(
       data_dir: the only folder to look in; by default ``$VIN_JAX_TAMAR_DATA`` if it holds the
         file, else the copy shipped with the package.
       url: unused unless the shipped copy is missing; see :func:`base_url`.
+
+    Returns:
+      The :class:`TestSet` (JAX arrays): ``obstacles`` bool[N, n, n], ``start``/``goal``
+      int32[N, 2], ``demo_length`` int32[N], ``demo_path`` int32[N, L + 1, 2], ``bfs_length``
+      int32[N].
     """
     path, size = _resolve(path_or_size, data_dir, "test", url)
     raw = _read_mat(path, TEST_KEYS, TRAIN_KEYS, "train")
@@ -350,6 +358,9 @@ def write_train(
       obstacles: bool[P, n, n], the map of each path (a map used by several paths is repeated).
       paths: P int arrays [L + 1, 2], L >= 1: a path's ``(row, col)`` cells, free, each one move
         (of the 8) from the previous; the last is the goal.
+
+    Returns:
+      The :class:`pathlib.Path` written.
     """
     obstacles = np.asarray(obstacles, bool)
     if obstacles.ndim != 3 or obstacles.shape[1] != obstacles.shape[2] or len(paths) < 1:
@@ -389,19 +400,41 @@ def write_train(
 
 
 def bfs_length(dataset: Dataset) -> np.ndarray:
-    """int32[P]: our unit-cost BFS distance from each pair's start (its first sample's distance)."""
+    """Our unit-cost BFS distance from each pair's start (its first sample's distance).
+
+    Args:
+      dataset: a :class:`~vin_jax.data.datasets.Dataset` (e.g. :func:`load_train`'s).
+
+    Returns:
+      int32[P], each pair's BFS distance start -> goal.
+    """
     sp = np.asarray(dataset.sample_pair)
     return np.asarray(dataset.distance)[np.searchsorted(sp, np.arange(dataset.num_pairs))]
 
 
 def non_optimal_labels(dataset: Dataset) -> int:
-    """How many samples' ``label`` is not among their unit-cost ``optimal`` moves."""
+    """How many samples' ``label`` is not among their unit-cost ``optimal`` moves.
+
+    Args:
+      dataset: a :class:`~vin_jax.data.datasets.Dataset` (e.g. :func:`load_train`'s).
+
+    Returns:
+      int, the number of such samples.
+    """
     opt = np.asarray(dataset.optimal)
     return int((~opt[np.arange(len(opt)), np.asarray(dataset.label)]).sum())
 
 
 def overlap(train: Dataset, test: TestSet) -> Overlap:
-    """Count the test instances whose map, (map, goal) or (map, start, goal) occur in ``train``."""
+    """Count the test instances whose map, (map, goal) or (map, start, goal) occur in ``train``.
+
+    Args:
+      train: a training :class:`~vin_jax.data.datasets.Dataset` with maps bool[M, H, W].
+      test: a :class:`TestSet` with maps of the same [H, W].
+
+    Returns:
+      :class:`Overlap`: ``maps``, ``map_goal`` and ``map_start_goal``, counts of test instances.
+    """
     if train.obstacles.shape[1:] != test.obstacles.shape[1:]:
         raise ValueError(
             f"test: expected maps of shape {train.obstacles.shape[1:]} like train, "

@@ -83,8 +83,16 @@ SHIPPED_FILES: tuple[str, ...] = (
 
 
 def resolve_data_dir(data_dir: str | os.PathLike | None = None) -> Path:
-    """The first folder looked in: ``data_dir``, else ``$VIN_JAX_TAMAR_DATA``, else the shared
-    data folder (:data:`SHARED_DATA_DIR`); see :func:`search_path` for all of them."""
+    """The first folder looked in: ``data_dir``, else ``$VIN_JAX_TAMAR_DATA``, else the shared one.
+
+    The shared data folder is :data:`SHARED_DATA_DIR`; see :func:`search_path` for all the folders.
+
+    Args:
+      data_dir: a folder; None: the environment variable's, or the shared folder.
+
+    Returns:
+      The :class:`pathlib.Path` of the folder (it need not exist).
+    """
     if data_dir is not None:
         return Path(data_dir)
     env = os.environ.get(ENV_VAR)
@@ -92,18 +100,36 @@ def resolve_data_dir(data_dir: str | os.PathLike | None = None) -> Path:
 
 
 def cache_dir() -> Path:
-    """The download cache: ``$VIN_JAX_DATA_DIR``, else ``~/.cache/vin_jax/vin_original``."""
+    """The download cache: ``$VIN_JAX_DATA_DIR``, else ``~/.cache/vin_jax/vin_original``.
+
+    Returns:
+      The :class:`pathlib.Path` of the folder, ``~`` expanded (it need not exist).
+    """
     return Path(os.environ.get(CACHE_ENV_VAR) or DEFAULT_CACHE_DIR).expanduser()
 
 
 def base_url(url: str | None = None) -> str:
-    """The folder URL the files are downloaded from: ``url``, else ``$VIN_JAX_DATA_URL``, else
-    :data:`DEFAULT_BASE_URL` (no trailing slash)."""
+    """The folder URL the files are downloaded from.
+
+    Args:
+      url: the URL; None (or empty): ``$VIN_JAX_DATA_URL``, else :data:`DEFAULT_BASE_URL`.
+
+    Returns:
+      str, the URL without a trailing slash.
+    """
     return (url or os.environ.get(URL_ENV_VAR) or DEFAULT_BASE_URL).rstrip("/")
 
 
 def file_name(size: int, split: str = "train") -> str:
-    """``gridworld_{size}.mat`` (split "train") or ``gridworld_{size}_test.mat`` (split "test")."""
+    """``gridworld_{size}.mat`` (split "train") or ``gridworld_{size}_test.mat`` (split "test").
+
+    Args:
+      size: int >= 3, the grid size ``n``.
+      split: ``"train"`` or ``"test"``.
+
+    Returns:
+      str, the file's name.
+    """
     if split not in ("train", "test"):
         raise ValueError(f"split: expected 'train' or 'test', got {split!r}")
     suffix = "" if split == "train" else "_test"
@@ -111,9 +137,18 @@ def file_name(size: int, split: str = "train") -> str:
 
 
 def search_path(split: str = "train", data_dir: str | os.PathLike | None = None) -> list[Path]:
-    """The folders looked in, in order: ``[data_dir]`` alone if given; else ``$VIN_JAX_TAMAR_DATA``
-    (if set), then the package data (split "test") or the shared folder ("train"), then the
-    cache."""
+    """The folders looked in, in order.
+
+    ``[data_dir]`` alone if given; else ``$VIN_JAX_TAMAR_DATA`` (if set), then the package data
+    (split "test") or the shared folder ("train"), then the cache.
+
+    Args:
+      split: ``"train"`` or ``"test"``.
+      data_dir: the only folder to look in; None: the default folders above.
+
+    Returns:
+      list of :class:`pathlib.Path`, the folders in search order.
+    """
     if split not in ("train", "test"):
         raise ValueError(f"split: expected 'train' or 'test', got {split!r}")
     if data_dir is not None:
@@ -124,8 +159,19 @@ def search_path(split: str = "train", data_dir: str | os.PathLike | None = None)
 
 
 def file_path(size: int, split: str = "train", data_dir: str | os.PathLike | None = None) -> Path:
-    """Where ``gridworld_{size}[_test].mat`` is: the first folder of :func:`search_path` holding
-    it, else where :func:`locate` would put it (``data_dir``, or the cache). Never downloads."""
+    """Where ``gridworld_{size}[_test].mat`` is; never downloads.
+
+    The first folder of :func:`search_path` holding it, else where :func:`locate` would put it
+    (``data_dir``, or the cache).
+
+    Args:
+      size: int >= 3, the grid size.
+      split: ``"train"`` or ``"test"``.
+      data_dir: the only folder to look in; None: the default folders.
+
+    Returns:
+      The :class:`pathlib.Path` of the file (it need not exist).
+    """
     name, folders = file_name(size, split), search_path(split, data_dir)
     for folder in folders:
         if (folder / name).is_file():
@@ -141,9 +187,22 @@ def locate(
     url: str | None = None,
     download: bool = True,
 ) -> Path:
-    """The path of ``gridworld_{size}[_test].mat``: :func:`file_path` if the file is there, else
-    (no ``data_dir``, ``download`` True, a file of :data:`FILES`) :func:`download_file` it into
-    the cache. Raises FileNotFoundError, in one line, naming the folders looked in and what to do."""
+    """The path of ``gridworld_{size}[_test].mat``, downloaded into the cache if need be.
+
+    :func:`file_path` if the file is there, else (no ``data_dir``, ``download`` True, a file of
+    :data:`FILES`) :func:`download_file` it into the cache. Raises FileNotFoundError, in one line,
+    naming the folders looked in and what to do.
+
+    Args:
+      size: int >= 3, the grid size.
+      split: ``"train"`` or ``"test"``.
+      data_dir: the only folder to look in (no download); None: the default folders.
+      url: the base URL of a download; None: :func:`base_url`'s default.
+      download: allow the download; False raises instead.
+
+    Returns:
+      The :class:`pathlib.Path` of an existing file.
+    """
     path = file_path(size, split, data_dir)
     if path.is_file():
         return path
@@ -165,7 +224,14 @@ def locate(
 
 
 def git_blob_id(data: bytes) -> str:
-    """The git blob id (SHA-1 hex) of ``data``, as ``git hash-object`` computes it."""
+    """The git blob id (SHA-1 hex) of ``data``, as ``git hash-object`` computes it.
+
+    Args:
+      data: the file's bytes.
+
+    Returns:
+      str, 40 hex digits.
+    """
     return hashlib.sha1(b"blob %d\0" % len(data) + data).hexdigest()
 
 
@@ -181,12 +247,22 @@ def download_file(
     timeout: float = DOWNLOAD_TIMEOUT_S,
     looked: str | None = None,
 ) -> Path:
-    """Download ``name`` (a key of :data:`FILES`) from :func:`base_url` into ``folder`` (default
-    :func:`cache_dir`) and return its path. The bytes must match the size and sha256 in
-    :data:`FILES`, or its git blob id (else ValueError, and nothing is kept); the file is written
-    atomically.
-    A failed download raises FileNotFoundError saying what to do; ``looked`` (the folders already
-    searched) goes into that message."""
+    """Download ``name`` (a key of :data:`FILES`) from :func:`base_url` into ``folder``.
+
+    The bytes must match the size and sha256 in :data:`FILES`, or its git blob id (else ValueError,
+    and nothing is kept); the file is written atomically. A failed download raises
+    FileNotFoundError saying what to do.
+
+    Args:
+      name: the file's name, a key of :data:`FILES` (else ValueError).
+      folder: where to write it; None: :func:`cache_dir`.
+      url: the base URL; None: :func:`base_url`'s default.
+      timeout: seconds, the connection's timeout.
+      looked: the folders already searched, for the error message; None: not mentioned.
+
+    Returns:
+      The :class:`pathlib.Path` of the file written.
+    """
     spec = FILES.get(name)
     if spec is None:
         raise ValueError(f"{name}: no published copy is known; expected one of {sorted(FILES)}")

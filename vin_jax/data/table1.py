@@ -25,9 +25,19 @@ from vin_jax.domains import bfs, block_maps
 
 
 def select_samples(ds: Dataset, sel: np.ndarray, pair_of: np.ndarray | None = None) -> Dataset:
-    """The samples ``sel`` (in order) of ``ds``, regrouped into pairs by ``pair_of`` (one id per
-    selected sample, non-decreasing; default: their own pairs). Pairs keep their map, goal and
-    first selected sample's start; ``length`` is each pair's sample count."""
+    """The samples ``sel`` (in order) of ``ds``, regrouped into pairs by ``pair_of``.
+
+    Pairs keep their map, goal and first selected sample's start; ``length`` is each pair's sample
+    count. Every map of ``ds`` is kept.
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset`.
+      sel: int[K], the indices of the samples to keep, in the order wanted.
+      pair_of: int[K], one pair id per selected sample, non-decreasing; None: their own pairs.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays with K samples.
+    """
     sel = np.asarray(sel)
     old = np.asarray(ds.sample_pair)[sel]
     pair_of = old if pair_of is None else np.asarray(pair_of)
@@ -49,8 +59,15 @@ def select_samples(ds: Dataset, sel: np.ndarray, pair_of: np.ndarray | None = No
 
 
 def select_pairs(ds: Dataset, keep: np.ndarray) -> Dataset:
-    """The pairs ``keep`` (bool[P]) of ``ds`` with their samples, and only the maps they use
-    (renumbered in order)."""
+    """The pairs ``keep`` of ``ds`` with their samples, and only the maps they use.
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset` (P pairs).
+      keep: bool[P], True for each pair kept.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays, its maps renumbered in order.
+    """
     keep = np.asarray(keep, bool)
     pair_map = np.asarray(ds.pair_map)[keep]
     maps, new_map = np.unique(pair_map, return_inverse=True)
@@ -73,14 +90,24 @@ def select_pairs(ds: Dataset, keep: np.ndarray) -> Dataset:
 
 
 def carve_validation(ds: Dataset, num_maps: int, seed: int, exclude=()) -> tuple[Dataset, Dataset]:
-    """Hold ``num_maps`` whole layouts of ``ds`` out of training: ``(the pairs on every other
-    layout, the pairs on the held-out ones)``, each with only its own maps.
+    """Hold ``num_maps`` whole layouts of ``ds`` out of training, each part with only its own maps.
 
     The layouts are drawn uniformly (NumPy, ``[seed, 8]``) among the distinct layouts of ``ds``
     that are not in ``exclude`` (:func:`vin_jax.data.datasets.layout_key` of, e.g., the test
     files' maps, some of which recur in the 8x8 training file); every map of a drawn layout is
     held out, so no validation layout is a training or excluded one. Raises ValueError (naming
-    ``val_maps``) unless at least one training layout would be left."""
+    ``val_maps``) unless at least one training layout would be left.
+
+    Args:
+      ds: the training :class:`~vin_jax.data.datasets.Dataset`.
+      num_maps: int >= 1, the layouts to hold out.
+      seed: int, the draw's seed.
+      exclude: an iterable of layout keys that must not be drawn (default: none).
+
+    Returns:
+      ``(train, validation)``: the pairs on every other layout and those on the held-out ones, two
+      :class:`~vin_jax.data.datasets.Dataset` s of NumPy arrays.
+    """
     checks.check_int(num_maps, "val_maps", 1)
     obstacles = np.asarray(ds.obstacles)
     keys = [layout_key(o) for o in obstacles]
@@ -106,9 +133,18 @@ def carve_validation(ds: Dataset, num_maps: int, seed: int, exclude=()) -> tuple
 
 
 def split_paths(ds: Dataset) -> Dataset:
-    """One pair per demonstrated path of ``ds``: a path ends at the sample whose labelled move
-    reaches the goal (as in the original training files and :func:`goal_paths`, whose pairs hold
-    several paths to one goal). ``start`` is each path's first state, ``length`` its moves."""
+    """One pair per demonstrated path of ``ds``.
+
+    A path ends at the sample whose labelled move reaches the goal (as in the original training
+    files and :func:`goal_paths`, whose pairs hold several paths to one goal).
+
+    Args:
+      ds: a :class:`~vin_jax.data.datasets.Dataset` whose pairs hold whole demonstrated paths.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays, the same samples: ``start`` is each
+      path's first state, ``length`` its moves.
+    """
     pos, label = np.asarray(ds.position), np.asarray(ds.label)
     sp = np.asarray(ds.sample_pair)
     goal = np.asarray(ds.goal)[sp]
@@ -132,9 +168,18 @@ def split_paths(ds: Dataset) -> Dataset:
 
 
 def instances(ds: Dataset) -> od.TestSet:
-    """The pairs of ``ds`` (one demonstrated path each: see :func:`split_paths`) as a
-    :class:`vin_jax.data.original.TestSet`, so that :func:`evaluate` scores them as the test
-    files' instances: the demonstration is the pair's samples, then the goal."""
+    """The pairs of ``ds`` (one demonstrated path each) as a test set of the original files' kind.
+
+    So that :func:`evaluate` scores them as the test files' instances: the demonstration is the
+    pair's samples, then the goal (see :func:`split_paths`).
+
+    Args:
+      ds: a :class:`~vin_jax.data.datasets.Dataset` of P pairs of >= 1 move, samples in pair order.
+
+    Returns:
+      A :class:`vin_jax.data.original.TestSet` of NumPy arrays, one instance per pair:
+      ``obstacles`` bool[P, H, W], ``demo_path`` int32[P, L + 1, 2], ``bfs_length`` int32[P].
+    """
     sp, pos = np.asarray(ds.sample_pair), np.asarray(ds.position)
     n, goal = np.asarray(ds.length), np.asarray(ds.goal)
     if not len(n) or (n < 1).any() or (np.diff(sp) < 0).any():
@@ -157,7 +202,14 @@ def group_by_goal(ds: Dataset) -> Dataset:
     """Merge the pairs that share (map, goal) into one: the same samples, one VIN pass for all.
 
     (The original files hold ~7 paths to one goal per map; a VIN without the agent channel sees
-    the same input for each.)"""
+    the same input for each.)
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset`.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays, one pair per distinct (map, goal).
+    """
     key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
     _, group = np.unique(key, axis=0, return_inverse=True)
     group = group.reshape(-1)[np.asarray(ds.sample_pair)]
@@ -166,7 +218,17 @@ def group_by_goal(ds: Dataset) -> Dataset:
 
 
 def subsample(ds: Dataset, n: int, seed: int) -> Dataset:
-    """At most ``n`` samples drawn uniformly (0: all), for the expensive CNN (sample mode)."""
+    """At most ``n`` samples drawn uniformly, for the expensive CNN (sample mode).
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset`.
+      n: int, the samples to keep; 0: all.
+      seed: int, the draw's seed.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of the drawn samples in their order (``ds`` itself
+      when it has at most ``n``).
+    """
     if not n or ds.num_samples <= n:
         return ds
     sel = np.sort(np.random.default_rng([seed, 3]).choice(ds.num_samples, n, replace=False))
@@ -174,8 +236,18 @@ def subsample(ds: Dataset, n: int, seed: int) -> Dataset:
 
 
 def densify(ds: Dataset) -> Dataset:
-    """One pair per (map, goal) of ``ds`` whose samples are every cell that can reach the goal,
-    labelled by our BFS expert (lowest-index optimal move) with the full optimal set."""
+    """One pair per (map, goal) of ``ds`` whose samples are every cell that can reach the goal.
+
+    Labelled by our BFS expert (lowest-index optimal move) with the full optimal set.
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset`; only its maps and pairs' maps and goals
+        are read.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays (``start``: the first pair's of
+      each (map, goal)).
+    """
     key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
     uniq, first = np.unique(key, axis=0, return_index=True)
     dist, opt = bfs.goal_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
@@ -196,10 +268,20 @@ def densify(ds: Dataset) -> Dataset:
 
 
 def goal_paths(ds: Dataset, starts: int, seed: int) -> Dataset:
-    """One pair per (map, goal) of ``ds`` holding our BFS expert's paths from ``starts`` uniformly
-    random cells (with replacement, among those that reach the goal) to it, as the original files
-    hold ~7 paths per goal: one VIN pass scores them all. Paths in order, states in path order.
-    Only ``ds``'s maps and goals are read; a goal that no cell reaches is dropped."""
+    """One pair per (map, goal) of ``ds``: BFS expert paths to it from ``starts`` random cells.
+
+    The starts are uniform (with replacement) among the cells that reach the goal, as the original
+    files hold ~7 paths per goal: one VIN pass scores them all. Paths in order, states in path
+    order. Only ``ds``'s maps and goals are read; a goal that no cell reaches is dropped.
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset` (e.g. :func:`tiled_maps`'s).
+      starts: int, the paths per (map, goal).
+      seed: int, the draw's seed.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays, ``start`` each pair's first path's.
+    """
     key = np.stack([np.asarray(ds.pair_map), *np.asarray(ds.goal).T], 1)
     uniq = np.unique(key, axis=0)
     dist, opt = bfs.goal_maps(np.asarray(ds.obstacles)[uniq[:, 0]], uniq[:, 1:])
@@ -240,11 +322,21 @@ def goal_paths(ds: Dataset, starts: int, seed: int) -> Dataset:
 
 
 def tiled_maps(sources: np.ndarray, num_maps: int, size: int, seed: int) -> Dataset:
-    """``num_maps`` size x size maps with a wall ring whose inside is a 2 x 2 tiling of random
-    crops of ``sources`` (bool[M, n, n] maps with a ring, e.g. the original 16x16 training maps),
-    each crop randomly rotated and flipped, and one random free goal per map: maps with the
-    original's blob obstacles at sizes it has no training file for. Only maps, ``pair_map`` and
-    ``goal`` are set (no samples): feed it to :func:`goal_paths`."""
+    """``num_maps`` size x size maps whose inside tiles random crops of ``sources``, in a wall ring.
+
+    The inside is a 2 x 2 tiling of crops, each randomly rotated and flipped, and each map has one
+    random free goal: maps with the original's blob obstacles at sizes it has no training file for.
+
+    Args:
+      sources: bool[M, n, n], maps with a wall ring (e.g. the original 16x16 training maps).
+      num_maps: int, the maps to make.
+      size: int, the side of the maps made (``(size - 1) // 2 <= n - 2``).
+      seed: int, the draw's seed.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` with only maps bool[num_maps, size, size],
+      ``pair_map`` and ``goal`` (= ``start``) set, no samples: feed it to :func:`goal_paths`.
+    """
     inner = size - 2
     tile = (inner + 1) // 2
     src = sources[:, 1:-1, 1:-1]
@@ -280,11 +372,22 @@ def tiled_maps(sources: np.ndarray, num_maps: int, size: int, seed: int) -> Data
 
 
 def block_map_set(config: block_maps.BlockMapConfig, num_maps: int, seed: int) -> Dataset:
-    """``num_maps`` maps of rectangle and disc obstacles in a wall ring
-    (:func:`vin_jax.domains.block_maps.generate_block_maps`, map ``i`` from ``fold_in(key(seed), i)``),
-    each with the goal and start of :func:`vin_jax.domains.gridworld.sample_pair` (the goal has a legal
-    move, so some cell reaches it). Only maps, ``pair_map``, ``start`` and ``goal`` are set (no
-    samples): feed it to :func:`goal_paths` or :func:`densify`, as :func:`tiled_maps`."""
+    """``num_maps`` maps of rectangle and disc obstacles in a wall ring.
+
+    Made by :func:`vin_jax.domains.block_maps.generate_block_maps` (map ``i`` from
+    ``fold_in(key(seed), i)``), each with the goal and start of
+    :func:`vin_jax.domains.gridworld.sample_pair` (the goal has a legal move, so some cell reaches
+    it).
+
+    Args:
+      config: the :class:`~vin_jax.domains.block_maps.BlockMapConfig`.
+      num_maps: int, the maps to make.
+      seed: int, the root seed.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` with only maps, ``pair_map``, ``start`` and
+      ``goal`` set, no samples: feed it to :func:`goal_paths` or :func:`densify`.
+    """
     maps = block_maps.generate_block_maps(jax.random.key(seed), config, num_maps)
     none = np.zeros(0, np.int32)
     return Dataset(
@@ -296,8 +399,16 @@ def block_map_set(config: block_maps.BlockMapConfig, num_maps: int, seed: int) -
 
 
 def test_dataset(test: od.TestSet) -> Dataset:
-    """The test instances as a Dataset: each demonstration's states, its moves as labels, our
-    BFS optimal sets and distances (for the per-state accuracy and prediction loss)."""
+    """The test instances as a Dataset, for the per-state accuracy and prediction loss.
+
+    Each demonstration's states, its moves as labels, our BFS optimal sets and distances.
+
+    Args:
+      test: a :class:`vin_jax.data.original.TestSet` (N instances).
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays, one pair per instance.
+    """
     path, n = np.asarray(test.demo_path), np.asarray(test.demo_length)
     mask = np.arange(path.shape[1] - 1)[None] < n[:, None]
     pair, t = np.nonzero(mask)

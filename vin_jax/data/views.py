@@ -18,6 +18,9 @@ from vin_jax.data.datasets import Dataset
 def pair_paths(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per-pair padded paths, to score a whole path in one forward pass.
 
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset` (P pairs).
+
     Returns:
       ``(positions int32[P, L, 2], labels int32[P, L], optimal bool[P, L, 8], mask bool[P, L])``
       with ``L`` the longest path; padding repeats the pair's goal, with label -1, no optimal move
@@ -38,8 +41,17 @@ def pair_paths(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
 
 
 def select_pairs(ds: Dataset, pairs: np.ndarray) -> Dataset:
-    """The sub-dataset of the given pair indices (sorted), with all their samples; the maps are
-    kept (``pair_map`` still indexes ``obstacles``)."""
+    """The sub-dataset of the given pair indices (sorted), with all their samples.
+
+    The maps are kept (``pair_map`` still indexes ``obstacles``).
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset`.
+      pairs: int[K], distinct pair indices (in any order; they are sorted).
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays with the K pairs.
+    """
     pairs = np.sort(np.asarray(pairs))
     sel = np.flatnonzero(np.isin(np.asarray(ds.sample_pair), pairs))
     remap = np.full(ds.num_pairs, -1, np.int32)
@@ -60,8 +72,17 @@ def select_pairs(ds: Dataset, pairs: np.ndarray) -> Dataset:
 
 
 def subsample_pairs(ds: Dataset, n: int | None, seed: int) -> Dataset:
-    """Whole pairs drawn at random (fixed by ``seed``) up to at most ``n`` samples (None: all),
-    for the expensive CNN."""
+    """Whole pairs drawn at random (fixed by ``seed``) up to at most ``n`` samples, for the CNN.
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset`.
+      n: int, the most samples to keep (at least one pair is kept); None: all.
+      seed: int, the draw's seed.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of the drawn pairs in index order (``ds`` itself
+      when it has at most ``n`` samples).
+    """
     if n is None or ds.num_samples <= n:
         return ds
     rng = np.random.default_rng([seed, 3])
@@ -72,7 +93,15 @@ def subsample_pairs(ds: Dataset, n: int | None, seed: int) -> Dataset:
 
 
 def concatenate(parts: Sequence[Dataset]) -> Dataset:
-    """One dataset of the maps and pairs of ``parts`` in order (same grid size; NumPy arrays)."""
+    """One dataset of the maps and pairs of ``parts`` in order (same grid size; NumPy arrays).
+
+    Args:
+      parts: one or more :class:`~vin_jax.data.datasets.Dataset` s with maps of one [H, W].
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of NumPy arrays, its ``pair_map`` and
+      ``sample_pair`` offset to the joined maps and pairs.
+    """
     parts = list(parts)
     if not parts or not all(isinstance(p, Dataset) for p in parts):
         raise ValueError("parts: expected one or more vin_jax.data.datasets.Dataset")
@@ -101,15 +130,27 @@ def concatenate(parts: Sequence[Dataset]) -> Dataset:
 
 
 def to_jax(ds: Dataset) -> Dataset:
-    """The same dataset with every field a jax.Array (on the default device)."""
+    """The same dataset with every field a jax.Array (on the default device).
+
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset`.
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.Dataset` of JAX arrays.
+    """
     return jax.tree.map(jnp.asarray, ds)
 
 
 def summary(ds: Dataset) -> dict:
     """Plain-Python statistics (JSON-serialisable).
 
-    Keys: maps, pairs, samples, height, width, mean_length, max_length, obstacles (min, mean, max
-    count per map), length_histogram (list: number of pairs whose shortest path has each length).
+    Args:
+      ds: the :class:`~vin_jax.data.datasets.Dataset`.
+
+    Returns:
+      dict with keys maps, pairs, samples, height, width, mean_length, max_length, obstacles
+      (min, mean, max count per map), length_histogram (list: number of pairs whose shortest path
+      has each length).
     """
     length = np.asarray(ds.length)
     counts = np.asarray(ds.obstacles).reshape(ds.num_maps, -1).sum(-1)

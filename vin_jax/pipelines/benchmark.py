@@ -90,8 +90,14 @@ class BenchmarkConfig:
 
 
 def load_planner(name: str):
-    """The planner of a benchmark: ``'expert'`` (:class:`vin_jax.BFSPlanner`) or a pretrained
-    name."""
+    """The planner of a benchmark.
+
+    Args:
+      name: ``'expert'`` or a pretrained name (:func:`vin_jax.pretrained.names`).
+
+    Returns:
+      A :class:`vin_jax.BFSPlanner` for ``'expert'``, else the pretrained planner.
+    """
     return vin_jax.BFSPlanner() if name == EXPERT else pretrained.load(name)
 
 
@@ -99,9 +105,18 @@ def load_planner(name: str):
 
 
 def largest_component(obstacles: np.ndarray, corner_cutting: bool) -> np.ndarray:
-    """bool[H, W]: the largest set of free cells connected by legal moves (with corner cutting
-    any two 8-neighbours; without, 4-neighbours: a legal diagonal move has both orthogonal
-    cells free, so it adds no connection)."""
+    """The largest set of free cells connected by legal moves.
+
+    With corner cutting any two 8-neighbours are connected; without, 4-neighbours (a legal diagonal
+    move has both orthogonal cells free, so it adds no connection).
+
+    Args:
+      obstacles: bool[H, W], True where a cell is blocked.
+      corner_cutting: the moves' corner rule.
+
+    Returns:
+      bool[H, W], True on the component's cells (all False without a free cell).
+    """
     structure = np.ones((3, 3), bool) if corner_cutting else ndimage.generate_binary_structure(2, 1)
     labels, n = ndimage.label(~obstacles, structure=structure)
     if n == 0:
@@ -113,8 +128,20 @@ def largest_component(obstacles: np.ndarray, corner_cutting: bool) -> np.ndarray
 def sample_queries(
     obstacles: np.ndarray, n: int, seed: int, name: str, corner_cutting: bool
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` (start, goal) pairs (int32[n, 2] each, start != goal) uniform over the largest
-    connected component; the same for the same (seed, map name) whatever else is run."""
+    """``n`` (start, goal) pairs, start != goal, uniform over the largest connected component.
+
+    The same for the same (seed, map name) whatever else is run.
+
+    Args:
+      obstacles: bool[H, W], the map.
+      n: int, the queries to draw.
+      seed: int, the draw's seed (mixed with a hash of ``name``).
+      name: the map's name (a component of the seed, and in the error message).
+      corner_cutting: the moves' corner rule (see :func:`largest_component`).
+
+    Returns:
+      ``(start int32[n, 2], goal int32[n, 2])``, (row, col) cells.
+    """
     cells = np.argwhere(largest_component(obstacles, corner_cutting)).astype(np.int32)
     if len(cells) < 2:
         raise ValueError(f"{name}: no two connected free cells to sample queries from")
@@ -125,9 +152,19 @@ def sample_queries(
 
 
 def scen_queries(path: Path, obstacles: np.ndarray, map_name: str, limit: int):
-    """(start, goal, bucket, optimal) of the rows of the ``.scen`` ``path`` on ``map_name``;
-    ValueError naming the file and row for a row whose map size differs or whose cell is
-    blocked."""
+    """The problems of the ``.scen`` ``path`` that are on ``map_name``.
+
+    ValueError naming the file and row for a row whose map size differs or whose cell is blocked.
+
+    Args:
+      path: the ``.scen`` file.
+      obstacles: bool[H, W], the map.
+      map_name: the map's file name (a row's map name is matched by its last component).
+      limit: at most this many rows, the first ones; 0: all.
+
+    Returns:
+      ``(start int32[N, 2], goal int32[N, 2], bucket int32[N], optimal float64[N])``.
+    """
     s = movingai.read_scen(path)
     rows = [k for k in range(len(s)) if Path(s.map_name[k]).name == map_name]
     if not rows:
@@ -171,9 +208,22 @@ def optimal_costs(
     move_cost: str,
     chunk: int = 16,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The exact optimal cost float64[N] of each (start, goal) (inf where unreachable) and its
-    BFS number of moves int32[N] (``bfs.UNREACHABLE`` there), in chunks of ``chunk`` goals (the
-    last one padded)."""
+    """The exact optimal cost of each (start, goal) and its BFS number of moves.
+
+    In chunks of ``chunk`` goals (the last one padded).
+
+    Args:
+      obstacles: bool[H, W], the map.
+      start: int32[N, 2], (row, col) of each start.
+      goal: int32[N, 2], (row, col) of each goal.
+      corner_cutting: the moves' corner rule.
+      move_cost: ``"unit"`` or ``"octile"``.
+      chunk: int, the goals per jitted call.
+
+    Returns:
+      ``(cost float64[N], moves int32[N])``: the cost (inf where unreachable) and the BFS moves
+      (``bfs.UNREACHABLE`` there).
+    """
     n = len(start)
     cost, moves = np.empty(n), np.empty(n, np.int32)
     o = np.asarray(obstacles)
@@ -197,8 +247,18 @@ def _moves_at(obstacles, goals, starts, corner_cutting: bool):
 def bfs_moves(
     obstacles: np.ndarray, start: np.ndarray, goal: np.ndarray, corner_cutting: bool, chunk=64
 ) -> np.ndarray:
-    """int32[N]: the BFS number of moves of each (start, goal) (``bfs.UNREACHABLE`` where
-    unreachable), in chunks of ``chunk`` goals."""
+    """The BFS number of moves of each (start, goal), in chunks of ``chunk`` goals.
+
+    Args:
+      obstacles: bool[H, W], the map.
+      start: int32[N, 2], (row, col) of each start.
+      goal: int32[N, 2], (row, col) of each goal.
+      corner_cutting: the moves' corner rule.
+      chunk: int, the goals per jitted call.
+
+    Returns:
+      int32[N], the moves (``bfs.UNREACHABLE`` where unreachable).
+    """
     n = len(start)
     out = np.empty(n, np.int32)
     for i in range(0, n, chunk):
@@ -242,8 +302,21 @@ def _bucket_rows(bucket, reached, sub, optimal_hit) -> dict[str, dict]:
 
 
 def run_map(cfg: BenchmarkConfig, planner, map_path: Path, scen_dir: Path, on_chunk=None) -> dict:
-    """Benchmark one map: its record for ``results.json`` (see the module docstring).
-    ``on_chunk(n)`` is called after each plan call with the queries it planned."""
+    """Benchmark one map (see the module docstring).
+
+    Args:
+      cfg: the :class:`BenchmarkConfig`.
+      planner: the planner (:func:`load_planner`), checked for the rule.
+      map_path: the ``.map`` file.
+      scen_dir: the folder of its ``.scen`` (``<map file name>.scen``; absent: sampled queries).
+      on_chunk: ``on_chunk(n)``, called after each plan call with the queries it planned; None: not
+        called.
+
+    Returns:
+      dict, the map's record for ``results.json``: ``map``, ``shape``, ``queries``, ``skipped``,
+      ``reached``, ``suboptimality``, ``optimal_rate``, ``hit_rate``, ``time_per_query_s``,
+      ``precompute_s`` and the other timings, ``by_bucket`` (sums per bucket).
+    """
     t0 = time.perf_counter()
     obstacles = movingai.read_map(map_path)
     scen_path = scen_dir / f"{map_path.name}.scen"
@@ -346,8 +419,16 @@ def _count_queries(cfg: BenchmarkConfig, map_path: Path, scen_dir: Path) -> int:
 
 
 def aggregate(maps: dict[str, dict]) -> dict:
-    """Overall and per-bucket figures over the maps' records: ``{"overall": ..., "buckets":
-    {bucket: ...}}`` (each ``pairs``, ``reached``, ``optimal_rate``, ``suboptimality``)."""
+    """Overall and per-bucket figures over the maps' records.
+
+    Args:
+      maps: map name -> :func:`run_map`'s record.
+
+    Returns:
+      ``{"overall": ..., "buckets": {bucket: ...}}``, each with ``pairs``, ``reached``,
+      ``optimal_rate``, ``suboptimality`` (NaN over none); ``overall`` also ``time_per_query_s``
+      and ``precompute_s``.
+    """
     total: dict[str, dict] = {}
     for rec in maps.values():
         for b, row in rec["by_bucket"].items():
@@ -377,7 +458,14 @@ def aggregate(maps: dict[str, dict]) -> dict:
 
 
 def summary_markdown(results: dict) -> str:
-    """``summary.md``: the rule, then the per-map and per-bucket tables."""
+    """``summary.md``: the rule, then the per-map and per-bucket tables.
+
+    Args:
+      results: :func:`run_benchmark`'s results (``config``, ``meta``, ``maps``, ``aggregate``).
+
+    Returns:
+      str, the Markdown.
+    """
     cfg, agg = results["config"], results["aggregate"]
     o = agg["overall"]
     lines = [
@@ -416,8 +504,19 @@ def summary_markdown(results: dict) -> str:
 def run_benchmark(
     cfg: BenchmarkConfig, out_dir: str | Path, resume: bool = False, command: str = ""
 ) -> dict:
-    """Benchmark ``cfg.planner`` on every map of ``cfg.maps``; writes ``results.json`` (after each
-    map) and ``summary.md`` under ``out_dir``; returns the results.
+    """Benchmark ``cfg.planner`` on every map of ``cfg.maps``.
+
+    Writes ``results.json`` (after each map) and ``summary.md`` under ``out_dir``.
+
+    Args:
+      cfg: the :class:`BenchmarkConfig`.
+      out_dir: the output folder (made if absent).
+      resume: skip the maps already in ``out_dir/results.json`` (written by the same config).
+      command: the command line, stored in the results' metadata.
+
+    Returns:
+      The results dict: ``config``, ``meta`` (:func:`~vin_jax.pipelines.common.run_metadata`),
+      ``maps`` (map name -> :func:`run_map`'s record) and ``aggregate`` (:func:`aggregate`).
 
     Raises:
       ValueError: no ``maps`` folder or no ``.map`` in it, a rule the planner was not trained for

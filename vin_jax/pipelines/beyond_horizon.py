@@ -103,7 +103,16 @@ class BeyondHorizonConfig:
 
 
 def random_config(exp: BeyondHorizonConfig, size: int) -> gridworld.GridWorldConfig:
-    """Random-obstacle maps of ``size``: obstacles scaled with the area."""
+    """Random-obstacle maps of ``size``: obstacles scaled with the area.
+
+    Args:
+      exp: the :class:`BeyondHorizonConfig` (its ``density``).
+      size: int, the maps' side.
+
+    Returns:
+      A :class:`~vin_jax.domains.gridworld.GridWorldConfig` of ``size`` x ``size`` with at most
+      ``int(density * size * size)`` obstacles.
+    """
     return gridworld.GridWorldConfig(size, size, int(exp.density * size * size))
 
 
@@ -121,12 +130,28 @@ def _family_config(name: str, size: int):
 
 
 def layouts(ds: datasets.Dataset) -> set[bytes]:
-    """The layout keys of ``ds``'s maps (to keep other splits' layouts apart)."""
+    """The layout keys of ``ds``'s maps (to keep other splits' layouts apart).
+
+    Args:
+      ds: a :class:`~vin_jax.data.datasets.Dataset`.
+
+    Returns:
+      set of bytes, :func:`~vin_jax.data.datasets.layout_key` of each map.
+    """
     return {datasets.layout_key(o) for o in np.asarray(ds.obstacles)}
 
 
 def build_training(exp: BeyondHorizonConfig) -> tuple[datasets.Dataset, datasets.Dataset]:
-    """``(train, validation)``: every source at ``train_size``, validation layouts distinct."""
+    """``(train, validation)``: every source at ``train_size``, validation layouts distinct.
+
+    Args:
+      exp: the :class:`BeyondHorizonConfig` (``train_sources``, ``maps``, ``val_maps``, ``pairs``,
+        ``seed``).
+
+    Returns:
+      ``(train, validation)``, two :class:`~vin_jax.data.datasets.Dataset` s (NumPy arrays), each
+      the sources' sets concatenated in ``train_sources`` order.
+    """
     train, val = [], []
     for i, source in enumerate(exp.train_sources):
         k_train = keys.stream(exp.seed, keys.TRAIN, i)
@@ -146,7 +171,16 @@ def build_training(exp: BeyondHorizonConfig) -> tuple[datasets.Dataset, datasets
 
 
 def build_tests(exp: BeyondHorizonConfig, exclude: set[bytes]) -> dict[str, datasets.Dataset]:
-    """The held-out test sets: ``random_<size>`` and ``<family>_<size>``, one pair per layout."""
+    """The held-out test sets: ``random_<size>`` and ``<family>_<size>``, one pair per layout.
+
+    Args:
+      exp: the :class:`BeyondHorizonConfig` (``test_sizes``, ``test_families``,
+        ``family_test_size``, ``test_maps``, ``seed``).
+      exclude: layout keys no test layout may equal (the training and validation ones).
+
+    Returns:
+      dict of test-set name -> :class:`~vin_jax.data.datasets.Dataset` (``test_maps`` pairs each).
+    """
     tests = {}
     for j, size in enumerate(exp.test_sizes):
         key = keys.stream(exp.seed, keys.TEST, j)
@@ -161,7 +195,17 @@ def build_tests(exp: BeyondHorizonConfig, exclude: set[bytes]) -> dict[str, data
 
 
 def model_config(exp: BeyondHorizonConfig, planner: str):
-    """The planner's model config (the VIN's K: the paper's rule at each map size)."""
+    """The planner's model config (the VIN's K: the paper's rule at each map size).
+
+    Args:
+      exp: the :class:`BeyondHorizonConfig` (``mvprop_l_h``, ``vin_l_h``).
+      planner: ``"mvprop"``, ``"gated"`` or ``"vin"``.
+
+    Returns:
+      A :class:`~vin_jax.models.mvprop.MVPropConfig`,
+      :class:`~vin_jax.models.gated_prop.GatedPropConfig` or :class:`~vin_jax.models.vin.VINConfig`
+      (``k=None``, no agent channel).
+    """
     if planner == "mvprop":
         return mvprop.MVPropConfig(l_h=exp.mvprop_l_h)
     if planner == "gated":
@@ -170,8 +214,16 @@ def model_config(exp: BeyondHorizonConfig, planner: str):
 
 
 def score(planner: vin_jax.Planner, ds: datasets.Dataset) -> dict:
-    """Strict success of full rollouts on every pair of ``ds``, overall and by BFS length
-    (:func:`vin_jax.evaluation.metrics.summarize` over ``LENGTH_BINS``)."""
+    """Strict success of full rollouts on every pair of ``ds``, overall and by BFS length.
+
+    Args:
+      planner: a :class:`vin_jax.Planner` (or any planner :func:`vin_jax.plan` takes).
+      ds: the :class:`~vin_jax.data.datasets.Dataset` to score on.
+
+    Returns:
+      dict: :func:`vin_jax.evaluation.metrics.summarize` over ``LENGTH_BINS`` (with ``hit_rate``),
+      plus ``mean_length`` and ``max_length`` (the BFS lengths).
+    """
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
     r = vin_jax.plan(planner, obstacles, start=np.asarray(ds.start), goal=np.asarray(ds.goal))
     return {
@@ -184,9 +236,22 @@ def score(planner: vin_jax.Planner, ds: datasets.Dataset) -> dict:
 def train_and_evaluate(
     exp: BeyondHorizonConfig, workdir: str | Path, resume: bool = False, command: str = ""
 ) -> dict:
-    """Build the data, train every planner (a run folder each under ``workdir``; ``resume``: go on
-    from their checkpoints), score it and every ``exp.pretrained`` planner on every test set, write
-    ``workdir``'s ``results.json`` (after each planner), ``summary.md`` and horizon PNGs."""
+    """Build the data, train every planner and score it and every ``exp.pretrained`` planner.
+
+    Each planner trains in a run folder of its own under ``workdir`` and is scored on every test
+    set; writes ``workdir``'s ``results.json`` (after each planner), ``summary.md`` and horizon
+    PNGs.
+
+    Args:
+      exp: the :class:`BeyondHorizonConfig`.
+      workdir: the output folder.
+      resume: go on from the planners' checkpoints.
+      command: the command line, stored in the results' metadata.
+
+    Returns:
+      The results dict (as ``results.json``): run metadata, ``experiment``, ``data`` (summaries)
+      and ``planners`` (name -> :func:`evaluate`'s row).
+    """
     checks.config_of(exp, BeyondHorizonConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -259,7 +324,22 @@ def evaluate(
     h_goals,
     out_dir: Path,
 ) -> dict:
-    """``row`` with the planner's scores on every test set and its horizon diagnostic."""
+    """``row`` with the planner's scores on every test set and its horizon diagnostic.
+
+    Args:
+      exp: the :class:`BeyondHorizonConfig` (``horizon_size``, ``pictures``).
+      name: the planner's name (in logs, the PNG's name and its title).
+      planner: any planner :func:`vin_jax.plan` takes.
+      row: the planner's results row so far (updated in place).
+      tests: test-set name -> :class:`~vin_jax.data.datasets.Dataset`.
+      h_obstacles: bool[M, S, S], the horizon diagnostic's maps (S = ``horizon_size``).
+      h_goals: int32[M, 2], their goals.
+      out_dir: the folder of ``horizon_<name>.png``.
+
+    Returns:
+      ``row``, with ``tests`` (name -> :func:`score`) and ``horizon`` (``size`` and
+      :func:`vin_jax.evaluation.horizon.report`'s summary) added.
+    """
     row["tests"] = {}
     for test_name, ds in tests.items():
         t2 = time.perf_counter()
@@ -277,7 +357,14 @@ def evaluate(
 
 
 def summary_markdown(results: dict) -> str:
-    """The results as markdown: one row per (planner, test set), then each horizon table."""
+    """The results as markdown: one row per (planner, test set), then each horizon table.
+
+    Args:
+      results: :func:`train_and_evaluate`'s results dict.
+
+    Returns:
+      str, the Markdown of ``summary.md``.
+    """
     exp = results["experiment"]
     lines = [
         f"# Train on {exp['train_size']}x{exp['train_size']} ({', '.join(exp['train_sources'])}), "

@@ -109,8 +109,17 @@ def _source_config(exp: FieldRulesConfig) -> beyond_horizon.BeyondHorizonConfig:
 
 
 def optimal_costs(ds: datasets.Dataset, move_cost: str) -> np.ndarray:
-    """float64[P]: each pair's optimal path cost, the cost of its expert path in ``ds``
-    (summed as exact counts, ``ones + roots * sqrt 2``)."""
+    """Each pair's optimal path cost: the cost of its expert path in ``ds``.
+
+    Summed as exact counts, ``ones + roots * sqrt 2``.
+
+    Args:
+      ds: a :class:`~vin_jax.data.datasets.Dataset` labelled by the exact expert of ``move_cost``.
+      move_cost: ``"unit"`` or ``"octile"``.
+
+    Returns:
+      float64[P], each pair's optimal cost.
+    """
     counts = shortest_path.move_costs(move_cost)[np.asarray(ds.label)]  # int[S, 2]
     pair = np.asarray(ds.sample_pair)
     ones, roots = (np.bincount(pair, counts[:, k], ds.num_pairs) for k in (0, 1))
@@ -118,8 +127,18 @@ def optimal_costs(ds: datasets.Dataset, move_cost: str) -> np.ndarray:
 
 
 def score(planner, ds: datasets.Dataset, rule: tuple[bool, str]) -> dict:
-    """Full rollouts of ``planner`` under ``rule`` on every pair of ``ds`` (labelled under it):
-    reached, obstacle hits, mean path cost / optimal over the reached pairs and the worst."""
+    """Full rollouts of ``planner`` under ``rule`` on every pair of ``ds`` (labelled under it).
+
+    Args:
+      planner: any planner :func:`vin_jax.plan` takes.
+      ds: the :class:`~vin_jax.data.datasets.Dataset` to score on.
+      rule: ``(corner_cutting, move_cost)``, the moves' rule.
+
+    Returns:
+      dict: ``pairs``, ``reached`` (fraction), ``hits`` (obstacle hits), ``suboptimality`` (mean
+      path cost / optimal over the reached pairs), ``worst`` (the largest; None if none reached)
+      and ``mean_optimal_cost``.
+    """
     corner_cutting, move_cost = rule
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)]
     r = vin_jax.plan(
@@ -149,9 +168,21 @@ def _rank(v: dict, certificate: dict) -> tuple:
 def train_and_evaluate(
     exp: FieldRulesConfig, workdir: str | Path, resume: bool = False, command: str = ""
 ) -> dict:
-    """Build the data, fine-tune (run folder ``workdir/gated``; ``resume``: from its checkpoints),
-    choose on validation, score once on the test sets, write ``results.json`` and ``summary.md``
-    (and ship, with ``exp.ship``)."""
+    """Build the data, fine-tune, choose on validation, score once on the test sets; write results.
+
+    Writes ``results.json`` and ``summary.md`` in ``workdir`` (and ships, with ``exp.ship``).
+
+    Args:
+      exp: the :class:`FieldRulesConfig`.
+      workdir: the output folder; the training run's folder is ``workdir/gated``.
+      resume: resume the training from its checkpoints.
+      command: the command line, stored in the results' metadata.
+
+    Returns:
+      The results dict (as ``results.json``): run metadata, ``experiment``, ``data``,
+      ``validation`` (per candidate), ``kept`` (``"init"`` or ``"fine_tuned"``), ``tests`` (per
+      test set, as :func:`score`), ``wall_certificate`` (and ``shipped`` when shipped).
+    """
     checks.config_of(exp, FieldRulesConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -215,7 +246,16 @@ def train_and_evaluate(
 
 
 def ship(exp: FieldRulesConfig, planner, results: dict, folder: Path | None) -> None:
-    """Write ``planner`` as ``exp.ship`` with its rule, validation choice and test figures."""
+    """Write ``planner`` as ``exp.ship`` with its rule, validation choice and test figures.
+
+    Adds ``shipped`` (the path written) to ``results``.
+
+    Args:
+      exp: the :class:`FieldRulesConfig` (``ship``: the pretrained name).
+      planner: the kept :class:`vin_jax.Planner`.
+      results: :func:`train_and_evaluate`'s results dict (updated in place).
+      folder: where to write it; None: the package's ``vin_jax/pretrained/``.
+    """
     metadata = {
         "trained_by": results["command"],
         "date": results["date"],
@@ -237,7 +277,14 @@ def ship(exp: FieldRulesConfig, planner, results: dict, folder: Path | None) -> 
 
 
 def summary_markdown(results: dict) -> str:
-    """The validation choice, then one row per test set."""
+    """The validation choice, then one row per test set.
+
+    Args:
+      results: :func:`train_and_evaluate`'s results dict.
+
+    Returns:
+      str, the Markdown of ``summary.md``.
+    """
     exp = results["experiment"]
     lines = [
         f"# field_rules: corner_cutting={exp['corner_cutting']}, move_cost={exp['move_cost']}",

@@ -156,17 +156,42 @@ _CNN_FIELDS = {
 
 
 def scaled_obstacles(exp: GridExperimentConfig, size: int) -> int:
-    """``max_obstacles`` scaled from ``exp.size`` to ``size`` maps with the area."""
+    """``max_obstacles`` scaled from ``exp.size`` to ``size`` maps with the area.
+
+    Args:
+      exp: the :class:`GridExperimentConfig` (``size``, ``max_obstacles``).
+      size: int, the new maps' side.
+
+    Returns:
+      int, ``round(max_obstacles * size**2 / exp.size**2)``.
+    """
     return int(round(exp.max_obstacles * size * size / (exp.size * exp.size)))
 
 
 def generalise_grid(exp: GridExperimentConfig, size: int) -> gridworld.GridWorldConfig:
-    """The ``size`` x ``size`` generalisation maps: obstacles scaled with the area."""
+    """The ``size`` x ``size`` generalisation maps: obstacles scaled with the area.
+
+    Args:
+      exp: the :class:`GridExperimentConfig`.
+      size: int, the maps' side.
+
+    Returns:
+      A :class:`~vin_jax.domains.gridworld.GridWorldConfig` with :func:`scaled_obstacles` obstacles.
+    """
     return gridworld.GridWorldConfig(size, size, scaled_obstacles(exp, size))
 
 
 def model_configs(exp: GridExperimentConfig, variant: str):
-    """The model and training configs of one variant."""
+    """The model and training configs of one variant.
+
+    Args:
+      exp: the :class:`GridExperimentConfig`.
+      variant: one of ``VARIANTS`` (else ValueError).
+
+    Returns:
+      ``(model_config, train_config)``: a :class:`~vin_jax.models.cnn.CNNConfig` or
+      :class:`~vin_jax.models.vin.VINConfig`, and a :class:`vin_jax.training.TrainConfig`.
+    """
     if variant not in VARIANTS:
         raise ValueError(f"variants: unknown variant {variant!r}; expected one of {VARIANTS}")
     curriculum = variant.endswith("_curriculum")
@@ -206,7 +231,18 @@ def model_configs(exp: GridExperimentConfig, variant: str):
 
 
 def generalisation(params, model_cfg, exp: GridExperimentConfig, size: int) -> dict:
-    """Strict success of a trained VIN on freshly generated ``size`` x ``size`` maps (K scaled)."""
+    """Strict success of a trained VIN on freshly generated ``size`` x ``size`` maps (K scaled).
+
+    Args:
+      params: the trained VIN's parameters.
+      model_cfg: its :class:`~vin_jax.models.vin.VINConfig` (K is replaced by the paper's rule at
+        ``size``).
+      exp: the :class:`GridExperimentConfig` (``generalise_maps``, ``pairs``, ``seed``).
+      size: int, the maps' side.
+
+    Returns:
+      dict: ``size``, ``k``, ``obstacles_max`` and :func:`vin_jax.evaluation.evaluate`'s metrics.
+    """
     grid = generalise_grid(exp, size)
     cfg = datasets.DatasetConfig(
         grid=grid,
@@ -221,10 +257,22 @@ def generalisation(params, model_cfg, exp: GridExperimentConfig, size: int) -> d
 
 
 def horizon_rows(exp: GridExperimentConfig, vins: dict, out_dir: Path) -> dict:
-    """The horizon diagnostic (:mod:`vin_jax.evaluation.horizon`) of each trained VIN on
-    ``horizon_maps`` fresh maps of the largest ``generalise`` size (else ``size``), K by the paper's
-    rule there: accuracy and value against BFS distance, a table each and (with ``pictures``) a
-    PNG ``horizon_<variant>.png``. The CNN is left out: it needs one forward pass per cell."""
+    """The horizon diagnostic (:mod:`vin_jax.evaluation.horizon`) of each trained VIN.
+
+    On ``horizon_maps`` fresh maps of the largest ``generalise`` size (else ``size``), K by the
+    paper's rule there: accuracy and value against BFS distance, a table each and (with
+    ``pictures``) a PNG ``horizon_<variant>.png``. The CNN is left out: it needs one forward pass
+    per cell.
+
+    Args:
+      exp: the :class:`GridExperimentConfig`.
+      vins: variant name -> ``(params, VINConfig)`` of each trained VIN.
+      out_dir: the folder of the PNGs.
+
+    Returns:
+      dict: ``size``, ``maps`` and ``variants`` (name -> ``k`` and
+      :func:`vin_jax.evaluation.horizon.report`'s summary).
+    """
     size = max(exp.generalise, default=exp.size)
     grid = generalise_grid(exp, size)
     split = jax.random.split(keys.stream(exp.seed, keys.HORIZON, size), exp.horizon_maps)
@@ -242,7 +290,18 @@ def horizon_rows(exp: GridExperimentConfig, vins: dict, out_dir: Path) -> dict:
 
 
 def pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str) -> list[Path]:
-    """Figures 3, 6, 7, 8 and the kernels, for the longest test pair."""
+    """Figures 3, 6, 7, 8 and the kernels, for the longest test pair.
+
+    Args:
+      params: the trained VIN's parameters.
+      model_cfg: its :class:`~vin_jax.models.vin.VINConfig`.
+      test: the test :class:`~vin_jax.data.datasets.Dataset`.
+      out_dir: the folder of the PNGs.
+      name: the variant's name, in the titles.
+
+    Returns:
+      list of :class:`pathlib.Path`, the PNGs written (observation, reward, value, plan, kernels).
+    """
     i = int(np.argmax(np.asarray(test.length)))
     obstacles = np.asarray(test.obstacles)[int(test.pair_map[i])]
     start, goal = np.asarray(test.start[i]), np.asarray(test.goal[i])
@@ -289,9 +348,21 @@ def pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str
 def train_and_evaluate(
     exp: GridExperimentConfig, workdir: str | Path, *, resume: bool = False, command: str = ""
 ) -> dict:
-    """Build the data, train and evaluate every variant; ``results.json`` and the pictures in
-    ``workdir`` (``resume``: continue killed trainings from their checkpoints; ``command``:
-    recorded in the results). Returns the results."""
+    """Build the data, train and evaluate every variant.
+
+    Writes ``results.json`` and the pictures in ``workdir``.
+
+    Args:
+      exp: the :class:`GridExperimentConfig`.
+      workdir: the output folder; one run folder per variant under it.
+      resume: continue killed trainings from their checkpoints.
+      command: the command line, recorded in the results.
+
+    Returns:
+      The results dict (as ``results.json``): run metadata, ``experiment``, ``data``,
+      ``curves_split``, ``variants`` (name -> :func:`variant_row`), and ``generalisation`` and
+      ``horizon`` when run.
+    """
     checks.config_of(exp, GridExperimentConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -369,7 +440,19 @@ def train_and_evaluate(
 
 
 def variant_row(res: runs.RunResult, train_cfg, ds: datasets.Dataset, model_cfg) -> dict:
-    """One variant's entry of ``results.json``: the final metrics, timing and its curve."""
+    """One variant's entry of ``results.json``: the final metrics, timing and its curve.
+
+    Args:
+      res: the variant's :class:`vin_jax.runs.RunResult`.
+      train_cfg: its :class:`vin_jax.training.TrainConfig`.
+      ds: the training :class:`~vin_jax.data.datasets.Dataset` it used.
+      model_cfg: its model config (path mode counts a pair's states as its samples).
+
+    Returns:
+      dict: ``final``, ``train_seconds``, ``epochs``, ``train_samples``,
+      ``steps_per_second_last_epoch`` (None without epochs), ``samples_per_second_mean`` and
+      ``curve_strict``.
+    """
     epoch_s = sum(m["epoch_seconds"] for m in res.metrics)
     total = sum(m["samples_per_second"] * m["epoch_seconds"] for m in res.metrics)
     # In path mode a "sample" is a pair whose whole path is scored: count states.

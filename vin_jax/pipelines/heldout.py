@@ -23,8 +23,19 @@ TABLE1_SIZES = (8, 16, 28)  # the shipped original test files
 
 
 def heldout_pairs(data_config: dict, pairs: int, seed: int):
-    """``pairs`` (map, start, goal) rows on fresh layouts of the run's grid, none equal to one of
-    its training layouts: (obstacles bool[P, H, W], start int[P, 2], goal int[P, 2])."""
+    """``pairs`` (map, start, goal) rows on fresh layouts of the run's grid, none a training layout.
+
+    The run's training split is rebuilt from ``data_config`` to exclude its layouts.
+
+    Args:
+      data_config: the run's :class:`~vin_jax.data.datasets.DatasetConfig` as a dict (its
+        ``to_dict``).
+      pairs: int >= 1, the rows (one per fresh layout).
+      seed: int >= 0, the fresh layouts' seed.
+
+    Returns:
+      ``(obstacles bool[P, H, W], start int32[P, 2], goal int32[P, 2])``, P = ``pairs``.
+    """
     cfg = datasets.DatasetConfig.from_dict(data_config)
     train = building.build_dataset(jax.random.key(cfg.seed), cfg)
     fresh = dataclasses.replace(cfg, num_maps=pairs, pairs_per_map=1, seed=seed)
@@ -35,8 +46,17 @@ def heldout_pairs(data_config: dict, pairs: int, seed: int):
 
 
 def original_rows(size: int, pairs: int | None, seed: int):
-    """The original test file of ``size`` (the instances our BFS finds reachable), all of them or
-    ``pairs`` drawn from ``seed``: (obstacles, start, goal, demo_length)."""
+    """The original test file of ``size`` (the instances our BFS finds reachable).
+
+    Args:
+      size: 8, 16 or 28, the test file's grid size.
+      pairs: the instances drawn (without replacement) from ``seed``; None (or at least as many
+        as there are): all of them, in file order.
+      seed: int, the draw's seed.
+
+    Returns:
+      ``(obstacles bool[P, n, n], start int32[P, 2], goal int32[P, 2], demo_length int32[P])``.
+    """
     test = original.load_test(size)
     idx = np.flatnonzero(np.asarray(test.bfs_length) > 0)
     if pairs is not None and pairs < len(idx):
@@ -46,8 +66,17 @@ def original_rows(size: int, pairs: int | None, seed: int):
 
 
 def random_rows(size: int, density: float, pairs: int, seed: int):
-    """``pairs`` fresh random-obstacle ``size`` x ``size`` maps (at most ``density`` x area
-    obstacles), one pair each: (obstacles, start, goal)."""
+    """``pairs`` fresh random-obstacle ``size`` x ``size`` maps, one pair each.
+
+    Args:
+      size: int, the maps' side.
+      density: float, at most ``int(density * size * size)`` obstacles per map.
+      pairs: int >= 1, the maps (= rows).
+      seed: int >= 0, the maps' seed.
+
+    Returns:
+      ``(obstacles bool[P, size, size], start int32[P, 2], goal int32[P, 2])``.
+    """
     grid = gridworld.GridWorldConfig(size, size, int(density * size * size))
     ds = building.build_dataset(
         jax.random.key(seed), datasets.DatasetConfig(grid, pairs, 1, seed=seed)
@@ -60,8 +89,20 @@ def random_rows(size: int, density: float, pairs: int, seed: int):
 
 
 def heldout_rows(heldout: dict, train_data: dict | None, pairs: int, seed: int):
-    """The rows a figure is measured on, from a planner's ``heldout`` metadata (its ``source``,
-    default ``generated``; ``size``, ``density``): (obstacles, start, goal, demo_length or None)."""
+    """The rows a figure is measured on, from a planner's ``heldout`` metadata.
+
+    Args:
+      heldout: the planner's ``heldout`` metadata: ``source`` (``"generated"``, the default,
+        ``"original"`` or ``"random"``), and ``size`` (and ``density``) for the latter two.
+      train_data: the run's data config dict (for ``"generated"``; see :func:`heldout_pairs`);
+        None for the other sources.
+      pairs: the rows wanted (``"original"``: None for all).
+      seed: int, the rows' seed.
+
+    Returns:
+      ``(obstacles bool[P, H, W], start int32[P, 2], goal int32[P, 2], demo_length)``, the last
+      int32[P] for ``"original"``, else None.
+    """
     source = heldout.get("source", "generated")
     if source == "generated":
         return (*heldout_pairs(train_data, pairs, seed), None)
@@ -73,8 +114,21 @@ def heldout_rows(heldout: dict, train_data: dict | None, pairs: int, seed: int):
 
 
 def measure(planner, obstacles, *, start, goal, demo_length=None) -> dict:
-    """Strict success (the goal in exactly the BFS number of moves), overall and on 16+ moves;
-    with ``demo_length`` int[P] also Table 1's success (within ``2 * (demo + 1) - 1`` moves)."""
+    """Strict success (the goal in exactly the BFS number of moves), overall and on 16+ moves.
+
+    Args:
+      planner: any planner :func:`vin_jax.plan` takes.
+      obstacles: bool[P, H, W], each row's map.
+      start: int[P, 2], (row, col) of each start.
+      goal: int[P, 2], (row, col) of each goal.
+      demo_length: int[P], each row's demonstration moves; then also Table 1's success (within
+        ``2 * (demo + 1) - 1`` moves) and a budget of ``2 * max(demo) + 1``; None: neither.
+
+    Returns:
+      dict: ``pairs``, ``strict_success``, ``strict_success_16plus`` (None without 16+ pairs),
+      ``pairs_16plus``, ``decisions_per_step``, ``option_fraction`` and, with ``demo_length``,
+      ``table1_success``.
+    """
     budget = None if demo_length is None else int(2 * np.max(demo_length) + 1)
     import vin_jax  # the planners import the library's pipelines' dependencies
 

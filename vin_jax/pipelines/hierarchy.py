@@ -156,7 +156,15 @@ class HierarchyConfig:
 
 
 def configs(exp: HierarchyConfig):
-    """(sub-controller, metacontroller, flat) model configs and their TrainConfigs."""
+    """The sub-controller, metacontroller and flat model configs and their TrainConfigs.
+
+    Args:
+      exp: the :class:`HierarchyConfig`.
+
+    Returns:
+      ``((sub, sub_train), (meta, meta_train), (flat, flat_train))``: each a model config and its
+      :class:`vin_jax.training.TrainConfig` (the flat VIN's with ``eval_pairs=300``).
+    """
     sub = hier.sub_config(exp.size, exp.sub_k, exp.sub_l_h, exp.impl)
     meta = hier.meta_config(exp.meta_kernel, exp.meta_k, exp.meta_l_h)
     flat = vin.VINConfig(k=exp.flat_k, l_h=exp.flat_l_h, include_agent=False, impl=exp.impl)
@@ -179,8 +187,14 @@ def configs(exp: HierarchyConfig):
 
 
 def e2e_train_config(exp: HierarchyConfig) -> training.TrainConfig:
-    """The end-to-end fine-tuning's TrainConfig (``e2e_*`` fields, ``e2e_epochs`` >= 1; the run's
-    loss and seed)."""
+    """The end-to-end fine-tuning's TrainConfig (the ``e2e_*`` fields; the run's loss and seed).
+
+    Args:
+      exp: the :class:`HierarchyConfig` (``e2e_epochs`` >= 1).
+
+    Returns:
+      A :class:`vin_jax.training.TrainConfig`.
+    """
     return training.TrainConfig(
         learning_rate=exp.e2e_lr,
         batch_size=exp.e2e_batch_size,
@@ -191,12 +205,34 @@ def e2e_train_config(exp: HierarchyConfig) -> training.TrainConfig:
 
 
 def option_cap(exp: HierarchyConfig) -> int:
-    """Moves before an option is stopped: ``option_cap``, default twice the room side."""
+    """Moves before an option is stopped: ``option_cap``, default twice the room side.
+
+    Args:
+      exp: the :class:`HierarchyConfig`.
+
+    Returns:
+      int, ``exp.option_cap`` or ``2 * (size // 2)``.
+    """
     return exp.option_cap or 2 * (exp.size // 2)
 
 
 def pictures(sub_params, sub_cfg, meta_params, meta_cfg, test: hd.MetaData, cap, out_dir, res):
-    """Figures 11-13 and 1 and a sub-controller's value image, for a test pair with >= 3 options."""
+    """Figures 11-13 and 1 and a sub-controller's value image, for a test pair with >= 3 options.
+
+    Args:
+      sub_params: the 9 sub-controllers' stacked parameters.
+      sub_cfg: their model config.
+      meta_params: the metacontroller's parameters.
+      meta_cfg: its model config.
+      test: the test split's :class:`vin_jax.hierarchy.data.MetaData`.
+      cap: int, the moves before an option is stopped (:func:`option_cap`).
+      out_dir: the folder of the PNGs.
+      res: the results dict (unused).
+
+    Returns:
+      list of :class:`pathlib.Path`, the PNGs written (observation, meta reward and value, plan,
+      sub-controller value).
+    """
     decisions = np.bincount(np.asarray(test.path.sample_pair), minlength=test.path.num_pairs)
     i = int(np.argmax(decisions * 1000 + np.asarray(test.path.length)))
     fmap = jax.tree.map(lambda x: jnp.asarray(x[i]), test.maps)
@@ -269,12 +305,28 @@ def end_to_end(
     resume: bool = False,
     extra: dict | None = None,
 ) -> dict:
-    """Fine-tune the separately trained levels together (:func:`vin_jax.hierarchy.end_to_end.finetune`)
-    on the training pairs and score both hierarchies the same way: a per-epoch curve and the
-    before/after rollouts on the validation pairs (where settings are chosen), the fine-tuned
-    hierarchy's rollouts once on the test pairs. Returns ``{"train_seconds", "curves",
-    "validation": {"separate", "end_to_end"}, "test"}`` (rollout summaries as
-    :func:`vin_jax.hierarchy.evaluation.evaluate_hierarchy`'s)."""
+    """Fine-tune the separately trained levels together and score both hierarchies the same way.
+
+    Fine-tuned by :func:`vin_jax.hierarchy.end_to_end.finetune` on the training pairs: a per-epoch
+    curve and the before/after rollouts on the validation pairs (where settings are chosen), the
+    fine-tuned hierarchy's rollouts once on the test pairs.
+
+    Args:
+      exp: the :class:`HierarchyConfig` (the ``e2e_*`` fields).
+      sub_params: the trained sub-controllers' parameters.
+      meta_params: the trained metacontroller's parameters.
+      train: the training split's :class:`vin_jax.hierarchy.data.MetaData`.
+      test: the test split's.
+      val: the validation split's; None: no curve and no ``validation`` entry.
+      cap: int, the moves before an option is stopped.
+      run_dir: the fine-tuning's run folder.
+      resume: continue from its checkpoints.
+      extra: extra entries for the run's config; None: none.
+
+    Returns:
+      ``{"train_seconds", "curves", "validation": {"separate", "end_to_end"}, "test"}`` (rollout
+      summaries as :func:`vin_jax.hierarchy.evaluation.evaluate_hierarchy`'s).
+    """
     (sub_cfg, _), (meta_cfg, _), _ = configs(exp)
     cc = exp_rooms(exp).corner_cutting
 
@@ -307,16 +359,35 @@ def end_to_end(
 
 
 def exp_rooms(exp: HierarchyConfig) -> fr.FourRoomsConfig:
-    """The run's four-rooms generator."""
+    """The run's four-rooms generator.
+
+    Args:
+      exp: the :class:`HierarchyConfig` (``size``, ``max_gaps``).
+
+    Returns:
+      A :class:`~vin_jax.domains.four_rooms.FourRoomsConfig`.
+    """
     return fr.FourRoomsConfig(size=exp.size, max_gaps=exp.max_gaps)
 
 
 def train_and_evaluate(
     exp: HierarchyConfig, workdir: str | Path, *, resume: bool = False, command: str = ""
 ) -> dict:
-    """Build the data, train both levels and the flat VIN, evaluate; ``results.json`` and the
-    pictures in ``workdir`` (``resume``: continue killed trainings from their checkpoints;
-    ``command``: recorded in the results). Returns the results."""
+    """Build the data, train both levels and the flat VIN, evaluate.
+
+    Writes ``results.json`` and the pictures in ``workdir``.
+
+    Args:
+      exp: the :class:`HierarchyConfig`.
+      workdir: the output folder; a run folder per model under it.
+      resume: continue killed trainings from their checkpoints.
+      command: the command line, recorded in the results.
+
+    Returns:
+      The results dict (as ``results.json``): run metadata, ``experiment``, ``data``,
+      ``subcontrollers``, ``metacontroller``, ``hierarchy``, ``curves``, ``train_seconds``, and
+      ``end_to_end`` and ``flat`` when run.
+    """
     checks.config_of(exp, HierarchyConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -106,7 +106,20 @@ class LongHorizonConfig:
 
 
 def score(planner, obstacles, *, start, goal, chunk: int) -> dict:
-    """Strict success overall and by BFS length (``LENGTH_BINS``), hits, mean / max length."""
+    """Strict success overall and by BFS length (``LENGTH_BINS``), hits, mean / max length.
+
+    Args:
+      planner: any planner :func:`vin_jax.plan` takes.
+      obstacles: bool[P, H, W], each row's map.
+      start: int[P, 2], (row, col) of each start.
+      goal: int[P, 2], (row, col) of each goal.
+      chunk: int, the config's rows per call; not used here (:func:`vin_jax.plan` batches).
+
+    Returns:
+      dict: :func:`vin_jax.evaluation.summarize`'s figures over ``LENGTH_BINS`` (``pairs``,
+      ``strict_success``, ``strict_by_length``, ``hit_rate``, ...), ``mean_length`` and
+      ``max_length``.
+    """
     r = vin_jax.plan(planner, obstacles, start=start, goal=goal)
     strict = r.reached & (r.steps == r.length)
     m = evaluation.RolloutMetrics(strict, r.reached, r.steps, r.reached, r.hit, r.length)
@@ -122,9 +135,18 @@ def _family_set(key, config, maps: int) -> datasets.Dataset:
 
 
 def paper_test_set(maps: int = 5000, train_maps: int = 5000) -> datasets.Dataset:
-    """The test split of the paper preset's 20x20 data (``python -m experiments.gridworld
-    --preset paper``: its seed, obstacles and 10 pairs a layout), ``maps`` layouts held out from
-    its ``train_maps`` training layouts; read from the dataset cache where it was built."""
+    """The test split of the paper preset's 20x20 data.
+
+    The data of ``python -m experiments.gridworld --preset paper`` (its seed, obstacles and 10 pairs
+    a layout); read from the dataset cache where it was built.
+
+    Args:
+      maps: int >= 1, the test layouts, held out from the training layouts.
+      train_maps: int >= 1, the training layouts they are held out from.
+
+    Returns:
+      The test :class:`~vin_jax.data.datasets.Dataset` (NumPy arrays), 10 pairs per layout.
+    """
     g = GridExperimentConfig()
     grid = gridworld.GridWorldConfig(g.size, g.size, g.max_obstacles)
     cfg = datasets.DatasetConfig(grid, num_maps=train_maps, pairs_per_map=g.pairs, seed=g.seed)
@@ -132,8 +154,17 @@ def paper_test_set(maps: int = 5000, train_maps: int = 5000) -> datasets.Dataset
 
 
 def build_tests(exp: LongHorizonConfig) -> dict[str, datasets.Dataset]:
-    """``maze_<size>``, ``random_<size>`` and ``<family>_<size>``: one pair per layout, every
-    layout larger than the 32x32 training maps or drawn from the test seed."""
+    """The held-out test sets, one pair per layout.
+
+    Every layout is larger than the 32x32 training maps or drawn from the test seed.
+
+    Args:
+      exp: the :class:`LongHorizonConfig`.
+
+    Returns:
+      dict of test-set name -> :class:`~vin_jax.data.datasets.Dataset`: ``maze_<size>``,
+      ``random_<size>``, ``<family>_<size>`` and ``paper_20``, those the config asks for.
+    """
     tests = {}
     for j, (size, maps) in enumerate(zip(exp.maze_sizes, exp.maze_maps, strict=True)):
         cfg = families.FAMILIES["maze"](height=size, width=size)
@@ -165,8 +196,17 @@ def _rows(ds: datasets.Dataset):
 
 
 def planners(exp: LongHorizonConfig) -> dict[str, vin_jax.Planner]:
-    """Every planner to score, by name: each run (``run:<folder name>``) and its variants, then
-    each pretrained one (and its variants, for a gated one)."""
+    """Every planner to score, by name: each run and its variants, then each pretrained one.
+
+    A gated planner with a learned gate also gets its ``variants`` (``"<name> (mask)"``,
+    ``"<name> (constant)"``).
+
+    Args:
+      exp: the :class:`LongHorizonConfig` (``runs``, ``pretrained``, ``variants``).
+
+    Returns:
+      dict of name (a run's folder name, or the pretrained name) -> :class:`vin_jax.Planner`.
+    """
     out = {}
     for r in exp.runs:
         run = vin_jax.restore_run(r)
@@ -191,9 +231,21 @@ def _certifiable(planner) -> bool:
 
 
 def train_and_evaluate(exp: LongHorizonConfig, workdir: str | Path, command: str = "") -> dict:
-    """Build the test sets, score every planner on each, run the horizon diagnostic, write
-    ``workdir``'s ``results.json``, ``summary.md`` and horizon PNGs (nothing is trained here:
-    the planners are ``exp.runs``' and the shipped ones)."""
+    """Build the test sets, score every planner on each, run the horizon diagnostic.
+
+    Writes ``workdir``'s ``results.json``, ``summary.md`` and horizon PNGs (nothing is trained
+    here: the planners are ``exp.runs``' and the shipped ones).
+
+    Args:
+      exp: the :class:`LongHorizonConfig`.
+      workdir: the output folder.
+      command: the command line, stored in the results' metadata.
+
+    Returns:
+      The results dict (as ``results.json``): run metadata, ``experiment``, ``tests`` (summaries)
+      and ``planners`` (name -> ``model``, ``tests``, and ``horizon`` / ``wall_certificate``
+      where run), and ``shipped`` when shipped.
+    """
     checks.config_of(exp, LongHorizonConfig)
     out_dir = Path(workdir)
     for r in exp.runs:  # here, not in the config: a documented command parses without the run
@@ -244,7 +296,16 @@ def train_and_evaluate(exp: LongHorizonConfig, workdir: str | Path, command: str
 
 
 def ship(exp: LongHorizonConfig, results: dict, folder: Path = pretrained.FOLDER) -> None:
-    """Write the first run's planner as ``exp.ship`` with its measured maze figures."""
+    """Write the first run's planner as ``exp.ship`` with its measured maze figures.
+
+    Also measures the held-out figure on fresh 64x64 random maps
+    (:func:`vin_jax.pipelines.heldout.random_rows`) and adds ``shipped`` to ``results``.
+
+    Args:
+      exp: the :class:`LongHorizonConfig` (``runs[0]``, ``ship``, ``density``, ``seed``).
+      results: :func:`train_and_evaluate`'s results dict (updated in place).
+      folder: where to write it (default: the package's ``vin_jax/pretrained/``).
+    """
     run_dir = Path(exp.runs[0])
     run = vin_jax.restore_run(run_dir)
     name = run_dir.name
@@ -286,8 +347,16 @@ def ship(exp: LongHorizonConfig, results: dict, folder: Path = pretrained.FOLDER
 
 
 def summary_markdown(results: dict) -> str:
-    """One row per (planner, test set): pairs, mean / max BFS length, strict success overall and
-    per length bin, hit rate; then each horizon table."""
+    """One row per (planner, test set), then the wall certificates and each horizon table.
+
+    Each row: pairs, mean / max BFS length, strict success overall and per length bin, hit rate.
+
+    Args:
+      results: :func:`train_and_evaluate`'s results dict.
+
+    Returns:
+      str, the Markdown of ``summary.md``.
+    """
     bins = [name for name, _, _ in evaluation.length_bins(LENGTH_BINS)]
     lines = [
         "# Plan at any length: mazes, large random maps, the map families",

@@ -122,7 +122,15 @@ VIN_INPUTS = ("no_agent", "agent")
 
 
 def train_config(exp: OptionsConfig, epochs: int | None = None) -> training.TrainConfig:
-    """The training config of a run (``epochs``: the sweep's, default the experiment's)."""
+    """The training config of a run.
+
+    Args:
+      exp: the :class:`OptionsConfig`.
+      epochs: the sweep's epochs; None (or 0): ``exp.epochs``.
+
+    Returns:
+      A :class:`vin_jax.training.TrainConfig`.
+    """
     return training.TrainConfig(
         optimizer=exp.optimizer,
         learning_rate=exp.learning_rate,
@@ -136,7 +144,16 @@ def train_config(exp: OptionsConfig, epochs: int | None = None) -> training.Trai
 
 
 def metacontroller(exp: OptionsConfig, kernel: str, k: int | None = None) -> vin.VINConfig:
-    """The metacontroller VIN (8 moves + 16 options) with the given transition kernel."""
+    """The metacontroller VIN (8 moves + 16 options) with the given transition kernel.
+
+    Args:
+      exp: the :class:`OptionsConfig` (``l_q``, ``k``, ``l_h``, ``vin_input``, ``impl``).
+      kernel: a key of ``options.KERNEL_VARIANTS`` (``"3x3"``, ``"5x5"``, ``"3x3_dilated"``).
+      k: the VI iterations; None (or 0): ``exp.k``.
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINConfig`.
+    """
     return options.metacontroller_config(
         kernel,
         l_q=exp.l_q,
@@ -148,7 +165,15 @@ def metacontroller(exp: OptionsConfig, kernel: str, k: int | None = None) -> vin
 
 
 def flat_vin(exp: OptionsConfig, k: int | None) -> vin.VINConfig:
-    """The flat 8-move VIN of the K sweep."""
+    """The flat 8-move VIN of the K sweep.
+
+    Args:
+      exp: the :class:`OptionsConfig` (``l_h``, ``vin_input``, ``impl``).
+      k: the VI iterations; None: the paper's rule.
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINConfig` with ``l_q=8``.
+    """
     return vin.VINConfig(
         k=k, l_h=exp.l_h, l_q=8, include_agent=exp.vin_input == "agent", impl=exp.impl
     )
@@ -165,9 +190,24 @@ def train_one(
     resume: bool,
     extra: dict,
 ) -> tuple[dict, dict]:
-    """Train and score one model: ``kind`` "options" (the option datasets, the option-aware
-    evaluation) or "flat" (the flat datasets, :func:`vin_jax.evaluation.evaluate`).
-    Returns its ``results.json`` row and its parameters."""
+    """Train and score one model.
+
+    Args:
+      exp: the :class:`OptionsConfig` (``size``, ``final_pairs``, ``seed``).
+      name: the run's folder under ``out_dir``.
+      model_cfg: the model's :class:`~vin_jax.models.vin.VINConfig`.
+      tc: its :class:`vin_jax.training.TrainConfig`.
+      data: ``(train, test, validation or None)`` :class:`~vin_jax.data.datasets.Dataset` s.
+      kind: ``"options"`` (the option datasets, the option-aware evaluation) or ``"flat"`` (the
+        flat datasets, :func:`vin_jax.evaluation.evaluate`).
+      out_dir: the experiment's output folder.
+      resume: continue a killed training from its checkpoints.
+      extra: extra entries for the run's config.
+
+    Returns:
+      ``(row, params)``: its ``results.json`` row (``k``, ``kernel_size``, ``dilation``,
+      ``final``, ``train_seconds``, ``epochs``, ``train_samples``, ``curves``) and its parameters.
+    """
     train_ds, test_ds, val_ds = data
     evaluate_fn = option_rollout.evaluate if kind == "options" else evaluation.evaluate
     k = model_cfg.resolved_k(exp.size, exp.size)
@@ -199,7 +239,17 @@ def train_one(
 
 
 def plan_pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name: str) -> None:
-    """The longest test pair: the metacontroller's plan with its option boundaries, R, V, kernels."""
+    """The longest test pair: the metacontroller's plan with its option boundaries, R, V, kernels.
+
+    Writes ``plan.png``, ``reward.png``, ``value.png`` and ``kernels.png``.
+
+    Args:
+      params: the metacontroller's parameters.
+      model_cfg: its :class:`~vin_jax.models.vin.VINConfig`.
+      test: the option test :class:`~vin_jax.data.datasets.Dataset`.
+      out_dir: the folder of the PNGs.
+      name: the model's name, in the titles.
+    """
     i = int(np.argmax(np.asarray(test.length)))
     obstacles = np.asarray(test.obstacles)[int(test.pair_map[i])]
     start, goal = np.asarray(test.start[i], np.int32), np.asarray(test.goal[i], np.int32)
@@ -245,9 +295,21 @@ def plan_pictures(params, model_cfg, test: datasets.Dataset, out_dir: Path, name
 def train_and_evaluate(
     exp: OptionsConfig, workdir: str | Path, *, resume: bool = False, command: str = ""
 ) -> dict:
-    """Build the flat and option data, train every kernel variant (and the K sweep), score them;
-    ``results.json`` and the plan pictures in ``workdir`` (``resume``: continue killed trainings
-    from their checkpoints; ``command``: recorded in the results). Returns the results."""
+    """Build the flat and option data, train every kernel variant (and the K sweep), score them.
+
+    Writes ``results.json`` and the plan pictures in ``workdir``.
+
+    Args:
+      exp: the :class:`OptionsConfig`.
+      workdir: the output folder; a run folder per model under it.
+      resume: continue killed trainings from their checkpoints.
+      command: the command line, recorded in the results.
+
+    Returns:
+      The results dict (as ``results.json``): run metadata, ``experiment``, ``data``,
+      ``variants`` (name -> :func:`train_one`'s row) and ``sweep`` (``flat`` and ``options``,
+      K -> row).
+    """
     checks.config_of(exp, OptionsConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)

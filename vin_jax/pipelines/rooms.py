@@ -104,6 +104,14 @@ class RoomsHierarchyConfig:
 
 
 def window_config(exp: RoomsHierarchyConfig) -> rc.WindowDataConfig:
+    """The training windows' config: the ``train_rooms`` worlds and, at room size 15, four rooms.
+
+    Args:
+      exp: the :class:`RoomsHierarchyConfig`.
+
+    Returns:
+      A :class:`vin_jax.hierarchy.rooms_controller.WindowDataConfig`.
+    """
     worlds = tuple((r, r, exp.train_doors) for r in exp.train_rooms)
     four = exp.four_rooms_maps if exp.room_size == 15 else 0
     return rc.WindowDataConfig(
@@ -113,13 +121,34 @@ def window_config(exp: RoomsHierarchyConfig) -> rc.WindowDataConfig:
 
 
 def four_rooms_rows(exp: RoomsHierarchyConfig, n: int, seed: int):
+    """``n`` fresh maps of the report's four rooms (one pair each) from ``seed``.
+
+    Args:
+      exp: the :class:`RoomsHierarchyConfig` (its ``four_rooms``).
+      n: int, the maps (= pairs).
+      seed: int, the maps' seed.
+
+    Returns:
+      ``(obstacles bool[n, S, S], start int32[n, 2], goal int32[n, 2])``, NumPy arrays, with
+      ``S = 2 * room_size + 3``.
+    """
     key = jax.random.fold_in(jax.random.key(seed), ROOMS_FOUR_ROOMS_TEST)
     maps = generate_many(fr.generate, key, exp.four_rooms, n)
     return jax.tree.map(np.asarray, (maps.obstacles, maps.start, maps.goal))
 
 
 def rooms_pairs(exp: RoomsHierarchyConfig, r: int, n: int, seed: int):
-    """``n`` fresh ``r`` x ``r`` rooms worlds (one pair each) from ``seed``: (obstacles, start, goal)."""
+    """``n`` fresh ``r`` x ``r`` rooms worlds (one pair each) from ``seed``.
+
+    Args:
+      exp: the :class:`RoomsHierarchyConfig` (``room_size``, ``eval_doors``).
+      r: int, the rooms per side.
+      n: int, the maps (= pairs).
+      seed: int, the maps' seed.
+
+    Returns:
+      ``(obstacles bool[n, H, W], start int32[n, 2], goal int32[n, 2])``, NumPy arrays.
+    """
     cfg = rw.RoomsConfig(r, r, exp.room_size, min(exp.eval_doors, exp.room_size))
     key = jax.random.fold_in(jax.random.key(seed), ROOMS_WORLDS_TEST + r)
     maps = generate_many(rw.generate, key, cfg, n)
@@ -195,7 +224,20 @@ def _picture(params, cfg, exp: RoomsHierarchyConfig, obstacles, start, goal, pat
 def train_and_evaluate(
     exp: RoomsHierarchyConfig, workdir: str | Path, resume: bool = False, command: str = ""
 ) -> dict:
-    """Build the windows, train the sub-controller, evaluate, write results and the picture."""
+    """Build the windows, train the sub-controller, evaluate, write results and the picture.
+
+    Args:
+      exp: the :class:`RoomsHierarchyConfig`.
+      workdir: the output folder; the training run is ``workdir/sub``.
+      resume: continue a killed training from its checkpoints.
+      command: the command line, recorded in the results.
+
+    Returns:
+      The results dict (as ``results.json``): run metadata, ``experiment``, ``windows``,
+      ``train_seconds``, ``final_train_accuracy``, ``four_rooms_validation`` and
+      ``four_rooms_test`` (when asked for) and ``rooms_test`` (``"RxR"`` -> ``hierarchy`` and
+      ``flat`` rows).
+    """
     checks.config_of(exp, RoomsHierarchyConfig)
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -274,6 +316,14 @@ def train_and_evaluate(
 
 
 def summary_markdown(r: dict) -> str:
+    """The results as Markdown: the sub-controller, then the four-rooms and rooms-worlds tables.
+
+    Args:
+      r: :func:`train_and_evaluate`'s results dict.
+
+    Returns:
+      str, the Markdown of ``summary.md``.
+    """
     lines = [f"# rooms hierarchy ({r['date']}, {r['machine']})", "", f"`{r['command']}`", ""]
     lines.append(
         f"Sub-controller: {r['windows']} training windows, {r['train_seconds'] / 60:.1f} min, "

@@ -169,10 +169,32 @@ class Table1Config:
                 )
 
     def per_size(self, name: str, size: int):
+        """The value of a per-size field at ``size``.
+
+        Args:
+          name: a per-size field (a tuple in ``SIZES`` order), e.g. ``"k"`` or ``"vin_epochs"``.
+          size: 8, 16 or 28.
+
+        Returns:
+          The field's entry for ``size``.
+        """
         return getattr(self, name)[SIZES.index(size)]
 
 
 def model_configs(exp: Table1Config, model: str, size: int):
+    """The model and training configs of one (model, size).
+
+    Args:
+      exp: the :class:`Table1Config`.
+      model: ``"vin"``, ``"cnn"`` or ``"reactive_cnn"`` (else ValueError).
+      size: 8, 16 or 28 (the per-size fields' entry).
+
+    Returns:
+      ``(model_config, train_config)``: a :class:`~vin_jax.models.vin.VINConfig`,
+      :class:`~vin_jax.models.cnn.CNNConfig` or
+      :class:`~vin_jax.models.reactive_cnn.ReactiveCNNConfig`, and a
+      :class:`vin_jax.training.TrainConfig`.
+    """
     k = exp.per_size("k", size)
     if model == "vin":
         cfg = vin.VINConfig(
@@ -212,6 +234,18 @@ def generated_config(exp: Table1Config) -> datasets.DatasetConfig:
     The original 28x28 maps hold up to 10 random rectangles and discs (avivt/VIN
     ``obstacle_gen``): blobs, not cells. We match the inner density (test maps: mean 140 of 676
     inner cells, 20.7%, spread roughly uniformly over 0..~300) with a uniform count, not the shapes.
+
+    Args:
+      exp: the :class:`Table1Config` (``gen_max_obstacles``, ``gen_maps``, ``seed``).
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.DatasetConfig` of ``gen_maps`` 28x28 maps, one pair each.
+
+    Args:
+      exp: the :class:`Table1Config` (``gen_max_obstacles``, ``gen_maps``, ``seed``).
+
+    Returns:
+      A :class:`~vin_jax.data.datasets.DatasetConfig` of ``gen_maps`` 28x28 maps, one pair each.
     """
     grid = gridworld.GridWorldConfig(
         28, 28, exp.gen_max_obstacles, corner_cutting=True, wall_ring=True
@@ -220,10 +254,18 @@ def generated_config(exp: Table1Config) -> datasets.DatasetConfig:
 
 
 def blocks_config(size: int = 28) -> block_maps.BlockMapConfig:
-    """size x size maps of 1..50 rectangles (1..2 cells a side) and discs (radius 1..2) in a
-    wall ring, the original 28x28 generator's settings: on 1000 maps, inner density 20.9% (sd
-    11.7%) and 12.7 components of mean size 11.1 cells a map, vs the 28x28 test maps' 20.7%
-    (11.3%), 13.1 and 10.7 (``runs/scratch/block_stats.py``)."""
+    """size x size maps of rectangles and discs in a wall ring: the original 28x28 generator's.
+
+    1..50 rectangles (1..2 cells a side) and discs (radius 1..2): on 1000 maps, inner density 20.9%
+    (sd 11.7%) and 12.7 components of mean size 11.1 cells a map, vs the 28x28 test maps' 20.7%
+    (11.3%), 13.1 and 10.7 (``runs/scratch/block_stats.py``).
+
+    Args:
+      size: int, the maps' side.
+
+    Returns:
+      A :class:`~vin_jax.domains.block_maps.BlockMapConfig` (corner cutting on).
+    """
     return block_maps.BlockMapConfig(height=size, width=size, corner_cutting=True)
 
 
@@ -275,19 +317,43 @@ def _supervised(
 
 
 def training_data(exp: Table1Config, model: str, size: int) -> tuple[datasets.Dataset, dict]:
-    """The training set of one run from all the training maps (no validation maps held out: see
-    :func:`splits`) and a description of it."""
+    """The training set of one run from all the training maps, and a description of it.
+
+    No validation maps are held out: see :func:`splits`.
+
+    Args:
+      exp: the :class:`Table1Config`.
+      model: ``"vin"``, ``"cnn"`` or ``"reactive_cnn"``.
+      size: 8, 16 or 28.
+
+    Returns:
+      ``(train, info)``: a :class:`~vin_jax.data.datasets.Dataset` and a dict describing its
+      source and supervision (``source``, ``samples``, ...).
+    """
     return _supervised(exp, model, size, *_training_source(exp, size))
 
 
 def splits(
     exp: Table1Config, model: str, size: int, test: od.TestSet | None = None
 ) -> tuple[datasets.Dataset, dict, datasets.Dataset | None]:
-    """``(training set, its description, validation set)`` of one run: with ``val_maps``, that
-    many whole layouts carved out of the training maps (none a layout of ``test``, the size's test
-    file), their paths one pair each (the files' demonstrations for 8 and 16, ``gen_starts`` BFS
-    paths to each goal for 28), and the training set made of the other maps; else
-    (:func:`training_data`, None)."""
+    """``(training set, its description, validation set)`` of one run.
+
+    With ``val_maps``, that many whole layouts carved out of the training maps (none a layout of
+    ``test``), their paths one pair each (the files' demonstrations for 8 and 16, ``gen_starts``
+    BFS paths to each goal for 28), and the training set made of the other maps; else
+    (:func:`training_data`, None).
+
+    Args:
+      exp: the :class:`Table1Config`.
+      model: ``"vin"``, ``"cnn"`` or ``"reactive_cnn"``.
+      size: 8, 16 or 28.
+      test: the size's test file (:class:`vin_jax.data.original.TestSet`), whose layouts the
+        validation set avoids; None: none avoided.
+
+    Returns:
+      ``(train, info, validation)``: two :class:`~vin_jax.data.datasets.Dataset` s (validation
+      None without ``val_maps``) and the training set's description dict.
+    """
     src, info = _training_source(exp, size)
     if not exp.val_maps:
         return (*_supervised(exp, model, size, src, info), None)
@@ -305,7 +371,21 @@ def splits(
 def run_one(
     exp: Table1Config, model: str, size: int, out_dir: Path, resume: bool, command: str = ""
 ) -> dict:
-    """Train and score one (model, size): its row of ``results.json``."""
+    """Train and score one (model, size): its row of ``results.json``.
+
+    Args:
+      exp: the :class:`Table1Config`.
+      model: ``"vin"``, ``"cnn"`` or ``"reactive_cnn"``.
+      size: 8, 16 or 28.
+      out_dir: the output folder; the run folder is ``out_dir/<model><size>``.
+      resume: continue a killed training from its checkpoints.
+      command: the command line, recorded in the row.
+
+    Returns:
+      dict: ``model``, ``size``, ``k``, ``final`` (Table 1's metrics on the test file),
+      ``paper_success``, ``train_data``, ``epochs``, timings, ``curves_split``, ``curve`` and the
+      run metadata.
+    """
     model_cfg, train_cfg = model_configs(exp, model, size)
     test = od.load_test(size)
     test_ds = t1.test_dataset(test)
@@ -365,8 +445,21 @@ def _k(model_config) -> int | None:
 def train_and_evaluate(
     config: Table1Config, workdir: str | Path, resume: bool = False, command: str = ""
 ) -> dict:
-    """Train and evaluate every (model, size) of ``config``; the rows merge into
-    ``workdir/results.json`` (a later call with other sizes or models adds to it)."""
+    """Train and evaluate every (model, size) of ``config``; the rows merge into ``results.json``.
+
+    ``workdir/results.json`` is merged across calls (a later call with other sizes or models adds
+    to it); ``summary.md`` is rewritten after each run.
+
+    Args:
+      config: the :class:`Table1Config`.
+      workdir: the output folder.
+      resume: continue killed trainings from their checkpoints.
+      command: the command line, recorded in each row.
+
+    Returns:
+      The merged results: ``{"runs": {"<model><size>": row}, "jax": version}`` (rows as
+      :func:`run_one`'s, with ``experiment``).
+    """
     checks.config_of(config, Table1Config, "config")
     out_dir = Path(workdir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -390,6 +483,14 @@ _SOURCE_LABELS = {"generated": "gen.", "tiles": "tiles", "blocks": "blocks"}  # 
 
 
 def summary_markdown(results: dict) -> str:
+    """The results as Markdown: the table, the learning curves, the training data and the commands.
+
+    Args:
+      results: the merged results (:func:`train_and_evaluate`'s).
+
+    Returns:
+      str, the Markdown of ``summary.md``.
+    """
     lines = [
         "# VIN Table 1 on the original grid-world test data (1000 instances per size)",
         "",

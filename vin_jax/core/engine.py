@@ -50,7 +50,15 @@ BatchPolicy = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
 
 def bucket_budget(n: int, multiple: int = 8) -> int:
     """The static step budget for ``n`` steps: ``n`` (at least 1) rounded up to a multiple of
-    ``multiple``, so that rollouts of similar lengths share one compiled scan."""
+    ``multiple``, so that rollouts of similar lengths share one compiled scan.
+
+    Args:
+      n: the steps needed (int; at least 1 is used).
+      multiple: int >= 1, the rounding step.
+
+    Returns:
+      int, the budget: a multiple of ``multiple``, at least ``max(n, 1)``.
+    """
     if not isinstance(multiple, int) or multiple < 1:
         raise ValueError(f"multiple: expected an int >= 1, got {multiple!r}")
     return int(-(-max(int(n), 1) // multiple) * multiple)
@@ -311,8 +319,18 @@ def rollout(
 ) -> Trace:
     """One rollout (vmap to batch): :func:`batched_rollout` of a batch of one.
 
-    ``policy``: a :data:`Policy`; obstacles bool[H, W]; start, goal int32[2]; ``ctx`` without a
-    batch axis; ``budget`` int32[] or None."""
+    Args:
+      policy: a :data:`Policy`.
+      obstacles: bool[H, W].
+      start, goal: int32[2].
+      max_steps: static; the scan's length.
+      executor: static; see :class:`Executor`.
+      ctx: the option set's context for this map, without a batch axis (None for none).
+      budget: int32[], traced, <= ``max_steps``; None: ``max_steps``.
+
+    Returns:
+      A :class:`Trace` without a batch axis (``positions`` int32[max_steps + 1, 2]).
+    """
     one = lambda x: jnp.asarray(x)[None]  # noqa: E731
     out = batched_rollout(
         jax.vmap(policy),

@@ -32,7 +32,13 @@ OPPOSITE: np.ndarray = np.array([1, 0, 3, 2, 7, 6, 5, 4], dtype=np.int32)
 
 
 def check_obstacles(obstacles: jax.Array, name: str = "obstacles", min_size: int = 2) -> None:
-    """Raise ValueError unless ``obstacles`` is bool[..., H, W] with H, W >= min_size."""
+    """Raise ValueError unless ``obstacles`` is bool[..., H, W] with H, W >= min_size.
+
+    Args:
+      obstacles: the map to check, expected bool[..., H, W].
+      name: the argument's name, the start of the error message.
+      min_size: int, the least H and W allowed.
+    """
     if not hasattr(obstacles, "shape") or not hasattr(obstacles, "dtype"):
         raise ValueError(f"{name}: expected a bool array of shape [H, W], got {type(obstacles)}")
     if obstacles.ndim < 2:
@@ -50,7 +56,15 @@ def as_bool_map(obstacles: Any, name: str = "obstacles") -> jax.Array:
 
     At trace time (under ``jit``/``vmap``) only the dtype is checked (bool, an integer or a float;
     a traced number map is read as ``!= 0``, a NaN cell as an obstacle); a concrete map's values
-    are checked too: a NaN cell or a value other than 0 and 1 is a ValueError naming ``name``."""
+    are checked too: a NaN cell or a value other than 0 and 1 is a ValueError naming ``name``.
+
+    Args:
+      obstacles: bool[..., H, W], or integer/float 0/1 numbers of that shape (array-like).
+      name: the argument's name, the start of the error message.
+
+    Returns:
+      bool[..., H, W], True where blocked.
+    """
     if not hasattr(obstacles, "dtype"):
         obstacles = np.asarray(obstacles)
     dtype = np.dtype(obstacles.dtype)
@@ -64,7 +78,12 @@ def as_bool_map(obstacles: Any, name: str = "obstacles") -> jax.Array:
 
 
 def check_zero_one(values: np.ndarray, name: str = "obstacles") -> None:
-    """ValueError naming ``name`` and the first cell that is NaN or not 0 or 1 (NumPy)."""
+    """ValueError naming ``name`` and the first cell that is NaN or not 0 or 1 (NumPy).
+
+    Args:
+      values: a NumPy array of numbers, any shape.
+      name: the argument's name, the start of the error message.
+    """
     bad = ~np.isin(values, (0, 1))
     if bad.any():
         cell = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), values.shape))
@@ -78,8 +97,16 @@ def check_zero_one(values: np.ndarray, name: str = "obstacles") -> None:
 def shift(x: jax.Array, dr: int, dc: int, fill) -> jax.Array:
     """The edge-safe shift of [..., H, W] images: ``out[..., r, c] = x[..., r + dr, c + dc]``.
 
-    ``dr``, ``dc``: static, ``|dr|, |dc| <= 1``; cells whose source is off the grid get ``fill``
-    (it never wraps around the edges, unlike ``jnp.roll``)."""
+    It never wraps around the edges, unlike ``jnp.roll``.
+
+    Args:
+      x: [..., H, W], any dtype.
+      dr, dc: static ints, ``|dr|, |dc| <= 1``: the row and column offset of each cell's source.
+      fill: the value of cells whose source is off the grid.
+
+    Returns:
+      [..., H, W], the shifted image, of ``x``'s dtype.
+    """
     if abs(dr) > 1 or abs(dc) > 1:
         raise ValueError(f"shift: expected |dr|, |dc| <= 1, got ({dr}, {dc})")
     h, w = x.shape[-2:]
@@ -94,6 +121,9 @@ def legal_moves(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Array:
     Args:
       obstacles: bool[..., H, W], True where blocked.
       corner_cutting: static; allow diagonal moves past a blocked corner.
+
+    Returns:
+      bool[..., H, W, 8], True where move ``a`` (of :data:`MOVES`) is allowed from the cell.
     """
     check_obstacles(obstacles, min_size=1)
     free = ~obstacles

@@ -82,7 +82,15 @@ def _tab_termination(ctx: TabularOptions, option, position, t):
 
 
 def tabular_options(num_options: int, names: tuple[str, ...] = ()) -> OptionSet:
-    """Options read from :class:`TabularOptions` arrays (e.g. the four-rooms sub-controllers)."""
+    """Options read from :class:`TabularOptions` arrays (e.g. the four-rooms sub-controllers).
+
+    Args:
+      num_options: int >= 1, O (the leading axis of the :class:`TabularOptions` arrays).
+      names: one name per option; () (default): none.
+
+    Returns:
+      An :class:`OptionSet` with no step cap, whose context is a :class:`TabularOptions`.
+    """
     return OptionSet(num_options, None, _tab_initiation, _tab_policy, _tab_termination, names)
 
 

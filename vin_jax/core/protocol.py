@@ -86,40 +86,92 @@ class PlannerProtocol(Protocol):
     """The protocol (see the module docstring). ``check_maps`` and ``min_budget`` are host-side."""
 
     def prepare(self, obstacles: jax.Array, goal: jax.Array, *, corner_cutting: bool) -> PlanMaps:
-        """Pure and jittable: bool[U, H, W] maps and int32[U, 2] goals -> :class:`PlanMaps`."""
+        """Pure and jittable: the planner's per-(map, goal) work, done once per row.
+
+        Args:
+          obstacles: bool[U, H, W], the distinct maps.
+          goal: int32[U, 2], (row, col) of each row's goal.
+          corner_cutting: static bool, the moves' corner rule.
+
+        Returns:
+          A :class:`PlanMaps` with leading axis U.
+        """
         ...
 
     def decide(
         self, maps: PlanMaps, obstacles: jax.Array, positions: jax.Array, goals: jax.Array
     ) -> jax.Array:
-        """Pure and jittable: the action int32[B] of B rollouts at ``positions`` int32[B, 2] (their
-        ``maps`` gathered to B rows; obstacles bool[B, H, W], goals int32[B, 2])."""
+        """Pure and jittable: the action of B rollouts at their current cells.
+
+        Args:
+          maps: the :class:`PlanMaps` of :meth:`prepare`, gathered to the B rollouts' rows.
+          obstacles: bool[B, H, W].
+          positions: int32[B, 2], each rollout's current cell.
+          goals: int32[B, 2].
+
+        Returns:
+          int32[B], each rollout's action (an index into the executor's actions).
+        """
         ...
 
     def executor(self, *, corner_cutting: bool) -> engine.Executor:
-        """The (static, hashable) executor of the planner's actions."""
+        """The (static, hashable) executor of the planner's actions.
+
+        Args:
+          corner_cutting: bool, the moves' corner rule.
+
+        Returns:
+          A :class:`vin_jax.core.engine.Executor`.
+        """
         ...
 
     def check_maps(self, obstacles: np.ndarray, goal: np.ndarray) -> None:
-        """Host-side: ValueError (naming the argument) for maps the planner cannot plan on."""
+        """Host-side: ValueError (naming the argument) for maps the planner cannot plan on.
+
+        Args:
+          obstacles: bool[B, H, W] (NumPy), the maps.
+          goal: int[B, 2] (NumPy), the goals.
+        """
         ...
 
     def min_budget(
         self, obstacles: np.ndarray, *, start: np.ndarray, goal: np.ndarray, corner_cutting: bool
     ) -> np.ndarray | None:
-        """Host-side: int[B] primitive moves the planner's own optimum needs (None: the BFS
-        length); :func:`vin_jax.plan`'s default budget is twice the larger of the two."""
+        """Host-side: the primitive moves the planner's own optimum needs.
+
+        :func:`vin_jax.plan`'s default budget is twice the larger of this and the BFS length.
+
+        Args:
+          obstacles: bool[B, H, W] (NumPy).
+          start, goal: int[B, 2] (NumPy).
+          corner_cutting: bool, the moves' corner rule.
+
+        Returns:
+          int[B], or None: the BFS length is the planner's optimum.
+        """
         ...
 
 
 def is_planner(x: Any) -> bool:
-    """Whether ``x`` implements :class:`PlannerProtocol`."""
+    """Whether ``x`` implements :class:`PlannerProtocol`.
+
+    Args:
+      x: anything.
+
+    Returns:
+      bool, True for a dataclass that implements the protocol.
+    """
     return isinstance(x, PlannerProtocol) and dataclasses.is_dataclass(x)
 
 
 def check_registered(x: Any) -> None:
-    """ValueError naming :func:`register_planner` when the planner ``x`` (a dataclass of the
-    protocol) is not a registered pytree: ``jax.jit`` could not take it as an argument."""
+    """ValueError naming :func:`register_planner` when the planner ``x`` is not a registered pytree.
+
+    Such a planner could not be passed to ``jax.jit`` as an argument.
+
+    Args:
+      x: a dataclass of the planner protocol.
+    """
     if jax.tree_util.all_leaves([x]):
         name = type(x).__name__
         raise ValueError(

@@ -90,6 +90,14 @@ class CNNConfig(AgentChannelInput):
             raise ValueError(f"impl: expected one of {IMPLS}, got {self.impl!r}")
 
     def resolved_k(self, height: int, width: int) -> int:
+        """Recurrence steps for an H x W grid: ``k``, or ``default_k`` where it is None.
+
+        Args:
+          height, width: ints, the grid's size in cells.
+
+        Returns:
+          int >= 1.
+        """
         return self.k if self.k is not None else default_k(height, width)
 
     @property
@@ -180,6 +188,14 @@ def init(key: jax.Array, config: CNNConfig, obs_shape: tuple[int, int, int]) -> 
 
     The MLP's input size is H * W (the flattened state image), so the parameters are tied to the
     grid size.
+
+    Args:
+      key: a JAX PRNG key.
+      config: the :class:`CNNConfig`.
+      obs_shape: (H, W, C), the observation's shape without the batch axis (C = 3).
+
+    Returns:
+      The parameter dict (``conv1_*``, ``conv2_*``, ``head_hidden``, ``head``).
     """
     h, w, c = obs_shape
     obs = jnp.zeros((1, h, w, c), jnp.float32)
@@ -188,7 +204,17 @@ def init(key: jax.Array, config: CNNConfig, obs_shape: tuple[int, int, int]) -> 
 
 
 def apply(params: dict, obs: jax.Array, position: jax.Array, config: CNNConfig) -> CNNOutput:
-    """Run the CNN on float32[B, H, W, C] observations (agents at int32[B, 2], only validated)."""
+    """Run the CNN on a batch of observations.
+
+    Args:
+      params: the parameters of :func:`init` for this config and grid size.
+      obs: float32[B, H, W, C], the observations (channels agent, goal, obstacles).
+      position: int32[B, 2], the agents' cells; only validated (the CNN reads the agent channel).
+      config: the :class:`CNNConfig` the parameters were made for.
+
+    Returns:
+      A :class:`CNNOutput`: ``logits`` float32[B, num_actions], ``state`` float32[B, H, W].
+    """
     check_inputs(config, obs, position)
     _, h, w, c = obs.shape
     expected = h * w * (1 + c * config.concat_obs)

@@ -46,7 +46,14 @@ class PlannerConfig(Protocol):
 
 
 def default_k(height: int, width: int) -> int:
-    """The paper's rule: one more than the floor of the grid's diagonal (20x20 -> 29)."""
+    """The paper's rule: one more than the floor of the grid's diagonal (20x20 -> 29).
+
+    Args:
+      height, width: ints, the grid's size in cells.
+
+    Returns:
+      int, ``floor(hypot(height, width)) + 1``.
+    """
     return int(math.floor(math.hypot(height, width))) + 1
 
 
@@ -68,10 +75,15 @@ class AgentChannelInput:
 
 
 def check_inputs(config: PlannerConfig, obs: jax.Array, position: jax.Array) -> None:
-    """ValueError unless ``obs`` is float[B, H, W, config.in_channels], ``position`` int[B, 2]
-    on the map (checked when concrete; under jit a traced position is clamped to the map's edge
-    by the attention read) and the map is at least ``config.effective_kernel`` cells wide or
-    high."""
+    """ValueError unless ``obs`` and ``position`` are inputs the model of ``config`` can read.
+
+    Args:
+      config: a model config (:class:`PlannerConfig`).
+      obs: float[B, H, W, config.in_channels]; the map must be at least
+        ``config.effective_kernel`` cells wide or high.
+      position: int[B, 2], (row, col) on the map (checked when concrete; under jit a traced
+        position is clamped to the map's edge by the attention read).
+    """
     if not hasattr(obs, "shape") or len(obs.shape) != 4:
         raise ValueError(f"obs: expected shape [B, H, W, C], got {getattr(obs, 'shape', obs)}")
     if not jnp.issubdtype(obs.dtype, jnp.floating):
@@ -116,10 +128,18 @@ def _expected_params(init: Callable, config, obs_shape: tuple[int, int, int]) ->
 
 
 def check_params(params, config, obs_shape: tuple[int, int, int], init: Callable) -> None:
-    """ValueError unless ``params`` has the tree and leaf shapes that ``init(key, config,
-    obs_shape)`` gives (checked against ``jax.eval_shape`` of it, at trace time under jit),
-    naming the first leaf that differs: parameters of another config (e.g. another ``l_h``)
-    fail here instead of deep inside Flax."""
+    """ValueError unless ``params`` has the tree and leaf shapes that ``init`` gives.
+
+    Checked against ``jax.eval_shape`` of ``init(key, config, obs_shape)``, at trace time under
+    jit, naming the first leaf that differs: parameters of another config (e.g. another ``l_h``)
+    fail here instead of deep inside Flax.
+
+    Args:
+      params: the parameter pytree to check.
+      config: the model config (hashable; the cache key with ``obs_shape``).
+      obs_shape: (H, W, C), the observation shape the parameters are for.
+      init: the model module's ``init(key, config, obs_shape) -> params``.
+    """
     try:
         flat = jax.tree_util.tree_flatten_with_path(params)[0]
         got = {jax.tree_util.keystr(p): tuple(np.shape(leaf)) for p, leaf in flat}
@@ -144,10 +164,19 @@ def check_params(params, config, obs_shape: tuple[int, int, int], init: Callable
 
 
 def conv_same(x: jax.Array, kernel: jax.Array, dilation: int = 1) -> jax.Array:
-    """SAME zero-padded NHWC cross-correlation with an HWIO kernel: x [B, H, W, I] -> [B, H, W, O].
+    """SAME zero-padded NHWC cross-correlation with an HWIO kernel.
 
     A dilated kernel of effective size e is padded ``(e - 1) // 2`` before and ``e // 2`` after
-    (off-grid cells contribute nothing)."""
+    (off-grid cells contribute nothing).
+
+    Args:
+      x: float[B, H, W, I].
+      kernel: float[kh, kw, I, O].
+      dilation: int >= 1, the kernel's dilation in both spatial axes.
+
+    Returns:
+      float[B, H, W, O].
+    """
     kh, kw = kernel.shape[:2]
     eh, ew = dilation * (kh - 1) + 1, dilation * (kw - 1) + 1
     padding = (((eh - 1) // 2, eh // 2), ((ew - 1) // 2, ew // 2))
@@ -162,7 +191,15 @@ def conv_same(x: jax.Array, kernel: jax.Array, dilation: int = 1) -> jax.Array:
 
 
 def conv3x3(x: jax.Array, kernel: jax.Array) -> jax.Array:
-    """:func:`conv_same` with a 3x3 kernel [3, 3, I, O]: x [B, H, W, I] -> [B, H, W, O]."""
+    """:func:`conv_same` with a 3x3 kernel.
+
+    Args:
+      x: float[B, H, W, I].
+      kernel: float[3, 3, I, O] (another size is a ValueError).
+
+    Returns:
+      float[B, H, W, O].
+    """
     if tuple(kernel.shape[:2]) != (3, 3):
         raise ValueError(f"kernel: expected shape [3, 3, I, O], got {kernel.shape}")
     return conv_same(x, kernel)
@@ -172,17 +209,31 @@ def conv_init(key: jax.Array, shape: tuple[int, ...], dtype=jnp.float32) -> jax.
     """Lecun normal for an HWIO kernel (fan in = H * W * I), as ``flax.linen.Conv`` draws it.
 
     Drawn as an [H * W * I, O] matrix and reshaped (the same distribution): XLA:CPU compiles
-    rank-4 random draws much more slowly than rank-2 ones."""
+    rank-4 random draws much more slowly than rank-2 ones.
+
+    Args:
+      key: a JAX PRNG key.
+      shape: the kernel's shape (H, W, I, O) (any rank: the last axis is the fan out).
+      dtype: the kernel's dtype.
+
+    Returns:
+      ``dtype[*shape]``, the kernel.
+    """
     fan_in = math.prod(shape[:-1])
     return jax.nn.initializers.lecun_normal()(key, (fan_in, shape[-1]), dtype).reshape(shape)
 
 
 def plan_compiler_options() -> dict | None:
-    """XLA options for jitting forward-only (planning) code: on the CPU backend, 512-bit vectors
-    for LLVM's loop vectoriser (the batch-innermost stencil loops of
-    :mod:`vin_jax.models.fast_vi` fill AVX-512 registers; where 512-bit vectors do not exist LLVM
-    splits them); None on other backends. Reads the backend (initialising JAX's runtime): call it
-    at run time, never at import time."""
+    """XLA options for jitting forward-only (planning) code.
+
+    On the CPU backend, 512-bit vectors for LLVM's loop vectoriser (the batch-innermost stencil
+    loops of :mod:`vin_jax.models.fast_vi` fill AVX-512 registers; where 512-bit vectors do not
+    exist LLVM splits them). Reads the backend (initialising JAX's runtime): call it at run time,
+    never at import time.
+
+    Returns:
+      ``{"xla_cpu_prefer_vector_width": 512}`` on the CPU backend; None on other backends.
+    """
     return {"xla_cpu_prefer_vector_width": 512} if jax.default_backend() == "cpu" else None
 
 
@@ -216,7 +267,17 @@ class _LazyPlanJit:
 
 
 def plan_jit(fn: Callable, **kwargs) -> Callable:
-    """``jax.jit(fn, **kwargs)`` with :func:`plan_compiler_options`, for forward-only planning
-    and evaluation functions (training steps use plain ``jax.jit``). The jit is built at the
-    first call (so the backend is not read at import time)."""
+    """``jax.jit(fn, **kwargs)`` with :func:`plan_compiler_options`.
+
+    For forward-only planning and evaluation functions (training steps use plain ``jax.jit``).
+    The jit is built at the first call (so the backend is not read at import time).
+
+    Args:
+      fn: the function to jit.
+      **kwargs: passed to ``jax.jit`` (``static_argnames``, ``donate_argnums``, ...).
+
+    Returns:
+      A callable that jits ``fn`` on its first use; its attributes (``lower``, ``trace``,
+      ``eval_shape``, ...) are the jitted function's.
+    """
     return _LazyPlanJit(fn, kwargs)

@@ -44,6 +44,13 @@ def offsets(kh: int, kw: int, dilation: int = 1) -> tuple[tuple[int, int], ...]:
 
     Matches :func:`vin_jax.models.common.conv_same`: the dilated kernel is padded ``(e - 1) // 2``
     before, ``e // 2`` after.
+
+    Args:
+      kh, kw: ints, the kernel's height and width in taps.
+      dilation: int >= 1, the kernel's dilation.
+
+    Returns:
+      A tuple of ``kh * kw`` (d_row, d_col) int pairs.
     """
     ph = (dilation * (kh - 1)) // 2
     pw = (dilation * (kw - 1)) // 2
@@ -264,11 +271,22 @@ def fft_value_iteration(
     dilation: int = 1,
     remat: bool = False,
 ) -> tuple[jax.Array, jax.Array]:
-    """The reference recurrence with each convolution done by FFTs (for kernels over 7x7); the
-    contract of :func:`value_iteration`.
+    """The reference recurrence with each convolution done by FFTs (for kernels over 7x7).
 
     Zero padding stays exact: transforms of length >= H + (effective kernel) - 1 never wrap.
-    Differentiated by autodiff (the FFT's transpose is an FFT)."""
+    Differentiated by autodiff (the FFT's transpose is an FFT).
+
+    Args:
+      reward: float32[B, H, W].
+      kernel_r, kernel_v: float32[kh, kw, 1, l_q], the transition kernels applied to R and V.
+      k: static, number of iterations (>= 1).
+      dilation: static kernel dilation.
+      remat: static; rematerialise each iteration in the backward pass (``jax.checkpoint``).
+
+    Returns:
+      ``(q float32[B, H, W, l_q], v float32[B, H, W])`` after K iterations, as
+      :func:`value_iteration`.
+    """
     b, h, w = reward.shape
     kh, kw, _, num_q = kernel_v.shape
     offs = offsets(kh, kw, dilation)
@@ -353,6 +371,9 @@ def reward_image(
     Args:
       obs: float32[B, H, W, C].
       h_kernel: [kh, kw, C, l_h]; h_bias: [l_h]; r_kernel: [rh, rw, l_h, 1].
+
+    Returns:
+      float32[B, H, W], the reward image R.
     """
     kh, kw, c, l_h = h_kernel.shape
     rh, rw = r_kernel.shape[:2]

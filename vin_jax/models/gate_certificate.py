@@ -54,32 +54,42 @@ def _ring_detour(
 
 
 def wall_certificate(params: dict, config: GatedPropConfig) -> dict:
-    """Check the learned gate on every 3x3 obstacle neighbourhood (off-grid cells read as free,
-    as the zero-padded conv sees them; only for ``gate_input="map"``, where the gate depends on
-    nothing else). Returns:
+    """Check the learned gate on every 3x3 obstacle neighbourhood.
 
-    - ``walls_open``: patterns with an obstacle centre that the gate leaves open (of 256);
-    - ``walls_enterable``: those of them a greedy plan might still enter. An open wall ``s`` is
-      never entered from a neighbour that reaches the goal when its ring's other walls are closed
-      whatever lies beyond the 3x3, its free ring cells are connected through each other within
-      ``D`` king moves, and its least cost (over goal positions) exceeds ``(D - 1)`` times the
-      largest free-cell cost: the next ring cell towards ``s``'s best neighbour is then worth more
-      than ``s``. Under another rule than (corner cutting, unit moves) (``config.rule``) the
-      ring's moves are those of the rule (cardinal only without corner cutting) and the bound is
-      ``D`` times the longest ring move's length times the largest free-cell cost (the first
-      move out of the neighbour may be longer than the one into ``s``), checked for each goal
-      position in the 3x3 with the wall's cost there (a goal on a ring cell: ``D`` is the most
-      moves from a free ring cell to it, as it is then ``s``'s best neighbour); without corner cutting a
-      diagonal move past an open wall (a blocked move) is never taken either when that wall's
-      least cost times sqrt 2 (octile; 1 for unit moves) exceeds twice the largest free-cell
-      cost (the two cardinal moves round the other, free, corner are cheaper; a walled other
-      corner is closed, as the ring's other walls are). 0: no plan on any map, at any path
-      length, enters an obstacle;
-    - ``enterable_detour_moves``: for those, the moves (at the largest free-cell cost, each of
-      the longest length) a way round the wall must exceed before a path through it can be
-      cheaper (None when no wall is enterable);
-    - ``free_closed``: patterns with a free centre that the gate closes (cells no plan reaches);
-    - ``max_free_cost`` and ``min_open_wall_cost`` (over every pattern and goal position)."""
+    Off-grid cells read as free, as the zero-padded conv sees them; only for
+    ``gate_input="map"``, where the gate depends on nothing else.
+
+    Args:
+      params: the gated propagation's parameters (:func:`vin_jax.models.gated_prop.init`).
+      config: its :class:`vin_jax.models.gated_prop.GatedPropConfig`; ``config.rule`` is the
+        moves' rule the certificate is for. ``gate="mask"`` (no learned gate): all counts 0.
+
+    Returns:
+      A dict with ``patterns`` (512) and:
+
+      - ``walls_open``: patterns with an obstacle centre that the gate leaves open (of 256);
+      - ``walls_enterable``: those of them a greedy plan might still enter. An open wall ``s`` is
+        never entered from a neighbour that reaches the goal when its ring's other walls are closed
+        whatever lies beyond the 3x3, its free ring cells are connected through each other within
+        ``D`` king moves, and its least cost (over goal positions) exceeds ``(D - 1)`` times the
+        largest free-cell cost: the next ring cell towards ``s``'s best neighbour is then worth more
+        than ``s``. Under another rule than (corner cutting, unit moves) (``config.rule``) the
+        ring's moves are those of the rule (cardinal only without corner cutting) and the bound is
+        ``D`` times the longest ring move's length times the largest free-cell cost (the first move
+        out of the neighbour may be longer than the one into ``s``), checked for each goal position
+        in the 3x3 with the wall's cost there (a goal on a ring cell: ``D`` is the most moves from a
+        free ring cell to it, as it is then ``s``'s best neighbour); without corner cutting a
+        diagonal move past an open wall (a blocked move) is never taken either when that wall's
+        least cost times sqrt 2 (octile; 1 for unit moves) exceeds twice the largest free-cell cost
+        (the two cardinal moves round the other, free, corner are cheaper; a walled other corner is
+        closed, as the ring's other walls are). 0: no plan on any map, at any path length, enters an
+        obstacle;
+      - ``enterable_detour_moves``: for those, the moves (at the largest free-cell cost, each of the
+        longest length) a way round the wall must exceed before a path through it can be cheaper
+        (None when no wall is enterable);
+      - ``free_closed``: patterns with a free centre that the gate closes (cells no plan reaches);
+      - ``max_free_cost`` and ``min_open_wall_cost`` (over every pattern and goal position).
+    """
     if config.gate == "mask":
         return {
             "patterns": 512,

@@ -166,7 +166,14 @@ class GatedPropConfig:
         return 3
 
     def resolved_k(self, height: int, width: int) -> int:
-        """The iteration cap on an H x W map (the propagation stops at its fixed point)."""
+        """The iteration cap on an H x W map (the propagation stops at its fixed point).
+
+        Args:
+          height, width: ints, the map's size in cells.
+
+        Returns:
+          int, ``max_iterations``, or ``height * width`` where it is None.
+        """
         return self.max_iterations or height * width
 
 
@@ -181,10 +188,19 @@ def _max3(u: jax.Array, axis: int) -> jax.Array:
 
 
 def step(u0: jax.Array, cost: jax.Array, u: jax.Array) -> jax.Array:
-    """One iteration: ``max(u0, maxfilter3x3(u) - cost)`` on [B, H, W].
+    """One iteration: ``max(u0, maxfilter3x3(u) - cost)``.
 
     The 3x3 window holds the cell itself, which never binds (``u(s) - cost(s) < u(s)``): the
-    fixed point is mvprop's 8-move one. A closed cell (``cost >= BIG``) keeps ``u0 = -BIG``."""
+    fixed point is mvprop's 8-move one. A closed cell (``cost >= BIG``) keeps ``u0 = -BIG``.
+
+    Args:
+      u0: float32[B, H, W], 0 at the goal, -BIG elsewhere.
+      cost: float32[B, H, W] > 0, each cell's cost (``BIG`` where closed).
+      u: float32[B, H, W], the current values.
+
+    Returns:
+      float32[B, H, W], the next values.
+    """
     return jnp.maximum(u0, _max3(_max3(u, -1), -2) - cost)
 
 
@@ -196,10 +212,21 @@ def _combine(e1, e2):
 
 
 def sweep(u0: jax.Array, cost: jax.Array, u: jax.Array) -> jax.Array:
-    """:func:`step`, then four directional sweeps (east, west, south, north): along each row or
-    column ``x_j = max(u_j, x_{j-1} - cost_j)`` by ``lax.associative_scan`` over the max-plus
-    semiring, so a value runs down a whole straight corridor in one iteration. Same fixed point
-    as :func:`step` (each sweep follows legal straight moves and pays each cell entered)."""
+    """:func:`step`, then four directional sweeps (east, west, south, north).
+
+    Along each row or column ``x_j = max(u_j, x_{j-1} - cost_j)`` by ``lax.associative_scan``
+    over the max-plus semiring, so a value runs down a whole straight corridor in one iteration.
+    Same fixed point as :func:`step` (each sweep follows legal straight moves and pays each cell
+    entered).
+
+    Args:
+      u0: float32[B, H, W], 0 at the goal, -BIG elsewhere.
+      cost: float32[B, H, W] > 0, each cell's cost (``BIG`` where closed).
+      u: float32[B, H, W], the current values.
+
+    Returns:
+      float32[B, H, W], the next values.
+    """
     u = step(u0, cost, u)
     b = -cost
     for axis in (-1, -2):
@@ -212,21 +239,37 @@ SCHEDULES = {"jacobi": step, "sweep": sweep}
 
 
 def move_weights(move_cost: str) -> np.ndarray:
-    """float32[8]: each move's length in the move order of :data:`vin_jax.core.moves.MOVES` (1,
-    or sqrt 2 for a diagonal move under ``"octile"``): a move out of ``s`` pays it times
-    ``cost(s)``."""
+    """Each move's length, in the move order of :data:`vin_jax.core.moves.MOVES`.
+
+    A move out of ``s`` pays it times ``cost(s)``.
+
+    Args:
+      move_cost: ``"unit"`` (every move 1) or ``"octile"`` (a diagonal move sqrt 2).
+
+    Returns:
+      float32[8] (NumPy).
+    """
     diagonal = np.abs(MOVES).sum(-1) == 2
     return np.where(diagonal & (move_cost == "octile"), np.sqrt(2.0), 1.0).astype(np.float32)
 
 
 def move_cost_image(cost: jax.Array, corner_cutting: bool, move_cost: str) -> jax.Array:
-    """float32[B, H, W, 8]: what each move out of each cell pays, ``>= BIG`` where it is closed.
+    """What each move out of each cell pays, ``>= BIG`` where it is closed.
 
     A move out of ``s`` pays its length ``w_a`` (:func:`move_weights`) times ``cost(s)``. Without
     corner cutting a diagonal move passes its two corner cells, so it pays ``w_a`` times the
     largest of the three cells' costs: a closed corner (``BIG``, or off the grid) closes the
     move, and an expensive corner (a wall the gate left open) makes it expensive, with the
-    gradient reaching that corner's gate (a hard legality mask would give it none)."""
+    gradient reaching that corner's gate (a hard legality mask would give it none).
+
+    Args:
+      cost: float32[B, H, W] > 0, each cell's cost (``BIG`` where closed).
+      corner_cutting: static bool, the moves' corner rule.
+      move_cost: static, ``"unit"`` or ``"octile"``.
+
+    Returns:
+      float32[B, H, W, 8], move ``a`` of :data:`vin_jax.core.moves.MOVES` on the last axis.
+    """
     w = move_weights(move_cost)
     out = []
     for a, (dr, dc) in enumerate(MOVES.tolist()):
@@ -238,8 +281,17 @@ def move_cost_image(cost: jax.Array, corner_cutting: bool, move_cost: str) -> ja
 
 
 def rule_q(u: jax.Array, cost: jax.Array, corner_cutting: bool, move_cost: str) -> jax.Array:
-    """float32[B, H, W, 8]: ``u(s + a)`` minus what move ``a`` pays (:func:`move_cost_image`),
-    ``-BIG`` where the move is closed."""
+    """``u(s + a)`` minus what move ``a`` pays (:func:`move_cost_image`), -BIG where it is closed.
+
+    Args:
+      u: float32[B, H, W], the values.
+      cost: float32[B, H, W] > 0, each cell's cost (``BIG`` where closed).
+      corner_cutting: static bool, the moves' corner rule.
+      move_cost: static, ``"unit"`` or ``"octile"``.
+
+    Returns:
+      float32[B, H, W, 8].
+    """
     paid = move_cost_image(cost, corner_cutting, move_cost)
     return jnp.where(paid >= BIG, -BIG, neighbour_values(u) - paid)
 
@@ -280,10 +332,22 @@ def fixed_point(
     corner_cutting: bool = True,
     move_cost: str = "unit",
 ) -> tuple[jax.Array, jax.Array]:
-    """(u* float32[B, H, W], iterations int32): ``schedule``'s iteration (:func:`step` or
-    :func:`sweep`, under the rule ``(corner_cutting, move_cost)``) from ``u0`` to its fixed
-    point, tested every ``check_every`` iterations (so the count is a multiple of it, or the
-    cap)."""
+    """``schedule``'s iteration from ``u0`` to its fixed point, under a moves' rule.
+
+    Tested every ``check_every`` iterations (so the count is a multiple of it, or the cap).
+
+    Args:
+      u0: float32[B, H, W], 0 at the goal, -BIG elsewhere.
+      cost: float32[B, H, W] > 0, each cell's cost (``BIG`` where closed).
+      max_iterations: static int, the cap on the iterations.
+      check_every: static int >= 1, iterations between two convergence tests.
+      schedule: static, ``"jacobi"`` (:func:`step`) or ``"sweep"`` (:func:`sweep`).
+      corner_cutting: static bool, the moves' corner rule.
+      move_cost: static, ``"unit"`` or ``"octile"``.
+
+    Returns:
+      ``(u* float32[B, H, W], iterations int32[])``.
+    """
     step = _rule_step(corner_cutting, move_cost, schedule)
     if (corner_cutting, move_cost) != DEFAULT_RULE:
         cost = move_cost_image(cost, corner_cutting, move_cost)
@@ -313,13 +377,24 @@ def propagate(
     corner_cutting: bool = True,
     move_cost: str = "unit",
 ) -> jax.Array:
-    """float32[B, H, W]: the fixed point of ``u <- max(u0, max over moves a of u(s + a) -
-    paid(s, a))``, ``paid`` the :func:`move_cost_image` of ``cost`` under the rule (for corner
-    cutting and unit moves simply ``cost(s)``).
+    """The fixed point of ``u <- max(u0, max over moves a of u(s + a) - paid(s, a))``.
 
-    ``u0``: 0 at the goal, -BIG elsewhere; ``cost`` float32[B, H, W] > 0, ``BIG`` on a closed
-    cell. Differentiable in ``cost`` exactly (mvprop's VJP down the greedy chains, then through
-    what each cell's greedy move pays), not in u0."""
+    ``paid`` is the :func:`move_cost_image` of ``cost`` under the rule (for corner cutting and
+    unit moves simply ``cost(s)``). Differentiable in ``cost`` exactly (mvprop's VJP down the
+    greedy chains, then through what each cell's greedy move pays), not in u0.
+
+    Args:
+      u0: float32[B, H, W], 0 at the goal, -BIG elsewhere.
+      cost: float32[B, H, W] > 0, ``BIG`` on a closed cell.
+      max_iterations: static int, the cap on the iterations.
+      check_every: static int >= 1, iterations between two convergence tests.
+      schedule: static, ``"jacobi"`` or ``"sweep"``.
+      corner_cutting: static bool, the moves' corner rule.
+      move_cost: static, ``"unit"`` or ``"octile"``.
+
+    Returns:
+      float32[B, H, W], u*: minus the cheapest path cost to the goal (-BIG where unreachable).
+    """
     return fixed_point(u0, cost, max_iterations, check_every, schedule, corner_cutting, move_cost)[
         0
     ]
@@ -349,7 +424,17 @@ propagate.defvjp(_propagate_fwd, _propagate_bwd)
 
 
 def init(key: jax.Array, config: GatedPropConfig, obs_shape: tuple[int, int, int]) -> dict:
-    """Parameters for observations of shape ``obs_shape`` = (H, W, 2) (goal, obstacles)."""
+    """Parameters for observations of shape ``obs_shape``.
+
+    Args:
+      key: a JAX PRNG key.
+      config: the :class:`GatedPropConfig`.
+      obs_shape: (H, W, 2), the observation's shape without the batch axis (goal, obstacles).
+
+    Returns:
+      The parameter dict: ``h``, ``cost`` and ``gate`` (``kernel``, ``bias``) and ``beta``
+      (float32[]); the same for every variant.
+    """
     h, w, c = obs_shape
     check_inputs(config, jnp.zeros((1, h, w, c), jnp.float32), jnp.zeros((1, 2), jnp.int32))
     k1, k2, k3 = jax.random.split(key, 3)
@@ -382,14 +467,32 @@ def _heads(params: dict, obs: jax.Array, config: GatedPropConfig) -> tuple[jax.A
 
 
 def gate_image(params: dict, obs: jax.Array, config: GatedPropConfig) -> jax.Array:
-    """float32[B, H, W] in [0, 1]: the propagation gate (0: the cell is closed)."""
+    """The propagation gate (0: the cell is closed).
+
+    Args:
+      params: the parameters of :func:`init`.
+      obs: float32[B, H, W, 2], the observations (goal, obstacles).
+      config: the :class:`GatedPropConfig` (``gate="mask"``: 1 on free cells, 0 on obstacles).
+
+    Returns:
+      float32[B, H, W] in [0, 1].
+    """
     if config.gate == "mask":
         return 1.0 - (obs[..., 1] > 0).astype(jnp.float32)
     return jax.nn.relu(jnp.tanh(_heads(params, obs, config)[1]))
 
 
 def cost_image(params: dict, obs: jax.Array, config: GatedPropConfig) -> jax.Array:
-    """float32[B, H, W]: the cost of entering each cell, ``BIG`` where the gate closes it."""
+    """The cost of entering each cell, ``BIG`` where the gate closes it.
+
+    Args:
+      params: the parameters of :func:`init`.
+      obs: float32[B, H, W, 2], the observations (goal, obstacles).
+      config: the :class:`GatedPropConfig`.
+
+    Returns:
+      float32[B, H, W] > 0.
+    """
     y, _ = _heads(params, obs, config)
     g = gate_image(params, obs, config)
     open_ = g > 0
@@ -407,12 +510,22 @@ def _initial_values(obs: jax.Array) -> jax.Array:
 
 
 def apply(params: dict, obs: jax.Array, position: jax.Array, config: GatedPropConfig) -> VINOutput:
-    """Plan on float32[B, H, W, 2] observations (goal, obstacles) for agents at int32[B, 2].
+    """Plan on a batch of observations.
 
-    Returns a :class:`~vin_jax.models.vin.VINOutput`: ``value`` = u* (minus the learned path
-    cost to the goal, -BIG where unreachable), ``q`` = the 8 neighbour values,
-    ``policy_logits`` = beta * max((q - max q) / cost, -ADVANTAGE_FLOOR) at every cell, ``logits`` at
-    the agent's cell, ``reward`` = minus the cost image (-BIG on closed cells)."""
+    Args:
+      params: the parameters of :func:`init`.
+      obs: float32[B, H, W, 2], the observations (goal, obstacles).
+      position: int32[B, 2], the agents' cells (clamped to the map under jit).
+      config: the :class:`GatedPropConfig` the parameters were made for.
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINOutput`: ``value`` float32[B, H, W] = u* (minus the
+      learned path cost to the goal, -BIG where unreachable), ``q`` float32[B, H, W, 8] = the 8
+      neighbour values (under another rule, minus what each move pays), ``policy_logits`` =
+      beta * max((q - max q) / cost, -ADVANTAGE_FLOOR) at every cell, ``logits`` float32[B, 8]
+      at the agent's cell, ``reward`` float32[B, H, W] = minus the cost image (-BIG on closed
+      cells).
+    """
     check_inputs(config, obs, position)
     b, h, w, _ = obs.shape
     cost = cost_image(params, obs, config)
@@ -435,7 +548,16 @@ def apply(params: dict, obs: jax.Array, position: jax.Array, config: GatedPropCo
 
 
 def iterations(params: dict, obs: jax.Array, config: GatedPropConfig) -> np.ndarray:
-    """int[]: the iterations the propagation took to its fixed point on ``obs`` (a diagnostic)."""
+    """The iterations the propagation took to its fixed point on ``obs`` (a diagnostic).
+
+    Args:
+      params: the parameters of :func:`init`.
+      obs: float32[B, H, W, 2], the observations (goal, obstacles).
+      config: the :class:`GatedPropConfig`.
+
+    Returns:
+      int32[] (NumPy), the iterations for the whole batch.
+    """
     h, w = obs.shape[1:3]
     cost = cost_image(params, obs, config)
     u0 = _initial_values(obs)

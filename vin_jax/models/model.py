@@ -41,16 +41,31 @@ class Model:
         registry.model_module(self.config)  # a registered config, else a ValueError
 
     def init(self, key: jax.Array, grid_shape: tuple[int, int]) -> registry.Params:
-        """Parameters for H x W maps (``grid_shape`` = (H, W), two ints >= 1) from ``key`` (a
-        JAX PRNG key); a ValueError names the argument otherwise."""
+        """Parameters for H x W maps; a ValueError names the argument that is wrong.
+
+        Args:
+          key: a JAX PRNG key.
+          grid_shape: (H, W), two ints >= 1.
+
+        Returns:
+          The model's parameter pytree (:func:`vin_jax.models.registry.init`).
+        """
         registry.check_init_args(key, grid_shape)
         return registry.init(key, self.config, tuple(grid_shape))
 
     def apply(self, params: registry.Params, obs: jax.Array, position: jax.Array):
-        """The model's output (``logits`` float32[B, A] at the agents' cells, and its
-        intermediates: a VIN's ``reward``, ``value``, ``q``, ``policy_logits`` images) on obs
-        [B, H, W, C] (bool or float) with positions int[B, 2], or on one obs [H, W, C] with a
-        position [2] (outputs without the batch axis)."""
+        """The model's output on a batch of observations, or on one.
+
+        Args:
+          params: the parameters of :meth:`init`.
+          obs: [B, H, W, C] (bool or float), or one observation [H, W, C].
+          position: int[B, 2], the agents' cells (row, col); int[2] with one observation.
+
+        Returns:
+          The model's output NamedTuple (e.g. :class:`vin_jax.models.vin.VINOutput`): ``logits``
+          float32[B, A] at the agents' cells, and its intermediates (a VIN's ``reward``, ``value``,
+          ``q``, ``policy_logits`` images); without the batch axis for one observation.
+        """
         obs, position = jnp.asarray(obs), jnp.asarray(position)
         single = obs.ndim == 3
         if single:
@@ -67,10 +82,17 @@ class Model:
 
 
 def make(config: registry.ModelConfig) -> Model:
-    """The :class:`Model` of ``config`` (any registered config, :data:`vin_jax.models.MODELS`).
+    """The :class:`Model` of ``config``.
 
     Equal configs give the same :class:`Model` object, so ``make(config).apply`` is one stable
-    callable: passed to ``jax.jit`` as a static argument, it compiles once per config."""
+    callable: passed to ``jax.jit`` as a static argument, it compiles once per config.
+
+    Args:
+      config: any registered model config (:data:`vin_jax.models.MODELS`).
+
+    Returns:
+      The :class:`Model`.
+    """
     try:
         return _make_cached(config)
     except TypeError:  # an unhashable argument: Model's own check names it

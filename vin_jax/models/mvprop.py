@@ -85,7 +85,14 @@ class MVPropConfig:
         return 3
 
     def resolved_k(self, height: int, width: int) -> int:
-        """The iteration cap on an H x W map (the propagation stops at its fixed point)."""
+        """The iteration cap on an H x W map (the propagation stops at its fixed point).
+
+        Args:
+          height, width: ints, the map's size in cells.
+
+        Returns:
+          int, ``max_iterations``, or ``height * width`` where it is None.
+        """
         return self.max_iterations or height * width
 
 
@@ -100,7 +107,14 @@ def _shift(x: jax.Array, d: tuple[int, int], fill: float) -> jax.Array:
 
 
 def neighbour_values(u: jax.Array) -> jax.Array:
-    """float32[..., H, W, 8]: ``u`` at the cell each move leads to (-BIG off the grid)."""
+    """``u`` at the cell each move leads to (-BIG off the grid).
+
+    Args:
+      u: float32[..., H, W], a value image.
+
+    Returns:
+      float32[..., H, W, 8], move ``a`` of :data:`vin_jax.core.moves.MOVES` on the last axis.
+    """
     return jnp.stack([_shift(u, tuple(m), -BIG) for m in MOVES.tolist()], axis=-1)
 
 
@@ -128,10 +142,19 @@ def _fixed_point(
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(2,))
 def propagate(u0: jax.Array, cost: jax.Array, max_iterations: int) -> jax.Array:
-    """float32[B, H, W]: the fixed point of ``u <- max(u0, -cost + max over 8 moves of u)``.
+    """The fixed point of ``u <- max(u0, -cost + max over 8 moves of u)``.
 
-    ``u0``: 0 at the goal, -BIG elsewhere; ``cost`` float32[B, H, W] > 0. Differentiable in
-    ``cost`` (exactly, through the greedy chains), not in ``u0``."""
+    Differentiable in ``cost`` (exactly, through the greedy chains), not in ``u0``.
+
+    Args:
+      u0: float32[B, H, W], 0 at the goal, -BIG elsewhere.
+      cost: float32[B, H, W] > 0, each cell's cost.
+      max_iterations: static int, the cap on the iterations.
+
+    Returns:
+      float32[B, H, W], u*: minus the cheapest path cost from each cell to the goal (-BIG-ish
+      where the goal's value never reached).
+    """
     return _fixed_point(u0, cost, max_iterations)[0]
 
 
@@ -147,7 +170,17 @@ def _propagate_fwd(u0, cost, max_iterations):
 
 
 def propagate_bwd(max_iterations, res, g):
-    """The VJP of :func:`propagate` (reused by :mod:`vin_jax.models.gated_prop`)."""
+    """The VJP of :func:`propagate` (reused by :mod:`vin_jax.models.gated_prop`).
+
+    Args:
+      max_iterations: static int, the cap on the backward loop's iterations.
+      res: the forward residuals ``(parent int[B, H, W], zeros float32[B, H, W])``: each cell's
+        move to its parent on the greedy chain (-1 for none) and a zero cotangent for ``u0``.
+      g: float32[B, H, W], the cotangent of u*.
+
+    Returns:
+      ``(g_u0, g_cost)``, both float32[B, H, W] (``g_u0`` is zero).
+    """
     return _propagate_bwd(max_iterations, res, g)
 
 
@@ -178,7 +211,16 @@ propagate.defvjp(_propagate_fwd, _propagate_bwd)
 
 
 def init(key: jax.Array, config: MVPropConfig, obs_shape: tuple[int, int, int]) -> dict:
-    """Parameters for observations of shape ``obs_shape`` = (H, W, 2) (goal, obstacles)."""
+    """Parameters for observations of shape ``obs_shape``.
+
+    Args:
+      key: a JAX PRNG key.
+      config: the :class:`MVPropConfig`.
+      obs_shape: (H, W, 2), the observation's shape without the batch axis (goal, obstacles).
+
+    Returns:
+      The parameter dict: ``h`` and ``cost`` (``kernel``, ``bias``) and ``beta`` (float32[]).
+    """
     h, w, c = obs_shape
     check_inputs(config, jnp.zeros((1, h, w, c), jnp.float32), jnp.zeros((1, 2), jnp.int32))
     k1, k2 = jax.random.split(key)
@@ -194,7 +236,16 @@ def init(key: jax.Array, config: MVPropConfig, obs_shape: tuple[int, int, int]) 
 
 
 def cost_image(params: dict, obs: jax.Array, config: MVPropConfig) -> jax.Array:
-    """float32[B, H, W] > 0: the learned cost of each cell."""
+    """The learned cost of each cell.
+
+    Args:
+      params: the parameters of :func:`init`.
+      obs: float32[B, H, W, 2], the observations (goal, obstacles).
+      config: the :class:`MVPropConfig`.
+
+    Returns:
+      float32[B, H, W], each >= ``config.min_cost`` > 0.
+    """
     hid = jax.nn.relu(conv3x3(obs, params["h"]["kernel"]) + params["h"]["bias"])
     z = COST_GAIN * jnp.einsum("bhwc,co->bhwo", hid, params["cost"]["kernel"][0, 0])
     z = z + params["cost"]["bias"]
@@ -207,11 +258,20 @@ def _initial_values(obs: jax.Array) -> jax.Array:
 
 
 def apply(params: dict, obs: jax.Array, position: jax.Array, config: MVPropConfig) -> VINOutput:
-    """Plan on float32[B, H, W, 2] observations (goal, obstacles) for agents at int32[B, 2].
+    """Plan on a batch of observations.
 
-    Returns a :class:`~vin_jax.models.vin.VINOutput`: ``value`` = u* (minus the learned path
-    cost to the goal), ``q`` = the 8 neighbour values, ``policy_logits`` = beta * q at every
-    cell, ``logits`` at the agent's cell, ``reward`` = minus the cost image."""
+    Args:
+      params: the parameters of :func:`init`.
+      obs: float32[B, H, W, 2], the observations (goal, obstacles).
+      position: int32[B, 2], the agents' cells (clamped to the map under jit).
+      config: the :class:`MVPropConfig` the parameters were made for.
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINOutput`: ``value`` float32[B, H, W] = u* (minus the
+      learned path cost to the goal), ``q`` float32[B, H, W, 8] = the 8 neighbour values,
+      ``policy_logits`` = beta * q at every cell, ``logits`` float32[B, 8] at the agent's cell,
+      ``reward`` float32[B, H, W] = minus the cost image.
+    """
     check_inputs(config, obs, position)
     check_params(params, config, obs.shape[1:], init)
     b, h, w, _ = obs.shape
@@ -226,7 +286,16 @@ def apply(params: dict, obs: jax.Array, position: jax.Array, config: MVPropConfi
 
 
 def iterations(params: dict, obs: jax.Array, config: MVPropConfig) -> np.ndarray:
-    """int[]: the iterations the propagation took to its fixed point on ``obs`` (a diagnostic)."""
+    """The iterations the propagation took to its fixed point on ``obs`` (a diagnostic).
+
+    Args:
+      params: the parameters of :func:`init`.
+      obs: float32[B, H, W, 2], the observations (goal, obstacles).
+      config: the :class:`MVPropConfig`.
+
+    Returns:
+      int32[] (NumPy), the iterations for the whole batch (the loop runs until no row changes).
+    """
     h, w = obs.shape[1:3]
     cost = cost_image(params, obs, config)
     return np.asarray(_fixed_point(_initial_values(obs), cost, config.resolved_k(h, w))[1])

@@ -78,7 +78,14 @@ class ReactiveCNNConfig(AgentChannelInput):
             raise ValueError(f"num_actions: expected an int >= 1, got {self.num_actions!r}")
 
     def feature_shape(self, height: int, width: int) -> tuple[int, int, int]:
-        """(h, w, c) of the last conv layer's output for H x W inputs (what the dense layer reads)."""
+        """(h, w, c) of the last conv layer's output for H x W inputs (what the dense layer reads).
+
+        Args:
+          height, width: ints, the input grid's size in cells.
+
+        Returns:
+          ``(h, w, filters[-1])``: H and W halved (rounded up) at each pooled layer.
+        """
         for i in range(len(self.filters)):
             if i in self.pool_after:
                 height, width = -(-height // 2), -(-width // 2)
@@ -99,7 +106,14 @@ class ReactiveCNNOutput(NamedTuple):
 
 
 def max_pool_2x2(x: jax.Array) -> jax.Array:
-    """2x2 stride-2 max pooling of [B, H, W, C]; an odd last row/column is pooled on its own."""
+    """2x2 stride-2 max pooling; an odd last row/column is pooled on its own.
+
+    Args:
+      x: float[B, H, W, C].
+
+    Returns:
+      float[B, ceil(H / 2), ceil(W / 2), C].
+    """
     b, h, w, c = x.shape
     ph, pw = h % 2, w % 2
     if ph or pw:
@@ -127,8 +141,18 @@ class ReactiveCNNModule(nn.Module):
 
 
 def init(key: jax.Array, config: ReactiveCNNConfig, obs_shape: tuple[int, int, int]) -> dict:
-    """Initialise parameters for observations of shape ``obs_shape`` = (H, W, C); the dense
-    layer's input size ties them to the grid size."""
+    """Initialise parameters for observations of shape ``obs_shape``.
+
+    The dense layer's input size ties them to the grid size.
+
+    Args:
+      key: a JAX PRNG key.
+      config: the :class:`ReactiveCNNConfig`.
+      obs_shape: (H, W, C), the observation's shape without the batch axis (C = 3).
+
+    Returns:
+      The parameter dict (``conv{i}_kernel``, ``conv{i}_bias`` per layer, ``head``).
+    """
     h, w, c = obs_shape
     obs = jnp.zeros((1, h, w, c), jnp.float32)
     check_inputs(config, obs, jnp.zeros((1, 2), jnp.int32))
@@ -145,8 +169,18 @@ def _init(key: jax.Array, config: ReactiveCNNConfig, obs_shape: tuple[int, int, 
 def apply(
     params: dict, obs: jax.Array, position: jax.Array, config: ReactiveCNNConfig
 ) -> ReactiveCNNOutput:
-    """Run the reactive CNN on float32[B, H, W, 3] observations (agents at int32[B, 2], only
-    validated)."""
+    """Run the reactive CNN on a batch of observations.
+
+    Args:
+      params: the parameters of :func:`init` for this config and grid size.
+      obs: float32[B, H, W, 3], the observations (agent, goal, obstacles).
+      position: int32[B, 2], the agents' cells; only validated (the agent channel says where).
+      config: the :class:`ReactiveCNNConfig` the parameters were made for.
+
+    Returns:
+      A :class:`ReactiveCNNOutput`: ``logits`` float32[B, num_actions], ``features``
+      float32[B, h, w, filters[-1]].
+    """
     check_inputs(config, obs, position)
     _, h, w, _ = obs.shape
     expected = math.prod(config.feature_shape(h, w))

@@ -39,6 +39,14 @@ MODELS: dict[str, tuple[type, ModuleType]] = {
 
 
 def model_module(config: ModelConfig) -> ModuleType:
+    """The module (``init``, ``apply``) of ``config``'s model; ValueError for an unregistered type.
+
+    Args:
+      config: a model config of :data:`MODELS`.
+
+    Returns:
+      The model's module (e.g. :mod:`vin_jax.models.vin`).
+    """
     for cls, module in MODELS.values():
         if isinstance(config, cls):
             return module
@@ -46,23 +54,45 @@ def model_module(config: ModelConfig) -> ModuleType:
 
 
 def is_vin(config: ModelConfig) -> bool:
-    """Whether ``config`` is a VIN-like planner's (a Q image at every cell, read out at the agent's
-    cell: the VIN and the max-propagation planners)."""
+    """Whether ``config`` is a VIN-like planner's.
+
+    VIN-like: a Q image at every cell, read out at the agent's cell (the VIN and the
+    max-propagation planners).
+
+    Args:
+      config: a model config.
+
+    Returns:
+      bool.
+    """
     return isinstance(config, (VINConfig, MVPropConfig, GatedPropConfig))
 
 
 def init(key: jax.Array, config: ModelConfig, grid_shape: tuple[int, int]) -> Params:
     """Parameters of ``config``'s model for H x W grids (observations of ``config.in_channels``).
-    ``key``: a JAX PRNG key (``jax.random.key`` or ``jax.random.PRNGKey``); ``grid_shape``: two
-    ints >= 1. A ValueError names the argument otherwise."""
+
+    A ValueError names the argument that is wrong.
+
+    Args:
+      key: a JAX PRNG key (``jax.random.key`` or ``jax.random.PRNGKey``).
+      config: a model config of :data:`MODELS`.
+      grid_shape: (H, W), two ints >= 1.
+
+    Returns:
+      The model's parameter pytree (:data:`Params`).
+    """
     check_init_args(key, grid_shape)
     h, w = grid_shape
     return model_module(config).init(key, config, (h, w, config.in_channels))
 
 
 def check_init_args(key: Any, grid_shape: Any) -> None:
-    """ValueError naming ``key`` unless it is a JAX PRNG key (a typed key array, or a raw
-    uint32[2] one), and ``grid_shape`` unless it is (H, W), two ints >= 1."""
+    """ValueError naming the argument unless ``key`` and ``grid_shape`` are valid.
+
+    Args:
+      key: expected a JAX PRNG key (a typed key array, or a raw uint32[2] one).
+      grid_shape: expected (H, W), two ints >= 1.
+    """
     dtype = getattr(key, "dtype", None)
     typed = dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key)
     raw = dtype == np.uint32 and tuple(getattr(key, "shape", ()))[-1:] == (2,)
@@ -82,8 +112,15 @@ def check_init_args(key: Any, grid_shape: Any) -> None:
 
 @functools.lru_cache(maxsize=64)
 def apply_fn(config: ModelConfig) -> Callable[[Params, jax.Array, jax.Array], ModelOutput]:
-    """``f(params, obs float32[B, H, W, C], position int32[B, 2]) -> output`` (with ``.logits``
-    float32[B, num_actions]), pure; the same function object for equal configs."""
+    """The pure forward function of ``config``'s model; the same function object for equal configs.
+
+    Args:
+      config: a model config of :data:`MODELS` (hashable: the cache key).
+
+    Returns:
+      ``f(params, obs float32[B, H, W, C], position int32[B, 2]) -> output``, the output a
+      :data:`ModelOutput` with ``.logits`` float32[B, num_actions].
+    """
     module = model_module(config)
 
     def f(params: Params, obs: jax.Array, position: jax.Array) -> ModelOutput:
@@ -110,7 +147,14 @@ def _forward_mode_hint(config: ModelConfig) -> str:
 
 
 def config_to_dict(config: ModelConfig) -> dict:
-    """JSON-serialisable: the config's fields and its ``type`` (class name)."""
+    """JSON-serialisable: the config's fields and its ``type`` (class name).
+
+    Args:
+      config: a model config of :data:`MODELS`.
+
+    Returns:
+      dict, ``{"type": class name, **fields}``.
+    """
     model_module(config)
     return {"type": type(config).__name__, **dataclasses.asdict(config)}
 
@@ -118,7 +162,14 @@ def config_to_dict(config: ModelConfig) -> dict:
 def config_from_dict(d: dict) -> ModelConfig:
     """Inverse of :func:`config_to_dict`; ValueError on an unknown type.
 
-    Dicts written when the CNN configs had an ``include_agent`` field (always True) still load."""
+    Dicts written when the CNN configs had an ``include_agent`` field (always True) still load.
+
+    Args:
+      d: a dict of :func:`config_to_dict` (``type`` and the fields).
+
+    Returns:
+      The model config (:data:`ModelConfig`).
+    """
     d = dict(d)
     kind = d.pop("type", None)
     if kind not in MODELS:

@@ -126,6 +126,14 @@ class VINConfig:
         return self.dilation * (self.kernel_size - 1) + 1
 
     def resolved_k(self, height: int, width: int) -> int:
+        """Value-iteration steps for an H x W grid: ``k``, or ``default_k`` where it is None.
+
+        Args:
+          height, width: ints, the grid's size in cells.
+
+        Returns:
+          int >= 1.
+        """
         return self.k if self.k is not None else default_k(height, width)
 
 
@@ -259,13 +267,32 @@ class VINModule(nn.Module):
 
 
 def read_at(image: jax.Array, position: jax.Array) -> jax.Array:
-    """Attention: ``image[b, position[b, 0], position[b, 1]]`` -> [B, C] (image: [B, H, W, C])."""
+    """Attention: ``image[b, position[b, 0], position[b, 1]]``, each row's image at its cell.
+
+    Args:
+      image: [B, H, W, C].
+      position: int32[B, 2], (row, col) of each row's cell.
+
+    Returns:
+      [B, C], of ``image``'s dtype.
+    """
     b = jnp.arange(image.shape[0])
     return image[b, position[:, 0], position[:, 1]]
 
 
 def init(key: jax.Array, config: VINConfig, obs_shape: tuple[int, int, int]) -> dict:
-    """Initialise parameters for observations of shape ``obs_shape`` = (H, W, C)."""
+    """Initialise parameters for observations of shape ``obs_shape`` = (H, W, C).
+
+    Args:
+      key: a JAX PRNG key.
+      config: the :class:`VINConfig`.
+      obs_shape: (H, W, C), the observation's shape without the batch axis (C =
+        ``config.in_channels``).
+
+    Returns:
+      The parameter dict (``h``, ``r``, ``q_r``, ``q_v``, and ``head``/``head_hidden`` as the
+      head needs); the same tree for every ``impl``.
+    """
     h, w, c = obs_shape
     obs = jnp.zeros((1, h, w, c), jnp.float32)
     pos = jnp.zeros((1, 2), jnp.int32)
@@ -282,7 +309,19 @@ def _init(key: jax.Array, config: VINConfig, obs_shape: tuple[int, int, int]) ->
 
 
 def apply(params: dict, obs: jax.Array, position: jax.Array, config: VINConfig) -> VINOutput:
-    """Run the VIN on float32[B, H, W, C] observations with agents at int32[B, 2]."""
+    """Run the VIN on a batch of observations.
+
+    Args:
+      params: the parameters of :func:`init` for this config.
+      obs: float32[B, H, W, C], the observations (C = ``config.in_channels``).
+      position: int32[B, 2], the agents' cells, where the attention reads Q.
+      config: the :class:`VINConfig` the parameters were made for.
+
+    Returns:
+      A :class:`VINOutput`: ``logits`` float32[B, num_actions], ``policy_logits``
+      float32[B, H, W, num_actions], ``q`` float32[B, H, W, l_q], ``value`` and ``reward``
+      float32[B, H, W].
+    """
     check_inputs(config, obs, position)
     check_params(params, config, obs.shape[1:], init)
     return VINModule(config).apply({"params": params}, obs, position)

@@ -107,11 +107,23 @@ def _path_option_dataset(ds: Dataset, corner_cutting: bool, chunk: int) -> Datas
 def option_dataset(
     ds: Dataset, corner_cutting: bool = True, chunk: int = 1024, states: str = "decisions"
 ) -> Dataset:
-    """The option-aware expert's labels on the pairs of ``ds`` (NumPy arrays), at its decision
-    states (``states="decisions"``) or at every state of the shortest path (``"path"``).
+    """The option-aware expert's labels on the pairs of ``ds`` (NumPy arrays).
 
     Raises ValueError if a pair's BFS length differs from ``ds.length`` (e.g. another corner
-    rule than the one ``ds`` was generated with)."""
+    rule than the one ``ds`` was generated with).
+
+    Args:
+      ds: a flat :class:`vin_jax.data.datasets.Dataset` (maps and (start, goal) pairs).
+      corner_cutting: the moves' corner rule ``ds`` was generated with.
+      chunk: int >= 1, pairs per jitted BFS call.
+      states: ``"decisions"`` (the expert's decision states) or ``"path"`` (every state of the
+        flat dataset's shortest path).
+
+    Returns:
+      A :class:`vin_jax.data.datasets.Dataset` with ``ds``'s maps and pairs and the samples of
+      the module docstring: ``position`` int32[S, 2], ``label`` int32[S] in [0, 24),
+      ``optimal`` bool[S, 24], ``distance`` int32[S].
+    """
     if not isinstance(ds, Dataset):
         raise ValueError(f"ds: expected a vin_jax.data.datasets.Dataset, got {type(ds).__name__}")
     if not isinstance(chunk, int) or chunk < 1:
@@ -168,8 +180,16 @@ def option_dataset(
 
 
 def option_summary(ds: Dataset) -> dict:
-    """Plain-Python statistics of an option dataset: samples, decisions per pair, label mix
-    (decisions: samples, so for ``states="path"`` they count every path state)."""
+    """Plain-Python statistics of an option dataset.
+
+    Args:
+      ds: a :class:`vin_jax.data.datasets.Dataset` of :func:`option_dataset`.
+
+    Returns:
+      dict: ``pairs``, ``samples``, ``decisions_per_pair`` and ``decisions_per_step`` (samples
+      per pair and per primitive step, so for ``states="path"`` they count every path state),
+      ``option_label_fraction`` and ``optimal_set_size`` (mean optimal actions per sample).
+    """
     label = np.asarray(ds.label)
     counts = np.bincount(np.asarray(ds.sample_pair), minlength=ds.num_pairs)
     length = np.asarray(ds.length)

@@ -111,6 +111,9 @@ def option_feasible(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Ar
     Args:
       obstacles: bool[..., H, W].
       corner_cutting: static; the corner rule of :mod:`vin_jax.core.moves`.
+
+    Returns:
+      bool[..., H, W, 16], option ``o`` (of :data:`OPTION_MOVES`) on the last axis.
     """
     check_obstacles(obstacles, min_size=1)
     legal = legal_moves(obstacles, corner_cutting)
@@ -123,7 +126,15 @@ def option_feasible(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Ar
 
 
 def action_feasible(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Array:
-    """bool[..., H, W, 24]: the 8 legal moves, then the 16 feasible options."""
+    """Where each of the 24 actions is allowed: the 8 legal moves, then the 16 feasible options.
+
+    Args:
+      obstacles: bool[..., H, W].
+      corner_cutting: static; the corner rule of :mod:`vin_jax.core.moves`.
+
+    Returns:
+      bool[..., H, W, 24].
+    """
     return jnp.concatenate(
         [legal_moves(obstacles, corner_cutting), option_feasible(obstacles, corner_cutting)], -1
     )
@@ -132,10 +143,18 @@ def action_feasible(obstacles: jax.Array, corner_cutting: bool = True) -> jax.Ar
 def optimal_actions(
     obstacles: jax.Array, dist: jax.Array, corner_cutting: bool = True
 ) -> jax.Array:
-    """bool[H, W, 24]: primitives that reach d - 1, and feasible options that end at d - 2.
+    """Primitives that reach d - 1, and feasible options that end at d - 2.
 
-    ``dist``: int32[H, W], the BFS distance to the goal (:func:`vin_jax.domains.bfs.distance_map`). All
-    False at the goal, on obstacles and on unreachable cells."""
+    All False at the goal, on obstacles and on unreachable cells.
+
+    Args:
+      obstacles: bool[H, W].
+      dist: int32[H, W], the BFS distance to the goal (:func:`vin_jax.domains.bfs.distance_map`).
+      corner_cutting: static; the corner rule ``dist`` was computed under.
+
+    Returns:
+      bool[H, W, 24], the 8 moves then the 16 options on the last axis.
+    """
     check_obstacles(obstacles, min_size=1)
     if dist.shape != obstacles.shape:
         raise ValueError(f"dist: expected shape {obstacles.shape}, got {dist.shape}")
@@ -150,8 +169,15 @@ def optimal_actions(
 
 
 def expert_labels(optimal: jax.Array) -> jax.Array:
-    """int32[...]: the lowest-index optimal option if any, else the lowest-index optimal
-    primitive, else -1 (``optimal``: bool[..., 24])."""
+    """The option-aware expert's label at each cell.
+
+    Args:
+      optimal: bool[..., 24], the optimal actions (:func:`optimal_actions`).
+
+    Returns:
+      int32[...]: the lowest-index optimal option if any, else the lowest-index optimal
+      primitive, else -1.
+    """
     if optimal.shape[-1:] != (NUM_ACTIONS,) or optimal.dtype != jnp.bool_:
         raise ValueError(f"optimal: expected bool[..., 24], got {optimal.dtype}{optimal.shape}")
     prim, opt = optimal[..., :NUM_PRIMITIVES], optimal[..., NUM_PRIMITIVES:]
@@ -179,7 +205,17 @@ class DecisionPath(NamedTuple):
 
 
 def expert_path(labels: jax.Array, start: jax.Array, max_decisions: int) -> DecisionPath:
-    """Follow the option-aware labels (int32[H, W], :func:`expert_labels`) from ``start``."""
+    """Follow the option-aware labels from ``start``.
+
+    Args:
+      labels: int32[H, W], the expert's label at each cell (:func:`expert_labels`; -1: none).
+      start: int32[2], (row, col) of the start.
+      max_decisions: static int >= 1, the decisions the path is padded to.
+
+    Returns:
+      A :class:`DecisionPath`: ``positions`` int32[max_decisions + 1, 2], ``actions``
+      int32[max_decisions], ``decisions`` and ``steps`` int32[].
+    """
     if labels.ndim != 2:
         raise ValueError(f"labels: expected shape [H, W], got {labels.shape}")
     if not isinstance(max_decisions, int) or max_decisions < 1:
@@ -220,8 +256,15 @@ def metacontroller_config(
 ) -> vin.VINConfig:
     """A :class:`vin_jax.models.vin.VINConfig` reading 24 logits (8 moves, 16 options) from its Q image.
 
-    ``kernel``: a key of :data:`KERNEL_VARIANTS`; ``l_q >= 24`` (head "direct" when 24, else
-    "linear" unless ``head`` is given); other keyword arguments go to ``VINConfig``."""
+    Args:
+      kernel: a key of :data:`KERNEL_VARIANTS` (``"3x3"``, ``"5x5"``, ``"3x3_dilated"``).
+      l_q: int >= 24, the Q channels (head "direct" when 24, else "linear" unless ``head`` is
+        given).
+      **vin_kwargs: other fields of ``VINConfig`` (``k``, ``l_h``, ``head``, ...).
+
+    Returns:
+      The :class:`vin_jax.models.vin.VINConfig` (``num_actions=24``).
+    """
     if kernel not in KERNEL_VARIANTS:
         raise ValueError(f"kernel: expected one of {tuple(KERNEL_VARIANTS)}, got {kernel!r}")
     if not isinstance(l_q, int) or l_q < NUM_ACTIONS:

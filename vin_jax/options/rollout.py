@@ -33,13 +33,30 @@ MetaPolicy = engine.Policy
 
 
 def grid_executor(corner_cutting: bool = True) -> engine.Executor:
-    """The executor of a metacontroller over the 8 moves and the 16 grid options."""
+    """The executor of a metacontroller over the 8 moves and the 16 grid options.
+
+    Args:
+      corner_cutting: bool, the moves' corner rule.
+
+    Returns:
+      A :class:`vin_jax.core.engine.Executor` over :data:`GRID_OPTIONS` (24 actions).
+    """
     return engine.Executor(GRID_OPTIONS, NUM_PRIMITIVES, corner_cutting)
 
 
 def model_meta_policy(apply_fn: Callable, params, include_agent: bool) -> MetaPolicy:
-    """The greedy metacontroller of a model (``apply_fn(params, obs[1,H,W,C], pos[1,2])`` with
-    ``.logits`` [1, 24]): argmax over the 8 moves and 16 options."""
+    """The greedy metacontroller of a model: argmax over the 8 moves and 16 options.
+
+    Args:
+      apply_fn: ``apply_fn(params, obs float32[1, H, W, C], pos int32[1, 2])`` -> an output with
+        ``.logits`` float32[1, 24] (or more: the first 24 are read).
+      params: the model's parameters.
+      include_agent: whether the model's observation has the agent channel.
+
+    Returns:
+      A :data:`MetaPolicy`: ``(obstacles bool[H, W], position int32[2], goal int32[2]) ->
+      action int32[]``.
+    """
     greedy = outcomes.greedy_policy(apply_fn, params, include_agent, options.NUM_ACTIONS)
     return lambda obstacles, position, goal: greedy(obstacles[None], position[None], goal[None])[0]
 
@@ -68,8 +85,24 @@ def evaluate_option_rollouts(
 
     Pairs run in chunks sorted by length, each with the budget
     :func:`vin_jax.core.engine.bucket_budget` of its longest (few compiled shapes).
-    ``plan_once`` (default: when the model has no agent channel): one forward pass per pair, then
-    follow its 24-action map."""
+
+    Args:
+      apply_fn: the model's ``apply_fn(params, obs float32[B, H, W, C], pos int32[B, 2])``, with
+        ``.logits`` float32[B, 24] (and ``.policy_logits`` [B, H, W, 24] for ``plan_once``).
+      params: the model's parameters.
+      include_agent: whether the model's observation has the agent channel.
+      obstacles: bool[P, H, W], each pair's map.
+      start, goal: int[P, 2].
+      length: int[P], each pair's BFS length (>= 1).
+      corner_cutting: bool, the moves' corner rule.
+      chunk: int >= 1, pairs per jitted rollout call.
+      plan_once: one forward pass per pair, then follow its 24-action map; None (default): when
+        the model has no agent channel.
+
+    Returns:
+      An :class:`OptionMetrics`: ``rollouts`` (:class:`vin_jax.evaluation.RolloutMetrics`),
+      ``decisions`` and ``option_choices`` int32[P].
+    """
     length = np.asarray(length)
     tr = outcomes.model_outcomes(
         apply_fn,
@@ -87,10 +120,18 @@ def evaluate_option_rollouts(
 
 
 def summarize(m: OptionMetrics) -> dict:
-    """:func:`vin_jax.evaluation.metrics.summarize` with the options: the option fractions of the
-    choices (over all pairs, and over strictly successful ones), the mean number of decisions,
-    and the decisions per primitive step of the strictly successful rollouts (the option-aware
-    expert: about 0.53 on 20x20 maps; a planner that never takes an option: 1)."""
+    """:func:`vin_jax.evaluation.metrics.summarize` with the options.
+
+    Args:
+      m: the :class:`OptionMetrics` of :func:`evaluate_option_rollouts`.
+
+    Returns:
+      dict: the flat metrics (``pairs``, ``strict_success``, ``loose_success``, ``hit_rate``,
+      ``length_ratio``, ``strict_by_length``) and the option fractions of the choices
+      (``option_fraction`` over all pairs, ``option_fraction_strict`` over strictly successful
+      ones), ``decisions_mean``, and ``decisions_per_step`` of the strictly successful rollouts
+      (the option-aware expert: about 0.53 on 20x20 maps; a planner that never takes an option: 1).
+    """
     r = m.rollouts
     return metrics.summarize(
         r.reached, r.steps, r.length, hit=r.hit, decisions=m.decisions, options=m.option_choices
@@ -98,11 +139,22 @@ def summarize(m: OptionMetrics) -> dict:
 
 
 def evaluate(params, model_config, ds, corner_cutting: bool = True, pairs=None) -> dict:
-    """Option-aware rollout metrics and per-state accuracy / test loss on ``ds`` (an option
-    dataset, :func:`vin_jax.options.data.option_dataset`), or on the given pair indices.
+    """Option-aware rollout metrics and per-state accuracy / test loss on an option dataset.
 
     Same signature and keys as :func:`vin_jax.evaluation.evaluate`, plus the option fractions: pass
-    it as ``training.train(..., evaluate_fn=evaluate)``."""
+    it as ``training.train(..., evaluate_fn=evaluate)``.
+
+    Args:
+      params: the model's parameters.
+      model_config: its model config (``num_actions`` must be 24).
+      ds: an option dataset (:func:`vin_jax.options.data.option_dataset`).
+      corner_cutting: bool, the moves' corner rule.
+      pairs: int[N], the indices of the pairs to evaluate; None (default): every pair.
+
+    Returns:
+      dict: the keys of :func:`summarize`, and ``label_accuracy``, ``optimal_accuracy``,
+      ``test_loss`` (:func:`vin_jax.evaluation.state_accuracy`).
+    """
     if model_config.num_actions != options.NUM_ACTIONS:
         raise ValueError(
             f"model_config: expected num_actions={options.NUM_ACTIONS} (8 moves, 16 options), "

@@ -119,9 +119,20 @@ def model_map_policy(
     """The map policy of a model (a :data:`vin_jax.models.ModelConfig` and its parameters).
 
     A VIN without the agent channel runs one pass per map (its ``policy_logits`` and ``value``
-    images); other models one pass per cell with the agent there, ``cell_chunk`` cells at a
-    time (the value is the VIN's value at the agent's cell; NaN for the CNNs). The VIN's K is
-    its config's (``None``: :func:`vin_jax.models.common.default_k` of the map size)."""
+    images); other models one pass per cell with the agent there (the value is the VIN's value at
+    the agent's cell; NaN for the CNNs).
+
+    Args:
+      config: the model config; a VIN's K is its config's (``None``:
+        :func:`vin_jax.models.common.default_k` of the map size).
+      params: the model's parameters.
+      num_actions: int, the logits read (at most ``config.num_actions``; default the 8 moves).
+      cell_chunk: int >= 1, cells per forward pass for the per-cell models.
+
+    Returns:
+      A :data:`MapPolicy`: ``(obstacles bool[B, H, W], goal int32[B, 2]) -> (logits
+      float32[B, H, W, num_actions], value float32[B, H, W])``, jitted.
+    """
     if not isinstance(config, tuple(c for c, _ in models.MODELS.values())):
         raise ValueError(
             f"config: expected one of {sorted(models.MODELS)}, got {type(config).__name__}"
@@ -140,9 +151,16 @@ def model_map_policy(
 
 
 def planner_map_policy(planner, **kwargs) -> MapPolicy:
-    """:func:`model_map_policy` of a :class:`vin_jax.Planner` (or anything with
-    ``model_config`` and ``params``; an options metacontroller is refused: its greedy choice may
-    be an option, not a move)."""
+    """:func:`model_map_policy` of a :class:`vin_jax.Planner`.
+
+    Args:
+      planner: a :class:`vin_jax.Planner` (or anything with ``model_config`` and ``params``); an
+        options metacontroller is refused (its greedy choice may be an option, not a move).
+      **kwargs: ``num_actions``, ``cell_chunk`` of :func:`model_map_policy`.
+
+    Returns:
+      A :data:`MapPolicy`.
+    """
     if not hasattr(planner, "model_config") or not hasattr(planner, "params"):
         raise ValueError(
             f"planner: expected a Planner (model_config and params), got {type(planner).__name__}"
@@ -153,9 +171,18 @@ def planner_map_policy(planner, **kwargs) -> MapPolicy:
 
 
 def expert_map_policy(corner_cutting: bool = True) -> MapPolicy:
-    """The BFS expert as a map policy: logits 1 on optimal moves, 0 elsewhere (its greedy move
-    is the lowest-index optimal one), value minus the BFS distance (-UNREACHABLE where none).
-    On the host, from :func:`vin_jax.domains.bfs.goal_maps` (compiled once per grid size)."""
+    """The BFS expert as a map policy.
+
+    Logits 1 on optimal moves, 0 elsewhere (its greedy move is the lowest-index optimal one),
+    value minus the BFS distance (-UNREACHABLE where none). On the host, from
+    :func:`vin_jax.domains.bfs.goal_maps` (compiled once per grid size).
+
+    Args:
+      corner_cutting: bool, the moves' corner rule of the BFS.
+
+    Returns:
+      A :data:`MapPolicy` giving NumPy ``(float32[B, H, W, 8], float32[B, H, W])``.
+    """
 
     def policy(obstacles, goal):
         dist, optimal = bfs.goal_maps(np.asarray(obstacles), np.asarray(goal), corner_cutting)
@@ -177,8 +204,19 @@ def _random_maps(key, obstacles, goal, *, num_actions: int):
 
 
 def random_map_policy(key: jax.Array, num_actions: int = NUM_MOVES) -> MapPolicy:
-    """A random planner: standard-normal logits at every cell (greedy moves uniform over the 8
-    moves) and a value uniform in [0, 1), a pure function of ``key`` and each row's (map, goal)."""
+    """A random planner, a pure function of ``key`` and each row's (map, goal).
+
+    Standard-normal logits at every cell (greedy moves uniform over the moves) and a value
+    uniform in [0, 1).
+
+    Args:
+      key: a JAX PRNG key.
+      num_actions: int, the logits per cell (default the 8 moves).
+
+    Returns:
+      A :data:`MapPolicy`: ``(obstacles bool[B, H, W], goal int32[B, 2]) -> (logits
+      float32[B, H, W, num_actions], value float32[B, H, W])``.
+    """
     check_key(key)
     return functools.partial(_random_maps, key, num_actions=num_actions)
 
@@ -320,13 +358,29 @@ def diagnose(
 
 
 def diagnose_planner(planner, obstacles, goal, **kwargs) -> HorizonResult:
-    """:func:`diagnose` of a :class:`vin_jax.Planner` (:func:`planner_map_policy`)."""
+    """:func:`diagnose` of a :class:`vin_jax.Planner` (:func:`planner_map_policy`).
+
+    Args:
+      planner: a :class:`vin_jax.Planner` (``model_config`` and ``params``).
+      obstacles: bool[M, H, W] (or [H, W]).
+      goal: int[M, 2] (or [2], every map's), free cells.
+      **kwargs: ``bins``, ``corner_cutting``, ``chunk``, ``threshold`` of :func:`diagnose`.
+
+    Returns:
+      A :class:`HorizonResult`.
+    """
     return diagnose(planner_map_policy(planner), obstacles, goal, **kwargs)
 
 
 def to_table(result: HorizonResult) -> str:
-    """A markdown table of the bins: distance range, cells, accuracy (%), mean value (+- sd);
-    then the horizon."""
+    """A markdown table of the bins: distance range, cells, accuracy (%), mean value (+- sd).
+
+    Args:
+      result: a :class:`HorizonResult`.
+
+    Returns:
+      str, the table's lines, then a line with the horizon.
+    """
     if not isinstance(result, HorizonResult):
         raise ValueError(f"result: expected a HorizonResult, got {type(result).__name__}")
     lines = [
@@ -352,8 +406,17 @@ def to_table(result: HorizonResult) -> str:
 def report(
     result: HorizonResult, png: str | Path | None = None, title: str = "planning horizon"
 ) -> dict:
-    """A JSON-ready summary for an experiment's results: ``horizon``, ``threshold``, ``maps`` and
-    the markdown ``table`` (:func:`to_table`); with ``png``, the figure (:func:`plot`) too."""
+    """A JSON-ready summary for an experiment's results.
+
+    Args:
+      result: a :class:`HorizonResult`.
+      png: where to write the figure (:func:`plot`); None (default): no figure.
+      title: the figure's title.
+
+    Returns:
+      dict: ``maps``, ``horizon`` (ints), ``threshold`` (float) and the markdown ``table``
+      (:func:`to_table`).
+    """
     if png is not None:
         plot(result, png, title)
     return {
@@ -367,18 +430,37 @@ def report(
 def summary_lines(
     name: str, summary: dict, maps: str = "random {size}x{size} maps", caption: str = ""
 ) -> list[str]:
-    """The horizon block of an experiment's ``summary.md`` for planner ``name``: a blank line,
-    the heading ``Horizon diagnostic, NAME, COUNT MAPS:`` (``maps`` with the maps' ``{size}``
-    filled in, then ``caption`` if any), a blank line and the table. ``summary``: a
-    :func:`report` with the maps' ``size`` added."""
+    """The horizon block of an experiment's ``summary.md`` for planner ``name``.
+
+    Args:
+      name: the planner's name, in the heading.
+      summary: a :func:`report` with the maps' ``size`` added.
+      maps: the maps' description, ``{size}`` filled in from ``summary["size"]``.
+      caption: text after the heading; "" (default): none.
+
+    Returns:
+      list[str]: a blank line, the heading ``Horizon diagnostic, NAME, COUNT MAPS:`` (then
+      ``caption`` if any), a blank line and the table.
+    """
     size = summary["size"]
     heading = f"Horizon diagnostic, {name}, {summary['maps']} {maps.format(size=size)}:"
     return ["", f"{heading} {caption}" if caption else heading, "", summary["table"]]
 
 
 def plot(result: HorizonResult, path: str | Path, title: str = "planning horizon") -> Path:
-    """Write a PNG: accuracy against BFS distance (per distance and per bin, the horizon marked)
-    and the mean value profile (+- sd). The backend is the caller's (e.g. ``MPLBACKEND=Agg``)."""
+    """Write a PNG: accuracy against BFS distance, and the mean value profile (+- sd).
+
+    Accuracy per distance and per bin, the horizon marked. The backend is the caller's (e.g.
+    ``MPLBACKEND=Agg``).
+
+    Args:
+      result: a :class:`HorizonResult`.
+      path: the PNG's path (folders are created).
+      title: the accuracy panel's title.
+
+    Returns:
+      The written file's :class:`~pathlib.Path`.
+    """
     if not isinstance(result, HorizonResult):
         raise ValueError(f"result: expected a HorizonResult, got {type(result).__name__}")
     import matplotlib.pyplot as plt

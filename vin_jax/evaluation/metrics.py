@@ -38,18 +38,48 @@ LOOSE_FACTOR = 2  # loose success: within this many times the pair's BFS length
 
 
 def strict(reached, steps, length):
-    """bool[P]: the goal reached in exactly the pair's BFS length."""
+    """The goal reached in exactly the pair's BFS length.
+
+    Args:
+      reached: bool[P], the rollout reached its goal.
+      steps: int[P], primitive moves taken.
+      length: int[P], each pair's BFS length.
+
+    Returns:
+      bool[P] (of the inputs' array type; jittable).
+    """
     return reached & (steps == length)
 
 
 def loose(reached, steps, length, factor: int = LOOSE_FACTOR):
-    """bool[P]: the goal reached within ``factor`` (default 2) times the pair's own BFS length."""
+    """The goal reached within ``factor`` times the pair's own BFS length.
+
+    Args:
+      reached: bool[P], the rollout reached its goal.
+      steps: int[P], primitive moves taken.
+      length: int[P], each pair's BFS length.
+      factor: int, the allowed multiple of the length (default 2, :data:`LOOSE_FACTOR`).
+
+    Returns:
+      bool[P] (of the inputs' array type; jittable).
+    """
     return reached & (steps <= factor * length)
 
 
 def demo_success(reached, steps, demo_length):
-    """bool[P]: Table 1's success (the original ``test_network.m``): the goal within
-    ``2 * (demo_length + 1) - 1`` moves, relative to the demonstration's length, not the BFS's."""
+    """Table 1's success (the original ``test_network.m``).
+
+    The goal within ``2 * (demo_length + 1) - 1`` moves, relative to the demonstration's length,
+    not the BFS's.
+
+    Args:
+      reached: bool[P], the rollout reached its goal.
+      steps: int[P], primitive moves taken.
+      demo_length: int[P], each pair's demonstration length D.
+
+    Returns:
+      bool[P] (of the inputs' array type; jittable).
+    """
     return reached & (steps <= 2 * demo_length + 1)
 
 
@@ -59,15 +89,31 @@ def _mean(x) -> float:
 
 
 def length_ratio(steps, length, where=None) -> float:
-    """Mean of moves / BFS length over the pairs ``where`` (bool[P]; default: all)."""
+    """Mean of moves / BFS length over the pairs ``where``.
+
+    Args:
+      steps: int[P], primitive moves taken.
+      length: int[P], each pair's BFS length.
+      where: bool[P], the pairs to average over; None (default): all.
+
+    Returns:
+      float (NaN with no pair selected).
+    """
     steps, length = np.asarray(steps, float), np.asarray(length, float)
     sel = np.ones(steps.shape, bool) if where is None else np.asarray(where, bool)
     return _mean(steps[sel] / length[sel])
 
 
 def length_bins(bins: Sequence[int] = LENGTH_BINS) -> list[tuple[str, int, float]]:
-    """``(name, lo, hi)`` of each length bin from its lower edges: ``lo <= length < hi``, named
-    ``"lo-(hi-1)"``, the last open-ended (``"16+"``, ``hi = inf``)."""
+    """``(name, lo, hi)`` of each length bin from its lower edges.
+
+    Args:
+      bins: the bins' lower edges, increasing (default :data:`LENGTH_BINS`).
+
+    Returns:
+      A list of ``(name, lo, hi)``: ``lo <= length < hi``, named ``"lo-(hi-1)"``, the last
+      open-ended (``"16+"``, ``hi = inf``).
+    """
     edges = [*bins, np.inf]
     return [
         (f"{lo}+" if hi == np.inf else f"{lo}-{int(hi) - 1}", lo, hi)
@@ -76,8 +122,16 @@ def length_bins(bins: Sequence[int] = LENGTH_BINS) -> list[tuple[str, int, float
 
 
 def by_length(success, length, bins: Sequence[int] = LENGTH_BINS) -> dict[str, dict]:
-    """``{bin name: {"pairs": n, "strict_success": rate}}`` of bool[P] ``success`` binned by the
-    pairs' BFS ``length`` (:func:`length_bins`; NaN for an empty bin)."""
+    """Strict success binned by the pairs' BFS length (:func:`length_bins`).
+
+    Args:
+      success: bool[P], each pair's success.
+      length: int[P], each pair's BFS length.
+      bins: the bins' lower edges (default :data:`LENGTH_BINS`).
+
+    Returns:
+      ``{bin name: {"pairs": n, "strict_success": rate}}`` (rate NaN for an empty bin).
+    """
     success, length = np.asarray(success, bool), np.asarray(length)
     out = {}
     for name, lo, hi in length_bins(bins):
@@ -87,25 +141,54 @@ def by_length(success, length, bins: Sequence[int] = LENGTH_BINS) -> dict[str, d
 
 
 def option_fraction(decisions, options, where=None) -> float:
-    """Options among the planner's choices, over the pairs ``where`` (default all): sum(options)
-    / sum(decisions) (0 with no decisions)."""
+    """Options among the planner's choices, over the pairs ``where``.
+
+    Args:
+      decisions: int[P], the planner's choices per pair.
+      options: int[P], how many of them were options.
+      where: bool[P], the pairs to count; None (default): all.
+
+    Returns:
+      float, sum(options) / sum(decisions) (0 with no decisions).
+    """
     decisions, options = np.asarray(decisions), np.asarray(options)
     sel = np.ones(decisions.shape, bool) if where is None else np.asarray(where, bool)
     return float(options[sel].sum() / max(int(decisions[sel].sum()), 1))
 
 
 def decisions_per_step(decisions, steps, where=None) -> float:
-    """Choices per primitive move over the pairs ``where`` (default all): sum(decisions) /
-    sum(steps). A flat planner: 1; two-step options lower it towards 0.5."""
+    """Choices per primitive move over the pairs ``where``.
+
+    A flat planner: 1; two-step options lower it towards 0.5.
+
+    Args:
+      decisions: int[P], the planner's choices per pair.
+      steps: int[P], primitive moves taken.
+      where: bool[P], the pairs to count; None (default): all.
+
+    Returns:
+      float, sum(decisions) / sum(steps) (over at least one step).
+    """
     decisions, steps = np.asarray(decisions), np.asarray(steps)
     sel = np.ones(decisions.shape, bool) if where is None else np.asarray(where, bool)
     return float(decisions[sel].sum() / max(int(steps[sel].sum()), 1))
 
 
 def check(reached, steps, length) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The three per-pair arrays as NumPy, checked: one shape [P], lengths >= 1, and no pair
-    reached in fewer moves than its BFS length (its ``length`` is then not the shortest path:
-    another corner rule, or lengths of other pairs)."""
+    """The three per-pair arrays as NumPy, checked.
+
+    One shape [P], lengths >= 1, and no pair reached in fewer moves than its BFS length (its
+    ``length`` is then not the shortest path: another corner rule, or lengths of other pairs).
+    A ValueError names the argument otherwise.
+
+    Args:
+      reached: bool[P], the rollout reached its goal.
+      steps: int[P], primitive moves taken.
+      length: int[P], each pair's BFS length.
+
+    Returns:
+      ``(reached, steps, length)`` as NumPy arrays.
+    """
     reached, steps, length = (np.asarray(x) for x in (reached, steps, length))
     if reached.ndim != 1 or steps.shape != reached.shape or length.shape != reached.shape:
         raise ValueError(
@@ -136,13 +219,23 @@ def summarize(
     options=None,
     bins: Sequence[int] = LENGTH_BINS,
 ) -> dict:
-    """The aggregate figures of P rollouts, a flat dict:
+    """The aggregate figures of P rollouts, a flat dict.
 
-    ``pairs``, ``strict_success``, ``loose_success``, ``length_ratio`` (over loose successes),
-    ``strict_by_length`` (:func:`by_length`), ``hit_rate`` (with ``hit`` bool[P]); with
-    ``decisions`` and ``options`` int[P] also ``option_fraction`` (all pairs),
-    ``option_fraction_strict`` and ``decisions_per_step`` (over strict successes) and
-    ``decisions_mean``.
+    Args:
+      reached: bool[P], the rollout reached its goal.
+      steps: int[P], primitive moves taken.
+      length: int[P], each pair's BFS length (>= 1).
+      hit: bool[P], the rollout ended on a blocked move; None: no ``hit_rate``.
+      decisions: int[P], the planner's choices; give with ``options`` (None: no option figures).
+      options: int[P], how many of the choices were options.
+      bins: the length bins' lower edges (default :data:`LENGTH_BINS`).
+
+    Returns:
+      dict: ``pairs``, ``strict_success``, ``loose_success``, ``length_ratio`` (over loose
+      successes), ``strict_by_length`` (:func:`by_length`), ``hit_rate`` (with ``hit``); with
+      ``decisions`` and ``options`` also ``option_fraction`` (all pairs),
+      ``option_fraction_strict`` and ``decisions_per_step`` (over strict successes) and
+      ``decisions_mean``.
     """
     reached, steps, length = check(reached, steps, length)
     ok, lo = strict(reached, steps, length), loose(reached, steps, length)
@@ -166,10 +259,18 @@ def summarize(
 
 
 def path_cost(path, steps, move_cost: str = "unit") -> np.ndarray:
-    """float64[P]: the cost of each rollout's first ``steps`` moves in ``move_cost`` (``"unit"``:
-    moves; ``"octile"``: a diagonal move sqrt 2), from ``path`` int[P, T + 1, 2] (as
-    :class:`vin_jax.PlanResult.path`), computed from exact move counts
-    (:func:`vin_jax.domains.shortest_path.path_cost` is the jittable one)."""
+    """The cost of each rollout's first ``steps`` moves, from exact move counts.
+
+    :func:`vin_jax.domains.shortest_path.path_cost` is the jittable one.
+
+    Args:
+      path: int[P, T + 1, 2], each rollout's cells (as :class:`vin_jax.PlanResult.path`).
+      steps: int[P], the moves to count.
+      move_cost: ``"unit"`` (moves) or ``"octile"`` (a diagonal move sqrt 2).
+
+    Returns:
+      float64[P] (NumPy).
+    """
     from vin_jax.domains.shortest_path import SQRT2, check_move_cost
 
     check_move_cost(move_cost)
@@ -188,8 +289,19 @@ def path_cost(path, steps, move_cost: str = "unit") -> np.ndarray:
 
 
 def suboptimality(reached, cost, optimal, where=None) -> float:
-    """Mean of path cost / optimal cost over the reached pairs (and ``where``), both in the
-    rule's cost (:func:`path_cost`; NaN with no such pair). 1.0: every reached path shortest."""
+    """Mean of path cost / optimal cost over the reached pairs (and ``where``).
+
+    Both in the rule's cost (:func:`path_cost`). 1.0: every reached path shortest.
+
+    Args:
+      reached: bool[P], the rollout reached its goal.
+      cost: float[P], each rollout's path cost.
+      optimal: float[P], each pair's optimal cost (pairs with 0 are left out).
+      where: bool[P], a further selection of pairs; None (default): all.
+
+    Returns:
+      float (NaN with no such pair).
+    """
     reached, cost, optimal = np.asarray(reached, bool), np.asarray(cost), np.asarray(optimal)
     sel = reached & (optimal > 0)
     if where is not None:

@@ -26,8 +26,17 @@ from vin_jax.models import plan_jit
 def greedy_policy(apply_fn: Callable, params, include_agent: bool, num_actions: int) -> BatchPolicy:
     """The greedy policy of a model over its first ``num_actions`` logits, a whole batch per call.
 
-    ``apply_fn(params, obs float32[B, H, W, C], position int32[B, 2])`` returns an output with
-    ``.logits`` float32[B, A]."""
+    Args:
+      apply_fn: ``apply_fn(params, obs float32[B, H, W, C], position int32[B, 2])``, returning an
+        output with ``.logits`` float32[B, A].
+      params: the model's parameters.
+      include_agent: whether the model's observation has the agent channel.
+      num_actions: int, the logits read (the executor's actions), at most A.
+
+    Returns:
+      A :data:`vin_jax.core.engine.BatchPolicy`: ``(obstacles bool[B, H, W], positions
+      int32[B, 2], goals int32[B, 2]) -> int32[B]``.
+    """
 
     def policy(obstacles, positions, goals):
         obs = jax.vmap(lambda o, p, g: observation(o, p, g, include_agent))(
@@ -77,6 +86,10 @@ def model_rollouts(
         ``include_agent=False``; reads ``.policy_logits`` [B, H, W, A]); else one pass per step.
       executor: static; the policy's actions are the executor's first ``num_actions`` logits.
       max_steps: static; the scan's length.
+
+    Returns:
+      A :class:`vin_jax.core.engine.Trace` with leading axis B (``positions``
+      int32[B, max_steps + 1, 2]).
     """
     if plan_once:
         if include_agent:
@@ -105,11 +118,20 @@ _SCALARS = {
 def check_pairs(
     obstacles: np.ndarray, start: np.ndarray, goal: np.ndarray, steps: np.ndarray, name: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Validate N (map, start, goal, step count) rows for evaluation: obstacles bool[N, H, W],
-    start and goal int[N, 2] on the grid and off the obstacles, ``steps`` int[N] in
-    [1, 2 * H * W] (a BFS length is below H * W; an unreachable pair's sentinel is refused
-    before it becomes a step budget). Returns them as NumPy arrays; a ValueError names the
-    argument and the first bad row."""
+    """Validate N (map, start, goal, step count) rows for evaluation.
+
+    A ValueError names the argument and the first bad row.
+
+    Args:
+      obstacles: bool[N, H, W].
+      start, goal: int[N, 2], on the grid and off the obstacles.
+      steps: int[N] in [1, 2 * H * W] (a BFS length is below H * W; an unreachable pair's
+        sentinel is refused before it becomes a step budget).
+      name: the name of ``steps`` in the error messages (e.g. ``"budget"``).
+
+    Returns:
+      ``(obstacles, start, goal, steps)`` as NumPy arrays.
+    """
     obstacles, start, goal, steps = (np.asarray(x) for x in (obstacles, start, goal, steps))
     if obstacles.ndim != 3 or obstacles.dtype != np.bool_:
         raise ValueError(
@@ -156,14 +178,26 @@ def model_outcomes(
     """A model's greedy rollouts on N pairs, in chunks of pairs sorted by ``budget``.
 
     Each chunk runs :func:`model_rollouts` with the static budget ``bucket_budget(max budget in
-    the chunk)`` (few compiled shapes; a chunk of more than ``chunk`` pairs is padded to
-    ``chunk``). ``per_pair_budget``: also stop each rollout after its own ``budget[i]`` steps
-    (else every pair of a chunk gets the chunk's static budget); with it and
-    ``executor.early_exit`` every chunk gets the static budget of the longest pair (one compile).
-    ``plan_once`` default: when the model has no agent channel.
+    the chunk)`` (few compiled shapes).
+
+    Args:
+      apply_fn: the model's ``apply_fn(params, obs, position)`` (see :func:`greedy_policy`).
+      params: the model's parameters.
+      include_agent: whether the model's observation has the agent channel.
+      obstacles: bool[N, H, W].
+      start, goal: int[N, 2] (checked by :func:`check_pairs`).
+      budget: int[N], each pair's step budget.
+      executor: the :class:`vin_jax.core.engine.Executor` of the model's actions.
+      plan_once: one forward pass per pair, then follow its action map; None (default): when the
+        model has no agent channel.
+      chunk: int, pairs per jitted call (with more than ``chunk`` pairs, the last chunk is
+        padded to ``chunk``).
+      per_pair_budget: also stop each rollout after its own ``budget[i]`` steps (else every pair
+        of a chunk gets the chunk's static budget); with it and ``executor.early_exit`` every
+        chunk gets the static budget of the longest pair (one compile).
 
     Returns:
-      A :class:`Trace` of numpy arrays [N], its per-step fields None.
+      A :class:`vin_jax.core.engine.Trace` of NumPy arrays [N], its per-step fields None.
     """
     plan_once = (not include_agent) if plan_once is None else plan_once
     if plan_once and include_agent:

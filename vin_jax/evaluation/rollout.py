@@ -30,7 +30,14 @@ Policy = engine.Policy
 
 
 def map_policy(action_map: jax.Array) -> Policy:
-    """A policy that reads a precomputed int32[H, W] action map (plan once, act many times)."""
+    """A policy that reads a precomputed action map (plan once, act many times).
+
+    Args:
+      action_map: int32[H, W], the action at every cell.
+
+    Returns:
+      A :data:`Policy`: ``(obstacles, position int32[2], goal) -> action_map[position]``.
+    """
 
     def policy(obstacles, position, goal):
         return action_map[position[0], position[1]]
@@ -50,9 +57,16 @@ class RolloutMetrics(NamedTuple):
 
 
 def score_rollouts(ro, length: np.ndarray) -> RolloutMetrics:
-    """Strict and loose success (:mod:`vin_jax.evaluation.metrics`) of batched rollouts (budget
-    >= 2 * length) against BFS ``length`` int[P]: ``ro`` has ``reached``, ``steps`` and ``hit``
-    [P] (a batched :class:`vin_jax.core.engine.Trace` or a :class:`vin_jax.PlanResult`)."""
+    """Strict and loose success (:mod:`vin_jax.evaluation.metrics`) of batched rollouts.
+
+    Args:
+      ro: the rollouts (budget >= 2 * length), with ``reached``, ``steps`` and ``hit`` [P]: a
+        batched :class:`vin_jax.core.engine.Trace` or a :class:`vin_jax.PlanResult`.
+      length: int[P], each pair's BFS length.
+
+    Returns:
+      A :class:`RolloutMetrics` of NumPy arrays [P].
+    """
     reached, steps, length = metrics.check(ro.reached, ro.steps, length)
     return RolloutMetrics(
         metrics.strict(reached, steps, length),
@@ -68,15 +82,31 @@ length_bins = metrics.length_bins
 
 
 def summarize(m: RolloutMetrics, bins: tuple[int, ...] = metrics.LENGTH_BINS) -> dict:
-    """Aggregate metrics (:func:`vin_jax.evaluation.metrics.summarize`): success rates, mean
-    length ratio, strict success binned by BFS length; ``bins`` are the lower edges of the length
-    bins, the last open-ended (e.g. '16+')."""
+    """Aggregate metrics (:func:`vin_jax.evaluation.metrics.summarize`).
+
+    Args:
+      m: the :class:`RolloutMetrics` of :func:`score_rollouts`.
+      bins: the lower edges of the length bins, the last open-ended (e.g. '16+').
+
+    Returns:
+      dict: ``pairs``, ``strict_success``, ``loose_success``, ``hit_rate``, ``length_ratio``
+      (mean, over loose successes) and ``strict_by_length``.
+    """
     return metrics.summarize(m.reached, m.steps, m.length, hit=m.hit, bins=bins)
 
 
 def model_policy(apply_fn: Callable, params, include_agent: bool) -> Policy:
-    """A greedy policy from a model: ``apply_fn(params, obs[1,H,W,C], pos[1,2])`` -> output with
-    ``.logits`` [1, A]. The first 8 logits are primitive moves (used as is for 8-action models)."""
+    """A greedy policy from a model over its first 8 logits (the primitive moves).
+
+    Args:
+      apply_fn: ``apply_fn(params, obs float32[1, H, W, C], pos int32[1, 2])`` -> an output with
+        ``.logits`` float32[1, A] (A >= 8; all of them for 8-action models).
+      params: the model's parameters.
+      include_agent: whether the model's observation has the agent channel.
+
+    Returns:
+      A :data:`Policy`: ``(obstacles bool[H, W], position int32[2], goal int32[2]) -> int32[]``.
+    """
     greedy = outcomes.greedy_policy(apply_fn, params, include_agent, NUM_MOVES)
     return lambda obstacles, position, goal: greedy(obstacles[None], position[None], goal[None])[0]
 
@@ -94,13 +124,27 @@ def evaluate_rollouts(
     plan_once: bool | None = None,
     budget: np.ndarray | None = None,
 ) -> RolloutMetrics:
-    """Full plan rollouts of a model's greedy policy on P pairs, budget 2 x BFS length (or the
-    moves int[P] ``budget``, at least that for the loose success to mean what it says).
+    """Full plan rollouts of a model's greedy policy on P pairs.
 
     Pairs are processed in chunks sorted by length (each chunk's budget is
     :func:`vin_jax.core.engine.bucket_budget` of its longest, so few shapes compile).
-    ``plan_once`` (default: when the model has no agent channel) runs one forward pass per pair
-    and follows the resulting action map, instead of one pass per step.
+
+    Args:
+      apply_fn: the model's ``apply_fn(params, obs float32[B, H, W, C], pos int32[B, 2])``.
+      params: the model's parameters.
+      include_agent: whether the model's observation has the agent channel.
+      obstacles: bool[P, H, W], each pair's map.
+      start, goal: int[P, 2].
+      length: int[P], each pair's BFS length.
+      corner_cutting: bool, the moves' corner rule.
+      chunk: pairs per jitted call; None (default): 2048 with ``plan_once``, else 256.
+      plan_once: run one forward pass per pair and follow the resulting action map, instead of
+        one pass per step; None (default): when the model has no agent channel.
+      budget: int[P], each pair's moves (at least 2 x length for the loose success to mean what
+        it says); None (default): 2 x BFS length.
+
+    Returns:
+      A :class:`RolloutMetrics` of NumPy arrays [P].
     """
     plan_once = (not include_agent) if plan_once is None else plan_once
     length = np.asarray(length)
@@ -124,8 +168,21 @@ def evaluate_rollouts(
 
 
 def evaluate(params, model_config, ds: Dataset, corner_cutting: bool = True, pairs=None) -> dict:
-    """A trained model on a dataset: rollout success (strict, loose, by length, length ratio) of
-    ``ds``'s pairs (or the subset ``pairs``) and per-state accuracy on their samples; a flat dict."""
+    """A trained model on a dataset, a flat dict.
+
+    Rollout success (strict, loose, by length, length ratio) of ``ds``'s pairs and per-state
+    accuracy on their samples.
+
+    Args:
+      params: the model's parameters.
+      model_config: its model config.
+      ds: a :class:`vin_jax.data.datasets.Dataset`.
+      corner_cutting: bool, the moves' corner rule.
+      pairs: int[N], the indices of the pairs to evaluate; None (default): every pair.
+
+    Returns:
+      dict: the keys of :func:`summarize` and of :func:`state_accuracy`.
+    """
     apply = models.make(model_config).apply
     pairs = np.arange(ds.num_pairs) if pairs is None else np.asarray(pairs)
     obstacles = np.asarray(ds.obstacles)[np.asarray(ds.pair_map)[pairs]]
@@ -145,8 +202,19 @@ def evaluate(params, model_config, ds: Dataset, corner_cutting: bool = True, pai
 
 
 def state_accuracy(params, model_config, ds: Dataset, pairs=None, chunk: int = 4096) -> dict:
-    """Per-state accuracy on the samples of ``pairs`` (greedy action == label; greedy action in the
-    optimal set) and the mean cross-entropy to the label (``test_loss``), over all the model's actions."""
+    """Per-state accuracy on the samples of ``pairs``, over all the model's actions.
+
+    Args:
+      params: the model's parameters.
+      model_config: its model config.
+      ds: a :class:`vin_jax.data.datasets.Dataset`.
+      pairs: int[N], the pairs whose samples are scored; None (default): every sample.
+      chunk: int, samples per jitted call.
+
+    Returns:
+      dict: ``label_accuracy`` (greedy action == label), ``optimal_accuracy`` (greedy action in
+      the optimal set) and ``test_loss`` (the mean cross-entropy to the label), floats.
+    """
     apply = models.make(model_config).apply
     include_agent = model_config.include_agent
     sel = np.arange(ds.num_samples)

@@ -49,7 +49,11 @@ LEVELS = ("sub", "meta")  # the hierarchy's parameter trees, each under "LEVEL/"
 
 
 def names() -> list[str]:
-    """The shipped planners, sorted."""
+    """The shipped planners, sorted.
+
+    Returns:
+      list[str], the names of the ``.json`` files in :data:`FOLDER`.
+    """
     return sorted(p.stem for p in FOLDER.glob("*.json"))
 
 
@@ -71,10 +75,22 @@ def save(
     metadata: dict,
     folder: Path = FOLDER,
 ) -> Path:
-    """Write ``planner`` as ``folder/name.npz`` + ``folder/name.json``; returns the json path.
+    """Write ``planner`` as ``folder/name.npz`` + ``folder/name.json``.
 
-    ``grid_shape``: the grid a Planner was trained on; for a HierarchyPlanner None or its
-    ``(size, size)``."""
+    Args:
+      planner: a :class:`~vin_jax.Planner`, :class:`~vin_jax.HierarchyPlanner`,
+        :class:`~vin_jax.planners.rooms.RoomsPlanner` or
+        :class:`~vin_jax.planners.any_map.AnyMapPlanner`.
+      name: the files' stem: letters, digits and underscores.
+      grid_shape: (height, width), the grid a Planner (or an AnyMapPlanner's sub-controller) was
+        trained on; for a HierarchyPlanner None or its ``(size, size)``; ignored for a
+        RoomsPlanner (its sub-controller's window is written).
+      metadata: a JSON-ready dict: how it was trained and what it scored.
+      folder: where to write (created if needed); default :data:`FOLDER`, the package's.
+
+    Returns:
+      The json file's :class:`~pathlib.Path`.
+    """
     if not name.replace("_", "").isalnum():
         raise ValueError(f"name: expected letters, digits and underscores, got {name!r}")
     if isinstance(planner, HierarchyPlanner):
@@ -169,9 +185,18 @@ def _unflatten(template: Any, arrays: dict[str, np.ndarray], prefix: str, npz, s
 
 
 def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
-    """The shipped planner ``name`` (see :func:`names`) as a :class:`~vin_jax.Planner`,
-    or a :class:`~vin_jax.HierarchyPlanner` for a four-rooms hierarchy, whose
-    ``metadata`` says how it was trained and what it scored."""
+    """The shipped planner ``name``, its ``metadata`` saying how it was trained and what it scored.
+
+    Args:
+      name: one of :func:`names` (letters, digits and underscores; not a path).
+      folder: the folder holding ``name.json`` and ``name.npz``; default :data:`FOLDER`.
+
+    Returns:
+      A :class:`~vin_jax.Planner`, or a :class:`~vin_jax.HierarchyPlanner` for a four-rooms
+      hierarchy (a :class:`~vin_jax.planners.rooms.RoomsPlanner` or
+      :class:`~vin_jax.planners.any_map.AnyMapPlanner` for those kinds); ``metadata`` also holds
+      ``grid_shape`` and ``pretrained`` (the name).
+    """
     if not isinstance(name, str) or not name.replace("_", "").isalnum():
         hint = (
             "; to load from another folder pass its name and folder=..."

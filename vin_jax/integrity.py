@@ -22,6 +22,12 @@ def tree_digest(tree: Any) -> str:
 
     Two trees have the same digest exactly when they hold the same arrays under the same names;
     a changed byte, shape, dtype or key changes it.
+
+    Args:
+      tree: a pytree of arrays (JAX or NumPy; device arrays are fetched).
+
+    Returns:
+      str, the SHA-256 digest in hex (64 characters).
     """
     h = hashlib.sha256()
     for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
@@ -34,10 +40,20 @@ def tree_digest(tree: Any) -> str:
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike, mode: str = "w") -> Iterator[IO]:
-    """Open a temporary file beside ``path`` (``.NAME.*.tmp``) for writing; on a clean exit it
-    is flushed, synced and renamed onto ``path``, so a reader never sees half a file. An
-    exception removes it; a killed process leaves it for :func:`remove_stale_temporaries`.
-    The file gets the permissions of a plain ``open`` (0666 less the umask), not mkstemp's 0600."""
+    """Open a temporary file beside ``path`` (``.NAME.*.tmp``) for writing, renamed onto it.
+
+    On a clean exit it is flushed, synced and renamed onto ``path``, so a reader never sees half a
+    file. An exception removes it; a killed process leaves it for
+    :func:`remove_stale_temporaries`. The file gets the permissions of a plain ``open`` (0666 less
+    the umask), not mkstemp's 0600.
+
+    Args:
+      path: the file to write (its folder must exist).
+      mode: the ``open`` mode, ``"w"`` (text, default) or ``"wb"`` (bytes).
+
+    Yields:
+      The open temporary file object.
+    """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -59,8 +75,12 @@ def _umask() -> int:
 
 
 def remove_stale_temporaries(path: str | os.PathLike, older_than: float = 600.0) -> None:
-    """Delete the temporary files of :func:`atomic_open` for ``path`` that are older than
-    ``older_than`` seconds (left by a killed write)."""
+    """Delete the temporary files of :func:`atomic_open` for ``path`` left by a killed write.
+
+    Args:
+      path: the file whose temporaries (``.NAME.*.tmp`` beside it) are removed.
+      older_than: float, seconds since a temporary's last change for it to count as stale.
+    """
     path = Path(path).absolute()
     if not path.parent.is_dir():
         return
@@ -74,14 +94,28 @@ def remove_stale_temporaries(path: str | os.PathLike, older_than: float = 600.0)
 
 
 def write_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through :func:`atomic_open`."""
+    """Write ``text`` to ``path`` through :func:`atomic_open`.
+
+    Args:
+      path: the file to write.
+      text: str, its whole content.
+    """
     with atomic_open(path) as f:
         f.write(text)
 
 
 def strict_json(obj: Any) -> Any:
-    """``obj`` with every NaN or infinite float (Python or NumPy) replaced by None and NumPy
-    scalars and arrays made Python values: what :func:`dumps` writes."""
+    """``obj`` as strict-JSON-ready Python values: what :func:`dumps` writes.
+
+    Every NaN or infinite float (Python or NumPy) is replaced by None and NumPy scalars and arrays
+    are made Python values (tuples become lists).
+
+    Args:
+      obj: a JSON-like value: dicts, lists, tuples, numbers, strings, NumPy or JAX arrays.
+
+    Returns:
+      The converted value.
+    """
     if isinstance(obj, dict):
         return {k: strict_json(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
@@ -96,17 +130,41 @@ def strict_json(obj: Any) -> Any:
 
 
 def dumps(obj: Any, **kwargs: Any) -> str:
-    """Standard JSON (``json.dumps`` with ``allow_nan=False``): a NaN or infinite float is written
-    as ``null``, so every JSON reader takes the file (Python's default writes ``NaN``)."""
+    """Standard JSON (``json.dumps`` with ``allow_nan=False``) of :func:`strict_json` of ``obj``.
+
+    A NaN or infinite float is written as ``null``, so every JSON reader takes the file (Python's
+    default writes ``NaN``).
+
+    Args:
+      obj: a JSON-like value (see :func:`strict_json`).
+      **kwargs: passed to ``json.dumps`` (``indent``, ``sort_keys``, ...).
+
+    Returns:
+      str, the JSON text.
+    """
     return json.dumps(strict_json(obj), allow_nan=False, **kwargs)
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
+    """Write ``obj`` as indented, key-sorted strict JSON (:func:`dumps`), atomically.
+
+    Args:
+      path: the file to write.
+      obj: a JSON-like value (see :func:`strict_json`).
+    """
     write_atomic(path, dumps(obj, indent=2, sort_keys=True) + "\n")
 
 
 def read_json(path: str | os.PathLike, what: str) -> Any:
-    """``json.load`` whose errors name the file, what it is, and what to do."""
+    """``json.load`` whose errors name the file, what it is, and what to do.
+
+    Args:
+      path: the JSON file to read.
+      what: what the file is, the start of the error messages (e.g. ``"checkpoint"``).
+
+    Returns:
+      The parsed JSON value.
+    """
     path = Path(path)
     try:
         return json.loads(path.read_text())

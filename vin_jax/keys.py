@@ -41,8 +41,16 @@ ROOMS_FOUR_ROOMS_WINDOWS = 1000  # vin_jax.hierarchy.rooms_controller: four-room
 
 
 def stream(seed: int | jax.Array, name: int, *index: int) -> jax.Array:
-    """The key of stream ``name`` (one of this module's constants) of ``seed`` (an int >= 0 or a
-    key), folded with each of ``index`` (ints: the i-th set of that stream)."""
+    """The key of stream ``name`` of ``seed``, folded with each of ``index``.
+
+    Args:
+      seed: an int >= 0 or a JAX PRNG key.
+      name: one of this module's stream constants (:data:`NAMES`' values, e.g. :data:`TEST`).
+      *index: ints, folded in in order (e.g. the i-th set of that stream).
+
+    Returns:
+      A typed JAX PRNG key.
+    """
     if name not in NAMES.values():
         raise ValueError(f"name: expected one of vin_jax.keys' streams {NAMES}, got {name!r}")
     if isinstance(seed, bool) or (isinstance(seed, int) and seed < 0):

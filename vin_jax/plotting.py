@@ -24,7 +24,16 @@ def _ax(ax, size=(4.5, 4)):
 
 
 def observation_rgb(obstacles, start, goal) -> np.ndarray:
-    """The paper's colouring (Figure 3): agent red, goal blue, obstacles green, free cells white."""
+    """The paper's colouring (Figure 3): agent red, goal blue, obstacles green, free cells white.
+
+    Args:
+      obstacles: bool[H, W] (or 0/1 numbers).
+      start: int[2], (row, col) of the agent.
+      goal: int[2], (row, col) of the goal.
+
+    Returns:
+      float64[H, W, 3], an RGB image in [0, 1].
+    """
     obstacles = np.asarray(obstacles, bool)
     img = np.ones(obstacles.shape + (3,))
     img[obstacles] = (0.1, 0.6, 0.2)
@@ -34,7 +43,18 @@ def observation_rgb(obstacles, start, goal) -> np.ndarray:
 
 
 def plot_observation(obstacles, start, goal, ax=None, title: str = "observation"):
-    """The state observation: agent (red), goal (blue), obstacles (green)."""
+    """The state observation: agent (red), goal (blue), obstacles (green).
+
+    Args:
+      obstacles: bool[H, W].
+      start: int[2], the agent's cell.
+      goal: int[2], the goal's cell.
+      ax: the matplotlib Axes to draw on; None: a new figure.
+      title: the axes' title.
+
+    Returns:
+      The matplotlib Figure.
+    """
     fig, ax = _ax(ax)
     ax.imshow(observation_rgb(obstacles, start, goal), interpolation="nearest")
     ax.set_title(title)
@@ -46,7 +66,18 @@ def plot_observation(obstacles, start, goal, ax=None, title: str = "observation"
 def plot_image(image, obstacles=None, ax=None, title: str = "", cmap: str = "viridis", marks=None):
     """A real-valued image (reward, value) with a colour bar; obstacles drawn black on top.
 
-    ``marks``: optional {label: (row, col)} cells to mark (e.g. agent, goal)."""
+    Args:
+      image: float[H, W].
+      obstacles: bool[H, W], drawn black over the image; None: none.
+      ax: the matplotlib Axes to draw on; None: a new figure.
+      title: the axes' title.
+      cmap: a matplotlib colour map name.
+      marks: {label: (row, col)} cells to mark (e.g. agent, goal; at most three colours); None:
+        none.
+
+    Returns:
+      The matplotlib Figure.
+    """
     fig, ax = _ax(ax)
     im = ax.imshow(np.asarray(image, float), cmap=cmap, interpolation="nearest")
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
@@ -67,8 +98,21 @@ def plot_image(image, obstacles=None, ax=None, title: str = "", cmap: str = "vir
 
 
 def plot_plan(obstacles, positions, start, goal, ax=None, title: str = "plan", boundaries=None):
-    """A rolled-out plan over the map (Figure 8); ``boundaries``: indices into ``positions`` where a
-    new option starts (Figure 1), marked with squares."""
+    """A rolled-out plan over the map (Figure 8).
+
+    Args:
+      obstacles: bool[H, W].
+      positions: int[T, 2], the path's cells in order.
+      start: int[2], the agent's start cell.
+      goal: int[2], the goal's cell.
+      ax: the matplotlib Axes to draw on; None: a new figure.
+      title: the axes' title.
+      boundaries: int[K], indices into ``positions`` where a new option starts (Figure 1), marked
+        with squares; None: none.
+
+    Returns:
+      The matplotlib Figure.
+    """
     fig, ax = _ax(ax)
     ax.imshow(observation_rgb(obstacles, start, goal), interpolation="nearest")
     p = np.asarray(positions)
@@ -83,9 +127,19 @@ def plot_plan(obstacles, positions, start, goal, ax=None, title: str = "plan", b
 
 
 def plot_clusters(obstacles, cluster_size: int, nodes, path, ax=None, title: str = "clusters"):
-    """An HPA*-style decomposition over the map: the cluster grid every ``cluster_size`` cells,
-    the entrance nodes int[M, 2] (dots) and one rolled-out path int[T, 2] (its start and goal
-    marked)."""
+    """An HPA*-style decomposition over the map, with one rolled-out path.
+
+    Args:
+      obstacles: bool[H, W].
+      cluster_size: int, the cluster grid's spacing in cells.
+      nodes: int[M, 2], the entrance nodes (dots; cells off the map, e.g. padding, are left out).
+      path: int[T, 2], one rolled-out path (its start and goal marked).
+      ax: the matplotlib Axes to draw on; None: a new figure.
+      title: the axes' title.
+
+    Returns:
+      The matplotlib Figure.
+    """
     fig, ax = _ax(ax, size=(8, 8))
     obstacles = np.asarray(obstacles)
     h, w = obstacles.shape
@@ -112,7 +166,16 @@ def plot_clusters(obstacles, cluster_size: int, nodes, path, ax=None, title: str
 def plot_kernels(kernel_r, kernel_v, names: Sequence[str] | None = None):
     """The learned transition kernels: one column per Q channel, rows W_r (on R) and W_v (on V).
 
-    The sign of W_r tells whether the planner uses the reward or its negative (paper, section 3)."""
+    The sign of W_r tells whether the planner uses the reward or its negative (paper, section 3).
+
+    Args:
+      kernel_r: float[kh, kw, 1, L], the kernel applied to the reward image.
+      kernel_v: float[kh, kw, 1, L], the kernel applied to the value image.
+      names: the columns' titles; None: the move names for L = 8, else ``q0``, ``q1``, ...
+
+    Returns:
+      The matplotlib Figure (a new one).
+    """
     kr = np.asarray(kernel_r)[:, :, 0, :]
     kv = np.asarray(kernel_v)[:, :, 0, :]
     n = kr.shape[-1]
@@ -144,8 +207,19 @@ def plot_curves(
 ):
     """One line per run (e.g. test success per epoch), as the paper's expanding mean by default.
 
-    ``x``: each run's x values (e.g. training passes when runs' epochs differ in size); default
-    1, 2, ... (epochs)."""
+    Args:
+      curves: {run name: values per epoch}.
+      ylabel: the y axis' label (prefixed "expanding mean " with ``expanding_mean``).
+      title: the axes' title.
+      xlabel: the x axis' label.
+      ax: the matplotlib Axes to draw on; None: a new figure.
+      expanding_mean: plot the running mean of each run's values instead of the values.
+      x: {run name: x values} (e.g. training passes when runs' epochs differ in size), one per
+        value; None (default): 1, 2, ... (epochs).
+
+    Returns:
+      The matplotlib Figure.
+    """
     fig, ax = _ax(ax, size=(6, 4))
     for name, values in curves.items():
         v = np.asarray(values, float)
@@ -164,7 +238,15 @@ def plot_curves(
 
 
 def save(fig, path: str | Path) -> Path:
-    """Write ``fig`` as PNG (creating folders) and close it."""
+    """Write ``fig`` as PNG (creating folders) and close it.
+
+    Args:
+      fig: a matplotlib Figure.
+      path: the PNG's path.
+
+    Returns:
+      ``path`` as a :class:`~pathlib.Path`.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()

@@ -53,8 +53,18 @@ class RunResult:
 
 
 def pair_subset(num_pairs: int, n: int | None, seed: int) -> np.ndarray | None:
-    """A fixed random subset of ``n`` of ``num_pairs`` pair indices, sorted; None (all) when
-    ``n`` is None or covers every pair. The same for the same ``(num_pairs, n, seed)``."""
+    """A fixed random subset of ``n`` of ``num_pairs`` pair indices, sorted.
+
+    The same for the same ``(num_pairs, n, seed)``.
+
+    Args:
+      num_pairs: int, the pairs to draw from.
+      n: int >= 1, the subset's size; None: all.
+      seed: int, the subset's seed.
+
+    Returns:
+      int64[n] (NumPy), sorted pair indices; None (all) when ``n`` is None or covers every pair.
+    """
     if n is None or n >= num_pairs:
         return None
     if n < 1:
@@ -157,8 +167,14 @@ class RestoredRun:
 
 
 def trained_shape(config: dict) -> tuple[int, int] | None:
-    """The map size a run trained on (a grid world's grid, the four-rooms size or
-    ``train_size``), from its ``config.json`` dict; None when the config does not say."""
+    """The map size a run trained on (a grid world's grid, the four-rooms size or ``train_size``).
+
+    Args:
+      config: a run's ``config.json`` dict.
+
+    Returns:
+      ``(height, width)`` ints, or None when the config does not say.
+    """
     data = config.get("data") if isinstance(config.get("data"), dict) else {}
     grid, rooms = data.get("grid"), data.get("rooms")
     if isinstance(grid, dict) and "height" in grid and "width" in grid:

@@ -33,9 +33,17 @@ _STEPS = {tuple(m) for m in MOVES.tolist()}
 
 
 def random_rows(key: jax.Array, grid_shape: tuple[int, int], n: int = 16):
-    """``n`` fresh grid-world rows ``(obstacles bool[n, H, W], start int32[n, 2], goal
-    int32[n, 2])`` (start before goal, as everywhere in vin_jax; up to 10% of the cells blocked)
-    from ``key``."""
+    """``n`` fresh grid-world rows from ``key`` (up to 10% of the cells blocked).
+
+    Args:
+      key: a JAX PRNG key.
+      grid_shape: (H, W), the maps' size.
+      n: int, the rows.
+
+    Returns:
+      ``(obstacles bool[n, H, W], start int32[n, 2], goal int32[n, 2])`` NumPy arrays (start
+      before goal, as everywhere in vin_jax).
+    """
     h, w = grid_shape
     cfg = gridworld.GridWorldConfig(height=h, width=w, max_obstacles=max(h * w // 10, 1))
     m = jax.vmap(lambda k: gridworld.generate(k, cfg))(jax.random.split(key, n))
@@ -43,9 +51,17 @@ def random_rows(key: jax.Array, grid_shape: tuple[int, int], n: int = 16):
 
 
 def check_paths(result: core.PlanResult, obstacles, *, start, goal) -> None:
-    """Every rollout starts at its start, moves by one of the 8 moves into free cells of the grid
-    (a rollout that ended on a blocked move counts that step in place), is frozen after its end,
-    and a reached one ends at its goal in at least the BFS length."""
+    """Check the rollouts' paths; AssertionError with what broke.
+
+    Every rollout starts at its start, moves by one of the 8 moves into free cells of the grid (a
+    rollout that ended on a blocked move counts that step in place), is frozen after its end, and
+    a reached one ends at its goal in at least the BFS length.
+
+    Args:
+      result: the :class:`vin_jax.PlanResult` of B rollouts (NumPy or JAX arrays).
+      obstacles: bool[B, H, W], the maps planned on.
+      start, goal: int[B, 2], keyword-only.
+    """
     path, steps = np.asarray(result.path), np.asarray(result.steps)
     h, w = obstacles.shape[-2:]
     assert (path[:, 0] == start).all(), "path: row 0 of a path is not its start"
@@ -83,10 +99,21 @@ DEFAULT_ROWS = 16  # its default rows: the longest paths of 4x as many fresh row
 def hard_rows(
     key: jax.Array, grid_shape: tuple[int, int], n: int = DEFAULT_ROWS, corner_cutting: bool = True
 ):
-    """The ``n`` rows with the longest BFS paths of ``4 * n`` fresh grid-world rows
-    (:func:`random_rows`) of ``grid_shape`` from ``key``: (obstacles, start, goal). Under
-    ``corner_cutting=False`` the lengths are the rule's and a row whose start reaches its goal
-    only through a cut corner is never kept."""
+    """The ``n`` rows with the longest BFS paths of ``4 * n`` fresh rows (:func:`random_rows`).
+
+    Under ``corner_cutting=False`` the lengths are the rule's and a row whose start reaches its
+    goal only through a cut corner is never kept.
+
+    Args:
+      key: a JAX PRNG key.
+      grid_shape: (H, W), the maps' size.
+      n: int, the rows kept.
+      corner_cutting: bool, the moves' corner rule of the BFS.
+
+    Returns:
+      ``(obstacles bool[n, H, W], start int32[n, 2], goal int32[n, 2])`` NumPy arrays, in the
+      order they were drawn.
+    """
     from vin_jax.domains import bfs
 
     obstacles, start, goal = random_rows(key, grid_shape, 4 * n)
@@ -115,19 +142,34 @@ def check_planner(
 ) -> core.PlanResult:
     """Check ``planner`` against the protocol and :func:`vin_jax.plan`'s contracts.
 
-    On ``rows`` (obstacles, start, goal; default :func:`hard_rows`: the 16 longest paths of 64
-    fresh grid-world rows of ``grid_shape``, its ``metadata["grid_shape"]`` or 16x16, from
-    ``key``): the planner is a registered pytree of the protocol; ``plan`` returns the documented
-    dtypes and shapes and legal paths; no rollout ends on a blocked move (walking into a wall or
-    off the grid), whatever ``min_success`` (``max_hits``: the fraction of rows that may, e.g.
-    1.0 for an untrained network's random moves: the protocol's checks only); the planner's actions (at every start, and at every cell
-    a flat planner's rollouts visit) are in the executor's range; ``jax.jit(plan_fn)`` equals
-    ``plan`` with the same budget and traces once for two calls; ``jax.vmap`` over a further
-    leading axis equals the flat call; ``plan`` of another batch size in the same bucket compiles
-    nothing new. ``min_success``: also the fraction of rows reached in exactly the BFS length
-    (strict success; under ``move_cost="octile"``, at exactly the optimal octile cost) is at
-    least this. ``corner_cutting``, ``move_cost``: the rule every plan is asked for. Returns
-    ``plan``'s result."""
+    On ``rows``: the planner is a registered pytree of the protocol; ``plan`` returns the
+    documented dtypes and shapes and legal paths; no more than ``max_hits`` of the rollouts end on
+    a blocked move (walking into a wall or off the grid), whatever ``min_success``; the planner's
+    actions (at every start, and at every cell a flat planner's rollouts visit) are in the
+    executor's range; ``jax.jit(plan_fn)`` equals ``plan`` with the same budget and traces once for
+    two calls; ``jax.vmap`` over a further leading axis equals the flat call; ``plan`` of another
+    batch size in the same bucket compiles nothing new. AssertionError with what broke.
+
+    Args:
+      planner: a planner of the protocol, a :class:`vin_jax.RestoredRun` or a run folder.
+      rows: ``(obstacles bool[B, H, W], start int[B, 2], goal int[B, 2])``, B even and >= 2;
+        None (default): :func:`hard_rows`, the 16 longest paths of 64 fresh grid-world rows.
+      key: the PRNG key of the default rows; None: ``jax.random.key(0)``.
+      grid_shape: (H, W) of the default rows; None: the planner's ``metadata["grid_shape"]``,
+        else 16x16.
+      max_steps: the budget of the ``plan_fn`` checks; None: the budget bucket of twice the
+        longest BFS length.
+      min_success: also check that the fraction of rows reached in exactly the BFS length (strict
+        success; under ``move_cost="octile"``, at exactly the optimal octile cost) is at least
+        this; None (default): no optimality check.
+      corner_cutting: bool, the moves' corner rule every plan is asked for.
+      max_hits: float, the fraction of rows that may end on a blocked move (e.g. 1.0 for an
+        untrained network's random moves: the protocol's checks only).
+      move_cost: ``"unit"`` or ``"octile"``, the move cost every plan is asked for.
+
+    Returns:
+      ``plan``'s :class:`vin_jax.PlanResult` on the rows.
+    """
     if is_planner(planner):
         try:
             check_registered(planner)
@@ -201,10 +243,19 @@ def check_planner(
 def check_actions(
     planner, result: core.PlanResult, obstacles, *, start, goal, corner_cutting: bool = True
 ) -> None:
-    """The planner's actions are in its executor's range ``[0, num_actions)``: at every start
-    (a decision of every planner) and, for a planner without options (every step a decision),
-    at every cell its rollouts visit. An action outside is executed as a blocked move, so
-    without this check it reads as a wall hit."""
+    """The planner's actions are in its executor's range ``[0, num_actions)``.
+
+    Checked at every start (a decision of every planner) and, for a planner without options
+    (every step a decision), at every cell its rollouts visit. An action outside is executed as a
+    blocked move, so without this check it reads as a wall hit. AssertionError naming the first.
+
+    Args:
+      planner: a planner of the protocol.
+      result: its :class:`vin_jax.PlanResult` on the rows (its paths give the cells visited).
+      obstacles: bool[B, H, W].
+      start, goal: int[B, 2], keyword-only.
+      corner_cutting: bool, the moves' corner rule (picks the executor).
+    """
     executor = planner.executor(corner_cutting=corner_cutting)
     n_actions = executor.num_actions
     b = len(obstacles)
@@ -247,8 +298,20 @@ def _octile_optimal(r: core.PlanResult, obstacles, goal, corner_cutting: bool) -
 def plan_fn_traced_once(
     planner, max_steps: int, corner_cutting: bool = True, move_cost: str = "unit"
 ) -> Callable:
-    """``jax.jit(plan_fn(planner))`` that fails (chex) if it traces more than once. (chex counts
-    the traces of a function by its code, shared by every ``plan_fn``: the count starts again.)"""
+    """``jax.jit(plan_fn(planner))`` that fails (chex) if it traces more than once.
+
+    chex counts the traces of a function by its code, shared by every ``plan_fn``: the count
+    starts again.
+
+    Args:
+      planner: a planner of the protocol.
+      max_steps: int, the ``plan_fn``'s static budget.
+      corner_cutting: bool, the moves' corner rule.
+      move_cost: ``"unit"`` or ``"octile"``.
+
+    Returns:
+      The jitted ``f(obstacles, *, start, goal) -> PlanResult``.
+    """
     chex.clear_trace_counter()
     return jax.jit(
         chex.assert_max_traces(core.plan_fn(planner, max_steps=max_steps,
@@ -258,10 +321,17 @@ def plan_fn_traced_once(
 
 
 def check_generator(generate: Callable, config: Any, *, n: int = 8) -> None:
-    """``generate(key, config)`` of a domain: pure in its key (the same key, the same map; other
-    keys, other maps), jittable and vmappable (equal to one call per key), traced once for two
-    calls, with bool[H, W] obstacles and int32[2] start and goal on free cells, distinct and
-    reachable."""
+    """Check a domain's ``generate(key, config)``; AssertionError with what broke.
+
+    It must be pure in its key (the same key, the same map; other keys, other maps), jittable and
+    vmappable (equal to one call per key), traced once for two calls, with bool[H, W] obstacles
+    and int32[2] start and goal on free cells, distinct and reachable.
+
+    Args:
+      generate: ``generate(key, config)``, returning a map with ``obstacles``, ``start``, ``goal``.
+      config: the generator's config (static).
+      n: int, the keys drawn.
+    """
     from vin_jax.domains import bfs
 
     keys = jax.random.split(jax.random.key(1), n)
@@ -286,8 +356,16 @@ def check_generator(generate: Callable, config: Any, *, n: int = 8) -> None:
 
 
 def check_option_set(option_set: OptionSet, ctx: Any, obstacles: np.ndarray) -> None:
-    """An option set's functions are jittable and vmappable over cells, with bool[O] initiation,
-    int32 moves in [-1, 8) and bool termination, the same under ``jit`` as eagerly."""
+    """Check an option set's functions; AssertionError with what broke.
+
+    They must be jittable and vmappable over cells, with bool[O] initiation, int32 moves in
+    [-1, 8) and bool termination, the same under ``jit`` as eagerly.
+
+    Args:
+      option_set: the :class:`vin_jax.core.option_set.OptionSet`.
+      ctx: its context for the map (None for the grid options).
+      obstacles: bool[H, W] (NumPy), the map; up to 16 of its free cells are tried.
+    """
     assert isinstance(option_set, OptionSet), f"option_set: {type(option_set).__name__}"
     o = option_set.num_options
     h, w = obstacles.shape

@@ -9,6 +9,7 @@ import pytest
 from vin_jax.core import engine
 from vin_jax.domains import bfs
 from vin_jax.domains import rooms as rw
+from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
 from vin_jax.planners.rooms import RoomsPlanner
 
@@ -109,3 +110,64 @@ def test_vin_jax_plan_rolls_it_out():
     assert (res.decisions >= 1).all() and res.path.shape[0] == 5
     with pytest.raises(ValueError, match="not a rooms world"):
         vin_jax.plan(planner, np.zeros((12, 12), bool), start=(2, 2), goal=(1, 1))
+
+
+def _learned(mode="door", door_slots=2, seed=0):
+    cfg = rc.sub_config(N, l_h=4)
+    params = rc.init_subcontroller(jax.random.key(seed), cfg, N)
+    noise = jax.random.normal(jax.random.key(seed + 1), params["q_v"].shape) * 0.3
+    params = dict(params, q_v=params["q_v"] + noise)  # a sub-controller that errs
+    return RoomsPlanner(cfg, params, room_size=N, mode=mode, door_slots=door_slots)
+
+
+@pytest.mark.parametrize("mode,slots", [("door", 2), ("segment", 1)])
+def test_a_query_on_the_map_cache_is_the_whole_map_plan(mode, slots):
+    """Once per map (the doorway options need no goal), the goal's room per query: the plan is
+    bit for bit the smdp_plan of the map's windows with the goal, learned or expert."""
+    m = _maps(3, 2, 6, 21)
+    for planner in (_learned(mode, slots), RoomsPlanner.expert(N, mode, slots)):
+        spec = planner.spec(m.obstacles.shape)
+
+        def whole(ob, g, planner=planner, spec=spec):
+            win = ind.room_windows(ob, g, spec)
+            plan = ind.smdp_plan(planner._actions(win, True), win, g, spec)
+            return ind.rollout_context(plan, spec)
+
+        want = jax.jit(jax.vmap(whole))(jnp.asarray(m.obstacles), jnp.asarray(m.goal))
+        cache = jax.jit(planner.prepare_map)(jnp.asarray(m.obstacles[0]))
+        goals = jnp.asarray(m.goal)
+        got = jax.jit(jax.vmap(planner.prepare_query, in_axes=(None, 0)))(cache, goals).ctx
+        for g_leaf, w_leaf in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+            np.testing.assert_array_equal(np.asarray(g_leaf)[0], np.asarray(w_leaf)[0])
+        # Map 0's cache with the goals of the other maps is not their plan (a can-fail check).
+        assert not np.array_equal(np.asarray(got.choice)[1:], np.asarray(want.choice)[1:])
+
+
+def test_plan_computes_one_cache_per_map_and_matches_the_per_row_path(monkeypatch):
+    import vin_jax
+    from vin_jax.planners import core
+
+    m = _maps(2, 2, 3, 31)
+    # 3 maps x 5 goals each, rows shuffled: plan groups them by map.
+    rng = np.random.default_rng(0)
+    obstacles, start, goal = [], [], []
+    for i in range(3):
+        free = np.argwhere(m.room[i] > 0)
+        for _ in range(5):
+            s, g = free[rng.choice(len(free), 2, replace=False)]
+            obstacles.append(m.obstacles[i])
+            start.append(s)
+            goal.append(g)
+    order = rng.permutation(15)
+    obstacles, start, goal = (np.asarray(x)[order] for x in (obstacles, start, goal))
+    planner = _learned()
+    calls = []
+    real = core._prepare_map_jit
+    monkeypatch.setattr(core, "_prepare_map_jit", lambda *a: calls.append(1) or real(*a))
+    res = vin_jax.plan(planner, obstacles, start=start, goal=goal, budget=40)
+    assert len(calls) == 3  # one cache per distinct map
+    fn = jax.jit(vin_jax.plan_fn(planner, max_steps=res.path.shape[1] - 1))
+    want = fn(jnp.asarray(obstacles), start=jnp.asarray(start), goal=jnp.asarray(goal))
+    np.testing.assert_array_equal(res.steps, np.minimum(np.asarray(want.steps), 40))
+    np.testing.assert_array_equal(res.decisions, np.asarray(want.decisions))
+    np.testing.assert_array_equal(res.path[:, :41], np.asarray(want.path)[:, :41])

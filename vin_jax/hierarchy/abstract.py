@@ -57,6 +57,7 @@ class MapCache(NamedTuple):
       dist: float32[N, P, P], ``dist[c, p, q]``: learned cost from node p to node q in cluster c.
       dropped: int32[], transitions dropped for want of slots (0: the graph keeps every one).
       sweeps: int32[], the sub-controller's propagation iterations (all windows at once).
+      obstacles: bool[H, W], the map itself (unpadded).
     """
 
     cost: jax.Array
@@ -68,6 +69,7 @@ class MapCache(NamedTuple):
     dist: jax.Array
     dropped: jax.Array
     sweeps: jax.Array
+    obstacles: jax.Array
 
 
 class Query(NamedTuple):
@@ -140,8 +142,9 @@ def prepare_map(
     dist = jnp.swapaxes(at, 1, 2)
     node_cost = cost[nodes.cell[..., 0], nodes.cell[..., 1]]
     return MapCache(
-        cost, free, nodes.cell, nodes.valid, node_cost, field, dist, nodes.dropped, sweeps
-    )
+        cost, free, nodes.cell, nodes.valid, node_cost, field, dist, nodes.dropped, sweeps,
+        obstacles,
+    )  # fmt: skip
 
 
 def _origins(layout: Layout) -> jax.Array:

@@ -309,19 +309,35 @@ class OptionModels(NamedTuple):
 def option_models(
     actions: jax.Array, win: RoomWindows, spec: OptionSpec, corner_cutting: bool = True
 ) -> OptionModels:
-    """Follow each option's action map (int[RC, K, w, w], moves 0..7 or ``STOP``) from every cell
-    of its region to where it ends (see the module docstring), with sweeps until nothing changes.
+    """Follow each option's action map from every cell of its region to where it ends (see the
+    module docstring), with sweeps until nothing changes.
+
+    Args:
+      actions: int[RC, K, w, w], moves 0..7 or ``STOP`` (-1: none).
+      win: the map's :class:`RoomWindows`.
+      spec: its static option shape.
+      corner_cutting: the corner rule of the moves.
+
+    Returns:
+      The :class:`OptionModels` (cost and end cell of every option from every window cell).
     """
     origin = jnp.asarray(geometry(spec)[0])
-    _, grid_w = geometry(spec)[2].shape
-    w = spec.window
-    legal = legal_moves(~win.region, corner_cutting)[:, None]  # [RC, 1, w, w, 8]
+    grid_w = geometry(spec)[2].shape[1]
+    arrive = win.doorway | win.goal  # an option arriving here ends here
+    return _window_models(actions, win.region, arrive, win.exists, origin, grid_w, corner_cutting)
+
+
+def _window_models(actions, region, arrive, exists, origin, grid_w: int, corner_cutting: bool):
+    """:func:`option_models` of R windows: actions int[R, K, w, w], region and arrive bool[R, w,
+    w], exists bool[R, K], origin int32[R, 2] (grid cell of window cell (0, 0))."""
+    w = actions.shape[-1]
+    legal = legal_moves(~region, corner_cutting)[:, None]  # [R, 1, w, w, 8]
     iw = jnp.arange(w)
     flat = (origin[:, 0, None, None] + iw[:, None]) * grid_w + origin[:, 1, None, None] + iw
     flat = jnp.broadcast_to(flat[:, None], actions.shape)
     stop = actions == STOP
-    arrive_end = (win.doorway | win.goal)[:, None] | stop  # an option arriving here ends here
-    region = jnp.broadcast_to(win.region[:, None], actions.shape)
+    arrive_end = arrive[:, None] | stop
+    region = jnp.broadcast_to(region[:, None], actions.shape)
 
     def follow(x, fill):
         """x at the cell each action moves to (``fill`` where the move is not allowed)."""
@@ -341,7 +357,7 @@ def option_models(
     init = (jnp.where(arrive_end & region, 0, UNREACHABLE), jnp.where(arrive_end, flat, -1))
     cont, end, _ = jax.lax.while_loop(lambda c: c[2], sweep, (*init, jnp.array(True)))
     cost = jnp.where(region & ~stop, _add(follow(cont, UNREACHABLE), 1), UNREACHABLE)
-    cost = jnp.where(win.exists[..., None, None], cost, UNREACHABLE)
+    cost = jnp.where(exists[..., None, None], cost, UNREACHABLE)
     end = jnp.where(cost < UNREACHABLE, follow(end, -1), -1)
     return OptionModels(cost, end)
 
@@ -372,11 +388,27 @@ def smdp_plan(
     spec: OptionSpec,
     corner_cutting: bool = True,
 ) -> RoomsPlan:
-    """Value iteration over the options of ``actions`` (int[RC, K, w, w]) on one map."""
-    _, _, room, side_room, cell_window = geometry(spec)
+    """Value iteration over the options of ``actions`` on one map.
+
+    Args:
+      actions: int[RC, K, w, w], every option's action map (moves 0..7 or ``STOP``).
+      win: the map's :class:`RoomWindows` (with the goal: :func:`room_windows`).
+      goal: int32[2].
+      spec: its static option shape.
+      corner_cutting: the corner rule of the moves.
+
+    Returns:
+      The :class:`RoomsPlan` (choice and option-level value at every cell).
+    """
+    model = option_models(actions, win, spec, corner_cutting)
+    return _plan_from_models(model, actions, win.exists, goal, spec)
+
+
+def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSpec) -> RoomsPlan:
+    """Value iteration over the grid's cells with ``model``'s options as actions."""
+    _, _, room, _, cell_window = geometry(spec)
     h, grid_w = room.shape
     k = spec.num_slots
-    model = option_models(actions, win, spec, corner_cutting)
     cw = np.maximum(cell_window, 0)
     has = cell_window[..., 0] >= 0  # [H, W, 2]
     goal_flat = goal[0] * grid_w + goal[1]
@@ -397,8 +429,122 @@ def smdp_plan(
     q = q_of(value).reshape(h, grid_w, 2 * k)  # option index side * K + slot
     best = jnp.argmin(q, -1).astype(jnp.int32)
     ok = (q.min(-1) < UNREACHABLE) & ~is_goal
-    del side_room
-    return RoomsPlan(actions.astype(jnp.int8), win.exists, jnp.where(ok, best, -1), value, sweeps)
+    return RoomsPlan(actions.astype(jnp.int8), exists, jnp.where(ok, best, -1), value, sweeps)
+
+
+# ---------------------------------------------------------------------------------------------
+# Once per map, cheap per query: the doorway options do not depend on the goal.
+
+NO_GOAL = np.array([-1, -1], np.int32)  # room_windows of a map with no goal: the map's cache
+
+
+class RoomsCache(NamedTuple):
+    """One rooms world's options without a goal, computed once per map and shared by every
+    query on it (a pytree; reusable under ``jax.jit``).
+
+    Attributes:
+      obstacles: bool[H, W], the map.
+      windows: :class:`RoomWindows` of the map with no goal (:data:`NO_GOAL`): every doorway
+        option, the goal slot empty.
+      actions: int[RC, K, w, w], every option's action map (the goal slot's: the sub-controller
+        on empty targets, as a map with the goal elsewhere has it).
+      models: :class:`OptionModels` of those options.
+    """
+
+    obstacles: jax.Array
+    windows: RoomWindows
+    actions: jax.Array
+    models: OptionModels
+
+
+def map_cache(
+    obstacles: jax.Array,
+    actions: jax.Array,
+    win: RoomWindows,
+    spec: OptionSpec,
+    corner_cutting: bool = True,
+) -> RoomsCache:
+    """The per-map cache from the map's goal-free windows and their action maps.
+
+    Args:
+      obstacles: bool[H, W], the map.
+      actions: int[RC, K, w, w], the sub-controller's (or the expert's) action maps on ``win``.
+      win: :func:`room_windows` of the map with goal :data:`NO_GOAL`.
+      spec: the static option shape.
+      corner_cutting: the corner rule of the moves.
+
+    Returns:
+      The :class:`RoomsCache`.
+    """
+    return RoomsCache(obstacles, win, actions, option_models(actions, win, spec, corner_cutting))
+
+
+def goal_window(cache: RoomsCache, goal: jax.Array, spec: OptionSpec):
+    """The goal option's window: the goal's room with the goal as its one target.
+
+    Args:
+      cache: the map's :class:`RoomsCache`.
+      goal: int32[2], a room cell.
+      spec: the static option shape.
+
+    Returns:
+      ``(room, window)``: int32[], the goal's room (0-based), and a :class:`RoomWindows` of one
+      room and one slot (the goal option) to run the sub-controller on.
+    """
+    origin, _, room_of, _, _ = geometry(spec)
+    r = jnp.asarray(room_of)[goal[0], goal[1]] - 1
+    o = jnp.asarray(origin)[r]
+    w = spec.window
+    cell = (jnp.arange(w)[:, None] == goal[0] - o[0]) & (jnp.arange(w)[None, :] == goal[1] - o[1])
+    win = cache.windows
+    goal_win = cell & win.region[r]
+    one = RoomWindows(
+        win.region[r][None], goal_win[None, None], goal_win.any()[None, None],
+        win.doorway[r][None], goal_win[None],
+    )  # fmt: skip
+    return r, one
+
+
+def query_plan(
+    cache: RoomsCache,
+    room: jax.Array,
+    goal_actions: jax.Array,
+    goal: jax.Array,
+    spec: OptionSpec,
+    corner_cutting: bool = True,
+) -> RoomsPlan:
+    """One goal's plan on a cached map: the goal's room recomputed with the goal (its goal
+    option, and its doorway options, which end on arriving at the goal), then value iteration.
+    Equal to :func:`smdp_plan` on the map's windows with the goal (tested).
+
+    Args:
+      cache: the map's :class:`RoomsCache`.
+      room: int32[], the goal's room (:func:`goal_window`).
+      goal_actions: int[w, w], the goal option's action map in that room's window.
+      goal: int32[2].
+      spec: the static option shape.
+      corner_cutting: the corner rule of the moves.
+
+    Returns:
+      The :class:`RoomsPlan` of (map, goal).
+    """
+    win = cache.windows
+    r = room
+    g = spec.goal_slot
+    _, one = goal_window(cache, goal, spec)
+    actions = cache.actions.at[r, g].set(goal_actions.astype(cache.actions.dtype))
+    exists = win.exists.at[r, g].set(one.exists[0, 0])
+    origin = jnp.asarray(geometry(spec)[0])[r][None]
+    grid_w = geometry(spec)[2].shape[1]
+    arrive = (win.doorway[r] | one.goal[0])[None]
+    here = _window_models(
+        actions[r][None], win.region[r][None], arrive, exists[r][None], origin, grid_w,
+        corner_cutting,
+    )  # fmt: skip
+    model = OptionModels(
+        cache.models.cost.at[r].set(here.cost[0]), cache.models.end.at[r].set(here.end[0])
+    )
+    return _plan_from_models(model, actions, exists, goal, spec)
 
 
 def expert_actions(win: RoomWindows, corner_cutting: bool = True) -> jax.Array:

@@ -87,31 +87,75 @@ class AnyMapPlanner:
 
     # --- the cache and the queries ----------------------------------------------------------------
 
-    def prepare_map(self, obstacles: jax.Array) -> abstract.MapCache:
-        """The per-map cache of ``obstacles`` bool[H, W] (pure, jittable)."""
+    def prepare_map(
+        self, obstacles: jax.Array, *, corner_cutting: bool = True
+    ) -> abstract.MapCache:
+        """The per-map cache (pure, jittable).
+
+        Args:
+          obstacles: bool[H, W].
+          corner_cutting: must be True (the entrances and moves assume corner cutting).
+
+        Returns:
+          The :class:`~vin_jax.hierarchy.abstract.MapCache` (a pytree, reusable across goals).
+        """
+        _check_corner_cutting(corner_cutting)
         return abstract.prepare_map(self.params, self.model_config, self.clusters, obstacles)
 
     def solve(self, cache: abstract.MapCache, start, goal, budget, max_steps: int):
-        """B queries on one map's cache: (:class:`abstract.Rollout`, :class:`abstract.Query`)."""
+        """B queries on one map's cache.
+
+        Args:
+          cache: the map's :meth:`prepare_map`.
+          start, goal: int32[B, 2].
+          budget: int32[B], each row's step budget (<= ``max_steps``).
+          max_steps: static, the rollouts' length.
+
+        Returns:
+          ``(rollout, query)``: :class:`abstract.Rollout` and :class:`abstract.Query`, leading
+          axis B.
+        """
         return abstract.solve(
             cache, self.model_config, start, goal, budget, max_steps, self.clusters.margin
         )
 
     # --- the protocol -----------------------------------------------------------------------------
 
-    def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
+    def prepare_query(
+        self, cache: abstract.MapCache, goal: jax.Array, *, corner_cutting: bool = True
+    ) -> PlanMaps:
+        """One goal on a cached map: the goal's option and the abstract values, then the
+        hierarchy's move at every cell.
+
+        Args:
+          cache: the map's :meth:`prepare_map`.
+          goal: int32[2].
+          corner_cutting: must be True.
+
+        Returns:
+          :class:`~vin_jax.core.protocol.PlanMaps` with the move int32[H, W] at every cell.
+        """
         _check_corner_cutting(corner_cutting)
-        h, w = obstacles.shape[-2:]
+        h, w = cache.obstacles.shape
         cells = jnp.stack(jnp.meshgrid(jnp.arange(h), jnp.arange(w), indexing="ij"), -1)
         cells = cells.reshape(-1, 2).astype(jnp.int32)
+        q = abstract.query(cache, goal, self.model_config, self.clusters.margin)
+        moves = jax.vmap(lambda x: abstract.choose(cache, q, x)[0])(cells)
+        return PlanMaps(moves.reshape(h, w), None)
 
-        def one(o, g):
-            cache = self.prepare_map(o)
-            q = abstract.query(cache, g, self.model_config, self.clusters.margin)
-            moves = jax.vmap(lambda x: abstract.choose(cache, q, x)[0])(cells)
-            return moves.reshape(h, w)
+    def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
+        """:meth:`prepare_query` on each row's :meth:`prepare_map`.
 
-        return PlanMaps(jax.vmap(one)(obstacles, goal), None)
+        Args:
+          obstacles: bool[U, H, W].
+          goal: int32[U, 2].
+          corner_cutting: must be True.
+
+        Returns:
+          :class:`~vin_jax.core.protocol.PlanMaps` with leading axis U.
+        """
+        _check_corner_cutting(corner_cutting)
+        return jax.vmap(lambda o, g: self.prepare_query(self.prepare_map(o), g))(obstacles, goal)
 
     def decide(self, maps: PlanMaps, obstacles, positions, goals):
         a = maps.actions

@@ -49,6 +49,18 @@ def _prepare(planner, obstacles, goal, corner_cutting: bool) -> tuple[PlanMaps, 
     return maps, dist
 
 
+def _prepare_cached(planner, cache, obstacles, goal, corner_cutting: bool):
+    """A staged planner's :class:`PlanMaps` of G goals on one cached map (obstacles bool[H, W],
+    goal int32[G, 2]) and their BFS distances int32[G, H, W]."""
+    maps = jax.vmap(lambda g: planner.prepare_query(cache, g, corner_cutting=corner_cutting))(goal)
+    dist = jax.vmap(lambda g: bfs.distance_map(obstacles, g, corner_cutting))(goal)
+    return maps, dist
+
+
+def _prepare_map(planner, obstacles, corner_cutting: bool):
+    return planner.prepare_map(obstacles, corner_cutting=corner_cutting)
+
+
 def _follow(
     planner, maps: PlanMaps, group, obstacles, start, goal, budget, max_steps: int,
     corner_cutting: bool,
@@ -142,12 +154,15 @@ def _check_shapes(obstacles, goal, start) -> None:
 # parameters are traced, its configs are the tree's static part).
 _prepare_jit = jax.jit(_prepare, static_argnames=("corner_cutting",))
 _follow_jit = jax.jit(_follow, static_argnames=("max_steps", "corner_cutting"))
+_prepare_map_jit = jax.jit(_prepare_map, static_argnames=("corner_cutting",))
+_prepare_cached_jit = jax.jit(_prepare_cached, static_argnames=("corner_cutting",))
 
 
 def compiled_shapes() -> int:
     """How many shapes :func:`plan`'s two jitted steps have compiled so far in this process (a
     diagnostic: calls of other sizes in the same buckets add none)."""
-    return _prepare_jit._cache_size() + _follow_jit._cache_size()
+    jitted = (_prepare_jit, _follow_jit, _prepare_map_jit, _prepare_cached_jit)
+    return sum(f._cache_size() for f in jitted)
 
 
 @jax.jit
@@ -158,7 +173,7 @@ def _lengths_at(dist, local, start):
 def clear_compiled() -> None:
     """Drop what :func:`plan`'s jitted steps compiled in this process (a diagnostic: a series of
     calls measured from cold, as ``benchmarks.plan_buckets`` does)."""
-    for jitted in (_prepare_jit, _follow_jit, _lengths_at):
+    for jitted in (_prepare_jit, _follow_jit, _prepare_map_jit, _prepare_cached_jit, _lengths_at):
         jitted.clear_cache()
 
 
@@ -213,14 +228,35 @@ def plan(planner, obstacles, *, start, goal, budget: int | None = None,
     padded = -(-u // g) * g
     group_obstacles, group_goal = pad(obstacles[first], padded), pad(goal[first], padded)
     order = np.argsort(inverse, kind="stable")
-    bounds = np.searchsorted(inverse[order], np.arange(0, padded + g, g))
-    chunks = []  # (group offset, plans, distances, rows) per chunk of g (map, goal) plans
+    sorted_groups = inverse[order]
+    # A staged planner (prepare_map, then prepare_query per goal) computes one cache per map and
+    # plans every goal of the map on it: its chunks do not cross maps (groups() sorts by map).
+    staged = hasattr(planner, "prepare_map") and hasattr(planner, "prepare_query")
+    if staged:
+        bits = np.packbits(obstacles[first].reshape(u, -1), axis=1)
+        cuts = [0, *(np.flatnonzero(np.any(bits[1:] != bits[:-1], axis=1)) + 1), u]
+        spans = [
+            (i, min(i + g, b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)
+            for i in range(a, b, g)
+        ]  # fmt: skip
+    else:
+        spans = [(i, i + g) for i in range(0, padded, g)]
+    chunks = []  # (group offset, plans, rows) per chunk of at most g (map, goal) plans
     length = np.zeros(n, np.int32)
-    for j, i in enumerate(range(0, padded, g)):
-        maps, dist = _prepare_jit(
-            planner, group_obstacles[i : i + g], group_goal[i : i + g], corner_cutting
-        )
-        rows = order[bounds[j] : bounds[j + 1]]
+    cache = None
+    for i, j in spans:
+        if staged:
+            o = obstacles[first[i]]
+            if i in cuts:  # the first chunk of a map
+                cache = _prepare_map_jit(planner, o, corner_cutting)
+            goals = pad(goal[first[i:j]], g)
+            maps, dist = _prepare_cached_jit(planner, cache, o, goals, corner_cutting)
+        else:
+            maps, dist = _prepare_jit(
+                planner, group_obstacles[i:j], group_goal[i:j], corner_cutting
+            )
+        lo, hi = np.searchsorted(sorted_groups, [i, j])
+        rows = order[lo:hi]
         if len(rows):  # padded to a bucket: one compiled shape for many row counts
             idx = pad(rows, bucket(len(rows), 1 << 30, least=8))
             length[rows] = np.asarray(_lengths_at(dist, inverse[idx] - i, start[idx]))[: len(rows)]

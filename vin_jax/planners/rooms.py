@@ -94,24 +94,73 @@ class RoomsPlanner:
                 "inside a room (the goal option plans in the goal's room)"
             )
 
-    def prepare(self, obstacles: jax.Array, goal: jax.Array, *, corner_cutting: bool = True):
-        """PlanMaps of U (map, goal) rows: no action map, the plan's value (minus the
-        option-level cost-to-go, -inf where none) and the executor's context."""
+    # --- once per map, cheap per query ------------------------------------------------------
+
+    def _actions(self, win: ind.RoomWindows, corner_cutting: bool) -> jax.Array:
+        if self.sub_config is None:
+            return ind.expert_actions(win, corner_cutting)
+        return rc.sub_actions(self.sub_params, self.sub_config, win)
+
+    def prepare_map(self, obstacles: jax.Array, *, corner_cutting: bool = True) -> ind.RoomsCache:
+        """The per-map cache: every doorway option's action map and model (pure, jittable).
+
+        Args:
+          obstacles: bool[H, W], a rooms world of ``room_size`` rooms.
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          The :class:`~vin_jax.hierarchy.induced.RoomsCache` (a pytree, reusable across goals).
+        """
         spec = self.spec(obstacles.shape)
+        win = ind.room_windows(obstacles, jnp.asarray(ind.NO_GOAL), spec)
+        actions = self._actions(win, corner_cutting)
+        return ind.map_cache(obstacles, actions, win, spec, corner_cutting)
+
+    def prepare_query(
+        self, cache: ind.RoomsCache, goal: jax.Array, *, corner_cutting: bool = True
+    ) -> PlanMaps:
+        """One goal's plan on a cached map: the goal option (the sub-controller on the goal's
+        room), the goal's room's options with the goal, value iteration over the options.
+        :func:`vin_jax.plan` calls it for every goal of a map on the map's one cache.
+
+        Args:
+          cache: the map's :meth:`prepare_map`.
+          goal: int32[2], a room cell.
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          :class:`~vin_jax.core.protocol.PlanMaps`: no action map, the plan's value float32[H,
+          W] (minus the option-level cost-to-go, -inf where none) and the executor's context (a
+          :class:`~vin_jax.hierarchy.induced.RoomsContext`).
+        """
+        spec = self.spec(cache.obstacles.shape)
+        room, one = ind.goal_window(cache, goal, spec)
+        goal_actions = self._actions(one, corner_cutting)[0, 0]
+        plan = ind.query_plan(cache, room, goal_actions, goal, spec, corner_cutting)
+        ctx = ind.rollout_context(plan, spec)
+        value = jnp.where(ctx.value < ind.UNREACHABLE, -ctx.value.astype(jnp.float32), -jnp.inf)
+        return PlanMaps(None, value, ctx)
+
+    # --- the planner protocol ---------------------------------------------------------------
+
+    def prepare(self, obstacles: jax.Array, goal: jax.Array, *, corner_cutting: bool = True):
+        """PlanMaps of U (map, goal) rows: :meth:`prepare_query` on each row's
+        :meth:`prepare_map`.
+
+        Args:
+          obstacles: bool[U, H, W], rooms worlds.
+          goal: int32[U, 2].
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          :class:`~vin_jax.core.protocol.PlanMaps` with leading axis U.
+        """
 
         def one(ob, g):
-            win = ind.room_windows(ob, g, spec)
-            if self.sub_config is None:
-                actions = ind.expert_actions(win, corner_cutting)
-            else:
-                actions = rc.sub_actions(self.sub_params, self.sub_config, win)
-            plan = ind.smdp_plan(actions, win, g, spec, corner_cutting)
-            return ind.rollout_context(plan, spec)
+            cache = self.prepare_map(ob, corner_cutting=corner_cutting)
+            return self.prepare_query(cache, g, corner_cutting=corner_cutting)
 
-        ctx = jax.vmap(one)(obstacles, goal)
-        cost = ctx.value
-        value = jnp.where(cost < ind.UNREACHABLE, -cost.astype(jnp.float32), -jnp.inf)
-        return PlanMaps(None, value, ctx)
+        return jax.vmap(one)(obstacles, goal)
 
     def decide(self, maps, obstacles, positions, goals) -> jax.Array:
         """int32[B]: the plan's option at each row's cell."""

@@ -146,7 +146,11 @@ _follow_jit = jax.jit(_follow, static_argnames=("max_steps", "corner_cutting"))
 
 def compiled_shapes() -> int:
     """How many shapes :func:`plan`'s two jitted steps have compiled so far in this process (a
-    diagnostic: calls of other sizes in the same buckets add none)."""
+    diagnostic: calls of other sizes in the same buckets add none).
+
+    Returns:
+      int, the entries in the caches of the jitted ``prepare`` and ``follow`` steps together.
+    """
     return _prepare_jit._cache_size() + _follow_jit._cache_size()
 
 

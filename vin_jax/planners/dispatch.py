@@ -15,11 +15,18 @@ from vin_jax.runs import RestoredRun
 def as_planner(x: Any):
     """``x`` as a planner of the protocol (:mod:`vin_jax.core.protocol`).
 
-    - a planner: itself;
-    - a :class:`~vin_jax.runs.RestoredRun`: :meth:`Planner.from_run` (a metacontroller run plans
-      with the grid options);
-    - a ``str`` or ``Path`` run folder: a four-rooms hierarchy's (``sub/`` and ``meta/``) as
-      :meth:`vin_jax.HierarchyPlanner.from_run`, else :meth:`Planner.from_run`.
+    Args:
+      x: one of
+        - a planner: itself (checked to be registered);
+        - a :class:`~vin_jax.runs.RestoredRun`: :meth:`Planner.from_run` (a metacontroller run
+          plans with the grid options);
+        - a ``str`` or ``Path`` run folder: a four-rooms hierarchy's (``sub/`` and ``meta/``) as
+          :meth:`vin_jax.HierarchyPlanner.from_run`, else :meth:`Planner.from_run`.
+        Anything else (or a rooms run without ``meta/``, or a folder without ``config.json``) is
+        a ValueError.
+
+    Returns:
+      The planner: ``x`` itself, a :class:`Planner` or a :class:`vin_jax.HierarchyPlanner`.
     """
     if is_planner(x):
         check_registered(x)

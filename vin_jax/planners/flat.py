@@ -84,7 +84,18 @@ class Planner:
         """The planner of a training run: a run folder (``config.json`` and checkpoints, read by
         :func:`vin_jax.restore_run`) or a :class:`vin_jax.RestoredRun`. A metacontroller run
         (``experiments.gridworld_options``, ``"actions": "options"`` in its config) plans with
-        the grid options."""
+        the grid options.
+
+        Args:
+          run: a run folder (``str`` or ``Path``) or a :class:`vin_jax.RestoredRun`; a hierarchy's
+            level, or a model of other than 8 (24 for a metacontroller) actions, is a ValueError.
+          epoch: int, the saved epoch of a run folder to read; None: the newest that verifies.
+            Ignored for a :class:`~vin_jax.RestoredRun`.
+
+        Returns:
+          A :class:`Planner` with the run's model config and parameters, ``options`` set for a
+          metacontroller run, and ``metadata`` (``run_epoch``, ``train_data``, ``grid_shape``).
+        """
         where = "the run"
         if not isinstance(run, RestoredRun):
             where, cfg = str(run), Path(run) / "config.json"
@@ -110,6 +121,19 @@ class Planner:
         return models.make(self.model_config).apply(self.params, obs, positions)
 
     def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
+        """The action map and value image of each (map, goal) (a model without the agent channel).
+
+        Args:
+          obstacles: bool[U, H, W], the distinct maps.
+          goal: int32[U, 2], (row, col) of each row's goal.
+          corner_cutting: static bool, keyword-only; unused (the network plans one rule).
+
+        Returns:
+          A :class:`PlanMaps`: ``actions`` int32[U, H, W] (the argmax of the logits over the 8
+          moves, or the 24 actions of a metacontroller) and ``value`` float32[U, H, W] (None for a
+          model without one); both None for a model that reads the agent's cell (it decides at
+          every step).
+        """
         if self.model_config.include_agent:
             return PlanMaps(None, None)
         obs = jax.vmap(lambda o, g: observation(o, g, g, False))(obstacles, goal)
@@ -118,6 +142,18 @@ class Planner:
         return PlanMaps(actions.astype(jnp.int32), getattr(out, "value", None))
 
     def decide(self, maps: PlanMaps, obstacles, positions, goals):
+        """The action of B rollouts at their current cells.
+
+        Args:
+          maps: the :class:`PlanMaps` of :meth:`prepare`, gathered to the B rollouts' rows.
+          obstacles: bool[B, H, W].
+          positions: int32[B, 2], each rollout's current cell.
+          goals: int32[B, 2].
+
+        Returns:
+          int32[B], each rollout's action: read from ``maps.actions``, or (a model that reads the
+          agent's cell) the argmax of a forward pass at ``positions``.
+        """
         if maps.actions is not None:
             return _read_at(maps.actions, positions)
         obs = jax.vmap(lambda o, p, g: observation(o, p, g, True))(obstacles, positions, goals)
@@ -125,17 +161,41 @@ class Planner:
         return jnp.argmax(logits[..., : self._num_actions], axis=-1).astype(jnp.int32)
 
     def start_value(self, obstacles, start, goal):
-        """float32[B, H, W]: the value image of the first forward pass (at the start), for a model
-        that reads the agent's cell; None for a model without a value image."""
+        """The value image of the first forward pass (at the start), for a model that reads the
+        agent's cell.
+
+        Args:
+          obstacles: bool[B, H, W].
+          start: int32[B, 2], each rollout's start cell.
+          goal: int32[B, 2].
+
+        Returns:
+          float32[B, H, W], the value image; None for a model without a value image.
+        """
         obs = jax.vmap(lambda o, p, g: observation(o, p, g, True))(obstacles, start, goal)
         return getattr(self._apply(obs, start), "value", None)
 
     def executor(self, *, corner_cutting: bool) -> engine.Executor:
+        """The executor of the planner's actions.
+
+        Args:
+          corner_cutting: bool, keyword-only; the moves' corner rule.
+
+        Returns:
+          The :class:`vin_jax.core.engine.Executor`: the grid options' (8 moves then 16 two-step
+          options) for a metacontroller, else the 8 primitive moves.
+        """
         if self.options:
             return grid_executor(corner_cutting)
         return engine.Executor(corner_cutting=corner_cutting)
 
     def check_maps(self, obstacles: np.ndarray, goal: np.ndarray) -> None:
+        """ValueError when the maps are smaller than the model's effective kernel.
+
+        Args:
+          obstacles: bool[B, H, W] (NumPy), the maps.
+          goal: int[B, 2] (NumPy), the goals (unused).
+        """
         eff = self.model_config.effective_kernel
         h, w = obstacles.shape[-2:]
         if eff > max(h, w):
@@ -144,17 +204,32 @@ class Planner:
             )
 
     def min_budget(self, obstacles, *, start, goal, corner_cutting):
+        """None: the BFS length is this planner's optimum (the protocol's host-side budget hook).
+
+        Args:
+          obstacles: bool[B, H, W] (NumPy), unused.
+          start: int[B, 2] (NumPy), keyword-only; unused.
+          goal: int[B, 2] (NumPy), keyword-only; unused.
+          corner_cutting: bool, keyword-only; unused.
+        """
         return None
 
     def horizon(self, grid_shape: tuple[int, int] | None = None) -> int | None:
         """The longest BFS length this planner is known to plan (``metadata["horizon"]``), else,
         for a planner of a fixed depth trained on a known grid (``metadata["grid_shape"]``), the
         paper's K of that grid (the longest paths it saw); else, for a hand-built planner without
-        metadata, its config's recurrence depth ``k`` (a VIN's or a CNN's K; ``k`` None: the K
-        rule of ``grid_shape``, the maps it plans, when given). None for a planner run to its
-        fixed point or without a depth (no horizon). ``metadata["horizon"]`` must be an integer
-        (a horizon diagnostic's summary goes under ``metadata["horizon_diagnostic"]``);
-        ValueError otherwise."""
+        metadata, its config's recurrence depth ``k`` (a VIN's or a CNN's K).
+        ``metadata["horizon"]`` must be an integer (a horizon diagnostic's summary goes under
+        ``metadata["horizon_diagnostic"]``); ValueError otherwise.
+
+        Args:
+          grid_shape: (H, W), the maps it plans: the K rule of that grid for a config whose ``k`` is
+            None; None (default): no such rule.
+
+        Returns:
+          int, the horizon in moves; None for a planner run to its fixed point (MVProp, gated
+          propagation), a reactive network, or ``k`` None without ``grid_shape`` (no horizon).
+        """
         if "horizon" in self.metadata:
             h = self.metadata["horizon"]
             if isinstance(h, bool) or not isinstance(h, numbers.Integral):
@@ -177,7 +252,12 @@ class Planner:
         return int(k)
 
     def warn_horizon(self, length: np.ndarray, grid_shape: tuple[int, int]) -> None:
-        """A :class:`HorizonWarning` when some BFS length is over twice :meth:`horizon`."""
+        """A :class:`HorizonWarning` when some BFS length is over twice :meth:`horizon`.
+
+        Args:
+          length: int[B] (NumPy), the rows' BFS lengths.
+          grid_shape: (H, W), the maps planned.
+        """
         horizon = self.horizon(grid_shape)
         if horizon is not None and int(length.max()) > 2 * horizon:
             trained, source = self.metadata.get("grid_shape"), ""
@@ -253,14 +333,38 @@ class BFSPlanner:
         shortest_path.check_move_cost(self.move_cost)
 
     def supported_rules(self) -> tuple[tuple[bool, str], ...]:
-        """Every (corner_cutting, move_cost) pair."""
+        """Every (corner_cutting, move_cost) pair.
+
+        Returns:
+          tuple of ``(bool, str)`` pairs: both corner rules times every move cost of
+          :data:`vin_jax.domains.shortest_path.MOVE_COSTS`.
+        """
         return tuple((cc, mc) for cc in (True, False) for mc in shortest_path.MOVE_COSTS)
 
     def for_move_cost(self, move_cost: str) -> BFSPlanner:
-        """The expert of ``move_cost``."""
+        """The expert of ``move_cost``.
+
+        Args:
+          move_cost: ``"unit"`` or ``"octile"``.
+
+        Returns:
+          A :class:`BFSPlanner`: ``self`` where ``move_cost`` is already its own, else a new one.
+        """
         return self if move_cost == self.move_cost else BFSPlanner(move_cost)
 
     def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
+        """The expert's optimal move and value at every cell of each (map, goal).
+
+        Args:
+          obstacles: bool[U, H, W], the distinct maps.
+          goal: int32[U, 2], (row, col) of each row's goal.
+          corner_cutting: static bool, keyword-only; the moves' corner rule.
+
+        Returns:
+          A :class:`PlanMaps`: ``actions`` int32[U, H, W], the lowest-index optimal move (0
+          where there is none), and ``value`` float32[U, H, W], minus the path cost to the goal
+          (-inf where it cannot be reached).
+        """
         if self.move_cost == "unit":
 
             def one(o, g):
@@ -280,15 +384,48 @@ class BFSPlanner:
         return PlanMaps(*jax.vmap(one)(obstacles, goal))
 
     def decide(self, maps: PlanMaps, obstacles, positions, goals):
+        """The expert's move at each rollout's current cell.
+
+        Args:
+          maps: the :class:`PlanMaps` of :meth:`prepare`, gathered to the B rollouts' rows.
+          obstacles: bool[B, H, W] (unused).
+          positions: int32[B, 2], each rollout's current cell.
+          goals: int32[B, 2] (unused).
+
+        Returns:
+          int32[B], ``maps.actions`` at ``positions``.
+        """
         return _read_at(maps.actions, positions)
 
     def executor(self, *, corner_cutting: bool) -> engine.Executor:
+        """The executor of the 8 primitive moves.
+
+        Args:
+          corner_cutting: bool, keyword-only; the moves' corner rule.
+
+        Returns:
+          A :class:`vin_jax.core.engine.Executor` of the primitive moves.
+        """
         return engine.Executor(corner_cutting=corner_cutting)
 
     def check_maps(self, obstacles, goal) -> None:
+        """Nothing to check: the expert plans on maps of any size.
+
+        Args:
+          obstacles: bool[B, H, W] (NumPy), unused.
+          goal: int[B, 2] (NumPy), unused.
+        """
         return None
 
     def min_budget(self, obstacles, *, start, goal, corner_cutting):
+        """None: the BFS length is the expert's optimum.
+
+        Args:
+          obstacles: bool[B, H, W] (NumPy), unused.
+          start: int[B, 2] (NumPy), keyword-only; unused.
+          goal: int[B, 2] (NumPy), keyword-only; unused.
+          corner_cutting: bool, keyword-only; unused.
+        """
         return None
 
 

@@ -12,7 +12,16 @@ from vin_jax.domains.bfs import UNREACHABLE
 
 
 def bucket(n: int, cap: int, least: int = 1) -> int:
-    """The power of two >= ``n`` and ``least``, at most ``cap``: few compiled shapes."""
+    """The power of two >= ``n`` and ``least``, at most ``cap``: few compiled shapes.
+
+    Args:
+      n: int, the size to hold.
+      cap: int, the largest bucket returned (it wins over ``n`` and ``least``).
+      least: int, the smallest bucket returned.
+
+    Returns:
+      int, ``min(max(next power of two >= n, least), cap)``.
+    """
     return min(max(1 << max(int(n) - 1, 0).bit_length(), least), cap)
 
 
@@ -21,20 +30,44 @@ def budget_bucket(n: int) -> int:
     64, ...), as the batch is bucketed: a new longest path reuses the compiled rollout of its
     octave, so calls of any size compile a handful of rollout lengths. The rollouts skip the
     steps after they have all ended, so the padding costs memory (``PlanResult.path``), not
-    steps."""
+    steps.
+
+    Args:
+      n: int, the steps needed (at least 1 is used).
+
+    Returns:
+      int, the budget: a power of two >= ``max(n, 8)``.
+    """
     return bucket(max(int(n), 1), cap=1 << 30, least=8)
 
 
 def pad(x: np.ndarray, n: int) -> np.ndarray:
-    """``x`` with its last row repeated up to ``n`` rows."""
+    """``x`` with its last row repeated up to ``n`` rows.
+
+    Args:
+      x: an array [N, ...] with N >= 1.
+      n: int, the rows wanted.
+
+    Returns:
+      ``x`` itself where N >= ``n``, else an array [n, ...] of ``x``'s dtype.
+    """
     return np.concatenate([x, np.repeat(x[-1:], n - len(x), axis=0)]) if len(x) < n else x
 
 
 def check_rows(obstacles, *, start, goal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(obstacles bool[B, H, W], goal int32[B, 2], start int32[B, 2])`` from maps bool or 0/1
-    numbers (integers or floats, no NaN) [B, H, W] (or [H, W], shared) and cells int[B, 2] (or
-    [2], shared), on the grid and off the obstacles; a ValueError names the argument and what was
-    expected."""
+    """Checks (map, goal, start) rows and broadcasts them to one batch.
+
+    Args:
+      obstacles: maps bool or 0/1 numbers (integers or floats, no NaN) [B, H, W], or [H, W]
+        shared by every row.
+      start: int[B, 2] (or [2], shared), keyword-only; (row, col) on the grid, off the obstacles.
+      goal: int[B, 2] (or [2], shared), keyword-only; as ``start``.
+
+    Returns:
+      ``(obstacles bool[B, H, W], goal int32[B, 2], start int32[B, 2])``, contiguous NumPy
+      arrays (B the largest batch of the three). A ValueError names the argument and what was
+      expected.
+    """
     obstacles = np.asarray(obstacles)
     if obstacles.ndim in (3, 4) and obstacles.shape[-1] == 1:
         raise ValueError(
@@ -77,8 +110,13 @@ def check_rows(obstacles, *, start, goal) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def check_reachable(length: np.ndarray, *, start: np.ndarray, goal: np.ndarray) -> None:
-    """ValueError naming the first row whose BFS ``length`` int[B] says its start int[B, 2]
-    cannot reach its goal int[B, 2]."""
+    """ValueError naming the first row whose BFS ``length`` says its start cannot reach its goal.
+
+    Args:
+      length: int[B], each row's BFS length (``bfs.UNREACHABLE`` or more: unreachable).
+      start: int[B, 2], keyword-only; the rows' starts (named in the error).
+      goal: int[B, 2], keyword-only; the rows' goals (named in the error).
+    """
     bad = np.asarray(length) >= UNREACHABLE
     if bad.any():
         i = int(np.argmax(bad))
@@ -92,7 +130,13 @@ def check_traced_rows(obstacles: Any, *, start: Any, goal: Any) -> None:
     """:func:`vin_jax.plan_fn`'s checks of its arguments, at trace time (under ``jit``, ``vmap``
     and ``scan``): ``goal`` and ``start`` of an integer dtype (a float cell would be truncated to
     another cell), ``obstacles`` bool or numbers; a concrete number map (outside ``jit``) must
-    hold only 0 and 1 (no NaN). A ValueError names the argument."""
+    hold only 0 and 1 (no NaN). A ValueError names the argument.
+
+    Args:
+      obstacles: bool or number [B, H, W], a concrete or traced array.
+      start: int[B, 2], keyword-only; concrete or traced.
+      goal: int[B, 2], keyword-only; concrete or traced.
+    """
     for name, a in (("goal", goal), ("start", start)):
         dtype = np.dtype(a.dtype if hasattr(a, "dtype") else np.asarray(a).dtype)
         if not np.issubdtype(dtype, np.integer):
@@ -118,8 +162,16 @@ def _check_cells(obstacles: np.ndarray, cells: np.ndarray, name: str) -> None:
 
 
 def groups(obstacles: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(first, inverse)``: the index of one row per distinct (map, goal), and the group of every
-    row (``obstacles[first][inverse] == obstacles``)."""
+    """One row per distinct (map, goal), and the group of every row.
+
+    Args:
+      obstacles: bool[B, H, W].
+      goal: int[B, 2], (row, col) of each row's goal.
+
+    Returns:
+      ``(first, inverse)``: int[U], the index of one row per distinct (map, goal) (U of them),
+      and int[B], the group of every row (``obstacles[first][inverse] == obstacles``).
+    """
     keys = np.concatenate(
         [
             np.packbits(obstacles.reshape(len(obstacles), -1), axis=1),

@@ -20,19 +20,35 @@ from vin_jax.hierarchy import options as fo
 
 
 def meta_cell_targets(fmap, corner_cutting: bool = True):
-    """The SMDP expert at every cell of one four-rooms map: ``label`` int32[H, W] (-1 at the goal,
-    on walls and where no option path exists), ``optimal`` bool[H, W, 9] (the options that start
-    a cheapest option path) and ``available`` bool[H, W, 9]."""
+    """The SMDP expert at every cell of one four-rooms map.
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map, H = W = size).
+      corner_cutting: static bool, the moves' corner rule.
+
+    Returns:
+      ``(label, optimal, available)``: ``label`` int32[H, W], the expert's option (-1 at the goal,
+      on walls and where no option path exists); ``optimal`` bool[H, W, 9], the options that start
+      a cheapest option path; ``available`` bool[H, W, 9].
+    """
     label, optimal, available, _ = _cell_targets(fmap, corner_cutting)
     return label, optimal, available
 
 
 def meta_cell_regret(fmap, corner_cutting: bool = True) -> jax.Array:
-    """float32[H, W, 9]: the relative regret of starting with each option at each cell,
-    ``(q - value) / value`` (the extra primitive moves of the best option path that starts with
-    it, over the cheapest one's), capped at 1 (also for options with no path to the goal); 0 at
-    the goal, on walls and where no option path exists. Starting a rollout at a cell, it is what
-    that choice adds to the length ratio (against the option-level optimum)."""
+    """The relative regret of starting with each option at each cell, ``(q - value) / value`` (the
+    extra primitive moves of the best option path that starts with it, over the cheapest one's),
+    capped at 1 (also for options with no path to the goal). Starting a rollout at a cell, it is
+    what that choice adds to the length ratio (against the option-level optimum).
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      corner_cutting: static bool, the moves' corner rule.
+
+    Returns:
+      float32[H, W, 9], in [0, 1]; 0 for unavailable options, at the goal, on walls and where no
+      option path exists.
+    """
     return _cell_targets(fmap, corner_cutting)[3]
 
 
@@ -56,10 +72,20 @@ def meta_cell_data(
     maps, corner_cutting: bool = True, chunk: int = 256, regret: bool = False
 ) -> dict:
     """The SMDP expert at every cell of each pair's map, computed once (it does not depend on the
-    parameters) and packed for the device: ``obstacles`` bool[P, H, W], ``goal`` int32[P, 2],
-    ``label`` int8[P, H, W] and ``optimal`` / ``available`` uint16[P, H, W] bit masks over the 9
-    options; with ``regret``, also ``regret`` uint8[P, H, W, 9], :func:`meta_cell_regret` in
-    steps of 1/255. ``maps`` is a batched FourRoomsMap (one per pair)."""
+    parameters) and packed for the device.
+
+    Args:
+      maps: a batched :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (P maps, one per pair).
+      corner_cutting: bool, the moves' corner rule.
+      chunk: int, the maps per jitted call (the last chunk is padded: one compiled shape).
+      regret: also return :func:`meta_cell_regret`.
+
+    Returns:
+      dict of NumPy arrays: ``obstacles`` bool[P, H, W], ``goal`` int32[P, 2], ``label``
+      int8[P, H, W] and ``optimal`` / ``available`` uint16[P, H, W] bit masks over the 9 options
+      (:func:`unpack_options`); with ``regret``, also ``regret`` uint8[P, H, W, 9],
+      :func:`meta_cell_regret` in steps of 1/255.
+    """
     bits = jnp.left_shift(jnp.uint16(1), jnp.arange(fo.NUM_FOUR_ROOMS_OPTIONS, dtype=jnp.uint16))
 
     @jax.jit
@@ -89,6 +115,13 @@ def meta_cell_data(
 
 
 def unpack_options(bits: jax.Array) -> jax.Array:
-    """uint16[...] bit masks -> bool[..., 9]."""
+    """Bit masks over the 9 options (as :func:`meta_cell_data` packs them) back to booleans.
+
+    Args:
+      bits: uint16[...], bit o set where option o is in the set.
+
+    Returns:
+      bool[..., 9].
+    """
     shifts = jnp.arange(fo.NUM_FOUR_ROOMS_OPTIONS, dtype=jnp.uint16)
     return (jnp.right_shift(bits[..., None], shifts) & 1) > 0

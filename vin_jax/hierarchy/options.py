@@ -93,7 +93,15 @@ def _goal_mask(fmap: FourRoomsMap) -> jax.Array:
 
 
 def option_regions(fmap: FourRoomsMap) -> jax.Array:
-    """bool[9, H, W]: where each option may start and move (its room's cells, gaps included)."""
+    """Where each option may start and move (its room's cells, gaps included).
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map, H = W = size).
+
+    Returns:
+      bool[9, H, W], the regions in option order; the goal option's is the goal's room (the goal
+      cell alone for a goal off the room cells, in hand-made maps).
+    """
     check_map(fmap)
     masks = room_masks(fmap)
     goal_room = fmap.room[fmap.goal[0], fmap.goal[1]]
@@ -103,19 +111,40 @@ def option_regions(fmap: FourRoomsMap) -> jax.Array:
 
 
 def option_targets(fmap: FourRoomsMap) -> jax.Array:
-    """bool[9, H, W]: each option's termination cells (its segment's gaps; option 8: the goal)."""
+    """Each option's termination cells (its segment's gaps; option 8: the goal).
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+
+    Returns:
+      bool[9, H, W], the targets in option order.
+    """
     check_map(fmap)
     segs = jnp.asarray(OPTION_SEGMENT[:-1])[:, None, None]
     return jnp.concatenate([fmap.gap_segment[None] == segs, _goal_mask(fmap)[None]])
 
 
 def option_initiation(fmap: FourRoomsMap) -> jax.Array:
-    """bool[9, H, W]: the option's region minus its targets (regardless of availability)."""
+    """The option's region minus its targets (regardless of availability).
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+
+    Returns:
+      bool[9, H, W], where each option may be started.
+    """
     return option_regions(fmap) & ~option_targets(fmap)
 
 
 def option_availability(fmap: FourRoomsMap) -> jax.Array:
-    """bool[9, H, W]: initiable there and the option has a target (its segment has a gap)."""
+    """Initiable there and the option has a target (its segment has a gap).
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+
+    Returns:
+      bool[9, H, W], where each option is available.
+    """
     has_target = jnp.append(fmap.num_gaps[OPTION_SEGMENT[:-1] - 1] > 0, True)
     return option_initiation(fmap) & has_target[:, None, None]
 
@@ -128,7 +157,15 @@ def _check_position(position) -> jax.Array:
 
 
 def option_available(fmap: FourRoomsMap, position: jax.Array) -> jax.Array:
-    """bool[9]: which options may be started at ``position`` (int32[2]); all False on walls."""
+    """Which options may be started at ``position``; all False on walls.
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      position: int[2], the (row, col) cell; another shape or dtype is a ValueError.
+
+    Returns:
+      bool[9], the options available at ``position``.
+    """
     position = _check_position(position)
     return option_availability(fmap)[:, position[0], position[1]]
 
@@ -188,7 +225,16 @@ def option_model(
 ) -> OptionModel:
     """The options' regions, targets, sub-controller experts and outcomes on one map.
 
-    ``num_iters``: static, passed to :func:`vin_jax.domains.bfs.multi_source_distance` (``None``: exact).
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      corner_cutting: static bool, the moves' corner rule.
+      num_iters: static int, passed to :func:`vin_jax.domains.bfs.multi_source_distance`;
+        None (default): exact.
+
+    Returns:
+      An :class:`OptionModel` (leading axis 9, the option): ``regions``, ``targets``,
+      ``initiation``, ``available`` bool[9, H, W], ``distance`` and ``cost`` int32[9, H, W],
+      ``optimal`` bool[9, H, W, 8], ``labels`` int32[9, H, W] and ``end`` int32[9, H, W, 2].
     """
     check_map(fmap)
     regions = option_regions(fmap)
@@ -207,9 +253,16 @@ def option_model(
 
 
 def option_outcomes(fmap: FourRoomsMap, corner_cutting: bool = True) -> tuple[jax.Array, jax.Array]:
-    """``(end int32[9, H, W, 2], cost int32[9, H, W])``: where each option ends when started at
-    each cell, and its primitive steps; ``end = -1`` and ``cost = UNREACHABLE`` where it is not
-    available."""
+    """Where each option ends when started at each cell, and its primitive steps.
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      corner_cutting: static bool, the moves' corner rule.
+
+    Returns:
+      ``(end int32[9, H, W, 2], cost int32[9, H, W])``; ``end = -1`` and ``cost = UNREACHABLE``
+      where the option is not available.
+    """
     model = option_model(fmap, corner_cutting)
     return model.end, model.cost
 
@@ -256,7 +309,14 @@ class OptionPath(NamedTuple):
 
 
 def decision_states(fmap: FourRoomsMap) -> jax.Array:
-    """bool[H, W]: the SMDP's decision states: the start, the gap cells and the goal."""
+    """The SMDP's decision states: the start, the gap cells and the goal.
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+
+    Returns:
+      bool[H, W], True on the decision states.
+    """
     check_map(fmap)
     h, w = fmap.obstacles.shape
     start = (jnp.arange(h)[:, None] == fmap.start[0]) & (jnp.arange(w)[None, :] == fmap.start[1])
@@ -300,7 +360,17 @@ def smdp_values(
 ) -> SMDPValues:
     """The SMDP expert's cost-to-go and label from every cell (see :class:`SMDPValues`).
 
-    ``model``: a precomputed ``option_model(fmap, corner_cutting)`` to reuse (optional)."""
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      corner_cutting: static bool, the moves' corner rule.
+      model: a precomputed ``option_model(fmap, corner_cutting)`` to reuse; None (default):
+        computed here.
+
+    Returns:
+      An :class:`SMDPValues`: ``value`` int32[H, W] (the option-level cost-to-go), ``label``
+      int32[H, W] (the first option of a cheapest path, -1 at the goal and where none) and ``q``
+      int32[9, H, W].
+    """
     check_map(fmap)
     if model is None:
         model = option_model(fmap, corner_cutting)
@@ -318,7 +388,19 @@ def smdp_values(
 def smdp_expert(
     fmap: FourRoomsMap, corner_cutting: bool = True, model: OptionModel | None = None
 ) -> OptionPath:
-    """The SMDP expert's option path from ``fmap.start`` to the goal (see :class:`OptionPath`)."""
+    """The SMDP expert's option path from ``fmap.start`` to the goal (see :class:`OptionPath`).
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      corner_cutting: static bool, the moves' corner rule.
+      model: a precomputed ``option_model(fmap, corner_cutting)`` to reuse; None (default):
+        computed here.
+
+    Returns:
+      An :class:`OptionPath` padded to ``P = 4 L + 1`` options: ``cells`` int32[P + 1, 2],
+      ``options`` and ``costs`` int32[P], ``length`` and ``cost`` int32[] (-1 and
+      ``UNREACHABLE`` where there is no option path).
+    """
     check_map(fmap)
     if model is None:
         model = option_model(fmap, corner_cutting)

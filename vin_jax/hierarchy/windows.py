@@ -29,24 +29,55 @@ from vin_jax.hierarchy import options as fo
 
 
 def window_size(size: int) -> int:
-    """w = size // 2 + 3: a room's bounding box (walls included) plus one ring."""
+    """w = size // 2 + 3: a room's bounding box (walls included) plus one ring.
+
+    Args:
+      size: int, the grid's size (H = W).
+
+    Returns:
+      int, the window size w.
+    """
     return size // 2 + 3
 
 
 def window_origins(size: int) -> np.ndarray:
-    """int32[5, 2]: full-grid (row, col) of window cell (0, 0) for room r at row r (row 0 unused)."""
+    """Full-grid (row, col) of window cell (0, 0) for each room.
+
+    Args:
+      size: int, the grid's size (H = W).
+
+    Returns:
+      int32[5, 2] (NumPy): room r's origin at row r (row 0 unused).
+    """
     m = size // 2
     return np.array([[-1, -1], [-1, -1], [-1, m - 1], [m - 1, m - 1], [m - 1, -1]], np.int32)
 
 
 def option_rooms(fmap: fr.FourRoomsMap) -> jax.Array:
-    """int32[9]: the room each option plans in (the goal option: the goal's room)."""
+    """The room each option plans in (the goal option: the goal's room).
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+
+    Returns:
+      int32[9], rooms 1..4 in option order.
+    """
     goal_room = jnp.maximum(fmap.room[fmap.goal[0], fmap.goal[1]], 1)
     return jnp.append(jnp.asarray(fo.OPTION_ROOM[:-1]), goal_room).astype(jnp.int32)
 
 
 def crop(image: jax.Array, origin: jax.Array, w: int, fill) -> jax.Array:
-    """``image[origin + (i, j)]`` for i, j < w (image [H, W, ...]); ``fill`` one cell off the grid."""
+    """``image[origin + (i, j)]`` for i, j < w; ``fill`` one cell off the grid.
+
+    Args:
+      image: [H, W, ...], any dtype.
+      origin: int32[2], the full-grid (row, col) of the window's cell (0, 0) (at least -1).
+      w: static int, the window size.
+      fill: the value of the ring of cells just off the grid.
+
+    Returns:
+      [w, w, ...], the window, of ``image``'s dtype.
+    """
     pad = [(1, 1), (1, 1)] + [(0, 0)] * (image.ndim - 2)
     padded = jnp.pad(image, pad, constant_values=fill)
     start = (origin[0] + 1, origin[1] + 1) + (0,) * (image.ndim - 2)
@@ -54,7 +85,17 @@ def crop(image: jax.Array, origin: jax.Array, w: int, fill) -> jax.Array:
 
 
 def paste(window: jax.Array, origin: jax.Array, size: int, fill) -> jax.Array:
-    """The inverse of :func:`crop`: a [size, size, ...] image holding ``window`` at ``origin``."""
+    """The inverse of :func:`crop`: an image holding ``window`` at ``origin``.
+
+    Args:
+      window: [w, w, ...], any dtype.
+      origin: int32[2], the full-grid (row, col) of the window's cell (0, 0) (at least -1).
+      size: static int, the grid's size.
+      fill: the value of the cells outside the window.
+
+    Returns:
+      [size, size, ...] of ``window``'s dtype.
+    """
     canvas = jnp.full((size + 2, size + 2) + window.shape[2:], fill, window.dtype)
     start = (origin[0] + 1, origin[1] + 1) + (0,) * (window.ndim - 2)
     return jax.lax.dynamic_update_slice(canvas, window, start)[1:-1, 1:-1]
@@ -75,7 +116,17 @@ class OptionWindows(NamedTuple):
 
 
 def option_windows(fmap: fr.FourRoomsMap, model: fo.OptionModel | None = None) -> OptionWindows:
-    """The sub-controllers' windows on ``fmap`` (``model``: a precomputed ``option_model``)."""
+    """The sub-controllers' windows on ``fmap``.
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      model: a precomputed ``option_model`` of ``fmap`` (its regions and targets are read);
+        None (default): computed here.
+
+    Returns:
+      An :class:`OptionWindows`: ``obstacles`` and ``targets`` bool[9, w, w], ``origin``
+      int32[9, 2].
+    """
     fr.check_map(fmap)
     size = fmap.size
     regions = fo.option_regions(fmap) if model is None else model.regions
@@ -87,12 +138,30 @@ def option_windows(fmap: fr.FourRoomsMap, model: fo.OptionModel | None = None) -
 
 
 def sub_observation(obstacles: jax.Array, targets: jax.Array) -> jax.Array:
-    """float32[..., w, w, 2]: (goal channel = targets, obstacle channel) from bool[..., w, w]."""
+    """The sub-controller's input: (goal channel = targets, obstacle channel).
+
+    Args:
+      obstacles: bool[..., w, w], True outside the option's region.
+      targets: bool[..., w, w], the option's target cells.
+
+    Returns:
+      float32[..., w, w, 2].
+    """
     return jnp.stack([targets, obstacles], axis=-1).astype(jnp.float32)
 
 
 def maps_from_obstacles(obstacles: jax.Array, start: jax.Array, goal: jax.Array) -> fr.FourRoomsMap:
-    """The FourRoomsMap of a four-rooms obstacle image (bool[H, W]; gaps are its free wall cells)."""
+    """The FourRoomsMap of a four-rooms obstacle image (gaps are its free wall cells).
+
+    Args:
+      obstacles: bool[H, W], a four-rooms layout (H = W = size).
+      start: int[2], (row, col) of the start.
+      goal: int[2], (row, col) of the goal.
+
+    Returns:
+      A :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (from
+      :func:`~vin_jax.domains.four_rooms.make_map`).
+    """
     cells = fr.segment_cells(obstacles.shape[-1])
     gaps = ~obstacles[cells[..., 0], cells[..., 1]]
     return fr.make_map(gaps, start, goal)

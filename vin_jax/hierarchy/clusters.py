@@ -89,7 +89,15 @@ class Layout:
 
 
 def pad_map(obstacles: jax.Array, layout: Layout) -> jax.Array:
-    """bool[Hp, Wp]: ``obstacles`` bool[H, W] padded with obstacles to whole clusters."""
+    """``obstacles`` padded with obstacles to whole clusters (at the bottom and the right).
+
+    Args:
+      obstacles: bool[H, W], the map (H, W those of ``layout``).
+      layout: the :class:`Layout` of the map's shape.
+
+    Returns:
+      bool[Hp, Wp], ``layout.padded``.
+    """
     hp, wp = layout.padded
     return jnp.pad(
         obstacles, ((0, hp - layout.height), (0, wp - layout.width)), constant_values=True
@@ -97,7 +105,15 @@ def pad_map(obstacles: jax.Array, layout: Layout) -> jax.Array:
 
 
 def windows(image: jax.Array, layout: Layout) -> jax.Array:
-    """[R * K, C, C]: the cluster windows of a padded image [Hp, Wp] (row-major clusters)."""
+    """The cluster windows of a padded image (row-major clusters).
+
+    Args:
+      image: [Hp, Wp], any dtype, on the padded map (``layout.padded``).
+      layout: the :class:`Layout` of the map's shape.
+
+    Returns:
+      [R * K, C, C] of ``image``'s dtype: cluster ``i * K + j`` is block (i, j).
+    """
     c = layout.config.size
     x = image.reshape(layout.rows, c, layout.cols, c).transpose(0, 2, 1, 3)
     return x.reshape(layout.clusters, c, c)
@@ -172,8 +188,15 @@ class ClusterNodes(NamedTuple):
 
 
 def partner_index(layout: Layout) -> np.ndarray:
-    """int32[R * K, P]: the flat index (cluster * P + slot) of each node slot's partner across
-    its border, -1 where the slot has no neighbour cluster (static: depends on the shape only)."""
+    """The flat index (cluster * P + slot) of each node slot's partner across its border (static:
+    depends on the shape only).
+
+    Args:
+      layout: the :class:`Layout` of the map's shape.
+
+    Returns:
+      int32[R * K, P] (NumPy), -1 where the slot has no neighbour cluster.
+    """
     r, k, s = layout.rows, layout.cols, layout.config.slots
     p = layout.config.nodes
     out = -np.ones((r, k, p), np.int64)

@@ -52,7 +52,18 @@ NEG = -1e9  # the logit of a masked option (finite: no NaN when everything is ma
 
 
 def sub_config(size: int, k: int | None = None, l_h: int = 32, impl: str = "auto") -> vin.VINConfig:
-    """A sub-controller VIN for ``size x size`` maps; ``k`` default: room side + 4."""
+    """A sub-controller VIN for ``size x size`` maps (3x3 kernels, 8 moves, no agent channel).
+
+    Args:
+      size: int, the grid's size (H = W).
+      k: int, the value-iteration steps; None (default): the room side + 4 (``size // 2 + 4``).
+      l_h: int, channels of the hidden layer.
+      impl: the VIN implementation, ``"auto"``, ``"fast"`` or ``"reference"``
+        (:class:`vin_jax.models.vin.VINConfig`).
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINConfig` with ``l_q = num_actions = 8`` and a direct head.
+    """
     return vin.VINConfig(
         k=k if k is not None else size // 2 + 4,
         l_h=l_h,
@@ -66,7 +77,17 @@ def sub_config(size: int, k: int | None = None, l_h: int = 32, impl: str = "auto
 
 
 def meta_config(kernel_size: int = 20, k: int = 10, l_h: int = 32) -> vin.VINConfig:
-    """The metacontroller VIN: 9 options read directly from 9 Q channels."""
+    """The metacontroller VIN: 9 options read directly from 9 Q channels.
+
+    Args:
+      kernel_size: int, the transition kernel's side (paper: 20 on 33 x 33 maps).
+      k: int, the value-iteration steps.
+      l_h: int, channels of the hidden layer.
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINConfig` with ``l_q = num_actions = 9``, a direct head and
+      no agent channel.
+    """
     return vin.VINConfig(
         k=k,
         l_h=l_h,
@@ -81,7 +102,12 @@ def meta_config(kernel_size: int = 20, k: int = 10, l_h: int = 32) -> vin.VINCon
 
 def check_meta_config(config: vin.VINConfig) -> None:
     """Raise ValueError unless ``config`` is a metacontroller VIN (:func:`meta_config`): 9 Q
-    channels read directly as the 9 options' logits, no agent channel, no dilation."""
+    channels read directly as the 9 options' logits, no agent channel, no dilation.
+
+    Args:
+      config: the config to check (anything; not a :class:`~vin_jax.models.vin.VINConfig` is a
+        ValueError too).
+    """
     if not isinstance(config, vin.VINConfig):
         raise ValueError(f"config: expected a vin.VINConfig, got {type(config).__name__}")
     if config.num_actions != fo.NUM_FOUR_ROOMS_OPTIONS or config.resolved_head != "direct":
@@ -99,8 +125,18 @@ def check_meta_config(config: vin.VINConfig) -> None:
 
 
 def meta_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOutput:
-    """The metacontroller on float32[B, H, W, 2] observations: ``vin.apply`` with FFT value
-    iteration for kernels over 7x7 (``logits`` are read at cell (0, 0): use ``policy_logits``)."""
+    """The metacontroller: ``vin.apply`` with FFT value iteration for kernels over 7x7.
+
+    Args:
+      params: the metacontroller's parameters (``vin.init``'s).
+      obs: float32[B, H, W, 2], the (goal, obstacles) observations.
+      config: the metacontroller's config (:func:`check_meta_config`).
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINOutput`: ``policy_logits`` float32[B, H, W, 9], the options'
+      logits at every cell, and ``value`` float32[B, H, W]; ``logits`` are read at cell (0, 0)
+      (use ``policy_logits``).
+    """
     check_meta_config(config)
     # impl "fast": fast_vi's stencils up to 7x7, its FFT value iteration for larger kernels.
     fast = dataclasses.replace(config, impl="fast")
@@ -111,7 +147,16 @@ SUB_INITS = ("moves", "random")
 
 
 def move_kernels(config: vin.VINConfig, discount: float = 0.9) -> jax.Array:
-    """float32[3, 3, 1, 8]: Q channel a reads ``discount x V`` at the cell that move a reaches."""
+    """The value kernels of the true moves: Q channel a reads ``discount x V`` at the cell that
+    move a reaches.
+
+    Args:
+      config: the sub-controller's config (unused: the kernel is 3x3 over the 8 moves).
+      discount: float, the weight of the reached cell's value.
+
+    Returns:
+      float32[3, 3, 1, 8].
+    """
     kernel = np.zeros((3, 3, 1, 8), np.float32)
     for a, (dr, dc) in enumerate(MOVES.tolist()):
         kernel[dr + 1, dc + 1, 0, a] = discount
@@ -123,9 +168,18 @@ def init_subcontrollers(
 ) -> dict:
     """Nine stacked parameter sets (leading axis: the option) for ``size x size`` maps.
 
-    ``init``: "random" (``vin.init``), or "moves": the value kernels start as the true
-    deterministic moves, ``Q_a(s) = 0.9 V(s + move_a)`` (the paper's f_P "can simply encode the
-    deterministic movements"); the reward layers start random and everything is trained."""
+    Args:
+      key: a PRNG key.
+      config: the sub-controllers' config (:func:`sub_config`).
+      size: int, the grid's size (the windows are ``window_size(size)`` wide).
+      init: "random" (``vin.init``), or "moves" (default): the value kernels start as the true
+        deterministic moves, ``Q_a(s) = 0.9 V(s + move_a)`` (the paper's f_P "can simply encode the
+        deterministic movements"; needs 3x3 undilated kernels with ``l_q = 8``); the reward layers
+        start random and everything is trained. Another value is a ValueError.
+
+    Returns:
+      dict, ``vin.init``'s parameters with a leading axis of 9 on every leaf.
+    """
     if init not in SUB_INITS:
         raise ValueError(f"init: expected one of {SUB_INITS}, got {init!r}")
     if init == "moves" and (config.kernel_size != 3 or config.l_q != 8 or config.dilation != 1):
@@ -139,7 +193,17 @@ def init_subcontrollers(
 
 
 def sub_apply(params: dict, obs: jax.Array, config: vin.VINConfig) -> vin.VINOutput:
-    """The 9 sub-controllers on their windows: obs float32[9, B, w, w, 2] -> outputs [9, B, ...]."""
+    """The 9 sub-controllers on their windows.
+
+    Args:
+      params: the stacked parameters of :func:`init_subcontrollers` (leading axis 9).
+      obs: float32[9, B, w, w, 2], each option's window observations (:func:`sub_observation`).
+      config: the sub-controllers' config.
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINOutput` with leading axes [9, B] (``policy_logits``
+      float32[9, B, w, w, 8], ``value`` float32[9, B, w, w], ...).
+    """
     pos = jnp.zeros(obs.shape[1:2] + (2,), jnp.int32)
     return jax.vmap(lambda p, o: vin.apply(p, o, pos, config))(params, obs)
 
@@ -186,7 +250,16 @@ class Plan(NamedTuple):
 
 
 def sub_action_maps(params: dict, config: vin.VINConfig, fmap: fr.FourRoomsMap) -> jax.Array:
-    """int32[9, H, W]: each learned sub-controller's greedy move, -1 outside its region."""
+    """Each learned sub-controller's greedy move on the full grid.
+
+    Args:
+      params: the stacked sub-controller parameters (leading axis 9).
+      config: the sub-controllers' config.
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+
+    Returns:
+      int32[9, H, W], the argmax move of each option's sub-controller, -1 outside its region.
+    """
     win = hw.option_windows(fmap)
     out = sub_apply(params, hw.sub_observation(win.obstacles, win.targets)[:, None], config)
     act = jnp.where(win.obstacles, -1, jnp.argmax(out.policy_logits[:, 0], axis=-1))
@@ -203,10 +276,26 @@ def level_plan(
     model: fo.OptionModel | None = None,
     smdp: fo.SMDPValues | None = None,
 ) -> tuple[Plan, jax.Array]:
-    """The plan on one map with each level learned or exact, and the metacontroller's value
-    image float32[H, W]. A level whose config is None is exact: the SMDP expert's option (logit
-    1, others 0; value minus the option-level cost-to-go) or the BFS sub-policies. ``model`` and
-    ``smdp``: the map's option model and SMDP values when the caller has them already."""
+    """The plan on one map with each level learned or exact, and the metacontroller's value image.
+
+    A level whose config is None is exact: the SMDP expert's option (logit 1, others 0; value
+    minus the option-level cost-to-go) or the BFS sub-policies.
+
+    Args:
+      sub_params: the stacked sub-controller parameters (unused when ``sub_cfg`` is None).
+      sub_cfg: the sub-controllers' config; None: the BFS sub-policies.
+      meta_params: the metacontroller's parameters (unused when ``meta_cfg`` is None).
+      meta_cfg: the metacontroller's config; None: the SMDP expert.
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      corner_cutting: static bool, the moves' corner rule.
+      model: the map's ``option_model`` when the caller has it already; None: computed here.
+      smdp: the map's ``smdp_values`` when the caller has them already; None: computed here
+        (read only for the exact metacontroller).
+
+    Returns:
+      ``(plan, value)``: the :class:`Plan` and float32[H, W], the metacontroller's value image
+      (exact: minus the option-level cost-to-go, -inf where there is no option path).
+    """
     model = fo.option_model(fmap, corner_cutting) if model is None else model
     if meta_cfg is None:
         smdp = fo.smdp_values(fmap, corner_cutting, model) if smdp is None else smdp
@@ -221,12 +310,31 @@ def level_plan(
 
 
 def learned_plan(sub_params, sub_cfg, meta_params, meta_cfg, fmap: fr.FourRoomsMap) -> Plan:
-    """The plan of the learned sub-controllers and metacontroller on one map."""
+    """The plan of the learned sub-controllers and metacontroller on one map.
+
+    Args:
+      sub_params: the stacked sub-controller parameters (leading axis 9).
+      sub_cfg: the sub-controllers' config.
+      meta_params: the metacontroller's parameters.
+      meta_cfg: the metacontroller's config.
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+
+    Returns:
+      The :class:`Plan` (as :func:`level_plan`, corner cutting allowed).
+    """
     return level_plan(sub_params, sub_cfg, meta_params, meta_cfg, fmap)[0]
 
 
 def expert_plan(fmap: fr.FourRoomsMap, corner_cutting: bool = True) -> Plan:
-    """The exact plan: the SMDP expert's option (logit 1, others 0) and BFS sub-policies."""
+    """The exact plan: the SMDP expert's option (logit 1, others 0) and BFS sub-policies.
+
+    Args:
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+      corner_cutting: static bool, the moves' corner rule.
+
+    Returns:
+      The :class:`Plan`.
+    """
     return level_plan(None, None, None, None, fmap, corner_cutting)[0]
 
 
@@ -255,7 +363,15 @@ def four_rooms_executor(option_cap: int, corner_cutting: bool = True) -> engine.
 
 
 def meta_choice(plan: Plan, position: jax.Array) -> jax.Array:
-    """int32[]: the metacontroller's greedy option at ``position`` among the available ones."""
+    """The metacontroller's greedy option at ``position`` among the available ones.
+
+    Args:
+      plan: the map's :class:`Plan`.
+      position: int32[2], the (row, col) of the decision.
+
+    Returns:
+      int32[], the available option of highest logit (option 0 when none is available).
+    """
     r, c = position[0], position[1]
     logits = jnp.where(plan.available[:, r, c], plan.meta_logits[r, c], NEG)
     return jnp.argmax(logits).astype(jnp.int32)
@@ -271,13 +387,25 @@ def hierarchical_rollout(
     budget: jax.Array | None = None,
     corner_cutting: bool = True,
 ) -> engine.Trace:
-    """Run the hierarchy for at most ``max_steps`` (static) primitive moves, or ``budget`` (traced,
-    <= max_steps) if given; options stop after ``option_cap`` (static) moves.
+    """Run the hierarchy for at most ``max_steps`` primitive moves.
 
     The metacontroller picks the available option of highest logit (:func:`meta_choice`), its
-    sub-controller moves until it terminates, repeat (:func:`four_rooms_executor`). Returns the
-    engine's :class:`~vin_jax.core.engine.Trace` (``choices >= 0`` where an option was chosen,
-    ``decisions`` the options chosen, ``strayed``, ``stuck``, ``capped``)."""
+    sub-controller moves until it terminates, repeat (:func:`four_rooms_executor`).
+
+    Args:
+      plan: the map's :class:`Plan`.
+      obstacles: bool[H, W].
+      start: int32[2], the (row, col) start.
+      goal: int32[2], the (row, col) goal.
+      max_steps: static int, the primitive moves of the rollout's scan.
+      option_cap: static int >= 1, moves before a running option is stopped.
+      budget: int32[], traced, <= ``max_steps``: the moves allowed; None: ``max_steps``.
+      corner_cutting: static bool, the moves' corner rule.
+
+    Returns:
+      The engine's :class:`~vin_jax.core.engine.Trace` (``choices >= 0`` where an option was
+      chosen, ``decisions`` the options chosen, ``strayed``, ``stuck``, ``capped``).
+    """
     executor = four_rooms_executor(option_cap, corner_cutting)
     policy = lambda obstacles, position, goal: meta_choice(plan, position)  # noqa: E731
     return engine.rollout(policy, obstacles, start, goal, max_steps, executor, plan, budget)

@@ -382,7 +382,15 @@ def _generate(key, config: DataConfig, num_maps: int, exclude: set | None, chunk
 def training_layouts(config: DataConfig, chunk: int = 256) -> set[bytes]:
     """The :func:`layouts` of :func:`build`'s training split for ``config``, without solving its
     pairs (cheap): that split keeps candidates ``0 .. num_maps - 1`` (it drops none), and a map's
-    walls depend only on its index and the seed."""
+    walls depend only on its index and the seed.
+
+    Args:
+      config: the :class:`DataConfig` of the training split.
+      chunk: int, the maps per jitted call.
+
+    Returns:
+      set of bytes, the :func:`vin_jax.data.datasets.layout_key` of every training layout.
+    """
     key = jax.random.fold_in(jax.random.key(config.seed), SPLIT_TRAIN)
     out: set[bytes] = set()
     for lo in range(0, config.num_maps, chunk):
@@ -394,9 +402,21 @@ def training_layouts(config: DataConfig, chunk: int = 256) -> set[bytes]:
 def heldout_split(
     config: DataConfig, num_maps: int, seed: int, exclude: set[bytes], chunk: int = 64
 ) -> Split:
-    """``num_maps`` layouts with their pairs from ``fold_in(key(seed), 1)`` (the test stream of
-    :func:`build` under ``test_seed=seed``), none equal to a layout in ``exclude`` (e.g.
-    :func:`training_layouts`): fresh held-out pairs for a trained hierarchy."""
+    """Fresh held-out pairs for a trained hierarchy: ``num_maps`` layouts with their pairs from
+    ``fold_in(key(seed), 1)`` (the test stream of :func:`build` under ``test_seed=seed``).
+
+    Args:
+      config: the :class:`DataConfig` (its generator, ``pairs_per_map`` and ``sub_starts``).
+      num_maps: int >= 1, the layouts to draw.
+      seed: int, the seed of the test stream.
+      exclude: set of :func:`vin_jax.data.datasets.layout_key` bytes no layout may equal (e.g.
+        :func:`training_layouts`).
+      chunk: int, the maps per jitted call (at most ``num_maps``).
+
+    Returns:
+      A ``Split`` (NamedTuple): ``sub`` (:class:`SubData`), ``meta`` (:class:`MetaData`) and
+      ``flat`` (a :class:`~vin_jax.data.datasets.Dataset` of the primitive BFS expert).
+    """
     key = jax.random.fold_in(jax.random.key(seed), SPLIT_TEST)
     split, _ = _generate(key, config, num_maps, set(exclude), min(chunk, num_maps), "held-out")
     return split
@@ -409,19 +429,37 @@ class HierarchyData(NamedTuple):
 
 
 def layouts(split: Split) -> set[bytes]:
-    """The :func:`vin_jax.data.datasets.layout_key` of every wall layout of ``split``."""
+    """The wall layouts of ``split``.
+
+    Args:
+      split: a ``Split`` of :func:`build`, :func:`build_validation` or :func:`heldout_split`.
+
+    Returns:
+      set of bytes, the :func:`vin_jax.data.datasets.layout_key` of every layout.
+    """
     return {datasets.layout_key(o) for o in np.asarray(split.meta.path.obstacles)}
 
 
 def build_validation(
     config: DataConfig, num_maps: int, exclude: set[bytes], chunk: int = 64
 ) -> Split:
-    """The validation split: ``num_maps`` layouts drawn by the same code as the others, from
-    ``fold_in(key(config.seed), 2)`` (a stream of its own), none equal to a layout in ``exclude``
-    (the training and test layouts' :func:`layouts`), with their pairs and sub-controller starts.
-    It serves the learning curves and every choice of settings, so the test split is read once per
-    final model. The chunk is the training split's (``min(chunk, config.num_maps)``): one compiled
-    generator for both."""
+    """The validation split, drawn by the same code as the others from ``fold_in(key(config.seed),
+    2)`` (a stream of its own), with its pairs and sub-controller starts. It serves the learning
+    curves and every choice of settings, so the test split is read once per final model. The
+    chunk is the training split's (``min(chunk, config.num_maps)``): one compiled generator for
+    both.
+
+    Args:
+      config: the :class:`DataConfig`.
+      num_maps: int >= 1, the layouts of the split.
+      exclude: set of :func:`vin_jax.data.datasets.layout_key` bytes no layout may equal (the
+        training and test layouts' :func:`layouts`).
+      chunk: int >= 1, the maps per jitted call (capped at ``config.num_maps``).
+
+    Returns:
+      A ``Split`` (NamedTuple): ``sub`` (:class:`SubData`), ``meta`` (:class:`MetaData`) and
+      ``flat`` (a :class:`~vin_jax.data.datasets.Dataset`).
+    """
     if not isinstance(config, DataConfig):
         raise ValueError(f"config: expected a DataConfig, got {type(config).__name__}")
     if not isinstance(num_maps, int) or isinstance(num_maps, bool) or num_maps < 1:
@@ -440,14 +478,24 @@ def build(
     test_seed: int | None = None,
     val_maps: int | None = None,
 ) -> HierarchyData:
-    """Train and test splits (NumPy); no test layout equals a training layout.
+    """Train and test splits (NumPy); no test layout equals a training layout. Progress is
+    logged per chunk (``logging.INFO`` on this module's logger).
 
-    ``test_seed``: draw the test split from ``fold_in(key(test_seed), 1)`` instead of the config's
-    seed (fresh held-out layouts and pairs for a model already trained on the config's training
-    split; still none equal to a training layout). None: the config's seed. ``val_maps``: also a
-    validation split of that many layouts (:func:`build_validation`: none equal to a training or
-    test layout); None: none. Progress is logged per chunk (``logging.INFO`` on this module's
-    logger)."""
+    Args:
+      config: the :class:`DataConfig`.
+      chunk: int >= 1, the maps per jitted call (capped at each split's size).
+      test_seed: int >= 0, draw the test split from ``fold_in(key(test_seed), 1)`` instead of
+        the config's seed (fresh held-out layouts and pairs for a model already trained on the
+        config's training split; still none equal to a training layout); None: the config's
+        seed.
+      val_maps: int >= 1, also a validation split of that many layouts (:func:`build_validation`:
+        none equal to a training or test layout); None: none.
+
+    Returns:
+      A ``HierarchyData`` (NamedTuple): ``train``, ``test`` and ``validation`` (None without
+      ``val_maps``), each a ``Split`` of ``sub`` (:class:`SubData`), ``meta``
+      (:class:`MetaData`) and ``flat`` (a :class:`~vin_jax.data.datasets.Dataset`).
+    """
     if not isinstance(config, DataConfig):
         raise ValueError(f"config: expected a DataConfig, got {type(config).__name__}")
     if not isinstance(chunk, int) or chunk < 1:

@@ -41,9 +41,18 @@ from vin_jax.training.loop import TrainResult, TrainState, fit, make_optimizer, 
 
 
 def padded_paths(ds: Dataset, *extra: np.ndarray) -> tuple[dict, list[np.ndarray]]:
-    """Per-pair padded samples: ``position`` [P, L, 2], ``label``, ``optimal``, ``mask`` [P, L]
-    (L = the most samples of a pair; padding: label -1, mask False) and each ``extra`` [S, ...]
-    padded the same way."""
+    """Per-pair padded samples of ``ds`` (L = the most samples of a pair; padding: label -1, mask
+    False).
+
+    Args:
+      ds: a :class:`~vin_jax.data.datasets.Dataset` of P pairs and S samples.
+      *extra: bool[S, ...] per-sample arrays, padded the same way (False on the padding).
+
+    Returns:
+      ``(arrays, extras)``: a dict of NumPy arrays, ``map`` int32[P], ``goal`` int32[P, 2],
+      ``position`` int32[P, L, 2], ``label`` int32[P, L], ``optimal`` bool[P, L, A] and ``mask``
+      bool[P, L]; and a list of each ``extra`` padded to [P, L, ...].
+    """
     pair = np.asarray(ds.sample_pair)
     counts = np.bincount(pair, minlength=ds.num_pairs)
     first = np.concatenate([[0], np.cumsum(counts)[:-1]])
@@ -70,9 +79,19 @@ def _masked_loss(logits, batch, kind: str):
 
 
 def sub_loss_fn(config: vin.VINConfig, kind: str = "label") -> Callable:
-    """``loss(params, cells, maps) -> (loss, accuracy)`` of one sub-controller on the windows
-    ``maps`` (int32[B]) of ``cells`` (a dict of per-map arrays [N, w, w, ...]: obstacles, targets,
-    label, optimal, mask); every masked cell of a window is scored (vmap over the options)."""
+    """The loss of one sub-controller on a batch of its windows; every masked cell of a window is
+    scored (vmap it over the options).
+
+    Args:
+      config: the sub-controllers' VIN config.
+      kind: the imitation loss, as :func:`vin_jax.training.losses.action_loss` (``"label"``,
+        ``"optimal_set"`` or ``"prefer_options"``).
+
+    Returns:
+      ``loss(params, cells, maps) -> (loss, accuracy)`` (float32[] each), with ``cells`` a dict of
+      per-window arrays (``obstacles``, ``targets`` and ``mask`` bool[N, w, w], ``label``
+      int32[N, w, w], ``optimal`` bool[N, w, w, 8]) and ``maps`` int32[B] the batch's windows.
+    """
 
     def loss(params, cells, maps):
         obs = hw.sub_observation(cells["obstacles"][maps], cells["targets"][maps])
@@ -84,7 +103,14 @@ def sub_loss_fn(config: vin.VINConfig, kind: str = "label") -> Callable:
 
 
 def path_cells(data: hd.SubData) -> np.ndarray:
-    """bool[9, N, w, w]: the cells on the BFS paths of each (option, map)'s starts."""
+    """The cells on the BFS paths of each (option, map)'s starts.
+
+    Args:
+      data: the sub-controllers' :class:`~vin_jax.hierarchy.data.SubData`.
+
+    Returns:
+      bool[9, N, w, w] (NumPy), True on every sample's cell.
+    """
     mask = np.zeros(data.obstacles.shape, bool)
     for o, ds in enumerate(data.datasets):
         pos = np.asarray(ds.position)
@@ -94,8 +120,20 @@ def path_cells(data: hd.SubData) -> np.ndarray:
 
 
 def meta_loss_fn(config: vin.VINConfig, kind: str = "label", mask_unavailable: bool = True):
-    """``loss(params, obstacles [N, H, W], batch) -> (loss, accuracy)`` of the metacontroller;
-    ``batch["available"]`` bool[B, L, 9] masks options that cannot be started."""
+    """The metacontroller's loss at the decision states of a batch of pairs (one forward pass per
+    pair).
+
+    Args:
+      config: the metacontroller's VIN config.
+      kind: the imitation loss, as :func:`vin_jax.training.losses.action_loss`.
+      mask_unavailable: mask the options that cannot be started out of the softmax.
+
+    Returns:
+      ``loss(params, obstacles, batch) -> (loss, accuracy)`` (float32[] each), with ``obstacles``
+      bool[N, H, W] the maps and ``batch`` :func:`padded_paths`' rows of B pairs (``map``
+      int32[B], ``goal`` int32[B, 2], ``position`` int32[B, L, 2], ``label``, ``optimal``,
+      ``mask``) plus ``available`` bool[B, L, 9].
+    """
 
     def loss(params, obstacles, batch):
         g = batch["goal"]
@@ -117,15 +155,24 @@ def meta_cells_loss_fn(
     mask_unavailable: bool = True,
     regret_weight: float = 0.0,
 ):
-    """``loss(params, cells, batch) -> (loss, accuracy)`` of the metacontroller scored at every
-    cell of each pair's map that has an option path to the goal; ``cells`` is
-    :func:`vin_jax.hierarchy.cells.meta_cell_data`'s dict (on the device), ``batch["pair"]``
-    int32[B] the step's pairs.
+    """The metacontroller's loss scored at every cell of each pair's map that has an option path
+    to the goal.
 
-    ``regret_weight`` > 0 adds that times the policy's expected relative regret (the softmax over
-    the options weighting :func:`vin_jax.hierarchy.cells.meta_cell_regret`; ``cells`` must hold
-    ``regret``), a cost-sensitive term: choosing an option that makes the path 20% longer costs more than one
-    that adds a move to a long path, as in the length ratio. The imitation loss treats them alike."""
+    Args:
+      config: the metacontroller's VIN config.
+      kind: the imitation loss, as :func:`vin_jax.training.losses.action_loss`.
+      mask_unavailable: mask the options that cannot be started out of the softmax.
+      regret_weight: float >= 0; > 0 adds that times the policy's expected relative regret (the
+        softmax over the options weighting :func:`vin_jax.hierarchy.cells.meta_cell_regret`;
+        ``cells`` must hold ``regret``), a cost-sensitive term: choosing an option that makes the
+        path 20% longer costs more than one that adds a move to a long path, as in the length
+        ratio. The imitation loss treats them alike. 0: imitation only.
+
+    Returns:
+      ``loss(params, cells, batch) -> (loss, accuracy)`` (float32[] each), with ``cells``
+      :func:`vin_jax.hierarchy.cells.meta_cell_data`'s dict (on the device) and ``batch["pair"]``
+      int32[B] the step's pairs.
+    """
 
     def loss(params, cells, batch):
         p = batch["pair"]
@@ -187,12 +234,29 @@ def train_subcontrollers(
 ) -> TrainResult:
     """Train the 9 sub-controllers on ``data`` (stacked params in the result, leading axis 9).
 
-    A batch is ``batch_size`` windows per option, one forward pass each; ``supervision``:
-    "paths" scores the states of the window's BFS paths (the paper's samples), "cells" every
-    cell where the option can start. ``init``: see
-    :func:`vin_jax.hierarchy.controllers.init_subcontrollers`. ``evaluate(params, epoch) ->
-    dict``: an optional per-epoch closure (stacked params), as in :func:`vin_jax.training.fit`.
-    Metrics rows also hold ``loss_per_model`` and ``train_accuracy_per_model`` (9 each)."""
+    A batch is ``batch_size`` windows per option, one forward pass each, through
+    :func:`vin_jax.training.fit` with ``stacked=True``.
+
+    Args:
+      config: the sub-controllers' VIN config (no agent channel).
+      train_config: the :class:`~vin_jax.training.config.TrainConfig` (no curriculum).
+      data: the :class:`~vin_jax.hierarchy.data.SubData` to train on.
+      supervision: "paths" scores the states of the window's BFS paths (the paper's samples),
+        "cells" every cell where the option can start.
+      init: the value kernels' start, "moves" or "random"
+        (:func:`vin_jax.hierarchy.controllers.init_subcontrollers`).
+      run_dir: the run folder (None: nothing written, no resume).
+      resume: continue from the latest checkpoint in ``run_dir``.
+      progress: log progress at INFO level.
+      extra_config: further keys of the run's ``config.json``; None: none.
+      evaluate: ``evaluate(params, epoch) -> dict``, a per-epoch closure (stacked params), as in
+        :func:`vin_jax.training.fit`; None: no evaluation.
+
+    Returns:
+      The :class:`~vin_jax.training.loop.TrainResult`: ``params`` stacked over the 9 options,
+      ``metrics`` rows that also hold ``loss_per_model`` and ``train_accuracy_per_model`` (9
+      each), and ``run_dir``.
+    """
     _check_train_config(train_config)
     if not isinstance(data, hd.SubData):
         raise ValueError(f"data: expected a hierarchy_data.SubData, got {type(data).__name__}")
@@ -267,16 +331,32 @@ def train_metacontroller(
     regret_weight: float | None = None,
     evaluate: Callable[[dict, int], dict] | None = None,
 ) -> TrainResult:
-    """Train the metacontroller on the SMDP expert's choices: ``states`` "path" (the decision
-    states on the expert's option path, the paper's samples), "all" (every decision state of each
-    pair: its start and every open gap) or "cells" (every cell with an option path to the goal, as
-    if each were a start; the SMDP expert's labels computed once, at the first step, by
-    :func:`vin_jax.hierarchy.cells.meta_cell_data`; one forward pass per pair either way).
-    ``corner_cutting`` must match the maps' generator (used by "cells"). ``regret_weight``
-    (with "cells" only): the weight of the cost-sensitive term of :func:`meta_cells_loss_fn`;
-    None or 0: imitation only (and the every-cell regret array is not built).
-    ``evaluate(params, epoch) -> dict``: an optional per-epoch closure, as in
-    :func:`vin_jax.training.fit`."""
+    """Train the metacontroller on the SMDP expert's choices (one forward pass per pair), through
+    :func:`vin_jax.training.fit`.
+
+    Args:
+      config: the metacontroller's VIN config (:func:`~vin_jax.hierarchy.controllers.meta_config`).
+      train_config: the :class:`~vin_jax.training.config.TrainConfig` (no curriculum).
+      data: the :class:`~vin_jax.hierarchy.data.MetaData` to train on.
+      mask_unavailable: mask the options that cannot be started out of the softmax.
+      states: "path" (the decision states on the expert's option path, the paper's samples),
+        "all" (every decision state of each pair: its start and every open gap) or "cells" (every
+        cell with an option path to the goal, as if each were a start; the SMDP expert's labels
+        computed once, at the first step, by :func:`vin_jax.hierarchy.cells.meta_cell_data`).
+      run_dir: the run folder (None: nothing written, no resume).
+      resume: continue from the latest checkpoint in ``run_dir``.
+      progress: log progress at INFO level.
+      extra_config: further keys of the run's ``config.json``; None: none.
+      corner_cutting: bool, must match the maps' generator (used by "cells").
+      regret_weight: float >= 0 (with "cells" only), the weight of the cost-sensitive term of
+        :func:`meta_cells_loss_fn`; None or 0: imitation only (and the every-cell regret array is
+        not built).
+      evaluate: ``evaluate(params, epoch) -> dict``, a per-epoch closure, as in
+        :func:`vin_jax.training.fit`; None: no evaluation.
+
+    Returns:
+      The :class:`~vin_jax.training.loop.TrainResult` (``params``, ``metrics``, ``run_dir``).
+    """
     _check_train_config(train_config)
     if not isinstance(data, hd.MetaData):
         raise ValueError(f"data: expected a hierarchy_data.MetaData, got {type(data).__name__}")

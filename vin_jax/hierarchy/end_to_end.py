@@ -51,13 +51,21 @@ KINDS = ("optimal_set", "label")
 def mixture_log_policy(
     params: dict, sub_cfg: vin.VINConfig, meta_cfg: vin.VINConfig, fmap: fr.FourRoomsMap
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """The hierarchy as one policy on one map: ``(log_p, option_probs, valid)``.
+    """The hierarchy as one policy on one map: the mixture of the options' move policies weighted by
+    the metacontroller's softmax.
 
-    ``params``: ``{"sub": the 9 stacked sub-controllers, "meta": the metacontroller}``.
-    ``log_p`` float32[H, W, 8], log of the mixture's move probabilities; ``option_probs``
-    float32[H, W, 9], the metacontroller's softmax over the options available at each cell;
-    ``valid`` bool[H, W], cells where some option is available (elsewhere ``log_p`` is not a
-    distribution)."""
+    Args:
+      params: ``{"sub": the 9 stacked sub-controllers, "meta": the metacontroller}``.
+      sub_cfg: the sub-controllers' config.
+      meta_cfg: the metacontroller's config.
+      fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
+
+    Returns:
+      ``(log_p, option_probs, valid)``: ``log_p`` float32[H, W, 8], log of the mixture's move
+      probabilities; ``option_probs`` float32[H, W, 9], the metacontroller's softmax over the
+      options available at each cell (0 elsewhere); ``valid`` bool[H, W], cells where some option
+      is available (elsewhere ``log_p`` is not a distribution).
+    """
     size = fmap.size
     win = hw.option_windows(fmap)
     sub_obs = hw.sub_observation(win.obstacles, win.targets)[:, None]  # [9, 1, w, w, 2]
@@ -77,12 +85,22 @@ def loss_fn(
     sub_cfg: vin.VINConfig, meta_cfg: vin.VINConfig, kind: str = "optimal_set",
     corner_cutting: bool = True,
 ) -> Callable:  # fmt: skip
-    """``loss(params, maps, pairs) -> (loss, accuracy)``: the flat BFS expert's moves imitated
-    by the mixture at every cell with an available option and an optimal move, over the pairs
-    ``pairs`` (int32[B]) of ``maps`` (a batched FourRoomsMap, one per pair). ``kind``:
-    "optimal_set" (``-log`` of the probability of the optimal moves) or "label" (of the
-    expert's one move, :func:`vin_jax.domains.bfs.expert_labels`). Accuracy: the mixture's most
-    probable move is optimal."""
+    """The flat BFS expert's moves imitated by the mixture at every cell with an available option
+    and an optimal move. Accuracy: the mixture's most probable move is optimal.
+
+    Args:
+      sub_cfg: the sub-controllers' config.
+      meta_cfg: the metacontroller's config.
+      kind: "optimal_set" (``-log`` of the probability of the optimal moves) or "label" (of the
+        expert's one move, :func:`vin_jax.domains.bfs.expert_labels`); another is a ValueError.
+      corner_cutting: static bool, the moves' corner rule of the BFS expert.
+
+    Returns:
+      ``loss(params, maps, pairs) -> (loss, accuracy)`` (float32[] each, means over the scored
+      cells), with ``params`` as :func:`mixture_log_policy`'s, ``maps`` a batched
+      :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one per pair) and ``pairs`` int32[B] the
+      batch's pairs.
+    """
     if kind not in KINDS:
         raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
 
@@ -124,11 +142,30 @@ def finetune(
     corner_cutting: bool = True,
     evaluate: Callable[[dict, int], dict] | None = None,
 ) -> TrainResult:
-    """Fine-tune both levels together on the pairs of ``data`` (``data.maps``), from
-    ``sub_params`` (stacked, leading axis 9) and ``meta_params``. Returns the TrainResult whose
-    ``params`` are ``{"sub": ..., "meta": ...}``. ``train_config.loss`` is the imitation kind
-    (:func:`loss_fn`); a ``curriculum`` is refused. ``evaluate(params, epoch) -> dict``: an
-    optional per-epoch closure, as in :func:`vin_jax.training.fit`."""
+    """Fine-tune both levels together on the pairs of ``data`` (``data.maps``), through
+    :func:`vin_jax.training.fit`.
+
+    Args:
+      sub_params: the 9 sub-controllers' parameters, stacked (leading axis 9).
+      sub_cfg: the sub-controllers' config.
+      meta_params: the metacontroller's parameters.
+      meta_cfg: the metacontroller's config
+        (:func:`~vin_jax.hierarchy.controllers.check_meta_config`).
+      train_config: the :class:`~vin_jax.training.config.TrainConfig`; its ``loss`` is the
+        imitation kind of :func:`loss_fn` ("optimal_set" or "label"); a ``curriculum`` is refused.
+      data: the :class:`~vin_jax.hierarchy.data.MetaData` whose ``maps`` are the pairs.
+      run_dir: the run folder (None: nothing written, no resume).
+      resume: continue from the latest checkpoint in ``run_dir``.
+      progress: log progress at INFO level.
+      extra_config: further keys of the run's ``config.json``; None: none.
+      corner_cutting: bool, the moves' corner rule of the BFS expert.
+      evaluate: ``evaluate(params, epoch) -> dict``, a per-epoch closure, as in
+        :func:`vin_jax.training.fit`; None: no evaluation.
+
+    Returns:
+      The :class:`~vin_jax.training.loop.TrainResult` whose ``params`` are ``{"sub": ...,
+      "meta": ...}``.
+    """
     if not isinstance(train_config, TrainConfig):
         raise ValueError(f"train_config: expected a TrainConfig, got {type(train_config).__name__}")
     if train_config.curriculum:

@@ -38,7 +38,16 @@ NUM_ACTIONS = 9  # 8 moves and STOP
 
 
 def sub_config(room_size: int = rw.ROOM_SIZE, k: int | None = None, l_h: int = 32) -> vin.VINConfig:
-    """The sub-controller VIN: 9 Q channels read as (8 moves, STOP); ``k`` default n + 5."""
+    """The sub-controller VIN: 9 Q channels read as (8 moves, STOP), 3x3 kernels, no agent channel.
+
+    Args:
+      room_size: int, the rooms' side n (the windows are n + 4 wide).
+      k: int, the value-iteration steps; None (default): n + 5.
+      l_h: int, channels of the hidden layer.
+
+    Returns:
+      A :class:`~vin_jax.models.vin.VINConfig` with ``l_q = num_actions = 9`` and a direct head.
+    """
     return vin.VINConfig(
         k=room_size + 5 if k is None else k,
         l_h=l_h,
@@ -51,6 +60,13 @@ def sub_config(room_size: int = rw.ROOM_SIZE, k: int | None = None, l_h: int = 3
 
 
 def check_sub_config(config) -> None:
+    """Raise ValueError unless ``config`` is a rooms sub-controller VIN (:func:`sub_config`): 9 Q
+    channels read as the 8 moves and STOP, no agent channel.
+
+    Args:
+      config: the config to check (anything; not a :class:`~vin_jax.models.vin.VINConfig` is a
+        ValueError too).
+    """
     if (
         not isinstance(config, vin.VINConfig)
         or config.num_actions != NUM_ACTIONS
@@ -64,8 +80,18 @@ def check_sub_config(config) -> None:
 
 
 def init_subcontroller(key: jax.Array, config: vin.VINConfig, room_size: int) -> dict:
-    """Parameters for windows of ``room_size + 4``; the value kernels of the 8 move channels
-    start as the true moves (``Q_a(s) = 0.9 V(s + move_a)``), the STOP channel's at zero."""
+    """Parameters for windows of ``room_size + 4``; with 3x3 undilated kernels, the value kernels of
+    the 8 move channels start as the true moves (``Q_a(s) = 0.9 V(s + move_a)``), the STOP
+    channel's at zero.
+
+    Args:
+      key: a PRNG key.
+      config: the sub-controller's config (:func:`check_sub_config`).
+      room_size: int, the rooms' side n.
+
+    Returns:
+      dict, ``vin.init``'s parameters (``q_v`` replaced by the move kernels where they apply).
+    """
     check_sub_config(config)
     w = room_size + 4
     params = vin.init(key, config, (w, w, 2))
@@ -78,7 +104,16 @@ def init_subcontroller(key: jax.Array, config: vin.VINConfig, room_size: int) ->
 
 
 def window_logits(params: dict, config: vin.VINConfig, obs: jax.Array) -> jax.Array:
-    """float32[..., w, w, 9] of observations float32[..., w, w, 2]."""
+    """The sub-controller's logits at every cell of a batch of windows (any leading axes).
+
+    Args:
+      params: the sub-controller's parameters.
+      config: its config.
+      obs: float32[..., w, w, 2], the (targets, outside) window observations.
+
+    Returns:
+      float32[..., w, w, 9], the logits of the 8 moves and STOP.
+    """
     lead = obs.shape[:-3]
     flat = obs.reshape((-1,) + obs.shape[-3:])
     out = vin.apply(params, flat, jnp.zeros((flat.shape[0], 2), jnp.int32), config)
@@ -86,8 +121,16 @@ def window_logits(params: dict, config: vin.VINConfig, obs: jax.Array) -> jax.Ar
 
 
 def sub_actions(params: dict, config: vin.VINConfig, win: ind.RoomWindows) -> jax.Array:
-    """int32[RC, K, w, w]: the sub-controller's greedy action (move or STOP) in every window of
-    one map; -1 outside the region."""
+    """The sub-controller's greedy action (move or STOP) in every window of one map.
+
+    Args:
+      params: the sub-controller's parameters.
+      config: its config.
+      win: the map's :class:`~vin_jax.hierarchy.induced.RoomWindows` (RC rooms, K slots).
+
+    Returns:
+      int32[RC, K, w, w], actions 0..7 (moves) or 8 (STOP); -1 outside the room's region.
+    """
     logits = window_logits(params, config, ind.sub_observation(win))
     act = jnp.argmax(logits, -1).astype(jnp.int32)
     return jnp.where(win.region[:, None], act, -1)
@@ -149,8 +192,18 @@ def _select(exists, outside, targets, labels, optimal, goal_slot: int):
 
 
 def build_windows(config: WindowDataConfig, corner_cutting: bool = True) -> dict:
-    """The training windows: ``outside``, ``targets`` bool[N, w, w], ``label`` int8[N, w, w]
-    (-1: not scored) and ``optimal`` bool[N, w, w, 9]."""
+    """The training windows: door (and segment) windows from each map's first goal, goal windows
+    from every goal.
+
+    Args:
+      config: the :class:`WindowDataConfig` (its worlds of at most 3 x 3 rooms; four-rooms maps
+        only with 15 x 15 rooms).
+      corner_cutting: bool, the moves' corner rule of the maps and the window expert.
+
+    Returns:
+      dict of NumPy arrays over N windows: ``outside`` and ``targets`` bool[N, w, w], ``label``
+      int8[N, w, w] (-1: not scored) and ``optimal`` bool[N, w, w, 9].
+    """
     parts = []
     key = jax.random.key(config.seed)
     sources = []
@@ -190,8 +243,16 @@ def build_windows(config: WindowDataConfig, corner_cutting: bool = True) -> dict
 
 
 def sub_loss_fn(config: vin.VINConfig, kind: str = "label"):
-    """``loss(params, windows, idx) -> (loss, accuracy)`` over every scored cell of the
-    windows ``idx`` (int32[B])."""
+    """The sub-controller's loss over every scored cell of a batch of windows.
+
+    Args:
+      config: the sub-controller's config.
+      kind: the imitation loss, as :func:`vin_jax.training.losses.action_loss`.
+
+    Returns:
+      ``loss(params, windows, idx) -> (loss, accuracy)`` (float32[] each), with ``windows``
+      :func:`build_windows`' dict and ``idx`` int32[B] the batch's windows.
+    """
 
     def loss(params, windows, idx):
         obs = jnp.stack([windows["targets"][idx], windows["outside"][idx]], -1).astype(jnp.float32)
@@ -219,7 +280,21 @@ def train_subcontroller(
     progress: bool = True,
     extra_config: dict | None = None,
 ) -> TrainResult:
-    """Train the shared sub-controller on ``windows`` (:func:`build_windows`)."""
+    """Train the shared sub-controller on ``windows`` through :func:`vin_jax.training.fit`.
+
+    Args:
+      config: the sub-controller's config (:func:`check_sub_config`).
+      train_config: the :class:`~vin_jax.training.config.TrainConfig`.
+      windows: :func:`build_windows`' dict.
+      room_size: int, the rooms' side n (windows n + 4 wide).
+      run_dir: the run folder (None: nothing written, no resume).
+      resume: continue from the latest checkpoint in ``run_dir``.
+      progress: log progress at INFO level.
+      extra_config: further keys of the run's ``config.json``; None: none.
+
+    Returns:
+      The :class:`~vin_jax.training.loop.TrainResult` (``params``, ``metrics``, ``run_dir``).
+    """
     check_sub_config(config)
     n = len(windows["label"])
     bs = train_config.batch_size

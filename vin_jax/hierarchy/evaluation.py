@@ -100,9 +100,25 @@ def evaluate_hierarchy(
     corner_cutting: bool = True,
     chunk: int = 256,
 ) -> dict:
-    """Hierarchical rollouts on every pair of ``data`` for each kind of plan in ``plans``:
-    "learned" (both levels learned), "expert_meta" (SMDP expert choices, learned sub-controllers),
-    "expert_sub" (learned metacontroller, BFS sub-policies), "expert" (both exact)."""
+    """Hierarchical rollouts on every pair of ``data`` for each kind of plan in ``plans``, with a
+    primitive budget of twice the pair's option-level optimum.
+
+    Args:
+      sub_params: the 9 stacked sub-controllers' parameters (unused by "expert_sub", "expert").
+      sub_cfg: the sub-controllers' config.
+      meta_params: the metacontroller's parameters (unused by "expert_meta", "expert").
+      meta_cfg: the metacontroller's config.
+      data: the :class:`~vin_jax.hierarchy.data.MetaData` of the held-out pairs.
+      option_cap: static int >= 1, moves before a running option is stopped.
+      plans: some of :data:`PLANS`: "learned" (both levels learned), "expert_meta" (SMDP expert
+        choices, learned sub-controllers), "expert_sub" (learned metacontroller, BFS
+        sub-policies), "expert" (both exact); another name is a ValueError.
+      corner_cutting: static bool, the moves' corner rule.
+      chunk: int, the pairs per jitted call (at most the pairs, rounded up to a multiple of 8).
+
+    Returns:
+      dict: plan name -> its :func:`summarize` dict.
+    """
     for p in plans:
         if p not in PLANS:
             raise ValueError(f"plans: unknown plan {p!r}; expected some of {PLANS}")
@@ -155,7 +171,22 @@ def evaluate_hierarchy(
 
 
 def summarize(r: dict, length: np.ndarray, cost: np.ndarray) -> dict:
-    """Aggregate per-pair rollout outcomes (see :func:`evaluate_hierarchy`)."""
+    """Aggregate per-pair rollout outcomes (see :func:`evaluate_hierarchy`).
+
+    Args:
+      r: dict of per-pair NumPy arrays [P]: ``steps``, ``reached``, ``hit``, ``strayed``,
+        ``stuck``, ``capped`` (options stopped by the cap), ``detour`` (bool), ``decisions``,
+        ``optimal``, ``choices`` and ``optimal_choices`` (counts of decisions).
+      length: int[P], each pair's BFS length.
+      cost: int[P], each pair's option-level optimal cost (the SMDP expert's).
+
+    Returns:
+      dict of floats and ints: ``pairs``, ``success``, ``failures``, ``failure_breakdown`` (counts
+      per cause of :data:`FAILURES`, each failure attributed to its first), the length ratios on
+      successes (``length_ratio_bfs``, its ``_se``, ``length_ratio_smdp``, ...), the excess over
+      the option-level optimum, ``option_accuracy`` (and ``_with_choice``), ``decisions_per_pair``,
+      ``capped_options``, ``pairs_with_sub_detour``, ``mean_steps``, ``mean_bfs_length``.
+    """
     ok = r["reached"]
     fail = ~ok
     wrong = r["decisions"] > r["optimal"]
@@ -237,9 +268,21 @@ def _masked_greedy(params, obstacles, goal, positions, available, *, config: vin
 
 
 def metacontroller_accuracy(params, config: vin.VINConfig, data: hd.MetaData, chunk=512) -> dict:
-    """Masked greedy option at the expert's decision states: == label, in the optimal set; the
-    same over decision states with more than one available option, and split into the pairs'
-    starts and the later decision states (where an option ended: gaps)."""
+    """The masked greedy option at the SMDP expert's decision states: == label, in the optimal set;
+    the same over decision states with more than one available option, and split into the pairs'
+    starts and the later decision states (where an option ended: gaps).
+
+    Args:
+      params: the metacontroller's parameters.
+      config: its config.
+      data: the :class:`~vin_jax.hierarchy.data.MetaData` (its ``path`` samples are scored).
+      chunk: int, the pairs per jitted call (at most the pairs, rounded up to a multiple of 8).
+
+    Returns:
+      dict: ``decision_states``, ``label_accuracy``, ``optimal_accuracy``, ``states_with_choice``,
+      ``optimal_accuracy_with_choice``, ``start_states``, ``optimal_accuracy_start``,
+      ``later_states``, ``optimal_accuracy_later`` (an accuracy over no state is 1.0).
+    """
     arrays, (avail,) = padded_paths(data.path, data.path_available)
     obstacles = np.asarray(data.path.obstacles)
 
@@ -303,8 +346,19 @@ def _sub_rollouts(
 
 
 def subcontroller_success(params, config: vin.VINConfig, data: hd.SubData, option_cap: int) -> list:
-    """Per option: success (a target within ``option_cap`` moves, no hit), strict success (in
-    exactly the BFS distance) and state accuracy (greedy move optimal), on ``data``'s pairs."""
+    """Each sub-controller alone on ``data``'s pairs, from each held-out start.
+
+    Args:
+      params: the 9 stacked sub-controllers' parameters (leading axis 9).
+      config: the sub-controllers' config.
+      data: the :class:`~vin_jax.hierarchy.data.SubData` of the held-out windows.
+      option_cap: static int, the moves a rollout may take.
+
+    Returns:
+      list of 9 dicts, one per option: ``option`` (its name), ``pairs``, ``success`` (a target
+      within ``option_cap`` moves, no hit), ``strict_success`` (in exactly the BFS distance) and
+      ``state_accuracy`` (the greedy move optimal at the samples' states).
+    """
     res = []
     p_max = max(ds.num_pairs for ds in data.datasets)
     for o, ds in enumerate(data.datasets):

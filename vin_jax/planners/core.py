@@ -160,7 +160,12 @@ _prepare_cached_jit = jax.jit(_prepare_cached, static_argnames=("corner_cutting"
 
 def compiled_shapes() -> int:
     """How many shapes :func:`plan`'s two jitted steps have compiled so far in this process (a
-    diagnostic: calls of other sizes in the same buckets add none)."""
+    diagnostic: calls of other sizes in the same buckets add none).
+
+    Returns:
+      int, the entries in the caches of its jitted steps together (``prepare``, ``follow``, and
+      a staged planner's ``prepare_map`` and ``prepare_query``).
+    """
     jitted = (_prepare_jit, _follow_jit, _prepare_map_jit, _prepare_cached_jit)
     return sum(f._cache_size() for f in jitted)
 

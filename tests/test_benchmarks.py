@@ -166,15 +166,37 @@ def test_rooms_speed_table_compares_every_planner_with_the_hierarchy():
 
     rows = [
         {"world": "2x2", "size": 33, "pairs": 8, "planner": p, "pairs_per_s": v, "median_s": 8 / v,
-         "first_call_s": 1.0, "reached": 1.0, "decisions_per_pair": 3.0}
+         "first_call_s": 1.0, "reached": 1.0, "decisions_per_pair": 3.0, "length_ratio": 1.0}
         for p, v in (("rooms_any", 200.0), ("vin20_2ch", 2000.0))
     ]  # fmt: skip
     lines = rooms_speed.table(rows).splitlines()
-    assert "| 2x2 | 33x33 | 8 | rooms_any | 200 |" in lines[2] and lines[2].endswith("1.00x |")
-    assert "| vin20_2ch | 2,000 |" in lines[3] and lines[3].endswith("10.00x |")
-    for bad in (["--planners", "nope"], ["--rooms", "0"], ["--pairs", "0"]):
+    assert "| 2x2 | 33x33 | 8 | 1 | rooms_any | 200.0 |" in lines[2], lines[2]
+    assert lines[2].endswith("1.00x |")
+    assert "| vin20_2ch | 2,000.0 |" in lines[3] and lines[3].endswith("10.00x |")
+    for bad in (["--planners", "nope"], ["--planners", "nope/per_row"], ["--rooms", "0"],
+                ["--pairs", "0"], ["--queries-per-map", "0"]):  # fmt: skip
         with pytest.raises(SystemExit):
             rooms_speed.parse(bad)
+    opts = rooms_speed.parse(["--planners", "rooms_any/per_row,bfs"])
+    assert opts.planners == ["rooms_any/per_row", "bfs"]
+
+
+def test_rooms_speed_many_queries_per_map_times_the_cache_and_the_per_row_path(tmp_path):
+    """Both paths of the rooms hierarchy plan the same rows with the same outcome; the BFS
+    expert is exact."""
+    from benchmarks import rooms_speed
+
+    rows = rooms_speed.main(
+        ["--rooms", "1", "--pairs", "6", "--queries-per-map", "3", "--repeats", "1",
+         "--planners", "rooms_any,rooms_any/per_row,bfs", "--out", str(tmp_path)]
+    )  # fmt: skip
+    by = {r["planner"]: r for r in rows}
+    assert set(by) == {"rooms_any", "rooms_any/per_row", "bfs"}
+    assert all(r["pairs"] == 6 and r["queries_per_map"] == 3 for r in rows)
+    for key in ("reached", "length_ratio", "decisions_per_pair"):
+        assert by["rooms_any"][key] == by["rooms_any/per_row"][key], key
+    assert by["bfs"]["reached"] == 1.0 and by["bfs"]["length_ratio"] == 1.0
+    assert (tmp_path / "rooms_speed.md").read_text().count("| 1x1 |") == 3
 
 
 def test_subcontroller_training_table_reports_the_vmapped_speed_up():

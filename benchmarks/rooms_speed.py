@@ -15,7 +15,8 @@ quick preset's worlds: 0-3 doors per wall): one per map, or ``--queries-per-map`
 every row from scratch (the cache per (map, goal), as ``vin_jax.plan`` did before the cache);
 ``bfs`` is the jitted BFS expert. The machine is shared: compare planners
 within one run. Writes a JSON line per (world, planner) to ``benchmarks/results/rooms_speed.jsonl``
-and the run's table to ``benchmarks/results/rooms_speed.md``.
+and the run's table to ``benchmarks/results/rooms_speed.md`` (``rooms_speed_many.*`` with
+``--queries-per-map`` > 1).
 """
 
 from __future__ import annotations
@@ -76,10 +77,14 @@ def many_queries(exp, r: int, pairs: int, q: int, seed: int):
     )
 
 
-def measure(planner, obstacles, *, start, goal, repeats: int, per_row: bool = False) -> dict:
+def measure(
+    planner, obstacles, *, start, goal, repeats: int, per_row: bool = False, cap: int = 16
+) -> dict:
     """Seconds per call (median) and pairs per second of ``vin_jax.plan`` on these rows (with
-    ``per_row``: of ``vin_jax.plan_fn``, jitted, on all rows at once)."""
+    ``per_row``: of ``vin_jax.plan_fn``, jitted, on the first ``cap`` rows at once: it holds a
+    cache per row)."""
     if per_row:
+        obstacles, start, goal = obstacles[:cap], start[:cap], goal[:cap]
         run = _per_row_fn(planner, obstacles, start, goal)
     else:
         run = lambda: vin_jax.plan(planner, obstacles, start=start, goal=goal)  # noqa: E731
@@ -137,6 +142,10 @@ def parse(argv=None):
         "--planners", type=lambda s: s.split(","), default=list(PLANNERS),
         help=f"shipped planners, 'bfs', or NAME{PER_ROW} (through plan_fn, no per-map cache)",
     )  # fmt: skip
+    p.add_argument(
+        "--per-row-cap", type=int, default=16,
+        help=f"NAME{PER_ROW}: rows timed (its pairs/s from them; all rows at once in memory)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=5)
     p.add_argument("--out", default=RESULTS)
     opts = p.parse_args(argv)
@@ -146,7 +155,7 @@ def parse(argv=None):
     for r in opts.rooms:
         if r < 1:
             p.error(f"--rooms: expected R = C >= 1, got {r}")
-    for name in ("pairs", "repeats", "queries_per_map"):
+    for name in ("pairs", "repeats", "queries_per_map", "per_row_cap"):
         if getattr(opts, name) < 1:
             p.error(f"--{name.replace('_', '-')}: expected >= 1, got {getattr(opts, name)}")
     return opts
@@ -167,10 +176,11 @@ def main(argv=None) -> list[dict]:
         for name in opts.planners:
             row = measure(
                 load(name), obstacles, start=start, goal=goal, repeats=opts.repeats,
-                per_row=name.endswith(PER_ROW),
+                per_row=name.endswith(PER_ROW), cap=opts.per_row_cap,
             )  # fmt: skip
+            timed = min(len(start), opts.per_row_cap) if name.endswith(PER_ROW) else len(start)
             row = {**meta, "world": f"{r}x{r}", "size": obstacles.shape[-1],
-                   "pairs": len(start), "queries_per_map": q, "planner": name,
+                   "pairs": timed, "queries_per_map": q, "planner": name,
                    "loadavg": list(os.getloadavg()), **row}  # fmt: skip
             out.append(row)
             print(json.dumps({k: row[k] for k in ("world", "planner", "pairs_per_s", "reached")}))
@@ -179,7 +189,9 @@ def main(argv=None) -> list[dict]:
         f"`python -m benchmarks.rooms_speed {' '.join(argv or sys.argv[1:])}` "
         f"({dataclasses.asdict(exp)['eval_doors']} doors per wall at most)\n\n{table(out)}\n"
     )
-    write_results(opts.out, "rooms_speed", out, md)
+    # One pair per map: rooms_speed.*; many queries per map: rooms_speed_many.* (RESULTS 7, 9).
+    name = "rooms_speed" if opts.queries_per_map == 1 else "rooms_speed_many"
+    write_results(opts.out, name, out, md)
     return out
 
 

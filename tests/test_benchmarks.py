@@ -196,7 +196,7 @@ def test_rooms_speed_many_queries_per_map_times_the_cache_and_the_per_row_path(t
     for key in ("reached", "length_ratio", "decisions_per_pair"):
         assert by["rooms_any"][key] == by["rooms_any/per_row"][key], key
     assert by["bfs"]["reached"] == 1.0 and by["bfs"]["length_ratio"] == 1.0
-    assert (tmp_path / "rooms_speed.md").read_text().count("| 1x1 |") == 3
+    assert (tmp_path / "rooms_speed_many.md").read_text().count("| 1x1 |") == 3
 
 
 def test_subcontroller_training_table_reports_the_vmapped_speed_up():

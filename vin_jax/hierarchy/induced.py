@@ -20,7 +20,8 @@ and one ring (19 x 19 for 15 x 15 rooms), with the option's targets in the goal 
 everything outside its region in the obstacle channel (translation: one network for all rooms).
 A sub-controller's action map holds a move 0..7 or ``STOP`` (8) at every window cell.
 
-Executing an option (engine options, :func:`rooms_executor`): the engine's option index is
+Executing an option (the one tabular executor, :func:`rooms_executor`, with the plan's
+:class:`RoomsContext`): the engine's option index is
 ``side * K + k``; at a room cell the option runs in the cell's room (side ignored), at a doorway
 in the room on ``side`` 0 (north or west of it) or 1 (south or east). An option ends on arriving
 at a doorway (every doorway is a decision state), where its sub-controller says ``STOP`` (its
@@ -37,6 +38,16 @@ BFS expert's action maps (:func:`expert_actions`) this is the exact SMDP optimum
 sub-controller's maps it is planning over the learned options' own models (SMDP planning with
 option models, Sutton, Precup and Singh 1999), so a sub-controller that loops or walks into a
 wall makes its option cost ``UNREACHABLE`` and the plan avoids it.
+
+The sweeps run over the doorways first (the abstract graph of the any-map hierarchy: a doorway's
+options end at doorways or at the goal), then over every cell until nothing changes (a learned
+option may end inside a room); Bellman-Ford reaches the same fixed point in any order.
+
+Once per map, cheap per query (as the any-map hierarchy's cache, :mod:`vin_jax.hierarchy.abstract`):
+the doorway options do not depend on the goal, so :func:`map_cache` holds every option's action
+map and model of a map, and :func:`query_plan` recomputes only the goal's room (its goal option,
+and its doorway options, which end on arriving at the goal) before the value iteration; the plan
+is bit for bit that of :func:`smdp_plan` on the whole map (tested).
 
 All functions are pure and jittable with the static :class:`OptionSpec`; vmap over maps.
 """
@@ -371,7 +382,8 @@ class RoomsPlan(NamedTuple):
       choice: int32[H, W], the engine option ``side * K + slot`` chosen at each cell (-1 at the
         goal, on walls and where no option path reaches the goal).
       value: int32[H, W], the option-level cost-to-go of the plan (``UNREACHABLE`` where none).
-      sweeps: int32[], the value-iteration sweeps it took.
+      sweeps: int32[], the value-iteration sweeps it took (over the doorways, then over every
+        cell).
     """
 
     actions: jax.Array
@@ -405,8 +417,12 @@ def smdp_plan(
 
 
 def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSpec) -> RoomsPlan:
-    """Value iteration over the grid's cells with ``model``'s options as actions."""
-    _, _, room, _, cell_window = geometry(spec)
+    """Value iteration with ``model``'s options as actions: first over the doorways alone (the
+    abstract graph: a doorway's options end at doorways or the goal, unless a learned option says
+    ``STOP`` inside a room), then over every cell until nothing changes. Bellman-Ford reaches the
+    same fixed point in any order, so the plan is that of sweeps over every cell, for a fraction
+    of the work: a doorway sweep reads 2 K options at each doorway, a cell sweep at every cell."""
+    _, _, room, side_room, cell_window = geometry(spec)
     h, grid_w = room.shape
     k = spec.num_slots
     cw = np.maximum(cell_window, 0)
@@ -419,17 +435,38 @@ def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSp
         q_cell = q[cw[..., 0], :, cw[..., 1], cw[..., 2]]  # [H, W, 2, K]
         return jnp.where(has[..., None], q_cell, UNREACHABLE)
 
+    # The doorways' options (static cells): cost and end of every (side, slot) at each doorway.
+    door = np.argwhere(side_room[..., 0] > 0)  # [D, 2]
+    door_flat = jnp.asarray(door[:, 0] * grid_w + door[:, 1])
+    dw = cw[door[:, 0], door[:, 1]]  # [D, 2, 3]
+    d_has = has[door[:, 0], door[:, 1]][..., None]  # [D, 2, 1]
+    d_cost = jnp.where(d_has, model.cost[dw[..., 0], :, dw[..., 1], dw[..., 2]], UNREACHABLE)
+    d_end = jnp.maximum(model.end[dw[..., 0], :, dw[..., 1], dw[..., 2]], 0)  # [D, 2, K]
+    d_goal = door_flat == goal_flat
+
+    def door_sweep(carry):
+        value, _, i = carry
+        flat = value.reshape(-1)
+        new = jnp.where(d_goal, 0, _add(d_cost, flat[d_end]).min((-1, -2)))
+        changed = jnp.any(new != flat[door_flat])
+        return flat.at[door_flat].set(new).reshape(h, grid_w), changed, i + 1
+
     def sweep(carry):
         value, _, i = carry
         new = jnp.where(is_goal, 0, q_of(value).min((-1, -2)))
         return new, jnp.any(new != value), i + 1
 
     init = jnp.where(is_goal, 0, UNREACHABLE).astype(jnp.int32)
-    value, _, sweeps = jax.lax.while_loop(lambda c: c[1], sweep, (init, jnp.array(True), 0))
+    value, _, door_sweeps = jax.lax.while_loop(
+        lambda c: c[1], door_sweep, (init, jnp.array(len(door) > 0), 0)
+    )
+    value, _, sweeps = jax.lax.while_loop(lambda c: c[1], sweep, (value, jnp.array(True), 0))
     q = q_of(value).reshape(h, grid_w, 2 * k)  # option index side * K + slot
     best = jnp.argmin(q, -1).astype(jnp.int32)
     ok = (q.min(-1) < UNREACHABLE) & ~is_goal
-    return RoomsPlan(actions.astype(jnp.int8), exists, jnp.where(ok, best, -1), value, sweeps)
+    return RoomsPlan(
+        actions.astype(jnp.int8), exists, jnp.where(ok, best, -1), value, door_sweeps + sweeps
+    )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -5,12 +5,17 @@ rooms worlds of any size (:mod:`vin_jax.domains.rooms`; the report's four rooms 
     result = vin_jax.plan(planner, obstacles, goal, start)   # bool[B, 16R+1, 16C+1]
     result.reached, result.steps, result.path, result.decisions
 
-Per (map, goal), :meth:`RoomsPlanner.prepare` finds the options from the map (one per doorway of
-each room and the goal option, :mod:`vin_jax.hierarchy.induced`), runs the one shared
-sub-controller VIN on every (room, option) window (:mod:`vin_jax.hierarchy.rooms_controller`) and
-plans over the learned options' models by value iteration; :meth:`decide` reads the option at
-each row's cell and the engine executes it (:meth:`executor`). A None sub-controller plans with
-the BFS window policies (the exact option-level optimum, :meth:`RoomsPlanner.expert`).
+It plans in the any-map hierarchy's two stages (:mod:`vin_jax.planners.any_map`):
+:meth:`RoomsPlanner.prepare_map`, once per map, finds the options from the map (one per doorway
+of each room, :mod:`vin_jax.hierarchy.induced`), runs the one shared sub-controller VIN on every
+(room, option) window (:mod:`vin_jax.hierarchy.rooms_controller`) and reads each option's model
+off its moves; :meth:`RoomsPlanner.prepare_query`, per goal, adds the goal option (the
+sub-controller on the goal's room) and plans over the options' models by value iteration.
+``vin_jax.plan`` computes one cache per distinct map and plans every goal of the map on it;
+:meth:`prepare` (the protocol, and :func:`vin_jax.plan_fn`) does both stages per row, the same
+plan. :meth:`decide` reads the option at each row's cell and the one tabular executor runs it
+(:meth:`executor`). A None sub-controller plans with the BFS window policies (the exact
+option-level optimum, :meth:`RoomsPlanner.expert`).
 """
 
 from __future__ import annotations

@@ -690,3 +690,121 @@ def plan_choice(context: RoomsContext, positions: jax.Array) -> jax.Array:
     """
     b = jnp.arange(positions.shape[0])
     return context.choice[b, positions[:, 0], positions[:, 1]]
+
+
+# ---------------------------------------------------------------------------------------------
+# The report's four-rooms hierarchy on the same windows: its 9 options are the segment options of
+# 2 x 2 rooms (FOUR_ROOMS_SLOTS, and the goal slot of the goal's room), each with a sub-controller
+# of its own, run to its own targets (not to every doorway: ``termination="target"``).
+
+
+def four_rooms_spec(size: int) -> OptionSpec:
+    """The segment options of the ``size`` x ``size`` four-rooms map (2 x 2 rooms of
+    ``(size - 3) // 2`` cells).
+
+    Args:
+      size: odd int >= 7, the four-rooms map's side.
+
+    Returns:
+      The :class:`OptionSpec`.
+    """
+    return OptionSpec(2, 2, (size - 3) // 2, "segment", 1)
+
+
+class FourRoomsWindows(NamedTuple):
+    """The report's 9 options of one map in their rooms' windows (option order of
+    :mod:`vin_jax.hierarchy.options`).
+
+    Attributes:
+      room: int32[9], each option's room (0-based, :func:`geometry` order; the goal option's: the
+        goal's room).
+      region, targets: bool[9, w, w], where each option may move and its targets.
+      distance: int32[9, w, w], the BFS distance to its targets inside its region.
+      labels: int32[9, w, w], the BFS expert's move (-1 on targets, outside the region and where
+        no target is reachable).
+    """
+
+    room: jax.Array
+    region: jax.Array
+    targets: jax.Array
+    distance: jax.Array
+    labels: jax.Array
+
+
+def four_rooms_windows(
+    win: RoomWindows, expert: WindowExpert, goal: jax.Array, spec: OptionSpec
+) -> FourRoomsWindows:
+    """The 9 options' windows, read off the map's segment options.
+
+    Args:
+      win: :func:`room_windows` of the map (``spec``: :func:`four_rooms_spec`).
+      expert: :func:`window_expert` of ``win``.
+      goal: int32[2], a room cell.
+      spec: the static option shape.
+
+    Returns:
+      The :class:`FourRoomsWindows`.
+    """
+    room_of = jnp.asarray(geometry(spec)[2])
+    goal_room = room_of[goal[0], goal[1]] - 1
+    rooms = jnp.append(jnp.asarray(FOUR_ROOMS_SLOTS[:, 0]), goal_room).astype(jnp.int32)
+    slots = np.append(FOUR_ROOMS_SLOTS[:, 1], spec.goal_slot)
+    labels = expert.labels[rooms, slots]
+    return FourRoomsWindows(
+        rooms, win.region[rooms], win.targets[rooms, slots], expert.distance[rooms, slots],
+        jnp.where(labels == STOP, -1, labels),
+    )  # fmt: skip
+
+
+def four_rooms_tables(actions: jax.Array, fw: FourRoomsWindows, spec: OptionSpec):
+    """The 9 options on the full grid, the tabular form of the one executor (with strays).
+
+    Args:
+      actions: int[9, w, w], each option's move in its window (-1: none).
+      fw: the map's :class:`FourRoomsWindows`.
+      spec: the static option shape.
+
+    Returns:
+      ``(actions, targets, available, regions)``: int32[9, H, W] and bool[9, H, W] each;
+      ``available``: the region minus the targets, where a target is reachable.
+    """
+    origin = jnp.asarray(geometry(spec)[0])[fw.room]
+    size = geometry(spec)[2].shape[0]
+    available = fw.region & ~fw.targets & (fw.distance < UNREACHABLE)
+
+    def paste(x, fill):
+        def one(window, o):
+            canvas = jnp.full((size + 2, size + 2), fill, window.dtype)
+            return jax.lax.dynamic_update_slice(canvas, window, (o[0] + 1, o[1] + 1))[1:-1, 1:-1]
+
+        return jax.vmap(one)(x, origin)
+
+    return (
+        paste(actions.astype(jnp.int32), -1), paste(fw.targets, False), paste(available, False),
+        paste(fw.region, False),
+    )  # fmt: skip
+
+
+def four_rooms_choice(plan: RoomsPlan, spec: OptionSpec) -> jax.Array:
+    """int32[H, W]: the plan's choice as one of the report's 9 options (-1 where none): the
+    option of the chosen (room, slot).
+
+    Args:
+      plan: a :class:`RoomsPlan` on the map's segment options.
+      spec: the static option shape (:func:`four_rooms_spec`).
+
+    Returns:
+      int32[H, W].
+    """
+    _, _, room, side_room, _ = geometry(spec)
+    k = spec.num_slots
+    table = np.full((spec.num_rooms, k), -1, np.int32)
+    table[FOUR_ROOMS_SLOTS[:, 0], FOUR_ROOMS_SLOTS[:, 1]] = np.arange(len(FOUR_ROOMS_SLOTS))
+    table[:, spec.goal_slot] = len(FOUR_ROOMS_SLOTS)
+    c = plan.choice
+    side, slot = c // k, c % k
+    rm = jnp.where(
+        jnp.asarray(room) > 0, jnp.asarray(room),
+        jnp.take_along_axis(jnp.asarray(side_room), jnp.maximum(side, 0)[..., None], -1)[..., 0],
+    ) - 1  # fmt: skip
+    return jnp.where((c >= 0) & (rm >= 0), jnp.asarray(table)[jnp.maximum(rm, 0), slot], -1)

@@ -20,14 +20,16 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.core import engine
 from vin_jax.core.protocol import PlanMaps, register_planner
 from vin_jax.domains import four_rooms as fr
+from vin_jax.domains.gridworld import observation
 from vin_jax.hierarchy import controllers as hier
+from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import options as fo
-from vin_jax.hierarchy import windows as hw
 from vin_jax.integrity import read_json
 from vin_jax.models import vin
 from vin_jax.planners.rows import bucket, groups, pad
@@ -144,12 +146,58 @@ class HierarchyPlanner:
 
     # --- the protocol ---------------------------------------------------------------------------
 
+    def level_plan(self, obstacles, goal, *, corner_cutting: bool = True):
+        """The hierarchy's plan of one (map, goal) on the rooms hierarchy's windows
+        (:mod:`vin_jax.hierarchy.induced`: the report's 9 options are the segment options of 2
+        x 2 rooms): each option's sub-controller on its room's window, the metacontroller's
+        logits (or the exact SMDP plan's option, as a one-hot logit).
+
+        Args:
+          obstacles: bool[H, W], a four-rooms map.
+          goal: int32[2], a room cell.
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          ``(plan, value)``: the executor's :class:`~vin_jax.hierarchy.controllers.Plan` and the
+          metacontroller's value image float32[H, W] (exact: minus the option-level cost-to-go).
+        """
+        spec = ind.four_rooms_spec(self.size)
+        win = ind.room_windows(obstacles, goal, spec)
+        expert = ind.window_expert(win, corner_cutting)
+        fw = ind.four_rooms_windows(win, expert, goal, spec)
+        if self.sub_config is None:
+            actions = fw.labels
+        else:
+            obs = jnp.stack([fw.targets, ~fw.region], -1).astype(jnp.float32)[:, None]
+            out = hier.sub_apply(self.sub_params, obs, self.sub_config)
+            actions = jnp.where(fw.region, jnp.argmax(out.policy_logits[:, 0], -1), -1)
+        sub, targets, available, regions = ind.four_rooms_tables(actions, fw, spec)
+        if self.meta_config is None:
+            plan = ind.smdp_plan(expert.labels, win, goal, spec, corner_cutting)
+            logits = jax.nn.one_hot(ind.four_rooms_choice(plan, spec), fo.NUM_FOUR_ROOMS_OPTIONS)
+            cost = plan.value
+            value = jnp.where(cost < ind.UNREACHABLE, -cost.astype(jnp.float32), -jnp.inf)
+        else:
+            obs = observation(obstacles, goal, goal, False)[None]
+            out = hier.meta_apply(self.meta_params, obs, self.meta_config)
+            logits, value = out.policy_logits[0], out.value[0]
+        return hier.Plan(logits, sub, targets, available, regions), value
+
     def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
+        """PlanMaps of U (map, goal) rows: :meth:`level_plan` of each.
+
+        Args:
+          obstacles: bool[U, H, W], four-rooms maps.
+          goal: int32[U, 2].
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          :class:`~vin_jax.core.protocol.PlanMaps` (no action map; the value image; ``ctx``: the
+          :class:`~vin_jax.hierarchy.controllers.Plan` with leading axis U).
+        """
+
         def one(o, g):
-            return hier.level_plan(
-                self.sub_params, self.sub_config, self.meta_params, self.meta_config,
-                hw.maps_from_obstacles(o, g, g), corner_cutting,
-            )  # fmt: skip
+            return self.level_plan(o, g, corner_cutting=corner_cutting)
 
         plans, value = jax.vmap(one)(obstacles, goal)
         return PlanMaps(None, value, ctx=plans)
@@ -214,8 +262,12 @@ def _rooms_layout(size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _option_costs(obstacles, goal, corner_cutting: bool) -> jax.Array:
     """int32[U, H, W]: the SMDP expert's option-level cost-to-go (primitive moves) of U maps."""
 
+    spec = ind.four_rooms_spec(obstacles.shape[-1])
+
     def one(o, g):
-        return fo.smdp_values(hw.maps_from_obstacles(o, g, g), corner_cutting).value
+        win = ind.room_windows(o, g, spec)
+        return ind.smdp_plan(ind.expert_actions(win, corner_cutting), win, g, spec,
+                             corner_cutting).value  # fmt: skip
 
     return jax.vmap(one)(obstacles, goal)
 

@@ -64,7 +64,7 @@ from vin_jax.core import engine
 from vin_jax.domains import bfs, families, rooms
 from vin_jax.hierarchy import abstract
 from vin_jax.models import gated_prop
-from vin_jax.planners import any_map
+from vin_jax.planners import ClusterConfig
 
 DENSITY = 0.2
 
@@ -133,7 +133,7 @@ def speed_case(opts, hier, gated, side: int, maps: int, q: int, seed: int) -> li
     lengths = [_lengths(jnp.asarray(o), s, g) for o, (s, g) in zip(obstacles, qs, strict=True)]
     max_steps = -(-(2 * int(max(x.max() for x in lengths)) + 2) // 8) * 8
     rows = []
-    cfg = hier.clusters
+    cfg = hier.options.clusters
     # --- hierarchy -------------------------------------------------------------------------------
     prep = jax.jit(lambda p, o: p.prepare_map(o))
     solve = jax.jit(lambda p, c, s, g, b: p.solve(c, s, g, b, max_steps))
@@ -230,7 +230,7 @@ def _abstract_part(hier):
         g = jnp.concatenate([goal, jnp.repeat(goal[-1:], k * chunk - b, axis=0)])
 
         def one(gg):
-            q = abstract.query_batch(cache, gg, hier.model_config, hier.clusters.margin)
+            q = abstract.query_batch(cache, gg, hier.sub_config, hier.options.clusters.margin)
             return q.sweeps, q.value.min(axis=(1, 2)), q.goal_field.min(axis=(1, 2))
 
         return jax.tree.map(lambda x: x.reshape(-1)[:b], jax.lax.map(one, g.reshape(k, chunk, 2)))
@@ -531,11 +531,9 @@ def main(argv=None) -> None:
     if opts.ship and not opts.quality:
         p.error("--ship: with --quality (the figures it ships)")
     gated = pretrained.load("gated32")
-    hier = any_map.AnyMapPlanner.from_planner(
+    hier = vin_jax.HierarchyPlanner.any_map(
         gated,
-        any_map.ClusterConfig(
-            size=opts.cluster, slots=opts.slots, piece=opts.piece, margin=opts.margin
-        ),
+        ClusterConfig(size=opts.cluster, slots=opts.slots, piece=opts.piece, margin=opts.margin),
     )
     run_id = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     meta = {"run": run_id, "machine": machine(), "command": command}

@@ -6,7 +6,8 @@ Reads ``RUN/sub`` (its config and latest verified checkpoint) and ``RUN/results.
 held-out figures measured by the run, copied into the planner's metadata with the run's command,
 machine and date) and writes ``vin_jax/pretrained/NAME.{npz,json}``
 (:func:`vin_jax.pretrained.save`); :func:`vin_jax.pretrained.load` then returns a
-:class:`~vin_jax.planners.rooms.RoomsPlanner` that plans rooms worlds of any size.
+:class:`~vin_jax.HierarchyPlanner` (:class:`~vin_jax.planners.RoomOptions`) that plans rooms worlds
+of any size.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from pathlib import Path
 
 import vin_jax
 from vin_jax import restore_run
-from vin_jax.planners import rooms as rooms_planner
 from vin_jax.training import lock as run_lock
 
 
@@ -56,9 +56,9 @@ def export(run: Path, name: str, folder: Path = vin_jax.pretrained.FOLDER) -> Pa
     with run_lock.hold(run / "sub", "export", reader=True):  # no training writes the run meanwhile
         sub = restore_run(run / "sub")
     exp = results["experiment"]
-    planner = rooms_planner.RoomsPlanner(
-        sub.model_config, sub.params, exp["room_size"], "door", exp["door_slots"],
-        exp["option_cap"],
+    planner = vin_jax.HierarchyPlanner.rooms(
+        sub.model_config, sub.params, room_size=exp["room_size"], mode="door",
+        door_slots=exp["door_slots"], option_cap=exp["option_cap"],
     )  # fmt: skip
     heldout = {
         "four_rooms": results.get("four_rooms_test", {}).get("learned_door_options"),

@@ -16,15 +16,14 @@ from vin_jax import testing
 from vin_jax.domains import bfs
 from vin_jax.hierarchy import abstract, clusters
 from vin_jax.hierarchy.clusters import ClusterConfig
-from vin_jax.planners import any_map, rules
-from vin_jax.planners.any_map import AnyMapPlanner
+from vin_jax.planners import ClusterOptions, HierarchyPlanner, any_map, rules
 
 SMALL = ClusterConfig(size=8, slots=4, piece=4, margin=4)
 
 
 @pytest.fixture(scope="module")
-def planner() -> AnyMapPlanner:
-    return AnyMapPlanner.from_planner(vin_jax.pretrained.load("gated32"), SMALL)
+def planner() -> HierarchyPlanner:
+    return HierarchyPlanner.any_map(vin_jax.pretrained.load("gated32"), SMALL)
 
 
 def _connected_rows(rng, obstacles: np.ndarray, n: int):
@@ -201,9 +200,11 @@ def test_invalid_inputs_refused(planner):
     with pytest.raises(ValueError, match="slots"):
         ClusterConfig(slots=0)
     with pytest.raises(ValueError, match="planner"):
-        AnyMapPlanner.from_planner(vin_jax.BFSPlanner())
-    with pytest.raises(ValueError, match="model_config"):
-        AnyMapPlanner(model_config="gated", params=None)
+        HierarchyPlanner.any_map(vin_jax.BFSPlanner())
+    with pytest.raises(ValueError, match="sub_config: the any-map hierarchy's sub-controller"):
+        HierarchyPlanner(ClusterOptions(), sub_config="gated", sub_params={})
+    with pytest.raises(ValueError, match="options: expected ClusterOptions"):
+        HierarchyPlanner(SMALL, planner.sub_config, planner.sub_params)
     o = np.zeros((32, 32), bool)
     o[5, 5] = True
     with pytest.raises(ValueError, match="corner_cutting"):
@@ -221,9 +222,10 @@ def test_invalid_inputs_refused(planner):
 def test_saved_and_loaded_back_as_a_pretrained_planner(planner, tmp_path):
     path = vin_jax.pretrained.save(planner, "anymap_tiny", (32, 32), {"date": "test"}, tmp_path)
     back = vin_jax.pretrained.load("anymap_tiny", tmp_path)
-    assert isinstance(back, AnyMapPlanner) and path.exists()
-    assert back.clusters == planner.clusters and back.model_config == planner.model_config
-    for a, b in zip(jax.tree.leaves(back.params), jax.tree.leaves(planner.params), strict=True):
+    assert isinstance(back.options, ClusterOptions) and path.exists()
+    assert back.options == planner.options and back.sub_config == planner.sub_config
+    for a, b in zip(jax.tree.leaves(back.sub_params), jax.tree.leaves(planner.sub_params),
+                    strict=True):  # fmt: skip
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
@@ -239,7 +241,7 @@ def test_the_quality_run_ships_a_pretrained_planner_with_its_figures(tmp_path):
             "--out", str(tmp_path / "q"), "--ship", "tiny_any", "--ship-folder", str(tmp_path)]  # fmt: skip
     many_queries.main(argv)
     back = vin_jax.pretrained.load("tiny_any", tmp_path)
-    assert isinstance(back, AnyMapPlanner) and back.clusters == SMALL
+    assert isinstance(back.options, ClusterOptions) and back.options.clusters == SMALL
     assert rules.supported_rules(back) == ((True, "unit"),)
     held = back.metadata["heldout"]
     lines = (tmp_path / "q" / "many_queries_quality.jsonl").read_text().splitlines()

@@ -15,8 +15,8 @@ from vin_jax.domains import bfs, four_rooms, gridworld
 from vin_jax.models import cnn, gated_prop, mvprop, reactive_cnn, vin
 from vin_jax.options.grid_options import GRID_OPTIONS
 from vin_jax.planners import rules
-from vin_jax.planners.any_map import AnyMapPlanner
-from vin_jax.planners.rooms import RoomsPlanner
+from vin_jax.planners.any_map import ClusterOptions
+from vin_jax.planners.rooms import FourRoomsOptions, RoomOptions
 
 # Compile-bound (small maps, many programs): 197 s optimised, 160 s without most optimisations.
 pytestmark = pytest.mark.usefixtures("fast_compiles")
@@ -62,16 +62,17 @@ def _four_rooms_rows(size, n=8):
 @pytest.mark.parametrize("name", pretrained.names())
 def test_every_shipped_planner_conforms_and_plans_optimally(name):
     planner = pretrained.load(name)
-    if isinstance(planner, RoomsPlanner):  # rooms worlds: the report's four rooms are 2x2
-        rows = _four_rooms_rows(2 * planner.room_size + 3)
+    options = getattr(planner, "options", None)
+    if isinstance(options, RoomOptions):  # rooms worlds: the report's four rooms are 2x2
+        rows = _four_rooms_rows(2 * options.room_size + 3)
         r = testing.check_planner(planner, rows)
         assert r.reached.mean() >= 0.75
-    elif isinstance(planner, vin_jax.HierarchyPlanner):
-        rows = _four_rooms_rows(planner.size)
+    elif isinstance(options, FourRoomsOptions):
+        rows = _four_rooms_rows(options.size)
         r = testing.check_planner(planner, rows)
         assert r.reached.mean() >= 0.75
-    elif isinstance(planner, AnyMapPlanner):  # any map: 16 fresh rows of 2x2 clusters
-        side = 3 * planner.clusters.size // 2  # padded to 2x2 clusters: borders crossed
+    elif isinstance(options, ClusterOptions):  # any map: 16 fresh rows of 2x2 clusters
+        side = 3 * options.clusters.size // 2  # padded to 2x2 clusters: borders crossed
         rows = testing.random_rows(jax.random.key(11), (side, side))
         r = testing.check_planner(planner, rows, min_success=0.75)
         assert r.reached.all() and not r.hit.any()

@@ -226,11 +226,9 @@ def test_the_kits_hard_rows_follow_the_corner_rule():
 
 
 def test_the_any_map_hierarchy_refuses_a_sub_controller_of_another_rule():
-    from vin_jax.planners.any_map import AnyMapPlanner
-
     octile = vin_jax.pretrained.load("gated32_octile")
     with pytest.raises(ValueError, match=r"^planner: its gated propagation plans under"):
-        AnyMapPlanner.from_planner(octile)
+        vin_jax.HierarchyPlanner.any_map(octile)
 
 
 @pytest.mark.parametrize("corner_cutting", [True, False])

@@ -129,7 +129,7 @@ def test_exact_hierarchy_reaches_every_goal_in_legal_moves(rows):
 
 
 def test_learned_hierarchy_from_a_run_folder(run_dir, learned, rows):
-    assert learned.size == SIZE and learned.option_cap == CAP
+    assert learned.options.size == SIZE and learned.option_cap == CAP
     assert learned.metadata["sub_epoch"] == 3 and learned.metadata["meta_epoch"] == 2
     obstacles, goal, start = rows
     r = vin_jax.plan(learned, obstacles, start=start, goal=goal, budget=BUDGET)
@@ -149,13 +149,13 @@ def test_one_plan_per_map_and_goal_and_the_same_result_as_one_at_a_time(learned,
     obstacles, goal, _ = rows
     starts = np.array([[7, 7], [1, 3], [6, 2], [2, 6], [7, 1]], np.int32)
     planned = []
-    real = core._prepare_jit
+    real = core._prepare_cached_jit  # the hierarchy plans by map: prepare_map, then its goals
 
-    def counting(planner, obstacles, *args, **kwargs):
-        planned.append(obstacles.shape[0])
-        return real(planner, obstacles, *args, **kwargs)
+    def counting(planner, cache, obstacles, goals, *args, **kwargs):
+        planned.append(goals.shape[0])
+        return real(planner, cache, obstacles, goals, *args, **kwargs)
 
-    monkeypatch.setattr(core, "_prepare_jit", counting)
+    monkeypatch.setattr(core, "_prepare_cached_jit", counting)
     for planner in (learned, EXPERT):
         planned.clear()
         many = vin_jax.plan(planner, obstacles[0], start=starts, goal=goal[0], budget=BUDGET)
@@ -208,7 +208,7 @@ def test_bad_inputs_name_the_argument(learned, rows):
     with pytest.raises(ValueError, match="budget"):
         vin_jax.plan(learned, obstacles, start=start, goal=goal, budget=0)
     with pytest.raises(ValueError, match="sub_config"):
-        vin_jax.HierarchyPlanner(learned.sub_config, None, size=SIZE)
+        vin_jax.HierarchyPlanner.four_rooms(learned.sub_config, None, size=SIZE)
     with pytest.raises(ValueError, match="size"):
         vin_jax.HierarchyPlanner.expert(8)
 

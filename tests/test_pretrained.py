@@ -19,8 +19,8 @@ from vin_jax.models import gate_certificate, gated_prop, vin
 from vin_jax.pipelines import field_rules as field_rules_pipeline
 from vin_jax.pipelines import rooms as rooms_pipeline
 from vin_jax.planners import rules
-from vin_jax.planners.any_map import AnyMapPlanner
-from vin_jax.planners.rooms import RoomsPlanner
+from vin_jax.planners.any_map import ClusterOptions
+from vin_jax.planners.rooms import FourRoomsOptions, RoomOptions
 
 
 def _tiny():
@@ -69,11 +69,12 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
     for key in ("trained_by", "date", "heldout", "train_data"):
         assert key in meta, key
     heldout = meta["heldout"]
-    if isinstance(planner, AnyMapPlanner):  # the any-map hierarchy: fresh 64x64 random maps
+    options = getattr(planner, "options", None)
+    if isinstance(options, ClusterOptions):  # the any-map hierarchy: fresh 64x64 random maps
         _meets_its_any_map_figures(planner, heldout)
         return
-    if isinstance(planner, RoomsPlanner):  # the rooms hierarchy: fresh 2x2-room worlds
-        exp = dataclasses.replace(exp_rooms.PRESETS["quick"], room_size=planner.room_size)
+    if isinstance(options, RoomOptions):  # the rooms hierarchy: fresh 2x2-room worlds
+        exp = dataclasses.replace(exp_rooms.PRESETS["quick"], room_size=options.room_size)
         ob, st, go = rooms_pipeline.rooms_pairs(exp, 2, 100, heldout["seed"] + 1)
         res = vin_jax.plan(planner, ob, start=st, goal=go)
         stated = heldout["rooms"]["2x2"]
@@ -81,7 +82,7 @@ def test_a_shipped_planner_meets_its_stated_figure_on_fresh_pairs(name):
         ratio = (res.steps[res.reached] / res.length[res.reached]).mean()
         assert ratio <= stated["length_ratio"] + 0.01, (name, ratio, stated)
         return
-    if isinstance(planner, vin_jax.HierarchyPlanner):  # the four-rooms hierarchy
+    if isinstance(options, FourRoomsOptions):  # the four-rooms hierarchy
         rows = export_hierarchy.heldout_pairs(meta["train_data"], 300, heldout["seed"] + 1)
         o, s, g, cost = rows
         figure = export_hierarchy.measure(planner, o, start=s, goal=g, smdp_cost=cost)
@@ -160,7 +161,9 @@ def _meets_its_any_map_figures(planner, heldout: dict) -> None:
     assert heldout["families"] == sorted({r["family"] for r in rows})
     random = [r for r in rows if r["family"] == "random"]  # else the totals
     stated = min(random, key=lambda r: r["side"]) if random else heldout
-    o, s, g = _connected_random_rows(2 * planner.clusters.size, 4, 16, heldout["seeds"][0] + 1)
+    o, s, g = _connected_random_rows(
+        2 * planner.options.clusters.size, 4, 16, heldout["seeds"][0] + 1
+    )
     res = vin_jax.plan(planner, o, start=s, goal=g)
     vin_jax.testing.check_paths(res, o, start=s, goal=g)
     assert not res.hit.any(), f"{int(res.hit.sum())} plans entered an obstacle"

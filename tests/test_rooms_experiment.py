@@ -9,7 +9,7 @@ import pytest
 import vin_jax
 from experiments import export_rooms
 from experiments import rooms as exp_rooms
-from vin_jax.planners.rooms import RoomsPlanner
+from vin_jax.planners.rooms import RoomOptions
 
 # Compile-bound (tiny rooms, many programs): 63 s optimised, 49 s without most optimisations.
 pytestmark = pytest.mark.usefixtures("fast_compiles")
@@ -36,7 +36,7 @@ def test_tiny_run_end_to_end(tmp_path):
     shipped = tmp_path / "shipped"
     export_rooms.export(tmp_path, "tiny_rooms", shipped)
     planner = vin_jax.pretrained.load("tiny_rooms", shipped)
-    assert isinstance(planner, RoomsPlanner) and planner.room_size == exp.room_size
+    assert isinstance(planner.options, RoomOptions) and planner.options.room_size == exp.room_size
     meta = planner.metadata
     assert meta["trained_by"] == "test" and meta["trained_on"] == list(exp.train_rooms)
     assert meta["heldout"]["rooms"]["2x2"] == row["hierarchy"]

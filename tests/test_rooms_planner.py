@@ -11,7 +11,7 @@ from vin_jax.domains import bfs
 from vin_jax.domains import rooms as rw
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
-from vin_jax.planners.rooms import RoomsPlanner
+from vin_jax.planners.hierarchy import HierarchyPlanner
 
 # Compile-bound (small maps, many programs): 96 s optimised, 66 s without most optimisations.
 pytestmark = pytest.mark.usefixtures("fast_compiles")
@@ -42,7 +42,7 @@ def _rollout(planner, obstacles, goal, start, budget):
 @pytest.mark.parametrize("rows,cols", [(2, 2), (1, 3), (3, 2)])
 def test_expert_planner_is_exact_on_any_size(rows, cols):
     m = _maps(rows, cols, 6, rows * 10 + cols)
-    planner = RoomsPlanner.expert(room_size=N, door_slots=2)
+    planner = HierarchyPlanner.rooms_expert(room_size=N, door_slots=2)
     tr = _rollout(planner, m.obstacles, m.goal, m.start, 64)
     length = [
         bfs.numpy_bfs(o, g)[tuple(s)] for o, g, s in zip(m.obstacles, m.goal, m.start, strict=True)
@@ -59,7 +59,7 @@ def test_expert_planner_is_exact_on_any_size(rows, cols):
 def test_learned_planner_is_a_pytree_and_jits():
     cfg = rc.sub_config(N, l_h=4)
     params = rc.init_subcontroller(jax.random.key(0), cfg, N)
-    planner = RoomsPlanner(cfg, params, room_size=N, door_slots=2, metadata={"note": "x"})
+    planner = HierarchyPlanner.rooms(cfg, params, room_size=N, door_slots=2, metadata={"note": "x"})
     leaves = jax.tree.leaves(planner)
     assert len(leaves) == len(jax.tree.leaves(params))
     m = _maps(2, 2, 2, 3)
@@ -75,7 +75,7 @@ def test_learned_planner_is_a_pytree_and_jits():
 
 
 def test_check_maps_errors():
-    planner = RoomsPlanner.expert(room_size=N, door_slots=2)
+    planner = HierarchyPlanner.rooms_expert(room_size=N, door_slots=2)
     m = _maps(2, 2, 2, 5)
     planner.check_maps(m.obstacles, m.goal)
     with pytest.raises(ValueError, match="obstacles: a 20x20 grid is not a rooms world"):
@@ -93,16 +93,16 @@ def test_check_maps_errors():
     with pytest.raises(ValueError, match="doorways in one wall"):
         planner.check_maps(full[None], np.array([[1, 1]]))
     with pytest.raises(ValueError, match="sub_config: give both"):
-        RoomsPlanner(rc.sub_config(N), None)
+        HierarchyPlanner.rooms(rc.sub_config(N), None)
     with pytest.raises(ValueError, match="sub_config: expected a rooms sub-controller"):
-        RoomsPlanner(rc.sub_config(N).__class__(k=3), {})
+        HierarchyPlanner.rooms(rc.sub_config(N).__class__(k=3), {})
 
 
 def test_vin_jax_plan_rolls_it_out():
     import vin_jax
 
     m = _maps(2, 3, 5, 9)
-    planner = RoomsPlanner.expert(room_size=N, door_slots=2)
+    planner = HierarchyPlanner.rooms_expert(room_size=N, door_slots=2)
     assert vin_jax.planners.is_planner(planner)
     res = vin_jax.plan(planner, m.obstacles, start=m.start, goal=m.goal)
     assert res.reached.all()
@@ -117,7 +117,7 @@ def _learned(mode="door", door_slots=2, seed=0):
     params = rc.init_subcontroller(jax.random.key(seed), cfg, N)
     noise = jax.random.normal(jax.random.key(seed + 1), params["q_v"].shape) * 0.3
     params = dict(params, q_v=params["q_v"] + noise)  # a sub-controller that errs
-    return RoomsPlanner(cfg, params, room_size=N, mode=mode, door_slots=door_slots)
+    return HierarchyPlanner.rooms(cfg, params, room_size=N, mode=mode, door_slots=door_slots)
 
 
 @pytest.mark.parametrize("mode,slots", [("door", 2), ("segment", 1)])
@@ -125,12 +125,12 @@ def test_a_query_on_the_map_cache_is_the_whole_map_plan(mode, slots):
     """Once per map (the doorway options need no goal), the goal's room per query: the plan is
     bit for bit the smdp_plan of the map's windows with the goal, learned or expert."""
     m = _maps(3, 2, 6, 21)
-    for planner in (_learned(mode, slots), RoomsPlanner.expert(N, mode, slots)):
-        spec = planner.spec(m.obstacles.shape)
+    for planner in (_learned(mode, slots), HierarchyPlanner.rooms_expert(N, mode, slots)):
+        spec = planner.options.spec(m.obstacles.shape)
 
         def whole(ob, g, planner=planner, spec=spec):
             win = ind.room_windows(ob, g, spec)
-            plan = ind.smdp_plan(planner._actions(win, True), win, g, spec)
+            plan = ind.smdp_plan(planner.options._actions(planner, win, True), win, g, spec)
             return ind.rollout_context(plan, spec)
 
         want = jax.jit(jax.vmap(whole))(jnp.asarray(m.obstacles), jnp.asarray(m.goal))

@@ -41,11 +41,9 @@ from vin_jax.data.datasets import DatasetConfig
 from vin_jax.domains.gridworld import GridWorldConfig
 from vin_jax.models.vin import VINConfig
 from vin_jax.planners import (
-    AnyMapPlanner,
     BFSPlanner,
     HierarchyPlanner,
     Planner,
-    RoomsPlanner,
     plan,
     plan_fn,
 )
@@ -56,7 +54,6 @@ from vin_jax.training import TrainConfig
 __version__ = "0.3.0"
 
 __all__ = [
-    "AnyMapPlanner",
     "BFSPlanner",
     "DatasetConfig",
     "GridWorldConfig",
@@ -66,7 +63,6 @@ __all__ = [
     "Planner",
     "PlannerProtocol",
     "RestoredRun",
-    "RoomsPlanner",
     "TrainConfig",
     "VINConfig",
     "plan",

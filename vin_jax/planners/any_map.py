@@ -1,28 +1,28 @@
-"""The any-map hierarchy as a planner (:mod:`vin_jax.core.protocol`): HPA*-style clusters on
-any grid map, option models from the trained gated propagation (``gated32``), computed once per
-map and shared by every query on it (:mod:`vin_jax.hierarchy.abstract`).
+"""The any-map decomposition of the one hierarchy (:class:`vin_jax.HierarchyPlanner` with
+``options=ClusterOptions(...)``): HPA*-style clusters on any grid map, option models from the
+trained gated propagation (``gated32``), computed once per map and shared by every query on it
+(:mod:`vin_jax.hierarchy.abstract`).
 
-    planner = AnyMapPlanner.from_planner(vin_jax.pretrained.load("gated32"))
-    result = vin_jax.plan(planner, obstacles, goal, start)   # groups rows by map
+    planner = vin_jax.HierarchyPlanner.any_map(vin_jax.pretrained.load("gated32"))
+    result = vin_jax.plan(planner, obstacles, start=start, goal=goal)   # groups rows by map
 
-``vin_jax.plan`` hands the rows to :meth:`AnyMapPlanner.plan_rows`, which computes one
+``vin_jax.plan`` hands the rows to :meth:`ClusterOptions.plan_rows`, which computes one
 :class:`~vin_jax.hierarchy.abstract.MapCache` per distinct map and solves every query of that map
-on it (vmapped); :func:`vin_jax.plan_fn` goes through the protocol (``prepare``: the cache and the
-goal's values of each row, then the hierarchy's move at every cell; ``decide``: read it), the same
-moves. Moves follow the corner-cutting rule (``corner_cutting=True`` only).
+on it (vmapped); :func:`vin_jax.plan_fn` goes through the protocol (``prepare_map``, then
+``prepare_query``: the goal's values and the hierarchy's move at every cell; ``decide``: read it),
+the same moves. Moves follow the corner-cutting rule (``corner_cutting=True`` only).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from vin_jax.core import engine
-from vin_jax.core.protocol import PlanMaps, PlanResult, register_planner
+from vin_jax.core.protocol import PlanMaps, PlanResult
 from vin_jax.domains import bfs
 from vin_jax.hierarchy import abstract
 from vin_jax.hierarchy.clusters import ClusterConfig
@@ -39,74 +39,72 @@ def _check_corner_cutting(corner_cutting: bool) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
-class AnyMapPlanner:
-    """Fixed-size clusters, entrances on their borders, learned option models, abstract search.
+class ClusterOptions:
+    """Fixed-size clusters, entrances on their borders, learned option models (the gated
+    propagation on each cluster window), abstract min-plus search; the hierarchy decides at
+    every cell.
 
     Attributes:
-      model_config: the gated propagation's config (the sub-controller).
-      params: its trained parameters (a pytree leaf; not compared).
-      clusters: the decomposition (cluster side, entrance slots per border, piece length).
-      metadata: what is known about it; not compared.
+      clusters: the decomposition (cluster side, entrance slots per border, piece length, goal
+        window margin).
     """
 
-    model_config: GatedPropConfig
-    params: Any = dataclasses.field(compare=False, repr=False)
     clusters: ClusterConfig = ClusterConfig()
-    metadata: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
-        if not isinstance(self.model_config, GatedPropConfig):
-            raise ValueError(
-                f"model_config: expected a GatedPropConfig (the gated propagation), got "
-                f"{type(self.model_config).__name__}"
-            )
         if not isinstance(self.clusters, ClusterConfig):
             raise ValueError(
                 f"clusters: expected a ClusterConfig, got {type(self.clusters).__name__}"
             )
 
-    @classmethod
-    def from_planner(cls, planner, clusters: ClusterConfig | None = None) -> AnyMapPlanner:
-        """The hierarchy over a trained gated-propagation :class:`vin_jax.Planner` (e.g.
-        ``vin_jax.pretrained.load("gated32")``)."""
-        cfg = getattr(planner, "model_config", None)
-        if not isinstance(cfg, GatedPropConfig):
+    default_cap = None  # no option runs for more than one move: every cell is a decision
+
+    def check_levels(self, planner) -> None:
+        """ValueError unless ``planner``'s sub-controller is a gated propagation for the default
+        rule and it has no metacontroller.
+
+        Args:
+          planner: the :class:`~vin_jax.planners.hierarchy.HierarchyPlanner`.
+        """
+        cfg = planner.sub_config
+        if not isinstance(cfg, GatedPropConfig) or planner.sub_params is None:
             raise ValueError(
-                f"planner: expected a gated-propagation Planner (e.g. pretrained 'gated32'), got "
-                f"{type(cfg).__name__ if cfg is not None else type(planner).__name__}"
+                f"sub_config: the any-map hierarchy's sub-controller is a gated propagation "
+                f"(GatedPropConfig, with its parameters), got {type(cfg).__name__}"
             )
         if cfg.rule != (True, "unit"):
             raise ValueError(
-                f"planner: its gated propagation plans under (corner_cutting={cfg.rule[0]}, "
+                f"sub_config: its gated propagation plans under (corner_cutting={cfg.rule[0]}, "
                 f"move_cost={cfg.rule[1]!r}); the any-map hierarchy's entrances and option "
                 f"fields assume corner cutting and unit moves (e.g. pretrained 'gated32')"
             )
-        known = dict(getattr(planner, "metadata", None) or {})
-        meta = {"sub_controller": known.get("pretrained", known.get("name", "gated"))}
-        return cls(cfg, planner.params, clusters or ClusterConfig(), meta)
+        if planner.meta_config is not None:
+            raise ValueError("meta_config: the any-map hierarchy has no metacontroller")
 
-    # --- the cache and the queries ----------------------------------------------------------------
+    # --- the cache and the queries ----------------------------------------------------------
 
-    def prepare_map(
-        self, obstacles: jax.Array, *, corner_cutting: bool = True
-    ) -> abstract.MapCache:
-        """The per-map cache (pure, jittable).
+    def prepare_map(self, planner, obstacles: jax.Array, corner_cutting: bool):
+        """The per-map :class:`~vin_jax.hierarchy.abstract.MapCache` of ``obstacles`` bool[H, W].
 
         Args:
+          planner: the hierarchy.
           obstacles: bool[H, W].
-          corner_cutting: must be True (the entrances and moves assume corner cutting).
+          corner_cutting: must be True.
 
         Returns:
-          The :class:`~vin_jax.hierarchy.abstract.MapCache` (a pytree, reusable across goals).
+          The cache (a pytree, reusable across goals and jitted calls).
         """
         _check_corner_cutting(corner_cutting)
-        return abstract.prepare_map(self.params, self.model_config, self.clusters, obstacles)
+        return abstract.prepare_map(
+            planner.sub_params, planner.sub_config, self.clusters, obstacles
+        )
 
-    def solve(self, cache: abstract.MapCache, start, goal, budget, max_steps: int):
+    def solve(self, planner, cache, start, goal, budget, max_steps: int):
         """B queries on one map's cache.
 
         Args:
-          cache: the map's :meth:`prepare_map`.
+          planner: the hierarchy.
+          cache: the map's cache.
           start, goal: int32[B, 2].
           budget: int32[B], each row's step budget (<= ``max_steps``).
           max_steps: static, the rollouts' length.
@@ -116,19 +114,16 @@ class AnyMapPlanner:
           axis B.
         """
         return abstract.solve(
-            cache, self.model_config, start, goal, budget, max_steps, self.clusters.margin
+            cache, planner.sub_config, start, goal, budget, max_steps, self.clusters.margin
         )
 
-    # --- the protocol -----------------------------------------------------------------------------
-
-    def prepare_query(
-        self, cache: abstract.MapCache, goal: jax.Array, *, corner_cutting: bool = True
-    ) -> PlanMaps:
+    def prepare_query(self, planner, cache, goal: jax.Array, corner_cutting: bool) -> PlanMaps:
         """One goal on a cached map: the goal's option and the abstract values, then the
         hierarchy's move at every cell.
 
         Args:
-          cache: the map's :meth:`prepare_map`.
+          planner: the hierarchy.
+          cache: the map's cache.
           goal: int32[2].
           corner_cutting: must be True.
 
@@ -139,45 +134,76 @@ class AnyMapPlanner:
         h, w = cache.obstacles.shape
         cells = jnp.stack(jnp.meshgrid(jnp.arange(h), jnp.arange(w), indexing="ij"), -1)
         cells = cells.reshape(-1, 2).astype(jnp.int32)
-        q = abstract.query(cache, goal, self.model_config, self.clusters.margin)
+        q = abstract.query(cache, goal, planner.sub_config, self.clusters.margin)
         moves = jax.vmap(lambda x: abstract.choose(cache, q, x)[0])(cells)
         return PlanMaps(moves.reshape(h, w), None)
 
-    def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
-        """:meth:`prepare_query` on each row's :meth:`prepare_map`.
+    # --- the protocol -------------------------------------------------------------------------
+
+    def decide(self, planner, maps: PlanMaps, obstacles, positions, goals) -> jax.Array:
+        """int32[B]: the move the plan holds at each row's cell.
 
         Args:
-          obstacles: bool[U, H, W].
-          goal: int32[U, 2].
-          corner_cutting: must be True.
+          planner: the hierarchy.
+          maps: :class:`PlanMaps` with leading axis B.
+          obstacles: bool[B, H, W] (unused).
+          positions, goals: int32[B, 2].
 
         Returns:
-          :class:`~vin_jax.core.protocol.PlanMaps` with leading axis U.
+          int32[B].
         """
-        _check_corner_cutting(corner_cutting)
-        return jax.vmap(lambda o, g: self.prepare_query(self.prepare_map(o), g))(obstacles, goal)
-
-    def decide(self, maps: PlanMaps, obstacles, positions, goals):
         a = maps.actions
         return a[jnp.arange(a.shape[0]), positions[:, 0], positions[:, 1]]
 
-    def executor(self, *, corner_cutting: bool) -> engine.Executor:
+    def executor(self, planner, corner_cutting: bool) -> engine.Executor:
+        """The primitive moves' executor (the hierarchy chose a move at every cell).
+
+        Args:
+          planner: the hierarchy.
+          corner_cutting: must be True.
+
+        Returns:
+          The :class:`~vin_jax.core.engine.Executor`.
+        """
         _check_corner_cutting(corner_cutting)
         return engine.Executor(corner_cutting=corner_cutting)
 
-    def check_maps(self, obstacles: np.ndarray, goal: np.ndarray) -> None:
+    def check_maps(self, planner, obstacles: np.ndarray, goal: np.ndarray) -> None:
+        """ValueError unless the maps are at least 2 x 2.
+
+        Args:
+          planner: the hierarchy.
+          obstacles: bool[B, H, W].
+          goal: int32[B, 2].
+        """
         h, w = obstacles.shape[-2:]
         if min(h, w) < 2:
             raise ValueError(f"obstacles: expected maps of at least 2x2, got {h}x{w}")
 
-    def min_budget(self, obstacles, *, start, goal, corner_cutting):
+    def min_budget(self, planner, obstacles, start, goal, corner_cutting):
+        """None: the default budget is twice the BFS length.
+
+        Args:
+          planner, obstacles, start, goal, corner_cutting: as the protocol's.
+        """
         return None
 
-    def plan_rows(self, obstacles: np.ndarray, *, start: np.ndarray, goal: np.ndarray,
+    def plan_rows(self, planner, obstacles: np.ndarray, start: np.ndarray, goal: np.ndarray,
                   budget: int | None, corner_cutting: bool) -> PlanResult:  # fmt: skip
-        """:func:`vin_jax.plan`'s host path for this planner (rows already checked): one cache
-        per distinct map, every query of the map solved on it. The BFS lengths (``length``, the
-        default budget) are computed as ``plan`` does for every planner."""
+        """:func:`vin_jax.plan`'s host path for this decomposition (rows already checked): one
+        cache per distinct map, every query of the map solved on it. The BFS lengths (``length``,
+        the default budget) are computed as ``plan`` does for every planner.
+
+        Args:
+          planner: the hierarchy.
+          obstacles: bool[B, H, W].
+          start, goal: int32[B, 2].
+          budget: the step budget of every row, or None (twice its BFS length).
+          corner_cutting: must be True.
+
+        Returns:
+          A :class:`~vin_jax.core.protocol.PlanResult` of NumPy arrays.
+        """
         _check_corner_cutting(corner_cutting)
         n, h, w = obstacles.shape
         keys = np.packbits(obstacles.reshape(n, -1), axis=1)
@@ -203,13 +229,13 @@ class AnyMapPlanner:
         reached = np.zeros(n, bool)
         hit = np.zeros(n, bool)
         for m, rows in enumerate(by_map):
-            cache = _prepare_map_jit(self, jnp.asarray(obstacles[first[m]]))
+            cache = _prepare_map_jit(planner, jnp.asarray(obstacles[first[m]]))
             r = bucket(len(rows), 1024, least=8)
             for k in range(0, len(rows), r):
                 part = rows[k : k + r]
                 idx = pad(part, r)
                 ro, _ = _solve_jit(
-                    self, cache, jnp.asarray(start[idx]), jnp.asarray(goal[idx]),
+                    planner, cache, jnp.asarray(start[idx]), jnp.asarray(goal[idx]),
                     jnp.asarray(row_budget[idx]), max_steps,
                 )  # fmt: skip
                 ro = jax.device_get(ro)
@@ -235,7 +261,4 @@ _solve_jit = jax.jit(
 )
 
 
-register_planner(AnyMapPlanner, ("params",))
-
-
-__all__ = ["AnyMapPlanner"]
+__all__ = ["ClusterOptions"]

@@ -223,8 +223,10 @@ def plan(planner, obstacles, *, start, goal, budget: int | None = None,
     obstacles, goal, start = check_rows(obstacles, start=start, goal=goal)
     planner.check_maps(obstacles, goal)
     own = getattr(planner, "plan_rows", None)
-    if own is not None:  # a planner with its own host path (the any-map hierarchy's map cache)
-        return own(obstacles, start=start, goal=goal, budget=budget, corner_cutting=corner_cutting)
+    if own is not None:  # a planner with its own host path (the clusters' fast rollout)
+        res = own(obstacles, start=start, goal=goal, budget=budget, corner_cutting=corner_cutting)
+        if res is not None:
+            return res
     n, h, w = obstacles.shape
     first, inverse = groups(obstacles, goal)
     u = len(first)

@@ -1,119 +1,220 @@
-"""The four-rooms hierarchy as a planner of the protocol (:mod:`vin_jax.core.protocol`).
+"""The one hierarchical planner of the protocol (:mod:`vin_jax.core.protocol`).
 
-    planner = vin_jax.HierarchyPlanner.from_run("runs/four_rooms/quick")
-    result = vin_jax.plan(planner, obstacles, goal, start)   # bool[B, 33, 33] four-rooms maps
-    result.decisions                                          # options invoked
+A hierarchy is options (temporally extended actions) found from a decomposition of the map, a
+learned sub-controller that gives each option its moves and its model, and a choice among the
+options: value iteration over the options' models (an abstract graph of the map's entrances),
+or a learned metacontroller. The options' models that do not depend on the goal are computed
+once per map (``prepare_map``) and every goal is planned on them (``prepare_query``);
+:func:`vin_jax.plan` groups its rows by map to do so. The options run on the one rollout engine.
 
-``prepare`` builds, once per (map, goal), the hierarchy's :class:`~vin_jax.hierarchy.controllers.Plan`
-(the metacontroller's logits and value image, each sub-controller's moves, every option's
-targets, availability and region); the rollout is the engine's, with the four-rooms executor
-(:func:`~vin_jax.hierarchy.controllers.four_rooms_executor`) and the plan as the options' context;
-``decide`` is the metacontroller's greedy choice among the available options.
+The decomposition is the planner's ``options`` (static):
+
+- :class:`~vin_jax.planners.any_map.ClusterOptions`: any grid map, cut into fixed-size clusters
+  with entrances on their borders (HPA*), option models from the gated propagation (``gated32``);
+  shipped as ``any_gated32``;
+- :class:`~vin_jax.planners.rooms.RoomOptions`: rooms worlds of any size, one option per doorway,
+  a shared sub-controller VIN; shipped as ``rooms_any``;
+- :class:`~vin_jax.planners.rooms.FourRoomsOptions`: the report's four-rooms hierarchy, its 9
+  options on the rooms windows, a sub-controller per option and the large-kernel metacontroller;
+  shipped as ``rooms33``.
+
+    planner = vin_jax.HierarchyPlanner.any_map(vin_jax.pretrained.load("gated32"))
+    planner = vin_jax.HierarchyPlanner.from_run("runs/four_rooms/quick")   # a four-rooms run
+    result = vin_jax.plan(planner, obstacles, start=start, goal=goal)
+    result.decisions                                                        # choices made
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import logging
 from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.core import engine
-from vin_jax.core.protocol import PlanMaps, register_planner
-from vin_jax.domains import four_rooms as fr
-from vin_jax.domains.gridworld import observation
-from vin_jax.hierarchy import controllers as hier
-from vin_jax.hierarchy import induced as ind
-from vin_jax.hierarchy import options as fo
+from vin_jax.core import checks, engine
+from vin_jax.core.protocol import PlanMaps, PlanResult, register_planner
+from vin_jax.domains import rooms as rw
+from vin_jax.hierarchy.clusters import ClusterConfig
 from vin_jax.integrity import read_json
 from vin_jax.models import vin
-from vin_jax.planners.rows import bucket, groups, pad
+from vin_jax.models.gated_prop import GatedPropConfig
+from vin_jax.planners.any_map import ClusterOptions
+from vin_jax.planners.rooms import FourRoomsOptions, RoomOptions
 from vin_jax.runs import restore_run
 
 log = logging.getLogger(__name__)
 
+DECOMPOSITIONS = (ClusterOptions, RoomOptions, FourRoomsOptions)
+
 
 @dataclasses.dataclass(frozen=True)
 class HierarchyPlanner:
-    """The four-rooms hierarchy: a metacontroller choosing among the 9 options
-    (:mod:`vin_jax.hierarchy.options`) and one sub-controller per option executing it.
+    """A hierarchy: a decomposition's options, their sub-controller and the choice among them.
 
     Attributes:
-      sub_config: the sub-controller VIN's config (8 moves, no agent channel;
-        :func:`vin_jax.hierarchy.controllers.sub_config`), or None with ``sub_params`` None: the
-        exact BFS sub-policies.
-      sub_params: the 9 sub-controllers' parameters stacked on a leading axis of 9 (as
-        :func:`vin_jax.hierarchy.controllers.init_subcontrollers`), or None (not compared).
-      meta_config: the metacontroller VIN's config
-        (:func:`vin_jax.hierarchy.controllers.meta_config`), or None with ``meta_params`` None:
-        the SMDP expert's choices.
+      options: the decomposition (static): :class:`ClusterOptions`, :class:`RoomOptions` or
+        :class:`FourRoomsOptions`.
+      sub_config: the sub-controller's config (a ``GatedPropConfig`` for clusters; a rooms
+        sub-controller VIN; the four rooms' 8-move VIN), or None with ``sub_params`` None: the
+        exact BFS sub-policies (rooms and four rooms).
+      sub_params: its parameters (the four rooms': 9 stacked on a leading axis), or None (a
+        pytree leaf field; not compared).
+      meta_config: the metacontroller VIN's config (four rooms), or None with ``meta_params``
+        None: value iteration over the options' models.
       meta_params: its parameters, or None (not compared).
-      size: the side of the four-rooms maps it plans on (odd, >= 7; the paper: 33).
-      option_cap: moves before a running option is stopped (None: twice the room side, the
-        experiment's default).
-      metadata: what is known about it (command, date, measured figure; not compared).
+      option_cap: moves before a running option is stopped (None: the decomposition's default:
+        64 for rooms worlds, twice the room side for four rooms; unused for clusters, which
+        decide at every cell).
+      metadata: what is known about it (command, date, measured figures; not compared).
     """
 
-    sub_config: vin.VINConfig | None
-    sub_params: Any = dataclasses.field(compare=False, repr=False)
+    options: ClusterOptions | RoomOptions | FourRoomsOptions
+    sub_config: Any = None
+    sub_params: Any = dataclasses.field(default=None, compare=False, repr=False)
     meta_config: vin.VINConfig | None = None
     meta_params: Any = dataclasses.field(default=None, compare=False, repr=False)
-    size: int = 33
     option_cap: int | None = None
     metadata: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
-        if isinstance(self.size, bool) or not isinstance(self.size, int):
-            raise ValueError(f"size: expected an odd int >= 7, got {self.size!r}")
-        fr.FourRoomsConfig(size=self.size, max_gaps=0)  # odd and >= 7
-        if self.option_cap is None:
-            object.__setattr__(self, "option_cap", 2 * (self.size // 2))
-        hier.four_rooms_executor(self.option_cap)  # an int >= 1
+        if not isinstance(self.options, DECOMPOSITIONS):
+            raise ValueError(
+                "options: expected ClusterOptions, RoomOptions or FourRoomsOptions, got "
+                f"{type(self.options).__name__}"
+            )
         if (self.sub_config is None) != (self.sub_params is None):
             raise ValueError("sub_config: give both sub_config and sub_params, or neither (exact)")
         if (self.meta_config is None) != (self.meta_params is None):
             raise ValueError(
                 "meta_config: give both meta_config and meta_params, or neither (exact)"
             )
-        cfg = self.sub_config
-        if cfg is not None and (
-            not isinstance(cfg, vin.VINConfig) or cfg.num_actions != 8 or cfg.include_agent
-        ):
+        if self.option_cap is None:
+            object.__setattr__(self, "option_cap", self.options.default_cap)
+        if self.option_cap is not None:
+            checks.check_int(self.option_cap, "option_cap", 1)
+        self.options.check_levels(self)
+
+    # --- constructors ------------------------------------------------------------------------
+
+    @classmethod
+    def any_map(cls, planner, clusters: ClusterConfig | None = None) -> HierarchyPlanner:
+        """The any-map hierarchy over a trained gated-propagation planner.
+
+        Args:
+          planner: a :class:`vin_jax.Planner` of the gated propagation (e.g.
+            ``vin_jax.pretrained.load("gated32")``), trained for corner cutting and unit moves.
+          clusters: the decomposition (None: :class:`ClusterConfig`'s defaults).
+
+        Returns:
+          The :class:`HierarchyPlanner` (its metadata names the sub-controller).
+        """
+        cfg = getattr(planner, "model_config", None)
+        if not isinstance(cfg, GatedPropConfig):
             raise ValueError(
-                "sub_config: expected a sub-controller vin.VINConfig (8 moves, no agent channel), "
-                f"got {cfg!r}"
+                f"planner: expected a gated-propagation Planner (e.g. pretrained 'gated32'), got "
+                f"{type(cfg).__name__ if cfg is not None else type(planner).__name__}"
             )
-        if cfg is not None:
-            leaves = jax.tree.leaves(self.sub_params)
-            lead = {np.shape(x)[0] if np.ndim(x) else None for x in leaves}
-            if lead != {fo.NUM_FOUR_ROOMS_OPTIONS}:
-                raise ValueError(
-                    "sub_params: expected the 9 sub-controllers' parameters stacked on a leading "
-                    f"axis of {fo.NUM_FOUR_ROOMS_OPTIONS}, got leading sizes "
-                    f"{sorted(lead, key=str)}"
-                )
-        if self.meta_config is not None:
-            try:
-                hier.check_meta_config(self.meta_config)
-            except ValueError as e:
-                raise ValueError(f"meta_config: {str(e).removeprefix('config: ')}") from None
+        if cfg.rule != (True, "unit"):
+            raise ValueError(
+                f"planner: its gated propagation plans under (corner_cutting={cfg.rule[0]}, "
+                f"move_cost={cfg.rule[1]!r}); the any-map hierarchy's entrances and option "
+                f"fields assume corner cutting and unit moves (e.g. pretrained 'gated32')"
+            )
+        known = dict(getattr(planner, "metadata", None) or {})
+        meta = {"sub_controller": known.get("pretrained", known.get("name", "gated"))}
+        options = ClusterOptions(clusters or ClusterConfig())
+        return cls(options, cfg, planner.params, metadata=meta)
+
+    @classmethod
+    def rooms(
+        cls, sub_config: vin.VINConfig | None, sub_params: Any = None, *,
+        room_size: int = rw.ROOM_SIZE, mode: str = "door", door_slots: int = 5,
+        option_cap: int | None = None, metadata: dict | None = None,
+    ) -> HierarchyPlanner:  # fmt: skip
+        """The rooms hierarchy (:class:`RoomOptions`).
+
+        Args:
+          sub_config: the shared sub-controller VIN's config, or None (the BFS window policies).
+          sub_params: its parameters, or None.
+          room_size, mode, door_slots: the options (:class:`RoomOptions`).
+          option_cap: moves before a running option is stopped (None: 64).
+          metadata: what is known about it.
+
+        Returns:
+          The :class:`HierarchyPlanner`.
+        """
+        options = RoomOptions(room_size, mode, door_slots)
+        return cls(options, sub_config, sub_params, None, None, option_cap, metadata or {})
+
+    @classmethod
+    def four_rooms(
+        cls, sub_config: vin.VINConfig | None, sub_params: Any = None,
+        meta_config: vin.VINConfig | None = None, meta_params: Any = None, *, size: int = 33,
+        option_cap: int | None = None, metadata: dict | None = None,
+    ) -> HierarchyPlanner:  # fmt: skip
+        """The report's four-rooms hierarchy (:class:`FourRoomsOptions`).
+
+        Args:
+          sub_config, sub_params: the 9 sub-controllers (stacked), or None (exact).
+          meta_config, meta_params: the metacontroller, or None (the exact SMDP plan).
+          size: the four-rooms maps' side.
+          option_cap: moves before a running option is stopped (None: twice the room side).
+          metadata: what is known about it.
+
+        Returns:
+          The :class:`HierarchyPlanner`.
+        """
+        return cls(
+            FourRoomsOptions(size), sub_config, sub_params, meta_config, meta_params, option_cap,
+            metadata or {},
+        )  # fmt: skip
 
     @classmethod
     def expert(cls, size: int = 33, option_cap: int | None = None) -> HierarchyPlanner:
-        """Both levels exact: the SMDP expert's choices and the BFS sub-policies."""
-        return cls(None, None, None, None, size, option_cap, {"kind": "expert"})
+        """The four-rooms hierarchy with both levels exact: the SMDP plan's choices and the BFS
+        sub-policies.
+
+        Args:
+          size: the four-rooms maps' side.
+          option_cap: moves before a running option is stopped (None: twice the room side).
+
+        Returns:
+          The :class:`HierarchyPlanner`.
+        """
+        return cls.four_rooms(None, size=size, option_cap=option_cap, metadata={"kind": "expert"})
+
+    @classmethod
+    def rooms_expert(
+        cls, room_size: int = rw.ROOM_SIZE, mode: str = "door", door_slots: int = 5
+    ) -> HierarchyPlanner:
+        """The rooms hierarchy with the BFS window policies, planned over exactly.
+
+        Args:
+          room_size, mode, door_slots: the options (:class:`RoomOptions`).
+
+        Returns:
+          The :class:`HierarchyPlanner`.
+        """
+        return cls.rooms(None, room_size=room_size, mode=mode, door_slots=door_slots,
+                         metadata={"kind": "expert"})  # fmt: skip
 
     @classmethod
     def from_run(cls, run_dir: str | Path, option_cap: int | None = None) -> HierarchyPlanner:
-        """The hierarchy of a finished ``experiments.four_rooms`` run folder: ``run_dir/sub`` and
-        ``run_dir/meta`` (their config.json and latest verified checkpoint, read as
-        :func:`vin_jax.restore_run` reads them; nothing is written). ``option_cap`` (None: the
-        run's, from ``results.json``, else the experiment's default, twice the room side)."""
+        """The four-rooms hierarchy of a finished ``experiments.four_rooms`` run folder.
+
+        Reads ``run_dir/sub`` and ``run_dir/meta`` (their config.json and latest verified
+        checkpoint, as :func:`vin_jax.restore_run` reads them; nothing is written).
+
+        Args:
+          run_dir: the run folder.
+          option_cap: None: the run's (from ``results.json``), else twice the room side.
+
+        Returns:
+          The :class:`HierarchyPlanner` (:class:`FourRoomsOptions`).
+        """
         run_dir = Path(run_dir)
         for level in ("sub", "meta"):
             if not (run_dir / level / "config.json").is_file():
@@ -139,137 +240,144 @@ class HierarchyPlanner:
             "meta_epoch": meta.epoch,
             "train_data": data,
         }
-        return cls(
-            sub.model_config, sub.params, meta.model_config, meta.params, size, option_cap,
-            metadata,
+        return cls.four_rooms(
+            sub.model_config, sub.params, meta.model_config, meta.params, size=size,
+            option_cap=option_cap, metadata=metadata,
         )  # fmt: skip
 
-    # --- the protocol ---------------------------------------------------------------------------
+    # --- once per map, cheap per query -----------------------------------------------------
 
-    def level_plan(self, obstacles, goal, *, corner_cutting: bool = True):
-        """The hierarchy's plan of one (map, goal) on the rooms hierarchy's windows
-        (:mod:`vin_jax.hierarchy.induced`: the report's 9 options are the segment options of 2
-        x 2 rooms): each option's sub-controller on its room's window, the metacontroller's
-        logits (or the exact SMDP plan's option, as a one-hot logit).
+    def prepare_map(self, obstacles: jax.Array, *, corner_cutting: bool = True):
+        """What every goal on ``obstacles`` shares (pure, jittable): the options' models that do
+        not depend on the goal.
 
         Args:
-          obstacles: bool[H, W], a four-rooms map.
-          goal: int32[2], a room cell.
+          obstacles: bool[H, W].
           corner_cutting: the corner rule of the moves.
 
         Returns:
-          ``(plan, value)``: the executor's :class:`~vin_jax.hierarchy.controllers.Plan` and the
-          metacontroller's value image float32[H, W] (exact: minus the option-level cost-to-go).
+          The decomposition's cache (a pytree: reusable across goals and jitted calls).
         """
-        spec = ind.four_rooms_spec(self.size)
-        win = ind.room_windows(obstacles, goal, spec)
-        expert = ind.window_expert(win, corner_cutting)
-        fw = ind.four_rooms_windows(win, expert, goal, spec)
-        if self.sub_config is None:
-            actions = fw.labels
-        else:
-            obs = jnp.stack([fw.targets, ~fw.region], -1).astype(jnp.float32)[:, None]
-            out = hier.sub_apply(self.sub_params, obs, self.sub_config)
-            actions = jnp.where(fw.region, jnp.argmax(out.policy_logits[:, 0], -1), -1)
-        sub, targets, available, regions = ind.four_rooms_tables(actions, fw, spec)
-        if self.meta_config is None:
-            plan = ind.smdp_plan(expert.labels, win, goal, spec, corner_cutting)
-            logits = jax.nn.one_hot(ind.four_rooms_choice(plan, spec), fo.NUM_FOUR_ROOMS_OPTIONS)
-            cost = plan.value
-            value = jnp.where(cost < ind.UNREACHABLE, -cost.astype(jnp.float32), -jnp.inf)
-        else:
-            obs = observation(obstacles, goal, goal, False)[None]
-            out = hier.meta_apply(self.meta_params, obs, self.meta_config)
-            logits, value = out.policy_logits[0], out.value[0]
-        return hier.Plan(logits, sub, targets, available, regions), value
+        return self.options.prepare_map(self, obstacles, corner_cutting)
 
-    def prepare(self, obstacles, goal, *, corner_cutting: bool) -> PlanMaps:
-        """PlanMaps of U (map, goal) rows: :meth:`level_plan` of each.
+    def prepare_query(self, cache, goal: jax.Array, *, corner_cutting: bool = True) -> PlanMaps:
+        """One goal's plan on a map's cache (pure, jittable).
 
         Args:
-          obstacles: bool[U, H, W], four-rooms maps.
+          cache: :meth:`prepare_map` of the map.
+          goal: int32[2].
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          :class:`~vin_jax.core.protocol.PlanMaps` of (map, goal).
+        """
+        return self.options.prepare_query(self, cache, goal, corner_cutting)
+
+    def solve(self, cache, start, goal, budget, max_steps: int):
+        """B queries on one map's cache, with the any-map hierarchy's own rollout (clusters).
+
+        Args:
+          cache: :meth:`prepare_map` of the map.
+          start, goal: int32[B, 2].
+          budget: int32[B], each row's step budget (<= ``max_steps``).
+          max_steps: static, the rollouts' length.
+
+        Returns:
+          ``(rollout, query)`` (:mod:`vin_jax.hierarchy.abstract`), leading axis B.
+        """
+        if not isinstance(self.options, ClusterOptions):
+            raise ValueError("solve: the clusters' own rollout; plan other hierarchies with plan")
+        return self.options.solve(self, cache, start, goal, budget, max_steps)
+
+    # --- the protocol -----------------------------------------------------------------------
+
+    def prepare(self, obstacles, goal, *, corner_cutting: bool = True) -> PlanMaps:
+        """PlanMaps of U (map, goal) rows: :meth:`prepare_query` on each row's
+        :meth:`prepare_map`.
+
+        Args:
+          obstacles: bool[U, H, W].
           goal: int32[U, 2].
           corner_cutting: the corner rule of the moves.
 
         Returns:
-          :class:`~vin_jax.core.protocol.PlanMaps` (no action map; the value image; ``ctx``: the
-          :class:`~vin_jax.hierarchy.controllers.Plan` with leading axis U).
+          :class:`~vin_jax.core.protocol.PlanMaps` with leading axis U.
         """
 
         def one(o, g):
-            return self.level_plan(o, g, corner_cutting=corner_cutting)
+            cache = self.prepare_map(o, corner_cutting=corner_cutting)
+            return self.prepare_query(cache, g, corner_cutting=corner_cutting)
 
-        plans, value = jax.vmap(one)(obstacles, goal)
-        return PlanMaps(None, value, ctx=plans)
+        return jax.vmap(one)(obstacles, goal)
 
-    def decide(self, maps: PlanMaps, obstacles, positions, goals):
-        return jax.vmap(hier.meta_choice)(maps.ctx, positions)
+    def decide(self, maps: PlanMaps, obstacles, positions, goals) -> jax.Array:
+        """int32[B]: the choice (an option, or a move for clusters) at each row's cell.
+
+        Args:
+          maps: :class:`PlanMaps` with leading axis B.
+          obstacles: bool[B, H, W].
+          positions, goals: int32[B, 2].
+
+        Returns:
+          int32[B].
+        """
+        return self.options.decide(self, maps, obstacles, positions, goals)
 
     def executor(self, *, corner_cutting: bool) -> engine.Executor:
-        return hier.four_rooms_executor(self.option_cap, corner_cutting)
+        """The executor of the decomposition's options (the one tabular executor; primitive
+        moves for clusters).
+
+        Args:
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          The :class:`~vin_jax.core.engine.Executor`.
+        """
+        return self.options.executor(self, corner_cutting)
 
     def check_maps(self, obstacles: np.ndarray, goal: np.ndarray) -> None:
-        """ValueError unless every map is a ``size`` x ``size`` four-rooms map (its walls the
-        layout's, gaps only on the wall segments, rooms free) and every goal a room cell."""
-        size = self.size
-        if obstacles.shape[-2:] != (size, size):
-            raise ValueError(
-                f"obstacles: expected bool[B, {size}, {size}] four-rooms maps (the hierarchy "
-                f"plans on {size}x{size} maps), got shape {obstacles.shape}"
-            )
-        walls, fixed, room = _rooms_layout(size)
-        bad = ((obstacles != walls) & fixed).any((1, 2))
-        if bad.any():
-            i = int(np.argmax(bad))
-            r, c = np.argwhere((obstacles[i] != walls) & fixed)[0].tolist()
-            raise ValueError(
-                f"obstacles: row {i} is not a {size}x{size} four-rooms map: cell {(r, c)} is "
-                f"{'free' if walls[r, c] else 'an obstacle'}; expected the outer wall and the two "
-                "crossing walls (gaps only on their four segments) around obstacle-free rooms"
-            )
-        off = room[goal[:, 0], goal[:, 1]] == 0
-        if off.any():
-            i = int(np.argmax(off))
-            raise ValueError(
-                f"goal: row {i} {tuple(goal[i].tolist())} is a gap in a wall; expected a room "
-                "cell (the goal option plans in the goal's room)"
-            )
+        """Host side: ValueError unless the maps and goals are the decomposition's.
 
-    def min_budget(self, obstacles, *, start, goal, corner_cutting: bool) -> np.ndarray:
-        """int[B]: the option-level optimum (the SMDP expert's primitive moves) of every row."""
-        first, inverse = groups(obstacles, goal)
-        u = bucket(len(first), 1 << 30)  # padded: one compiled shape for many counts
-        cost = np.asarray(_option_costs(pad(obstacles[first], u), pad(goal[first], u),
-                                        corner_cutting))  # fmt: skip
-        return cost[inverse, start[:, 0], start[:, 1]]
+        Args:
+          obstacles: bool[B, H, W].
+          goal: int32[B, 2].
+        """
+        self.options.check_maps(self, obstacles, goal)
+
+    def min_budget(self, obstacles, *, start, goal, corner_cutting: bool):
+        """The option-level optimum of every row (four rooms), or None (twice the BFS length).
+
+        Args:
+          obstacles: bool[B, H, W].
+          start, goal: int32[B, 2].
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          int[B], or None.
+        """
+        return self.options.min_budget(self, obstacles, start, goal, corner_cutting)
+
+    def plan_rows(self, obstacles: np.ndarray, *, start: np.ndarray, goal: np.ndarray,
+                  budget: int | None, corner_cutting: bool) -> PlanResult | None:  # fmt: skip
+        """:func:`vin_jax.plan`'s own host path of the clusters (their fast rollout), or None
+        (``plan`` then plans by map through :meth:`prepare_map` and :meth:`prepare_query`).
+
+        Args:
+          obstacles: bool[B, H, W] (checked).
+          start, goal: int32[B, 2].
+          budget: the rows' step budget, or None.
+          corner_cutting: the corner rule of the moves.
+
+        Returns:
+          A :class:`~vin_jax.core.protocol.PlanResult`, or None.
+        """
+        own = getattr(self.options, "plan_rows", None)
+        if own is None:
+            return None
+        return own(self, obstacles, start, goal, budget, corner_cutting)
 
 
 register_planner(HierarchyPlanner, ("sub_params", "meta_params"))
-
-
-@functools.cache
-def _rooms_layout(size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(walls bool[H, W] without gaps, fixed bool[H, W]: the cells no gap can open, room
-    int32[H, W]) of the ``size`` x ``size`` four-rooms layout."""
-    walls, room, _, _ = fr.wall_layout(np.zeros((fr.NUM_SEGMENTS, (size - 3) // 2), bool))
-    fixed = np.ones((size, size), bool)
-    cells = fr.segment_cells(size)
-    fixed[cells[..., 0], cells[..., 1]] = False
-    return np.asarray(walls), fixed, np.asarray(room)
-
-
-@functools.partial(jax.jit, static_argnames=("corner_cutting",))
-def _option_costs(obstacles, goal, corner_cutting: bool) -> jax.Array:
-    """int32[U, H, W]: the SMDP expert's option-level cost-to-go (primitive moves) of U maps."""
-
-    spec = ind.four_rooms_spec(obstacles.shape[-1])
-
-    def one(o, g):
-        win = ind.room_windows(o, g, spec)
-        return ind.smdp_plan(ind.expert_actions(win, corner_cutting), win, g, spec,
-                             corner_cutting).value  # fmt: skip
-
-    return jax.vmap(one)(obstacles, goal)
 
 
 __all__ = ["HierarchyPlanner"]

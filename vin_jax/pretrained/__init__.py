@@ -35,16 +35,16 @@ from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import rooms_controller
 from vin_jax.hierarchy.clusters import ClusterConfig
 from vin_jax.integrity import atomic_open, write_json_atomic
-from vin_jax.planners.any_map import AnyMapPlanner
+from vin_jax.planners.any_map import ClusterOptions
 from vin_jax.planners.flat import Planner
 from vin_jax.planners.hierarchy import HierarchyPlanner
-from vin_jax.planners.rooms import RoomsPlanner
+from vin_jax.planners.rooms import FourRoomsOptions, RoomOptions
 
 FOLDER = Path(__file__).resolve().parent
 FORMAT = 1
-HIERARCHY = "hierarchy"  # the json's "kind" of a HierarchyPlanner (absent: a Planner)
-ROOMS = "rooms"  # the json's "kind" of a RoomsPlanner (vin_jax.planners.rooms)
-ANY_MAP = "any_map"  # the json's "kind" of an AnyMapPlanner (vin_jax.planners.any_map)
+HIERARCHY = "hierarchy"  # the json's "kind" of a four-rooms HierarchyPlanner (absent: a Planner)
+ROOMS = "rooms"  # the json's "kind" of a rooms-world HierarchyPlanner (RoomOptions)
+ANY_MAP = "any_map"  # the json's "kind" of an any-map HierarchyPlanner (ClusterOptions)
 LEVELS = ("sub", "meta")  # the hierarchy's parameter trees, each under "LEVEL/" in the npz
 
 
@@ -78,13 +78,12 @@ def save(
     """Write ``planner`` as ``folder/name.npz`` + ``folder/name.json``.
 
     Args:
-      planner: a :class:`~vin_jax.Planner`, :class:`~vin_jax.HierarchyPlanner`,
-        :class:`~vin_jax.planners.rooms.RoomsPlanner` or
-        :class:`~vin_jax.planners.any_map.AnyMapPlanner`.
+      planner: a :class:`~vin_jax.Planner` or a :class:`~vin_jax.HierarchyPlanner` (of any
+        decomposition).
       name: the files' stem: letters, digits and underscores.
-      grid_shape: (height, width), the grid a Planner (or an AnyMapPlanner's sub-controller) was
-        trained on; for a HierarchyPlanner None or its ``(size, size)``; ignored for a
-        RoomsPlanner (its sub-controller's window is written).
+      grid_shape: (height, width), the grid a Planner (or the clusters' sub-controller) was
+        trained on; for four rooms None or its ``(size, size)``; ignored for rooms worlds (the
+        sub-controller's window is written).
       metadata: a JSON-ready dict: how it was trained and what it scored.
       folder: where to write (created if needed); default :data:`FOLDER`, the package's.
 
@@ -93,8 +92,9 @@ def save(
     """
     if not name.replace("_", "").isalnum():
         raise ValueError(f"name: expected letters, digits and underscores, got {name!r}")
-    if isinstance(planner, HierarchyPlanner):
-        size = planner.size
+    options = getattr(planner, "options", None) if isinstance(planner, HierarchyPlanner) else None
+    if isinstance(options, FourRoomsOptions):
+        size = options.size
         if grid_shape is not None and tuple(grid_shape) != (size, size):
             raise ValueError(f"grid_shape: a {size}x{size} hierarchy, got {tuple(grid_shape)}")
         grid_shape = (size, size)
@@ -110,8 +110,8 @@ def save(
             "size": size,
             "option_cap": planner.option_cap,
         }
-    elif isinstance(planner, RoomsPlanner):
-        w = planner.room_size + 4
+    elif isinstance(options, RoomOptions):
+        w = options.room_size + 4
         grid_shape = (w, w)  # the sub-controller's window; it plans rooms worlds of any size
         arrays = _flat(planner.sub_params, "sub/")
         head = {
@@ -119,19 +119,19 @@ def save(
             "sub_model": None
             if planner.sub_config is None
             else models.config_to_dict(planner.sub_config),
-            "room_size": planner.room_size,
-            "mode": planner.mode,
-            "door_slots": planner.door_slots,
+            "room_size": options.room_size,
+            "mode": options.mode,
+            "door_slots": options.door_slots,
             "option_cap": planner.option_cap,
         }
-    elif isinstance(planner, AnyMapPlanner):  # the sub-controller's params + the clusters
+    elif isinstance(options, ClusterOptions):  # the sub-controller's params + the clusters
         if grid_shape is None:
             raise ValueError("grid_shape: expected the grid its sub-controller was trained on")
-        arrays = _flat(planner.params)
-        cl = planner.clusters
+        arrays = _flat(planner.sub_params)
+        cl = options.clusters
         head = {
             "kind": ANY_MAP,
-            "model": models.config_to_dict(planner.model_config),
+            "model": models.config_to_dict(planner.sub_config),
             "clusters": {
                 "size": cl.size,
                 "slots": cl.slots,
@@ -192,10 +192,9 @@ def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
       folder: the folder holding ``name.json`` and ``name.npz``; default :data:`FOLDER`.
 
     Returns:
-      A :class:`~vin_jax.Planner`, or a :class:`~vin_jax.HierarchyPlanner` for a four-rooms
-      hierarchy (a :class:`~vin_jax.planners.rooms.RoomsPlanner` or
-      :class:`~vin_jax.planners.any_map.AnyMapPlanner` for those kinds); ``metadata`` also holds
-      ``grid_shape`` and ``pretrained`` (the name).
+      A :class:`~vin_jax.Planner`, or a :class:`~vin_jax.HierarchyPlanner` for a hierarchy (its
+      ``options`` the four rooms, rooms worlds or clusters, as the json's ``kind`` says);
+      ``metadata`` also holds ``grid_shape`` and ``pretrained`` (the name).
     """
     if not isinstance(name, str) or not name.replace("_", "").isalnum():
         hint = (
@@ -235,12 +234,13 @@ def load(name: str, folder: Path = FOLDER) -> Planner | HierarchyPlanner:
     )
     params = _unflatten(template, arrays, "", npz, spec_path)
     if kind == ANY_MAP:
-        return AnyMapPlanner(config, params, ClusterConfig(**spec["clusters"]), metadata)
+        options = ClusterOptions(ClusterConfig(**spec["clusters"]))
+        return HierarchyPlanner(options, config, params, metadata=metadata)
     return Planner(config, params, bool(spec["options"]), metadata)
 
 
 def _load_hierarchy(spec: dict, arrays: dict, metadata: dict, npz, spec_path) -> HierarchyPlanner:
-    """A HierarchyPlanner from its json ``spec`` and its npz ``arrays``."""
+    """A four-rooms HierarchyPlanner from its json ``spec`` and its npz ``arrays``."""
     size = int(spec["size"])
     if any(not k.startswith(tuple(f"{lv}/" for lv in LEVELS)) for k in arrays):
         raise ValueError(f"{npz}: expected only sub/ and meta/ arrays (a hierarchy)")
@@ -262,13 +262,14 @@ def _load_hierarchy(spec: dict, arrays: dict, metadata: dict, npz, spec_path) ->
         template = jax.eval_shape(lambda init=init: init(jax.random.key(0)))
         params = _unflatten(template, arrays, f"{level}/", npz, spec_path)
         levels[level] = (config, params)
-    return HierarchyPlanner(
-        *levels["sub"], *levels["meta"], size, int(spec["option_cap"]), metadata
-    )
+    return HierarchyPlanner.four_rooms(
+        *levels["sub"], *levels["meta"], size=size, option_cap=int(spec["option_cap"]),
+        metadata=metadata,
+    )  # fmt: skip
 
 
-def _load_rooms(spec: dict, arrays: dict, metadata: dict, npz, spec_path) -> RoomsPlanner:
-    """A RoomsPlanner from its json ``spec`` and its npz ``arrays`` (``sub/``)."""
+def _load_rooms(spec: dict, arrays: dict, metadata: dict, npz, spec_path) -> HierarchyPlanner:
+    """A rooms-world HierarchyPlanner from its json ``spec`` and its npz ``arrays`` (``sub/``)."""
     n = int(spec["room_size"])
     config, params = None, None
     if spec["sub_model"] is not None:
@@ -277,9 +278,9 @@ def _load_rooms(spec: dict, arrays: dict, metadata: dict, npz, spec_path) -> Roo
             lambda: rooms_controller.init_subcontroller(jax.random.key(0), config, n)
         )
         params = _unflatten(template, arrays, "sub/", npz, spec_path)
-    return RoomsPlanner(
-        config, params, n, spec["mode"], int(spec["door_slots"]), int(spec["option_cap"]),
-        metadata,
+    return HierarchyPlanner.rooms(
+        config, params, room_size=n, mode=spec["mode"], door_slots=int(spec["door_slots"]),
+        option_cap=int(spec["option_cap"]), metadata=metadata,
     )  # fmt: skip
 
 

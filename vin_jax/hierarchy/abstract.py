@@ -165,7 +165,18 @@ def query(
     margin: int = 0,
     max_sweeps: int | None = None,
 ) -> Query:
-    """The abstract values of one goal int32[2] (:func:`query_batch` of one goal)."""
+    """The abstract values of one goal int32[2] (:func:`query_batch` of one goal).
+
+    Args:
+      cache: a map's :class:`MapCache`.
+      goal: int32[2], a free cell.
+      model: the gated propagation's config (its schedule).
+      margin: static, cells added to each side of the goal's window.
+      max_sweeps: cap on the abstract sweeps (None: every node, enough for any map).
+
+    Returns:
+      A :class:`Query` of the one goal (no leading axis).
+    """
     chex.assert_shape(goal, (2,))
     q = query_batch(cache, goal[None], model, margin, max_sweeps)
     return jax.tree.map(lambda x: x[0], q)
@@ -247,9 +258,18 @@ def query_batch(
 
 
 def value_at(cache: MapCache, q: Query, pos: jax.Array) -> jax.Array:
-    """float32[]: ``W(pos)``, the hierarchy's learned cost from ``pos`` to the goal: the best of
-    the goal's option (in the goal's cluster), the options to the nodes of ``pos``'s cluster and
-    the crossing from a node at ``pos`` (BIG: none; ``pos`` off the padded map reads BIG)."""
+    """``W(pos)``, the hierarchy's learned cost from ``pos`` to the goal: the best of the goal's
+    option (in the goal's window), the options to the nodes of ``pos``'s cluster and the crossing
+    from a node at ``pos``.
+
+    Args:
+      cache: the map's :class:`MapCache`.
+      q: the goal's :class:`Query` (one goal, no leading axis).
+      pos: int32[2], a cell of the padded map (or off it).
+
+    Returns:
+      float32[], ``W(pos)`` (BIG: none; ``pos`` off the padded map reads BIG).
+    """
     n, p, c, _ = cache.field.shape
     hp, wp = cache.cost.shape
     on = (pos[0] >= 0) & (pos[0] < hp) & (pos[1] >= 0) & (pos[1] < wp)

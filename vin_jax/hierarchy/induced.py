@@ -33,11 +33,11 @@ map (follow the moves from every cell to where the option ends: its cost in move
 cell; a move that is blocked or loops costs ``UNREACHABLE``), then value iteration over the grid's
 cells with these options as actions (Bellman-Ford sweeps until nothing changes; each sweep moves
 values one option across the map). It gives the option-level cost-to-go at every cell and the
-option of least cost (lowest engine index ``side * K + slot`` among ties): the plan's choice map. With the
-BFS expert's action maps (:func:`expert_actions`) this is the exact SMDP optimum; with a learned
-sub-controller's maps it is planning over the learned options' own models (SMDP planning with
-option models, Sutton, Precup and Singh 1999), so a sub-controller that loops or walks into a
-wall makes its option cost ``UNREACHABLE`` and the plan avoids it.
+option of least cost (lowest engine index ``side * K + slot`` among ties): the plan's choice map.
+With the BFS expert's action maps (:func:`expert_actions`) this is the exact SMDP optimum; with a
+learned sub-controller's maps it is planning over the learned options' own models (SMDP planning
+with option models, Sutton, Precup and Singh 1999), so a sub-controller that loops or walks into
+a wall makes its option cost ``UNREACHABLE`` and the plan avoids it.
 
 The sweeps run over the doorways first (the abstract graph of the any-map hierarchy: a doorway's
 options end at doorways or at the goal), then over every cell until nothing changes (a learned
@@ -108,6 +108,16 @@ class OptionSpec:
 
     @classmethod
     def for_shape(cls, shape, room_size: int = rw.ROOM_SIZE, **kw) -> OptionSpec:
+        """The spec of the rooms world of grids of ``shape``; ValueError if no rooms world has it.
+
+        Args:
+          shape: ``[..., H, W]``, the grid's shape.
+          room_size: n, the side of each square room.
+          **kw: further :class:`OptionSpec` fields (``mode``, ``door_slots``).
+
+        Returns:
+          The :class:`OptionSpec` of the ``rows x cols`` rooms that tile ``H x W``.
+        """
         cfg = rw.config_for(shape, room_size)
         return cls(cfg.rows, cfg.cols, room_size, **kw)
 
@@ -139,22 +149,37 @@ class OptionSpec:
 
 
 def num_options(mode: str, door_slots: int) -> int:
-    """The engine's option count ``2 K`` (two sides of a doorway)."""
+    """The engine's option count ``2 K`` (two sides of a doorway).
+
+    Args:
+      mode: "door" or "segment".
+      door_slots: doorways per wall with an option of their own (mode "door"; ignored otherwise).
+
+    Returns:
+      int, ``2 K``: ``2 (4 door_slots + 1)`` in mode "door", 10 in mode "segment".
+    """
     per = door_slots if mode == "door" else 1
     return 2 * (4 * per + 1)
 
 
 @functools.cache
 def geometry(spec: OptionSpec):
-    """Static numpy arrays of the layout:
+    """Static numpy arrays of the layout (cached per spec; read-only).
 
-    - origin int32[RC, 2]: the grid cell of window cell (0, 0) of each room;
-    - wall_cells int32[RC, 4, n, 2]: each wall's candidate doorway cells (grid coordinates; an
-      outer wall: -1);
-    - room int32[H, W] (1-based), side_room int32[H, W, 2]: the rooms on side 0 (N/W) and 1
-      (S/E) of each candidate doorway cell (0 elsewhere);
-    - cell_window int32[H, W, 2, 3]: for each cell and side, (room index, window row, window col)
-      of the window it is seen in (room index -1 where none).
+    Args:
+      spec: the static option shape (R x C rooms of n x n cells on an H x W grid).
+
+    Returns:
+      ``(origin, wall_cells, room, side_room, cell_window)``:
+
+      - origin int32[RC, 2]: the grid cell of window cell (0, 0) of each room;
+      - wall_cells int32[RC, 4, n, 2]: each wall's candidate doorway cells (grid coordinates;
+        an outer wall: -1);
+      - room int32[H, W]: the room (1-based) of each room cell, 0 elsewhere;
+      - side_room int32[H, W, 2]: the rooms (1-based) on side 0 (N/W) and 1 (S/E) of each
+        candidate doorway cell (0 elsewhere);
+      - cell_window int32[H, W, 2, 3]: for each cell and side, (room index, window row, window
+        col) of the window it is seen in (room index -1 where none).
     """
     n, rows, cols = spec.room_size, spec.rows, spec.cols
     cfg = spec.rooms
@@ -217,7 +242,16 @@ class RoomWindows(NamedTuple):
 
 
 def room_windows(obstacles: jax.Array, goal: jax.Array, spec: OptionSpec) -> RoomWindows:
-    """The induced options of one rooms world (obstacles bool[H, W], goal int32[2])."""
+    """The induced options of one rooms world.
+
+    Args:
+      obstacles: bool[H, W], True where a cell is blocked.
+      goal: int32[2], a room cell (:data:`NO_GOAL`: none, the goal slot empty everywhere).
+      spec: the static option shape.
+
+    Returns:
+      The :class:`RoomWindows` (RC rooms, K slots, w x w windows).
+    """
     origin, wall_cells, room, _, _ = geometry(spec)
     h, w_grid = room.shape
     w, rc = spec.window, spec.num_rooms
@@ -254,7 +288,13 @@ def room_windows(obstacles: jax.Array, goal: jax.Array, spec: OptionSpec) -> Roo
 
 def check_door_counts(obstacles: np.ndarray, spec: OptionSpec, name: str = "obstacles") -> None:
     """Host-side: ValueError if a wall of some map has more doorways than ``spec.door_slots``
-    (mode "door")."""
+    (mode "door"; any other mode passes).
+
+    Args:
+      obstacles: bool[B, H, W], the maps (NumPy or JAX).
+      spec: the static option shape.
+      name: the argument's name in the error message.
+    """
     if spec.mode != "door":
         return
     cells = rw.segment_cells(spec.rooms)
@@ -282,7 +322,15 @@ class WindowExpert(NamedTuple):
 
 
 def window_expert(win: RoomWindows, corner_cutting: bool = True) -> WindowExpert:
-    """The expert of each option: a shortest path inside its region to its nearest target."""
+    """The expert of each option: a shortest path inside its region to its nearest target.
+
+    Args:
+      win: the map's :class:`RoomWindows`.
+      corner_cutting: the corner rule of the moves.
+
+    Returns:
+      The :class:`WindowExpert` (labels, optimal actions and distances of every (room, slot)).
+    """
     outside = jnp.broadcast_to(~win.region[:, None], win.targets.shape)
     dist_fn = lambda o, t: bfs.multi_source_distance(o, t, corner_cutting)  # noqa: E731
     dist = jax.vmap(jax.vmap(dist_fn))(outside, win.targets)
@@ -294,8 +342,16 @@ def window_expert(win: RoomWindows, corner_cutting: bool = True) -> WindowExpert
 
 
 def sub_observation(win: RoomWindows) -> jax.Array:
-    """float32[RC, K, w, w, 2]: (goal channel = the option's targets, obstacle channel = outside
-    its region), as :func:`vin_jax.hierarchy.windows.sub_observation`."""
+    """The sub-controller's observation of every (room, slot) window, as
+    :func:`vin_jax.hierarchy.windows.sub_observation`.
+
+    Args:
+      win: the map's :class:`RoomWindows`.
+
+    Returns:
+      float32[RC, K, w, w, 2]: (goal channel = the option's targets, obstacle channel = outside
+      its region).
+    """
     outside = jnp.broadcast_to(~win.region[:, None], win.targets.shape)
     return jnp.stack([win.targets, outside], -1).astype(jnp.float32)
 
@@ -585,7 +641,16 @@ def query_plan(
 
 
 def expert_actions(win: RoomWindows, corner_cutting: bool = True) -> jax.Array:
-    """int32[RC, K, w, w]: the BFS expert's action maps (``STOP`` on targets)."""
+    """The BFS expert's action maps (:attr:`WindowExpert.labels` of :func:`window_expert`).
+
+    Args:
+      win: the map's :class:`RoomWindows`.
+      corner_cutting: the corner rule of the moves.
+
+    Returns:
+      int32[RC, K, w, w], a move 0..7, ``STOP`` on targets, -1 outside the region or where no
+      target is reachable.
+    """
     return window_expert(win, corner_cutting).labels
 
 

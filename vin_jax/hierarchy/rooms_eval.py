@@ -28,8 +28,22 @@ from vin_jax.hierarchy import rooms_controller as rc
 def hierarchy_plans(
     params, obstacles, goal, *, config, spec: ind.OptionSpec, corner_cutting: bool = True
 ) -> ind.RoomsPlan:
-    """The plans (leading axis U) of U rows (obstacles bool[U, H, W], goal int32[U, 2]); a None
-    ``config`` plans with the BFS expert's window policies (the exact option-level optimum)."""
+    """The plans of U (map, goal) rows: one sub-controller pass over every (room, slot) window
+    of each row, then the semi-MDP's value iteration (:func:`~vin_jax.hierarchy.induced.smdp_plan`).
+
+    Args:
+      params: the sub-controller's parameters (not read when ``config`` is None).
+      config: static, the sub-controller's config
+        (:func:`~vin_jax.hierarchy.rooms_controller.sub_actions`); None plans with the BFS
+        expert's window policies (the exact option-level optimum).
+      obstacles: bool[U, H, W].
+      goal: int32[U, 2], room cells.
+      spec: static, the option shape.
+      corner_cutting: static, the corner rule of the moves.
+
+    Returns:
+      The :class:`~vin_jax.hierarchy.induced.RoomsPlan` of each row (leading axis U).
+    """
 
     def one(ob, g):
         win = ind.room_windows(ob, g, spec)
@@ -44,7 +58,21 @@ def hierarchy_plans(
 
 @functools.partial(jax.jit, static_argnames=("spec", "executor", "max_steps"))
 def hierarchy_rollouts(plans, obstacles, start, goal, budget, *, spec, executor, max_steps):
-    """Engine rollouts of B rows (plans with leading axis B)."""
+    """Engine rollouts of B rows, each following its plan's choice.
+
+    Args:
+      plans: :class:`~vin_jax.hierarchy.induced.RoomsPlan` with leading axis B
+        (:func:`hierarchy_plans`).
+      obstacles: bool[B, H, W].
+      start, goal: int32[B, 2].
+      budget: int32[B], each at most ``max_steps``.
+      spec: static, the option shape.
+      executor: static, the options' executor (:func:`~vin_jax.hierarchy.induced.rooms_executor`).
+      max_steps: static, the rollouts' length (:func:`vin_jax.core.engine.bucket_budget`).
+
+    Returns:
+      The :class:`~vin_jax.core.engine.Trace` with leading axis B.
+    """
     ctx = jax.vmap(lambda p: ind.rollout_context(p, spec))(plans)
 
     def policy(obs, positions, goals):
@@ -54,9 +82,18 @@ def hierarchy_rollouts(plans, obstacles, start, goal, budget, *, spec, executor,
 
 
 def early_terminations(trace: engine.Trace, room: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """int[B]: options that ended before a doorway or the goal (their sub-controller's STOP or
-    the cap: ``trace.capped`` says how many were caps): the decisions after the first one taken
-    at a room cell (``room`` int[H, W] > 0 on room cells)."""
+    """Options that ended before a doorway or the goal (their sub-controller's STOP or the cap:
+    ``trace.capped`` says how many were caps): the decisions after the first one taken at a room
+    cell.
+
+    Args:
+      trace: the :class:`~vin_jax.core.engine.Trace` of B rollouts (leading axis B).
+      room: int[H, W], > 0 on room cells (:func:`~vin_jax.hierarchy.induced.geometry`'s room).
+      goal: int[B, 2], the rows' goals (not read).
+
+    Returns:
+      int[B], each rollout's early terminations.
+    """
     pos = np.asarray(trace.positions)[:, :-1]
     decided = np.asarray(trace.choices) >= 0
     decided[:, 0] = False
@@ -76,10 +113,26 @@ def evaluate(
     corner_cutting: bool = True,
     chunk: int = 64,
 ) -> dict:
-    """Per-row outcomes of the hierarchy on N rows (bool[N, H, W], int[N, 2], int[N, 2]), one plan
-    per row, budget twice the BFS length: ``reached``, ``steps``, ``length`` (BFS),
-    ``decisions``, ``early`` (early terminations), ``capped``, ``sweeps`` (value-iteration sweeps
-    of the plan) and ``seconds`` (wall time of the plans and rollouts after a warm-up chunk)."""
+    """Per-row outcomes of the hierarchy on N rows, one plan per row, budget twice the BFS
+    length, ``chunk`` rows per jitted call (the last chunk padded with the last row).
+
+    Args:
+      params: the sub-controller's parameters (not read when ``config`` is None).
+      config: the sub-controller's config; None: the BFS expert's window policies.
+      obstacles: bool[N, H, W].
+      start: int[N, 2].
+      goal: int[N, 2], room cells.
+      spec: the static option shape.
+      option_cap: int >= 1, moves before a running option is stopped.
+      corner_cutting: the corner rule of the moves (and of the BFS lengths).
+      chunk: rows per call.
+
+    Returns:
+      A dict of NumPy arrays [N]: ``reached`` (bool), ``steps``, ``length`` (BFS, int32),
+      ``decisions``, ``early`` (early terminations), ``capped``, ``sweeps`` (value-iteration
+      sweeps of the plan), and ``seconds`` (float, wall time of the plans and rollouts after a
+      warm-up chunk).
+    """
     obstacles, start, goal = np.asarray(obstacles), np.asarray(start, np.int32), np.asarray(goal)
     goal = goal.astype(np.int32)
     dist, _ = bfs.goal_maps(obstacles, goal, corner_cutting)
@@ -120,7 +173,18 @@ def evaluate(
 
 
 def summarize(r: dict) -> dict:
-    """Reached, mean length ratio and exactly-shortest over the reached rows, per-pair means."""
+    """Reached, mean length ratio and exactly-shortest over the reached rows, per-pair means.
+
+    Args:
+      r: :func:`evaluate`'s outcomes (a row counts as reached within twice its BFS length).
+
+    Returns:
+      A dict of floats (``pairs``: int): ``reached`` (fraction of rows), ``length_ratio`` and
+      ``shortest`` (mean steps / BFS length and fraction exactly shortest over the reached rows;
+      NaN when none is), ``shortest_of_all`` (fraction of all rows), ``decisions_per_pair``,
+      ``early_per_pair``, ``early_pairs`` (fraction with an early termination),
+      ``capped_per_pair``, ``sweeps_per_plan`` and ``seconds_per_pair``.
+    """
     reached = r["reached"] & (r["steps"] <= 2 * r["length"])
     ratio = r["steps"][reached] / np.maximum(r["length"][reached], 1)
     n = len(reached)

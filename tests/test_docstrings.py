@@ -8,24 +8,6 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "vin_jax"
-# The packages and modules held to the rule (every module under a package).
-COVERED = (
-    "core",
-    "data",
-    "domains",
-    "evaluation",
-    "models",
-    "options",
-    "pipelines",
-    "pretrained",
-    "training",
-    "integrity.py",
-    "keys.py",
-    "plotting.py",
-    "progress.py",
-    "runs.py",
-    "testing.py",
-)
 
 
 def _returns_value(fn: ast.FunctionDef) -> bool:
@@ -89,9 +71,8 @@ def missing_sections(source: str) -> list[str]:
 
 
 def _modules():
-    for entry in COVERED:
-        path = ROOT / entry
-        yield from sorted(path.rglob("*.py")) if path.is_dir() else [path]
+    """Every module of the package."""
+    return sorted(ROOT.rglob("*.py"))
 
 
 @pytest.mark.parametrize("path", list(_modules()), ids=lambda p: str(p.relative_to(ROOT)))

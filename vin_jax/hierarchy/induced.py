@@ -758,9 +758,9 @@ def plan_choice(context: RoomsContext, positions: jax.Array) -> jax.Array:
 
 
 # ---------------------------------------------------------------------------------------------
-# The report's four-rooms hierarchy on the same windows: its 9 options are the segment options of
-# 2 x 2 rooms (FOUR_ROOMS_SLOTS, and the goal slot of the goal's room), each with a sub-controller
-# of its own, run to its own targets (not to every doorway: ``termination="target"``).
+# The report's four-rooms options on the same windows: its 9 options are the segment options of
+# 2 x 2 rooms (FOUR_ROOMS_SLOTS, and the goal slot of the goal's room); the four rooms' option
+# model (vin_jax.hierarchy.options.option_model) is read from here.
 
 
 def four_rooms_spec(size: int) -> OptionSpec:
@@ -821,55 +821,24 @@ def four_rooms_windows(
     )  # fmt: skip
 
 
-def four_rooms_tables(actions: jax.Array, fw: FourRoomsWindows, spec: OptionSpec):
-    """The 9 options on the full grid, the tabular form of the one executor (with strays).
+def paste_windows(x: jax.Array, room: jax.Array, spec: OptionSpec, fill) -> jax.Array:
+    """Room windows on the full grid.
 
     Args:
-      actions: int[9, w, w], each option's move in its window (-1: none).
-      fw: the map's :class:`FourRoomsWindows`.
+      x: [N, w, w, ...], one window per row.
+      room: int32[N], the room (0-based) each window belongs to.
       spec: the static option shape.
+      fill: the value off the windows.
 
     Returns:
-      ``(actions, targets, available, regions)``: int32[9, H, W] and bool[9, H, W] each;
-      ``available``: the region minus the targets, where a target is reachable.
+      [N, H, W, ...], each window pasted at its room's origin (the ring off the grid dropped).
     """
-    origin = jnp.asarray(geometry(spec)[0])[fw.room]
-    size = geometry(spec)[2].shape[0]
-    available = fw.region & ~fw.targets & (fw.distance < UNREACHABLE)
+    origin = jnp.asarray(geometry(spec)[0])[room]
+    h, w = geometry(spec)[2].shape
 
-    def paste(x, fill):
-        def one(window, o):
-            canvas = jnp.full((size + 2, size + 2), fill, window.dtype)
-            return jax.lax.dynamic_update_slice(canvas, window, (o[0] + 1, o[1] + 1))[1:-1, 1:-1]
+    def one(window, o):
+        canvas = jnp.full((h + 2, w + 2) + window.shape[2:], fill, window.dtype)
+        at = (o[0] + 1, o[1] + 1) + (0,) * (window.ndim - 2)
+        return jax.lax.dynamic_update_slice(canvas, window, at)[1:-1, 1:-1]
 
-        return jax.vmap(one)(x, origin)
-
-    return (
-        paste(actions.astype(jnp.int32), -1), paste(fw.targets, False), paste(available, False),
-        paste(fw.region, False),
-    )  # fmt: skip
-
-
-def four_rooms_choice(plan: RoomsPlan, spec: OptionSpec) -> jax.Array:
-    """int32[H, W]: the plan's choice as one of the report's 9 options (-1 where none): the
-    option of the chosen (room, slot).
-
-    Args:
-      plan: a :class:`RoomsPlan` on the map's segment options.
-      spec: the static option shape (:func:`four_rooms_spec`).
-
-    Returns:
-      int32[H, W].
-    """
-    _, _, room, side_room, _ = geometry(spec)
-    k = spec.num_slots
-    table = np.full((spec.num_rooms, k), -1, np.int32)
-    table[FOUR_ROOMS_SLOTS[:, 0], FOUR_ROOMS_SLOTS[:, 1]] = np.arange(len(FOUR_ROOMS_SLOTS))
-    table[:, spec.goal_slot] = len(FOUR_ROOMS_SLOTS)
-    c = plan.choice
-    side, slot = c // k, c % k
-    rm = jnp.where(
-        jnp.asarray(room) > 0, jnp.asarray(room),
-        jnp.take_along_axis(jnp.asarray(side_room), jnp.maximum(side, 0)[..., None], -1)[..., 0],
-    ) - 1  # fmt: skip
-    return jnp.where((c >= 0) & (rm >= 0), jnp.asarray(table)[jnp.maximum(rm, 0), slot], -1)
+    return jax.vmap(one)(x, origin)

@@ -40,8 +40,10 @@ sweeps gives the option-level optimal cost-to-go; the expert's label is the firs
 cheapest option path, ties broken by the lowest option index. Every option costs >= 1, so following
 the labels strictly decreases the cost-to-go and reaches the goal.
 
-All functions are pure and jittable (``corner_cutting`` and ``num_iters`` are static); vmap over
-maps to batch.
+The options' model (:func:`option_model`) is read off the rooms hierarchy's windows
+(:mod:`vin_jax.hierarchy.induced`), where these 9 options are the segment options of 2 x 2 rooms.
+
+All functions are pure and jittable (``corner_cutting`` is static); vmap over maps to batch.
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ from vin_jax.domains.four_rooms import (
     room_masks,
     segment_cells,
 )
+from vin_jax.hierarchy import induced
 
 UNREACHABLE = bfs.UNREACHABLE
 NUM_FOUR_ROOMS_OPTIONS: int = 9
@@ -220,16 +223,16 @@ def _follow_to_end(labels: jax.Array) -> jax.Array:
     return jnp.stack([end // w, end % w], axis=-1)
 
 
-def option_model(
-    fmap: FourRoomsMap, corner_cutting: bool = True, num_iters: int | None = None
-) -> OptionModel:
+def option_model(fmap: FourRoomsMap, corner_cutting: bool = True) -> OptionModel:
     """The options' regions, targets, sub-controller experts and outcomes on one map.
+
+    Read off the rooms hierarchy's windows (:mod:`vin_jax.hierarchy.induced`: the 9 options are
+    the segment options of 2 x 2 rooms, :func:`~vin_jax.hierarchy.induced.four_rooms_windows`),
+    pasted on the full grid: one option-model code for the four rooms and the rooms worlds.
 
     Args:
       fmap: a :class:`~vin_jax.domains.four_rooms.FourRoomsMap` (one map).
       corner_cutting: static bool, the moves' corner rule.
-      num_iters: static int, passed to :func:`vin_jax.domains.bfs.multi_source_distance`;
-        None (default): exact.
 
     Returns:
       An :class:`OptionModel` (leading axis 9, the option): ``regions``, ``targets``,
@@ -237,13 +240,33 @@ def option_model(
       ``optimal`` bool[9, H, W, 8], ``labels`` int32[9, H, W] and ``end`` int32[9, H, W, 2].
     """
     check_map(fmap)
-    regions = option_regions(fmap)
-    targets = option_targets(fmap)
+    spec = induced.four_rooms_spec(fmap.size)
+    win = induced.room_windows(fmap.obstacles, fmap.goal, spec)
+    expert = induced.window_expert(win, corner_cutting)
+    fw = induced.four_rooms_windows(win, expert, fmap.goal, spec)
+    slots = np.append(induced.FOUR_ROOMS_SLOTS[:, 1], spec.goal_slot)
+    optimal = expert.optimal[fw.room, slots][..., :8]
+
+    def paste(x, fill):
+        return induced.paste_windows(x, fw.room, spec, fill)
+
+    regions, targets = paste(fw.region, False), paste(fw.targets, False)
+    distance, labels, optimal = (
+        paste(fw.distance, UNREACHABLE),
+        paste(fw.labels, -1),
+        paste(optimal, False),
+    )
+    # A goal off the room cells (only in hand-made maps): the goal option's region is the goal.
+    off = fmap.room[fmap.goal[0], fmap.goal[1]] == 0
+    goal = _goal_mask(fmap)
+    regions = regions.at[GOAL_OPTION].set(jnp.where(off, goal, regions[GOAL_OPTION]))
+    targets = targets.at[GOAL_OPTION].set(jnp.where(off, goal, targets[GOAL_OPTION]))
+    distance = distance.at[GOAL_OPTION].set(
+        jnp.where(off, jnp.where(goal, 0, UNREACHABLE), distance[GOAL_OPTION])
+    )
+    labels = labels.at[GOAL_OPTION].set(jnp.where(off, -1, labels[GOAL_OPTION]))
+    optimal = optimal.at[GOAL_OPTION].set(optimal[GOAL_OPTION] & ~off)
     initiation = regions & ~targets
-    outside = ~regions
-    distance = bfs.multi_source_distance(outside, targets, corner_cutting, num_iters)
-    optimal = bfs.optimal_actions(outside, distance, corner_cutting)
-    labels = bfs.expert_labels(optimal)
     available = initiation & (distance < UNREACHABLE)
     end = jnp.where(available[..., None], _follow_to_end(labels), -1)
     cost = jnp.where(available, distance, UNREACHABLE)

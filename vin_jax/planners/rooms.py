@@ -15,9 +15,10 @@ goal's room) and plans over the options' models by value iteration (over the doo
 cell). ``vin_jax.plan`` computes one cache per distinct map and plans every goal on it; the
 protocol's ``prepare`` (and :func:`vin_jax.plan_fn`) does both stages per row, the same plan.
 
-:class:`FourRoomsOptions` is the report's hierarchy on the same windows: its 9 options (the
-segment options of 2 x 2 rooms and the goal option), one sub-controller per option run to the
-option's own targets, chosen by the learned metacontroller (or the exact SMDP plan).
+:class:`FourRoomsOptions` is the report's hierarchy on the same windows: its 9 options are the
+segment options of 2 x 2 rooms and the goal option (their model read off the rooms windows,
+:func:`vin_jax.hierarchy.options.option_model`), one sub-controller per option run to the
+option's own targets, chosen by the learned metacontroller (or the exact SMDP expert).
 
 Both run on the one tabular executor (:func:`vin_jax.core.engine.tabular_executor`).
 """
@@ -35,11 +36,11 @@ from vin_jax.core import engine
 from vin_jax.core.protocol import PlanMaps
 from vin_jax.domains import four_rooms as fr
 from vin_jax.domains import rooms as rw
-from vin_jax.domains.gridworld import observation
 from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import rooms_controller as rc
+from vin_jax.hierarchy import windows as hw
 from vin_jax.models import vin
 from vin_jax.planners.rows import bucket, groups, pad
 
@@ -260,9 +261,11 @@ class FourRoomsOptions:
                 raise ValueError(f"meta_config: {str(e).removeprefix('config: ')}") from None
 
     def level_plan(self, planner, obstacles, goal, corner_cutting: bool = True):
-        """The hierarchy's plan of one (map, goal) on the rooms hierarchy's windows: each
-        option's sub-controller on its room's window, the metacontroller's logits (or the exact
-        SMDP plan's option, as a one-hot logit).
+        """The hierarchy's plan of one (map, goal): each option's sub-controller on its room's
+        window, the metacontroller's logits (or the exact SMDP expert's option, as a one-hot
+        logit), and the options' targets, availability and regions
+        (:func:`vin_jax.hierarchy.controllers.level_plan` over the option model read off the
+        rooms windows, :func:`vin_jax.hierarchy.options.option_model`).
 
         Args:
           planner: the hierarchy.
@@ -274,27 +277,10 @@ class FourRoomsOptions:
           ``(plan, value)``: the executor's :class:`~vin_jax.hierarchy.controllers.Plan` and the
           metacontroller's value image float32[H, W] (exact: minus the option-level cost-to-go).
         """
-        spec = ind.four_rooms_spec(self.size)
-        win = ind.room_windows(obstacles, goal, spec)
-        expert = ind.window_expert(win, corner_cutting)
-        fw = ind.four_rooms_windows(win, expert, goal, spec)
-        if planner.sub_config is None:
-            actions = fw.labels
-        else:
-            obs = jnp.stack([fw.targets, ~fw.region], -1).astype(jnp.float32)[:, None]
-            out = hier.sub_apply(planner.sub_params, obs, planner.sub_config)
-            actions = jnp.where(fw.region, jnp.argmax(out.policy_logits[:, 0], -1), -1)
-        sub, targets, available, regions = ind.four_rooms_tables(actions, fw, spec)
-        if planner.meta_config is None:
-            plan = ind.smdp_plan(expert.labels, win, goal, spec, corner_cutting)
-            logits = jax.nn.one_hot(ind.four_rooms_choice(plan, spec), fo.NUM_FOUR_ROOMS_OPTIONS)
-            cost = plan.value
-            value = jnp.where(cost < ind.UNREACHABLE, -cost.astype(jnp.float32), -jnp.inf)
-        else:
-            obs = observation(obstacles, goal, goal, False)[None]
-            out = hier.meta_apply(planner.meta_params, obs, planner.meta_config)
-            logits, value = out.policy_logits[0], out.value[0]
-        return hier.Plan(logits, sub, targets, available, regions), value
+        return hier.level_plan(
+            planner.sub_params, planner.sub_config, planner.meta_params, planner.meta_config,
+            hw.maps_from_obstacles(obstacles, goal, goal), corner_cutting,
+        )  # fmt: skip
 
     def prepare_map(self, planner, obstacles: jax.Array, corner_cutting: bool) -> jax.Array:
         """The map itself (the metacontroller reads the goal with the map: nothing to share).
@@ -410,13 +396,10 @@ def _rooms_layout(size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @functools.partial(jax.jit, static_argnames=("corner_cutting",))
 def _option_costs(obstacles, goal, corner_cutting: bool) -> jax.Array:
-    """int32[U, H, W]: the option-level cost-to-go (primitive moves) of U four-rooms maps."""
-    spec = ind.four_rooms_spec(obstacles.shape[-1])
+    """int32[U, H, W]: the SMDP expert's option-level cost-to-go (primitive moves) of U maps."""
 
     def one(o, g):
-        win = ind.room_windows(o, g, spec)
-        return ind.smdp_plan(ind.expert_actions(win, corner_cutting), win, g, spec,
-                             corner_cutting).value  # fmt: skip
+        return fo.smdp_values(hw.maps_from_obstacles(o, g, g), corner_cutting).value
 
     return jax.vmap(one)(obstacles, goal)
 

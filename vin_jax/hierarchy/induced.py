@@ -472,6 +472,41 @@ def smdp_plan(
     return _plan_from_models(model, actions, win.exists, goal, spec)
 
 
+def relax(
+    value: jax.Array, node: jax.Array, cost: jax.Array, end: jax.Array, keep=None
+) -> tuple[jax.Array, jax.Array]:
+    """Bellman-Ford over an abstract graph of options, to its fixed point: the one value
+    iteration over decision states of the rooms worlds (their doorways) and of the four rooms
+    (their gaps, :func:`vin_jax.hierarchy.options.smdp_values`).
+
+    Args:
+      value: int32[N], the values to start from (0 at the goal, ``UNREACHABLE`` elsewhere): every
+        cell an option may end on.
+      node: int32[M], the entries of ``value`` updated (the decision states).
+      cost: int32[M, A], the cost of each option from each node (``UNREACHABLE``: none).
+      end: int32[M, A], the entry of ``value`` each option ends on (read only where ``cost`` is
+        finite).
+      keep: bool[M] or None, nodes whose value is not updated (a goal among them).
+
+    Returns:
+      ``(value, sweeps)``: int32[N] at the fixed point (each node the least option cost plus the
+      value where it ends) and int32[], the sweeps it took.
+    """
+    end = jnp.maximum(end, 0)
+
+    def sweep(carry):
+        v, _, i = carry
+        new = _add(cost, v[end]).min(-1)
+        if keep is not None:
+            new = jnp.where(keep, v[node], new)
+        return v.at[node].set(new), jnp.any(new != v[node]), i + 1
+
+    value, _, sweeps = jax.lax.while_loop(
+        lambda c: c[1], sweep, (value, jnp.array(node.shape[0] > 0), 0)
+    )
+    return value, sweeps
+
+
 def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSpec) -> RoomsPlan:
     """Value iteration with ``model``'s options as actions: first over the doorways alone (the
     abstract graph: a doorway's options end at doorways or the goal, unless a learned option says
@@ -498,14 +533,9 @@ def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSp
     d_has = has[door[:, 0], door[:, 1]][..., None]  # [D, 2, 1]
     d_cost = jnp.where(d_has, model.cost[dw[..., 0], :, dw[..., 1], dw[..., 2]], UNREACHABLE)
     d_end = jnp.maximum(model.end[dw[..., 0], :, dw[..., 1], dw[..., 2]], 0)  # [D, 2, K]
-    d_goal = door_flat == goal_flat
-
-    def door_sweep(carry):
-        value, _, i = carry
-        flat = value.reshape(-1)
-        new = jnp.where(d_goal, 0, _add(d_cost, flat[d_end]).min((-1, -2)))
-        changed = jnp.any(new != flat[door_flat])
-        return flat.at[door_flat].set(new).reshape(h, grid_w), changed, i + 1
+    d_keep = door_flat == goal_flat  # a goal on a doorway keeps its 0
+    d_cost = d_cost.reshape(len(door), -1)
+    d_end = d_end.reshape(len(door), -1)
 
     def sweep(carry):
         value, _, i = carry
@@ -513,9 +543,8 @@ def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSp
         return new, jnp.any(new != value), i + 1
 
     init = jnp.where(is_goal, 0, UNREACHABLE).astype(jnp.int32)
-    value, _, door_sweeps = jax.lax.while_loop(
-        lambda c: c[1], door_sweep, (init, jnp.array(len(door) > 0), 0)
-    )
+    flat, door_sweeps = relax(init.reshape(-1), door_flat, d_cost, d_end, d_keep)
+    value = flat.reshape(h, grid_w)
     value, _, sweeps = jax.lax.while_loop(lambda c: c[1], sweep, (value, jnp.array(True), 0))
     q = q_of(value).reshape(h, grid_w, 2 * k)  # option index side * K + slot
     best = jnp.argmin(q, -1).astype(jnp.int32)

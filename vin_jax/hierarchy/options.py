@@ -351,31 +351,20 @@ def _add(cost: jax.Array, value: jax.Array) -> jax.Array:
     return jnp.where((cost < UNREACHABLE) & (value < UNREACHABLE), cost + value, UNREACHABLE)
 
 
-def _node_values(fmap: FourRoomsMap, model: OptionModel) -> tuple[jax.Array, jax.Array]:
-    """Bellman-Ford over the gap cells and the goal: (node cells int32[M, 2], values int32[M]).
-
-    Nodes 0..4L-1 are the candidate gap cells (``segment_cells``, segment-major; closed ones
-    have no available option, so they stay ``UNREACHABLE`` and nothing ends on them); node 4L
-    is the goal."""
+def _node_values(fmap: FourRoomsMap, model: OptionModel) -> jax.Array:
+    """int32[H, W]: the option-level cost-to-go at the gap cells and the goal
+    (:func:`vin_jax.hierarchy.induced.relax` over the gap cells; ``UNREACHABLE`` elsewhere, and
+    at closed gaps, which no option ends on)."""
     size = fmap.obstacles.shape[0]
     gaps = segment_cells(size).reshape(-1, 2)
-    num_nodes = gaps.shape[0] + 1
-    gap_node = np.full((size, size), num_nodes - 1, np.int32)  # cells ending no option: ignored
-    gap_node[gaps[:, 0], gaps[:, 1]] = np.arange(num_nodes - 1)
-    cells = jnp.concatenate([jnp.asarray(gaps), fmap.goal[None]])
-    cost = model.cost[:, cells[:, 0], cells[:, 1]].T  # [M, 9]
-    end = jnp.maximum(model.end[:, cells[:, 0], cells[:, 1]], 0)  # [9, M, 2] -> node ids [M, 9]
-    at_goal = (end[..., 0] == fmap.goal[0]) & (end[..., 1] == fmap.goal[1])
-    end_node = jnp.where(at_goal, num_nodes - 1, jnp.asarray(gap_node)[end[..., 0], end[..., 1]]).T
-    is_goal = jnp.arange(num_nodes) == num_nodes - 1
-
-    def sweep(_, value):
-        best = _add(cost, value[end_node]).min(-1)
-        return jnp.where(is_goal, 0, best)
-
-    # An optimal option path visits each node at most once, so num_nodes sweeps converge.
-    init = jnp.where(is_goal, 0, UNREACHABLE).astype(jnp.int32)
-    return cells, jax.lax.fori_loop(0, num_nodes, sweep, init)
+    cost = model.cost[:, gaps[:, 0], gaps[:, 1]].T  # [M, 9]
+    end = jnp.maximum(model.end[:, gaps[:, 0], gaps[:, 1]], 0)  # [9, M, 2]
+    end = (end[..., 0] * size + end[..., 1]).T  # [M, 9], flat cells
+    goal = _goal_mask(fmap).reshape(-1)
+    init = jnp.where(goal, 0, UNREACHABLE).astype(jnp.int32)
+    node = jnp.asarray(gaps[:, 0] * size + gaps[:, 1])
+    value, _ = induced.relax(init, node, cost, end)
+    return value.reshape(size, size)
 
 
 def smdp_values(
@@ -397,9 +386,7 @@ def smdp_values(
     check_map(fmap)
     if model is None:
         model = option_model(fmap, corner_cutting)
-    cells, node_value = _node_values(fmap, model)
-    grid = jnp.full(fmap.obstacles.shape, UNREACHABLE, jnp.int32)
-    grid = grid.at[cells[:, 0], cells[:, 1]].min(node_value)  # closed gaps stay UNREACHABLE
+    grid = _node_values(fmap, model)
     end = jnp.maximum(model.end, 0)
     q = _add(model.cost, grid[end[..., 0], end[..., 1]])
     goal = _goal_mask(fmap)

@@ -130,7 +130,7 @@ def test_a_query_on_the_map_cache_is_the_whole_map_plan(mode, slots):
 
         def whole(ob, g, planner=planner, spec=spec):
             win = ind.room_windows(ob, g, spec)
-            plan = ind.smdp_plan(planner.options._actions(planner, win, True), win, g, spec)
+            plan = ind.smdp_plan(planner.options.option_actions(planner, win, True), win, g, spec)
             return ind.rollout_context(plan, spec)
 
         want = jax.jit(jax.vmap(whole))(jnp.asarray(m.obstacles), jnp.asarray(m.goal))

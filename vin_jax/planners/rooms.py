@@ -104,7 +104,18 @@ class RoomOptions:
             shape, self.room_size, mode=self.mode, door_slots=self.door_slots
         )
 
-    def _actions(self, planner, win: ind.RoomWindows, corner_cutting: bool) -> jax.Array:
+    def option_actions(self, planner, win: ind.RoomWindows, corner_cutting: bool) -> jax.Array:
+        """Every option's action map in its window: the sub-controller's greedy action (a move
+        or ``STOP``), or the BFS expert's with no sub-controller.
+
+        Args:
+          planner: the hierarchy (its sub-controller).
+          win: :class:`~vin_jax.hierarchy.induced.RoomWindows` of R windows and K slots.
+          corner_cutting: the corner rule of the expert's moves.
+
+        Returns:
+          int32[R, K, w, w] (-1 outside the region).
+        """
         if planner.sub_config is None:
             return ind.expert_actions(win, corner_cutting)
         return rc.sub_actions(planner.sub_params, planner.sub_config, win)
@@ -124,7 +135,7 @@ class RoomOptions:
         """
         spec = self.spec(obstacles.shape)
         win = ind.room_windows(obstacles, jnp.asarray(ind.NO_GOAL), spec)
-        actions = self._actions(planner, win, corner_cutting)
+        actions = self.option_actions(planner, win, corner_cutting)
         return ind.map_cache(obstacles, actions, win, spec, corner_cutting)
 
     def prepare_query(
@@ -146,7 +157,7 @@ class RoomOptions:
         """
         spec = self.spec(cache.obstacles.shape)
         room, one = ind.goal_window(cache, goal, spec)
-        goal_actions = self._actions(planner, one, corner_cutting)[0, 0]
+        goal_actions = self.option_actions(planner, one, corner_cutting)[0, 0]
         plan = ind.query_plan(cache, room, goal_actions, goal, spec, corner_cutting)
         ctx = ind.rollout_context(plan, spec)
         value = jnp.where(ctx.value < ind.UNREACHABLE, -ctx.value.astype(jnp.float32), -jnp.inf)

@@ -171,3 +171,14 @@ def test_plan_computes_one_cache_per_map_and_matches_the_per_row_path(monkeypatc
     np.testing.assert_array_equal(res.steps, np.minimum(np.asarray(want.steps), 40))
     np.testing.assert_array_equal(res.decisions, np.asarray(want.decisions))
     np.testing.assert_array_equal(res.path[:, :41], np.asarray(want.path)[:, :41])
+
+
+def test_a_world_of_one_room_has_no_doorway_and_plans_its_goal_option():
+    import vin_jax
+
+    m = _maps(1, 1, 4, 41)
+    planner = HierarchyPlanner.rooms_expert(room_size=N, door_slots=2)
+    res = vin_jax.plan(planner, m.obstacles, start=m.start, goal=m.goal)
+    assert res.reached.all()
+    np.testing.assert_array_equal(res.steps, res.length)  # the goal option alone: exact
+    assert (res.decisions == 1).all()

@@ -534,8 +534,8 @@ def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSp
     d_cost = jnp.where(d_has, model.cost[dw[..., 0], :, dw[..., 1], dw[..., 2]], UNREACHABLE)
     d_end = jnp.maximum(model.end[dw[..., 0], :, dw[..., 1], dw[..., 2]], 0)  # [D, 2, K]
     d_keep = door_flat == goal_flat  # a goal on a doorway keeps its 0
-    d_cost = d_cost.reshape(len(door), -1)
-    d_end = d_end.reshape(len(door), -1)
+    d_cost = d_cost.reshape(len(door), 2 * k)  # a world of one room has no doorway: D = 0
+    d_end = d_end.reshape(len(door), 2 * k)
 
     def sweep(carry):
         value, _, i = carry

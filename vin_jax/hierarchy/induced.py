@@ -510,9 +510,10 @@ def relax(
 def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSpec) -> RoomsPlan:
     """Value iteration with ``model``'s options as actions: first over the doorways alone (the
     abstract graph: a doorway's options end at doorways or the goal, unless a learned option says
-    ``STOP`` inside a room), then over every cell until nothing changes. Bellman-Ford reaches the
-    same fixed point in any order, so the plan is that of sweeps over every cell, for a fraction
-    of the work: a doorway sweep reads 2 K options at each doorway, a cell sweep at every cell."""
+    ``STOP`` inside a room), then over every cell: once, or until nothing changes where an option
+    ends inside a room. Bellman-Ford reaches the same fixed point in any order, so the plan is
+    that of sweeps over every cell, for a fraction of the work: a doorway sweep reads 2 K options
+    at each doorway, a cell sweep at every cell."""
     _, _, room, side_room, cell_window = geometry(spec)
     h, grid_w = room.shape
     k = spec.num_slots
@@ -537,16 +538,26 @@ def _plan_from_models(model: OptionModels, actions, exists, goal, spec: OptionSp
     d_cost = d_cost.reshape(len(door), 2 * k)  # a world of one room has no doorway: D = 0
     d_end = d_end.reshape(len(door), 2 * k)
 
+    # Only an option that ends inside a room (a learned STOP) makes the cell sweeps iterate: with
+    # none, every option ends at a doorway or the goal, whose values the doorway sweeps settled,
+    # so one cell sweep gives every cell its value (and the q the choice reads).
+    is_node = jnp.zeros(h * grid_w, bool).at[door_flat].set(True) | is_goal.reshape(-1)
+    inner = jnp.any((model.cost < UNREACHABLE) & ~is_node[jnp.maximum(model.end, 0)])
+
     def sweep(carry):
-        value, _, i = carry
-        new = jnp.where(is_goal, 0, q_of(value).min((-1, -2)))
-        return new, jnp.any(new != value), i + 1
+        value, _, i, _ = carry
+        q = q_of(value)
+        new = jnp.where(is_goal, 0, q.min((-1, -2)))
+        return new, jnp.any(new != value), i + 1, q
 
     init = jnp.where(is_goal, 0, UNREACHABLE).astype(jnp.int32)
     flat, door_sweeps = relax(init.reshape(-1), door_flat, d_cost, d_end, d_keep)
     value = flat.reshape(h, grid_w)
-    value, _, sweeps = jax.lax.while_loop(lambda c: c[1], sweep, (value, jnp.array(True), 0))
-    q = q_of(value).reshape(h, grid_w, 2 * k)  # option index side * K + slot
+    q = q_of(value)
+    first = jnp.where(is_goal, 0, q.min((-1, -2)))
+    carry = (first, jnp.any(first != value), jnp.int32(1), q)
+    value, _, sweeps, q = jax.lax.while_loop(lambda c: c[1] & inner, sweep, carry)
+    q = q.reshape(h, grid_w, 2 * k)  # option index side * K + slot
     best = jnp.argmin(q, -1).astype(jnp.int32)
     ok = (q.min(-1) < UNREACHABLE) & ~is_goal
     return RoomsPlan(

@@ -13,6 +13,7 @@ from vin_jax.core import engine
 from vin_jax.domains import block_maps, four_rooms, gridworld, rooms
 from vin_jax.domains.families import mixture, pairs
 from vin_jax.hierarchy import controllers, induced
+from vin_jax.hierarchy import rooms_plan as rp
 from vin_jax.options.grid_options import GRID_OPTIONS
 from vin_jax.options.rollout import grid_executor
 
@@ -42,9 +43,9 @@ def _rooms_case():
     m = rooms.generate(jax.random.key(4), rooms.RoomsConfig(2, 2, 3, 1))
     spec = induced.OptionSpec(2, 2, 3, "door", 2)
     win = induced.room_windows(m.obstacles, m.goal, spec)
-    plan = induced.smdp_plan(induced.expert_actions(win), win, m.goal, spec)
-    ex = induced.rooms_executor("door", 2, 16)
-    return ex, induced.rollout_context(plan, spec), m.obstacles, m.start, m.goal
+    plan = rp.smdp_plan(induced.expert_actions(win), win, m.goal, spec)
+    ex = rp.rooms_executor("door", 2, 16)
+    return ex, rp.rollout_context(plan, spec), m.obstacles, m.start, m.goal
 
 
 def _grid_case(executor):

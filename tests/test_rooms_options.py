@@ -13,6 +13,7 @@ from vin_jax.domains import rooms as rw
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import rooms_eval as re_
+from vin_jax.hierarchy import rooms_plan as rp
 
 # Compile-bound (small maps, many programs): 73 s optimised, 58 s without most optimisations.
 pytestmark = pytest.mark.usefixtures("fast_compiles")
@@ -112,27 +113,27 @@ def test_option_model_follows_the_action_map():
     spec = ind.OptionSpec(1, 2, N, "door", 2)
     win = ind.room_windows(m.obstacles, m.goal, spec)
     ex = ind.expert_actions(win)
-    model = ind.option_models(ex, win, spec)
+    model = rp.option_models(ex, win, spec)
     up, down = 2, 3  # room 1's slots of its east doorways (direction E = 1, D = 2)
     wr, wc = start[0] + 1, start[1] + 1  # window origin (-1, -1)
     assert int(model.cost[0, down, wr, wc]) == 3  # (2,1) -> (3,2) -> (3,3) -> door (3,4)
     assert int(model.end[0, down, wr, wc]) == 3 * 9 + 4
     # A loop never ends: UNREACHABLE.
     loop = ex.at[0, down, wr, wc].set(move[(0, 1)]).at[0, down, wr, wc + 1].set(move[(0, -1)])
-    assert int(ind.option_models(loop, win, spec).cost[0, down, wr, wc]) == bfs.UNREACHABLE
+    assert int(rp.option_models(loop, win, spec).cost[0, down, wr, wc]) == bfs.UNREACHABLE
     # A STOP before the doorway ends the option there (an early termination).
     dr, dc = MOVES[int(ex[0, up, wr, wc])]
     p1 = (start[0] + int(dr), start[1] + int(dc))  # the expert's first cell toward (1, 4)
     early = ex.at[0, up, p1[0] + 1, p1[1] + 1].set(ind.STOP)
-    mod = ind.option_models(early, win, spec)
+    mod = rp.option_models(early, win, spec)
     assert int(mod.cost[0, up, wr, wc]) == 1 and int(mod.end[0, up, wr, wc]) == p1[0] * 9 + p1[1]
     # The plan takes it (a tie with the lower slot), then the lower doorway, then the goal, and
     # the executor stops it there too: 3 options, 1 early termination, still shortest.
-    plan = ind.smdp_plan(early, win, m.goal, spec)
+    plan = rp.smdp_plan(early, win, m.goal, spec)
     assert int(plan.choice[start]) == up
     tr = re_.hierarchy_rollouts(
         jax.tree.map(lambda x: x[None], plan), m.obstacles[None], m.start[None], m.goal[None],
-        jnp.array([20]), spec=spec, executor=ind.rooms_executor("door", 2, 16), max_steps=24,
+        jnp.array([20]), spec=spec, executor=rp.rooms_executor("door", 2, 16), max_steps=24,
     )  # fmt: skip
     assert bool(tr.reached[0]) and int(tr.steps[0]) == 6
     early_count = re_.early_terminations(tr, np.asarray(ind.geometry(spec)[2]), None)

@@ -11,6 +11,7 @@ from vin_jax.domains import bfs
 from vin_jax.domains import rooms as rw
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
+from vin_jax.hierarchy import rooms_plan as rp
 from vin_jax.planners.hierarchy import HierarchyPlanner
 
 # Compile-bound (small maps, many programs): 96 s optimised, 66 s without most optimisations.
@@ -130,8 +131,8 @@ def test_a_query_on_the_map_cache_is_the_whole_map_plan(mode, slots):
 
         def whole(ob, g, planner=planner, spec=spec):
             win = ind.room_windows(ob, g, spec)
-            plan = ind.smdp_plan(planner.options.option_actions(planner, win, True), win, g, spec)
-            return ind.rollout_context(plan, spec)
+            plan = rp.smdp_plan(planner.options.option_actions(planner, win, True), win, g, spec)
+            return rp.rollout_context(plan, spec)
 
         want = jax.jit(jax.vmap(whole))(jnp.asarray(m.obstacles), jnp.asarray(m.goal))
         cache = jax.jit(planner.prepare_map)(jnp.asarray(m.obstacles[0]))

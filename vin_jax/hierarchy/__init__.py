@@ -10,8 +10,9 @@ and runs the chosen options on the one rollout engine (:func:`vin_jax.core.engin
   map, one per doorway; the report's four rooms are its segment options on 2 x 2 rooms).
 - Option models and the abstract value iteration: :mod:`~vin_jax.hierarchy.abstract` (the
   clusters: the gated propagation's fields, a per-map cache, min-plus over the entrances) and
-  :mod:`~vin_jax.hierarchy.induced` (a VIN's moves followed to their end, a per-map cache,
-  :func:`~vin_jax.hierarchy.induced.relax` over the doorways; the four rooms' too).
+  :mod:`~vin_jax.hierarchy.rooms_plan` (a VIN's moves followed to their end, a per-map cache,
+  :func:`~vin_jax.hierarchy.rooms_plan.relax` over the doorways; the four rooms' too, and the
+  executor's tabular context).
 - Sub-controllers: :mod:`~vin_jax.hierarchy.rooms_controller` (the rooms worlds' shared VIN) and
   :mod:`~vin_jax.hierarchy.controllers` (the four rooms' 9 VINs, the metacontroller, the plan).
 - The report's four rooms in its own option numbering (section 2.7):

@@ -66,6 +66,7 @@ from vin_jax.domains.four_rooms import (
     segment_cells,
 )
 from vin_jax.hierarchy import induced
+from vin_jax.hierarchy import rooms_plan as rp
 
 UNREACHABLE = bfs.UNREACHABLE
 NUM_FOUR_ROOMS_OPTIONS: int = 9
@@ -353,7 +354,7 @@ def _add(cost: jax.Array, value: jax.Array) -> jax.Array:
 
 def _node_values(fmap: FourRoomsMap, model: OptionModel) -> jax.Array:
     """int32[H, W]: the option-level cost-to-go at the gap cells and the goal
-    (:func:`vin_jax.hierarchy.induced.relax` over the gap cells; ``UNREACHABLE`` elsewhere, and
+    (:func:`vin_jax.hierarchy.rooms_plan.relax` over the gap cells; ``UNREACHABLE`` elsewhere, and
     at closed gaps, which no option ends on)."""
     size = fmap.obstacles.shape[0]
     gaps = segment_cells(size).reshape(-1, 2)
@@ -363,7 +364,7 @@ def _node_values(fmap: FourRoomsMap, model: OptionModel) -> jax.Array:
     goal = _goal_mask(fmap).reshape(-1)
     init = jnp.where(goal, 0, UNREACHABLE).astype(jnp.int32)
     node = jnp.asarray(gaps[:, 0] * size + gaps[:, 1])
-    value, _ = induced.relax(init, node, cost, end)
+    value, _ = rp.relax(init, node, cost, end)
     return value.reshape(size, size)
 
 

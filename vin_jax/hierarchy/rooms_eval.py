@@ -4,7 +4,7 @@ pair, plan cost).
 
 - :func:`hierarchy_plans`: the plans of U (map, goal) rows, jitted: one sub-controller pass over
   every (room, slot) window (or the BFS expert's window policies), then the semi-MDP's value
-  iteration (:func:`vin_jax.hierarchy.induced.smdp_plan`).
+  iteration (:func:`vin_jax.hierarchy.rooms_plan.smdp_plan`).
 - :func:`hierarchy_rollouts`: the engine's rollouts of B rows from their plans.
 - :func:`evaluate`: both over N rows in chunks, with per-row outcomes as NumPy arrays.
 """
@@ -22,14 +22,15 @@ from vin_jax.core import engine
 from vin_jax.domains import bfs
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
+from vin_jax.hierarchy import rooms_plan as rp
 
 
 @functools.partial(jax.jit, static_argnames=("config", "spec", "corner_cutting"))
 def hierarchy_plans(
     params, obstacles, goal, *, config, spec: ind.OptionSpec, corner_cutting: bool = True
-) -> ind.RoomsPlan:
+) -> rp.RoomsPlan:
     """The plans of U (map, goal) rows: one sub-controller pass over every (room, slot) window
-    of each row, then the semi-MDP's value iteration (:func:`~vin_jax.hierarchy.induced.smdp_plan`).
+    of each row, then the semi-MDP's value iteration (:func:`~vin_jax.hierarchy.rooms_plan.smdp_plan`).
 
     Args:
       params: the sub-controller's parameters (not read when ``config`` is None).
@@ -42,7 +43,7 @@ def hierarchy_plans(
       corner_cutting: static, the corner rule of the moves.
 
     Returns:
-      The :class:`~vin_jax.hierarchy.induced.RoomsPlan` of each row (leading axis U).
+      The :class:`~vin_jax.hierarchy.rooms_plan.RoomsPlan` of each row (leading axis U).
     """
 
     def one(ob, g):
@@ -51,7 +52,7 @@ def hierarchy_plans(
             actions = ind.expert_actions(win, corner_cutting)
         else:
             actions = rc.sub_actions(params, config, win)
-        return ind.smdp_plan(actions, win, g, spec, corner_cutting)
+        return rp.smdp_plan(actions, win, g, spec, corner_cutting)
 
     return jax.vmap(one)(obstacles, goal)
 
@@ -61,22 +62,22 @@ def hierarchy_rollouts(plans, obstacles, start, goal, budget, *, spec, executor,
     """Engine rollouts of B rows, each following its plan's choice.
 
     Args:
-      plans: :class:`~vin_jax.hierarchy.induced.RoomsPlan` with leading axis B
+      plans: :class:`~vin_jax.hierarchy.rooms_plan.RoomsPlan` with leading axis B
         (:func:`hierarchy_plans`).
       obstacles: bool[B, H, W].
       start, goal: int32[B, 2].
       budget: int32[B], each at most ``max_steps``.
       spec: static, the option shape.
-      executor: static, the options' executor (:func:`~vin_jax.hierarchy.induced.rooms_executor`).
+      executor: static, the options' executor (:func:`~vin_jax.hierarchy.rooms_plan.rooms_executor`).
       max_steps: static, the rollouts' length (:func:`vin_jax.core.engine.bucket_budget`).
 
     Returns:
       The :class:`~vin_jax.core.engine.Trace` with leading axis B.
     """
-    ctx = jax.vmap(lambda p: ind.rollout_context(p, spec))(plans)
+    ctx = jax.vmap(lambda p: rp.rollout_context(p, spec))(plans)
 
     def policy(obs, positions, goals):
-        return ind.plan_choice(plans, positions)
+        return rp.plan_choice(plans, positions)
 
     return engine.batched_rollout(policy, obstacles, start, goal, max_steps, executor, ctx, budget)
 
@@ -139,7 +140,7 @@ def evaluate(
     length = dist[np.arange(len(start)), start[:, 0], start[:, 1]].astype(np.int32)
     n = len(start)
     max_steps = engine.bucket_budget(2 * int(length.max()))
-    executor = ind.rooms_executor(spec.mode, spec.door_slots, option_cap, corner_cutting)
+    executor = rp.rooms_executor(spec.mode, spec.door_slots, option_cap, corner_cutting)
     room = np.asarray(ind.geometry(spec)[2])
     out = {k: np.zeros(n, np.int64) for k in ("steps", "decisions", "early", "capped", "sweeps")}
     out["reached"] = np.zeros(n, bool)

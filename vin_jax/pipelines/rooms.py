@@ -35,6 +35,7 @@ from vin_jax.domains import rooms as rw
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import rooms_controller as rc
 from vin_jax.hierarchy import rooms_eval as re_
+from vin_jax.hierarchy import rooms_plan as rp
 from vin_jax.keys import ROOMS_FOUR_ROOMS_TEST, ROOMS_WORLDS_TEST
 from vin_jax.pipelines import checks
 from vin_jax.pipelines.common import num, pct, run_metadata, write_results
@@ -182,7 +183,7 @@ def _picture(params, cfg, exp: RoomsHierarchyConfig, obstacles, start, goal, pat
 
     spec = ind.OptionSpec.for_shape(obstacles.shape, exp.room_size, door_slots=exp.eval_doors)
     plans = re_.hierarchy_plans(params, obstacles[None], goal[None], config=cfg, spec=spec)
-    executor = ind.rooms_executor("door", exp.eval_doors, exp.option_cap)
+    executor = rp.rooms_executor("door", exp.eval_doors, exp.option_cap)
     length = int(vin_jax.plan(vin_jax.BFSPlanner(), obstacles, start=start, goal=goal).length[0])
     budget = 2 * length
     tr = re_.hierarchy_rollouts(

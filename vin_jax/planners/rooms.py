@@ -40,6 +40,7 @@ from vin_jax.hierarchy import controllers as hier
 from vin_jax.hierarchy import induced as ind
 from vin_jax.hierarchy import options as fo
 from vin_jax.hierarchy import rooms_controller as rc
+from vin_jax.hierarchy import rooms_plan as rp
 from vin_jax.hierarchy import windows as hw
 from vin_jax.models import vin
 from vin_jax.planners.rows import bucket, groups, pad
@@ -122,7 +123,7 @@ class RoomOptions:
 
     # --- once per map, cheap per query ------------------------------------------------------
 
-    def prepare_map(self, planner, obstacles: jax.Array, corner_cutting: bool) -> ind.RoomsCache:
+    def prepare_map(self, planner, obstacles: jax.Array, corner_cutting: bool) -> rp.RoomsCache:
         """Every doorway option's action map and model (pure, jittable).
 
         Args:
@@ -131,15 +132,15 @@ class RoomOptions:
           corner_cutting: the corner rule of the moves.
 
         Returns:
-          The :class:`~vin_jax.hierarchy.induced.RoomsCache` (a pytree, reusable across goals).
+          The :class:`~vin_jax.hierarchy.rooms_plan.RoomsCache` (a pytree, reusable across goals).
         """
         spec = self.spec(obstacles.shape)
-        win = ind.room_windows(obstacles, jnp.asarray(ind.NO_GOAL), spec)
+        win = ind.room_windows(obstacles, jnp.asarray(rp.NO_GOAL), spec)
         actions = self.option_actions(planner, win, corner_cutting)
-        return ind.map_cache(obstacles, actions, win, spec, corner_cutting)
+        return rp.map_cache(obstacles, actions, win, spec, corner_cutting)
 
     def prepare_query(
-        self, planner, cache: ind.RoomsCache, goal: jax.Array, corner_cutting: bool
+        self, planner, cache: rp.RoomsCache, goal: jax.Array, corner_cutting: bool
     ) -> PlanMaps:
         """One goal's plan on a cached map: the goal option (the sub-controller on the goal's
         room), the goal's room's options with the goal, value iteration over the options.
@@ -153,13 +154,13 @@ class RoomOptions:
         Returns:
           :class:`~vin_jax.core.protocol.PlanMaps`: no action map, the plan's value float32[H,
           W] (minus the option-level cost-to-go, -inf where none) and the executor's context (a
-          :class:`~vin_jax.hierarchy.induced.RoomsContext`).
+          :class:`~vin_jax.hierarchy.rooms_plan.RoomsContext`).
         """
         spec = self.spec(cache.obstacles.shape)
-        room, one = ind.goal_window(cache, goal, spec)
+        room, one = rp.goal_window(cache, goal, spec)
         goal_actions = self.option_actions(planner, one, corner_cutting)[0, 0]
-        plan = ind.query_plan(cache, room, goal_actions, goal, spec, corner_cutting)
-        ctx = ind.rollout_context(plan, spec)
+        plan = rp.query_plan(cache, room, goal_actions, goal, spec, corner_cutting)
+        ctx = rp.rollout_context(plan, spec)
         value = jnp.where(ctx.value < ind.UNREACHABLE, -ctx.value.astype(jnp.float32), -jnp.inf)
         return PlanMaps(None, value, ctx)
 
@@ -177,7 +178,7 @@ class RoomOptions:
         Returns:
           int32[B], the engine option (-1 where none).
         """
-        return ind.plan_choice(maps.ctx, positions)
+        return rp.plan_choice(maps.ctx, positions)
 
     def executor(self, planner, corner_cutting: bool) -> engine.Executor:
         """The one tabular executor over the 2 K engine options (side x slot).
@@ -189,7 +190,7 @@ class RoomOptions:
         Returns:
           The :class:`~vin_jax.core.engine.Executor`.
         """
-        return ind.rooms_executor(self.mode, self.door_slots, planner.option_cap, corner_cutting)
+        return rp.rooms_executor(self.mode, self.door_slots, planner.option_cap, corner_cutting)
 
     def check_maps(self, planner, obstacles: np.ndarray, goal: np.ndarray) -> None:
         """ValueError unless every map is a rooms world of ``room_size`` rooms with at most

@@ -14,7 +14,8 @@ cell; a move that is blocked or loops costs ``UNREACHABLE``), then value iterati
 cells with these options as actions (Bellman-Ford sweeps until nothing changes; each sweep moves
 values one option across the map). It gives the option-level cost-to-go at every cell and the
 option of least cost (lowest engine index ``side * K + slot`` among ties): the plan's choice map.
-With the BFS expert's action maps (:func:`~vin_jax.hierarchy.induced.expert_actions`) this is the exact SMDP optimum; with a
+With the BFS expert's action maps (:func:`~vin_jax.hierarchy.induced.expert_actions`) this is
+the exact SMDP optimum; with a
 learned sub-controller's maps it is planning over the learned options' own models (SMDP planning
 with option models, Sutton, Precup and Singh 1999), so a sub-controller that loops or walks into
 a wall makes its option cost ``UNREACHABLE`` and the plan avoids it.
@@ -156,7 +157,8 @@ def smdp_plan(
 
     Args:
       actions: int[RC, K, w, w], every option's action map (moves 0..7 or ``STOP``).
-      win: the map's :class:`~vin_jax.hierarchy.induced.RoomWindows` (with the goal: :func:`~vin_jax.hierarchy.induced.room_windows`).
+      win: the map's :class:`~vin_jax.hierarchy.induced.RoomWindows` (with the goal:
+        :func:`~vin_jax.hierarchy.induced.room_windows`).
       goal: int32[2].
       spec: its static option shape.
       corner_cutting: the corner rule of the moves.
@@ -273,7 +275,8 @@ class RoomsCache(NamedTuple):
 
     Attributes:
       obstacles: bool[H, W], the map.
-      windows: :class:`~vin_jax.hierarchy.induced.RoomWindows` of the map with no goal (:data:`NO_GOAL`): every doorway
+      windows: :class:`~vin_jax.hierarchy.induced.RoomWindows` of the map with no goal
+        (:data:`NO_GOAL`): every doorway
         option, the goal slot empty.
       actions: int[RC, K, w, w], every option's action map (the goal slot's: the sub-controller
         on empty targets, as a map with the goal elsewhere has it).
@@ -317,7 +320,8 @@ def goal_window(cache: RoomsCache, goal: jax.Array, spec: OptionSpec):
       spec: the static option shape.
 
     Returns:
-      ``(room, window)``: int32[], the goal's room (0-based), and a :class:`~vin_jax.hierarchy.induced.RoomWindows` of one
+      ``(room, window)``: int32[], the goal's room (0-based), and a
+      :class:`~vin_jax.hierarchy.induced.RoomWindows` of one
       room and one slot (the goal option) to run the sub-controller on.
     """
     origin, _, room_of, _, _ = geometry(spec)

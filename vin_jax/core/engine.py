@@ -39,6 +39,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from vin_jax.core import checks
 from vin_jax.core.moves import NUM_MOVES, step
 from vin_jax.core.option_set import OptionSet, tabular_options, tabular_region
 
@@ -133,10 +134,7 @@ def tabular_executor(
     Returns:
       The :class:`Executor` (cached: equal arguments give the same, hashable, executor).
     """
-    if max_steps is not None and (
-        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
-    ):
-        raise ValueError(f"option_cap: expected an int >= 1, got {max_steps!r}")
+    checks.check_int(max_steps, "option_cap", 1, none="no cap")
     options = tabular_options(num_options, tuple(names), max_steps)
     return Executor(options, 0, corner_cutting, region=tabular_region if strays else None)
 

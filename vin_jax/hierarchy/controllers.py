@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vin_jax.core import engine
+from vin_jax.core import checks, engine
 from vin_jax.core.moves import MOVES
 from vin_jax.domains import four_rooms as fr
 from vin_jax.domains.gridworld import observation
@@ -355,8 +355,7 @@ def four_rooms_executor(option_cap: int, corner_cutting: bool = True) -> engine.
     Returns:
       The :class:`~vin_jax.core.engine.Executor`.
     """
-    if not isinstance(option_cap, int) or isinstance(option_cap, bool) or option_cap < 1:
-        raise ValueError(f"option_cap: expected an int >= 1, got {option_cap!r}")
+    checks.check_int(option_cap, "option_cap", 1)
     return engine.tabular_executor(
         fo.NUM_FOUR_ROOMS_OPTIONS, option_cap, fo.OPTION_NAMES, corner_cutting, strays=True
     )

@@ -233,7 +233,6 @@ def plan(planner, obstacles, *, start, goal, budget: int | None = None,
     g = bucket(u, cap=max(1, _CELLS_PER_CALL // (16 * h * w)))  # plans hold ~16 images a map
     r_cap = max(8, bucket(_CELLS_PER_CALL // (h * w), 1024))
     padded = -(-u // g) * g
-    group_obstacles, group_goal = pad(obstacles[first], padded), pad(goal[first], padded)
     order = np.argsort(inverse, kind="stable")
     sorted_groups = inverse[order]
     # A staged planner (prepare_map, then prepare_query per goal) computes one cache per map and
@@ -246,7 +245,8 @@ def plan(planner, obstacles, *, start, goal, budget: int | None = None,
             (i, min(i + g, b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)
             for i in range(a, b, g)
         ]  # fmt: skip
-    else:
+    else:  # every chunk of g (map, goal) plans at once, padded
+        group_obstacles, group_goal = pad(obstacles[first], padded), pad(goal[first], padded)
         spans = [(i, i + g) for i in range(0, padded, g)]
     chunks = []  # (group offset, plans, rows) per chunk of at most g (map, goal) plans
     length = np.zeros(n, np.int32)
